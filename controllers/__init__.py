@@ -1,0 +1,15 @@
+"""Pneumatic-muscle controllers: pure Python, no MuJoCo.
+
+Each maps (time, measured state, reference) to a commanded gauge pressure [Pa] once per
+control period; see :class:`Controller` for the calling protocol (``compute`` then
+``notify_applied``) and :mod:`controllers.ndobc` for the observer's exact timing.
+"""
+
+from __future__ import annotations
+
+from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
+from .constant import ConstantPressure
+from .ndobc import NDOBC, eq25_zdot
+from .pid import PID
+
+__all__ = ["DEFAULT_PRESSURE_LIMITS_PA", "NDOBC", "PID", "ConstantPressure", "Controller", "eq25_zdot"]

@@ -1,0 +1,82 @@
+"""Tests of the controller interface (controllers.base) and ConstantPressure."""
+
+from __future__ import annotations
+
+import ast
+import math
+import pathlib
+
+import pytest
+
+import controllers
+from controllers import NDOBC, PID, ConstantPressure, Controller
+from pm_mujoco.params import muscle_set
+
+
+def test_public_api():
+    assert set(controllers.__all__) >= {"Controller", "NDOBC", "PID", "ConstantPressure"}
+    for name in controllers.__all__:
+        assert hasattr(controllers, name)
+
+
+def test_controller_is_abstract():
+    with pytest.raises(TypeError):
+        Controller()
+
+
+def test_no_mujoco_import_in_controllers():
+    for path in pathlib.Path(controllers.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                assert all(not a.name.startswith(("mujoco", "dm_control", "numpy")) for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                assert not (node.module or "").startswith(("mujoco", "dm_control", "numpy")), path
+
+
+def test_constant_pressure_and_holding():
+    c = ConstantPressure(2.0e5, dt_s=0.005)
+    assert c.compute(0.0, 0.0, 0.0, 0.0, 0.0, 0.0) == 2.0e5
+    assert c.dt_s == 0.005 and c.name == "constant"
+    assert math.isnan(c.disturbance_estimate_n)
+    h = ConstantPressure.holding()
+    assert h.compute(0.0, 0.03, 0.0, 0.0, 0.0, 0.0) == muscle_set("C").holding_pressure_pa(0.0)
+    assert ConstantPressure.holding(x_m=0.015).pressure_pa == pytest.approx(213.7e3, abs=0.1e3)
+    high = ConstantPressure(7.0e5)
+    assert high.compute(0.0, 0.0, 0.0, 0.0, 0.0, 0.0) == 6.0e5
+    assert high.flags["saturated"] == 1
+    high.reset()
+    assert high.flags["saturated"] == 0
+    with pytest.raises(ValueError, match="pressure_pa"):
+        ConstantPressure(math.nan)
+    with pytest.raises(ValueError, match="t_s"):
+        c.compute(math.inf, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "ctrl",
+    [
+        NDOBC(Kp=500.0, K=700.0, c1=1.0, c2=60.0),
+        NDOBC(Kp=500.0, K=700.0, use_observer=False),
+        PID(kp=1e6, ki=1e7, kd=1e4),
+        ConstantPressure(1.5e5),
+    ],
+    ids=lambda c: c.name,
+)
+def test_common_protocol(ctrl):
+    ctrl.reset()
+    assert math.isnan(ctrl.last_command_pa) and math.isnan(ctrl.last_applied_pa)
+    p = ctrl.compute(0.0, 0.001, 0.0, 0.015, 0.0, 0.0)
+    assert isinstance(p, float) and ctrl.last_command_pa == p == ctrl.last_applied_pa
+    ctrl.notify_applied(1.0e5)
+    assert ctrl.last_applied_pa == 1.0e5 and ctrl.last_command_pa == p
+    assert "saturated" in ctrl.flags and all(isinstance(v, int) for v in ctrl.flags.values())
+    assert isinstance(ctrl.name, str) and ctrl.dt_s > 0
+    assert ctrl.pressure_limits_pa == (0.0, 6.0e5)
+    assert isinstance(ctrl.disturbance_estimate_n, float)
+    with pytest.raises(AttributeError):
+        ctrl.dt_s = 1.0
+    with pytest.raises(ValueError, match="pressure_pa"):
+        ctrl.notify_applied(math.inf)
+    ctrl.reset()
+    assert ctrl.compute(0.0, 0.001, 0.0, 0.015, 0.0, 0.0) == p
