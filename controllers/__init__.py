@@ -11,5 +11,17 @@ from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 from .constant import ConstantPressure
 from .ndobc import NDOBC, eq25_zdot
 from .pid import PID
+from .presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, make_controller
 
-__all__ = ["DEFAULT_PRESSURE_LIMITS_PA", "NDOBC", "PID", "ConstantPressure", "Controller", "eq25_zdot"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "DEFAULT_PRESSURE_LIMITS_PA",
+    "NDOBC",
+    "NDOBC_PRESETS",
+    "PID",
+    "PID_GAINS",
+    "ConstantPressure",
+    "Controller",
+    "eq25_zdot",
+    "make_controller",
+]

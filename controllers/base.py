@@ -131,6 +131,27 @@ class Controller(abc.ABC):
         """Estimate of the lumped disturbance force [N]; ``nan`` if the controller has none."""
         return math.nan
 
+    # -- internal state, for analysis (linearisation) and checkpoints ----------------------
+    #: Names of the attributes that carry the controller's memory from one sample to the next.
+    _STATE_ATTRS: tuple[str, ...] = ("_last_command_pa", "_applied_pa")
+
+    def get_state(self) -> dict[str, float]:
+        """A copy of the controller's memory between samples (plain floats and bools).
+
+        Together with the plant's state it fully determines the next sample; used by
+        :mod:`pm_mujoco.stability` to linearise the sampled-data loop.
+        """
+        return {name: getattr(self, name) for name in self._STATE_ATTRS}
+
+    def set_state(self, state: dict[str, float]) -> None:
+        """Restore memory returned by :meth:`get_state` (keys must match exactly)."""
+        if set(state) != set(self._STATE_ATTRS):
+            raise ValueError(
+                f"Parameter `state`: expected keys {sorted(self._STATE_ATTRS)}, got {sorted(state)}"
+            )
+        for name in self._STATE_ATTRS:
+            setattr(self, name, state[name])
+
     # -- protocol ---------------------------------------------------------------------------
     def reset(self) -> None:
         """Clear all internal state and zero the counters in :attr:`flags`.

@@ -138,6 +138,8 @@ class NDOBC(Controller):
     denominator is clamped.
     """
 
+    _STATE_ATTRS = ("_started", "_z", "_w_hat", "_zd_base", "_zd_gain", "_applied_pa", "_last_command_pa")
+
     def __init__(
         self,
         model: MuscleParams | None = None,
@@ -161,6 +163,8 @@ class NDOBC(Controller):
         if name is None:
             name = "NDOBC" if use_observer else "NDOBC w/o NDO"
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
+        if not use_observer:  # the observer's memory is unused (z stays nan): not state
+            self._STATE_ATTRS = ("_started", "_applied_pa", "_last_command_pa")
         self._model = model
         self._use_observer = use_observer
         self._Kp = check_range("Kp", Kp, 0.0, unit="N/m")

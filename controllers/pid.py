@@ -72,6 +72,8 @@ class PID(Controller):
     call ``compute()`` exactly once per control period.
     """
 
+    _STATE_ATTRS = ("_started", "_integral", "_d", "_e_prev", "_applied_pa", "_last_command_pa")
+
     def __init__(
         self,
         *,

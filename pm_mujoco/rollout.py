@@ -1,0 +1,276 @@
+"""The closed loop: a digital controller at a fixed rate over MuJoCo physics.
+
+At every control instant ``t_k = k*T`` (``T = 1/control_rate_hz``) the loop
+
+1. measures ``x``, ``xd`` (exact MuJoCo state),
+2. evaluates the reference ``xr, xrd, xrdd`` at ``t_k``,
+3. asks the controller for a pressure, sends it to the plant (which clamps it to the supply
+   limits) and tells the controller what was applied,
+4. records one sample, then holds the pressure for ``T`` (zero-order hold) while MuJoCo takes
+   ``T/dt`` physics steps.
+
+A run fails like a rig with a safety stop: MuJoCo's divergence warnings, a non-finite state
+or the mass reaching an end stop (within 0.5 mm) end it with a :class:`DivergenceError`
+(or, with ``on_divergence="return"``, a truncated trajectory flagged ``diverged``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controllers import Controller
+
+from .errors import DivergenceError
+from .force_law import muscle_force
+from .metrics import TrackingMetrics, step_spec, tracking_metrics
+from .params import MuscleParams, PlantConfig, check_range
+from .plant import Plant
+from .references import Reference
+
+__all__ = ["Trajectory", "control_substeps", "run_closed_loop"]
+
+#: Distance from an end stop that counts as reaching it [m].
+END_STOP_MARGIN_M = 5.0e-4
+
+_FIELDS = (
+    ("t_s", "time [s]"),
+    ("x_m", "contraction x [m]"),
+    ("xd_m_per_s", "velocity [m/s]"),
+    ("xr_m", "reference [m]"),
+    ("xrd_m_per_s", "reference velocity [m/s]"),
+    ("xrdd_m_per_s2", "reference acceleration [m/s^2]"),
+    ("pressure_cmd_pa", "commanded pressure [Pa]"),
+    ("pressure_pa", "applied pressure [Pa]"),
+    ("muscle_force_n", "muscle force [N]"),
+    ("disturbance_estimate_n", "observer estimate w_hat [N] (nan if none)"),
+    ("disturbance_true_n", "true lumped disturbance w [N] (nan unless recorded)"),
+)
+
+
+@dataclass
+class Trajectory:
+    """One closed-loop run, sampled at the control instants.
+
+    Attributes
+    ----------
+    t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2 : ndarray
+        Time [s], state [m, m/s] and reference [m, m/s, m/s^2] at each control instant.
+    pressure_cmd_pa, pressure_pa : ndarray
+        Commanded and applied (clamped) pressure held from that instant [Pa].
+    muscle_force_n : ndarray
+        Muscle force at the instant, with the new pressure [N].
+    disturbance_estimate_n : ndarray
+        The controller's disturbance estimate [N] (NaN for controllers without one).
+    disturbance_true_n : ndarray
+        The lumped disturbance the controller's model does not explain [N] (NaN unless the
+        run was made with ``record_true_disturbance=True``).
+    diverged : bool
+        True if the run ended early on a :class:`DivergenceError`.
+    divergence : str or None
+        Its message.
+    reference : Reference
+    meta : dict
+        Controller, plant and loop settings.
+    """
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    xd_m_per_s: np.ndarray
+    xr_m: np.ndarray
+    xrd_m_per_s: np.ndarray
+    xrdd_m_per_s2: np.ndarray
+    pressure_cmd_pa: np.ndarray
+    pressure_pa: np.ndarray
+    muscle_force_n: np.ndarray
+    disturbance_estimate_n: np.ndarray
+    disturbance_true_n: np.ndarray
+    reference: Reference
+    diverged: bool = False
+    divergence: str | None = None
+    divergence_time_s: float = math.nan
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def error_m(self) -> np.ndarray:
+        """Tracking error ``e = x - xr`` [m]."""
+        return self.x_m - self.xr_m
+
+    def metrics(self, t_start_s: float = 1.0) -> TrackingMetrics:
+        """Metrics of :mod:`pm_mujoco.metrics` over ``t >= t_start_s``."""
+        return tracking_metrics(
+            self.t_s, self.x_m, self.xr_m, self.pressure_pa, t_start_s=t_start_s, step=step_spec(self.reference)
+        )
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write all recorded channels as CSV (header names carry the units)."""
+        path = Path(path)
+        with path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow([name for name, _ in _FIELDS])
+            columns = [getattr(self, name) for name, _ in _FIELDS]
+            for row in zip(*columns):
+                writer.writerow([repr(float(v)) for v in row])
+        return path
+
+
+def control_substeps(control_rate_hz: float, timestep_s: float) -> int:
+    """Physics steps per control period; the period must be a whole number of steps.
+
+    Raises
+    ------
+    ValueError
+        If ``1/control_rate_hz`` is not an integer multiple of ``timestep_s`` (to 1e-9).
+    """
+    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    dt = check_range("timestep_s", timestep_s, 0.0, 0.01, low_open=True, unit="s")
+    ratio = 1.0 / (rate * dt)
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * ratio:
+        raise ValueError(
+            f"Parameter `control_rate_hz`: the control period 1/{rate:g} s must be a whole number of "
+            f"physics steps of {dt:g} s (got {ratio:.6g} steps)"
+        )
+    return n
+
+
+def run_closed_loop(
+    controller: Controller,
+    reference: Reference,
+    plant_config: PlantConfig | None = None,
+    *,
+    backend: str = "native",
+    control_rate_hz: float = 100.0,
+    duration_s: float = 10.0,
+    x0_m: float = 0.0,
+    on_divergence: str = "raise",
+    record_true_disturbance: bool = False,
+    controller_model: MuscleParams | None = None,
+    plant: Plant | None = None,
+) -> Trajectory:
+    """Run ``controller`` against the MuJoCo plant and record the run.
+
+    Parameters
+    ----------
+    controller : Controller
+        Its ``dt_s`` must equal ``1/control_rate_hz``. It is ``reset()`` first.
+    reference : Reference
+        The trajectory to track, ``xr(t)`` [m].
+    plant_config : PlantConfig, optional
+        The simulated plant (default ``PlantConfig()``: set C, Coulomb 2 N, viscous 5 N*s/m).
+    backend : {"native", "hook"}
+        Force path.
+    control_rate_hz : float
+        Controller rate [Hz] (default 100); the period must be a whole number of physics steps.
+    duration_s : float
+        Simulated time [s], in (0, 1e5]; samples at ``0, T, ..., duration``.
+    x0_m : float
+        Initial contraction [m] (at rest).
+    on_divergence : {"raise", "return"}
+        Raise :class:`DivergenceError`, or return the trajectory up to that point with
+        ``diverged=True``.
+    record_true_disturbance : bool
+        Also record the true lumped disturbance ``w`` [N]: the force on the mass that the
+        controller's model (``controller_model``, default the controller's own ``model``
+        or set C) does not explain: plant muscle force minus model muscle force, plus viscous
+        and Coulomb friction and end-stop forces. Costs one ``mj_forward`` per sample.
+    controller_model : MuscleParams, optional
+        Model used for ``disturbance_true_n``.
+    plant : Plant, optional
+        Reuse an existing plant (must match ``plant_config`` and ``backend`` if given).
+
+    Returns
+    -------
+    Trajectory
+    """
+    if not isinstance(controller, Controller):
+        raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
+    if not isinstance(reference, Reference):
+        raise ValueError(f"Parameter `reference`: must be a references.Reference, got {reference!r}")
+    if on_divergence not in ("raise", "return"):
+        raise ValueError(f"Parameter `on_divergence`: must be 'raise' or 'return', got {on_divergence!r}")
+    if plant is None:
+        plant = Plant(plant_config, backend=backend)
+    config = plant.config
+    nsub = control_substeps(control_rate_hz, config.timestep_s)
+    period = 1.0 / control_rate_hz
+    if abs(controller.dt_s - period) > 1e-12 * period:
+        raise ValueError(
+            f"Parameter `controller`: its dt_s ({controller.dt_s:g} s) must equal the control period "
+            f"1/control_rate_hz ({period:g} s)"
+        )
+    duration = check_range("duration_s", duration_s, 0.0, 1.0e5, low_open=True, unit="s")
+    nsamples = int(round(duration / period)) + 1
+    model_params = controller_model or getattr(controller, "model", None) or MuscleParams()
+
+    plant.reset(x0_m=x0_m)
+    controller.reset()
+    rec = np.full((nsamples, len(_FIELDS)), np.nan)
+    diverged, message, t_div = False, None, math.nan
+    data = plant.data
+    k = 0
+    try:
+        for k in range(nsamples):
+            t = k * period
+            x = plant.x_m
+            xd = plant.xd_m_per_s
+            xr, xrd, xrdd = reference(t)
+            p_cmd = controller.compute(t, x, xd, xr, xrd, xrdd)
+            p = plant.set_pressure(p_cmd)
+            controller.notify_applied(p)
+            force = plant.muscle_force_n
+            w_true = math.nan
+            if record_true_disturbance:
+                plant.forward()
+                p_now = plant.pressure_pa
+                w_true = (
+                    force
+                    - muscle_force(model_params, p_now, x, xd)
+                    + float(data.qfrc_passive[0])
+                    + float(data.qfrc_constraint[0])
+                )
+            rec[k] = (t, x, xd, xr, xrd, xrdd, p_cmd, p, force, controller.disturbance_estimate_n, w_true)
+            if k == nsamples - 1:
+                break
+            plant.step(nsub)
+            if plant.at_end_stop(END_STOP_MARGIN_M):
+                raise DivergenceError(
+                    "the mass reached an end stop (safety stop: the loop is unstable or the reference "
+                    "is out of reach)",
+                    plant.time_s,
+                    plant.x_m,
+                    plant.xd_m_per_s,
+                )
+        k = nsamples
+    except DivergenceError as exc:
+        if on_divergence == "raise":
+            raise
+        diverged, message, t_div = True, str(exc), exc.time_s
+        k = k + 1  # keep the sample recorded before the failing period
+    rec = rec[:k]
+    meta = {
+        "controller": controller.name,
+        "controller_repr": repr(controller),
+        "reference": reference.describe(),
+        "backend": plant.backend,
+        "control_rate_hz": float(control_rate_hz),
+        "timestep_s": config.timestep_s,
+        "integrator": config.integrator,
+        "duration_s": duration,
+        "coulomb_friction_n": config.coulomb_friction_n,
+        "viscous_friction_ns_per_m": config.viscous_friction_ns_per_m,
+        "flags": dict(controller.flags),
+    }
+    cols = {name: rec[:, i].copy() for i, (name, _) in enumerate(_FIELDS)}
+    return Trajectory(
+        **cols,
+        reference=reference,
+        diverged=diverged,
+        divergence=message,
+        divergence_time_s=t_div,
+        meta=meta,
+    )
