@@ -27,11 +27,11 @@ __all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "make_controller"]
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N*s/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
     "paper": {"Kp": 500.0, "K": 700.0, "c1": 10.0, "c2": 60.0},
-    "100hz": {"Kp": 500.0, "K": 100.0, "c1": 10.0, "c2": 60.0},
+    "100hz": {"Kp": 1000.0, "K": 115.0, "c1": 10.0, "c2": 90.0},
 }
 
 #: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m], tuned for 100 Hz.
-PID_GAINS: dict[str, float] = {"kp": 1.0e6, "ki": 2.0e7, "kd": 1.0e4}
+PID_GAINS: dict[str, float] = {"kp": 5.39e6, "ki": 4.03e8, "kd": 5.76e4}
 
 #: Controller kinds known to :func:`make_controller`.
 CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "constant")

@@ -36,9 +36,22 @@ _INTEGRATORS = {
 
 
 def model_path() -> Path:
-    """Path of the packaged MJCF file (works from a wheel as well as a checkout)."""
-    resource = importlib.resources.files("pm_mujoco.models").joinpath(MODEL_FILENAME)
-    return Path(str(resource))
+    """Path of the packaged MJCF file (works from a wheel as well as a checkout).
+
+    Installed, the MJCF is package data of ``pm_mujoco.models``; imported from a source
+    checkout (e.g. ``python -m pytest`` at the repository root) it is ``models/`` beside the
+    package.
+    """
+    try:
+        resource = importlib.resources.files("pm_mujoco.models").joinpath(MODEL_FILENAME)
+        if resource.is_file():
+            return Path(str(resource))
+    except ModuleNotFoundError:
+        pass
+    checkout = Path(__file__).resolve().parent.parent / "models" / MODEL_FILENAME
+    if checkout.is_file():
+        return checkout
+    raise FileNotFoundError(f"{MODEL_FILENAME} is neither installed package data nor in a checkout")
 
 
 def _padded(values: tuple[float, ...], n: int = 10) -> list[float]:
@@ -97,6 +110,10 @@ def build_model(config: PlantConfig | None = None, backend: str = "native") -> m
         act.gainprm = _padded(())
         act.biasprm = _padded(())
     if config.valve_time_constant_s > 0.0:
-        act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+        # filterexact is exact under Euler/implicit, but MuJoCo's RK4 applies its exact update
+        # to the RK4-averaged act_dot: the lag comes out ~2.5 % too fast (0.9 % pressure error
+        # at tau = 20 ms, 1 ms). RK4 integrates the plain linear filter to ~1e-8 instead.
+        rk4 = config.integrator == "RK4"
+        act.dyntype = mujoco.mjtDyn.mjDYN_FILTER if rk4 else mujoco.mjtDyn.mjDYN_FILTEREXACT
         act.dynprm = _padded((config.valve_time_constant_s,))
     return spec.compile()

@@ -25,10 +25,10 @@ __all__ = [
     "COEFFICIENT_NAMES",
     "GRAVITY_M_PER_S2",
     "MASS_KG",
-    "MuscleParams",
-    "PlantConfig",
     "SLIDER_RANGE_M",
     "TABLE1_C",
+    "MuscleParams",
+    "PlantConfig",
     "check_finite",
     "check_range",
     "corner_params",
@@ -268,8 +268,8 @@ def corner_params(base: MuscleParams | None = None, spread: float = 0.1) -> list
     out = []
     for index in range(2 ** len(COEFFICIENT_NAMES)):
         signs = [(index >> bit) & 1 for bit in range(len(COEFFICIENT_NAMES))]
-        scales = {n: (1 + spread if s else 1 - spread) for n, s in zip(COEFFICIENT_NAMES, signs)}
-        label = " ".join(f"{n}{'+' if s else '-'}" for n, s in zip(COEFFICIENT_NAMES, signs))
+        scales = {n: (1 + spread if s else 1 - spread) for n, s in zip(COEFFICIENT_NAMES, signs, strict=True)}
+        label = " ".join(f"{n}{'+' if s else '-'}" for n, s in zip(COEFFICIENT_NAMES, signs, strict=True))
         out.append((label, base.scaled(**scales)))
     return out
 
@@ -289,8 +289,9 @@ class PlantConfig:
     pressure_min_pa, pressure_max_pa : float
         Supply limits on the applied gauge pressure [Pa]; default 0..600 kPa (6 bar valve).
     valve_time_constant_s : float
-        First-order valve/chamber lag [s]; 0 (default, as in the seed) means the pressure
-        follows the command instantly.
+        First-order valve/chamber lag [s], in [0, 10]; 0 (default, as in the seed) means the
+        pressure follows the command instantly. With ``integrator="RK4"`` a nonzero lag must
+        be >= ``timestep_s/2`` (RK4 integrating a faster lag is unstable).
     tension_only : bool
         If True the muscle can only pull (force clipped at >= 0 N). Default False: the
         seed's eq. 1 has no such clip and in its working band the force is positive anyway.
@@ -315,7 +316,9 @@ class PlantConfig:
         if not isinstance(self.muscle, MuscleParams):
             raise ValueError(f"Parameter `muscle`: must be a MuscleParams, got {type(self.muscle).__name__}")
         object.__setattr__(
-            self, "coulomb_friction_n", check_range("coulomb_friction_n", self.coulomb_friction_n, 0, 100, unit="N")
+            self,
+            "coulomb_friction_n",
+            check_range("coulomb_friction_n", self.coulomb_friction_n, 0, 100, unit="N"),
         )
         object.__setattr__(
             self,
@@ -340,10 +343,19 @@ class PlantConfig:
         )
         if self.integrator not in ("RK4", "Euler", "implicit", "implicitfast"):
             raise ValueError(
-                f"Parameter `integrator`: must be one of RK4, Euler, implicit, implicitfast, got {self.integrator!r}"
+                "Parameter `integrator`: must be one of RK4, Euler, implicit, implicitfast, "
+                f"got {self.integrator!r}"
             )
         if not isinstance(self.tension_only, bool):
             raise ValueError(f"Parameter `tension_only`: must be a bool, got {self.tension_only!r}")
+        tau = self.valve_time_constant_s
+        if self.integrator == "RK4" and 0.0 < tau < 0.5 * self.timestep_s:
+            # RK4 integrates the lag act' = (ctrl - act)/tau; it is unstable for timestep/tau > 2.785
+            # (the mass is thrown off at once), so require timestep/tau <= 2.
+            raise ValueError(
+                f"Parameter `valve_time_constant_s`: with integrator RK4 must be 0 (no lag) or >= "
+                f"timestep_s/2 = {0.5 * self.timestep_s:g} s (faster lags make RK4 unstable), got {tau!r}"
+            )
 
     def replace(self, **changes) -> PlantConfig:
         """Return a validated copy with some fields changed."""

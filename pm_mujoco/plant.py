@@ -124,7 +124,11 @@ class Plant:
                 mujoco.mj_step(self.model, self.data, nstep)
         count = self._warning_count()
         if count != self._warnings_seen:
-            self._warnings_seen = count
+            # MuJoCo's auto-reset zeroes the counters and then counts 1, so a second divergence
+            # would leave the count unchanged: clear them so that the next one is seen too.
+            for w in _DIVERGENCE_WARNINGS:
+                self.data.warning[w].number = 0
+            self._warnings_seen = 0
             raise DivergenceError("MuJoCo detected a diverging simulation (bad qacc/qpos/qvel)", t0, x0, xd0)
         if not (math.isfinite(self._qpos[0]) and math.isfinite(self._qvel[0])):
             raise DivergenceError("non-finite state", t0, x0, xd0)

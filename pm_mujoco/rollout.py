@@ -2,7 +2,8 @@
 
 At every control instant ``t_k = k*T`` (``T = 1/control_rate_hz``) the loop
 
-1. measures ``x``, ``xd`` (exact MuJoCo state),
+1. measures ``x``, ``xd`` (the exact MuJoCo state, or what a :class:`~pm_mujoco.sensing.Sensor`
+   reports: noise, encoder quantisation, a one-sample delay; the recorded state stays exact),
 2. evaluates the reference ``xr, xrd, xrdd`` at ``t_k``,
 3. asks the controller for a pressure, sends it to the plant (which clamps it to the supply
    limits) and tells the controller what was applied,
@@ -31,6 +32,7 @@ from .metrics import TrackingMetrics, step_spec, tracking_metrics
 from .params import MuscleParams, PlantConfig, check_range
 from .plant import Plant
 from .references import Reference
+from .sensing import Sensor
 
 __all__ = ["Trajectory", "control_substeps", "run_closed_loop"]
 
@@ -69,6 +71,9 @@ class Trajectory:
     disturbance_true_n : ndarray
         The lumped disturbance the controller's model does not explain [N] (NaN unless the
         run was made with ``record_true_disturbance=True``).
+    x_measured_m, xd_measured_m_per_s : ndarray or None
+        What the controller was given as position [m] and velocity [m/s] when the run used a
+        ``sensor`` (``None`` otherwise: the controller saw ``x_m``, ``xd_m_per_s``).
     diverged : bool
         True if the run ended early on a :class:`DivergenceError`.
     divergence : str or None
@@ -94,6 +99,8 @@ class Trajectory:
     divergence: str | None = None
     divergence_time_s: float = math.nan
     meta: dict = field(default_factory=dict)
+    x_measured_m: np.ndarray | None = None
+    xd_measured_m_per_s: np.ndarray | None = None
 
     @property
     def error_m(self) -> np.ndarray:
@@ -103,17 +110,29 @@ class Trajectory:
     def metrics(self, t_start_s: float = 1.0) -> TrackingMetrics:
         """Metrics of :mod:`pm_mujoco.metrics` over ``t >= t_start_s``."""
         return tracking_metrics(
-            self.t_s, self.x_m, self.xr_m, self.pressure_pa, t_start_s=t_start_s, step=step_spec(self.reference)
+            self.t_s,
+            self.x_m,
+            self.xr_m,
+            self.pressure_pa,
+            t_start_s=t_start_s,
+            step=step_spec(self.reference),
         )
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write all recorded channels as CSV (header names carry the units)."""
+        """Write all recorded channels as CSV (header names carry the units).
+
+        The measured channels ``x_measured_m``, ``xd_measured_m_per_s`` are appended as the
+        last two columns when the run used a sensor.
+        """
         path = Path(path)
+        names = [name for name, _ in _FIELDS]
+        if self.x_measured_m is not None:
+            names += ["x_measured_m", "xd_measured_m_per_s"]
         with path.open("w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow([name for name, _ in _FIELDS])
-            columns = [getattr(self, name) for name, _ in _FIELDS]
-            for row in zip(*columns):
+            writer.writerow(names)
+            columns = [getattr(self, name) for name in names]
+            for row in zip(*columns, strict=True):
                 writer.writerow([repr(float(v)) for v in row])
         return path
 
@@ -151,6 +170,7 @@ def run_closed_loop(
     record_true_disturbance: bool = False,
     controller_model: MuscleParams | None = None,
     plant: Plant | None = None,
+    sensor: Sensor | None = None,
 ) -> Trajectory:
     """Run ``controller`` against the MuJoCo plant and record the run.
 
@@ -182,6 +202,11 @@ def run_closed_loop(
         Model used for ``disturbance_true_n``.
     plant : Plant, optional
         Reuse an existing plant (must match ``plant_config`` and ``backend`` if given).
+    sensor : Sensor, optional
+        What the controller measures (:mod:`pm_mujoco.sensing`). ``None`` (default): the exact
+        state. With a sensor the controller gets its reading (a fresh seeded stream per run,
+        so the same sensor gives the same noise every run); ``x_m``/``xd_m_per_s`` still
+        record the true state and ``x_measured_m``/``xd_measured_m_per_s`` the reading.
 
     Returns
     -------
@@ -191,10 +216,20 @@ def run_closed_loop(
         raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
     if not isinstance(reference, Reference):
         raise ValueError(f"Parameter `reference`: must be a references.Reference, got {reference!r}")
+    if sensor is not None and not isinstance(sensor, Sensor):
+        raise ValueError(f"Parameter `sensor`: must be a pm_mujoco.sensing.Sensor or None, got {sensor!r}")
     if on_divergence not in ("raise", "return"):
         raise ValueError(f"Parameter `on_divergence`: must be 'raise' or 'return', got {on_divergence!r}")
+    if controller_model is not None and not isinstance(controller_model, MuscleParams):
+        raise ValueError(
+            f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}"
+        )
     if plant is None:
         plant = Plant(plant_config, backend=backend)
+    elif not isinstance(plant, Plant):
+        raise ValueError(f"Parameter `plant`: must be a pm_mujoco.plant.Plant or None, got {plant!r}")
+    elif plant_config is not None and plant_config != plant.config:
+        raise ValueError("Parameter `plant_config`: differs from the config of the given `plant`")
     config = plant.config
     nsub = control_substeps(control_rate_hz, config.timestep_s)
     period = 1.0 / control_rate_hz
@@ -204,12 +239,16 @@ def run_closed_loop(
             f"1/control_rate_hz ({period:g} s)"
         )
     duration = check_range("duration_s", duration_s, 0.0, 1.0e5, low_open=True, unit="s")
-    nsamples = int(round(duration / period)) + 1
+    nsamples = round(duration / period) + 1
     model_params = controller_model or getattr(controller, "model", None) or MuscleParams()
 
     plant.reset(x0_m=x0_m)
     controller.reset()
     rec = np.full((nsamples, len(_FIELDS)), np.nan)
+    measure = None
+    if sensor is not None:
+        measure = sensor.make_stream(period).measure
+        rec_meas = np.full((nsamples, 2), np.nan)
     diverged, message, t_div = False, None, math.nan
     data = plant.data
     k = 0
@@ -219,7 +258,12 @@ def run_closed_loop(
             x = plant.x_m
             xd = plant.xd_m_per_s
             xr, xrd, xrdd = reference(t)
-            p_cmd = controller.compute(t, x, xd, xr, xrd, xrdd)
+            if measure is None:
+                p_cmd = controller.compute(t, x, xd, xr, xrd, xrdd)
+            else:
+                x_meas, xd_meas = measure(x, xd)
+                rec_meas[k] = (x_meas, xd_meas)
+                p_cmd = controller.compute(t, x_meas, xd_meas, xr, xrd, xrdd)
             p = plant.set_pressure(p_cmd)
             controller.notify_applied(p)
             force = plant.muscle_force_n
@@ -266,6 +310,10 @@ def run_closed_loop(
         "flags": dict(controller.flags),
     }
     cols = {name: rec[:, i].copy() for i, (name, _) in enumerate(_FIELDS)}
+    if sensor is not None:
+        meta["sensor"] = sensor.describe()
+        cols["x_measured_m"] = rec_meas[:k, 0].copy()
+        cols["xd_measured_m_per_s"] = rec_meas[:k, 1].copy()
     return Trajectory(
         **cols,
         reference=reference,

@@ -1,0 +1,367 @@
+"""Benchmark of the simulation paths, in one run on one model and integrator.
+
+Measured (wall time, best of ``repeat``; steps/s count physics steps of all trajectories):
+
+(a) ``bare``: a Python loop of single ``mujoco.mj_step`` calls, constant pressure (the
+    gravity-holding one), ``duration_s`` of simulated time.
+(b) ``native``: :func:`pm_mujoco.rollout.run_closed_loop` (NDOBC on the seed's sine), one
+    ``duration_s`` run on the native force path (the plant is built beforehand).
+(c) ``hook``: the same on the Python hook path.
+(d) ``batched``: :func:`pm_mujoco.batch.run_closed_loop_batch`, ``n`` trajectories of the
+    same plant (includes compiling it and building the batch).
+(e) ``rollout``: open-loop ``mujoco.rollout`` of ``n`` trajectories of the same model,
+    constant pressure, the same thread count, in calls of 1000 steps into reused output
+    arrays (one call for the whole run would need ~0.5 GB of outputs at n = 1000).
+
+Also, for information: (d2) the batched loop with ``n`` distinct plants (a Monte Carlo
+sample of the +-10 % box, one compiled model each; compile time included) and (e2)
+open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories.
+
+Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, and (d) at least 85 % of (e)'s steps per second.
+Wall times on a shared machine are noisy: the load average is printed with the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+__all__ = ["BenchLine", "BenchResult", "add_arguments", "main", "run_benchmark"]
+
+#: Targets of the issue: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d)/(e) steps/s >= 0.85.
+TARGETS = {"native/bare": 1.3, "hook/native": 2.5, "batched/rollout": 0.85}
+
+
+@dataclass
+class BenchLine:
+    """One measurement."""
+
+    key: str
+    label: str
+    wall_s: float
+    steps: int
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.steps / self.wall_s if self.wall_s > 0 else math.nan
+
+
+@dataclass
+class BenchResult:
+    """All measurements of :func:`run_benchmark` and the ratios of the targets."""
+
+    lines: dict[str, BenchLine]
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def ratios(self) -> dict[str, float]:
+        """``native/bare`` and ``hook/native`` (wall-time ratios, lower is better) and
+        ``batched/rollout`` (steps-per-second ratio, higher is better)."""
+        lines = self.lines
+        out = {}
+        if "bare" in lines and "native" in lines:
+            out["native/bare"] = lines["native"].wall_s / lines["bare"].wall_s
+        if "native" in lines and "hook" in lines:
+            out["hook/native"] = lines["hook"].wall_s / lines["native"].wall_s
+        if "batched" in lines and "rollout" in lines:
+            out["batched/rollout"] = lines["batched"].steps_per_s / lines["rollout"].steps_per_s
+        return out
+
+    def passed(self) -> dict[str, bool]:
+        """Whether each ratio meets its target."""
+        out = {}
+        for key, value in self.ratios.items():
+            target = TARGETS[key]
+            out[key] = value >= target if key == "batched/rollout" else value <= target
+        return out
+
+    def format(self) -> str:
+        """A text report."""
+        s = self.settings
+        rows = [
+            f"pm-mujoco bench: {s.get('integrator')} at {s.get('timestep_s', 0) * 1e3:g} ms, "
+            f"{s.get('duration_s'):g} s simulated, n = {s.get('n')}, {s.get('nthread')} thread(s), "
+            f"mujoco {s.get('mujoco')}, {s.get('cpu_count')} CPUs, load average {s.get('load_average')}",
+            f"{'':4}{'path':<62}{'wall [s]':>10}{'steps/s':>12}",
+        ]
+        for key, line in self.lines.items():
+            rows.append(f"({key_letter(key)}) {line.label:<62}{line.wall_s:>10.4f}{line.steps_per_s:>12.4g}")
+        passed = self.passed()
+        for key, value in self.ratios.items():
+            op = ">=" if key == "batched/rollout" else "<="
+            verdict = "ok" if passed[key] else "MISSED"
+            rows.append(f"ratio {key:<16} {value:7.3f}   (target {op} {TARGETS[key]:g}: {verdict})")
+        return "\n".join(rows)
+
+    def to_dict(self) -> dict:
+        return {
+            "settings": self.settings,
+            "lines": {k: {**asdict(v), "steps_per_s": v.steps_per_s} for k, v in self.lines.items()},
+            "ratios": self.ratios,
+            "passed": self.passed(),
+        }
+
+
+_LETTERS = {
+    "bare": "a",
+    "native": "b",
+    "hook": "c",
+    "batched": "d",
+    "rollout": "e",
+    "batched_distinct": "d2",
+    "batch_open_loop": "e2",
+}
+
+
+def key_letter(key: str) -> str:
+    return _LETTERS.get(key, "?")
+
+
+def _best(fn: Callable[[], object], repeat: int) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def run_benchmark(
+    *,
+    n: int = 1000,
+    duration_s: float = 10.0,
+    nthread: int | None = None,
+    repeat: int = 3,
+    batch_repeat: int = 1,
+    extras: bool = True,
+    log: Callable[[str], object] | None = None,
+) -> BenchResult:
+    """Run the measurements (a)-(e) (and (d2), (e2) with ``extras``); see the module docstring.
+
+    Parameters
+    ----------
+    n : int
+        Trajectories of (d) and (e).
+    duration_s : float
+        Simulated time of every measurement [s].
+    nthread : int, optional
+        Threads of (d) and (e); default ``min(2, os.cpu_count())``.
+    repeat, batch_repeat : int
+        Repetitions of (a)-(c) and of (d)-(e); the best wall time is kept.
+    extras : bool
+        Also measure (d2) and (e2).
+    log : callable, optional
+        Called with a line before each measurement.
+    """
+    from controllers import make_controller
+
+    from .batch import default_nthread, run_closed_loop_batch
+    from .model import build_model
+    from .params import COEFFICIENT_NAMES, PlantConfig
+    from .plant import Plant
+    from .references import Sine
+    from .rollout import run_closed_loop
+
+    say = log or (lambda _msg: None)
+    nthread = default_nthread() if nthread is None else int(nthread)
+    config = PlantConfig()
+    dt = config.timestep_s
+    nsteps = round(duration_s / dt)
+    controller = make_controller("ndobc")
+    reference = Sine()
+    p_hold = controller.model.holding_pressure_pa(0.0)
+    lines: dict[str, BenchLine] = {}
+
+    # (a) bare mj_step loop
+    model = build_model(config, "native")
+    data = mujoco.MjData(model)
+
+    def bare() -> None:
+        mujoco.mj_resetData(model, data)
+        data.ctrl[0] = p_hold
+        step = mujoco.mj_step
+        for _ in range(nsteps):
+            step(model, data)
+
+    say("(a) bare mj_step loop")
+    lines["bare"] = BenchLine("bare", "bare mj_step loop, constant pressure", _best(bare, repeat), nsteps)
+
+    # (b), (c) our single rollouts
+    for key, backend in (("native", "native"), ("hook", "hook")):
+        plant = Plant(config, backend=backend)
+        say(f"({key_letter(key)}) run_closed_loop on the {backend} path")
+        wall = _best(
+            lambda plant=plant: run_closed_loop(controller, reference, plant=plant, duration_s=duration_s),
+            repeat,
+        )
+        lines[key] = BenchLine(key, f"run_closed_loop, NDOBC on the sine, {backend} path", wall, nsteps)
+
+    # (d) batched closed loop, n copies of the plant
+    say(f"(d) batched closed loop, n = {n}")
+    wall = _best(
+        lambda: run_closed_loop_batch(
+            controller, reference, config, n=n, duration_s=duration_s, nthread=nthread
+        ),
+        batch_repeat,
+    )
+    lines["batched"] = BenchLine("batched", f"run_closed_loop_batch, n = {n}, same plant", wall, n * nsteps)
+
+    # (e) open-loop mujoco.rollout, same model and thread count
+    say(f"(e) open-loop mujoco.rollout, n = {n}")
+    lines["rollout"] = BenchLine(
+        "rollout",
+        f"open-loop mujoco.rollout, n = {n}, {nthread} thread(s)",
+        _best(lambda: _open_loop_rollout(model, n, nsteps, nthread, p_hold), batch_repeat),
+        n * nsteps,
+    )
+
+    if extras:
+        rng = np.random.default_rng(0)
+        scales = rng.uniform(0.9, 1.1, size=(n, 6))
+        plants = [
+            config.replace(
+                muscle=config.muscle.scaled(**dict(zip(COEFFICIENT_NAMES, map(float, row), strict=True)))
+            )
+            for row in scales
+        ]
+        say(f"(d2) batched closed loop, n = {n} distinct plants")
+        wall = _best(
+            lambda: run_closed_loop_batch(
+                controller, reference, plants, duration_s=duration_s, nthread=nthread
+            ),
+            batch_repeat,
+        )
+        lines["batched_distinct"] = BenchLine(
+            "batched_distinct",
+            f"run_closed_loop_batch, n = {n} distinct plants (+ compile)",
+            wall,
+            n * nsteps,
+        )
+        say(f"(e2) open-loop mujoco.batch.Batch.step, n = {n}")
+        lines["batch_open_loop"] = BenchLine(
+            "batch_open_loop",
+            f"open-loop mujoco.batch.Batch.step, n = {n}",
+            _best(lambda: _open_loop_batch(model, n, nsteps, nthread, p_hold), batch_repeat),
+            n * nsteps,
+        )
+
+    try:
+        load = tuple(round(v, 2) for v in os.getloadavg())
+    except OSError:  # pragma: no cover - not on every platform
+        load = None
+    settings = {
+        "n": n,
+        "duration_s": duration_s,
+        "nthread": nthread,
+        "repeat": repeat,
+        "batch_repeat": batch_repeat,
+        "timestep_s": dt,
+        "integrator": config.integrator,
+        "mujoco": mujoco.__version__,
+        "cpu_count": os.cpu_count(),
+        "load_average": load,
+    }
+    return BenchResult(lines, settings)
+
+
+def _open_loop_rollout(
+    model, n: int, nsteps: int, nthread: int, pressure_pa: float, chunk: int = 1000
+) -> None:
+    from mujoco import rollout
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    datas = [mujoco.MjData(model) for _ in range(max(1, nthread))]
+    nstate = mujoco.mj_stateSize(model, spec)
+    state0 = np.empty((n, nstate))
+    mujoco.mj_getState(model, datas[0], state0[0], spec)
+    state0[:] = state0[0]
+    chunk = min(chunk, nsteps)
+    control = np.full((n, chunk, model.nu), pressure_pa)
+    state = np.empty((n, chunk, nstate))
+    sensordata = np.empty((n, chunk, model.nsensordata))
+    done = 0
+    with rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
+        while done < nsteps:
+            k = min(chunk, nsteps - done)
+            if k != chunk:
+                control, state, sensordata = (
+                    control[:, :k].copy(),
+                    state[:, :k].copy(),
+                    sensordata[:, :k].copy(),
+                )
+            pool.rollout(model, datas, state0, control, state=state, sensordata=sensordata)
+            state0 = state[:, -1].copy()
+            done += k
+
+
+def _open_loop_batch(model, n: int, nsteps: int, nthread: int, pressure_pa: float) -> None:
+    from mujoco import batch as mj_batch
+
+    b = mj_batch.Batch(model, n, nthread=nthread)
+    b.bind("ctrl")[:, 0] = pressure_pa
+    b.step(nstep=nsteps)
+
+
+# -- command line ---------------------------------------------------------------------------
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The benchmark's options (shared by ``pm-mujoco bench`` and ``scripts/bench.py``)."""
+    parser.add_argument("--n", type=int, default=1000, help="trajectories of (d) and (e) (default 1000)")
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (default 10)")
+    parser.add_argument(
+        "--nthread", type=int, default=None, help="threads of (d), (e) (default min(2, CPUs))"
+    )
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions of (a)-(c), best kept (default 3)")
+    parser.add_argument("--batch-repeat", type=int, default=1, help="repetitions of (d)-(e) (default 1)")
+    parser.add_argument(
+        "--no-extras", action="store_true", help="skip (d2) distinct plants and (e2) Batch.step"
+    )
+    parser.add_argument("--json", type=Path, default=None, help="also write the results as JSON here")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run with parsed options; print the report; exit code 0."""
+    for name in ("n", "repeat", "batch_repeat"):
+        if getattr(args, name) < 1:
+            raise ValueError(
+                f"Parameter `--{name.replace('_', '-')}`: must be >= 1, got {getattr(args, name)}"
+            )
+    if not args.duration > 0:
+        raise ValueError(f"Parameter `--duration`: must be > 0 s, got {args.duration}")
+    if args.nthread is not None and args.nthread < 1:
+        raise ValueError(f"Parameter `--nthread`: must be >= 1, got {args.nthread}")
+    result = run_benchmark(
+        n=args.n,
+        duration_s=args.duration,
+        nthread=args.nthread,
+        repeat=args.repeat,
+        batch_repeat=args.batch_repeat,
+        extras=not args.no_extras,
+        log=lambda msg: print(msg, file=sys.stderr, flush=True),
+    )
+    print(result.format())
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result.to_dict(), indent=1) + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``scripts/bench.py``."""
+    parser = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run_from_args(args)
+    except ValueError as exc:
+        print(f"bench: error: {exc}", file=sys.stderr)
+        return 2

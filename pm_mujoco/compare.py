@@ -1,0 +1,443 @@
+"""Compare controllers on every task of :mod:`pm_mujoco.suite` and every plant set.
+
+Each (controller, task, plant) episode runs through dm_control's ``control.Environment``
+with the controller wrapped as a policy (:class:`pm_mujoco.policy.ControllerPolicy`). The
+controllers are built on set C (:func:`controllers.make_controller` with its defaults); the
+plant is C, C1 or C2. ``random_steps`` uses the same seed for every episode, so all
+controllers see the same targets.
+
+Reported per episode
+--------------------
+``return``
+    Sum of the task's rewards (each in [0, 1]; at most the number of control steps).
+``rms_mm``, ``max_mm``
+    RMS and max ``|x - xr|`` [mm] over ``t >= 1 s`` (:mod:`pm_mujoco.metrics`; over the
+    whole run if it lasts less than 1.5 s).
+``status``
+    ``ok``, ``end stop at t=... s`` (the task's safety stop: the loop is unstable or the
+    target out of reach; the episode ends there) or ``physics error``.
+``direct_max_dx_m``
+    With ``verify=True``: max ``|x_env - x_direct|`` [m] against
+    :func:`pm_mujoco.rollout.run_closed_loop` on the same reference and plant.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from dm_control.rl import control
+
+from controllers import CONTROLLER_KINDS, make_controller
+
+from . import suite
+from .metrics import tracking_metrics
+from .params import PlantConfig
+from .policy import ControllerPolicy
+from .references import Reference
+from .rollout import run_closed_loop
+from .suite.pneumatic_muscle import make_plant_config
+
+__all__ = [
+    "CONTROLLER_LABELS",
+    "PLANTS",
+    "TASKS",
+    "VERIFY_TOLERANCE_M",
+    "Episode",
+    "format_table",
+    "plot_episodes",
+    "run_comparison",
+    "run_episode",
+    "summary_rows",
+    "write_csv",
+    "write_markdown",
+]
+
+#: Tasks compared by default (every registered task).
+TASKS = suite.TASK_NAMES
+#: Plant sets compared by default.
+PLANTS = ("C", "C1", "C2")
+#: Short labels of the controller kinds.
+CONTROLLER_LABELS = {
+    "ndobc": "NDOBC",
+    "ndobc-no-observer": "NDOBC w/o observer",
+    "pid": "PID",
+    "constant": "constant (gravity hold)",
+}
+#: Largest allowed env-vs-direct deviation with ``verify=True`` [m].
+VERIFY_TOLERANCE_M = 1.0e-9
+
+_COLUMNS = ("controller", "task", "plant", "return", "steps", "rms_mm", "max_mm", "status", "direct_max_dx_m")
+
+
+@dataclass
+class Episode:
+    """One episode, sampled at the control instants ``t_k``.
+
+    Attributes
+    ----------
+    controller, task, plant : str
+        Controller kind, task name, plant set.
+    t_s, x_m, xd_m_per_s, xr_m : ndarray
+        Time [s], observed position [m] and velocity [m/s], reference [m].
+    pressure_pa : ndarray
+        Pressure applied from each instant [Pa] (the last one: the policy's answer to the
+        final observation, not applied).
+    reward : ndarray
+        Reward of each step (one fewer than the samples).
+    terminated : bool
+        The episode ended at an end stop (discount 0) or on a physics error.
+    status : str
+        ``ok``, ``end stop at t=... s`` or ``physics error: ...``.
+    reference : Reference
+    direct_max_dx_m : float
+        Max ``|x - x_direct|`` [m] (NaN unless verified).
+    wall_time_s : float
+        Wall-clock time of the episode [s].
+    """
+
+    controller: str
+    task: str
+    plant: str
+    t_s: np.ndarray
+    x_m: np.ndarray
+    xd_m_per_s: np.ndarray
+    xr_m: np.ndarray
+    pressure_pa: np.ndarray
+    reward: np.ndarray
+    terminated: bool
+    status: str
+    reference: Reference | None = None
+    direct_max_dx_m: float = math.nan
+    wall_time_s: float = math.nan
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def episode_return(self) -> float:
+        """Sum of the rewards."""
+        return float(np.sum(self.reward))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of environment steps."""
+        return int(self.reward.size)
+
+    @property
+    def error_m(self) -> np.ndarray:
+        """``x - xr`` [m]."""
+        return self.x_m - self.xr_m
+
+    def error_stats_mm(self) -> tuple[float, float]:
+        """(RMS, max) ``|x - xr|`` [mm] over ``t >= 1 s`` (all of a run under 1.5 s); NaN if too short."""
+        t_start = 1.0 if self.t_s.size and self.t_s[-1] >= 1.5 else 0.0
+        try:
+            m = tracking_metrics(self.t_s, self.x_m, self.xr_m, self.pressure_pa, t_start_s=t_start)
+        except ValueError:
+            return math.nan, math.nan
+        return m.rms_mm, m.max_abs_mm
+
+
+def run_episode(env: control.Environment, policy) -> dict[str, np.ndarray | bool | str]:
+    """Run one episode of ``env`` with ``policy`` (``TimeStep -> action``); record it.
+
+    The policy is also asked for the final observation (as the direct rollout does), so that
+    every sample has a pressure; that last action is not applied.
+
+    Returns
+    -------
+    dict
+        ``t_s``, ``x_m``, ``xd_m_per_s``, ``xr_m``, ``pressure_pa``, ``reward`` (arrays),
+        ``terminated`` (bool), ``status`` (str).
+    """
+    task, physics = env.task, env.physics
+    dt = env.control_timestep()
+    xs, xds, xrs, ps, rs = [], [], [], [], []
+    status, terminated = "ok", False
+    time_step = env.reset()
+    while True:
+        obs = time_step.observation
+        xs.append(float(obs["position"][0]))
+        xds.append(float(obs["velocity"][0]))
+        xrs.append(float(obs["reference_position"][0]))
+        action = policy(time_step)
+        ps.append(task.applied_pressure(action, physics))
+        if time_step.last():
+            if time_step.discount == 0.0:
+                terminated = True
+                status = f"end stop at t={(len(xs) - 1) * dt:.2f} s"
+            break
+        try:
+            time_step = env.step(action)
+        except control.PhysicsError as exc:
+            terminated, status = True, f"physics error: {exc}"
+            break
+        rs.append(float(time_step.reward))
+    n = len(xs)
+    return {
+        "t_s": np.arange(n) * dt,
+        "x_m": np.array(xs),
+        "xd_m_per_s": np.array(xds),
+        "xr_m": np.array(xrs),
+        "pressure_pa": np.array(ps),
+        "reward": np.array(rs),
+        "terminated": terminated,
+        "status": status,
+    }
+
+
+def _check_names(name: str, values: Sequence[str], allowed: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(values, str):
+        values = (values,)
+    values = tuple(values)
+    if not values:
+        raise ValueError(f"Parameter `{name}`: must name at least one of {', '.join(allowed)}")
+    for v in values:
+        if v not in allowed:
+            raise ValueError(f"Parameter `{name}`: unknown {v!r}; valid: {', '.join(allowed)}")
+    return values
+
+
+def run_comparison(
+    controllers: Sequence[str] = CONTROLLER_KINDS,
+    tasks: Sequence[str] = TASKS,
+    plants: Sequence[str] = PLANTS,
+    *,
+    duration_s: float = 10.0,
+    seed: int = 0,
+    backend: str = "native",
+    verify: bool = False,
+    task_kwargs: dict | None = None,
+    progress=None,
+) -> list[Episode]:
+    """Run every controller on every task and plant through the dm_control environment.
+
+    Parameters
+    ----------
+    controllers : sequence of str
+        Kinds of :func:`controllers.make_controller` (default all four).
+    tasks : sequence of str
+        Task names of :mod:`pm_mujoco.suite` (default all).
+    plants : sequence of {"C", "C1", "C2"}
+        Plant sets (default all three).
+    duration_s : float
+        Episode length [s], in (0, 1000]; default 10.
+    seed : int
+        Seed of the task's ``random`` (the ``random_steps`` targets).
+    backend : {"native", "hook"}
+        Force path.
+    verify : bool
+        Also run :func:`pm_mujoco.rollout.run_closed_loop` and record ``direct_max_dx_m``.
+    task_kwargs : dict, optional
+        Further task keyword arguments (e.g. friction).
+    progress : callable, optional
+        Called with each finished :class:`Episode`.
+
+    Returns
+    -------
+    list of Episode
+        In the order controller, task, plant (plant fastest).
+    """
+    controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
+    tasks = _check_names("tasks", tasks, suite.TASK_NAMES)
+    plants = _check_names("plants", plants, PLANTS)
+    duration = float(duration_s)
+    if not 0.0 < duration <= 1000.0:
+        raise ValueError(f"Parameter `duration_s`: must be in (0, 1000] s, got {duration_s!r}")
+    if not isinstance(verify, bool):
+        raise ValueError(f"Parameter `verify`: must be a bool, got {verify!r}")
+    extra = dict(task_kwargs or {})
+    episodes = []
+    for kind in controllers:
+        for task_name in tasks:
+            for plant in plants:
+                kwargs = {**extra, "plant": plant, "time_limit": duration, "random": seed, "backend": backend}
+                env = suite.load(task_name, kwargs)
+                policy = ControllerPolicy.for_environment(make_controller(kind), env)
+                t0 = time.perf_counter()
+                rec = run_episode(env, policy)
+                wall = time.perf_counter() - t0
+                ep = Episode(
+                    controller=kind,
+                    task=task_name,
+                    plant=plant,
+                    reference=env.task.reference,
+                    wall_time_s=wall,
+                    meta={"controller_repr": repr(policy.controller), "backend": backend, "seed": seed},
+                    **rec,
+                )
+                if verify:
+                    config = make_plant_config(
+                        plant,
+                        extra.get("scales"),
+                        extra.get("coulomb_friction_n"),
+                        extra.get("viscous_friction_ns_per_m"),
+                    )
+                    ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
+                episodes.append(ep)
+                if progress is not None:
+                    progress(ep)
+    return episodes
+
+
+def _direct_deviation(ep: Episode, kind: str, config: PlantConfig, backend: str, duration: float) -> float:
+    """Max ``|x_env - x_direct|`` [m] over the common samples (inf if the lengths differ by > 1)."""
+    traj = run_closed_loop(
+        make_controller(kind),
+        ep.reference,
+        config,
+        backend=backend,
+        duration_s=duration,
+        on_divergence="return",
+    )
+    n = min(traj.x_m.size, ep.x_m.size)
+    if abs(traj.x_m.size - ep.x_m.size) > 1 or n == 0:
+        return math.inf
+    return float(np.max(np.abs(traj.x_m[:n] - ep.x_m[:n])))
+
+
+# -- reporting ---------------------------------------------------------------------------------
+def summary_rows(episodes: Sequence[Episode]) -> list[dict]:
+    """One dict per episode with the keys of the table (numbers as floats)."""
+    rows = []
+    for ep in episodes:
+        rms, mx = ep.error_stats_mm()
+        rows.append(
+            {
+                "controller": ep.controller,
+                "task": ep.task,
+                "plant": ep.plant,
+                "return": ep.episode_return,
+                "steps": ep.n_steps,
+                "rms_mm": rms,
+                "max_mm": mx,
+                "status": ep.status,
+                "direct_max_dx_m": ep.direct_max_dx_m,
+            }
+        )
+    return rows
+
+
+def _fmt(key: str, value) -> str:
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "-"
+        if key == "return":
+            return f"{value:.1f}"
+        if key == "direct_max_dx_m":
+            return f"{value:.1e}"
+        return f"{value:.3f}"
+    return str(value)
+
+
+def format_table(episodes: Sequence[Episode], *, markdown: bool = True) -> str:
+    """The comparison as a Markdown (or plain, aligned) table."""
+    rows = summary_rows(episodes)
+    columns = [c for c in _COLUMNS if c != "direct_max_dx_m" or any(not math.isnan(r[c]) for r in rows)]
+    header = {
+        "controller": "controller",
+        "task": "task",
+        "plant": "plant",
+        "return": "return",
+        "steps": "steps",
+        "rms_mm": "RMS [mm]",
+        "max_mm": "max [mm]",
+        "status": "status",
+        "direct_max_dx_m": "env-direct max|dx| [m]",
+    }
+    cells = [[header[c] for c in columns]]
+    for r in rows:
+        cells.append(
+            [CONTROLLER_LABELS.get(r[c], r[c]) if c == "controller" else _fmt(c, r[c]) for c in columns]
+        )
+    widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
+    numeric = {"return", "steps", "rms_mm", "max_mm", "direct_max_dx_m"}
+
+    def line(row):
+        parts = [
+            row[i].rjust(widths[i]) if columns[i] in numeric else row[i].ljust(widths[i])
+            for i in range(len(row))
+        ]
+        return "| " + " | ".join(parts) + " |" if markdown else "  ".join(parts)
+
+    out = [line(cells[0])]
+    if markdown:
+        out.append(
+            "|"
+            + "|".join(
+                ("-" * (w + 1) + ":") if c in numeric else ("-" * (w + 2))
+                for c, w in zip(columns, widths, strict=True)
+            )
+            + "|"
+        )
+    out.extend(line(row) for row in cells[1:])
+    return "\n".join(out)
+
+
+def write_csv(episodes: Sequence[Episode], path: str | Path) -> Path:
+    """Write :func:`summary_rows` as CSV (full precision)."""
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(_COLUMNS))
+        writer.writeheader()
+        for row in summary_rows(episodes):
+            writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+    return path
+
+
+def write_markdown(episodes: Sequence[Episode], path: str | Path, *, title: str | None = None) -> Path:
+    """Write :func:`format_table` with a short legend as Markdown."""
+    path = Path(path)
+    lines = [f"# {title}", ""] if title else []
+    lines += [
+        format_table(episodes),
+        "",
+        "return: sum of the rewards (each in [0, 1], one per 10 ms step); "
+        "RMS/max: |x - xr| over t >= 1 s (pm_mujoco.metrics).",
+        "",
+    ]
+    path.write_text("\n".join(lines))
+    return path
+
+
+def plot_episodes(episodes: Sequence[Episode], path: str | Path) -> Path:
+    """Tracking error [mm] vs time, one panel per (task, plant), one line per controller (PNG).
+
+    The error axis is symmetric-log (linear within +-0.1 mm); an ``x`` marks an episode that
+    ended early (end stop or physics error).
+    """
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    tasks = list(dict.fromkeys(ep.task for ep in episodes))
+    plants = list(dict.fromkeys(ep.plant for ep in episodes))
+    kinds = list(dict.fromkeys(ep.controller for ep in episodes))
+    fig = Figure(figsize=(4.0 * len(plants), 2.6 * len(tasks)), layout="constrained")
+    axes = fig.subplots(len(tasks), len(plants), squeeze=False, sharex=True)
+    colors = {k: f"C{i}" for i, k in enumerate(kinds)}
+    for ep in episodes:
+        ax = axes[tasks.index(ep.task)][plants.index(ep.plant)]
+        label = CONTROLLER_LABELS.get(ep.controller, ep.controller)
+        error_mm = 1e3 * ep.error_m
+        ax.plot(ep.t_s, error_mm, color=colors[ep.controller], lw=1.0, label=label)
+        if ep.terminated and ep.t_s.size:  # mark the safety stop
+            ax.plot(ep.t_s[-1], error_mm[-1], "x", color=colors[ep.controller], ms=8)
+    for i, task_name in enumerate(tasks):
+        for j, plant in enumerate(plants):
+            ax = axes[i][j]
+            ax.set_yscale("symlog", linthresh=0.1)
+            ax.axhline(0.0, color="0.6", lw=0.5)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.set_title(f"{task_name}, plant {plant}", fontsize=9)
+            if j == 0:
+                ax.set_ylabel("x - xr [mm]")
+            if i == len(tasks) - 1:
+                ax.set_xlabel("t [s]")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper center", ncols=max(1, len(kinds)), fontsize=8)
+    fig.savefig(path, dpi=110)
+    return path

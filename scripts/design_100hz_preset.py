@@ -1,0 +1,36 @@
+"""Re-derive the NDOBC ``100hz`` preset (controllers/presets.py) by pm_mujoco.tuning's procedure.
+
+Usage: ``python scripts/design_100hz_preset.py`` (about 5 minutes on an idle 2-core machine). Prints every
+evaluation, the chosen gains, the worst corner radius, and the 64-corner sine rollouts.
+``c1`` is held at 10: in continuous time it cancels out of the estimate's dynamics
+(d(w_hat)/dt = c2/M (w - w_hat)); only the discretisation sees it.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from controllers import NDOBC
+from pm_mujoco.tuning import tune
+
+
+def main() -> int:
+    def factory(g):
+        return NDOBC(dt_s=0.01, **g)
+
+    # Start: the best hand-grid point that passed all 64 corner rollouts in an earlier run
+    # (a 120-evaluation search from K=100, Kp=500, c2=60 ended on the radius limit at
+    # K=124, Kp=1214, c2=106, which diverged on 3 corners with friction).
+    start = {"K": 115.0, "Kp": 1000.0, "c2": 90.0}
+    result = tune(factory, start, fixed={"c1": 10.0}, max_evaluations=40, log=lambda s: print(s, flush=True))
+    print(
+        f"\nchosen: {result.gains}\n  worst sine RMS over C/C1/C2 {result.cost_mm:.5f} mm, worst corner radius "
+        f"{result.worst_radius:.4f}, {result.evaluations} evaluations, {result.rejected} better candidates "
+        f"rejected for a diverged corner\n  64-corner sine rollouts with friction: RMS median "
+        f"{result.corner_median_rms_mm:.4f} mm, worst {result.corner_worst_rms_mm:.4f} mm"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

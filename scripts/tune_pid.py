@@ -1,0 +1,35 @@
+"""Re-derive the PID gains (controllers/presets.py ``PID_GAINS``) by pm_mujoco.tuning's procedure.
+
+The same procedure as the NDOBC preset: stable (spectral radius < 0.95) on all 64 corners of
+the +-10 % coefficient box first, then the lowest worst-case sine RMS over C, C1, C2. The PID
+has the set-C gravity-holding pressure as a constant offset and uses the measured velocity for
+its derivative. Usage: ``python scripts/tune_pid.py`` (about 5 minutes on an idle 2-core machine).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from controllers import PID
+from pm_mujoco.tuning import tune
+
+
+def main() -> int:
+    def factory(g):
+        return PID(dt_s=0.01, **g)
+
+    # Start: the optimum of an earlier 120-evaluation search from kp=1e6, ki=1e8, kd=2e4
+    # (radius 0.949, all 64 corner rollouts passed, worst sine RMS over C/C1/C2 0.230 mm).
+    start = {"kp": 5.39e6, "ki": 4.03e8, "kd": 5.76e4}
+    result = tune(factory, start, max_evaluations=40, log=lambda s: print(s, flush=True))
+    print(
+        f"\nchosen: {result.gains}\n  worst sine RMS over C/C1/C2 {result.cost_mm:.5f} mm, worst corner radius "
+        f"{result.worst_radius:.4f}, {result.evaluations} evaluations, {result.rejected} better candidates "
+        f"rejected for a diverged corner\n  64-corner sine rollouts with friction: RMS median "
+        f"{result.corner_median_rms_mm:.4f} mm, worst {result.corner_worst_rms_mm:.4f} mm"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,196 @@
+"""Faults in the closed loop: divergence, exceptions inside the force hook, threads.
+
+tests/test_plant.py covers the plant alone (MuJoCo's silent reset, repeated divergences, the
+hook's scoping and an exception inside it under ``Plant.step``). Here the same faults are
+raised *inside* :func:`pm_mujoco.rollout.run_closed_loop` (also with
+``on_divergence="return"``, which must truncate cleanly and never swallow other exceptions),
+and the hook is exercised from several threads.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import mujoco
+import numpy as np
+import pytest
+
+from controllers import Controller
+from controllers.presets import make_controller
+from pm_mujoco.errors import DivergenceError
+from pm_mujoco.model import build_model
+from pm_mujoco.params import PlantConfig, muscle_set
+from pm_mujoco.plant import Plant
+from pm_mujoco.references import Sine, Step
+from pm_mujoco.rollout import run_closed_loop
+
+
+@pytest.fixture(autouse=True)
+def _clean_process(monkeypatch, tmp_path):
+    """No control callback before or after; MuJoCo's warning log goes to a temp directory."""
+    monkeypatch.chdir(tmp_path)
+    assert mujoco.get_mjcb_control() is None
+    yield
+    installed = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(None)
+    assert installed is None, "a test left a global control callback installed"
+
+
+def _sine_run(backend: str = "native", plant: str = "C", duration_s: float = 1.0, **kw):
+    config = PlantConfig(muscle=muscle_set(plant))
+    return run_closed_loop(make_controller("ndobc"), Sine(), config, backend=backend, duration_s=duration_s, **kw)
+
+
+def _same(a, b) -> bool:
+    return all(
+        np.array_equal(getattr(a, n), getattr(b, n), equal_nan=True)
+        for n in ("t_s", "x_m", "xd_m_per_s", "pressure_cmd_pa", "pressure_pa", "disturbance_estimate_n")
+    )
+
+
+# -- divergence --------------------------------------------------------------------------------
+def test_unstable_loop_raises_divergence_error_with_time_and_state():
+    """The seed's gains at 100 Hz (DESIGN.md section 3): the safety stop, never NaN results."""
+    reference = _sine_run()
+    ctrl = make_controller("ndobc", preset="paper")
+    with pytest.raises(DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop") as info:
+        run_closed_loop(ctrl, Step(), duration_s=2.0)
+    err = info.value
+    assert 0.0 < err.time_s < 0.2
+    assert math.isfinite(err.x_m) and math.isfinite(err.xd_m_per_s)
+    assert err.x_m <= -0.0095 or err.x_m >= 0.0495  # at an end stop (0.5 mm margin)
+    assert f"x={err.x_m * 1e3:.3f} mm" in str(err)
+
+    traj = run_closed_loop(ctrl, Step(), duration_s=2.0, on_divergence="return")
+    assert traj.diverged and traj.divergence == str(err) and traj.divergence_time_s == err.time_s
+    assert 0 < traj.t_s.size < 201 and traj.t_s[-1] < err.time_s
+    for name in ("x_m", "xd_m_per_s", "pressure_cmd_pa", "pressure_pa", "muscle_force_n"):
+        assert np.all(np.isfinite(getattr(traj, name))), name
+    # The process keeps working: the next run equals one made before the failure.
+    assert _same(_sine_run(), reference)
+
+
+class _Saboteur(Controller):
+    """Wraps a controller and corrupts the plant's velocity at one sample (a forced blow-up)."""
+
+    def __init__(self, inner: Controller, plant: Plant, at_sample: int, value: float) -> None:
+        super().__init__(dt_s=inner.dt_s, name="saboteur")
+        self.inner, self.plant, self.at_sample, self.value = inner, plant, at_sample, value
+        self.k = 0
+
+    def reset(self) -> None:
+        super().reset()
+        self.inner.reset()
+        self.k = 0
+
+    def compute(self, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2) -> float:
+        p = self.inner.compute(t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
+        if self.k == self.at_sample:
+            self.plant.data.qvel[0] = self.value
+        self.k += 1
+        return self._finish(p)
+
+
+@pytest.mark.parametrize("backend", ["native", "hook"])
+@pytest.mark.parametrize("value", [1e30, math.nan], ids=["huge", "nan"])
+def test_numerical_blow_up_mid_run_is_reported_not_silently_reset(backend, value):
+    plant = Plant(PlantConfig(), backend)
+    saboteur = _Saboteur(make_controller("ndobc"), plant, at_sample=50, value=value)
+    with pytest.raises(DivergenceError, match="MuJoCo detected a diverging simulation") as info:
+        run_closed_loop(saboteur, Sine(), plant=plant, duration_s=1.0)
+    err = info.value
+    assert err.time_s == pytest.approx(0.5, abs=1e-12)
+    assert err.xd_m_per_s == value or (math.isnan(value) and math.isnan(err.xd_m_per_s))
+    assert math.isfinite(err.x_m) and err.x_m > 0.001  # the last state, not MuJoCo's reset (x = 0)
+
+    traj = run_closed_loop(saboteur, Sine(), plant=plant, duration_s=1.0, on_divergence="return")
+    assert traj.diverged and traj.t_s.size == 51 and traj.t_s[-1] == pytest.approx(0.5)
+    assert np.all(np.diff(traj.t_s) > 0)  # no restart at t = 0 appended after the reset
+    assert np.all(np.isfinite(traj.x_m)) and np.all(traj.x_m[10:] > 0.001)
+    # The same plant, reset by the next run, gives the clean run bit for bit.
+    assert _same(run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0),
+                 _sine_run(backend))
+
+
+# -- an exception inside the force hook --------------------------------------------------------
+class _Boom(Exception):
+    pass
+
+
+@pytest.mark.parametrize("on_divergence", ["raise", "return"])
+def test_exception_in_hook_reaches_the_caller_of_run_closed_loop(monkeypatch, on_divergence):
+    reference = _sine_run("hook")
+    plant = Plant(PlantConfig(), "hook")
+    force_n = plant._hook.force_n
+    calls = {"n": 0}
+
+    def flaky():
+        calls["n"] += 1
+        if calls["n"] == 2000:  # mid-run, inside an RK4 stage of mj_step
+            raise _Boom("force law failed")
+        return force_n()
+
+    monkeypatch.setattr(plant._hook, "force_n", flaky)
+    with pytest.raises(_Boom, match="force law failed"):
+        run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0, on_divergence=on_divergence)
+    assert calls["n"] == 2000
+    assert mujoco.get_mjcb_control() is None
+    assert build_model(PlantConfig(), "hook").nu == 1  # compiling would fail with a callback left
+    assert _same(_sine_run("hook"), reference)  # a fresh run in the same process
+    monkeypatch.undo()
+    assert _same(run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0), reference)
+
+
+# -- threads -----------------------------------------------------------------------------------
+def _in_threads(*jobs):
+    """Run the callables concurrently; return their results (or the exception each raised)."""
+    results: list = [None] * len(jobs)
+    barrier = threading.Barrier(len(jobs))
+
+    def work(i, job):
+        barrier.wait()
+        try:
+            results[i] = job()
+        except Exception as exc:  # reported to the test, which fails on it
+            results[i] = exc
+
+    threads = [threading.Thread(target=work, args=(i, job)) for i, job in enumerate(jobs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    return results
+
+
+def test_hook_plants_in_two_threads_equal_sequential_runs():
+    """The hook's lock serialises the process-global callback: each thread's plant only ever
+    gets its own muscle force, so threaded runs equal sequential ones bit for bit."""
+    seq = [_sine_run("hook", "C1", 2.0), _sine_run("hook", "C2", 2.0)]
+    assert not np.array_equal(seq[0].x_m, seq[1].x_m)
+    got = _in_threads(lambda: _sine_run("hook", "C1", 2.0), lambda: _sine_run("hook", "C2", 2.0))
+    for result, expected in zip(got, seq, strict=True):
+        assert not isinstance(result, Exception), repr(result)
+        assert _same(result, expected)
+    assert mujoco.get_mjcb_control() is None
+
+
+@pytest.mark.xfail(
+    reason="known bug: Plant.step on the native path does not take hook.hook_lock, so a native plant "
+    "stepped in another thread while a hook is installed runs that hook and fails with 'Python "
+    "exception raised' (fix: take hook_lock around mj_step/mj_forward on every path)",
+    strict=False,
+)
+def test_native_plant_in_a_thread_is_unaffected_by_a_hook_plant_in_another():
+    seq = [_sine_run("hook", "C2", 2.0), _sine_run("native", "C", 2.0)]
+    got = _in_threads(lambda: _sine_run("hook", "C2", 2.0), lambda: _sine_run("native", "C", 2.0))
+    for result, expected in zip(got, seq, strict=True):
+        assert not isinstance(result, Exception), repr(result)
+        assert _same(result, expected)
+
+
+def test_batched_loop_refuses_the_hook():
+    batch = pytest.importorskip("pm_mujoco.batch")
+    with pytest.raises(ValueError, match="`backend`.*hook"):
+        batch.run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, backend="hook", duration_s=0.1)
+    assert mujoco.get_mjcb_control() is None

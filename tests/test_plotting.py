@@ -1,0 +1,185 @@
+"""Tests of pm_mujoco.plotting on short real runs."""
+
+from __future__ import annotations
+
+import struct
+
+import matplotlib
+import matplotlib.image
+import pytest
+from matplotlib.colors import to_rgba
+from matplotlib.figure import Figure
+
+from controllers.presets import make_controller
+from pm_mujoco.plotting import DPI, plot_comparison, plot_trajectory, save_figure
+from pm_mujoco.references import make_reference
+from pm_mujoco.rollout import run_closed_loop
+
+
+def _run(kind="ndobc", preset="100hz", reference="sine", duration_s=1.5):
+    controller = make_controller(kind, preset=preset)
+    return run_closed_loop(
+        controller, make_reference(reference), duration_s=duration_s, on_divergence="return"
+    )
+
+
+@pytest.fixture(scope="module")
+def stable():
+    traj = _run()
+    assert not traj.diverged
+    return traj
+
+
+@pytest.fixture(scope="module")
+def diverged():
+    traj = _run(preset="paper")
+    assert traj.diverged
+    return traj
+
+
+@pytest.fixture(scope="module")
+def pid():
+    return _run(kind="pid")
+
+
+def _divergence_lines(ax):
+    return [line for line in ax.get_lines() if line.get_gid() == "divergence"]
+
+
+def _divergence_labels(fig):
+    return [t for ax in fig.axes for t in ax.texts if t.get_gid() == "divergence-label"]
+
+
+def _png_size(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+# -- plot_trajectory -------------------------------------------------------------------------
+def test_trajectory_figure_has_three_labelled_axes_with_legends(stable):
+    fig = plot_trajectory(stable, title="a run")
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) == 3
+    ylabels = [ax.get_ylabel() for ax in fig.axes]
+    assert "[mm]" in ylabels[0] and "position" in ylabels[0]
+    assert "[mm]" in ylabels[1] and "error" in ylabels[1]
+    assert "[kPa]" in ylabels[2] and "pressure" in ylabels[2]
+    assert "[s]" in fig.axes[-1].get_xlabel()
+    for ax in fig.axes:
+        assert ax.get_legend() is not None
+    legend_texts = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes]
+    assert any("reference" in t for t in legend_texts[0])
+    assert legend_texts[2] == ["applied", "commanded"]
+    assert fig.get_suptitle() == "a run"
+    # shared time axis
+    assert fig.axes[0].get_shared_x_axes().joined(fig.axes[0], fig.axes[2])
+    # position line in mm
+    x_line = fig.axes[0].get_lines()[0]
+    assert x_line.get_ydata()[-1] == pytest.approx(1e3 * stable.x_m[-1])
+    # commanded pressure drawn dashed
+    assert fig.axes[2].get_lines()[1].get_linestyle() == "--"
+    assert not any(_divergence_lines(ax) for ax in fig.axes)
+
+
+def test_fonts_are_readable(stable):
+    fig = plot_trajectory(stable)
+    fig.canvas.draw()  # materialise the ticks
+    for ax in fig.axes:
+        assert ax.yaxis.label.get_fontsize() >= 9
+        for label in ax.get_yticklabels():
+            assert label.get_fontsize() >= 9
+        for text in ax.get_legend().get_texts():
+            assert text.get_fontsize() >= 9
+    w, h = fig.get_size_inches()
+    assert 5 <= w <= 10 and 4 <= h <= 9
+
+
+def test_default_title_from_meta(stable):
+    fig = plot_trajectory(stable)
+    assert stable.meta["controller"] in fig.get_suptitle()
+
+
+def test_global_rcparams_untouched(stable):
+    before = dict(matplotlib.rcParams)
+    plot_trajectory(stable)
+    assert dict(matplotlib.rcParams) == before
+
+
+def test_diverged_marker(diverged):
+    fig = plot_trajectory(diverged)
+    red = to_rgba("red")
+    for ax in fig.axes:
+        lines = _divergence_lines(ax)
+        assert len(lines) == 1
+        assert to_rgba(lines[0].get_color()) == red
+        assert lines[0].get_xdata()[0] == pytest.approx(diverged.divergence_time_s)
+    labels = _divergence_labels(fig)
+    assert len(labels) == 1
+    assert labels[0].get_text() == f"diverged at t={diverged.divergence_time_s:.3f} s"
+
+
+def test_png_written_at_150_dpi(stable, tmp_path):
+    path = tmp_path / "run.png"
+    plot_trajectory(stable, path)
+    width, height = _png_size(path)
+    assert (width, height) == (round(7.0 * DPI), round(6.0 * DPI))
+    image = matplotlib.image.imread(path)
+    assert image.shape[:2] == (height, width)
+
+
+@pytest.mark.parametrize(("suffix", "magic"), [(".svg", b"<?xml"), (".pdf", b"%PDF")])
+def test_vector_formats(stable, tmp_path, suffix, magic):
+    path = tmp_path / f"run{suffix}"
+    plot_trajectory(stable, path)
+    assert path.read_bytes().startswith(magic)
+
+
+def test_bad_inputs(stable, tmp_path):
+    with pytest.raises(ValueError, match="path"):
+        plot_trajectory(stable, tmp_path / "run.jpeg")
+    with pytest.raises(ValueError, match="traj"):
+        plot_trajectory({"t_s": []})
+    with pytest.raises(ValueError, match="path"):
+        save_figure(Figure(), tmp_path / "noext")
+
+
+# -- plot_comparison ---------------------------------------------------------------------------
+def test_comparison_overlays_runs_and_draws_reference_once(stable, pid, tmp_path):
+    path = tmp_path / "cmp.png"
+    fig = plot_comparison({"NDOBC": stable, "PID": pid}, path, title="comparison")
+    assert len(fig.axes) == 3
+    assert "[mm]" in fig.axes[0].get_ylabel() and "[mm]" in fig.axes[1].get_ylabel()
+    assert "[kPa]" in fig.axes[2].get_ylabel()
+    pos = fig.axes[0]
+    refs = [line for line in pos.get_lines() if "reference" in str(line.get_label())]
+    assert len(refs) == 1
+    assert refs[0].get_linestyle() == "--" and to_rgba(refs[0].get_color()) == to_rgba("black")
+    for ax in fig.axes:
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert "NDOBC" in labels and "PID" in labels
+    assert _png_size(path) == (round(7.0 * DPI), round(6.0 * DPI))
+
+
+def test_comparison_panels_and_divergence(stable, diverged):
+    fig = plot_comparison({"100hz": stable, "paper": diverged}, what=("error", "disturbance"))
+    assert len(fig.axes) == 2
+    assert "error" in fig.axes[0].get_ylabel() and "[N]" in fig.axes[1].get_ylabel()
+    for ax in fig.axes:
+        assert len(_divergence_lines(ax)) == 1
+    labels = _divergence_labels(fig)
+    assert len(labels) == 1 and labels[0].get_text().startswith("paper: diverged at t=")
+    assert plot_comparison({"one": stable}, what="position").axes[0].get_legend() is not None
+
+
+def test_comparison_bad_inputs(stable):
+    with pytest.raises(ValueError, match="trajectories"):
+        plot_comparison({})
+    with pytest.raises(ValueError, match="trajectories"):
+        plot_comparison({"x": object()})
+    with pytest.raises(ValueError, match="what"):
+        plot_comparison({"a": stable}, what=("speed",))
+    with pytest.raises(ValueError, match="what"):
+        plot_comparison({"a": stable}, what=())
+    with pytest.raises(ValueError, match="what"):
+        plot_comparison({"a": stable}, what=("error", "error"))

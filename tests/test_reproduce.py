@@ -1,0 +1,228 @@
+"""End-to-end tests of ``pm-mujoco reproduce`` (pm_mujoco.reproduce), on short runs."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import re
+import struct
+from pathlib import Path
+
+import pytest
+
+from pm_mujoco import cli
+from pm_mujoco.metrics import TrackingMetrics
+from pm_mujoco.reproduce import (
+    FIGURES,
+    METRIC_FIELDS,
+    ROW_FIELDS,
+    TABLE_COLUMNS,
+    reproduce,
+    scenarios,
+)
+
+DURATION_S = 2.0
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory):
+    """One short run of the whole job, with its progress output."""
+    out = tmp_path_factory.mktemp("reproduce")
+    progress = io.StringIO()
+    summary = reproduce(out, DURATION_S, formats=("png", "svg"), stream=progress)
+    return summary, progress.getvalue()
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name} is not a PNG"
+    return struct.unpack(">II", head[16:24])
+
+
+def _json(summary) -> dict:
+    return json.loads(summary.table_json.read_text())
+
+
+def _md_rows(text: str, first_header: str) -> list[dict[str, str]]:
+    """Parse the Markdown table whose first header cell is ``first_header``."""
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {first_header} |"))
+    headers = [c.strip() for c in lines[start].strip("|").split("|")]
+    rows = []
+    for ln in lines[start + 2 :]:
+        if not ln.startswith("|"):
+            break
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        assert len(cells) == len(headers), ln
+        rows.append(dict(zip(headers, cells, strict=True)))
+    return rows
+
+
+def _matches(cell: str, value) -> bool:
+    """A 4-significant-digit table cell against the JSON value (null <-> a dash or 'never')."""
+    if value is None:
+        return cell in ("—", "never")
+    if isinstance(value, str):
+        return cell.strip("`") == value
+    return cell == f"{float(value):.4g}"
+
+
+# ---------------------------------------------------------------------------------------
+def test_every_promised_file_exists_and_is_non_trivial(job):
+    summary, _ = job
+    out = summary.out_dir
+    for name in ("REPORT.md", "metrics.md", "metrics.csv", "metrics.json"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 1000, name
+    assert list(summary.figures) == list(FIGURES)
+    for name in FIGURES:
+        png = out / "figures" / f"{name}.png"
+        svg = out / "figures" / f"{name}.svg"
+        assert summary.figures[name] == [png, svg]
+        width, height = _png_size(png)
+        assert width >= 1000 and height >= 650, (name, width, height)  # ~7 x 4.5 in at 150 dpi
+        assert png.stat().st_size > 20_000, name
+        text = svg.read_text()
+        assert "<svg" in text and "time" in text and len(text) > 10_000, name
+    assert all(p.is_file() for p in summary.files)
+
+
+def test_tables_have_a_row_for_every_scenario(job):
+    summary, _ = job
+    ids = [sc.id for sc in scenarios()]
+    assert len(ids) == len(set(ids)) == 26
+    md = _md_rows(summary.table_md.read_text(), "scenario")
+    assert [r["scenario"].strip("`") for r in md] == ids
+    with summary.table_csv.open() as fh:
+        reader = csv.DictReader(fh)
+        assert reader.fieldnames == list(ROW_FIELDS)
+        assert [r["scenario"] for r in reader] == ids
+    # every controller x plant x reference of the seed, at 100 Hz
+    seed = {(r["controller"], r["plant"], r["reference"]) for r in summary.rows if r["group"] == "seed"}
+    assert seed == {
+        (c, p, ref)
+        for c in ("ndobc", "ndobc-no-observer", "pid")
+        for p in ("C", "C1", "C2")
+        for ref in ("step", "sine")
+    }
+
+
+def test_json_parses_with_the_documented_fields(job):
+    summary, _ = job
+    data = _json(summary)
+    assert set(data) == {"settings", "fields", "rows"}
+    assert data["fields"] == ROW_FIELDS
+    assert set(METRIC_FIELDS) == {f for f in TrackingMetrics.__dataclass_fields__}
+    assert set(METRIC_FIELDS) <= set(ROW_FIELDS)
+    settings = data["settings"]
+    assert settings["duration_s"] == DURATION_S
+    assert settings["control_rate_hz"] == 100.0 and settings["timestep_s"] == 1e-3
+    assert settings["integrator"] == "RK4" and settings["controller_model"] == "C"
+    assert settings["coulomb_friction_n"] == 2.0 and settings["viscous_friction_ns_per_m"] == 5.0
+    assert {"rollouts", "stability", "figures", "total"} <= set(settings["timing_s"])
+    for row in data["rows"]:
+        assert list(row) == list(ROW_FIELDS), row["scenario"]
+        assert row["controller_model"] == "C"
+        if row["diverged"]:
+            assert row["divergence_time_s"] > 0 and row["divergence_message"]
+            assert all(row[f] is None for f in METRIC_FIELDS)
+        else:
+            assert row["divergence_time_s"] is None
+            assert math.isfinite(row["rms_mm"]) and row["t_start_s"] == 1.0
+            assert row["pressure_min_kpa"] <= row["pressure_max_kpa"]
+            assert (row["overshoot_percent"] is None) == (row["reference"] == "sine")
+        has_observer = row["controller"] == "ndobc" and not row["diverged"]
+        assert (row["observer_error_rms_n"] is not None) == has_observer
+        assert row["spectral_radius"] is None or row["spectral_radius"] > 0
+    assert data["rows"] == json.loads(json.dumps(summary.rows))
+
+
+def test_the_100hz_finding(job):
+    summary, _ = job
+    for row in summary.rows:
+        if row["preset"] != "paper":
+            continue
+        if row["rate_hz"] == 100.0:
+            assert row["diverged"] and row["spectral_radius"] > 1.0, row["scenario"]
+        else:
+            assert not row["diverged"] and row["spectral_radius"] < 1.0, row["scenario"]
+
+
+def test_report_numbers_equal_the_json(job):
+    summary, _ = job
+    report = summary.report.read_text()
+    rows = {r["scenario"]: r for r in _json(summary)["rows"]}
+    table = _md_rows(report, "scenario")
+    assert len(table) == len(rows)
+    checked = 0
+    for cells in table:
+        row = rows[cells["scenario"].strip("`")]
+        for header, key in TABLE_COLUMNS:
+            cell = cells[header]
+            if key is None:
+                if row["diverged"]:
+                    m = re.fullmatch(r"diverged at (\S+) s", cell)
+                    assert m and _matches(m.group(1), row["divergence_time_s"]), (row["scenario"], cell)
+                else:
+                    assert cell == "ok"
+                continue
+            assert _matches(cell, row[key]), (row["scenario"], header, cell, row[key])
+            checked += 1
+    assert checked > 300
+    # the finding table's spectral radii, and the timing line
+    for cells in _md_rows(report, "controller (plant C)"):
+        kind = "ndobc" if cells["controller (plant C)"] == "NDOBC" else "ndobc-no-observer"
+        preset = cells["preset"].strip("`")
+        match = [
+            r
+            for r in rows.values()
+            if r["controller"] == kind
+            and r["preset"] == preset
+            and r["plant"] == "C"
+            and f"{r['rate_hz']:g}" == cells["rate [Hz]"]
+        ]
+        assert match and all(_matches(cells["spectral radius"], r["spectral_radius"]) for r in match)
+    total = _json(summary)["settings"]["timing_s"]["total"]
+    assert f"in {total:.3g} s wall-clock" in report
+    # every figure is linked
+    for name in FIGURES:
+        assert f"figures/{name}.png" in report and f"figures/{name}.svg" in report
+
+
+def test_progress_has_one_line_per_scenario(job):
+    _, progress = job
+    n = len(scenarios())
+    lines = [ln for ln in progress.splitlines() if re.match(r"\[\s*\d+/\d+\] ", ln)]
+    assert len(lines) == n
+    assert lines[0].startswith(f"[ 1/{n}] ndobc ") and "rms" in lines[0] and lines[0].endswith(" s)")
+    assert any("DIVERGED at" in ln for ln in lines)
+    assert "done:" in progress.splitlines()[-1]
+
+
+def test_cli_runs_and_rejects_bad_options(tmp_path):
+    out = tmp_path / "res"
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = cli.main(["reproduce", "--out", str(out), "--duration", "1.2", "--formats", "png", "--quiet"])
+    assert code == 0
+    assert stdout.getvalue().strip() == str(out / "REPORT.md")
+    assert "[ 1/" not in stderr.getvalue()  # --quiet
+    assert (out / "figures" / "fig02_step_without_ndo.png").is_file()
+    assert not (out / "figures" / "fig02_step_without_ndo.svg").exists()
+    for argv in (["--formats", "gif"], ["--duration", "0.5"]):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            assert cli.main(["reproduce", "--out", str(tmp_path / "bad"), *argv]) == 2
+        assert "error" in err.getvalue() and "Traceback" not in err.getvalue()
+    assert not (tmp_path / "bad").exists()
+
+
+def test_function_rejects_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="duration_s"):
+        reproduce(tmp_path, 0.5)
+    with pytest.raises(ValueError, match="formats"):
+        reproduce(tmp_path, 2.0, formats="png,gif")
+    with pytest.raises(ValueError, match="base_config"):
+        reproduce(tmp_path, 2.0, base_config="C")

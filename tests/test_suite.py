@@ -1,0 +1,450 @@
+"""The dm_control suite domain ``pneumatic_muscle``: conformance over every registered task
+(in the spirit of dm_control's own ``suite_test.py``), dm_env's environment contract,
+equality with the direct closed loop, and isolation of the force hook between environments."""
+
+from __future__ import annotations
+
+import pickle
+import threading
+import unittest
+
+import dm_env
+import mujoco
+import numpy as np
+import pytest
+from dm_control.rl import control
+from dm_control.utils import rewards
+from dm_env import test_utils
+
+from controllers import make_controller
+from pm_mujoco import suite
+from pm_mujoco.force_law import muscle_force
+from pm_mujoco.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.policy import ControllerPolicy
+from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.suite import pneumatic_muscle as pm
+
+TASKS = suite.TASK_NAMES
+SHORT = 0.3  # s: 30 control steps, enough for every conformance check
+BACKENDS = ("native", "hook")
+
+
+def _load(task, *, time_limit=SHORT, **kwargs):
+    return suite.load(task, task_kwargs={"time_limit": time_limit, **kwargs})
+
+
+def _uniform_policy(action_spec, seed):
+    rng = np.random.RandomState(seed)
+
+    def policy(time_step):
+        del time_step
+        return rng.uniform(action_spec.minimum, action_spec.maximum)
+
+    return policy
+
+
+def _trajectory(env, policy, episodes=2):
+    out = []
+    for _ in range(episodes):
+        ts = env.reset()
+        out.append(ts)
+        while not ts.last():
+            ts = env.step(policy(ts))
+            out.append(ts)
+    return out
+
+
+def _positions(env, policy):
+    ts = env.reset()
+    xs = [ts.observation["position"][0]]
+    while not ts.last():
+        ts = env.step(policy(ts))
+        xs.append(ts.observation["position"][0])
+    return np.array(xs)
+
+
+# -- registry and loading --------------------------------------------------------------------
+def test_registry_lists_the_four_tasks():
+    assert set(TASKS) == {"step", "sine", "random_steps", "chirp"}
+    assert suite.ALL_TASKS == tuple(("pneumatic_muscle", t) for t in TASKS)
+    assert set(suite.SUITE.tagged("seed")) == {"step", "sine"}
+
+
+def test_load_rejects_unknown_task_and_accepts_domain_prefix():
+    with pytest.raises(ValueError, match=r"valid tasks: .*random_steps"):
+        suite.load("swingup")
+    env = suite.load("pneumatic_muscle/step", {"time_limit": 0.05})
+    assert isinstance(env, control.Environment)
+
+
+def test_task_kwargs_choose_the_plant():
+    env = _load(
+        "step", plant="C1", scales={"K0": 1.05}, coulomb_friction_n=1.0, viscous_friction_ns_per_m=3.0
+    )
+    config = env.physics.config
+    assert config.muscle == muscle_set("C1").scaled(K0=1.05)
+    assert config.coulomb_friction_n == 1.0
+    assert config.viscous_friction_ns_per_m == 3.0
+    assert env.physics.named.model.dof_frictionloss["slider"] == 1.0
+    assert env.physics.backend == "native"
+    with pytest.raises(ValueError, match="Parameter `plant`"):
+        _load("step", plant="C3")
+    with pytest.raises(ValueError, match="Parameter `time_limit`"):
+        _load("step", time_limit=0.0)
+
+
+def test_control_step_and_time_limit_defaults():
+    env = suite.load("sine")
+    assert env.physics.timestep() == pytest.approx(1e-3)
+    assert env.control_timestep() == pytest.approx(0.01)
+    assert env.physics.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    n = 0
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step([2.0e5])
+        n += 1
+    assert n == round(pm.DEFAULT_TIME_LIMIT_S / pm.CONTROL_TIMESTEP_S)
+
+
+# -- generic conformance over every registered task ------------------------------------------------
+@pytest.mark.parametrize("task", TASKS)
+def test_components_have_names(task):
+    model = _load(task).physics.model
+    fields = [
+        ("body", "nbody"), ("joint", "njnt"), ("geom", "ngeom"), ("site", "nsite"), ("camera", "ncam"),
+        ("light", "nlight"), ("mesh", "nmesh"), ("hfield", "nhfield"), ("texture", "ntex"),
+        ("material", "nmat"), ("equality", "neq"), ("tendon", "ntendon"), ("actuator", "nu"),
+        ("sensor", "nsensor"), ("numeric", "nnumeric"), ("text", "ntext"), ("tuple", "ntuple"),
+    ]  # fmt: skip
+    for obj, size in fields:
+        for i in range(getattr(model, size)):
+            assert model.id2name(i, obj), f"unnamed {obj} {i}"
+    assert model.ncam >= 2
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("task", TASKS)
+def test_task_conforms_to_spec(task, backend):
+    env = _load(task, backend=backend)
+    obs_spec = env.observation_spec()
+    action_spec = env.action_spec()
+    assert list(obs_spec) == list(pm.OBSERVATION_NAMES)
+    assert action_spec.shape == (1,)
+    lo, hi = env.physics.named.model.actuator_ctrlrange["muscle"]
+    assert (action_spec.minimum[0], action_spec.maximum[0]) == (lo, hi) == (0.0, 6.0e5)
+    for ts in _trajectory(env, _uniform_policy(action_spec, 0)):
+        assert set(ts.observation) == set(obs_spec)
+        for name, spec in obs_spec.items():
+            arr = ts.observation[name]
+            spec.validate(arr)
+            assert arr.shape == spec.shape and arr.dtype == spec.dtype
+            assert np.all(np.isfinite(arr)), name
+        if ts.first():
+            assert ts.reward is None and ts.discount is None
+        else:
+            assert isinstance(ts.reward, float) and 0.0 <= ts.reward <= 1.0
+            assert isinstance(ts.discount, float) and 0.0 <= ts.discount <= 1.0
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_same_seed_gives_the_same_episode(task):
+    def run(seed):
+        env = _load(task, random=seed)
+        return _trajectory(env, _uniform_policy(env.action_spec(), seed))
+
+    for a, b in zip(run(0), run(0), strict=True):
+        assert a.step_type == b.step_type
+        assert a.reward == b.reward
+        assert a.discount == b.discount
+        for key in a.observation:
+            np.testing.assert_array_equal(a.observation[key], b.observation[key], err_msg=key)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_observation_arrays_dont_share_memory(task):
+    env = _load(task)
+    first = env.reset()
+    second = env.step(np.zeros(1))
+    for name, arr in first.observation.items():
+        assert not np.may_share_memory(arr, second.observation[name]), name
+    names = list(second.observation)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            assert not np.may_share_memory(second.observation[a], second.observation[b])
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_task_supports_environment_kwargs(task):
+    env = suite.load(task, {"time_limit": SHORT}, environment_kwargs={"flat_observation": True})
+    assert set(env.observation_spec()) == {control.FLAT_OBSERVATION_KEY}
+    assert env.reset().observation[control.FLAT_OBSERVATION_KEY].shape == (len(pm.OBSERVATION_NAMES),)
+
+
+# -- dm_env's environment contract ------------------------------------------------------------------
+class _ContractBase(test_utils.EnvironmentTestMixin):
+    task = "step"
+
+    def make_object_under_test(self):
+        return _load(self.task, time_limit=0.15)  # 15 steps: the default 20-action sequence reaches LAST
+
+
+for _task in TASKS:
+    _name = f"TestDmEnvContract_{_task}"
+    globals()[_name] = type(_name, (_ContractBase, unittest.TestCase), {"task": _task})
+del _task, _name
+
+
+# -- task semantics -------------------------------------------------------------------------------
+def test_episode_starts_at_rest_at_zero_with_minimum_pressure():
+    env = _load("sine")
+    env.reset()
+    env.step([3.0e5])
+    obs = env.reset().observation
+    assert obs["position"][0] == 0.0 and obs["velocity"][0] == 0.0
+    assert obs["pressure"][0] == 0.0
+    assert env.physics.time() == 0.0
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_reference_is_that_of_the_next_decision(task):
+    env = _load(task, random=1)
+    ts = env.reset()
+    reference = env.task.reference
+    for k in range(1, 6):
+        t = k * pm.CONTROL_TIMESTEP_S
+        ts = env.step([2.0e5])
+        xr, xrd, xrdd = reference(t)
+        assert ts.observation["reference_position"][0] == xr
+        assert ts.observation["reference_velocity"][0] == xrd
+        assert ts.observation["reference_acceleration"][0] == xrdd
+        assert env.physics.time() == pytest.approx(t)
+    assert ts.observation["pressure"][0] == 2.0e5
+
+
+def test_action_is_clamped_to_the_pressure_range_and_checked():
+    env = _load("step")
+    env.reset()
+    ts = env.step([1.0e7])
+    assert ts.observation["pressure"][0] == 6.0e5
+    ts = env.step([-5.0])
+    assert ts.observation["pressure"][0] == 0.0
+    with pytest.raises(ValueError, match="Parameter `action`"):
+        env.step([np.nan])
+    with pytest.raises(ValueError, match="Parameter `action`"):
+        env.step([1.0, 2.0])
+
+
+def test_normalized_action():
+    env = _load("step", normalized_action=True)
+    spec = env.action_spec()
+    assert (spec.minimum[0], spec.maximum[0]) == (-1.0, 1.0)
+    env.reset()
+    for action, pressure in ((-1.0, 0.0), (1.0, 6.0e5), (0.0, 3.0e5), (2.0, 6.0e5)):
+        assert env.step([action]).observation["pressure"][0] == pressure
+    # A controller through the normalised action follows the same trajectory as through pascals.
+    x_norm = _positions(_load("sine", normalized_action=True), _policy(_load("sine", normalized_action=True)))
+    x_pa = _positions(_load("sine"), _policy(_load("sine")))
+    assert np.max(np.abs(x_norm - x_pa)) <= 1e-9
+
+
+def _policy(env, kind="ndobc"):
+    return ControllerPolicy.for_environment(make_controller(kind), env)
+
+
+def test_reward_is_the_documented_tolerance():
+    env = _load("step")
+    env.reset()
+    ts = env.step([0.0])
+    error = abs(ts.observation["position"][0] - 0.015)
+    assert ts.reward == rewards.tolerance(
+        error,
+        bounds=(0, pm.REWARD_BOUND_M),
+        margin=pm.REWARD_MARGIN_M,
+        sigmoid="gaussian",
+        value_at_margin=0.1,
+    )
+    tol = pm.REWARD_BOUND_M + pm.REWARD_MARGIN_M
+    assert rewards.tolerance(
+        tol, bounds=(0, pm.REWARD_BOUND_M), margin=pm.REWARD_MARGIN_M, value_at_margin=0.1
+    ) == pytest.approx(0.1)
+
+
+def test_random_steps_targets_are_seeded_and_in_range():
+    env = _load("random_steps", time_limit=30.0, random=7)
+    env.reset()
+    ref = env.task.reference
+    env.reset()
+    ref2 = env.task.reference
+    assert ref != ref2  # a new draw per episode
+    env_again = _load("random_steps", time_limit=30.0, random=7)
+    env_again.reset()
+    assert env_again.task.reference == ref  # same seed, same targets
+    for r in (ref, ref2):
+        lo, hi = pm.RANDOM_STEP_RANGE_M
+        assert all(lo <= v <= hi for v in r.levels_m)
+        dwell = np.diff(r.switch_times_s)
+        assert r.switch_times_s[0] == 0.0 and len(dwell) >= 11
+        assert np.all((dwell >= pm.RANDOM_STEP_DWELL_S[0]) & (dwell <= pm.RANDOM_STEP_DWELL_S[1]))
+        assert r.switch_times_s[-1] < 30.0
+        t = np.linspace(0.0, 30.0, 301)
+        xr, _, _ = r.sample(t)
+        np.testing.assert_array_equal(xr, [r(ti)[0] for ti in t])
+
+
+def test_chirp_sweeps_over_the_time_limit():
+    env = _load("chirp", time_limit=4.0)
+    env.reset()
+    ref = env.task.reference
+    assert ref.duration_s == 4.0 and (ref.f0_hz, ref.f1_hz) == (0.1, 2.0)
+
+
+def test_end_stop_terminates_with_discount_zero():
+    env = _load("step", time_limit=5.0)
+    ts = env.reset()
+    n = 0
+    while not ts.last():
+        ts = env.step([6.0e5])  # full pressure: the mass slams the upper end stop
+        n += 1
+    assert ts.discount == 0.0 and n < 500
+    assert env.physics.at_end_stop()
+    env = _load("step", time_limit=0.5, terminate_at_end_stop=False)
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step([6.0e5])
+    assert ts.discount == 1.0
+
+
+# -- physics ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_physics_accessors_in_si_units(backend):
+    config = PlantConfig(muscle=muscle_set("C2"))
+    physics = pm.Physics.from_config(config, backend)
+    assert physics.pressure_range() == (0.0, 6.0e5)
+    assert physics.set_pressure(7.0e5) == 6.0e5
+    physics.set_pressure(2.1e5)
+    physics.step(50)
+    x, xd = physics.position(), physics.velocity()
+    assert x == physics.named.data.qpos["slider"][0] and xd == physics.named.data.qvel["slider"][0]
+    assert 0.0 < x < 0.05
+    assert physics.pressure() == physics.commanded_pressure() == 2.1e5
+    assert physics.muscle_force() == pytest.approx(muscle_force(config.muscle, 2.1e5, x, xd), rel=1e-12)
+    with pytest.raises(ValueError, match="Parameter `pressure_pa`"):
+        physics.set_pressure(float("inf"))
+
+
+def test_physics_copy_and_pickle_keep_the_plant():
+    physics = pm.Physics.from_config(PlantConfig(muscle=muscle_set("C1")), "hook")
+    physics.set_pressure(2.2e5)
+    physics.step(20)
+    twin = physics.copy()
+    clone = pickle.loads(pickle.dumps(physics))
+    assert twin.backend == clone.backend == "hook" and clone.config == physics.config
+    for p in (physics, twin, clone):
+        p.step(30)
+    assert physics.position() == twin.position() == clone.position()
+
+
+def test_hook_is_installed_only_while_stepping():
+    env = _load("sine", backend="hook")
+    env.reset()
+    env.step([2.0e5])
+    assert mujoco.get_mjcb_control() is None
+    hook = env.physics._hook
+    assert hook.data is env.physics.data.ptr  # the object the callback receives
+
+
+def test_hook_pressure_is_the_physics_ctrl():
+    """Setting ctrl by hand (not through the task) still drives the hook's force."""
+    a = pm.Physics.from_config(PlantConfig(), "hook")
+    b = pm.Physics.from_config(PlantConfig(), "native")
+    for p in (2.0e5, 2.4e5, 1.9e5, 9.0e5):
+        for physics in (a, b):
+            physics.set_control([p])
+            physics.step(10)
+    assert a.position() == pytest.approx(b.position(), abs=1e-12)
+    assert a.commanded_pressure() == 6.0e5
+
+
+# -- equality with the direct closed loop -------------------------------------------------------------
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("task", TASKS)
+def test_environment_matches_direct_rollout(task, backend):
+    duration = 2.0
+    env = _load(task, time_limit=duration, plant="C2", backend=backend, random=3)
+    for kind in ("ndobc", "pid"):
+        x_env = _positions(env, _policy(env, kind))
+        traj = run_closed_loop(
+            make_controller(kind),
+            env.task.reference,
+            PlantConfig(muscle=muscle_set("C2")),
+            backend=backend,
+            duration_s=duration,
+        )
+        assert x_env.shape == traj.x_m.shape
+        assert np.max(np.abs(x_env - traj.x_m)) <= 1e-9
+
+
+def test_hook_under_legacy_euler_step_matches_direct_rollout():
+    """dm_control's legacy step starts with mj_step2 for Euler (DESIGN.md section 3): the hook
+    must still use the new action on the first substep; asymmetric damping exercises the mode."""
+    muscle = MuscleParams(B0d=40.0, B1d=-1.0e-4).scaled(F=1.05)
+    config = PlantConfig(muscle=muscle, integrator="Euler")
+    env = _load("sine", time_limit=1.5, plant=config, backend="hook")
+    assert env.physics.legacy_step
+    x_env = _positions(env, _policy(env, "pid"))
+    traj = run_closed_loop(make_controller("pid"), env.task.reference, config, backend="hook", duration_s=1.5)
+    assert np.max(np.abs(x_env - traj.x_m)) <= 1e-9
+
+
+# -- isolation: two environments with different plants in one process ---------------------------------------
+def _isolation_envs():
+    return [
+        _load("sine", time_limit=1.0, plant="C1", backend="hook"),
+        _load("sine", time_limit=1.0, plant="C2", backend="hook"),
+        _load("sine", time_limit=1.0, plant="C2", backend="native"),
+    ]
+
+
+def test_two_environments_interleaved_equal_each_alone():
+    alone = [_positions(env, _policy(env)) for env in _isolation_envs()]
+    envs = _isolation_envs()
+    policies = [_policy(env) for env in envs]
+    steps = [env.reset() for env in envs]
+    xs = [[ts.observation["position"][0]] for ts in steps]
+    while not all(ts.last() for ts in steps):
+        for i, (env, policy) in enumerate(zip(envs, policies, strict=True)):
+            steps[i] = env.step(policy(steps[i]))
+            xs[i].append(steps[i].observation["position"][0])
+    for a, b in zip(alone, xs, strict=True):
+        np.testing.assert_array_equal(a, np.array(b))
+    assert not np.array_equal(alone[0], alone[1])  # the plants differ
+    np.testing.assert_allclose(alone[1], alone[2], atol=1e-12)  # hook == native on the same plant
+
+
+def test_two_environments_in_threads_equal_each_alone():
+    alone = [_positions(env, _policy(env)) for env in _isolation_envs()[:2]]
+    envs = _isolation_envs()[:2]
+    results: list = [None, None]
+    errors: list = []
+
+    def worker(i):
+        try:
+            results[i] = _positions(envs[i], _policy(envs[i]))
+        except Exception as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    for a, b in zip(alone, results, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_step_type_sequence():
+    env = _load("step", time_limit=0.05)
+    types = [ts.step_type for ts in _trajectory(env, lambda ts: [2.0e5], episodes=1)]
+    assert types[0] == dm_env.StepType.FIRST and types[-1] == dm_env.StepType.LAST
+    assert len(types) == 6
