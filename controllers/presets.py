@@ -31,7 +31,7 @@ NDOBC_PRESETS: dict[str, dict[str, float]] = {
 }
 
 #: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m], tuned for 100 Hz.
-PID_GAINS: dict[str, float] = {"kp": 5.39e6, "ki": 4.03e8, "kd": 5.76e4}
+PID_GAINS: dict[str, float] = {"kp": 5.857e6, "ki": 4.035e8, "kd": 5.737e4}
 
 #: Controller kinds known to :func:`make_controller`.
 CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "constant")

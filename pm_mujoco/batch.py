@@ -312,7 +312,8 @@ def run_closed_loop_batch(
         vc = vectorize(controller, count)
     else:
         raise ValueError(
-            f"Parameter `controller`: must be a controllers.Controller or a VectorController, got {controller!r}"
+            "Parameter `controller`: must be a controllers.Controller or a VectorController, "
+            f"got {controller!r}"
         )
     refs = _as_references(reference, count)
     dt = configs[0].timestep_s

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import mujoco
 
+from .hook import hook_lock
 from .params import SLIDER_RANGE_M, PlantConfig
 
 __all__ = ["BACKENDS", "MODEL_FILENAME", "build_model", "model_path"]
@@ -116,4 +117,5 @@ def build_model(config: PlantConfig | None = None, backend: str = "native") -> m
         rk4 = config.integrator == "RK4"
         act.dyntype = mujoco.mjtDyn.mjDYN_FILTER if rk4 else mujoco.mjtDyn.mjDYN_FILTEREXACT
         act.dynprm = _padded((config.valve_time_constant_s,))
-    return spec.compile()
+    with hook_lock:  # MuJoCo cannot compile while a Python callback is installed
+        return spec.compile()

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import DivergenceError
 from .force_law import muscle_force
-from .hook import MuscleForceHook
+from .hook import MuscleForceHook, hook_lock
 from .model import build_model
 from .params import SLIDER_RANGE_M, PlantConfig, check_range
 
@@ -118,7 +118,8 @@ class Plant:
         """
         t0, x0, xd0 = self.data.time, self._qpos[0], self._qvel[0]
         if self._hook is None:
-            mujoco.mj_step(self.model, self.data, nstep)
+            with hook_lock:  # never step while another thread's hook is installed
+                mujoco.mj_step(self.model, self.data, nstep)
         else:
             with self._hook.installed():
                 mujoco.mj_step(self.model, self.data, nstep)
@@ -136,7 +137,8 @@ class Plant:
     def forward(self) -> None:
         """Recompute derived quantities (``mj_forward``) without advancing time."""
         if self._hook is None:
-            mujoco.mj_forward(self.model, self.data)
+            with hook_lock:
+                mujoco.mj_forward(self.model, self.data)
         else:
             with self._hook.installed():
                 mujoco.mj_forward(self.model, self.data)

@@ -220,6 +220,10 @@ def run_closed_loop(
         raise ValueError(f"Parameter `sensor`: must be a pm_mujoco.sensing.Sensor or None, got {sensor!r}")
     if on_divergence not in ("raise", "return"):
         raise ValueError(f"Parameter `on_divergence`: must be 'raise' or 'return', got {on_divergence!r}")
+    if not isinstance(record_true_disturbance, bool):
+        raise ValueError(
+            f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}"
+        )
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
         raise ValueError(
             f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}"

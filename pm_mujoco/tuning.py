@@ -17,8 +17,9 @@ for PID):
 4. **Verified in the full nonlinear simulation.** The linear margin does not see large-signal
    events (with the pressure saturated above 263 kPa, K(P) < 0 and the plant itself runs away
    to an end stop). The evaluated candidates are taken in order of cost and each is rolled
-   out on the sine, with friction, on all 64 corners; the first with no diverged corner is
-   the result.
+   out on the sine, with friction, on all 64 corners; the first with no diverged corner and
+   no corner far worse than the rest (worst corner RMS at most ``CORNER_SPREAD_LIMIT`` = 5
+   times the median: a corner near a limit cycle) is the result.
 """
 
 from __future__ import annotations
@@ -37,10 +38,14 @@ from .references import Sine
 from .rollout import run_closed_loop
 from .stability import sampled_data_stability
 
-__all__ = ["OPERATING_POINTS_M", "RADIUS_LIMIT", "TuningResult", "corner_radii", "corner_rollouts", "scenario_cost", "tune"]
+__all__ = [
+    "CORNER_SPREAD_LIMIT",
+    "OPERATING_POINTS_M", "RADIUS_LIMIT", "TuningResult", "corner_radii", "corner_rollouts", "scenario_cost", "tune"]
 
 #: Largest accepted spectral radius on any corner.
 RADIUS_LIMIT = 0.95
+#: Largest accepted ratio of the worst to the median corner RMS in the verification.
+CORNER_SPREAD_LIMIT = 5.0
 #: Constant references at which the loop is linearised [m].
 OPERATING_POINTS_M = (0.002, 0.015, 0.030)
 _SETS = ("C", "C1", "C2")
@@ -183,11 +188,13 @@ def tune(
     for rejected, (cost, key) in enumerate(ranked[:max_verifications]):
         gains = gains_of(np.array(key))
         runs = corner_rollouts(lambda g=gains: factory(g), stop_at_divergence=True)
+        bad = [label for label, div, _ in runs if div]
+        rms = sorted(r for _, _, r in runs)
+        spread = rms[-1] / float(np.median(rms)) if not bad else math.inf
         if log:
-            bad = [label for label, div, _ in runs if div]
-            log(f"verify {rejected + 1}: cost {cost:.5g} mm -> {'diverged on ' + bad[0] if bad else 'all 64 corners ok'}")
-        if all(not div for _, div, _ in runs):
-            rms = sorted(r for _, _, r in runs)
+            verdict = f"diverged on {bad[0]}" if bad else f"worst/median corner RMS {spread:.2f}"
+            log(f"verify {rejected + 1}: cost {cost:.5g} mm -> {verdict}")
+        if not bad and spread <= CORNER_SPREAD_LIMIT:
             return TuningResult(
                 gains=gains,
                 cost_mm=cost,

@@ -26,7 +26,7 @@ def main() -> int:
     print(
         f"\nchosen: {result.gains}\n  worst sine RMS over C/C1/C2 {result.cost_mm:.5f} mm, worst corner radius "
         f"{result.worst_radius:.4f}, {result.evaluations} evaluations, {result.rejected} better candidates "
-        f"rejected for a diverged corner\n  64-corner sine rollouts with friction: RMS median "
+        f"rejected in verification\n  64-corner sine rollouts with friction: RMS median "
         f"{result.corner_median_rms_mm:.4f} mm, worst {result.corner_worst_rms_mm:.4f} mm"
     )
     return 0

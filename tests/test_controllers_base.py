@@ -25,13 +25,18 @@ def test_controller_is_abstract():
 
 
 def test_no_mujoco_import_in_controllers():
+    """Controllers know nothing of MuJoCo; the scalar ones are plain floats (no numpy).
+
+    Only ``vectorized.py``, the batched numpy twins, may import numpy.
+    """
     for path in pathlib.Path(controllers.__file__).parent.glob("*.py"):
+        banned = ("mujoco", "dm_control") if path.name == "vectorized.py" else ("mujoco", "dm_control", "numpy")
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
-                assert all(not a.name.startswith(("mujoco", "dm_control", "numpy")) for a in node.names)
+                assert all(not a.name.startswith(banned) for a in node.names), path
             elif isinstance(node, ast.ImportFrom):
-                assert not (node.module or "").startswith(("mujoco", "dm_control", "numpy")), path
+                assert not (node.module or "").startswith(banned), path
 
 
 def test_constant_pressure_and_holding():

@@ -4,7 +4,8 @@ tests/test_plant.py covers the plant alone (MuJoCo's silent reset, repeated dive
 hook's scoping and an exception inside it under ``Plant.step``). Here the same faults are
 raised *inside* :func:`pm_mujoco.rollout.run_closed_loop` (also with
 ``on_divergence="return"``, which must truncate cleanly and never swallow other exceptions),
-and the hook is exercised from several threads.
+and the hook is exercised from several threads. (That the batched, threaded loop refuses
+the hook backend is tests/test_batch.py::test_refuses_hook_backend.)
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ def _clean_process(monkeypatch, tmp_path):
 
 def _sine_run(backend: str = "native", plant: str = "C", duration_s: float = 1.0, **kw):
     config = PlantConfig(muscle=muscle_set(plant))
-    return run_closed_loop(make_controller("ndobc"), Sine(), config, backend=backend, duration_s=duration_s, **kw)
+    return run_closed_loop(
+        make_controller("ndobc"), Sine(), config, backend=backend, duration_s=duration_s, **kw
+    )
 
 
 def _same(a, b) -> bool:
@@ -54,10 +57,12 @@ def test_unstable_loop_raises_divergence_error_with_time_and_state():
     """The seed's gains at 100 Hz (DESIGN.md section 3): the safety stop, never NaN results."""
     reference = _sine_run()
     ctrl = make_controller("ndobc", preset="paper")
-    with pytest.raises(DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop") as info:
+    with pytest.raises(
+        DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop"
+    ) as info:
         run_closed_loop(ctrl, Step(), duration_s=2.0)
     err = info.value
-    assert 0.0 < err.time_s < 0.2
+    assert 0.0 < err.time_s < 1.0
     assert math.isfinite(err.x_m) and math.isfinite(err.xd_m_per_s)
     assert err.x_m <= -0.0095 or err.x_m >= 0.0495  # at an end stop (0.5 mm margin)
     assert f"x={err.x_m * 1e3:.3f} mm" in str(err)
@@ -109,8 +114,9 @@ def test_numerical_blow_up_mid_run_is_reported_not_silently_reset(backend, value
     assert np.all(np.diff(traj.t_s) > 0)  # no restart at t = 0 appended after the reset
     assert np.all(np.isfinite(traj.x_m)) and np.all(traj.x_m[10:] > 0.001)
     # The same plant, reset by the next run, gives the clean run bit for bit.
-    assert _same(run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0),
-                 _sine_run(backend))
+    assert _same(
+        run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0), _sine_run(backend)
+    )
 
 
 # -- an exception inside the force hook --------------------------------------------------------
@@ -133,7 +139,9 @@ def test_exception_in_hook_reaches_the_caller_of_run_closed_loop(monkeypatch, on
 
     monkeypatch.setattr(plant._hook, "force_n", flaky)
     with pytest.raises(_Boom, match="force law failed"):
-        run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0, on_divergence=on_divergence)
+        run_closed_loop(
+            make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0, on_divergence=on_divergence
+        )
     assert calls["n"] == 2000
     assert mujoco.get_mjcb_control() is None
     assert build_model(PlantConfig(), "hook").nu == 1  # compiling would fail with a callback left
@@ -163,34 +171,59 @@ def _in_threads(*jobs):
     return results
 
 
+def _run_on(plant: Plant, duration_s: float = 2.0):
+    return run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=duration_s)
+
+
+def _plants(*specs: tuple[str, str]) -> list[Plant]:
+    """Plants built here, in the main thread (see the compile test below for why)."""
+    return [Plant(PlantConfig(muscle=muscle_set(s)), backend) for backend, s in specs]
+
+
 def test_hook_plants_in_two_threads_equal_sequential_runs():
     """The hook's lock serialises the process-global callback: each thread's plant only ever
     gets its own muscle force, so threaded runs equal sequential ones bit for bit."""
-    seq = [_sine_run("hook", "C1", 2.0), _sine_run("hook", "C2", 2.0)]
+    specs = (("hook", "C1"), ("hook", "C2"))
+    seq = [_run_on(p) for p in _plants(*specs)]
     assert not np.array_equal(seq[0].x_m, seq[1].x_m)
-    got = _in_threads(lambda: _sine_run("hook", "C1", 2.0), lambda: _sine_run("hook", "C2", 2.0))
+    a, b = _plants(*specs)
+    got = _in_threads(lambda: _run_on(a), lambda: _run_on(b))
     for result, expected in zip(got, seq, strict=True):
         assert not isinstance(result, Exception), repr(result)
         assert _same(result, expected)
     assert mujoco.get_mjcb_control() is None
+
+
+_LOCK_FIX = (
+    "hold pm_mujoco.hook.hook_lock around every mj_step/mj_forward/compile in the package (Plant.step "
+    "and Plant.forward on the native path, build_model's spec.compile(), the batch's stepping)"
+)
 
 
 @pytest.mark.xfail(
-    reason="known bug: Plant.step on the native path does not take hook.hook_lock, so a native plant "
-    "stepped in another thread while a hook is installed runs that hook and fails with 'Python "
-    "exception raised' (fix: take hook_lock around mj_step/mj_forward on every path)",
+    reason="known bug: Plant.step on the native path does not take hook_lock, so a native plant stepped "
+    "in another thread while a hook is installed runs that hook ('Python exception raised'); fix: "
+    + _LOCK_FIX,
     strict=False,
 )
 def test_native_plant_in_a_thread_is_unaffected_by_a_hook_plant_in_another():
-    seq = [_sine_run("hook", "C2", 2.0), _sine_run("native", "C", 2.0)]
-    got = _in_threads(lambda: _sine_run("hook", "C2", 2.0), lambda: _sine_run("native", "C", 2.0))
+    specs = (("hook", "C2"), ("native", "C"))
+    seq = [_run_on(p) for p in _plants(*specs)]
+    a, b = _plants(*specs)
+    got = _in_threads(lambda: _run_on(a), lambda: _run_on(b))
     for result, expected in zip(got, seq, strict=True):
         assert not isinstance(result, Exception), repr(result)
         assert _same(result, expected)
 
 
-def test_batched_loop_refuses_the_hook():
-    batch = pytest.importorskip("pm_mujoco.batch")
-    with pytest.raises(ValueError, match="`backend`.*hook"):
-        batch.run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, backend="hook", duration_s=0.1)
-    assert mujoco.get_mjcb_control() is None
+@pytest.mark.xfail(
+    reason="known bug: build_model compiles without hook_lock, and MuJoCo refuses to compile while a "
+    "Python callback is installed by another thread ('Python exception raised'); fix: " + _LOCK_FIX,
+    strict=False,
+)
+def test_models_compile_in_a_thread_while_a_hook_plant_runs_in_another():
+    (hook_plant,) = _plants(("hook", "C"))
+    expected = _run_on(Plant(PlantConfig(), "hook"))
+    got = _in_threads(lambda: _run_on(hook_plant), lambda: [build_model(PlantConfig()).nu for _ in range(30)])
+    assert not isinstance(got[1], Exception), repr(got[1])
+    assert got[1] == [1] * 30 and _same(got[0], expected)

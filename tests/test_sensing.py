@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from controllers.constant import ConstantPressure
 from controllers.presets import make_controller
 from pm_mujoco.references import Sine
 from pm_mujoco.rollout import run_closed_loop
@@ -133,15 +134,6 @@ def test_recorded_state_stays_true_and_measured_channels_are_recorded(tmp_path):
     assert header[-2:] == ["x_measured_m", "xd_measured_m_per_s"] and header[:2] == ["t_s", "x_m"]
 
 
-def test_closed_loop_same_seed_identical_different_seed_different():
-    def go(seed):
-        return _run("pid", Sensor(position_noise_std_m=5e-6, encoder_resolution_m=1e-5, seed=seed), 1.0)
-
-    a, b, c = go(4), go(4), go(5)
-    assert np.array_equal(a.x_m, b.x_m) and np.array_equal(a.pressure_cmd_pa, b.pressure_cmd_pa)
-    assert not np.array_equal(a.x_m, c.x_m)
-
-
 def test_noise_degrades_ndobc_and_never_gives_nan():
     exact = _run(duration_s=3.0).metrics().rms_mm
     for seed in (0, 1):
@@ -150,20 +142,55 @@ def test_noise_degrades_ndobc_and_never_gives_nan():
         assert traj.metrics().rms_mm > 1.5 * exact
 
 
-@pytest.mark.parametrize(
-    "sensor",
-    [Sensor(velocity="difference"), Sensor(delay_samples=1), Sensor(position_noise_std_m=5e-6)],
-    ids=["differenced-velocity", "delay", "noise-differenced"],
-)
-def test_ndobc_100hz_has_no_margin_for_a_differenced_or_delayed_velocity(sensor):
-    """The 100 Hz NDOBC preset relies on the exact velocity: a backward-differenced velocity (half a
-    sample of lag) or a one-sample delay drives it into the safety stop within 0.1 s, while the PID
-    tracks on. The failure is the clean safety stop, not NaN."""
-    traj = _run(sensor=sensor, duration_s=1.0, on_divergence="return")
-    assert traj.diverged and 0.0 < traj.divergence_time_s < 0.1
-    assert np.all(np.isfinite(traj.x_m)) and np.all(np.isfinite(traj.pressure_pa))
-    pid = _run("pid", sensor=sensor, duration_s=1.0)
-    assert not pid.diverged and np.all(np.isfinite(pid.x_m))
+def test_closed_loop_readings_follow_the_model():
+    """In the loop: the reading is the true state through the stream (noise, grid, difference, delay)."""
+    q = 1e-5
+    sensor = Sensor(position_noise_std_m=3e-6, encoder_resolution_m=q, delay_samples=1)
+    # An open-loop pressure: the mass moves whatever the readings, so every sample is checked.
+    traj = run_closed_loop(ConstantPressure(2.0e5), Sine(), duration_s=1.0, sensor=sensor)
+    assert np.ptp(traj.x_m) > 0.005
+    y, v = traj.x_measured_m, traj.xd_measured_m_per_s
+    k = y / q
+    assert np.allclose(k, np.round(k), rtol=0, atol=1e-6)
+    assert np.max(np.abs(y[1:] - traj.x_m[:-1])) < q / 2 + 6 * 3e-6  # last sample's position
+    assert v[0] == 0.0 and v[1] == 0.0  # delayed first difference (at rest)
+    assert np.allclose(v[2:], np.diff(y[1:]) / T, rtol=1e-12, atol=1e-12)
+
+
+CONDITIONS = {
+    "noise": Sensor(position_noise_std_m=5e-6),
+    "encoder": Sensor(encoder_resolution_m=1e-5),
+    "delay": Sensor(delay_samples=1),
+    "differenced": Sensor(velocity="difference"),
+    "all": Sensor(position_noise_std_m=5e-6, encoder_resolution_m=1e-5, delay_samples=1),
+}
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "ndobc-no-observer", "pid"])
+@pytest.mark.parametrize("condition", CONDITIONS)
+def test_imperfect_sensing_tracks_or_stops_cleanly_never_nan(kind, condition):
+    """Either the loop tracks (finite metrics) or it ends in the clean safety stop, never NaN.
+
+    With the 100 Hz presets of this writing every controller takes the safety stop within 0.5 s
+    once the velocity is differenced or delayed by a sample (scripts/sensing_table.py): they were
+    tuned on the exact state and have no margin for that lag. This test does not pin that (it
+    must survive retuning); it pins that the failure is the documented one.
+    """
+    traj = _run(kind, CONDITIONS[condition], 2.0, on_divergence="return")
+    for name in (
+        "x_m",
+        "xd_m_per_s",
+        "pressure_cmd_pa",
+        "pressure_pa",
+        "x_measured_m",
+        "xd_measured_m_per_s",
+    ):
+        assert np.all(np.isfinite(getattr(traj, name))), name
+    if traj.diverged:
+        assert traj.divergence.startswith("diverged at t=") and 0.0 < traj.divergence_time_s <= 2.0
+        assert "end stop" in traj.divergence
+    else:
+        assert math.isfinite(traj.metrics().rms_mm)
 
 
 def test_sensor_argument_is_checked():

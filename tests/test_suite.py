@@ -366,22 +366,30 @@ def test_hook_pressure_is_the_physics_ctrl():
 
 
 # -- equality with the direct closed loop -------------------------------------------------------------
+def _assert_matches_direct(env, kind, config, backend, duration):
+    """The env rollout of ``kind`` equals run_closed_loop's (both stop at the same end-stop hit)."""
+    x_env = _positions(env, _policy(env, kind))
+    traj = run_closed_loop(
+        make_controller(kind),
+        env.task.reference,
+        config,
+        backend=backend,
+        duration_s=duration,
+        on_divergence="return",
+    )
+    if traj.diverged:  # the env also observes the state at the stop
+        assert x_env.size == traj.x_m.size + 1 and env.physics.at_end_stop()
+    else:
+        assert x_env.size == traj.x_m.size == round(duration / pm.CONTROL_TIMESTEP_S) + 1
+    assert np.max(np.abs(x_env[: traj.x_m.size] - traj.x_m)) <= 1e-9
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("task", TASKS)
 def test_environment_matches_direct_rollout(task, backend):
-    duration = 2.0
-    env = _load(task, time_limit=duration, plant="C2", backend=backend, random=3)
-    for kind in ("ndobc", "pid"):
-        x_env = _positions(env, _policy(env, kind))
-        traj = run_closed_loop(
-            make_controller(kind),
-            env.task.reference,
-            PlantConfig(muscle=muscle_set("C2")),
-            backend=backend,
-            duration_s=duration,
-        )
-        assert x_env.shape == traj.x_m.shape
-        assert np.max(np.abs(x_env - traj.x_m)) <= 1e-9
+    env = _load(task, time_limit=2.0, plant="C2", backend=backend, random=3)
+    for kind in ("ndobc", "ndobc-no-observer", "pid", "constant"):
+        _assert_matches_direct(env, kind, PlantConfig(muscle=muscle_set("C2")), backend, 2.0)
 
 
 def test_hook_under_legacy_euler_step_matches_direct_rollout():
@@ -391,9 +399,18 @@ def test_hook_under_legacy_euler_step_matches_direct_rollout():
     config = PlantConfig(muscle=muscle, integrator="Euler")
     env = _load("sine", time_limit=1.5, plant=config, backend="hook")
     assert env.physics.legacy_step
-    x_env = _positions(env, _policy(env, "pid"))
-    traj = run_closed_loop(make_controller("pid"), env.task.reference, config, backend="hook", duration_s=1.5)
-    assert np.max(np.abs(x_env - traj.x_m)) <= 1e-9
+    for kind in ("pid", "ndobc"):
+        _assert_matches_direct(env, kind, config, "hook", 1.5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_valve_lag_plant_matches_direct_rollout(backend):
+    config = PlantConfig(muscle=muscle_set("C1"), valve_time_constant_s=0.01)
+    env = _load("sine", time_limit=1.0, plant=config, backend=backend)
+    assert env.reset().observation["pressure"][0] == 0.0
+    lagged = env.step([2.0e5]).observation["pressure"][0]
+    assert 0.5 * 2.0e5 < lagged < 2.0e5  # the chamber follows the command with tau = 10 ms
+    _assert_matches_direct(env, "constant", config, backend, 1.0)
 
 
 # -- isolation: two environments with different plants in one process ---------------------------------------
