@@ -44,16 +44,23 @@ TARGETS = {"native/bare": 1.3, "hook/native": 2.5, "batched/rollout": 0.85}
 
 @dataclass
 class BenchLine:
-    """One measurement."""
+    """One measurement: the best wall time of its repetitions, and that run's CPU time."""
 
     key: str
     label: str
     wall_s: float
     steps: int
+    cpu_s: float = math.nan
 
     @property
     def steps_per_s(self) -> float:
+        """Physics steps per wall-clock second."""
         return self.steps / self.wall_s if self.wall_s > 0 else math.nan
+
+    @property
+    def steps_per_cpu_s(self) -> float:
+        """Physics steps per CPU second of this process (all threads)."""
+        return self.steps / self.cpu_s if self.cpu_s > 0 else math.nan
 
 
 @dataclass
@@ -127,13 +134,16 @@ def key_letter(key: str) -> str:
     return _LETTERS.get(key, "?")
 
 
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+def _time(fn: Callable[[], object]) -> tuple[float, float]:
+    """(wall, CPU) seconds of one call."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    fn()
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def _best(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """(wall, CPU) of the fastest of ``repeat`` calls."""
+    return min(_time(fn) for _ in range(repeat))
 
 
 def run_benchmark(
@@ -194,37 +204,30 @@ def run_benchmark(
             step(model, data)
 
     say("(a) bare mj_step loop")
-    lines["bare"] = BenchLine("bare", "bare mj_step loop, constant pressure", _best(bare, repeat), nsteps)
-
+    lines["bare"] = BenchLine("bare", "bare mj_step loop, constant pressure", *_best(bare, repeat), cpu_s=math.nan)
     # (b), (c) our single rollouts
     for key, backend in (("native", "native"), ("hook", "hook")):
         plant = Plant(config, backend=backend)
         say(f"({key_letter(key)}) run_closed_loop on the {backend} path")
-        wall = _best(
+        wall, cpu = _best(
             lambda plant=plant: run_closed_loop(controller, reference, plant=plant, duration_s=duration_s),
             repeat,
         )
-        lines[key] = BenchLine(key, f"run_closed_loop, NDOBC on the sine, {backend} path", wall, nsteps)
+        lines[key] = BenchLine(key, f"run_closed_loop, NDOBC on the sine, {backend} path", wall, nsteps, cpu)
 
-    # (d) batched closed loop, n copies of the plant
-    say(f"(d) batched closed loop, n = {n}")
-    wall = _best(
-        lambda: run_closed_loop_batch(
-            controller, reference, config, n=n, duration_s=duration_s, nthread=nthread
+    # (d), (e) [and (d2), (e2)]: interleaved rounds, so that load changes hit all alike
+    big: dict[str, tuple[str, Callable[[], object]]] = {
+        "batched": (
+            f"run_closed_loop_batch, n = {n}, same plant",
+            lambda: run_closed_loop_batch(
+                controller, reference, config, n=n, duration_s=duration_s, nthread=nthread
+            ),
         ),
-        batch_repeat,
-    )
-    lines["batched"] = BenchLine("batched", f"run_closed_loop_batch, n = {n}, same plant", wall, n * nsteps)
-
-    # (e) open-loop mujoco.rollout, same model and thread count
-    say(f"(e) open-loop mujoco.rollout, n = {n}")
-    lines["rollout"] = BenchLine(
-        "rollout",
-        f"open-loop mujoco.rollout, n = {n}, {nthread} thread(s)",
-        _best(lambda: _open_loop_rollout(model, n, nsteps, nthread, p_hold), batch_repeat),
-        n * nsteps,
-    )
-
+        "rollout": (
+            f"open-loop mujoco.rollout, n = {n}, {nthread} thread(s)",
+            lambda: _open_loop_rollout(model, n, nsteps, nthread, p_hold),
+        ),
+    }
     if extras:
         rng = np.random.default_rng(0)
         scales = rng.uniform(0.9, 1.1, size=(n, 6))
@@ -234,26 +237,21 @@ def run_benchmark(
             )
             for row in scales
         ]
-        say(f"(d2) batched closed loop, n = {n} distinct plants")
-        wall = _best(
-            lambda: run_closed_loop_batch(
-                controller, reference, plants, duration_s=duration_s, nthread=nthread
-            ),
-            batch_repeat,
-        )
-        lines["batched_distinct"] = BenchLine(
-            "batched_distinct",
+        big["batched_distinct"] = (
             f"run_closed_loop_batch, n = {n} distinct plants (+ compile)",
-            wall,
-            n * nsteps,
+            lambda: run_closed_loop_batch(controller, reference, plants, duration_s=duration_s, nthread=nthread),
         )
-        say(f"(e2) open-loop mujoco.batch.Batch.step, n = {n}")
-        lines["batch_open_loop"] = BenchLine(
-            "batch_open_loop",
+        big["batch_open_loop"] = (
             f"open-loop mujoco.batch.Batch.step, n = {n}",
-            _best(lambda: _open_loop_batch(model, n, nsteps, nthread, p_hold), batch_repeat),
-            n * nsteps,
+            lambda: _open_loop_batch(model, n, nsteps, nthread, p_hold),
         )
+    best: dict[str, tuple[float, float]] = {}
+    for r in range(batch_repeat):
+        for key, (label, fn) in big.items():
+            say(f"({key_letter(key)}) {label} [round {r + 1}/{batch_repeat}]")
+            best[key] = min(best.get(key, (math.inf, math.nan)), _time(fn))
+    for key, (label, _fn) in big.items():
+        lines[key] = BenchLine(key, label, best[key][0], n * nsteps, best[key][1])
 
     try:
         load = tuple(round(v, 2) for v in os.getloadavg())

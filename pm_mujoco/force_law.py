@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from .params import MuscleParams
 
-__all__ = ["INFLATING", "DEFLATING", "damping_mode", "muscle_force", "muscle_gain_bias"]
+__all__ = ["DEFLATING", "INFLATING", "damping_mode", "muscle_force", "muscle_gain_bias"]
 
 INFLATING = 1
 DEFLATING = -1

@@ -113,4 +113,3 @@ class MuscleForceHook:
                 yield
             finally:
                 mujoco.set_mjcb_control(previous)
-

@@ -159,9 +159,7 @@ class MuscleParams:
         for name in ("F0", "K1", "B1"):
             object.__setattr__(self, name, check_finite(name, getattr(self, name)))
         for name in ("F1", "K0", "B0"):
-            object.__setattr__(
-                self, name, check_range(name, getattr(self, name), 0.0, low_open=True)
-            )
+            object.__setattr__(self, name, check_range(name, getattr(self, name), 0.0, low_open=True))
         if self.B0d is not None:
             object.__setattr__(self, "B0d", check_range("B0d", self.B0d, 0.0, low_open=True))
         if self.B1d is not None:

@@ -78,8 +78,10 @@ class Plant:
         lo, hi = SLIDER_RANGE_M
         x0 = check_range("x0_m", x0_m, lo, hi, unit="m")
         xd0 = check_range("xd0_m_per_s", xd0_m_per_s, -10.0, 10.0, unit="m/s")
-        p0 = self._pmin if pressure0_pa is None else check_range(
-            "pressure0_pa", pressure0_pa, self._pmin, self._pmax, unit="Pa"
+        p0 = (
+            self._pmin
+            if pressure0_pa is None
+            else check_range("pressure0_pa", pressure0_pa, self._pmin, self._pmax, unit="Pa")
         )
         mujoco.mj_resetData(self.model, self.data)
         self._qpos[0] = x0
@@ -178,7 +180,9 @@ class Plant:
         if self._hook is not None:
             return self._hook.force_n()
         c = self.config
-        return muscle_force(c.muscle, self.pressure_pa, self.x_m, self.xd_m_per_s, tension_only=c.tension_only)
+        return muscle_force(
+            c.muscle, self.pressure_pa, self.x_m, self.xd_m_per_s, tension_only=c.tension_only
+        )
 
     def at_end_stop(self, margin_m: float = 5.0e-4) -> bool:
         """True if the mass is within ``margin_m`` of (or beyond) an end stop."""
@@ -188,6 +192,4 @@ class Plant:
 
     def state(self) -> np.ndarray:
         """Full physics state ``[time, qpos, qvel, act, ctrl]`` as a copy (for analysis)."""
-        return np.concatenate(
-            ([self.data.time], self._qpos, self._qvel, self._act, self._ctrl)
-        ).astype(float)
+        return np.concatenate(([self.data.time], self._qpos, self._qvel, self._act, self._ctrl)).astype(float)

@@ -65,7 +65,7 @@ class StabilityResult:
         return bool(self.spectral_radius < 1.0)
 
 
-class closed_loop_map:  # noqa: N801 - used like a function
+class closed_loop_map:
     """The period map ``Phi`` of a controller and a plant, as a callable on state vectors.
 
     Parameters
@@ -117,7 +117,7 @@ class closed_loop_map:  # noqa: N801 - used like a function
         if self._has_act:
             p.data.act[0] = s[2]
             i = 3
-        c.set_state({**self._fixed, **{k: float(v) for k, v in zip(self._float_keys, s[i:])}})
+        c.set_state({**self._fixed, **{k: float(v) for k, v in zip(self._float_keys, s[i:], strict=True)}})
         xr = self.reference_m
         cmd = c.compute(0.0, float(s[0]), float(s[1]), xr, 0.0, 0.0)
         c.notify_applied(p.set_pressure(cmd))
@@ -201,7 +201,9 @@ def sampled_data_stability(
     phi(s)
     p_op = phi.plant.commanded_pressure_pa
     if not pmin < p_op < pmax:
-        raise RuntimeError(f"sampled_data_stability: the pressure at the operating point is saturated ({p_op:g} Pa)")
+        raise RuntimeError(
+            f"sampled_data_stability: the pressure at the operating point is saturated ({p_op:g} Pa)"
+        )
     jac = _jacobian(phi, s, scales)
     eig = np.linalg.eigvals(jac)
     return StabilityResult(

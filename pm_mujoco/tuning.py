@@ -40,7 +40,14 @@ from .stability import sampled_data_stability
 
 __all__ = [
     "CORNER_SPREAD_LIMIT",
-    "OPERATING_POINTS_M", "RADIUS_LIMIT", "TuningResult", "corner_radii", "corner_rollouts", "scenario_cost", "tune"]
+    "OPERATING_POINTS_M",
+    "RADIUS_LIMIT",
+    "TuningResult",
+    "corner_radii",
+    "corner_rollouts",
+    "scenario_cost",
+    "tune",
+]
 
 #: Largest accepted spectral radius on any corner.
 RADIUS_LIMIT = 0.95
@@ -90,7 +97,9 @@ def corner_radii(make: Callable[[], Controller], config: PlantConfig | None = No
         worst = 0.0
         for xr in OPERATING_POINTS_M:
             try:
-                r = sampled_data_stability(make(), base.replace(muscle=params), reference_m=xr).spectral_radius
+                r = sampled_data_stability(
+                    make(), base.replace(muscle=params), reference_m=xr
+                ).spectral_radius
             except RuntimeError:  # no fixed point / saturated: count as unstable
                 r = math.inf
             worst = max(worst, r)
@@ -103,7 +112,11 @@ def scenario_cost(make: Callable[[], Controller], duration_s: float = 10.0) -> f
     worst = 0.0
     for name in _SETS:
         traj = run_closed_loop(
-            make(), Sine(), PlantConfig(muscle=muscle_set(name)), duration_s=duration_s, on_divergence="return"
+            make(),
+            Sine(),
+            PlantConfig(muscle=muscle_set(name)),
+            duration_s=duration_s,
+            on_divergence="return",
         )
         if traj.diverged:
             return math.inf
@@ -161,7 +174,7 @@ def tune(
     cache: dict[tuple[float, ...], tuple[float, float]] = {}
 
     def gains_of(z: np.ndarray) -> dict[str, float]:
-        return {**fixed, **{n: float(10.0**v) for n, v in zip(names, z)}}
+        return {**fixed, **{n: float(10.0**v) for n, v in zip(names, z, strict=True)}}
 
     def objective(z: np.ndarray) -> float:
         key = tuple(np.round(z, 12))
@@ -183,7 +196,9 @@ def tune(
         return cache[key][0]
 
     z0 = np.log10([start[n] for n in names])
-    minimize(objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5})
+    minimize(
+        objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5}
+    )
     ranked = sorted((v[0], k) for k, v in cache.items() if v[0] < 1.0e3)
     for rejected, (cost, key) in enumerate(ranked[:max_verifications]):
         gains = gains_of(np.array(key))

@@ -5,7 +5,8 @@ Every controller of the comparison (``make_controller("ndobc")``, ``"ndobc-no-ob
 on plant C (Coulomb 2 N, viscous 5 N*s/m) for 10 s, once per sensing condition of
 :mod:`pm_mujoco.sensing`: exact state, position noise (std 5 um), a 10 um encoder, a
 one-sample measurement delay, all three together, and (to separate the causes) the exact
-position with the velocity differenced from it. With noise or the encoder the velocity is the
+position with the velocity differenced from it, and noise or the encoder with the exact
+velocity. With noise or the encoder the velocity is the
 backward difference of the measured position (unfiltered), as on a rig with only a position
 sensor. Cells: RMS of the true
 tracking error over t >= 1 s [mm] (``Trajectory.metrics``); "diverged at t" if the run hit
@@ -35,16 +36,14 @@ def conditions(seed: int = 0) -> dict[str, Sensor | None]:
         "noise 5 um": Sensor(position_noise_std_m=5e-6, seed=seed),
         "encoder 10 um": Sensor(encoder_resolution_m=10e-6, seed=seed),
         "1-sample delay": Sensor(delay_samples=1, seed=seed),
-        "all three": Sensor(
-            position_noise_std_m=5e-6, encoder_resolution_m=10e-6, delay_samples=1, seed=seed
-        ),
+        "all three": Sensor(position_noise_std_m=5e-6, encoder_resolution_m=10e-6, delay_samples=1, seed=seed),
         "differenced velocity": Sensor(velocity="difference", seed=seed),
+        "noise 5 um, exact velocity": Sensor(position_noise_std_m=5e-6, velocity="exact", seed=seed),
+        "encoder 10 um, exact velocity": Sensor(encoder_resolution_m=10e-6, velocity="exact", seed=seed),
     }
 
 
-def sine_rms_mm(
-    kind: str, sensor: Sensor | None, duration_s: float = 10.0
-) -> tuple[str, float | None, float | None]:
+def sine_rms_mm(kind: str, sensor: Sensor | None, duration_s: float = 10.0) -> tuple[str, float | None, float | None]:
     """``(controller name, RMS error over t >= 1 s [mm] or None, divergence time [s] or None)``."""
     controller = make_controller(kind, model=muscle_set("C"))
     traj = run_closed_loop(

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from controllers import NDOBC, make_controller
+from controllers import make_controller
 from pm_mujoco import DivergenceError, PlantConfig, muscle_set
 from pm_mujoco.references import Sine, Step
 from pm_mujoco.rollout import run_closed_loop
@@ -35,7 +35,9 @@ def sine_table():
 def test_ndobc_sine_rms_at_100hz(sine_table, plant_set):
     with_obs = sine_table[("ndobc", plant_set)].rms_mm
     without = sine_table[("ndobc-no-observer", plant_set)].rms_mm
-    print(f"{plant_set}: NDOBC {with_obs:.4f} mm, without observer {without:.4f} mm, ratio {without / with_obs:.1f}")
+    print(
+        f"{plant_set}: NDOBC {with_obs:.4f} mm, without observer {without:.4f} mm, ratio {without / with_obs:.1f}"
+    )
     assert with_obs <= 0.03
     assert without >= 5.0 * with_obs
 
@@ -68,7 +70,9 @@ def test_paper_gains_observer_helps_at_1khz():
         make_controller("ndobc", preset="paper", control_rate_hz=1000.0), Sine(), control_rate_hz=1000.0
     ).metrics()
     without = run_closed_loop(
-        make_controller("ndobc-no-observer", preset="paper", control_rate_hz=1000.0), Sine(), control_rate_hz=1000.0
+        make_controller("ndobc-no-observer", preset="paper", control_rate_hz=1000.0),
+        Sine(),
+        control_rate_hz=1000.0,
     ).metrics()
     assert without.rms_mm >= 5.0 * with_obs.rms_mm
 

@@ -30,7 +30,9 @@ def test_no_mujoco_import_in_controllers():
     Only ``vectorized.py``, the batched numpy twins, may import numpy.
     """
     for path in pathlib.Path(controllers.__file__).parent.glob("*.py"):
-        banned = ("mujoco", "dm_control") if path.name == "vectorized.py" else ("mujoco", "dm_control", "numpy")
+        banned = (
+            ("mujoco", "dm_control") if path.name == "vectorized.py" else ("mujoco", "dm_control", "numpy")
+        )
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):

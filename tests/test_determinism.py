@@ -88,9 +88,7 @@ print(h.hexdigest())
 def test_bit_identical_across_processes():
     sensor = Sensor(position_noise_std_m=5e-6, encoder_resolution_m=1e-5, velocity="exact", seed=11)
     here = _digest(_run("ndobc", sensor=sensor))
-    proc = subprocess.run(
-        [sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=120, check=False
-    )
+    proc = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == here
 
@@ -109,9 +107,7 @@ def test_hook_and_native_closed_loops_are_bit_identical(kind, reference):
 def test_hook_and_native_identical_with_valve_lag_and_friction():
     config = PlantConfig(muscle=muscle_set("C"), valve_time_constant_s=0.002, coulomb_friction_n=5.0)
     a, b = (
-        run_closed_loop(
-            make_controller("pid"), Sine(), config, backend=backend, duration_s=2.0, on_divergence="return"
-        )
+        run_closed_loop(make_controller("pid"), Sine(), config, backend=backend, duration_s=2.0, on_divergence="return")
         for backend in ("native", "hook")
     )
     assert _equal(a, b) and a.diverged == b.diverged

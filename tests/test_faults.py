@@ -40,9 +40,7 @@ def _clean_process(monkeypatch, tmp_path):
 
 def _sine_run(backend: str = "native", plant: str = "C", duration_s: float = 1.0, **kw):
     config = PlantConfig(muscle=muscle_set(plant))
-    return run_closed_loop(
-        make_controller("ndobc"), Sine(), config, backend=backend, duration_s=duration_s, **kw
-    )
+    return run_closed_loop(make_controller("ndobc"), Sine(), config, backend=backend, duration_s=duration_s, **kw)
 
 
 def _same(a, b) -> bool:
@@ -57,9 +55,7 @@ def test_unstable_loop_raises_divergence_error_with_time_and_state():
     """The seed's gains at 100 Hz (DESIGN.md section 3): the safety stop, never NaN results."""
     reference = _sine_run()
     ctrl = make_controller("ndobc", preset="paper")
-    with pytest.raises(
-        DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop"
-    ) as info:
+    with pytest.raises(DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop") as info:
         run_closed_loop(ctrl, Step(), duration_s=2.0)
     err = info.value
     assert 0.0 < err.time_s < 1.0
@@ -114,9 +110,7 @@ def test_numerical_blow_up_mid_run_is_reported_not_silently_reset(backend, value
     assert np.all(np.diff(traj.t_s) > 0)  # no restart at t = 0 appended after the reset
     assert np.all(np.isfinite(traj.x_m)) and np.all(traj.x_m[10:] > 0.001)
     # The same plant, reset by the next run, gives the clean run bit for bit.
-    assert _same(
-        run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0), _sine_run(backend)
-    )
+    assert _same(run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0), _sine_run(backend))
 
 
 # -- an exception inside the force hook --------------------------------------------------------
@@ -139,9 +133,7 @@ def test_exception_in_hook_reaches_the_caller_of_run_closed_loop(monkeypatch, on
 
     monkeypatch.setattr(plant._hook, "force_n", flaky)
     with pytest.raises(_Boom, match="force law failed"):
-        run_closed_loop(
-            make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0, on_divergence=on_divergence
-        )
+        run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0, on_divergence=on_divergence)
     assert calls["n"] == 2000
     assert mujoco.get_mjcb_control() is None
     assert build_model(PlantConfig(), "hook").nu == 1  # compiling would fail with a callback left
@@ -194,19 +186,12 @@ def test_hook_plants_in_two_threads_equal_sequential_runs():
     assert mujoco.get_mjcb_control() is None
 
 
-_LOCK_FIX = (
-    "hold pm_mujoco.hook.hook_lock around every mj_step/mj_forward/compile in the package (Plant.step "
-    "and Plant.forward on the native path, build_model's spec.compile(), the batch's stepping)"
-)
+_LOCK_FIX = "hold pm_mujoco.hook.hook_lock around it, as Plant.step and build_model do"
 
 
-@pytest.mark.xfail(
-    reason="known bug: Plant.step on the native path does not take hook_lock, so a native plant stepped "
-    "in another thread while a hook is installed runs that hook ('Python exception raised'); fix: "
-    + _LOCK_FIX,
-    strict=False,
-)
 def test_native_plant_in_a_thread_is_unaffected_by_a_hook_plant_in_another():
+    """Plant.step on the native path takes the hook's lock: while another thread's hook is installed
+    (process-global), a native mj_step would run that hook ('Python exception raised')."""
     specs = (("hook", "C2"), ("native", "C"))
     seq = [_run_on(p) for p in _plants(*specs)]
     a, b = _plants(*specs)
@@ -216,14 +201,50 @@ def test_native_plant_in_a_thread_is_unaffected_by_a_hook_plant_in_another():
         assert _same(result, expected)
 
 
-@pytest.mark.xfail(
-    reason="known bug: build_model compiles without hook_lock, and MuJoCo refuses to compile while a "
-    "Python callback is installed by another thread ('Python exception raised'); fix: " + _LOCK_FIX,
-    strict=False,
-)
 def test_models_compile_in_a_thread_while_a_hook_plant_runs_in_another():
+    """MuJoCo refuses to compile while a Python callback is installed: build_model takes the lock."""
     (hook_plant,) = _plants(("hook", "C"))
     expected = _run_on(Plant(PlantConfig(), "hook"))
     got = _in_threads(lambda: _run_on(hook_plant), lambda: [build_model(PlantConfig()).nu for _ in range(30)])
     assert not isinstance(got[1], Exception), repr(got[1])
     assert got[1] == [1] * 30 and _same(got[0], expected)
+
+
+def _env_episode(env, steps: int = 100) -> np.ndarray:
+    env.reset()
+    return np.array([env.step([2.0e5]).observation["position"].copy() for _ in range(steps)])
+
+
+@pytest.mark.xfail(
+    reason="known bug: pm_mujoco.suite Physics.step/forward on the native path do not take hook_lock "
+    "(plain super().step); fix: " + _LOCK_FIX,
+    strict=False,
+)
+def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another():
+    from pm_mujoco import suite
+
+    expected = _env_episode(suite.load("sine", {"random": 0}))
+    env = suite.load("sine", {"random": 0})
+    (hook_plant,) = _plants(("hook", "C"))
+    got = _in_threads(lambda: _run_on(hook_plant), lambda: _env_episode(env))
+    assert not isinstance(got[1], Exception), repr(got[1])
+    assert np.array_equal(got[1], expected)
+
+
+@pytest.mark.xfail(
+    reason="known bug: pm_mujoco/batch.py calls mujoco.batch.Batch without hook_lock; while another "
+    "thread's hook is installed every Batch call refuses ('a batch accepts only C callbacks'); fix: hold "
+    "hook_lock around the Batch constructor and its set_models/reset/forward/step calls (verified)",
+    strict=False,
+)
+def test_batched_loop_in_a_thread_while_a_hook_plant_runs_in_another():
+    batch = pytest.importorskip("pm_mujoco.batch")
+
+    def go():
+        return batch.run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, duration_s=2.0)
+
+    expected = go()
+    (hook_plant,) = _plants(("hook", "C"))
+    got = _in_threads(lambda: _run_on(hook_plant), go)
+    assert not isinstance(got[1], Exception), repr(got[1])
+    assert np.array_equal(got[1].x_m, expected.x_m) and not got[1].diverged.any()

@@ -71,17 +71,13 @@ def _sweep_config(**kw):
 def _compare(**kw):
     from pm_mujoco.compare import run_comparison
 
-    return run_comparison(
-        **({"controllers": ("constant",), "tasks": ("random_steps",), "plants": ("C",)} | kw)
-    )
+    return run_comparison(**({"controllers": ("constant",), "tasks": ("random_steps",), "plants": ("C",)} | kw))
 
 
 def _batch(**kw):
     from pm_mujoco.batch import run_closed_loop_batch
 
-    return run_closed_loop_batch(
-        **({"controller": make_controller("ndobc"), "reference": Sine(), "n": 2} | kw)
-    )
+    return run_closed_loop_batch(**({"controller": make_controller("ndobc"), "reference": Sine(), "n": 2} | kw))
 
 
 def _stability(**kw):
@@ -363,9 +359,7 @@ _NONFINITE_TARGETS: list[tuple[str, str, object]] = [
         (
             f"{kind}.compute.{name}",
             name,
-            lambda v, kind=kind, i=i: make_controller(kind).compute(
-                *[v if j == i else 0.01 for j in range(6)]
-            ),
+            lambda v, kind=kind, i=i: make_controller(kind).compute(*[v if j == i else 0.01 for j in range(6)]),
         )
         for kind in ("ndobc", "ndobc-no-observer", "pid", "constant")
         for i, name in enumerate(("t_s", "x_m", "xd_m_per_s", "xr_m", "xrd_m_per_s", "xrdd_m_per_s2"))
@@ -381,9 +375,7 @@ def test_nonfinite_targets_cover_every_float_field():
     assert len(_float_fields(PlantConfig)) == 6 and len(_float_fields(MuscleParams)) == 10
 
 
-@pytest.mark.parametrize(
-    ("target", "param", "call"), _NONFINITE_TARGETS, ids=[t[0] for t in _NONFINITE_TARGETS]
-)
+@pytest.mark.parametrize(("target", "param", "call"), _NONFINITE_TARGETS, ids=[t[0] for t in _NONFINITE_TARGETS])
 @pytest.mark.parametrize("value", [NAN, INF, -INF], ids=["nan", "inf", "-inf"])
 def test_nan_inf_rejected_in_every_float_input(target, param, call, value):
     with pytest.raises(ValueError) as info:
@@ -462,8 +454,7 @@ _ONE_LINE_FIX = (
     "OSError there and print one line, and check output paths before running"
 )
 CLI_GAPS = {
-    "cli-reproduce-out": "reproduce: --out /proc/forbidden -> FileNotFoundError traceback, exit 1. "
-    + _ONE_LINE_FIX,
+    "cli-reproduce-out": "reproduce: --out /proc/forbidden -> FileNotFoundError traceback, exit 1. " + _ONE_LINE_FIX,
     "cli-compare-out": "compare: out.mkdir() unguarded -> FileNotFoundError traceback. " + _ONE_LINE_FIX,
     "cli-compare-seed": (
         "compare --seed -1 -> one line, but 'Seed must be between 0 and 2**32 - 1' does not name "
@@ -569,9 +560,7 @@ def test_property_force_law_matches_an_independent_eq1(p, pressure, x, xd, mode,
         exact = max(exact, Fraction(0))
     b0, b1 = (p.B0, p.B1) if mode == INFLATING else (p.deflation_B0, p.deflation_B1)
     # Error bound of the float evaluation: a few ulps of the sum of the magnitudes of its terms.
-    scale = sum(
-        abs(t) for t in (p.F0, p.F1 * pressure, p.K0 * x, p.K1 * pressure * x, b0 * xd, b1 * pressure * xd)
-    )
+    scale = sum(abs(t) for t in (p.F0, p.F1 * pressure, p.K0 * x, p.K1 * pressure * x, b0 * xd, b1 * pressure * xd))
     assert math.isfinite(got)
     assert abs(Fraction(got) - exact) <= 8 * np.finfo(float).eps * scale
     if tension_only:

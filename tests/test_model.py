@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.resources
 import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -260,15 +258,28 @@ def test_unknown_backend_raises():
 # -- packaging -----------------------------------------------------------------------------------
 
 
-def test_model_path_is_package_data():
-    resource = importlib.resources.files("pm_mujoco.models").joinpath(MODEL_FILENAME)
-    assert resource.is_file()
-    path = model_path()
-    assert path == Path(str(resource))
-    assert path.name == "pneumatic_muscle.xml" and path.is_file()
-    m = mujoco.MjModel.from_xml_string(resource.read_text())
+def test_model_path_is_package_data(tmp_path):
+    """The installed distribution carries the MJCF as package data ``pm_mujoco.models``.
+
+    Run from another directory, so the installed package is imported rather than the checkout
+    (``python -m pytest`` at the repository root puts the source tree first on ``sys.path``).
+    """
+    script = (
+        "import importlib.resources, pathlib, mujoco, pm_mujoco\n"
+        "r = importlib.resources.files('pm_mujoco.models').joinpath('pneumatic_muscle.xml')\n"
+        "assert r.is_file(), r\n"
+        "assert pm_mujoco.model_path() == pathlib.Path(str(r))\n"
+        "m = mujoco.MjModel.from_xml_string(r.read_text())\n"
+        "print(*m.actuator_gainprm[0, :3])\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
     c = params.TABLE1_C
-    assert _prm(m, "actuator_gainprm") == (c["F1"], -c["K1"], -c["B1"])
+    assert tuple(float(v) for v in proc.stdout.split()) == (c["F1"], -c["K1"], -c["B1"])
+    assert model_path().name == MODEL_FILENAME and model_path().is_file()
 
 
 def test_model_loads_from_another_directory(tmp_path):

@@ -1,13 +1,15 @@
 """Soak: one simulated hour of random steps, NDOBC (100hz preset) on plant C2.
 
-360,000 control samples at 100 Hz = 3.6 M RK4 physics steps, about 60 s of wall time on the
-2-core reference machine (56 s measured). Marked ``slow`` but *not* deselected by default, so
+360,000 control samples at 100 Hz = 3.6 M RK4 physics steps: 35-65 s of wall time on the
+2-core reference machine (38 s measured when idle, 64 s while others ran tests). Marked ``slow`` but *not* deselected by default, so
 the default ``pytest`` run (the one CI makes, once) includes it; skip it locally with
 ``-m "not slow"``.
 
-The reference is a seeded random walk of 720 levels held 5 s each, inside [2, 45] mm, with
-steps of at most 15 mm: larger steps (about 25 mm and up) make the 100 Hz preset overshoot
-into an end stop under pressure saturation (the safety stop; see tests/test_faults.py).
+The reference is a seeded random walk of 720 levels held 5 s each, inside [2, 40] mm, with
+steps of at most 15 mm. That envelope was checked step by step on C, C1 and C2 (largest
+position 43.6 mm); beyond it the 100 Hz preset, saturating the pressure, overshoots into the
+safety stop of the end stops: e.g. a 27 mm step (15 -> 42 mm) on all three plants, a 43 mm
+step down, or 30 -> 45 mm on C2 (the stop is at 49.5 mm).
 
 Checked:
 
@@ -17,9 +19,9 @@ Checked:
 * the disturbance estimate does not drift. At the end of each dwell the mass is at rest, so
   the true lumped disturbance is ``w = M*g - f_model(P, x, xd)`` (the model's eq. 1 with
   ``xdd = 0``; it equals ``record_true_disturbance``'s value to 1e-15 there, without the cost
-  of an ``mj_forward`` per sample). ``|w_hat - w| < 0.1 N`` at every dwell end (0.014 N
+  of an ``mj_forward`` per sample). ``|w_hat - w| < 0.1 N`` at every dwell end (0.011 N
   measured) and the mean of ``w_hat - w`` over the last 10 minutes differs from that over
-  the first 10 minutes by less than 0.01 N (3e-4 N measured).
+  the first 10 minutes by less than 0.01 N (5e-4 N measured).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from pm_mujoco.rollout import run_closed_loop
 DURATION_S = 3600.0
 DWELL_S = 5.0
 RATE_HZ = 100.0
-LEVEL_RANGE_M = (0.002, 0.045)
+LEVEL_RANGE_M = (0.002, 0.040)
 MAX_STEP_M = 0.015
 SEED = 20240607
 SETTLED_WINDOW_S = 2.0
@@ -95,10 +97,7 @@ def test_one_simulated_hour_error_bounded_and_estimate_without_drift():
     assert np.max(worst) < SETTLED_MAX_ERROR_M, f"dwell {int(np.argmax(worst))}"
 
     w_rest = np.array(
-        [
-            model.weight_n - muscle_force(model, traj.pressure_pa[i], traj.x_m[i], traj.xd_m_per_s[i])
-            for i in ends
-        ]
+        [model.weight_n - muscle_force(model, traj.pressure_pa[i], traj.x_m[i], traj.xd_m_per_s[i]) for i in ends]
     )
     dw = traj.disturbance_estimate_n[ends] - w_rest
     per_10_min = round(600.0 / DWELL_S)
