@@ -54,8 +54,8 @@ def _check_limits(limits: tuple[float, float]) -> tuple[float, float]:
         raise ValueError(
             f"Parameter `pressure_limits_pa`: must be a (min, max) pair in Pa, got {limits!r}"
         ) from None
-    low = check_finite("pressure_limits_pa[0]", low)
-    high = check_finite("pressure_limits_pa[1]", high)
+    low = check_range("pressure_limits_pa[0]", low, 0.0, 1.0e7, unit="Pa")
+    high = check_range("pressure_limits_pa[1]", high, 0.0, 1.0e7, unit="Pa")
     if not high > low:
         raise ValueError(f"Parameter `pressure_limits_pa`: max must be > min, got ({low!r}, {high!r}) Pa")
     return low, high

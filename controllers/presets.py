@@ -15,7 +15,7 @@
 
 from __future__ import annotations
 
-from pm_mujoco.params import MuscleParams
+from pm_mujoco.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
 from .constant import ConstantPressure
@@ -70,9 +70,8 @@ def make_controller(
     """
     if kind not in CONTROLLER_KINDS:
         raise ValueError(f"Parameter `kind`: must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
-    if control_rate_hz <= 0:
-        raise ValueError(f"Parameter `control_rate_hz`: must be > 0 Hz, got {control_rate_hz!r}")
-    dt = 1.0 / control_rate_hz
+    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    dt = 1.0 / rate
     model = model or MuscleParams()
     gains = dict(gains or {})
     if kind in ("ndobc", "ndobc-no-observer"):
@@ -98,4 +97,4 @@ def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> d
         raise ValueError(
             f"Parameter `gains`: unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}"
         )
-    return {**base, **{k: float(v) for k, v in overrides.items()}}
+    return {**base, **{k: check_finite(k, v) for k, v in overrides.items()}}

@@ -1,6 +1,8 @@
 """Benchmark of the simulation paths, in one run on one model and integrator.
 
-Measured (wall time, best of ``repeat``; steps/s count physics steps of all trajectories):
+Measured (wall time, best of ``repeat``; steps/s count physics steps of all trajectories; the
+CPU time of this process is shown too, as steps per CPU-second, which a busy machine
+disturbs less than wall time):
 
 (a) ``bare``: a Python loop of single ``mujoco.mj_step`` calls, constant pressure (the
     gravity-holding one), ``duration_s`` of simulated time.
@@ -18,7 +20,9 @@ sample of the +-10 % box, one compiled model each; compile time included) and (e
 open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories.
 
 Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, and (d) at least 85 % of (e)'s steps per second.
-Wall times on a shared machine are noisy: the load average is printed with the results.
+(d), (e), (d2), (e2) run in interleaved rounds (``batch_repeat`` of them), so that a change
+of load hits them alike. Wall times on a shared machine are noisy: the load average is
+printed with the results.
 """
 
 from __future__ import annotations
@@ -99,15 +103,22 @@ class BenchResult:
             f"pm-mujoco bench: {s.get('integrator')} at {s.get('timestep_s', 0) * 1e3:g} ms, "
             f"{s.get('duration_s'):g} s simulated, n = {s.get('n')}, {s.get('nthread')} thread(s), "
             f"mujoco {s.get('mujoco')}, {s.get('cpu_count')} CPUs, load average {s.get('load_average')}",
-            f"{'':4}{'path':<62}{'wall [s]':>10}{'steps/s':>12}",
+            f"{'':5}{'path':<62}{'wall [s]':>10}{'steps/s':>12}{'steps/CPU-s':>13}",
         ]
         for key, line in self.lines.items():
-            rows.append(f"({key_letter(key)}) {line.label:<62}{line.wall_s:>10.4f}{line.steps_per_s:>12.4g}")
+            rows.append(
+                f"{'(' + key_letter(key) + ')':<5}{line.label:<62}{line.wall_s:>10.4f}"
+                f"{line.steps_per_s:>12.4g}{line.steps_per_cpu_s:>13.4g}"
+            )
         passed = self.passed()
         for key, value in self.ratios.items():
             op = ">=" if key == "batched/rollout" else "<="
             verdict = "ok" if passed[key] else "MISSED"
             rows.append(f"ratio {key:<16} {value:7.3f}   (target {op} {TARGETS[key]:g}: {verdict})")
+        lines = self.lines
+        if "batched" in lines and "rollout" in lines:
+            cpu_ratio = lines["batched"].steps_per_cpu_s / lines["rollout"].steps_per_cpu_s
+            rows.append(f"      batched/rollout per CPU-second {cpu_ratio:7.3f}   (information: insensitive to load)")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
@@ -204,7 +215,9 @@ def run_benchmark(
             step(model, data)
 
     say("(a) bare mj_step loop")
-    lines["bare"] = BenchLine("bare", "bare mj_step loop, constant pressure", *_best(bare, repeat), cpu_s=math.nan)
+    wall, cpu = _best(bare, repeat)
+    lines["bare"] = BenchLine("bare", "bare mj_step loop, constant pressure", wall, nsteps, cpu)
+
     # (b), (c) our single rollouts
     for key, backend in (("native", "native"), ("hook", "hook")):
         plant = Plant(config, backend=backend)
@@ -219,9 +232,7 @@ def run_benchmark(
     big: dict[str, tuple[str, Callable[[], object]]] = {
         "batched": (
             f"run_closed_loop_batch, n = {n}, same plant",
-            lambda: run_closed_loop_batch(
-                controller, reference, config, n=n, duration_s=duration_s, nthread=nthread
-            ),
+            lambda: run_closed_loop_batch(controller, reference, config, n=n, duration_s=duration_s, nthread=nthread),
         ),
         "rollout": (
             f"open-loop mujoco.rollout, n = {n}, {nthread} thread(s)",
@@ -232,9 +243,7 @@ def run_benchmark(
         rng = np.random.default_rng(0)
         scales = rng.uniform(0.9, 1.1, size=(n, 6))
         plants = [
-            config.replace(
-                muscle=config.muscle.scaled(**dict(zip(COEFFICIENT_NAMES, map(float, row), strict=True)))
-            )
+            config.replace(muscle=config.muscle.scaled(**dict(zip(COEFFICIENT_NAMES, map(float, row), strict=True))))
             for row in scales
         ]
         big["batched_distinct"] = (
@@ -272,9 +281,7 @@ def run_benchmark(
     return BenchResult(lines, settings)
 
 
-def _open_loop_rollout(
-    model, n: int, nsteps: int, nthread: int, pressure_pa: float, chunk: int = 1000
-) -> None:
+def _open_loop_rollout(model, n: int, nsteps: int, nthread: int, pressure_pa: float, chunk: int = 1000) -> None:
     from mujoco import rollout
 
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -315,14 +322,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The benchmark's options (shared by ``pm-mujoco bench`` and ``scripts/bench.py``)."""
     parser.add_argument("--n", type=int, default=1000, help="trajectories of (d) and (e) (default 1000)")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (default 10)")
-    parser.add_argument(
-        "--nthread", type=int, default=None, help="threads of (d), (e) (default min(2, CPUs))"
-    )
+    parser.add_argument("--nthread", type=int, default=None, help="threads of (d), (e) (default min(2, CPUs))")
     parser.add_argument("--repeat", type=int, default=3, help="repetitions of (a)-(c), best kept (default 3)")
     parser.add_argument("--batch-repeat", type=int, default=1, help="repetitions of (d)-(e) (default 1)")
-    parser.add_argument(
-        "--no-extras", action="store_true", help="skip (d2) distinct plants and (e2) Batch.step"
-    )
+    parser.add_argument("--no-extras", action="store_true", help="skip (d2) distinct plants and (e2) Batch.step")
     parser.add_argument("--json", type=Path, default=None, help="also write the results as JSON here")
 
 
@@ -330,9 +333,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     """Run with parsed options; print the report; exit code 0."""
     for name in ("n", "repeat", "batch_repeat"):
         if getattr(args, name) < 1:
-            raise ValueError(
-                f"Parameter `--{name.replace('_', '-')}`: must be >= 1, got {getattr(args, name)}"
-            )
+            raise ValueError(f"Parameter `--{name.replace('_', '-')}`: must be >= 1, got {getattr(args, name)}")
     if not args.duration > 0:
         raise ValueError(f"Parameter `--duration`: must be > 0 s, got {args.duration}")
     if args.nthread is not None and args.nthread < 1:

@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:  # bad input found past argparse: one line, exit 2
         sys.stderr.write(f"pm-mujoco {args.command}: error: {exc}\n")
         return 2
+    except OSError as exc:  # e.g. an --out folder that cannot be created: one line, exit 2
+        sys.stderr.write(f"pm-mujoco {args.command}: error: cannot write output: {exc}\n")
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

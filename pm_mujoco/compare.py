@@ -37,7 +37,7 @@ from controllers import CONTROLLER_KINDS, make_controller
 
 from . import suite
 from .metrics import tracking_metrics
-from .params import PlantConfig
+from .params import PlantConfig, check_seed
 from .policy import ControllerPolicy
 from .references import Reference
 from .rollout import run_closed_loop
@@ -242,6 +242,7 @@ def run_comparison(
     list of Episode
         In the order controller, task, plant (plant fastest).
     """
+    seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
     controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
     tasks = _check_names("tasks", tasks, suite.TASK_NAMES)
     plants = _check_names("plants", plants, PLANTS)

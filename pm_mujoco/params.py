@@ -31,6 +31,7 @@ __all__ = [
     "PlantConfig",
     "check_finite",
     "check_range",
+    "check_seed",
     "corner_params",
     "muscle_set",
 ]
@@ -115,6 +116,22 @@ def check_range(
         u = f" {unit}" if unit else ""
         raise ValueError(f"Parameter `{name}`: must be in {lb}{low:g}, {high:g}{hb}{u}, got {v!r}")
     return v
+
+
+def check_seed(name: str, value, *, allow_none: bool = True, allow_generator: bool = True):
+    """Validate a random seed: an int (not bool) in [0, 2**32 - 1], ``None`` or a numpy generator.
+
+    Returns the value unchanged; raises ``ValueError`` naming ``name`` otherwise.
+    """
+    import numpy as np  # local: params has no hard numpy dependency otherwise
+
+    if value is None and allow_none:
+        return None
+    if allow_generator and isinstance(value, (np.random.RandomState, np.random.Generator)):
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= int(value) <= 2**32 - 1:
+        raise ValueError(f"Parameter `{name}`: must be an int in [0, 2**32 - 1], got {value!r}")
+    return int(value)
 
 
 @dataclass(frozen=True)

@@ -215,11 +215,6 @@ def _env_episode(env, steps: int = 100) -> np.ndarray:
     return np.array([env.step([2.0e5]).observation["position"].copy() for _ in range(steps)])
 
 
-@pytest.mark.xfail(
-    reason="known bug: pm_mujoco.suite Physics.step/forward on the native path do not take hook_lock "
-    "(plain super().step); fix: " + _LOCK_FIX,
-    strict=False,
-)
 def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another():
     from pm_mujoco import suite
 

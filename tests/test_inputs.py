@@ -292,23 +292,7 @@ API_ROWS: dict[str, tuple[str, list]] = {
 }
 
 #: API rows with a known gap: the fix, outside the files of this test suite.
-API_GAPS = {
-    "pressure_limits_pa-negative": "controllers/base.py _check_limits accepts a negative lower limit; fix: "
-    "check_range('pressure_limits_pa[0]', low, 0.0, 1e7, unit='Pa') (same for [1])",
-    "make_controller-rate-nan": (
-        "controllers/presets.py make_controller names `dt_s` for a NaN/inf/str rate; fix: "
-        "rate = check_range('control_rate_hz', control_rate_hz, 0.0, 1e4, low_open=True, unit='Hz')"
-    ),
-    "suite-random": (
-        "pm_mujoco/suite/pneumatic_muscle.py passes `random` to numpy unchecked (-1: 'Seed must be "
-        "between 0 and 2**32 - 1', 1.5: TypeError); fix: in _make_environment accept None, a "
-        "RandomState or an int (not bool) in [0, 2**32 - 1], else ValueError('Parameter `random`: ...')"
-    ),
-    "compare-seed": (
-        "pm_mujoco/compare.py run_comparison passes `seed` to the suite unchecked; fix: validate it "
-        "as an int (not bool) in [0, 2**32 - 1], naming `seed`"
-    ),
-}
+API_GAPS: dict[str, str] = {}  # rows whose fix is pending (xfail with the fix as reason)
 
 
 def _api_params():
@@ -454,12 +438,6 @@ _ONE_LINE_FIX = (
     "OSError there and print one line, and check output paths before running"
 )
 CLI_GAPS = {
-    "cli-reproduce-out": "reproduce: --out /proc/forbidden -> FileNotFoundError traceback, exit 1. " + _ONE_LINE_FIX,
-    "cli-compare-out": "compare: out.mkdir() unguarded -> FileNotFoundError traceback. " + _ONE_LINE_FIX,
-    "cli-compare-seed": (
-        "compare --seed -1 -> one line, but 'Seed must be between 0 and 2**32 - 1' does not name "
-        "--seed; fix: validate the seed in pm_mujoco/compare.py run_comparison"
-    ),
     "cli-bench-duration": "bench --duration inf -> OverflowError traceback; fix in pm_mujoco/bench.py "
     "run_from_args: `if not (math.isfinite(args.duration) and args.duration > 0)`",
     "cli-bench-json": (

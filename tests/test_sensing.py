@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +197,14 @@ def test_imperfect_sensing_tracks_or_stops_cleanly_never_nan(kind, condition):
 def test_sensor_argument_is_checked():
     with pytest.raises(ValueError, match="`sensor`"):
         _run(sensor={"position_noise_std_m": 1e-6})
+
+
+def test_sensing_table_script_prints_the_markdown_table():
+    import runpy
+
+    script = runpy.run_path(str(Path(__file__).resolve().parent.parent / "scripts" / "sensing_table.py"))
+    lines = script["table"](duration_s=1.5).splitlines()
+    assert len(lines) == 2 + 3  # header, rule, one row per controller
+    ncols = len(script["conditions"]()) + 1
+    assert all(line.count("|") == ncols + 1 for line in lines)
+    assert lines[2].startswith("| NDOBC (100hz) | ") and "nan" not in "".join(lines)

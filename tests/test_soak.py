@@ -1,9 +1,9 @@
 """Soak: one simulated hour of random steps, NDOBC (100hz preset) on plant C2.
 
 360,000 control samples at 100 Hz = 3.6 M RK4 physics steps: 35-65 s of wall time on the
-2-core reference machine (38 s measured when idle, 64 s while others ran tests). Marked ``slow`` but *not* deselected by default, so
-the default ``pytest`` run (the one CI makes, once) includes it; skip it locally with
-``-m "not slow"``.
+2-core reference machine (38 s measured when idle, 64 s while others ran tests). Marked
+``slow`` but *not* deselected by default, so the default ``pytest`` run (the one CI makes,
+once) includes it; skip it locally with ``-m "not slow"``.
 
 The reference is a seeded random walk of 720 levels held 5 s each, inside [2, 40] mm, with
 steps of at most 15 mm. That envelope was checked step by step on C, C1 and C2 (largest

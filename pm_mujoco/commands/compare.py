@@ -16,6 +16,8 @@ import time
 import warnings
 from pathlib import Path
 
+from . import prepare_out
+
 __all__ = ["add_parser", "run"]
 
 
@@ -98,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.duration) and 0.0 < args.duration <= 1000.0):
         raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {args.duration!r}")
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
 
     def progress(ep) -> None:
         if not args.quiet:

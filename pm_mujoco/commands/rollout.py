@@ -29,6 +29,7 @@ from ..metrics import TrackingMetrics
 from ..params import PlantConfig, check_range, muscle_set
 from ..references import REFERENCES, make_reference
 from ..rollout import Trajectory, control_substeps, run_closed_loop
+from . import prepare_out
 
 __all__ = ["METRIC_FIELDS", "add_parser", "run"]
 
@@ -172,14 +173,6 @@ def _check_window(duration_s: float, rate_hz: float, t_start_s: float) -> None:
         )
 
 
-def _prepare_out(out: Path) -> Path:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"--out {str(out)!r}: cannot create the directory ({exc.strerror or exc})") from None
-    return out
-
-
 def _write_outputs(traj: Trajectory, out: Path, title: str) -> dict[str, str]:
     from ..plotting import plot_trajectory  # matplotlib only when asked for
 
@@ -241,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
         raise _flagged(exc) from None
     gains = _gains(args.controller, args.preset, args.gain)
     _check_window(duration, rate, t_start)
-    out = _prepare_out(args.out) if args.out is not None else None
+    out = prepare_out(args.out) if args.out is not None else None
 
     uses_preset = args.controller in ("ndobc", "ndobc-no-observer")
     try:

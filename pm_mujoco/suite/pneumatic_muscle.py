@@ -69,9 +69,9 @@ from dm_control.suite import base
 from dm_control.utils import containers, rewards
 from dm_env import specs
 
-from ..hook import MuscleForceHook
+from ..hook import MuscleForceHook, hook_lock
 from ..model import BACKENDS, build_model
-from ..params import MuscleParams, PlantConfig, check_range, muscle_set
+from ..params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
 from ..references import Chirp, Reference, Sine, Step
 from ..rollout import END_STOP_MARGIN_M
 
@@ -235,7 +235,8 @@ class Physics(dm_mujoco.Physics):
         """Advance ``nstep`` physics steps holding the current ``ctrl`` (the pressure [Pa])."""
         hook = self._hook
         if hook is None:
-            super().step(nstep)
+            with hook_lock:  # never step while another thread's hook is installed
+                super().step(nstep)
             return
         hook.set_command(float(self.data.ctrl[0]))
         with hook.installed():
@@ -249,7 +250,8 @@ class Physics(dm_mujoco.Physics):
     def forward(self) -> None:
         """``mj_forward``, with the muscle-force hook installed on the hook path."""
         if self._hook is None:
-            super().forward()
+            with hook_lock:
+                super().forward()
             return
         with self._hook.installed():
             super().forward()
@@ -524,7 +526,7 @@ class Tracking(base.Task):
         control_timestep_s: float = CONTROL_TIMESTEP_S,
         random=None,
     ) -> None:
-        super().__init__(random=random)
+        super().__init__(random=check_seed("random", random))
         if reference is not None and not isinstance(reference, Reference):
             raise ValueError(f"Parameter `reference`: must be a references.Reference, got {reference!r}")
         if not isinstance(normalized_action, bool):
