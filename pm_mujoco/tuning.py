@@ -85,6 +85,15 @@ class TuningResult:
     corner_median_rms_mm: float
     corner_worst_rms_mm: float
 
+    def summary(self) -> str:
+        """A few lines for the terminal: the gains and every number the choice rests on."""
+        return (
+            f"chosen: {self.gains}\n  worst sine RMS over C/C1/C2 {self.cost_mm:.5f} mm, worst corner radius "
+            f"{self.worst_radius:.4f}, {self.evaluations} evaluations, {self.rejected} better candidates "
+            f"rejected in verification\n  64-corner sine rollouts with friction: RMS median "
+            f"{self.corner_median_rms_mm:.4f} mm, worst {self.corner_worst_rms_mm:.4f} mm"
+        )
+
 
 def corner_radii(make: Callable[[], Controller], config: PlantConfig | None = None) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.

@@ -23,12 +23,7 @@ def main() -> int:
     # K=124, Kp=1214, c2=106, which diverged on 3 corners with friction).
     start = {"K": 115.0, "Kp": 1000.0, "c2": 90.0}
     result = tune(factory, start, fixed={"c1": 10.0}, max_evaluations=40, log=lambda s: print(s, flush=True))
-    print(
-        f"\nchosen: {result.gains}\n  worst sine RMS over C/C1/C2 {result.cost_mm:.5f} mm, worst corner radius "
-        f"{result.worst_radius:.4f}, {result.evaluations} evaluations, {result.rejected} better candidates "
-        f"rejected in verification\n  64-corner sine rollouts with friction: RMS median "
-        f"{result.corner_median_rms_mm:.4f} mm, worst {result.corner_worst_rms_mm:.4f} mm"
-    )
+    print("\n" + result.summary())
     return 0
 
 

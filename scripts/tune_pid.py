@@ -22,12 +22,7 @@ def main() -> int:
     # (radius 0.949, all 64 corner rollouts passed, worst sine RMS over C/C1/C2 0.230 mm).
     start = {"kp": 5.39e6, "ki": 4.03e8, "kd": 5.76e4}
     result = tune(factory, start, max_evaluations=40, log=lambda s: print(s, flush=True))
-    print(
-        f"\nchosen: {result.gains}\n  worst sine RMS over C/C1/C2 {result.cost_mm:.5f} mm, worst corner radius "
-        f"{result.worst_radius:.4f}, {result.evaluations} evaluations, {result.rejected} better candidates "
-        f"rejected in verification\n  64-corner sine rollouts with friction: RMS median "
-        f"{result.corner_median_rms_mm:.4f} mm, worst {result.corner_worst_rms_mm:.4f} mm"
-    )
+    print("\n" + result.summary())
     return 0
 
 

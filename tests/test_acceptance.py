@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from controllers import make_controller
+from controllers import NDOBC_PRESETS, PID_GAINS, make_controller
 from pm_mujoco import DivergenceError, PlantConfig, muscle_set
 from pm_mujoco.references import Sine, Step
 from pm_mujoco.rollout import run_closed_loop
 from pm_mujoco.stability import sampled_data_stability
-from pm_mujoco.tuning import OPERATING_POINTS_M, corner_radii
+from pm_mujoco.tuning import CORNER_SPREAD_LIMIT, OPERATING_POINTS_M, RADIUS_LIMIT, corner_radii, tune
 
 SETS = ("C", "C1", "C2")
 
@@ -146,3 +146,26 @@ def test_observer_fed_the_applied_pressure_stays_right_under_saturation():
     assert abs(good.error_m[-1]) < 1e-9
     bad = _saturating_step(feed_applied=False)
     assert abs(bad.error_m[-1]) > 1e-3
+
+
+@pytest.mark.parametrize(
+    ("kind", "fixed"),
+    [("ndobc", {"c1": NDOBC_PRESETS["100hz"]["c1"]}), ("pid", {})],
+)
+def test_shipped_gains_pass_the_tuning_verification(kind, fixed):
+    """Started at the shipped gains, the shared tuning procedure accepts them as they are.
+
+    A short search (so the start point is the best evaluated or close to it) followed by the
+    verification: all 64 corner rollouts with friction stay clear of the end stops and no
+    corner is more than CORNER_SPREAD_LIMIT times worse than the median.
+    """
+    shipped = dict(NDOBC_PRESETS["100hz"]) if kind == "ndobc" else dict(PID_GAINS)
+    start = {k: v for k, v in shipped.items() if k not in fixed}
+
+    def factory(gains):
+        return make_controller(kind, gains=gains)
+
+    result = tune(factory, start, fixed=fixed, max_evaluations=1, max_verifications=1)
+    assert result.gains == pytest.approx(shipped, rel=1e-9)
+    assert result.worst_radius < RADIUS_LIMIT
+    assert result.corner_worst_rms_mm <= CORNER_SPREAD_LIMIT * result.corner_median_rms_mm
