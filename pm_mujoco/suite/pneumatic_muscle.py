@@ -19,8 +19,11 @@ Tasks
 ``sine``
     The seed's ``xr = 0.015*sin(3t) + 0.015`` m.
 ``random_steps``
-    Targets drawn uniformly in [2 mm, 45 mm], each held 1 to 2.5 s (uniform), from the
-    task's ``random`` (a seed gives the same targets every time; each episode draws anew).
+    Targets drawn uniformly in [2 mm, 45 mm] but at most 15 mm from the previous one (the
+    first from the start at 0 mm), each held 1 to 2.5 s (uniform), from the task's ``random``
+    (a seed gives the same targets every time; each episode draws anew). Larger jumps
+    saturate the pressure where the fitted K(P) < 0 (above 263 kPa) and overshoot into the
+    end stops with every shipped controller: the bound keeps the task trackable.
 ``chirp``
     10 mm about 15 mm, the frequency sweeping linearly 0.1 -> 2 Hz over the time limit.
 
@@ -81,6 +84,7 @@ __all__ = [
     "DOMAIN_NAME",
     "OBSERVATION_NAMES",
     "RANDOM_STEP_DWELL_S",
+    "RANDOM_STEP_MAX_JUMP_M",
     "RANDOM_STEP_RANGE_M",
     "REWARD_BOUND_M",
     "REWARD_MARGIN_M",
@@ -110,6 +114,8 @@ REWARD_MARGIN_M = 5.0e-3
 _REWARD_VALUE_AT_MARGIN = 0.1
 #: Range of the ``random_steps`` targets [m].
 RANDOM_STEP_RANGE_M = (0.002, 0.045)
+#: Largest jump between consecutive ``random_steps`` targets (and from the start at 0) [m].
+RANDOM_STEP_MAX_JUMP_M = 0.015
 #: Range of the time each ``random_steps`` target is held [s].
 RANDOM_STEP_DWELL_S = (1.0, 2.5)
 #: Horizon over which ``random_steps`` draws targets when the time limit is infinite [s].
@@ -657,7 +663,8 @@ class Tracking(base.Task):
 class RandomSteps(Tracking):
     """:class:`Tracking` of held random targets, drawn anew each episode from :attr:`random`.
 
-    Targets are uniform in :data:`RANDOM_STEP_RANGE_M`, each held for a time uniform in
+    Targets are uniform in :data:`RANDOM_STEP_RANGE_M` within :data:`RANDOM_STEP_MAX_JUMP_M`
+    of the previous target (the first of the start, 0 m), each held for a time uniform in
     :data:`RANDOM_STEP_DWELL_S`, the first from ``t = 0``; drawn over ``horizon_s`` (the
     last one is then held). The first episode's targets are drawn at construction (so that
     :attr:`reference` and the observation spec exist before the first reset), every later
@@ -673,12 +680,17 @@ class RandomSteps(Tracking):
     def _new_reference(self) -> Reference:
         lo, hi = RANDOM_STEP_RANGE_M
         dmin, dmax = RANDOM_STEP_DWELL_S
-        times, levels = [0.0], [self.random.uniform(lo, hi)]
+        jump = RANDOM_STEP_MAX_JUMP_M
+
+        def draw(previous: float) -> float:
+            return self.random.uniform(max(lo, previous - jump), min(hi, previous + jump))
+
+        times, levels = [0.0], [draw(0.0)]
         t = 0.0
         while True:
             t += self.random.uniform(dmin, dmax)
             if t >= self._horizon:
                 break
             times.append(t)
-            levels.append(self.random.uniform(lo, hi))
+            levels.append(draw(levels[-1]))
         return PiecewiseConstant(tuple(times), tuple(levels))
