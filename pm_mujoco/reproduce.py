@@ -84,6 +84,7 @@ import controllers.presets as presets
 from controllers import Controller
 
 from . import metrics as metrics_module
+from .commands import prepare_out
 from .metrics import TrackingMetrics
 from .params import PlantConfig, check_range, muscle_set
 from .references import Reference, Sine, Step
@@ -409,7 +410,7 @@ def reproduce(
         raise ValueError(f"Parameter `base_config`: must be a PlantConfig, got {type(base).__name__}")
     out = Path(out_dir)
     fig_dir = out / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
+    prepare_out(fig_dir, flag="Parameter `out_dir`:")  # after validation: bad options leave nothing
     stream = None if quiet else (stream if stream is not None else sys.stderr)
 
     scs = scenarios()

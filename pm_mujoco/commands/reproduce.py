@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import prepare_out
-
 __all__ = ["add_parser", "run"]
 
 
@@ -48,7 +46,6 @@ def run(args: argparse.Namespace) -> int:
     """Run the job; print the report's path. Bad values raise ValueError (exit 2 in the CLI)."""
     from pm_mujoco.reproduce import reproduce
 
-    prepare_out(args.out)
     summary = reproduce(args.out, args.duration, formats=args.formats, quiet=args.quiet)
     sys.stdout.write(f"{summary.report}\n")
     return 0
