@@ -69,9 +69,7 @@ class VectorController:
 
     def __init__(self, scalar: Controller, n: int) -> None:
         if type(scalar) is not self.scalar_type:
-            raise ValueError(
-                f"Parameter `scalar`: must be a {self.scalar_type.__name__}, got {type(scalar).__name__}"
-            )
+            raise ValueError(f"Parameter `scalar`: must be a {self.scalar_type.__name__}, got {type(scalar).__name__}")
         self.n = _check_n(n)
         self.name = scalar.name
         self.scalar_repr = repr(scalar)
@@ -332,9 +330,7 @@ class VectorNDOBC(VectorController):
             z_next = self._z + self._dt_s * (self._zd_base + self._zd_gain * self._applied_pa)
             z = np.where(self._started, z_next, -rho)
             w_hat = z + rho
-            zd_base = -c1 * ed - (c2 / m) * (
-                (self._B0 - self._beta - m) * e - (self._B0 - m) * x2 - h0 + w_hat
-            )
+            zd_base = -c1 * ed - (c2 / m) * ((self._B0 - self._beta - m) * e - (self._B0 - m) * x2 - h0 + w_hat)
             zd_gain = -(c2 / m) * h1
             self._z = self._keep(z, self._z, mask)
             self._w_hat = self._keep(w_hat, self._w_hat, mask)
@@ -506,7 +502,5 @@ def vectorize(controller: Controller, n: int) -> VectorController:
     twin = _TWINS.get(type(controller))
     if twin is None:
         known = ", ".join(cls.__name__ for cls in _TWINS)
-        raise ValueError(
-            f"Parameter `controller`: no vectorised twin for {type(controller).__name__}; known: {known}"
-        )
+        raise ValueError(f"Parameter `controller`: no vectorised twin for {type(controller).__name__}; known: {known}")
     return twin.from_scalar(controller, n)  # type: ignore[attr-defined]

@@ -25,7 +25,9 @@ batch is bit-identical to a loop over one ``MjData`` per simulation at any threa
 the controller twins repeat the scalar arithmetic); ``tests/test_batch.py`` checks it.
 
 Only the native path is supported: the hook path computes the force in a process-global
-Python callback, which is not thread-safe and which ``mujoco.batch`` refuses.
+Python callback, which is not thread-safe and which ``mujoco.batch`` refuses. Like
+``Plant.step``, every batch call holds :data:`pm_mujoco.hook.hook_lock`, so a hook-path plant
+stepping in another Python thread never has its callback installed during a batch call.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from controllers import Controller
 from controllers.vectorized import VectorController, vectorize
 
 from .errors import DivergenceError
+from .hook import hook_lock
 from .metrics import TrackingMetrics, step_spec, tracking_metrics
 from .model import build_model
 from .params import SLIDER_RANGE_M, PlantConfig, check_range
@@ -57,9 +60,7 @@ _DIVERGENCE_WARNINGS = [
 ]
 _MSG_WARNING = "MuJoCo detected a diverging simulation (bad qacc/qpos/qvel)"
 _MSG_NONFINITE = "non-finite state"
-_MSG_END_STOP = (
-    "the mass reached an end stop (safety stop: the loop is unstable or the reference is out of reach)"
-)
+_MSG_END_STOP = "the mass reached an end stop (safety stop: the loop is unstable or the reference is out of reach)"
 #: Channels recorded per trajectory, in :class:`~pm_mujoco.rollout.Trajectory` order (no time).
 _CHANNELS = tuple(name for name, _ in _FIELDS if name != "t_s")
 
@@ -188,9 +189,7 @@ def _as_configs(plant_configs, n) -> list[PlantConfig]:
         raise ValueError("Parameter `plant_configs`: must not be empty")
     for i, c in enumerate(configs):
         if not isinstance(c, PlantConfig):
-            raise ValueError(
-                f"Parameter `plant_configs`: item {i} must be a PlantConfig, got {type(c).__name__}"
-            )
+            raise ValueError(f"Parameter `plant_configs`: item {i} must be a PlantConfig, got {type(c).__name__}")
     if n is not None and n != len(configs):
         raise ValueError(f"Parameter `n`: {n!r} differs from len(plant_configs) = {len(configs)}")
     first = configs[0]
@@ -312,8 +311,7 @@ def run_closed_loop_batch(
         vc = vectorize(controller, count)
     else:
         raise ValueError(
-            "Parameter `controller`: must be a controllers.Controller or a VectorController, "
-            f"got {controller!r}"
+            f"Parameter `controller`: must be a controllers.Controller or a VectorController, got {controller!r}"
         )
     refs = _as_references(reference, count)
     dt = configs[0].timestep_s
@@ -342,9 +340,10 @@ def run_closed_loop_batch(
             compiled[c] = build_model(c, "native")
         models.append(compiled[c])
     mj_batch = _batch_module()
-    batch = mj_batch.Batch(models[0], count, nthread=nthread)
-    batch.set_models(models[0] if len(compiled) == 1 else models)
-    batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+    with hook_lock:  # a Python callback installed by another thread would make the batch raise
+        batch = mj_batch.Batch(models[0], count, nthread=nthread)
+        batch.set_models(models[0] if len(compiled) == 1 else models)
+        batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
     qpos = batch.bind("qpos")[:, 0]
     qvel = batch.bind("qvel")[:, 0]
     ctrl = batch.bind("ctrl")[:, 0]
@@ -370,7 +369,8 @@ def run_closed_loop_batch(
     ctrl[:] = pmin
     if act is not None:
         act[:] = pmin
-    batch.forward()
+    with hook_lock:
+        batch.forward()
     vc.reset()
 
     ref_table = _reference_table(refs, period, nsamples)
@@ -428,7 +428,8 @@ def run_closed_loop_batch(
         ids = None if mask is None else np.flatnonzero(alive).astype(np.int32)
         t0 = time.copy()
         try:
-            batch.step(ids, nstep=nsub)
+            with hook_lock:  # as Plant.step: never step while another thread's hook is installed
+                batch.step(ids, nstep=nsub)
         except mj_batch.SimulationError as exc:
             fail(exc.ids, f"MuJoCo raised an error: {batch.error(int(exc.ids[0]))}", t0, x, xd)
         warned = alive & (warning_number[:, _DIVERGENCE_WARNINGS].sum(axis=1) > 0)

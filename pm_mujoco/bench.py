@@ -11,13 +11,15 @@ disturbs less than wall time):
 (c) ``hook``: the same on the Python hook path.
 (d) ``batched``: :func:`pm_mujoco.batch.run_closed_loop_batch`, ``n`` trajectories of the
     same plant (includes compiling it and building the batch).
-(e) ``rollout``: open-loop ``mujoco.rollout`` of ``n`` trajectories of the same model,
-    constant pressure, the same thread count, in calls of 1000 steps into reused output
-    arrays (one call for the whole run would need ~0.5 GB of outputs at n = 1000).
+(e) ``rollout``: open-loop ``mujoco.rollout`` of the same ``n`` trajectories, same model and
+    thread count, replaying the pressures (d) applied (recorded in an untimed run first), so
+    that (d) and (e) simulate the same motion and differ only in closing the loop. Calls of
+    1000 steps into reused output arrays (one call for the whole run would need ~0.5 GB of
+    outputs at n = 1000); the controls are built before timing.
 
 Also, for information: (d2) the batched loop with ``n`` distinct plants (a Monte Carlo
 sample of the +-10 % box, one compiled model each; compile time included) and (e2)
-open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories.
+open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories at constant pressure, one call.
 
 Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, and (d) at least 85 % of (e)'s steps per second.
 (d), (e), (d2), (e2) run in interleaved rounds (``batch_repeat`` of them), so that a change
@@ -191,13 +193,14 @@ def run_benchmark(
     from .params import COEFFICIENT_NAMES, PlantConfig
     from .plant import Plant
     from .references import Sine
-    from .rollout import run_closed_loop
+    from .rollout import control_substeps, run_closed_loop
 
     say = log or (lambda _msg: None)
     nthread = default_nthread() if nthread is None else int(nthread)
     config = PlantConfig()
     dt = config.timestep_s
     nsteps = round(duration_s / dt)
+    nsub = control_substeps(100.0, dt)  # physics steps per control period (the presets run at 100 Hz)
     controller = make_controller("ndobc")
     reference = Sine()
     p_hold = controller.model.holding_pressure_pa(0.0)
@@ -229,14 +232,18 @@ def run_benchmark(
         lines[key] = BenchLine(key, f"run_closed_loop, NDOBC on the sine, {backend} path", wall, nsteps, cpu)
 
     # (d), (e) [and (d2), (e2)]: interleaved rounds, so that load changes hit all alike
+    say(f"(d) recording the pressures of the batched loop for (e), n = {n}")
+    recorded = run_closed_loop_batch(controller, reference, config, n=n, duration_s=duration_s, nthread=nthread)
+    controls = _replay_controls(recorded.pressure_pa[:, :-1], nsub)
+    del recorded
     big: dict[str, tuple[str, Callable[[], object]]] = {
         "batched": (
             f"run_closed_loop_batch, n = {n}, same plant",
             lambda: run_closed_loop_batch(controller, reference, config, n=n, duration_s=duration_s, nthread=nthread),
         ),
         "rollout": (
-            f"open-loop mujoco.rollout, n = {n}, {nthread} thread(s)",
-            lambda: _open_loop_rollout(model, n, nsteps, nthread, p_hold),
+            f"open-loop mujoco.rollout of (d)'s pressures, n = {n}, {nthread} thr.",
+            lambda: _open_loop_rollout(model, controls, nthread),
         ),
     }
     if extras:
@@ -251,7 +258,7 @@ def run_benchmark(
             lambda: run_closed_loop_batch(controller, reference, plants, duration_s=duration_s, nthread=nthread),
         )
         big["batch_open_loop"] = (
-            f"open-loop mujoco.batch.Batch.step, n = {n}",
+            f"open-loop mujoco.batch.Batch.step, const. pressure, n = {n}",
             lambda: _open_loop_batch(model, n, nsteps, nthread, p_hold),
         )
     best: dict[str, tuple[float, float]] = {}
@@ -281,32 +288,36 @@ def run_benchmark(
     return BenchResult(lines, settings)
 
 
-def _open_loop_rollout(model, n: int, nsteps: int, nthread: int, pressure_pa: float, chunk: int = 1000) -> None:
+def _replay_controls(pressures: np.ndarray, nsub: int, chunk_periods: int = 100) -> list[np.ndarray]:
+    """Per-step open-loop controls ``(n, steps, 1)`` of the held ``pressures`` ``(n, periods)``,
+    cut into C-contiguous chunks of ``chunk_periods`` periods (built before timing)."""
+    chunks = []
+    for k0 in range(0, pressures.shape[1], chunk_periods):
+        block = pressures[:, k0 : k0 + chunk_periods]
+        chunks.append(np.ascontiguousarray(np.repeat(block, nsub, axis=1)[:, :, None]))
+    return chunks
+
+
+def _open_loop_rollout(model, controls: list[np.ndarray], nthread: int) -> None:
+    """Open-loop ``mujoco.rollout`` of ``controls`` from rest at x = 0, chained chunk by chunk."""
     from mujoco import rollout
 
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    n = controls[0].shape[0]
     datas = [mujoco.MjData(model) for _ in range(max(1, nthread))]
     nstate = mujoco.mj_stateSize(model, spec)
     state0 = np.empty((n, nstate))
     mujoco.mj_getState(model, datas[0], state0[0], spec)
     state0[:] = state0[0]
-    chunk = min(chunk, nsteps)
-    control = np.full((n, chunk, model.nu), pressure_pa)
-    state = np.empty((n, chunk, nstate))
-    sensordata = np.empty((n, chunk, model.nsensordata))
-    done = 0
+    outputs = {}
     with rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
-        while done < nsteps:
-            k = min(chunk, nsteps - done)
-            if k != chunk:
-                control, state, sensordata = (
-                    control[:, :k].copy(),
-                    state[:, :k].copy(),
-                    sensordata[:, :k].copy(),
-                )
+        for control in controls:
+            steps = control.shape[1]
+            if steps not in outputs:
+                outputs[steps] = (np.empty((n, steps, nstate)), np.empty((n, steps, model.nsensordata)))
+            state, sensordata = outputs[steps]
             pool.rollout(model, datas, state0, control, state=state, sensordata=sensordata)
             state0 = state[:, -1].copy()
-            done += k
 
 
 def _open_loop_batch(model, n: int, nsteps: int, nthread: int, pressure_pa: float) -> None:
@@ -329,15 +340,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="also write the results as JSON here")
 
 
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def run_from_args(args: argparse.Namespace) -> int:
-    """Run with parsed options; print the report; exit code 0."""
+    """Run with parsed options; print the report; exit code 0.
+
+    Raises
+    ------
+    ValueError
+        Bad options, or a ``--json`` path that cannot be written (checked before running).
+    """
     for name in ("n", "repeat", "batch_repeat"):
         if getattr(args, name) < 1:
             raise ValueError(f"Parameter `--{name.replace('_', '-')}`: must be >= 1, got {getattr(args, name)}")
-    if not args.duration > 0:
-        raise ValueError(f"Parameter `--duration`: must be > 0 s, got {args.duration}")
+    if not (math.isfinite(args.duration) and 0.01 <= args.duration <= 1000.0):
+        raise ValueError(f"Parameter `--duration`: must be in [0.01, 1000] s, got {args.duration}")
     if args.nthread is not None and args.nthread < 1:
         raise ValueError(f"Parameter `--nthread`: must be >= 1, got {args.nthread}")
+    if args.json is not None:  # fail now, not after minutes of benchmarking
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            with args.json.open("a"):
+                pass
+        except OSError as exc:
+            raise ValueError(f"--json {str(args.json)!r}: cannot write ({exc.strerror or exc})") from None
     result = run_benchmark(
         n=args.n,
         duration_s=args.duration,
@@ -349,8 +383,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     )
     print(result.format())
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result.to_dict(), indent=1) + "\n")
+        args.json.write_text(json.dumps(_json_safe(result.to_dict()), indent=1, allow_nan=False) + "\n")
     return 0
 
 

@@ -30,9 +30,7 @@ from collections.abc import Callable, Sequence
 
 __all__ = ["DaskExecutor", "dask_available"]
 
-_MISSING = (
-    "the Dask backend needs the optional extra: pip install 'pm-mujoco[distributed]' (dask[distributed])"
-)
+_MISSING = "the Dask backend needs the optional extra: pip install 'pm-mujoco[distributed]' (dask[distributed])"
 
 
 def dask_available() -> bool:
@@ -92,9 +90,7 @@ class DaskExecutor:
         distributed = _distributed()
         kwargs.setdefault("processes", True)
         kwargs.setdefault("dashboard_address", None)
-        cluster = distributed.LocalCluster(
-            n_workers=n_workers, threads_per_worker=threads_per_worker, **kwargs
-        )
+        cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, **kwargs)
         try:
             client = distributed.Client(cluster)
         except BaseException:
@@ -105,9 +101,7 @@ class DaskExecutor:
         self._cluster = cluster
         return self
 
-    def map(
-        self, fn: Callable, tasks: Sequence[dict], progress: Callable[[int], object] | None = None
-    ) -> list:
+    def map(self, fn: Callable, tasks: Sequence[dict], progress: Callable[[int], object] | None = None) -> list:
         """Run ``fn(task)`` for every task on the cluster; results in task order.
 
         ``progress``, if given, is called on the client with each finished task's size

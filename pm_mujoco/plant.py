@@ -57,6 +57,7 @@ class Plant:
         self._ctrl = self.data.ctrl
         self._act = self.data.act
         self._has_lag = self.model.na > 0
+        self._warning_stats = [self.data.warning[w] for w in _DIVERGENCE_WARNINGS]
         self._pmin = self.config.pressure_min_pa
         self._pmax = self.config.pressure_max_pa
         self.reset()
@@ -146,7 +147,7 @@ class Plant:
                 mujoco.mj_forward(self.model, self.data)
 
     def _warning_count(self) -> int:
-        return int(sum(self.data.warning[w].number for w in _DIVERGENCE_WARNINGS))
+        return sum(stat.number for stat in self._warning_stats)
 
     # -- measurements -----------------------------------------------------------------
     @property

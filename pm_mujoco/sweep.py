@@ -192,9 +192,7 @@ def build_cases(config: SweepConfig) -> list[SweepCase]:
     rng = np.random.default_rng(config.seed)
     scales = rng.uniform(1.0 - config.spread, 1.0 + config.spread, size=(config.n_monte_carlo, 6))
     for i, row in enumerate(scales):
-        muscle = base.muscle.scaled(
-            **{name: float(s) for name, s in zip(COEFFICIENT_NAMES, row, strict=True)}
-        )
+        muscle = base.muscle.scaled(**{name: float(s) for name, s in zip(COEFFICIENT_NAMES, row, strict=True)})
         cases.append(SweepCase("monte-carlo", f"mc {i:03d}", base.replace(muscle=muscle)))
     for coulomb in config.coulomb_grid_n:
         for viscous in config.viscous_grid_ns_per_m:

@@ -7,7 +7,7 @@ for PID):
    (:func:`pm_mujoco.stability.sampled_data_stability`) is computed on all 64 corners of the
    box where each Table 1 coefficient is independently +-10 %, at the operating points
    ``OPERATING_POINTS_M`` (2, 15 and 30 mm: the sine's range, where K(P) and B(P) differ); a
-   candidate whose worst radius exceeds ``RADIUS_LIMIT`` (0.95, a margin below 1) is
+   candidate whose worst radius exceeds the radius limit (first 0.95, a margin below 1) is
    penalised out.
 2. **Then best on the scenario.** Among those, minimise the worst sine-tracking RMS [mm]
    (``0.015 sin(3t) + 0.015`` m, 10 s, metrics over t >= 1 s, default friction) over the
@@ -17,9 +17,14 @@ for PID):
 4. **Verified in the full nonlinear simulation.** The linear margin does not see large-signal
    events (with the pressure saturated above 263 kPa, K(P) < 0 and the plant itself runs away
    to an end stop). The evaluated candidates are taken in order of cost and each is rolled
-   out on the sine, with friction, on all 64 corners; the first with no diverged corner and
-   no corner far worse than the rest (worst corner RMS at most ``CORNER_SPREAD_LIMIT`` = 5
-   times the median: a corner near a limit cycle) is the result.
+   out on both seed references (the sine and the 15 mm step), with friction, on all 64
+   corners; the first with no diverged run and, per reference, no corner far worse than the
+   rest (worst corner RMS at most ``CORNER_SPREAD_LIMIT`` = 5 times the median plus
+   ``CORNER_RMS_FLOOR_MM`` = 0.01 mm: a corner near a limit cycle) is the result.
+5. **Backing off the margin.** If none of the best ``max_verifications`` candidates passes,
+   steps 2-4 are repeated from the same start with the next, tighter radius limit of
+   ``RADIUS_LIMITS`` (0.95, 0.90, ..., 0.75): the linear margin is raised until the nonlinear
+   simulation agrees. Every controller goes through the same steps and limits.
 """
 
 from __future__ import annotations
@@ -34,14 +39,16 @@ from scipy.optimize import minimize
 from controllers import Controller
 
 from .params import PlantConfig, corner_params, muscle_set
-from .references import Sine
+from .references import Reference, Sine, Step
 from .rollout import run_closed_loop
 from .stability import sampled_data_stability
 
 __all__ = [
+    "CORNER_RMS_FLOOR_MM",
     "CORNER_SPREAD_LIMIT",
     "OPERATING_POINTS_M",
     "RADIUS_LIMIT",
+    "RADIUS_LIMITS",
     "TuningResult",
     "corner_radii",
     "corner_rollouts",
@@ -49,10 +56,14 @@ __all__ = [
     "tune",
 ]
 
-#: Largest accepted spectral radius on any corner.
+#: Largest accepted spectral radius on any corner (the first limit tried).
 RADIUS_LIMIT = 0.95
+#: The radius limits tried in turn until a candidate passes the nonlinear verification.
+RADIUS_LIMITS = (0.95, 0.90, 0.85, 0.80, 0.75)
 #: Largest accepted ratio of the worst to the median corner RMS in the verification.
 CORNER_SPREAD_LIMIT = 5.0
+#: Absolute allowance added to the spread limit [mm] (step medians can be ~1e-3 mm).
+CORNER_RMS_FLOOR_MM = 0.01
 #: Constant references at which the loop is linearised [m].
 OPERATING_POINTS_M = (0.002, 0.015, 0.030)
 _SETS = ("C", "C1", "C2")
@@ -69,29 +80,37 @@ class TuningResult:
         Worst sine RMS over C, C1, C2 [mm].
     worst_radius : float
         Worst corner spectral radius.
+    radius_limit : float
+        The radius limit under which the result was found.
     evaluations : int
         Nelder-Mead evaluations.
     rejected : int
         Better-cost candidates rejected because a corner rollout diverged.
     corner_median_rms_mm, corner_worst_rms_mm : float
         Sine RMS over the 64 corner rollouts with friction [mm].
+    step_corner_median_rms_mm, step_corner_worst_rms_mm : float
+        The same for the 15 mm step [mm].
     """
 
     gains: dict[str, float]
     cost_mm: float
     worst_radius: float
+    radius_limit: float
     evaluations: int
     rejected: int
     corner_median_rms_mm: float
     corner_worst_rms_mm: float
+    step_corner_median_rms_mm: float
+    step_corner_worst_rms_mm: float
 
     def summary(self) -> str:
         """A few lines for the terminal: the gains and every number the choice rests on."""
         return (
             f"chosen: {self.gains}\n  worst sine RMS over C/C1/C2 {self.cost_mm:.5f} mm, worst corner radius "
-            f"{self.worst_radius:.4f}, {self.evaluations} evaluations, {self.rejected} better candidates "
-            f"rejected in verification\n  64-corner sine rollouts with friction: RMS median "
-            f"{self.corner_median_rms_mm:.4f} mm, worst {self.corner_worst_rms_mm:.4f} mm"
+            f"{self.worst_radius:.4f} (limit {self.radius_limit:.2f}), {self.evaluations} evaluations, "
+            f"{self.rejected} candidates rejected in verification\n  64-corner rollouts with friction: sine RMS median "
+            f"{self.corner_median_rms_mm:.4f} mm, worst {self.corner_worst_rms_mm:.4f} mm; step RMS median "
+            f"{self.step_corner_median_rms_mm:.4g} mm, worst {self.step_corner_worst_rms_mm:.4g} mm"
         )
 
 
@@ -134,32 +153,53 @@ def scenario_cost(make: Callable[[], Controller], duration_s: float = 10.0) -> f
 
 
 def corner_rollouts(
-    make: Callable[[], Controller], duration_s: float = 10.0, stop_at_divergence: bool = False
-) -> list[tuple[str, bool, float]]:
-    """Sine rollouts with friction on all 64 corners: (label, diverged, rms_mm).
+    make: Callable[[], Controller],
+    duration_s: float = 10.0,
+    stop_at_divergence: bool = False,
+    references: Sequence[Reference] = (Sine(),),
+) -> list[tuple[str, str, bool, float]]:
+    """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
-    With ``stop_at_divergence`` the list ends at the first diverged corner.
+    With ``stop_at_divergence`` the list ends at the first diverged run.
     """
     out = []
-    for label, params in corner_params():
-        traj = run_closed_loop(
-            make(), Sine(), PlantConfig(muscle=params), duration_s=duration_s, on_divergence="return"
-        )
-        out.append((label, traj.diverged, math.nan if traj.diverged else traj.metrics().rms_mm))
-        if traj.diverged and stop_at_divergence:
-            break
+    for reference in references:
+        for label, params in corner_params():
+            traj = run_closed_loop(
+                make(), reference, PlantConfig(muscle=params), duration_s=duration_s, on_divergence="return"
+            )
+            rms = math.nan if traj.diverged else traj.metrics().rms_mm
+            out.append((reference.name, label, traj.diverged, rms))
+            if traj.diverged and stop_at_divergence:
+                return out
     return out
+
+
+_VERIFY = (Sine(), Step())
+
+
+def _spread_ok(runs: list[tuple[str, str, bool, float]]) -> tuple[bool, str]:
+    """The spread rule per reference; returns (ok, one-line verdict)."""
+    verdicts, ok = [], True
+    for name in dict.fromkeys(r[0] for r in runs):
+        rms = np.array([r[3] for r in runs if r[0] == name])
+        median, worst = float(np.median(rms)), float(np.max(rms))
+        passed = worst <= CORNER_SPREAD_LIMIT * median + CORNER_RMS_FLOOR_MM
+        ok &= passed
+        verdicts.append(f"{name} median {median:.4g} worst {worst:.4g} mm{'' if passed else ' (spread)'}")
+    return ok, "; ".join(verdicts)
 
 
 def tune(
     factory: Callable[[dict[str, float]], Controller],
     start: dict[str, float],
     *,
-    max_evaluations: int = 120,
+    max_evaluations: int = 40,
     log: Callable[[str], None] | None = None,
     fixed: dict[str, float] | None = None,
     names: Sequence[str] | None = None,
-    max_verifications: int = 40,
+    max_verifications: int = 10,
+    radius_limits: Sequence[float] = RADIUS_LIMITS,
 ) -> TuningResult:
     """Tune the gains ``names`` (default all of ``start``) by the module's procedure.
 
@@ -170,62 +210,87 @@ def tune(
     start : dict
         Starting gains (all > 0).
     max_evaluations : int
-        Nelder-Mead budget.
+        Nelder-Mead budget per radius limit.
     log : callable, optional
-        Receives one progress line per evaluation.
+        Receives one progress line per evaluation and verification.
     fixed : dict, optional
         Gains held constant.
     max_verifications : int
-        How many candidates (best cost first) may be verified by corner rollouts.
+        How many candidates (best cost first) may be verified per radius limit.
+    radius_limits : sequence of float
+        The radius limits tried in turn (largest first); see the module docstring.
+
+    Raises
+    ------
+    RuntimeError
+        If no candidate passes the verification under any radius limit.
     """
     names = list(names or start)
     fixed = dict(fixed or {})
-    cache: dict[tuple[float, ...], tuple[float, float]] = {}
+    radii: dict[tuple[float, ...], float] = {}
+    costs: dict[tuple[float, ...], float] = {}
+    verified: dict[tuple[float, ...], tuple[bool, list]] = {}
 
-    def gains_of(z: np.ndarray) -> dict[str, float]:
-        return {**fixed, **{n: float(10.0**v) for n, v in zip(names, z, strict=True)}}
+    def gains_of(key) -> dict[str, float]:
+        return {**fixed, **{n: float(10.0**v) for n, v in zip(names, key, strict=True)}}
 
-    def objective(z: np.ndarray) -> float:
-        key = tuple(np.round(z, 12))
-        if key not in cache:
-            gains = gains_of(z)
+    def radius_of(key) -> float:
+        if key not in radii:
             try:
-                radius = max(corner_radii(lambda: factory(gains)))
+                radii[key] = max(corner_radii(lambda: factory(gains_of(key))))
             except ValueError:  # gain outside the controller's valid range
-                radius = math.inf
-            if radius >= RADIUS_LIMIT:
-                cost = 1.0e3 + (radius if math.isfinite(radius) else 1.0e3)
-            else:
-                cost = scenario_cost(lambda: factory(gains))
-                cost = cost if math.isfinite(cost) else 2.0e3
-            cache[key] = (cost, radius)
-            if log:
-                shown = ", ".join(f"{n}={gains[n]:.4g}" for n in names)
-                log(f"[{len(cache):3d}] {shown}  worst radius {radius:.4f}  cost {cost:.5g} mm")
-        return cache[key][0]
+                radii[key] = math.inf
+        return radii[key]
 
-    z0 = np.log10([start[n] for n in names])
-    minimize(
-        objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5}
-    )
-    ranked = sorted((v[0], k) for k, v in cache.items() if v[0] < 1.0e3)
-    for rejected, (cost, key) in enumerate(ranked[:max_verifications]):
-        gains = gains_of(np.array(key))
-        runs = corner_rollouts(lambda g=gains: factory(g), stop_at_divergence=True)
-        bad = [label for label, div, _ in runs if div]
-        rms = sorted(r for _, _, r in runs)
-        spread = rms[-1] / float(np.median(rms)) if not bad else math.inf
-        if log:
-            verdict = f"diverged on {bad[0]}" if bad else f"worst/median corner RMS {spread:.2f}"
-            log(f"verify {rejected + 1}: cost {cost:.5g} mm -> {verdict}")
-        if not bad and spread <= CORNER_SPREAD_LIMIT:
+    def cost_of(key) -> float:
+        if key not in costs:
+            cost = scenario_cost(lambda: factory(gains_of(key)))
+            costs[key] = cost if math.isfinite(cost) else 2.0e3
+        return costs[key]
+
+    rejected = 0
+    for limit in radius_limits:
+        evaluated: set[tuple[float, ...]] = set()
+
+        def objective(z: np.ndarray, limit=limit, evaluated=evaluated) -> float:
+            key = tuple(np.round(z, 12))
+            radius = radius_of(key)
+            cost = cost_of(key) if radius < limit else 1.0e3 + (radius if math.isfinite(radius) else 1.0e3)
+            if log and key not in evaluated:
+                shown = ", ".join(f"{n}={gains_of(key)[n]:.4g}" for n in names)
+                log(f"[limit {limit:.2f}] {shown}  worst radius {radius:.4f}  cost {cost:.5g} mm")
+            evaluated.add(key)
+            return cost
+
+        z0 = np.log10([start[n] for n in names])
+        minimize(
+            objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5}
+        )
+        ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
+        for cost, key in ranked[:max_verifications]:
+            if key not in verified:
+                runs = corner_rollouts(lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY)
+                bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
+                ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
+                verified[key] = (ok, runs)
+                if log:
+                    log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {verdict}")
+            ok, runs = verified[key]
+            if not ok:
+                rejected += 1
+                continue
+            sine = [r[3] for r in runs if r[0] == "sine"]
+            step = [r[3] for r in runs if r[0] == "step"]
             return TuningResult(
-                gains=gains,
+                gains=gains_of(key),
                 cost_mm=cost,
-                worst_radius=cache[key][1],
-                evaluations=len(cache),
+                worst_radius=radii[key],
+                radius_limit=limit,
+                evaluations=len(radii),
                 rejected=rejected,
-                corner_median_rms_mm=float(np.median(rms)),
-                corner_worst_rms_mm=rms[-1],
+                corner_median_rms_mm=float(np.median(sine)),
+                corner_worst_rms_mm=float(np.max(sine)),
+                step_corner_median_rms_mm=float(np.median(step)),
+                step_corner_worst_rms_mm=float(np.max(step)),
             )
-    raise RuntimeError(f"tune: none of the {min(len(ranked), max_verifications)} best candidates passed")
+    raise RuntimeError(f"tune: no candidate passed the verification under radius limits {tuple(radius_limits)}")

@@ -1,6 +1,6 @@
 """Re-derive the NDOBC ``100hz`` preset (controllers/presets.py) by pm_mujoco.tuning's procedure.
 
-Usage: ``python scripts/design_100hz_preset.py`` (about 5 minutes on an idle 2-core machine). Prints every
+Usage: ``python scripts/design_100hz_preset.py`` (about 5-15 minutes on an idle 2-core machine). Prints every
 evaluation, the chosen gains, the worst corner radius, and the 64-corner sine rollouts.
 ``c1`` is held at 10: in continuous time it cancels out of the estimate's dynamics
 (d(w_hat)/dt = c2/M (w - w_hat)); only the discretisation sees it.
@@ -18,11 +18,9 @@ def main() -> int:
     def factory(g):
         return NDOBC(dt_s=0.01, **g)
 
-    # Start: the best hand-grid point that passed all 64 corner rollouts in an earlier run
-    # (a 120-evaluation search from K=100, Kp=500, c2=60 ended on the radius limit at
-    # K=124, Kp=1214, c2=106, which diverged on 3 corners with friction).
-    start = {"K": 115.0, "Kp": 1000.0, "c2": 90.0}
-    result = tune(factory, start, fixed={"c1": 10.0}, max_evaluations=40, log=lambda s: print(s, flush=True))
+    # Start: the seed-like damping and stiffness scaled for 100 Hz (see DESIGN.md sec. 3).
+    start = {"K": 100.0, "Kp": 500.0, "c2": 60.0}
+    result = tune(factory, start, fixed={"c1": 10.0}, max_evaluations=100, log=lambda s: print(s, flush=True))
     print("\n" + result.summary())
     return 0
 

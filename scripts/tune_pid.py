@@ -3,7 +3,7 @@
 The same procedure as the NDOBC preset: stable (spectral radius < 0.95) on all 64 corners of
 the +-10 % coefficient box first, then the lowest worst-case sine RMS over C, C1, C2. The PID
 has the set-C gravity-holding pressure as a constant offset and uses the measured velocity for
-its derivative. Usage: ``python scripts/tune_pid.py`` (about 5 minutes on an idle 2-core machine).
+its derivative. Usage: ``python scripts/tune_pid.py`` (about 5-15 minutes on an idle 2-core machine).
 """
 
 from __future__ import annotations
@@ -18,10 +18,9 @@ def main() -> int:
     def factory(g):
         return PID(dt_s=0.01, **g)
 
-    # Start: the optimum of an earlier 120-evaluation search from kp=1e6, ki=1e8, kd=2e4
-    # (radius 0.949, all 64 corner rollouts passed, worst sine RMS over C/C1/C2 0.230 mm).
-    start = {"kp": 5.39e6, "ki": 4.03e8, "kd": 5.76e4}
-    result = tune(factory, start, max_evaluations=40, log=lambda s: print(s, flush=True))
+    # Start: a slow, stable PID (about 1/5 of the set-C-only tuning quoted in DESIGN.md sec. 3).
+    start = {"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}
+    result = tune(factory, start, max_evaluations=100, log=lambda s: print(s, flush=True))
     print("\n" + result.summary())
     return 0
 

@@ -73,9 +73,7 @@ CONTROLLERS = {
     "ndobc": lambda: make_controller("ndobc"),
     "ndobc-no-observer": lambda: make_controller("ndobc-no-observer"),
     "pid": lambda: make_controller("pid"),
-    "pid-filtered": lambda: PID(
-        kp=1.0e6, ki=2.0e7, kd=1.0e4, derivative="filtered", derivative_filter_s=0.02
-    ),
+    "pid-filtered": lambda: PID(kp=1.0e6, ki=2.0e7, kd=1.0e4, derivative="filtered", derivative_filter_s=0.02),
     "pid-measured-lowpass": lambda: PID(kp=1.0e6, ki=2.0e7, kd=1.0e4, derivative_filter_s=0.01),
     "constant": lambda: make_controller("constant"),
 }

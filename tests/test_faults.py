@@ -226,12 +226,6 @@ def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another
     assert np.array_equal(got[1], expected)
 
 
-@pytest.mark.xfail(
-    reason="known bug: pm_mujoco/batch.py calls mujoco.batch.Batch without hook_lock; while another "
-    "thread's hook is installed every Batch call refuses ('a batch accepts only C callbacks'); fix: hold "
-    "hook_lock around the Batch constructor and its set_models/reset/forward/step calls (verified)",
-    strict=False,
-)
 def test_batched_loop_in_a_thread_while_a_hook_plant_runs_in_another():
     batch = pytest.importorskip("pm_mujoco.batch")
 

@@ -437,14 +437,7 @@ _ONE_LINE_FIX = (
     "pm_mujoco/cli.py main() lets OSError (and OverflowError) escape as a traceback; fix: also catch "
     "OSError there and print one line, and check output paths before running"
 )
-CLI_GAPS = {
-    "cli-bench-duration": "bench --duration inf -> OverflowError traceback; fix in pm_mujoco/bench.py "
-    "run_from_args: `if not (math.isfinite(args.duration) and args.duration > 0)`",
-    "cli-bench-json": (
-        "bench --json in an unwritable place fails *after* the benchmark with a traceback; fix in "
-        "pm_mujoco/bench.py run_from_args: mkdir/open the JSON path first, OSError -> ValueError"
-    ),
-}
+CLI_GAPS: dict[str, str] = {}  # rows whose fix is pending (xfail with the fix as reason)
 
 
 def _cli_params():

@@ -97,9 +97,7 @@ def test_small_sweep_worst_case(tmp_path):
         assert row["worst_corner"] == result.cases[worst_corner].label
         # The worst corner, re-run with the scalar loop, gives the same numbers.
         controller = make_controller(cfg.controller_kinds[ci])
-        traj = run_closed_loop(
-            controller, Sine(), result.cases[worst_corner].plant, duration_s=cfg.duration_s
-        )
+        traj = run_closed_loop(controller, Sine(), result.cases[worst_corner].plant, duration_s=cfg.duration_s)
         metrics = traj.metrics(t_start_s=cfg.t_start_s)
         assert metrics.rms_mm == row["worst_corner_rms_mm"]
         assert metrics.max_abs_mm == row["worst_corner_max_mm"]

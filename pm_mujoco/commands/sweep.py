@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from ..sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
+from . import prepare_out
 
 __all__ = ["add_parser", "run"]
 
@@ -68,18 +69,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="K1,K2",
         help=f"controller kinds (default all: {','.join(CONTROLLER_KINDS)})",
     )
-    p.add_argument(
-        "--preset", choices=tuple(NDOBC_PRESETS), default="100hz", help="NDOBC gains (default 100hz)"
-    )
-    p.add_argument(
-        "--references", type=_names, default=("step", "sine"), metavar="R1,R2", help="default step,sine"
-    )
-    p.add_argument(
-        "--spread", type=float, default=0.1, help="half-width of the coefficient box (default 0.1)"
-    )
-    p.add_argument(
-        "--monte-carlo", type=int, default=100, metavar="N", help="Monte Carlo samples (default 100)"
-    )
+    p.add_argument("--preset", choices=tuple(NDOBC_PRESETS), default="100hz", help="NDOBC gains (default 100hz)")
+    p.add_argument("--references", type=_names, default=("step", "sine"), metavar="R1,R2", help="default step,sine")
+    p.add_argument("--spread", type=float, default=0.1, help="half-width of the coefficient box (default 0.1)")
+    p.add_argument("--monte-carlo", type=int, default=100, metavar="N", help="Monte Carlo samples (default 100)")
     p.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
     p.add_argument(
         "--coulomb",
@@ -88,34 +81,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="N,..",
         help="friction grid [N]",
     )
-    p.add_argument(
-        "--viscous", type=_floats, default=(0.0, 5.0, 20.0), metavar="NS/M,..", help="friction grid [N*s/m]"
-    )
+    p.add_argument("--viscous", type=_floats, default=(0.0, 5.0, 20.0), metavar="NS/M,..", help="friction grid [N*s/m]")
     p.add_argument("--duration", type=float, default=10.0, metavar="S", help="run length [s] (default 10)")
     p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate [Hz] (default 100)")
-    p.add_argument(
-        "--t-start", type=float, default=1.0, metavar="S", help="metrics window start [s] (default 1)"
-    )
+    p.add_argument("--t-start", type=float, default=1.0, metavar="S", help="metrics window start [s] (default 1)")
     p.add_argument("--chunk-size", type=int, default=256, metavar="N", help="plants per task (default 256)")
-    p.add_argument(
-        "--nthread", type=int, default=None, help="threads per batched loop (default min(2, CPUs))"
-    )
-    p.add_argument(
-        "--out", type=Path, default=Path("results/sweep"), metavar="DIR", help="default results/sweep"
-    )
+    p.add_argument("--nthread", type=int, default=None, help="threads per batched loop (default min(2, CPUs))")
+    p.add_argument("--out", type=Path, default=Path("results/sweep"), metavar="DIR", help="default results/sweep")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG files")
     progress = p.add_mutually_exclusive_group()
-    progress.add_argument(
-        "--progress", dest="progress", action="store_true", default=None, help="progress bar"
-    )
+    progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress bar")
     progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     dask = p.add_mutually_exclusive_group()
-    dask.add_argument(
-        "--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)"
-    )
-    dask.add_argument(
-        "--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers"
-    )
+    dask.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
+    dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
     p.set_defaults(run=run)
     return p
 
@@ -142,12 +121,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.t_start + 1.0 / args.rate > args.duration + 1e-12:
         raise ValueError(f"--duration {args.duration:g} s leaves fewer than 2 samples at t >= --t-start")
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(
-            f"--out {str(args.out)!r}: cannot create the directory ({exc.strerror or exc})"
-        ) from None
+    prepare_out(args.out)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
 
     executor = None
