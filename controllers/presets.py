@@ -6,11 +6,12 @@
     gains are unstable under a 100 Hz zero-order hold (their continuous closed-loop poles are
     -21 and -886 rad/s) and stable at 1 kHz: see :mod:`pm_mujoco.stability`.
 ``100hz``
-    Gains designed for a 100 Hz zero-order hold by ``scripts/design_100hz_preset.py``:
-    minimise the worst sine RMS over the 64 corners of the +-10 % coefficient box, subject to
-    a sampled-data spectral radius below 0.95 on every corner.
+    Gains designed for a 100 Hz zero-order hold by ``scripts/design_100hz_preset.py`` with the
+    procedure of :mod:`pm_mujoco.tuning` (stable on all 64 corners with a margin, then the
+    best worst-case sine RMS over C/C1/C2, then verified by rollouts with friction on all 64
+    corners, sine and step). Found under the radius limit 0.80 (worst corner radius 0.800).
 ``PID_GAINS``
-    PID gains from ``scripts/tune_pid.py`` (stable on all 64 corners, then best on the sine).
+    PID gains from ``scripts/tune_pid.py``, the same procedure (found under the limit 0.95).
 """
 
 from __future__ import annotations
@@ -27,11 +28,11 @@ __all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "make_controller"]
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N*s/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
     "paper": {"Kp": 500.0, "K": 700.0, "c1": 10.0, "c2": 60.0},
-    "100hz": {"Kp": 1000.0, "K": 115.0, "c1": 10.0, "c2": 90.0},
+    "100hz": {"Kp": 775.410, "K": 110.454, "c1": 10.0, "c2": 75.5571},
 }
 
 #: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m], tuned for 100 Hz.
-PID_GAINS: dict[str, float] = {"kp": 5.857e6, "ki": 4.035e8, "kd": 5.737e4}
+PID_GAINS: dict[str, float] = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}
 
 #: Controller kinds known to :func:`make_controller`.
 CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "constant")

@@ -136,7 +136,8 @@ def test_observer_fed_the_applied_pressure_stays_right_under_saturation():
 
     Fed the pressure actually applied (eq. 17, general form), the estimate equals the true
     lumped disturbance once the transient is over and the step settles; fed its own command
-    (what eq. 25 assumes), the observer winds up and the step misses by millimetres.
+    (what eq. 25 assumes), the estimate stays hundreds of newtons off and the mass swings by
+    millimetres.
     """
     good = _saturating_step(feed_applied=True)
     assert np.sum(good.pressure_cmd_pa > good.pressure_pa) >= 1  # it did saturate
@@ -145,7 +146,10 @@ def test_observer_fed_the_applied_pressure_stays_right_under_saturation():
     assert float(np.max(gap)) < 1e-6
     assert abs(good.error_m[-1]) < 1e-9
     bad = _saturating_step(feed_applied=False)
-    assert abs(bad.error_m[-1]) > 1e-3
+    late_bad = bad.t_s > 3.0
+    bad_gap = np.abs(bad.disturbance_estimate_n[late_bad] - bad.disturbance_true_n[late_bad])
+    assert float(np.max(bad_gap)) > 1.0  # measured: about 640 N
+    assert float(np.max(np.abs(bad.error_m[(bad.t_s > 0.5) & (bad.t_s < 3.0)]))) > 1e-3  # about 21 mm
 
 
 @pytest.mark.parametrize(
