@@ -122,11 +122,14 @@ def _legend(ax) -> None:
     ax.legend(loc="best", fontsize=_STYLE["legend.fontsize"])
 
 
-def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str | None = None) -> Figure:
+def plot_trajectory(
+    traj: Trajectory, path: str | Path | None = None, title: str | None = None, t_start_s: float = 1.0
+) -> Figure:
     """Three stacked panels of one run, sharing the time axis.
 
     1. position ``x`` and reference ``x_r`` [mm];
-    2. tracking error ``e = x - x_r`` [mm];
+    2. tracking error ``e = x - x_r`` [mm], zoomed to the metrics window ``t >= t_start_s``
+       (shaded before it) when the start transient would otherwise hide the tracking error;
     3. applied pressure (solid) and commanded pressure (dashed) [kPa].
 
     A diverged run gets a red vertical line and a "diverged at t=..." annotation.
@@ -139,6 +142,8 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
         Save the figure there (``.png`` at 150 dpi, or ``.svg`` / ``.pdf``).
     title : str, optional
         Figure title (default: the controller name and the reference, from ``traj.meta``).
+    t_start_s : float
+        Start of the metrics window [s] (as in :mod:`pm_mujoco.metrics`), default 1 s.
 
     Returns
     -------
@@ -158,6 +163,7 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
         ax_e.plot(t, 1e3 * traj.error_m, color="C3", label="error $e$")
         ax_e.axhline(0.0, color="0.4", linewidth=0.7)
         ax_e.set_ylabel(_YLABELS["error"])
+        _zoom_to_window(ax_e, t, 1e3 * traj.error_m, t_start_s)
         ax_p.plot(t, 1e-3 * traj.pressure_pa, color="C2", drawstyle="steps-post", label="applied")
         ax_p.plot(
             t,
@@ -176,6 +182,19 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     if path is not None:
         save_figure(fig, path)
     return fig
+
+
+def _zoom_to_window(ax, t: np.ndarray, e_mm: np.ndarray, t_start_s: float) -> None:
+    """Zoom the error axis to ``t >= t_start_s`` if the transient before is > 3x larger."""
+    window = t >= t_start_s
+    if window.sum() < 2 or not np.all(np.isfinite(e_mm)):
+        return
+    inside = float(np.max(np.abs(e_mm[window])))
+    overall = float(np.max(np.abs(e_mm)))
+    if inside <= 0.0 or overall <= 3.0 * inside:
+        return
+    ax.axvspan(float(t[0]), t_start_s, color="0.9", zorder=0, label=f"t < {t_start_s:g} s (clipped)")
+    ax.set_ylim(-1.3 * inside, 1.3 * inside)
 
 
 def plot_comparison(

@@ -183,3 +183,23 @@ def test_comparison_bad_inputs(stable):
         plot_comparison({"a": stable}, what=())
     with pytest.raises(ValueError, match="what"):
         plot_comparison({"a": stable}, what=("error", "error"))
+
+
+def test_error_panel_zooms_to_the_metrics_window(stable):
+    """The start transient (15 mm) must not hide the tracking error after t = 1 s."""
+    fig = plot_trajectory(stable)
+    ax_e = fig.axes[1]
+    e_mm = 1e3 * stable.error_m
+    window = stable.t_s >= 1.0
+    inside = float(abs(e_mm[window]).max())
+    assert float(abs(e_mm).max()) > 3 * inside  # the transient is larger: the zoom applies
+    low, high = ax_e.get_ylim()
+    assert (low, high) == pytest.approx((-1.3 * inside, 1.3 * inside))
+    assert any("clipped" in text.get_text() for text in ax_e.get_legend().get_texts())
+
+
+def test_error_panel_not_zoomed_without_a_large_transient(stable):
+    fig = plot_trajectory(stable, t_start_s=0.0)  # the whole run is the window
+    low, high = fig.axes[1].get_ylim()
+    e_mm = 1e3 * stable.error_m
+    assert low <= float(e_mm.min()) and high >= float(e_mm.max())
