@@ -1,0 +1,53 @@
+"""Every reproduce scenario still gives the trajectory stored before the restructuring.
+
+``tests/fixtures/reproduce_trajectories.npz`` holds the 26 scenarios of ``pm-mujoco
+reproduce`` (10 s each) as they were computed on commit f6a0461, before the control laws and
+the closed loop were each written once (``tests/fixtures/make_reproduce_trajectories.py``).
+The restructuring keeps the floating-point operation order, so positions must agree to
+1e-12 m (and do so bit for bit where the order is kept); a change of behaviour shows here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pm_mujoco.reproduce import reproduce
+
+FIXTURE = Path(__file__).parent / "fixtures" / "reproduce_trajectories.npz"
+X_TOLERANCE_M = 1e-12
+
+
+@pytest.fixture(scope="module")
+def stored():
+    with np.load(FIXTURE) as data:
+        return {key: data[key] for key in data.files}
+
+
+@pytest.fixture(scope="module")
+def now(tmp_path_factory):
+    summary = reproduce(tmp_path_factory.mktemp("regression"), 10.0, formats=("png",), quiet=True)
+    return summary.trajectories
+
+
+def test_fixture_covers_all_26_scenarios(stored, now):
+    ids = {key.split("|")[0] for key in stored}
+    assert len(ids) == 26
+    assert ids == set(now)
+
+
+@pytest.mark.parametrize("channel", ["x_m", "xd_m_per_s", "pressure_pa", "disturbance_estimate_n", "disturbance_true_n"])
+def test_trajectories_match_the_stored_ones(stored, now, channel):
+    worst = 0.0
+    for sid, traj in now.items():
+        old = stored[f"{sid}|{channel}"]
+        new = getattr(traj, channel)
+        assert new.shape == old.shape, f"{sid}: {new.shape} samples, stored {old.shape}"
+        assert np.array_equal(np.isnan(new), np.isnan(old)), sid
+        ok = ~np.isnan(old)
+        worst = max(worst, float(np.max(np.abs(new[ok] - old[ok]), initial=0.0)))
+    # positions to 1e-12 m; the other channels to the same relative precision
+    scale = {"x_m": 1.0, "xd_m_per_s": 10.0, "pressure_pa": 6e5, "disturbance_estimate_n": 1e3, "disturbance_true_n": 1e3}
+    assert worst <= X_TOLERANCE_M * scale[channel], f"{channel}: max deviation {worst:.3g}"
