@@ -15,23 +15,45 @@ observer use the value passed to :meth:`Controller.notify_applied` (not their ow
 as the pressure that acted on the plant during the sample; without the call they assume
 their own clamped command was applied.
 
-The hot path works on plain Python floats and :mod:`math` only.
+Each law is written once
+------------------------
+A controller's law is a plain function (its class attribute :attr:`Controller.law`)::
+
+    law(params, state, x, xd, xr, xrd, xrdd, p_applied) -> (pressure, new_state, events)
+
+``params`` is a named tuple of the gains and the model (fixed at construction), ``state``
+the named tuple of the controller's memory, ``p_applied`` the pressure applied during the
+previous sample [Pa] (NaN before the first), ``pressure`` the *unclamped* command [Pa] and
+``events`` a tuple of bools, one per name of :attr:`Controller.EVENTS`. The function uses
+only arithmetic and :func:`pm_mujoco.lanes.where`, so it runs unchanged on Python floats
+(this class, one lane) and on numpy arrays (:class:`controllers.lanes.ControllerLanes`,
+``N`` lanes, bit-identical lane by lane). The command is then clamped by
+:func:`clamp_command`, also shared by both.
 """
 
 from __future__ import annotations
 
-import abc
 import math
+from typing import Any, ClassVar, NamedTuple
 
+from pm_mujoco.lanes import where
 from pm_mujoco.params import check_finite, check_range
 
-__all__ = ["DEFAULT_PRESSURE_LIMITS_PA", "INPUT_NAMES", "Controller", "raise_non_finite"]
+__all__ = [
+    "DEFAULT_PRESSURE_LIMITS_PA",
+    "INPUT_NAMES",
+    "Controller",
+    "clamp_command",
+    "raise_non_finite",
+]
 
 #: Default supply limits on the commanded gauge pressure [Pa]: a 6 bar valve.
 DEFAULT_PRESSURE_LIMITS_PA = (0.0, 6.0e5)
 
 #: Names (with units) of the arguments of :meth:`Controller.compute`, in order.
 INPUT_NAMES = ("t_s", "x_m", "xd_m_per_s", "xr_m", "xrd_m_per_s", "xrdd_m_per_s2")
+
+_isfinite = math.isfinite
 
 
 def raise_non_finite(*values: float) -> None:
@@ -47,13 +69,26 @@ def raise_non_finite(*values: float) -> None:
     raise ValueError("Parameter `inputs`: must be finite")  # pragma: no cover - unreachable
 
 
+def clamp_command(pressure_pa, p_min_pa: float, p_max_pa: float):
+    """Clamp an unclamped command to ``[p_min_pa, p_max_pa]``; one lane or N.
+
+    Returns
+    -------
+    pressure_pa : float or numpy.ndarray
+        The clamped command [Pa].
+    saturated : bool or numpy.ndarray of bool
+        Where the command was outside the limits.
+    """
+    high = pressure_pa > p_max_pa
+    low = pressure_pa < p_min_pa
+    return where(high, p_max_pa, where(low, p_min_pa, pressure_pa)), high | low
+
+
 def _check_limits(limits: tuple[float, float]) -> tuple[float, float]:
     try:
         low, high = limits
     except (TypeError, ValueError):
-        raise ValueError(
-            f"Parameter `pressure_limits_pa`: must be a (min, max) pair in Pa, got {limits!r}"
-        ) from None
+        raise ValueError(f"Parameter `pressure_limits_pa`: must be a (min, max) pair in Pa, got {limits!r}") from None
     low = check_range("pressure_limits_pa[0]", low, 0.0, 1.0e7, unit="Pa")
     high = check_range("pressure_limits_pa[1]", high, 0.0, 1.0e7, unit="Pa")
     if not high > low:
@@ -61,8 +96,15 @@ def _check_limits(limits: tuple[float, float]) -> tuple[float, float]:
     return low, high
 
 
-class Controller(abc.ABC):
+class _NoState(NamedTuple):
+    """The memory of a controller without any."""
+
+
+class Controller:
     """Abstract PM controller: a sampled map from state and reference to pressure.
+
+    Subclasses set :attr:`law`, :attr:`EVENTS` and ``self._params`` and implement
+    :meth:`initial_state`; the protocol below is common to all.
 
     Parameters
     ----------
@@ -82,8 +124,11 @@ class Controller(abc.ABC):
     flags : dict of str to int
         Per-sample event counters since the last :meth:`reset`. Every controller has
         ``"saturated"`` (samples whose unclamped command was outside
-        ``pressure_limits_pa``); subclasses add their own.
+        ``pressure_limits_pa``), then one per name of :attr:`EVENTS`.
     """
+
+    #: Names of the law's events (beside ``"saturated"``), in the order the law returns them.
+    EVENTS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -92,14 +137,51 @@ class Controller(abc.ABC):
         pressure_limits_pa: tuple[float, float] = DEFAULT_PRESSURE_LIMITS_PA,
         name: str = "controller",
     ) -> None:
+        if type(self) is Controller:
+            raise TypeError("Controller is abstract: use NDOBC, PID, ConstantPressure or a subclass with a law")
         self._dt_s = check_range("dt_s", dt_s, 0.0, 1.0, low_open=True, unit="s")
         self._p_min, self._p_max = _check_limits(pressure_limits_pa)
         if not isinstance(name, str):
             raise ValueError(f"Parameter `name`: must be a str, got {name!r}")
         self.name = name
-        self.flags: dict[str, int] = {"saturated": 0}
+        self.flags: dict[str, int] = {"saturated": 0, **{key: 0 for key in self.EVENTS}}
+        self._params: tuple = ()
+        self._state: tuple = _NoState()
         self._last_command_pa = math.nan
         self._applied_pa = math.nan
+
+    # -- the law (set by subclasses) ---------------------------------------------------
+    @staticmethod
+    def law(params, state, x, xd, xr, xrd, xrdd, p_applied):
+        """The control law: ``(pressure [Pa] unclamped, new state, events)``; see the module docstring.
+
+        A subclass that overrides :meth:`compute` instead (and clamps with :meth:`_finish`)
+        runs on one lane only.
+        """
+        raise NotImplementedError("this controller has no law function: it overrides compute() (one lane only)")
+
+    def initial_state(self) -> tuple:
+        """The law's memory after :meth:`reset` (a named tuple of floats and bools)."""
+        return _NoState()
+
+    @staticmethod
+    def estimate_of(params, state):
+        """The disturbance estimate [N] held in ``state``; NaN for controllers without one."""
+        return math.nan
+
+    @property
+    def params(self) -> tuple:
+        """The law's fixed parameters (a named tuple: gains, model, period, limits)."""
+        return self._params
+
+    def lanes(self, n: int):
+        """``n`` independent lanes of this controller on numpy arrays (same law, same parameters).
+
+        See :class:`controllers.lanes.ControllerLanes`.
+        """
+        from .lanes import ControllerLanes
+
+        return ControllerLanes(self, n)
 
     # -- read-only configuration --------------------------------------------------------
     @property
@@ -129,41 +211,40 @@ class Controller(abc.ABC):
     @property
     def disturbance_estimate_n(self) -> float:
         """Estimate of the lumped disturbance force [N]; ``nan`` if the controller has none."""
-        return math.nan
+        return self.estimate_of(self._params, self._state)
 
     # -- internal state, for analysis (linearisation) and checkpoints ----------------------
-    #: Names of the attributes that carry the controller's memory from one sample to the next.
-    _STATE_ATTRS: tuple[str, ...] = ("_last_command_pa", "_applied_pa")
-
-    def get_state(self) -> dict[str, float]:
+    def get_state(self) -> dict[str, Any]:
         """A copy of the controller's memory between samples (plain floats and bools).
 
-        Together with the plant's state it fully determines the next sample; used by
+        The law's state fields, then ``applied_pa`` and ``last_command_pa``. Together with
+        the plant's state it fully determines the next sample; used by
         :mod:`pm_mujoco.stability` to linearise the sampled-data loop.
         """
-        return {name: getattr(self, name) for name in self._STATE_ATTRS}
+        return {
+            **self._state._asdict(),
+            "applied_pa": self._applied_pa,
+            "last_command_pa": self._last_command_pa,
+        }
 
-    def set_state(self, state: dict[str, float]) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore memory returned by :meth:`get_state` (keys must match exactly)."""
-        if set(state) != set(self._STATE_ATTRS):
-            raise ValueError(
-                f"Parameter `state`: expected keys {sorted(self._STATE_ATTRS)}, got {sorted(state)}"
-            )
-        for name in self._STATE_ATTRS:
-            setattr(self, name, state[name])
+        expected = set(self.get_state())
+        if set(state) != expected:
+            raise ValueError(f"Parameter `state`: expected keys {sorted(expected)}, got {sorted(state)}")
+        self._state = type(self._state)(**{k: state[k] for k in self._state._fields})
+        self._applied_pa = state["applied_pa"]
+        self._last_command_pa = state["last_command_pa"]
 
     # -- protocol ---------------------------------------------------------------------------
     def reset(self) -> None:
-        """Clear all internal state and zero the counters in :attr:`flags`.
-
-        Subclasses extend it (and must call ``super().reset()``).
-        """
+        """Clear all internal state and zero the counters in :attr:`flags`."""
         for key in self.flags:
             self.flags[key] = 0
+        self._state = self.initial_state()
         self._last_command_pa = math.nan
         self._applied_pa = math.nan
 
-    @abc.abstractmethod
     def compute(
         self,
         t_s: float,
@@ -178,7 +259,7 @@ class Controller(abc.ABC):
         Parameters
         ----------
         t_s : float
-            Time of the sample [s].
+            Time of the sample [s]; only checked (the law steps by ``dt_s``).
         x_m, xd_m_per_s : float
             Measured contraction [m] (positive up) and its velocity [m/s].
         xr_m, xrd_m_per_s, xrdd_m_per_s2 : float
@@ -193,7 +274,40 @@ class Controller(abc.ABC):
         ------
         ValueError
             If an input is not finite (the message names it).
+        FloatingPointError
+            If the law gives NaN (only through overflow of huge finite inputs).
         """
+        x = float(x_m)
+        xd = float(xd_m_per_s)
+        xr = float(xr_m)
+        xrd = float(xrd_m_per_s)
+        xrdd = float(xrdd_m_per_s2)
+        if not (
+            _isfinite(x)
+            and _isfinite(xd)
+            and _isfinite(xr)
+            and _isfinite(xrd)
+            and _isfinite(xrdd)
+            and _isfinite(float(t_s))
+        ):
+            raise_non_finite(t_s, x, xd, xr, xrd, xrdd)
+        p, self._state, events = self.law(self._params, self._state, x, xd, xr, xrd, xrdd, self._applied_pa)
+        flags = self.flags
+        for key, hit in zip(self.EVENTS, events, strict=True):
+            if hit:
+                flags[key] += 1
+        return self._finish(p)
+
+    def _finish(self, pressure_pa: float) -> float:
+        """Clamp an unclamped command, count saturation, record it; return it [Pa]."""
+        p, saturated = clamp_command(pressure_pa, self._p_min, self._p_max)
+        if saturated:
+            self.flags["saturated"] += 1
+        elif p != p:
+            raise FloatingPointError(f"{self.name}: the pressure law gave NaN (inputs too large for float arithmetic)")
+        self._last_command_pa = p
+        self._applied_pa = p
+        return p
 
     def notify_applied(self, pressure_pa: float) -> None:
         """Tell the controller which pressure the plant actually applied this sample [Pa].
@@ -207,27 +321,9 @@ class Controller(abc.ABC):
             If ``pressure_pa`` is not finite.
         """
         p = float(pressure_pa)
-        if not math.isfinite(p):
+        if not _isfinite(p):
             check_finite("pressure_pa", p)
         self._applied_pa = p
-
-    # -- helpers for subclasses ---------------------------------------------------------
-    def _finish(self, pressure_pa: float) -> float:
-        """Clamp an unclamped command, count saturation, record it; return it [Pa]."""
-        p = pressure_pa
-        if p > self._p_max:
-            self.flags["saturated"] += 1
-            p = self._p_max
-        elif p < self._p_min:
-            self.flags["saturated"] += 1
-            p = self._p_min
-        elif p != p:  # NaN: only reachable through overflow of huge (finite) inputs
-            raise FloatingPointError(
-                f"{self.name}: the pressure law gave NaN (inputs too large for float arithmetic)"
-            )
-        self._last_command_pa = p
-        self._applied_pa = p
-        return p
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, dt_s={self._dt_s!r})"

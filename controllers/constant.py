@@ -2,19 +2,28 @@
 
 from __future__ import annotations
 
-import math
+from typing import NamedTuple
 
 from pm_mujoco.params import MuscleParams, check_finite, muscle_set
 
-from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller, raise_non_finite
+from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 
-__all__ = ["ConstantPressure"]
+__all__ = ["ConstantPressure", "constant_law"]
 
-_isfinite = math.isfinite
+
+class ConstantParams(NamedTuple):
+    """The fixed parameter of :func:`constant_law`."""
+
+    pressure_pa: float
+
+
+def constant_law(g: ConstantParams, s, x, xd, xr, xrd, xrdd, p_applied):
+    """The configured pressure [Pa], whatever the inputs; no state, no events."""
+    return g.pressure_pa, s, ()
 
 
 class ConstantPressure(Controller):
-    """Command the same gauge pressure at every sample.
+    """Command the same gauge pressure at every sample (law: :func:`constant_law`).
 
     Parameters
     ----------
@@ -29,6 +38,8 @@ class ConstantPressure(Controller):
         Label; default ``"constant"``.
     """
 
+    law = staticmethod(constant_law)
+
     def __init__(
         self,
         pressure_pa: float,
@@ -38,7 +49,7 @@ class ConstantPressure(Controller):
         name: str = "constant",
     ) -> None:
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
-        self._pressure = check_finite("pressure_pa", pressure_pa)
+        self._params = ConstantParams(check_finite("pressure_pa", pressure_pa))
 
     @classmethod
     def holding(cls, model: MuscleParams | None = None, x_m: float = 0.0, **kwargs) -> ConstantPressure:
@@ -54,19 +65,4 @@ class ConstantPressure(Controller):
     @property
     def pressure_pa(self) -> float:
         """The configured (unclamped) pressure [Pa]."""
-        return self._pressure
-
-    def compute(
-        self,
-        t_s: float,
-        x_m: float,
-        xd_m_per_s: float,
-        xr_m: float,
-        xrd_m_per_s: float,
-        xrdd_m_per_s2: float,
-    ) -> float:
-        """The fixed pressure [Pa], clamped; inputs are only checked for finiteness."""
-        values = (t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
-        if not all(_isfinite(float(v)) for v in values):
-            raise_non_finite(*values)
-        return self._finish(self._pressure)
+        return self._params.pressure_pa

@@ -41,17 +41,107 @@ Units of the observer gains: ``rho`` is a force [N]; ``x1 = e`` is in m, and the
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+from pm_mujoco.lanes import where
 from pm_mujoco.params import MuscleParams, check_range, muscle_set
 
-from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller, raise_non_finite
+from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 
-__all__ = ["NDOBC", "eq25_zdot"]
-
-_isfinite = math.isfinite
+__all__ = ["NDOBC", "NDOBCParams", "NDOBCState", "NoObserverState", "eq25_zdot", "h0_h1", "ndobc_law"]
 
 #: Default lower bound on the law's denominator H1, as a fraction of the model's F1.
 H1_MIN_FRACTION_OF_F1 = 0.25
+
+
+class NDOBCParams(NamedTuple):
+    """The fixed parameters of :func:`ndobc_law` (model coefficients in SI, gains, period)."""
+
+    M: float  #: model mass [kg]
+    B0: float  #: [N*s/m]
+    B1: float  #: [N*s/(m*Pa)]
+    K0: float  #: [N/m]
+    K1: float  #: [N/(m*Pa)]
+    F1: float  #: [N/Pa]
+    mg_minus_f0: float  #: M*g - F0 [N]
+    Kp: float  #: position gain [N/m]
+    K: float  #: velocity gain [N*s/m]
+    c1: float  #: observer gain [N/m]
+    c2: float  #: observer gain [N*s/m]
+    beta: float  #: K0 + Kp [N/m]
+    h1_min: float  #: lower bound on the denominator H1 [N/Pa]
+    dt_s: float  #: control period [s]
+    use_observer: bool
+
+
+class NDOBCState(NamedTuple):
+    """The memory of :func:`ndobc_law` between samples."""
+
+    started: bool  #: a sample has been computed since the reset
+    z: float  #: observer state [N] (NaN before the first sample)
+    w_hat: float  #: disturbance estimate [N]
+    zd_base: float  #: dz/dt of the last sample without its pressure term [N/s]
+    zd_gain: float  #: dz/dt's factor on the applied pressure [N/(s*Pa)]
+
+
+class NoObserverState(NamedTuple):
+    """The memory of :func:`ndobc_law` without observer: only whether it has started."""
+
+    started: bool
+
+
+_STARTED_WITHOUT_OBSERVER = NoObserverState(True)
+
+
+def h0_h1(g: NDOBCParams, x, xd, xr, xrd, xrdd):
+    """The law's ``H0`` [N] and ``H1`` [N/Pa] (eq. 24's numerator terms and denominator)."""
+    h0 = g.M * xrdd + g.B0 * xrd + g.K0 * xr + g.mg_minus_f0 - g.Kp * (x - xr)
+    h1 = g.F1 - g.B1 * xd - g.K1 * x
+    return h0, h1
+
+
+def ndobc_law(g: NDOBCParams, s: NDOBCState, x, xd, xr, xrd, xrdd, p_applied):
+    """Eq. 24 with the eq. 17 observer for one sample; one lane (floats) or N (arrays).
+
+    Parameters
+    ----------
+    g : NDOBCParams
+    s : NDOBCState
+        The memory after the previous sample.
+    x, xd : float or ndarray
+        Measured contraction [m] and velocity [m/s].
+    xr, xrd, xrdd : float or ndarray
+        Reference [m, m/s, m/s^2].
+    p_applied : float or ndarray
+        The pressure applied during the previous sample [Pa] (unused at the first).
+
+    Returns
+    -------
+    pressure : float or ndarray
+        The unclamped command [Pa].
+    state : NDOBCState
+    events : (h1_clamped,)
+        Whether the denominator ``H1`` was clamped at ``h1_min``.
+    """
+    m = g.M
+    e = x - xr
+    ed = xd - xrd
+    h0, h1 = h0_h1(g, x, xd, xr, xrd, xrdd)
+    if g.use_observer:
+        c1 = g.c1
+        c2 = g.c2
+        x2 = ed + e
+        rho = c1 * e + c2 * x2
+        # z_k = z_{k-1} + dt * zd_{k-1}, with zd_{k-1} = zd_base + zd_gain * P_applied_{k-1}
+        z = where(s.started, s.z + g.dt_s * (s.zd_base + s.zd_gain * p_applied), -rho)
+        w_hat = z + rho
+        zd_base = -c1 * ed - (c2 / m) * ((g.B0 - g.beta - m) * e - (g.B0 - m) * x2 - h0 + w_hat)
+        state = NDOBCState(True, z, w_hat, zd_base, -(c2 / m) * h1)
+    else:
+        w_hat = 0.0
+        state = _STARTED_WITHOUT_OBSERVER
+    clamped = h1 < g.h1_min
+    return (h0 - g.K * ed - w_hat) / where(clamped, g.h1_min, h1), state, (clamped,)
 
 
 def eq25_zdot(
@@ -97,6 +187,8 @@ def eq25_zdot(
 class NDOBC(Controller):
     """Seed NDOBC (eq. 24 with the eq. 17 observer), or the same law without observer.
 
+    The law is :func:`ndobc_law`; this class validates the parameters and keeps the state.
+
     Parameters
     ----------
     model : MuscleParams, optional
@@ -128,7 +220,7 @@ class NDOBC(Controller):
         only acts outside the model's range (below about ``x = -9.5 mm`` at rest).
         Each clamped sample increments ``flags["h1_clamped"]``.
     name : str, optional
-        Default ``"NDOBC"``, or ``"NDOBC w/o NDO"`` without observer.
+        Default ``"NDOBC"``, or ``"NDOBC without observer"``.
 
     Notes
     -----
@@ -138,7 +230,8 @@ class NDOBC(Controller):
     denominator is clamped.
     """
 
-    _STATE_ATTRS = ("_started", "_z", "_w_hat", "_zd_base", "_zd_gain", "_applied_pa", "_last_command_pa")
+    law = staticmethod(ndobc_law)
+    EVENTS = ("h1_clamped",)
 
     def __init__(
         self,
@@ -161,48 +254,63 @@ class NDOBC(Controller):
         if not isinstance(use_observer, bool):
             raise ValueError(f"Parameter `use_observer`: must be a bool, got {use_observer!r}")
         if name is None:
-            name = "NDOBC" if use_observer else "NDOBC w/o NDO"
+            name = "NDOBC" if use_observer else "NDOBC without observer"
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
-        if not use_observer:  # the observer's memory is unused (z stays nan): not state
-            self._STATE_ATTRS = ("_started", "_applied_pa", "_last_command_pa")
         self._model = model
-        self._use_observer = use_observer
-        self._Kp = check_range("Kp", Kp, 0.0, unit="N/m")
-        self._K = check_range("K", K, 0.0, unit="N*s/m")
+        Kp = check_range("Kp", Kp, 0.0, unit="N/m")
+        K = check_range("K", K, 0.0, unit="N*s/m")
         m = model.mass_kg
+        c1_v = c2_v = math.nan
         if use_observer or c1 is not None:
             if c1 is None:
                 raise ValueError("Parameter `c1`: required when use_observer=True (N/m, > 0)")
-            self._c1 = check_range("c1", c1, 0.0, low_open=True, unit="N/m")
-        else:
-            self._c1 = math.nan
+            c1_v = check_range("c1", c1, 0.0, low_open=True, unit="N/m")
         if use_observer or c2 is not None:
             if c2 is None:
                 raise ValueError("Parameter `c2`: required when use_observer=True (N*s/m, > 0)")
-            self._c2 = check_range("c2", c2, 0.0, low_open=True, unit="N*s/m")
-            ratio = self._c2 * self._dt_s / m
+            c2_v = check_range("c2", c2, 0.0, low_open=True, unit="N*s/m")
+            ratio = c2_v * self.dt_s / m
             if not ratio < 2.0:
                 raise ValueError(
                     f"Parameter `c2`: the forward-Euler observer is stable only for c2*dt_s/M < 2 "
-                    f"(over-damped below 1), i.e. c2 < {2.0 * m / self._dt_s:g} N*s/m at "
-                    f"dt_s={self._dt_s:g} s, M={m:g} kg; got c2={self._c2!r} (c2*dt_s/M = {ratio:.3g})"
+                    f"(over-damped below 1), i.e. c2 < {2.0 * m / self.dt_s:g} N*s/m at "
+                    f"dt_s={self.dt_s:g} s, M={m:g} kg; got c2={c2_v!r} (c2*dt_s/M = {ratio:.3g})"
                 )
-        else:
-            self._c2 = math.nan
         if h1_min is None:
             h1_min = H1_MIN_FRACTION_OF_F1 * model.F1
-        self._h1_min = check_range("h1_min", h1_min, 0.0, low_open=True, unit="N/Pa")
-        self._beta = model.K0 + self._Kp
-        # Cached plain floats for the hot path.
-        self._M = m
-        self._B0 = model.B0
-        self._B1 = model.B1
-        self._K0 = model.K0
-        self._K1 = model.K1
-        self._F1 = model.F1
-        self._mg_minus_f0 = model.weight_n - model.F0
-        self.flags["h1_clamped"] = 0
+        h1_min = check_range("h1_min", h1_min, 0.0, low_open=True, unit="N/Pa")
+        self._params = NDOBCParams(
+            M=m,
+            B0=model.B0,
+            B1=model.B1,
+            K0=model.K0,
+            K1=model.K1,
+            F1=model.F1,
+            mg_minus_f0=model.weight_n - model.F0,
+            Kp=Kp,
+            K=K,
+            c1=c1_v,
+            c2=c2_v,
+            beta=model.K0 + Kp,
+            h1_min=h1_min,
+            dt_s=self.dt_s,
+            use_observer=use_observer,
+        )
         self.reset()
+
+    def initial_state(self) -> NDOBCState | NoObserverState:
+        """Not started, ``z`` NaN (set to ``-rho`` at the first sample), ``w_hat = 0``.
+
+        Without observer only ``started``: the observer's memory would be unused.
+        """
+        if not self._params.use_observer:
+            return NoObserverState(False)
+        return NDOBCState(False, math.nan, 0.0, 0.0, 0.0)
+
+    @staticmethod
+    def estimate_of(params: NDOBCParams, state: NDOBCState):
+        """``w_hat`` [N] (0 before the first sample); NaN without observer."""
+        return state.w_hat if params.use_observer else math.nan
 
     # -- configuration ------------------------------------------------------------------
     @property
@@ -213,118 +321,48 @@ class NDOBC(Controller):
     @property
     def use_observer(self) -> bool:
         """Whether the disturbance observer is active."""
-        return self._use_observer
+        return self._params.use_observer
 
     @property
     def Kp(self) -> float:
         """Position gain [N/m]."""
-        return self._Kp
+        return self._params.Kp
 
     @property
     def K(self) -> float:
         """Velocity gain [N*s/m]."""
-        return self._K
+        return self._params.K
 
     @property
     def c1(self) -> float:
         """Observer gain on ``x1 = e`` [N/m] (``nan`` if not given without observer)."""
-        return self._c1
+        return self._params.c1
 
     @property
     def c2(self) -> float:
         """Observer gain on ``x2 = ed + e`` [N*s/m] (``nan`` if not given without observer)."""
-        return self._c2
+        return self._params.c2
 
     @property
     def beta(self) -> float:
         """``K0 + Kp`` [N/m]."""
-        return self._beta
+        return self._params.beta
 
     @property
     def h1_min(self) -> float:
         """Lower bound on the law's denominator ``H1`` [N/Pa]."""
-        return self._h1_min
+        return self._params.h1_min
 
     @property
     def observer_time_constant_s(self) -> float:
         """Continuous-time time constant of the estimate, ``M/c2`` [s] (``nan`` without)."""
-        return self._M / self._c2
+        return self._params.M / self._params.c2
 
     # -- state ----------------------------------------------------------------------------
     @property
-    def disturbance_estimate_n(self) -> float:
-        """The latest ``w_hat`` [N] (0 before the first sample); ``nan`` without observer."""
-        return self._w_hat if self._use_observer else math.nan
-
-    @property
     def observer_state(self) -> float:
         """The observer's ``z`` [N] after the latest sample; ``nan`` before the first one."""
-        return self._z
-
-    def reset(self) -> None:
-        """Clear the observer and the counters; the next sample re-initialises ``z``."""
-        super().reset()
-        self._started = False
-        self._z = math.nan
-        self._w_hat = 0.0
-        self._zd_base = 0.0
-        self._zd_gain = 0.0
-
-    # -- the law ---------------------------------------------------------------------------
-    def compute(
-        self,
-        t_s: float,
-        x_m: float,
-        xd_m_per_s: float,
-        xr_m: float,
-        xrd_m_per_s: float,
-        xrdd_m_per_s2: float,
-    ) -> float:
-        """Eq. 24 pressure for one sample [Pa], clamped; see :meth:`Controller.compute`."""
-        x = float(x_m)
-        xd = float(xd_m_per_s)
-        xr = float(xr_m)
-        xrd = float(xrd_m_per_s)
-        xrdd = float(xrdd_m_per_s2)
-        if not (
-            _isfinite(x)
-            and _isfinite(xd)
-            and _isfinite(xr)
-            and _isfinite(xrd)
-            and _isfinite(xrdd)
-            and _isfinite(float(t_s))
-        ):
-            raise_non_finite(t_s, x, xd, xr, xrd, xrdd)
-        m = self._M
-        e = x - xr
-        ed = xd - xrd
-        h0 = m * xrdd + self._B0 * xrd + self._K0 * xr + self._mg_minus_f0 - self._Kp * e
-        h1 = self._F1 - self._B1 * xd - self._K1 * x
-        if self._use_observer:
-            c1 = self._c1
-            c2 = self._c2
-            x2 = ed + e
-            rho = c1 * e + c2 * x2
-            if self._started:
-                z = self._z + self._dt_s * (self._zd_base + self._zd_gain * self._applied_pa)
-            else:
-                z = -rho
-            w_hat = z + rho
-            self._z = z
-            self._w_hat = w_hat
-            # zd_k = zd_base + zd_gain * P_applied_k, finished at the next sample.
-            self._zd_base = -c1 * ed - (c2 / m) * (
-                (self._B0 - self._beta - m) * e - (self._B0 - m) * x2 - h0 + w_hat
-            )
-            self._zd_gain = -(c2 / m) * h1
-        else:
-            w_hat = 0.0
-        self._started = True
-        den = h1
-        if den < self._h1_min:
-            den = self._h1_min
-            self.flags["h1_clamped"] += 1
-        return self._finish((h0 - self._K * ed - w_hat) / den)
+        return getattr(self._state, "z", math.nan)
 
     # -- helpers for analysis and tests --------------------------------------------------
     def law_pressure_pa(
@@ -338,8 +376,8 @@ class NDOBC(Controller):
     ) -> float:
         """Unclamped eq. 24 with the unclamped ``H1`` [Pa]; no state change, no flags."""
         ed = xd_m_per_s - xrd_m_per_s
-        h0, h1 = self._h0_h1(x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
-        return (h0 - self._K * ed - w_hat_n) / h1
+        h0, h1 = h0_h1(self._params, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
+        return (h0 - self._params.K * ed - w_hat_n) / h1
 
     def general_zdot(
         self,
@@ -356,29 +394,16 @@ class NDOBC(Controller):
         Pure function of its arguments and the controller's configuration (requires
         ``c1``, ``c2``); this is what ``compute()`` integrates.
         """
-        m = self._M
+        g = self._params
+        m = g.M
         x1 = x_m - xr_m
         ed = xd_m_per_s - xrd_m_per_s
         x2 = ed + x1
-        h0, h1 = self._h0_h1(x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
-        a2 = ((self._B0 - self._beta - m) * x1 - (self._B0 - m) * x2 - h0 + h1 * pressure_pa) / m
-        return -self._c1 * ed - self._c2 * (a2 + w_hat_n / m)
+        h0, h1 = h0_h1(self._params, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
+        a2 = ((g.B0 - g.beta - m) * x1 - (g.B0 - m) * x2 - h0 + h1 * pressure_pa) / m
+        return -g.c1 * ed - g.c2 * (a2 + w_hat_n / m)
 
     def eq25_zdot(self, e_m: float, ed_m_per_s: float) -> float:
         """:func:`eq25_zdot` with this controller's model and gains [N/s]."""
-        return eq25_zdot(
-            e_m,
-            ed_m_per_s,
-            mass_kg=self._M,
-            B0=self._B0,
-            K=self._K,
-            beta=self._beta,
-            c1=self._c1,
-            c2=self._c2,
-        )
-
-    def _h0_h1(self, x, xd, xr, xrd, xrdd) -> tuple[float, float]:
-        e = x - xr
-        h0 = self._M * xrdd + self._B0 * xrd + self._K0 * xr + self._mg_minus_f0 - self._Kp * e
-        h1 = self._F1 - self._B1 * xd - self._K1 * x
-        return h0, h1
+        g = self._params
+        return eq25_zdot(e_m, ed_m_per_s, mass_kg=g.M, B0=g.B0, K=g.K, beta=g.beta, c1=g.c1, c2=g.c2)

@@ -27,20 +27,75 @@ more pressure. Per sample::
 
 from __future__ import annotations
 
-import math
+from typing import NamedTuple
 
+from pm_mujoco.lanes import where
 from pm_mujoco.params import MuscleParams, check_finite, check_range, muscle_set
 
-from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller, raise_non_finite
+from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 
-__all__ = ["PID"]
+__all__ = ["PID", "PIDParams", "PIDState", "pid_law"]
 
-_isfinite = math.isfinite
 _DERIVATIVE_MODES = ("measured", "filtered")
+
+
+class PIDParams(NamedTuple):
+    """The fixed parameters of :func:`pid_law`."""
+
+    kp: float  #: [Pa/m]
+    ki: float  #: [Pa/(m*s)]
+    kd: float  #: [Pa*s/m]
+    p_offset_pa: float  #: constant bias [Pa]
+    dt_s: float  #: control period [s]
+    tf_s: float  #: derivative filter time constant [s]
+    measured: bool  #: derivative from the measured velocity (else filtered difference)
+    p_min_pa: float  #: anti-windup limits [Pa]
+    p_max_pa: float
+
+
+class PIDState(NamedTuple):
+    """The memory of :func:`pid_law` between samples."""
+
+    started: bool
+    integral: float  #: error integral I [m*s]
+    d: float  #: derivative term D [m/s]
+    e_prev: float  #: previous error [m]
+
+
+def pid_law(g: PIDParams, s: PIDState, x, xd, xr, xrd, xrdd, p_applied):
+    """The PID of the module docstring for one sample; one lane (floats) or N (arrays).
+
+    Returns
+    -------
+    pressure : float or ndarray
+        The unclamped command [Pa].
+    state : PIDState
+    events : (integral_frozen,)
+        Whether conditional integration held the integral this sample.
+    """
+    dt = g.dt_s
+    tf = g.tf_s
+    e = xr - x
+    if g.measured:
+        d = xrd - xd
+        if tf > 0.0:
+            d = where(s.started, (tf * s.d + dt * d) / (tf + dt), d)
+    else:
+        d = where(s.started, (tf * s.d + (e - s.e_prev)) / (tf + dt), 0.0)
+    base = g.p_offset_pa + g.kp * e + g.kd * d
+    # Conditional integration: hold the integral if the output with the integral as it
+    # stands is already at or past a limit and the error pushes further out.
+    p_held = base + g.ki * s.integral
+    frozen = ((p_held >= g.p_max_pa) & (e > 0.0)) | ((p_held <= g.p_min_pa) & (e < 0.0))
+    integral = where(frozen, s.integral, s.integral + dt * e)
+    pressure = where(frozen, p_held, base + g.ki * integral)
+    return pressure, PIDState(True, integral, d, e), (frozen,)
 
 
 class PID(Controller):
     """Discrete PID on the position error with a constant pressure bias.
+
+    The law is :func:`pid_law`; this class validates the parameters and keeps the state.
 
     Parameters
     ----------
@@ -72,7 +127,8 @@ class PID(Controller):
     call ``compute()`` exactly once per control period.
     """
 
-    _STATE_ATTRS = ("_started", "_integral", "_d", "_e_prev", "_applied_pa", "_last_command_pa")
+    law = staticmethod(pid_law)
+    EVENTS = ("integral_frozen",)
 
     def __init__(
         self,
@@ -89,50 +145,61 @@ class PID(Controller):
         name: str = "PID",
     ) -> None:
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
-        self._kp = check_range("kp", kp, 0.0, unit="Pa/m")
-        self._ki = check_range("ki", ki, 0.0, unit="Pa/(m*s)")
-        self._kd = check_range("kd", kd, 0.0, unit="Pa*s/m")
+        kp = check_range("kp", kp, 0.0, unit="Pa/m")
+        ki = check_range("ki", ki, 0.0, unit="Pa/(m*s)")
+        kd = check_range("kd", kd, 0.0, unit="Pa*s/m")
         if derivative not in _DERIVATIVE_MODES:
             raise ValueError(
                 f"Parameter `derivative`: must be one of {', '.join(_DERIVATIVE_MODES)}, got {derivative!r}"
             )
-        self._derivative = derivative
-        self._tf = check_range("derivative_filter_s", derivative_filter_s, 0.0, 10.0, unit="s")
-        if derivative == "filtered" and self._tf <= 0.0:
-            raise ValueError(
-                f"Parameter `derivative_filter_s`: must be > 0 s with derivative='filtered', got {self._tf!r}"
-            )
+        tf = check_range("derivative_filter_s", derivative_filter_s, 0.0, 10.0, unit="s")
+        if derivative == "filtered" and tf <= 0.0:
+            raise ValueError(f"Parameter `derivative_filter_s`: must be > 0 s with derivative='filtered', got {tf!r}")
         if p_offset_pa is None:
             if model is None:
                 model = muscle_set("C")
             if not isinstance(model, MuscleParams):
                 raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
             p_offset_pa = model.holding_pressure_pa(0.0)
-        self._p_offset = check_finite("p_offset_pa", p_offset_pa)
-        self._measured = derivative == "measured"
-        self.flags["integral_frozen"] = 0
+        self._derivative = derivative
+        p_min, p_max = self.pressure_limits_pa
+        self._params = PIDParams(
+            kp=kp,
+            ki=ki,
+            kd=kd,
+            p_offset_pa=check_finite("p_offset_pa", p_offset_pa),
+            dt_s=self.dt_s,
+            tf_s=tf,
+            measured=derivative == "measured",
+            p_min_pa=p_min,
+            p_max_pa=p_max,
+        )
         self.reset()
+
+    def initial_state(self) -> PIDState:
+        """Not started, integral, derivative and previous error 0."""
+        return PIDState(False, 0.0, 0.0, 0.0)
 
     # -- configuration ------------------------------------------------------------------
     @property
     def kp(self) -> float:
         """Proportional gain [Pa/m]."""
-        return self._kp
+        return self._params.kp
 
     @property
     def ki(self) -> float:
         """Integral gain [Pa/(m*s)]."""
-        return self._ki
+        return self._params.ki
 
     @property
     def kd(self) -> float:
         """Derivative gain [Pa*s/m]."""
-        return self._kd
+        return self._params.kd
 
     @property
     def p_offset_pa(self) -> float:
         """Constant pressure bias [Pa]."""
-        return self._p_offset
+        return self._params.p_offset_pa
 
     @property
     def derivative(self) -> str:
@@ -142,70 +209,15 @@ class PID(Controller):
     @property
     def derivative_filter_s(self) -> float:
         """Derivative filter time constant [s]."""
-        return self._tf
+        return self._params.tf_s
 
     # -- state ----------------------------------------------------------------------------
     @property
     def integral_m_s(self) -> float:
         """The error integral ``I`` after the latest sample [m*s]."""
-        return self._integral
+        return self._state.integral
 
     @property
     def derivative_m_per_s(self) -> float:
         """The derivative term ``D`` of the latest sample [m/s] (0 before the first)."""
-        return self._d
-
-    def reset(self) -> None:
-        """Zero the integral, the derivative state and the counters."""
-        super().reset()
-        self._integral = 0.0
-        self._d = 0.0
-        self._e_prev = 0.0
-        self._started = False
-
-    def compute(
-        self,
-        t_s: float,
-        x_m: float,
-        xd_m_per_s: float,
-        xr_m: float,
-        xrd_m_per_s: float,
-        xrdd_m_per_s2: float,
-    ) -> float:
-        """PID pressure for one sample [Pa], clamped; see :meth:`Controller.compute`."""
-        x = float(x_m)
-        xd = float(xd_m_per_s)
-        xr = float(xr_m)
-        xrd = float(xrd_m_per_s)
-        if not (
-            _isfinite(x)
-            and _isfinite(xd)
-            and _isfinite(xr)
-            and _isfinite(xrd)
-            and _isfinite(float(xrdd_m_per_s2))
-            and _isfinite(float(t_s))
-        ):
-            raise_non_finite(t_s, x, xd, xr, xrd, xrdd_m_per_s2)
-        dt = self._dt_s
-        tf = self._tf
-        e = xr - x
-        if self._measured:
-            d = xrd - xd
-            if tf > 0.0 and self._started:
-                d = (tf * self._d + dt * d) / (tf + dt)
-        elif self._started:
-            d = (tf * self._d + (e - self._e_prev)) / (tf + dt)
-        else:
-            d = 0.0
-        self._d = d
-        self._e_prev = e
-        self._started = True
-        base = self._p_offset + self._kp * e + self._kd * d
-        # Conditional integration: hold the integral if the output with the integral as it
-        # stands is already at or past a limit and the error pushes further out.
-        p_held = base + self._ki * self._integral
-        if (p_held >= self._p_max and e > 0.0) or (p_held <= self._p_min and e < 0.0):
-            self.flags["integral_frozen"] += 1
-            return self._finish(p_held)
-        self._integral += dt * e
-        return self._finish(base + self._ki * self._integral)
+        return self._state.d

@@ -81,9 +81,7 @@ def make_controller(
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
         name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
-        return NDOBC(
-            model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values
-        )
+        return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
     if kind == "pid":
         values = _merge(PID_GAINS, gains, "PID")
         return PID(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name="PID", **values)
@@ -95,7 +93,5 @@ def make_controller(
 def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> dict[str, float]:
     unknown = set(overrides) - set(base)
     if unknown:
-        raise ValueError(
-            f"Parameter `gains`: unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}"
-        )
+        raise ValueError(f"Parameter `gains`: unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}")
     return {**base, **{k: check_finite(k, v) for k, v in overrides.items()}}

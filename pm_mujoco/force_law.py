@@ -17,6 +17,7 @@ held by a zero-order hold, "rises" means the latest pressure update was an incre
 
 from __future__ import annotations
 
+from .lanes import where
 from .params import MuscleParams
 
 __all__ = ["DEFLATING", "INFLATING", "damping_mode", "muscle_force", "muscle_gain_bias"]
@@ -47,9 +48,7 @@ def damping_mode(pressure_change_pa: float, previous_mode: int = INFLATING) -> i
     return previous_mode
 
 
-def muscle_gain_bias(
-    params: MuscleParams, x_m: float, xd_m_per_s: float, mode: int = INFLATING
-) -> tuple[float, float]:
+def muscle_gain_bias(params: MuscleParams, x_m: float, xd_m_per_s: float, mode: int = INFLATING) -> tuple[float, float]:
     """The force law split as ``f = gain*P + bias``.
 
     Returns
@@ -96,16 +95,17 @@ def muscle_force(
         Contraction velocity [m/s].
     mode : int
         ``INFLATING`` (default) or ``DEFLATING``: which damping set to use.
-    tension_only : bool
+    tension_only : bool or ndarray of bool
         Clip the force at 0 N (a muscle can only pull).
 
     Returns
     -------
-    float
-        The force [N].
+    float or ndarray
+        The force [N]. Every argument may also be an array of N lanes (``params`` then a
+        named tuple of coefficient arrays): the same arithmetic, element by element.
     """
     gain, bias = muscle_gain_bias(params, x_m, xd_m_per_s, mode)
     force = gain * pressure_pa + bias
-    if tension_only and force < 0.0:
-        return 0.0
-    return force
+    if tension_only is False:
+        return force
+    return where(tension_only & (force < 0.0), 0.0, force)

@@ -1,12 +1,19 @@
 """The Python muscle-force hook, scoped so that no other model ever sees it.
 
 MuJoCo's ``mjcb_control`` is process-global: one callback fires for every model stepped in
-the process, a model cannot be compiled while one is installed, and inside threaded
-``mujoco.rollout`` every call takes the GIL. :class:`MuscleForceHook` therefore installs its
-callback only for the duration of :meth:`MuscleForceHook.installed` (one ``mj_step`` call of
-its own model), under a process-wide lock, and restores whatever was installed before. The
-callback checks that it is called for its own model and data and raises otherwise, so a
-foreign model can never silently receive this muscle's force.
+the process. A model cannot be compiled while a Python callback is installed ("Python
+exception raised"), ``mujoco.batch.Batch`` refuses to run under one, and inside threaded
+``mujoco.rollout`` every call takes the GIL. So:
+
+* While at least one hook run is stepping (:meth:`MuscleForceHook.installed`), a single
+  *dispatcher* is installed. It hands each call to the hook registered for that ``MjData``
+  and returns at once for any other data, so two hook plants can step in two threads.
+* Compiles, batches, native rollouts and native steps need no callback installed. They run
+  inside :func:`callback_free`, hook steps inside :func:`hook_window`. The two kinds of work
+  never overlap (a native ``mj_step`` that began under the dispatcher would fail once it is
+  uninstalled: "py_mjcb_control is null"), but work of one kind never waits for more work of
+  the same kind: two threads of native closed loops run side by side, and they take turns
+  with hook steps only while a hook plant is running. Only hook runs pay for the hook.
 
 At every integrator stage (RK4 calls it four times a step) the callback evaluates
 :func:`pm_mujoco.force_law.muscle_force` from the stage's ``qpos``/``qvel`` and the applied
@@ -24,10 +31,80 @@ import mujoco
 from .force_law import INFLATING, damping_mode, muscle_gain_bias
 from .params import PlantConfig
 
-__all__ = ["MuscleForceHook", "hook_lock"]
+__all__ = ["MuscleForceHook", "callback_free", "hook_window"]
 
-#: Serialises every use of the global control callback in this process.
-hook_lock = threading.RLock()
+_HOOK, _FREE = 0, 1
+
+
+class _TwoSidedRoom:
+    """Either hook work or callback-free work inside, never both; each kind runs concurrently.
+
+    When the other kind is waiting, new entrants of the kind inside wait for their turn, so
+    neither kind starves the other. Re-entry by a thread already inside never blocks (while a
+    kind is inside, the turn is its own).
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition(threading.Lock())
+        self._inside = [0, 0]
+        self._waiting = [0, 0]
+        self._turn = _FREE
+        self._previous = None
+
+    @contextlib.contextmanager
+    def enter(self, side: int) -> Iterator[None]:
+        other = 1 - side
+        with self._cond:
+            self._waiting[side] += 1
+            while self._inside[other] > 0 or (self._waiting[other] > 0 and self._turn == other):
+                self._cond.wait()
+            self._waiting[side] -= 1
+            self._inside[side] += 1
+            if self._inside[side] == 1:
+                self._turn = side
+                if side == _HOOK:
+                    self._previous = mujoco.get_mjcb_control()
+                    mujoco.set_mjcb_control(_dispatch)
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._inside[side] -= 1
+                if self._inside[side] == 0:
+                    if side == _HOOK:
+                        mujoco.set_mjcb_control(self._previous)
+                        self._previous = None
+                    if self._waiting[other] > 0:
+                        self._turn = other
+                    self._cond.notify_all()
+
+
+_ROOM = _TwoSidedRoom()
+#: The hook registered for each MjData being stepped, by ``id(data)``.
+_HOOKS: dict[int, MuscleForceHook] = {}
+
+
+def _dispatch(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    hook = _HOOKS.get(id(d))
+    if hook is not None:
+        hook(m, d)
+    else:
+        previous = _ROOM._previous
+        if previous is not None:  # a callback the user had installed keeps seeing the others
+            previous(m, d)
+
+
+def callback_free():
+    """Context manager: no Python control callback is installed inside (compiles, batches).
+
+    Waits while hook runs are stepping; does not wait for other callback-free work.
+    """
+    return _ROOM.enter(_FREE)
+
+
+def hook_window():
+    """Context manager: the dispatcher is installed inside; waits while callback-free work runs."""
+    return _ROOM.enter(_HOOK)
 
 
 class MuscleForceHook:
@@ -105,11 +182,10 @@ class MuscleForceHook:
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[None]:
-        """Install this hook as ``mjcb_control`` for the block, then restore the previous one."""
-        with hook_lock:
-            previous = mujoco.get_mjcb_control()
-            mujoco.set_mjcb_control(self)
+        """Route this hook's data to it for the block (inside :func:`hook_window`)."""
+        with hook_window():
+            _HOOKS[id(self.data)] = self
             try:
                 yield
             finally:
-                mujoco.set_mjcb_control(previous)
+                del _HOOKS[id(self.data)]

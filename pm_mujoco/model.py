@@ -20,7 +20,7 @@ from pathlib import Path
 
 import mujoco
 
-from .hook import hook_lock
+from .hook import callback_free
 from .params import SLIDER_RANGE_M, PlantConfig
 
 __all__ = ["BACKENDS", "MODEL_FILENAME", "build_model", "model_path"]
@@ -117,5 +117,9 @@ def build_model(config: PlantConfig | None = None, backend: str = "native") -> m
         rk4 = config.integrator == "RK4"
         act.dyntype = mujoco.mjtDyn.mjDYN_FILTER if rk4 else mujoco.mjtDyn.mjDYN_FILTEREXACT
         act.dynprm = _padded((config.valve_time_constant_s,))
-    with hook_lock:  # MuJoCo cannot compile while a Python callback is installed
+    # MuJoCo resets a diverging simulation silently (mjWARN_BADQACC) unless told not to: with
+    # the reset disabled, a divergence leaves a non-finite or out-of-range state, which the
+    # closed loop's safety stop reports.
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    with callback_free():  # MuJoCo cannot compile while a Python callback is installed
         return spec.compile()

@@ -14,17 +14,25 @@ import numpy as np
 
 from .errors import DivergenceError
 from .force_law import muscle_force
-from .hook import MuscleForceHook, hook_lock
+from .hook import MuscleForceHook, callback_free
 from .model import build_model
 from .params import SLIDER_RANGE_M, PlantConfig, check_range
 
-__all__ = ["Plant"]
+__all__ = ["MSG_UNSTABLE", "MUJOCO_MAX_VALUE", "Plant", "unstable_state"]
 
-_DIVERGENCE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-)
+#: MuJoCo's bound on a sane qpos/qvel (``mjMAXVAL``): beyond it MuJoCo warns of a bad state.
+MUJOCO_MAX_VALUE = 1.0e10
+MSG_UNSTABLE = "MuJoCo instability (bad qacc/qpos/qvel): the state is non-finite or beyond 1e10"
+
+
+def unstable_state(x_m, xd_m_per_s):
+    """Where the state is one MuJoCo would flag as bad: non-finite or beyond ``1e10``; one lane or N.
+
+    The models are built with MuJoCo's automatic reset disabled, so a divergence leaves such
+    a state (instead of a silent restart at rest) and this is how it is seen.
+    """
+    sane = (abs(x_m) < MUJOCO_MAX_VALUE) & (abs(xd_m_per_s) < MUJOCO_MAX_VALUE)  # False for NaN
+    return sane ^ True  # logical not, for a bool and for a bool array alike
 
 
 class Plant:
@@ -57,7 +65,6 @@ class Plant:
         self._ctrl = self.data.ctrl
         self._act = self.data.act
         self._has_lag = self.model.na > 0
-        self._warning_stats = [self.data.warning[w] for w in _DIVERGENCE_WARNINGS]
         self._pmin = self.config.pressure_min_pa
         self._pmax = self.config.pressure_max_pa
         self.reset()
@@ -92,7 +99,6 @@ class Plant:
             self._act[0] = p0
         if self._hook is not None:
             self._hook.reset(p0)
-        self._warnings_seen = self._warning_count()
         self.forward()
 
     def set_pressure(self, pressure_pa: float) -> float:
@@ -113,41 +119,33 @@ class Plant:
     def step(self, nstep: int = 1) -> None:
         """Advance ``nstep`` physics steps.
 
+        The model is built with MuJoCo's automatic reset disabled, so a diverging
+        simulation shows as a bad state (:func:`unstable_state`) instead of a silent
+        restart at rest.
+
         Raises
         ------
         DivergenceError
-            MuJoCo reported a diverging simulation (it silently resets the state when it
-            does; the state before this call is reported) or the state became non-finite.
+            The state became bad (the state before this call is reported).
         """
         t0, x0, xd0 = self.data.time, self._qpos[0], self._qvel[0]
         if self._hook is None:
-            with hook_lock:  # never step while another thread's hook is installed
+            with callback_free():  # shared: waits only for another thread's hook step, never for native work
                 mujoco.mj_step(self.model, self.data, nstep)
         else:
             with self._hook.installed():
                 mujoco.mj_step(self.model, self.data, nstep)
-        count = self._warning_count()
-        if count != self._warnings_seen:
-            # MuJoCo's auto-reset zeroes the counters and then counts 1, so a second divergence
-            # would leave the count unchanged: clear them so that the next one is seen too.
-            for w in _DIVERGENCE_WARNINGS:
-                self.data.warning[w].number = 0
-            self._warnings_seen = 0
-            raise DivergenceError("MuJoCo detected a diverging simulation (bad qacc/qpos/qvel)", t0, x0, xd0)
-        if not (math.isfinite(self._qpos[0]) and math.isfinite(self._qvel[0])):
-            raise DivergenceError("non-finite state", t0, x0, xd0)
+        if not (abs(self._qpos[0]) < MUJOCO_MAX_VALUE and abs(self._qvel[0]) < MUJOCO_MAX_VALUE):
+            raise DivergenceError(MSG_UNSTABLE, t0, x0, xd0)
 
     def forward(self) -> None:
         """Recompute derived quantities (``mj_forward``) without advancing time."""
         if self._hook is None:
-            with hook_lock:
+            with callback_free():
                 mujoco.mj_forward(self.model, self.data)
         else:
             with self._hook.installed():
                 mujoco.mj_forward(self.model, self.data)
-
-    def _warning_count(self) -> int:
-        return sum(stat.number for stat in self._warning_stats)
 
     # -- measurements -----------------------------------------------------------------
     @property
@@ -181,9 +179,7 @@ class Plant:
         if self._hook is not None:
             return self._hook.force_n()
         c = self.config
-        return muscle_force(
-            c.muscle, self.pressure_pa, self.x_m, self.xd_m_per_s, tension_only=c.tension_only
-        )
+        return muscle_force(c.muscle, self.pressure_pa, self.x_m, self.xd_m_per_s, tension_only=c.tension_only)
 
     def at_end_stop(self, margin_m: float = 5.0e-4) -> bool:
         """True if the mass is within ``margin_m`` of (or beyond) an end stop."""

@@ -1,9 +1,10 @@
 """Turn any :class:`controllers.Controller` into a dm_control policy (``TimeStep -> action``).
 
-:class:`ControllerPolicy` reproduces the calling sequence of
-:func:`pm_mujoco.rollout.run_closed_loop` inside a ``control.Environment`` of
-:mod:`pm_mujoco.suite`: at the ``k``-th decision (time ``t_k = k * dt_s``) the controller
-sees the observed ``x(t_k)``, ``xd(t_k)`` and the reference ``xr, xrd, xrdd`` at ``t_k``;
+:class:`ControllerPolicy` runs the closed-loop engine's sample
+(:func:`pm_mujoco.engine.control_sample`, the same as :func:`pm_mujoco.rollout.run_closed_loop`)
+inside a ``control.Environment`` of :mod:`pm_mujoco.suite`: at the ``k``-th decision (time
+``t_k = k * dt_s``) the controller sees the observed ``x(t_k)``, ``xd(t_k)`` and the
+reference ``xr, xrd, xrdd`` at ``t_k``;
 its pressure is clamped to the plant's range exactly as the task will clamp it, the
 controller is told that applied pressure (``notify_applied``), and the environment holds
 it for the control step. A FIRST time step resets the controller and its clock.
@@ -27,6 +28,8 @@ import numpy as np
 
 from controllers import Controller
 
+from .engine import control_sample
+from .lanes import clip
 from .params import check_finite
 from .suite.pneumatic_muscle import action_from_pressure, pressure_from_action
 
@@ -90,6 +93,7 @@ class ControllerPolicy:
         self._k: int | None = None
         self.last_command_pa = math.nan
         self.last_applied_pa = math.nan
+        self._action = math.nan
 
     @classmethod
     def for_environment(cls, controller: Controller, environment) -> ControllerPolicy:
@@ -141,9 +145,7 @@ class ControllerPolicy:
         if time_step.first():
             self.reset()
         elif self._k is None:
-            raise ValueError(
-                "Parameter `time_step`: the first time step given to a policy must be a FIRST one"
-            )
+            raise ValueError("Parameter `time_step`: the first time step given to a policy must be a FIRST one")
         obs = time_step.observation
         try:
             x, xd, xr, xrd, xrdd = (float(obs[key][0]) for key in OBSERVATION_KEYS)
@@ -154,16 +156,17 @@ class ControllerPolicy:
             ) from None
         controller = self.controller
         t = self._k * controller.dt_s
-        p_cmd = controller.compute(t, x, xd, xr, xrd, xrdd)
-        lo, hi = self._range
-        p = min(max(p_cmd, lo), hi)
-        if self._normalized:
-            action = action_from_pressure(p, self._range)
-            p = pressure_from_action(action, self._range)  # what the task will apply
-        else:
-            action = p
-        controller.notify_applied(p)
+        p_cmd, p = control_sample(controller, t, x, xd, xr, xrd, xrdd, self._supply)
         self._k += 1
         self.last_command_pa = p_cmd
         self.last_applied_pa = p
-        return np.array([action], dtype=np.float64)
+        return np.array([self._action], dtype=np.float64)
+
+    def _supply(self, p_cmd: float) -> float:
+        """What the task will apply for ``p_cmd`` [Pa]: clamped to the range, through the action."""
+        p = clip(p_cmd, *self._range)
+        if self._normalized:
+            self._action = action_from_pressure(p, self._range)
+            return pressure_from_action(self._action, self._range)
+        self._action = p
+        return p

@@ -1,18 +1,9 @@
-"""The closed loop: a digital controller at a fixed rate over MuJoCo physics.
+"""The closed loop of one plant: a digital controller at a fixed rate over MuJoCo physics.
 
-At every control instant ``t_k = k*T`` (``T = 1/control_rate_hz``) the loop
-
-1. measures ``x``, ``xd`` (the exact MuJoCo state, or what a :class:`~pm_mujoco.sensing.Sensor`
-   reports: noise, encoder quantisation, a one-sample delay; the recorded state stays exact),
-2. evaluates the reference ``xr, xrd, xrdd`` at ``t_k``,
-3. asks the controller for a pressure, sends it to the plant (which clamps it to the supply
-   limits) and tells the controller what was applied,
-4. records one sample, then holds the pressure for ``T`` (zero-order hold) while MuJoCo takes
-   ``T/dt`` physics steps.
-
-A run fails like a rig with a safety stop: MuJoCo's divergence warnings, a non-finite state
-or the mass reaching an end stop (within 0.5 mm) end it with a :class:`DivergenceError`
-(or, with ``on_divergence="return"``, a truncated trajectory flagged ``diverged``).
+:func:`run_closed_loop` is the one-lane view of the closed-loop engine
+(:mod:`pm_mujoco.engine`, which describes the loop and its safety stop), on either force
+path, optionally through a :class:`~pm_mujoco.sensing.Sensor`. :class:`Trajectory` holds
+one run.
 """
 
 from __future__ import annotations
@@ -26,18 +17,14 @@ import numpy as np
 
 from controllers import Controller
 
-from .errors import DivergenceError
-from .force_law import muscle_force
+from .engine import END_STOP_MARGIN_M, PlantLane, control_substeps, run_engine, run_meta
 from .metrics import TrackingMetrics, step_spec, tracking_metrics
 from .params import MuscleParams, PlantConfig, check_range
 from .plant import Plant
 from .references import Reference
 from .sensing import Sensor
 
-__all__ = ["Trajectory", "control_substeps", "run_closed_loop"]
-
-#: Distance from an end stop that counts as reaching it [m].
-END_STOP_MARGIN_M = 5.0e-4
+__all__ = ["END_STOP_MARGIN_M", "Trajectory", "control_substeps", "run_closed_loop"]
 
 _FIELDS = (
     ("t_s", "time [s]"),
@@ -137,26 +124,6 @@ class Trajectory:
         return path
 
 
-def control_substeps(control_rate_hz: float, timestep_s: float) -> int:
-    """Physics steps per control period; the period must be a whole number of steps.
-
-    Raises
-    ------
-    ValueError
-        If ``1/control_rate_hz`` is not an integer multiple of ``timestep_s`` (to 1e-9).
-    """
-    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
-    dt = check_range("timestep_s", timestep_s, 0.0, 0.01, low_open=True, unit="s")
-    ratio = 1.0 / (rate * dt)
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-9 * ratio:
-        raise ValueError(
-            f"Parameter `control_rate_hz`: the control period 1/{rate:g} s must be a whole number of "
-            f"physics steps of {dt:g} s (got {ratio:.6g} steps)"
-        )
-    return n
-
-
 def run_closed_loop(
     controller: Controller,
     reference: Reference,
@@ -221,13 +188,9 @@ def run_closed_loop(
     if on_divergence not in ("raise", "return"):
         raise ValueError(f"Parameter `on_divergence`: must be 'raise' or 'return', got {on_divergence!r}")
     if not isinstance(record_true_disturbance, bool):
-        raise ValueError(
-            f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}"
-        )
+        raise ValueError(f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}")
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
-        raise ValueError(
-            f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}"
-        )
+        raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
     if plant is None:
         plant = Plant(plant_config, backend=backend)
     elif not isinstance(plant, Plant):
@@ -246,83 +209,46 @@ def run_closed_loop(
     nsamples = round(duration / period) + 1
     model_params = controller_model or getattr(controller, "model", None) or MuscleParams()
 
-    plant.reset(x0_m=x0_m)
-    controller.reset()
-    rec = np.full((nsamples, len(_FIELDS)), np.nan)
     measure = None
     if sensor is not None:
         measure = sensor.make_stream(period).measure
-        rec_meas = np.full((nsamples, 2), np.nan)
-    diverged, message, t_div = False, None, math.nan
-    data = plant.data
-    k = 0
-    try:
-        for k in range(nsamples):
-            t = k * period
-            x = plant.x_m
-            xd = plant.xd_m_per_s
-            xr, xrd, xrdd = reference(t)
-            if measure is None:
-                p_cmd = controller.compute(t, x, xd, xr, xrd, xrdd)
-            else:
-                x_meas, xd_meas = measure(x, xd)
-                rec_meas[k] = (x_meas, xd_meas)
-                p_cmd = controller.compute(t, x_meas, xd_meas, xr, xrd, xrdd)
-            p = plant.set_pressure(p_cmd)
-            controller.notify_applied(p)
-            force = plant.muscle_force_n
-            w_true = math.nan
-            if record_true_disturbance:
-                plant.forward()
-                p_now = plant.pressure_pa
-                w_true = (
-                    force
-                    - muscle_force(model_params, p_now, x, xd)
-                    + float(data.qfrc_passive[0])
-                    + float(data.qfrc_constraint[0])
-                )
-            rec[k] = (t, x, xd, xr, xrd, xrdd, p_cmd, p, force, controller.disturbance_estimate_n, w_true)
-            if k == nsamples - 1:
-                break
-            plant.step(nsub)
-            if plant.at_end_stop(END_STOP_MARGIN_M):
-                raise DivergenceError(
-                    "the mass reached an end stop (safety stop: the loop is unstable or the reference "
-                    "is out of reach)",
-                    plant.time_s,
-                    plant.x_m,
-                    plant.xd_m_per_s,
-                )
-        k = nsamples
-    except DivergenceError as exc:
-        if on_divergence == "raise":
-            raise
-        diverged, message, t_div = True, str(exc), exc.time_s
-        k = k + 1  # keep the sample recorded before the failing period
-    rec = rec[:k]
-    meta = {
-        "controller": controller.name,
-        "controller_repr": repr(controller),
-        "reference": reference.describe(),
-        "backend": plant.backend,
-        "control_rate_hz": float(control_rate_hz),
-        "timestep_s": config.timestep_s,
-        "integrator": config.integrator,
-        "duration_s": duration,
-        "coulomb_friction_n": config.coulomb_friction_n,
-        "viscous_friction_ns_per_m": config.viscous_friction_ns_per_m,
-        "flags": dict(controller.flags),
-    }
-    cols = {name: rec[:, i].copy() for i, (name, _) in enumerate(_FIELDS)}
+    run = run_engine(
+        controller,
+        PlantLane(plant),
+        [reference],
+        period_s=period,
+        nsub=nsub,
+        nsamples=nsamples,
+        x0_m=x0_m,
+        measure=measure,
+        disturbance_model=model_params if record_true_disturbance else None,
+    )
+    lane = run.lanes
+    if lane.failure is not None and on_divergence == "raise":
+        raise lane.failure
+    k = lane.n_samples
+    cols = {name: values[0].copy() for name, values in run.channels.items()}
+    cols["t_s"] = np.arange(k) * period
+    for i, name in enumerate(("xr_m", "xrd_m_per_s", "xrdd_m_per_s2")):
+        cols[name] = run.references[0, :k, i].copy()
+    meta = run_meta(
+        controller.name,
+        repr(controller),
+        reference,
+        config,
+        backend=plant.backend,
+        control_rate_hz=control_rate_hz,
+        duration_s=duration,
+        flags=dict(controller.flags),
+    )
     if sensor is not None:
         meta["sensor"] = sensor.describe()
-        cols["x_measured_m"] = rec_meas[:k, 0].copy()
-        cols["xd_measured_m_per_s"] = rec_meas[:k, 1].copy()
+    failure = lane.failure
     return Trajectory(
         **cols,
         reference=reference,
-        diverged=diverged,
-        divergence=message,
-        divergence_time_s=t_div,
+        diverged=failure is not None,
+        divergence=None if failure is None else str(failure),
+        divergence_time_s=math.nan if failure is None else failure.time_s,
         meta=meta,
     )

@@ -1,4 +1,4 @@
-"""The batched closed loop and the vectorised controllers against the scalar loop.
+"""The batched closed loop and the controllers' lanes against the scalar loop.
 
 Every lane of ``run_closed_loop_batch`` must give the trajectory of ``run_closed_loop`` on
 its own plant (issue #6: max |dx| <= 1e-9 m; by construction it is bit-identical), with
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controllers import NDOBC, PID, ConstantPressure, make_controller
-from controllers.vectorized import VectorConstant, VectorNDOBC, VectorPID, vectorize
+from controllers.lanes import ControllerLanes
 from pm_mujoco.batch import BatchResult, default_nthread, run_closed_loop_batch
 from pm_mujoco.params import PlantConfig, corner_params, muscle_set
 from pm_mujoco.references import Sine, Step
@@ -97,7 +97,7 @@ def test_batched_is_bit_identical():
 
 
 def test_failures_are_per_trajectory():
-    # The seed's gains diverge under a 100 Hz hold (DESIGN.md section 3); the mass hits an
+    # The seed's gains diverge under a 100 Hz hold (docs/design.md, "The 100 Hz finding"); the mass hits an
     # end stop on some plants and not (yet) on others: each lane fails on its own.
     controller = make_controller("ndobc", preset="paper")
     plants = [PlantConfig(muscle=m) for _, m in _CORNERS[:6]] + [PlantConfig()]
@@ -130,7 +130,7 @@ def test_argument_checks():
     with pytest.raises(ValueError, match="2 references for 3"):
         run_closed_loop_batch(c, [Sine(), Step()], n=3)
     with pytest.raises(ValueError, match="lanes"):
-        run_closed_loop_batch(vectorize(c, 2), Sine(), n=3)
+        run_closed_loop_batch(c.lanes(2), Sine(), n=3)
     with pytest.raises(ValueError, match="x0_m"):
         run_closed_loop_batch(c, Sine(), n=2, x0_m=0.2)
 
@@ -154,27 +154,17 @@ def test_progress_and_threads():
     assert 1 <= default_nthread() <= 2
 
 
-# -- the vectorised controllers on their own -------------------------------------------------
-def test_vectorize_builds_twins():
-    assert isinstance(vectorize(make_controller("ndobc"), 3), VectorNDOBC)
-    assert isinstance(vectorize(make_controller("pid"), 3), VectorPID)
-    assert isinstance(vectorize(make_controller("constant"), 3), VectorConstant)
-    with pytest.raises(ValueError, match="no vectorised twin"):
-        vectorize(object(), 2)  # type: ignore[arg-type]
+# -- the controllers' lanes on their own -----------------------------------------------------
+def test_lanes_run_the_controllers_own_law():
+    for kind in ("ndobc", "ndobc-no-observer", "pid", "constant"):
+        controller = make_controller(kind)
+        lanes = controller.lanes(3)
+        assert isinstance(lanes, ControllerLanes) and lanes.n == 3
+        assert lanes._law is type(controller).law and lanes.name == controller.name
+    with pytest.raises(ValueError, match="`controller`"):
+        ControllerLanes(object(), 2)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="`n`"):
-        vectorize(make_controller("pid"), 0)
-
-
-def test_same_validation_as_scalar():
-    with pytest.raises(ValueError) as scalar_err:
-        NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=500.0)
-    with pytest.raises(ValueError) as vector_err:
-        VectorNDOBC(2, Kp=500.0, K=100.0, c1=10.0, c2=500.0)
-    assert str(vector_err.value) == str(scalar_err.value)
-    with pytest.raises(ValueError, match="`kp`"):
-        VectorPID(2, kp=-1.0, ki=0.0, kd=0.0)
-    with pytest.raises(ValueError, match="`pressure_pa`"):
-        VectorConstant(2, float("nan"))
+        make_controller("pid").lanes(0)
 
 
 def test_direct_construction_matches_scalar_lane_by_lane():
@@ -182,10 +172,15 @@ def test_direct_construction_matches_scalar_lane_by_lane():
     pairs = [
         (
             lambda: NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=60.0),
-            VectorNDOBC(4, Kp=500.0, K=100.0, c1=10.0, c2=60.0),
+            NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=60.0).lanes(4),
         ),
-        (lambda: PID(kp=1e6, ki=2e7, kd=1e4), VectorPID(4, kp=1e6, ki=2e7, kd=1e4)),
-        (lambda: ConstantPressure(7e5), VectorConstant(4, 7e5)),
+        (lambda: PID(kp=1e6, ki=2e7, kd=1e4), PID(kp=1e6, ki=2e7, kd=1e4).lanes(4)),
+        (
+            lambda: PID(kp=1e6, ki=2e7, kd=1e4, derivative="filtered", derivative_filter_s=0.02),
+            PID(kp=1e6, ki=2e7, kd=1e4, derivative="filtered", derivative_filter_s=0.02).lanes(4),
+        ),
+        (lambda: NDOBC(Kp=500.0, K=100.0, use_observer=False), NDOBC(Kp=500.0, K=100.0, use_observer=False).lanes(4)),
+        (lambda: ConstantPressure(7e5), ConstantPressure(7e5).lanes(4)),
     ]
     for factory, vector in pairs:
         lanes = [factory() for _ in range(4)]
@@ -208,15 +203,15 @@ def test_direct_construction_matches_scalar_lane_by_lane():
 
 
 def test_active_mask_freezes_lanes():
-    v = vectorize(make_controller("ndobc"), 3)
+    v = make_controller("ndobc").lanes(3)
     v.compute(0.0, np.zeros(3), np.zeros(3), 0.015, 0.0, 0.0)
-    before_z = v.observer_state
+    before_z = v.state.z
     before_p = v.last_command_pa
     active = np.array([True, False, True])
     x = np.array([0.001, np.nan, 0.002])  # an inactive lane's input is not checked
     p = v.compute(0.01, x, np.zeros(3), 0.015, 0.0, 0.0, active=active)
     assert p[1] == before_p[1]
-    assert v.observer_state[1] == before_z[1]
-    assert v.observer_state[0] != before_z[0]
+    assert v.state.z[1] == before_z[1]
+    assert v.state.z[0] != before_z[0]
     with pytest.raises(ValueError, match=r"`x_m`: must be finite, got nan at lane 1"):
         v.compute(0.02, x, np.zeros(3), 0.015, 0.0, 0.0)

@@ -27,12 +27,10 @@ def test_controller_is_abstract():
 def test_no_mujoco_import_in_controllers():
     """Controllers know nothing of MuJoCo; the scalar ones are plain floats (no numpy).
 
-    Only ``vectorized.py``, the batched numpy twins, may import numpy.
+    Only ``lanes.py``, the N-lane runner of the same laws, imports numpy.
     """
     for path in pathlib.Path(controllers.__file__).parent.glob("*.py"):
-        banned = (
-            ("mujoco", "dm_control") if path.name == "vectorized.py" else ("mujoco", "dm_control", "numpy")
-        )
+        banned = ("mujoco", "dm_control") if path.name == "lanes.py" else ("mujoco", "dm_control", "numpy")
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):

@@ -1,4 +1,4 @@
-"""Tests of controllers.ndobc against the equations of DESIGN.md section 2 (seed eq. 9-25).
+"""Tests of controllers.ndobc against the equations of docs/design.md, "The NDOBC controller" (seed eq. 9-25).
 
 The closed-loop tests use a tiny RK4 integration of the seed's eq. 1 written here (no MuJoCo),
 with the pressure held by a zero-order hold over each control period:
@@ -153,7 +153,7 @@ def test_observer_estimates_lumped_model_error_and_removes_it(plant_name):
 
 
 def _zd_by_hand(p, kp, kv, c1, c2, x, xd, xr, xrd, xrdd, w_hat, pressure):
-    """DESIGN.md sec. 2, general form, written out independently of the package."""
+    """docs/design.md, "The NDOBC controller", general form (eq. 17), written out independently of the package."""
     m = p.mass_kg
     beta = p.K0 + kp
     e, ed = x - xr, xd - xrd
@@ -227,9 +227,7 @@ def test_general_form_equals_eq25_when_applied_equals_law_output():
             # clamped: differs by exactly -(c2/M)*H1*(P_applied - P_law)
             h1 = C.F1 - C.B1 * s[1] - C.K1 * s[0]
             delta = 6.0e5 - p_law
-            assert ctrl.general_zdot(*s, w_hat, 6.0e5) - eq25 == pytest.approx(
-                -(c2 / M) * h1 * delta, rel=1e-6
-            )
+            assert ctrl.general_zdot(*s, w_hat, 6.0e5) - eq25 == pytest.approx(-(c2 / M) * h1 * delta, rel=1e-6)
             assert abs(ctrl.general_zdot(*s, w_hat, 6.0e5) - eq25) > 1.0
 
 
@@ -369,7 +367,7 @@ def test_defaults_and_names():
     assert ctrl.model == C and ctrl.dt_s == 0.01 and ctrl.pressure_limits_pa == (0.0, 6.0e5)
     assert ctrl.beta == C.K0 + KP
     assert ctrl.name == "NDOBC"
-    assert NDOBC(Kp=KP, K=KV, use_observer=False).name == "NDOBC w/o NDO"
+    assert NDOBC(Kp=KP, K=KV, use_observer=False).name == "NDOBC without observer"
     assert NDOBC(Kp=KP, K=KV, c1=1, c2=1, name="mine").name == "mine"
     # the same law: without observer == with observer at its first sample (w_hat = 0)
     s = SAMPLES[0]

@@ -52,7 +52,7 @@ def _same(a, b) -> bool:
 
 # -- divergence --------------------------------------------------------------------------------
 def test_unstable_loop_raises_divergence_error_with_time_and_state():
-    """The seed's gains at 100 Hz (DESIGN.md section 3): the safety stop, never NaN results."""
+    """The seed's gains at 100 Hz (docs/design.md, "The 100 Hz finding"): the safety stop, never NaN results."""
     reference = _sine_run()
     ctrl = make_controller("ndobc", preset="paper")
     with pytest.raises(DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop") as info:
@@ -98,7 +98,7 @@ class _Saboteur(Controller):
 def test_numerical_blow_up_mid_run_is_reported_not_silently_reset(backend, value):
     plant = Plant(PlantConfig(), backend)
     saboteur = _Saboteur(make_controller("ndobc"), plant, at_sample=50, value=value)
-    with pytest.raises(DivergenceError, match="MuJoCo detected a diverging simulation") as info:
+    with pytest.raises(DivergenceError, match="MuJoCo instability") as info:
         run_closed_loop(saboteur, Sine(), plant=plant, duration_s=1.0)
     err = info.value
     assert err.time_s == pytest.approx(0.5, abs=1e-12)

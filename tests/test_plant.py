@@ -107,9 +107,7 @@ def test_tension_only_clip_is_exercised():
 # -- the hook writes the force law ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "config", [PlantConfig(), PlantConfig(valve_time_constant_s=0.03, tension_only=True)]
-)
+@pytest.mark.parametrize("config", [PlantConfig(), PlantConfig(valve_time_constant_s=0.03, tension_only=True)])
 def test_hook_force_equals_force_law(config):
     plant = Plant(config, "hook")
     mp = config.muscle
@@ -303,12 +301,21 @@ def test_native_after_hook_is_unaffected():
     assert d.qfrc_applied[0] == 0.0
 
 
-def test_hook_refuses_foreign_data():
-    hook_plant = Plant(PlantConfig(), "hook")
-    other = Plant(PlantConfig(), "native")
-    with pytest.raises(RuntimeError, match="does not own"), hook_plant._hook.installed():
-        mujoco.mj_step(other.model, other.data)
+def test_foreign_data_gets_no_hook_force():
+    """While a hook is installed, a foreign model stepped meanwhile is untouched by it."""
+    hook_plant = Plant(PlantConfig(muscle=muscle_set("C2")), "hook")
+    fresh, other = Plant(PlantConfig(), "native"), Plant(PlantConfig(), "native")
+    fresh.set_pressure(2e5)
+    other.set_pressure(2e5)
+    fresh.step(50)
+    with hook_plant._hook.installed():
+        mujoco.mj_step(other.model, other.data, 50)
+        assert mujoco.get_mjcb_control() is not None
+    assert other.data.qfrc_applied[0] == 0.0
+    assert other.x_m == fresh.x_m and other.xd_m_per_s == fresh.xd_m_per_s
     assert mujoco.get_mjcb_control() is None
+    with pytest.raises(RuntimeError, match="does not own"):
+        hook_plant._hook(other.model, other.data)  # called directly for foreign data, it refuses
 
 
 class _Boom(Exception):
@@ -438,8 +445,9 @@ def test_divergence_from_bad_velocity_is_reported(backend):
     assert err.time_s == t_before and err.x_m == x_before and err.xd_m_per_s == 1e30
     assert "diverged at t=0.020 s" in str(err)
     assert "bad qacc/qpos/qvel" in err.reason
-    # MuJoCo reset the state silently: without the check it would look like a clean restart.
-    assert plant.time_s < t_before and abs(plant.x_m) < 1e-4
+    # MuJoCo's automatic reset is disabled: the bad state stays visible, no silent restart.
+    assert mujoco.mjtDisableBit.mjDSBL_AUTORESET & plant.model.opt.disableflags
+    assert plant.time_s > t_before and abs(plant.x_m) > 1.0
 
 
 @writes_mujoco_log
@@ -454,14 +462,15 @@ def test_divergence_from_huge_timestep_is_reported(backend):
     err = info.value
     assert 0.0 < err.time_s < 100.0
     assert math.isfinite(err.x_m) and abs(err.x_m) > 1.0  # the last finite state, far off the rig
-    assert plant.time_s < err.time_s  # MuJoCo had silently reset to t = 0
+    assert plant.time_s > err.time_s  # no silent reset to t = 0: the run stopped on the bad state
 
 
 @writes_mujoco_log
 def test_every_divergence_is_reported_not_only_the_first():
-    """MuJoCo's auto-reset sets the warning counter back to 1: a second divergence must still raise."""
+    """A second divergence (after reset()) raises again: no counter or flag is left behind."""
     plant = Plant(PlantConfig(), "native")
     for _ in range(3):
+        plant.reset()
         plant.step(2)
         plant.data.qvel[0] = -1e30
         with pytest.raises(DivergenceError):

@@ -60,9 +60,7 @@ def load(
     if isinstance(name, str) and name.startswith(DOMAIN_NAME + "/"):
         name = name[len(DOMAIN_NAME) + 1 :]
     if name not in SUITE:
-        raise ValueError(
-            f"Parameter `task_name`: unknown task {task_name!r}; valid tasks: {', '.join(TASK_NAMES)}"
-        )
+        raise ValueError(f"Parameter `task_name`: unknown task {task_name!r}; valid tasks: {', '.join(TASK_NAMES)}")
     kwargs = dict(task_kwargs or {})
     if environment_kwargs is not None:
         kwargs["environment_kwargs"] = environment_kwargs

@@ -72,7 +72,7 @@ from dm_control.suite import base
 from dm_control.utils import containers, rewards
 from dm_env import specs
 
-from ..hook import MuscleForceHook, hook_lock
+from ..hook import MuscleForceHook, callback_free
 from ..model import BACKENDS, build_model
 from ..params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
 from ..references import Chirp, Reference, Sine, Step
@@ -165,9 +165,7 @@ def make_plant_config(
             raise ValueError(f"Parameter `plant`: must be one of C, C1, C2, got {plant!r}")
         config = PlantConfig(muscle=muscle_set(plant))
     else:
-        raise ValueError(
-            f"Parameter `plant`: must be 'C', 'C1', 'C2', a MuscleParams or a PlantConfig, got {plant!r}"
-        )
+        raise ValueError(f"Parameter `plant`: must be 'C', 'C1', 'C2', a MuscleParams or a PlantConfig, got {plant!r}")
     changes: dict = {}
     if scales:
         if not isinstance(scales, dict):
@@ -241,7 +239,7 @@ class Physics(dm_mujoco.Physics):
         """Advance ``nstep`` physics steps holding the current ``ctrl`` (the pressure [Pa])."""
         hook = self._hook
         if hook is None:
-            with hook_lock:  # never step while another thread's hook is installed
+            with callback_free():  # shared: waits only while another thread's hook steps
                 super().step(nstep)
             return
         hook.set_command(float(self.data.ctrl[0]))
@@ -249,14 +247,14 @@ class Physics(dm_mujoco.Physics):
             if self.legacy_step and self.model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
                 # dm_control's legacy step begins with mj_step2, reusing the force that the
                 # previous step's closing mj_step1 computed with the *previous* pressure:
-                # recompute it for the new one (DESIGN.md section 3).
+                # recompute it for the new one (docs/design.md, "Decisions").
                 hook(self.model.ptr, self.data.ptr)
             super().step(nstep)
 
     def forward(self) -> None:
         """``mj_forward``, with the muscle-force hook installed on the hook path."""
         if self._hook is None:
-            with hook_lock:
+            with callback_free():
                 super().forward()
             return
         with self._hook.installed():
@@ -538,9 +536,7 @@ class Tracking(base.Task):
         if not isinstance(normalized_action, bool):
             raise ValueError(f"Parameter `normalized_action`: must be a bool, got {normalized_action!r}")
         if not isinstance(terminate_at_end_stop, bool):
-            raise ValueError(
-                f"Parameter `terminate_at_end_stop`: must be a bool, got {terminate_at_end_stop!r}"
-            )
+            raise ValueError(f"Parameter `terminate_at_end_stop`: must be a bool, got {terminate_at_end_stop!r}")
         self._reference = reference
         self._normalized = normalized_action
         self._terminate = terminate_at_end_stop
