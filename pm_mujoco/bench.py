@@ -4,8 +4,9 @@ Measured (wall time, best of ``repeat``; steps/s count physics steps of all traj
 CPU time of this process is shown too, as steps per CPU-second, which a busy machine
 disturbs less than wall time):
 
-(a) ``bare``: a Python loop of single ``mujoco.mj_step`` calls, constant pressure (the
-    gravity-holding one), ``duration_s`` of simulated time.
+(a) ``bare``: a Python loop of single ``mujoco.mj_step`` calls that replays the pressures
+    (b) applied, period by period (recorded in an untimed run first), so that (a) and (b)
+    simulate the same motion and differ only in the closed loop around it.
 (b) ``native``: :func:`pm_mujoco.rollout.run_closed_loop` (NDOBC on the seed's sine), one
     ``duration_s`` run on the native force path (the plant is built beforehand).
 (c) ``hook``: the same on the Python hook path.
@@ -21,7 +22,11 @@ Also, for information: (d2) the batched loop with ``n`` distinct plants (a Monte
 sample of the +-10 % box, one compiled model each; compile time included) and (e2)
 open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories at constant pressure, one call.
 
-Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, and (d) at least 85 % of (e)'s steps per second.
+(f) ``threads``: ``threads_runs`` native closed loops (b) one after another, and the same
+    runs on a pool of 2 threads; the ratio is the throughput gained by the second thread.
+
+Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d) at least 85 % of (e)'s steps per second, and
+two threads of native closed loops at least 1.5x the throughput of one.
 (d), (e), (d2), (e2) run in interleaved rounds (``batch_repeat`` of them), so that a change
 of load hits them alike. Wall times on a shared machine are noisy: the load average is
 printed with the results.
@@ -45,7 +50,9 @@ import numpy as np
 __all__ = ["BenchLine", "BenchResult", "add_arguments", "main", "run_benchmark"]
 
 #: Targets of the issue: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d)/(e) steps/s >= 0.85.
-TARGETS = {"native/bare": 1.3, "hook/native": 2.5, "batched/rollout": 0.85}
+TARGETS = {"native/bare": 1.3, "hook/native": 2.5, "batched/rollout": 0.85, "threads/one": 1.5}
+#: Ratios where higher is better (the others are wall-time ratios, lower is better).
+_HIGHER_IS_BETTER = ("batched/rollout", "threads/one")
 
 
 @dataclass
@@ -88,6 +95,8 @@ class BenchResult:
             out["hook/native"] = lines["hook"].wall_s / lines["native"].wall_s
         if "batched" in lines and "rollout" in lines:
             out["batched/rollout"] = lines["batched"].steps_per_s / lines["rollout"].steps_per_s
+        if "threads" in lines and "sequential" in lines:
+            out["threads/one"] = lines["threads"].steps_per_s / lines["sequential"].steps_per_s
         return out
 
     def passed(self) -> dict[str, bool]:
@@ -95,7 +104,7 @@ class BenchResult:
         out = {}
         for key, value in self.ratios.items():
             target = TARGETS[key]
-            out[key] = value >= target if key == "batched/rollout" else value <= target
+            out[key] = value >= target if key in _HIGHER_IS_BETTER else value <= target
         return out
 
     def format(self) -> str:
@@ -114,7 +123,7 @@ class BenchResult:
             )
         passed = self.passed()
         for key, value in self.ratios.items():
-            op = ">=" if key == "batched/rollout" else "<="
+            op = ">=" if key in _HIGHER_IS_BETTER else "<="
             verdict = "ok" if passed[key] else "MISSED"
             rows.append(f"ratio {key:<16} {value:7.3f}   (target {op} {TARGETS[key]:g}: {verdict})")
         lines = self.lines
@@ -140,6 +149,8 @@ _LETTERS = {
     "rollout": "e",
     "batched_distinct": "d2",
     "batch_open_loop": "e2",
+    "sequential": "f1",
+    "threads": "f2",
 }
 
 
@@ -167,6 +178,7 @@ def run_benchmark(
     repeat: int = 3,
     batch_repeat: int = 1,
     extras: bool = True,
+    threads_runs: int = 4,
     log: Callable[[str], object] | None = None,
 ) -> BenchResult:
     """Run the measurements (a)-(e) (and (d2), (e2) with ``extras``); see the module docstring.
@@ -183,17 +195,20 @@ def run_benchmark(
         Repetitions of (a)-(c) and of (d)-(e); the best wall time is kept.
     extras : bool
         Also measure (d2) and (e2).
+    threads_runs : int
+        Native closed loops of (f), run one after another and on 2 threads.
     log : callable, optional
         Called with a line before each measurement.
     """
     from controllers import make_controller
 
     from .batch import default_nthread, run_closed_loop_batch
+    from .engine import control_substeps
     from .model import build_model
     from .params import COEFFICIENT_NAMES, PlantConfig
     from .plant import Plant
     from .references import Sine
-    from .rollout import control_substeps, run_closed_loop
+    from .rollout import run_closed_loop
 
     say = log or (lambda _msg: None)
     nthread = default_nthread() if nthread is None else int(nthread)
@@ -203,23 +218,26 @@ def run_benchmark(
     nsub = control_substeps(100.0, dt)  # physics steps per control period (the presets run at 100 Hz)
     controller = make_controller("ndobc")
     reference = Sine()
-    p_hold = controller.model.holding_pressure_pa(0.0)
+    p_hold = controller.model.holding_pressure_pa(0.0)  # (e2)'s constant pressure
     lines: dict[str, BenchLine] = {}
 
-    # (a) bare mj_step loop
+    # (a) bare mj_step loop replaying the pressures of (b)
     model = build_model(config, "native")
     data = mujoco.MjData(model)
+    replay = run_closed_loop(controller, reference, config, duration_s=duration_s).pressure_pa[:-1].tolist()
 
     def bare() -> None:
         mujoco.mj_resetData(model, data)
-        data.ctrl[0] = p_hold
         step = mujoco.mj_step
-        for _ in range(nsteps):
-            step(model, data)
+        ctrl = data.ctrl
+        for p in replay:
+            ctrl[0] = p
+            for _ in range(nsub):
+                step(model, data)
 
-    say("(a) bare mj_step loop")
+    say("(a) bare mj_step loop, replaying (b)'s pressures")
     wall, cpu = _best(bare, repeat)
-    lines["bare"] = BenchLine("bare", "bare mj_step loop, constant pressure", wall, nsteps, cpu)
+    lines["bare"] = BenchLine("bare", "bare mj_step loop, replaying (b)'s pressures", wall, nsteps, cpu)
 
     # (b), (c) our single rollouts
     for key, backend in (("native", "native"), ("hook", "hook")):
@@ -230,6 +248,30 @@ def run_benchmark(
             repeat,
         )
         lines[key] = BenchLine(key, f"run_closed_loop, NDOBC on the sine, {backend} path", wall, nsteps, cpu)
+
+    # (f) native closed loops one after another, and on 2 threads
+    from concurrent.futures import ThreadPoolExecutor
+
+    runs = [(make_controller("ndobc"), Plant(config, "native")) for _ in range(threads_runs)]
+
+    def one(run) -> None:
+        run_closed_loop(run[0], reference, plant=run[1], duration_s=duration_s)
+
+    def sequential() -> None:
+        for run in runs:
+            one(run)
+
+    def threaded() -> None:
+        with ThreadPoolExecutor(2) as pool:
+            list(pool.map(one, runs))
+
+    for key, label, fn in (
+        ("sequential", f"{threads_runs} native closed loops, one thread", sequential),
+        ("threads", f"the same {threads_runs} closed loops on 2 threads", threaded),
+    ):
+        say(f"({key_letter(key)}) {label}")
+        wall, cpu = _best(fn, repeat)
+        lines[key] = BenchLine(key, label, wall, threads_runs * nsteps, cpu)
 
     # (d), (e) [and (d2), (e2)]: interleaved rounds, so that load changes hit all alike
     say(f"(d) recording the pressures of the batched loop for (e), n = {n}")

@@ -24,11 +24,11 @@ import numpy as np
 
 from controllers import Controller
 
+from .engine import BatchLanes, control_sample, control_substeps
 from .params import PlantConfig, check_range
 from .plant import Plant
-from .rollout import control_substeps
 
-__all__ = ["StabilityResult", "closed_loop_map", "sampled_data_stability"]
+__all__ = ["StabilityResult", "closed_loop_map", "lane_spectral_radii", "sampled_data_stability"]
 
 
 @dataclass(frozen=True)
@@ -118,9 +118,7 @@ class closed_loop_map:
             p.data.act[0] = s[2]
             i = 3
         c.set_state({**self._fixed, **{k: float(v) for k, v in zip(self._float_keys, s[i:], strict=True)}})
-        xr = self.reference_m
-        cmd = c.compute(0.0, float(s[0]), float(s[1]), xr, 0.0, 0.0)
-        c.notify_applied(p.set_pressure(cmd))
+        control_sample(c, 0.0, float(s[0]), float(s[1]), self.reference_m, 0.0, 0.0, p.set_pressure)
         p.step(self.nsub)
         head = [p.x_m, p.xd_m_per_s] + ([float(p.data.act[0])] if self._has_act else [])
         mem = c.get_state()
@@ -201,9 +199,7 @@ def sampled_data_stability(
     phi(s)
     p_op = phi.plant.commanded_pressure_pa
     if not pmin < p_op < pmax:
-        raise RuntimeError(
-            f"sampled_data_stability: the pressure at the operating point is saturated ({p_op:g} Pa)"
-        )
+        raise RuntimeError(f"sampled_data_stability: the pressure at the operating point is saturated ({p_op:g} Pa)")
     jac = _jacobian(phi, s, scales)
     eig = np.linalg.eigvals(jac)
     return StabilityResult(
@@ -215,3 +211,153 @@ def sampled_data_stability(
         control_rate_hz=float(rate),
         reference_m=float(reference_m),
     )
+
+
+class _LaneMap:
+    """The period map of :class:`closed_loop_map` for ``L`` lanes at once (native batch).
+
+    Lane ``l`` runs plant ``configs[l]`` at the constant reference ``references_m[l]``.
+    """
+
+    def __init__(self, controller: Controller, configs, references_m, rate_hz: float, nthread, model_cache) -> None:
+        self.lanes = BatchLanes(configs, nthread, model_cache)
+        self.ctrl = controller.lanes(len(configs))
+        self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
+        self.xr = np.asarray(references_m, dtype=float)
+        self.has_act = self.lanes._act is not None
+        template = phi_template(controller)
+        self.fixed = {k: v for k, v in template.items() if isinstance(v, bool)}
+        self.float_keys = [k for k, v in template.items() if not isinstance(v, bool)]
+
+    def __call__(self, S: np.ndarray) -> np.ndarray:
+        lanes, c = self.lanes, self.ctrl
+        head = 3 if self.has_act else 2
+        lanes.reset(S[:, 0], S[:, 1], S[:, 2] if self.has_act else None)
+        c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
+        control_sample(c, 0.0, S[:, 0].copy(), S[:, 1].copy(), self.xr, 0.0, 0.0, lanes.apply)
+        with np.errstate(all="ignore"):
+            lanes.hold(self.nsub)
+        x, xd = lanes.read()
+        cols = [x, xd] + ([lanes.chamber_pressure()] if self.has_act else [])
+        mem = c.get_state()
+        return np.column_stack(cols + [mem[k] for k in self.float_keys])
+
+
+def phi_template(controller: Controller) -> dict:
+    """The controller's memory after one sample at rest at 15 mm (which entries are state)."""
+    c = copy.deepcopy(controller)
+    c.reset()
+    c.compute(0.0, 0.015, 0.0, 0.015, 0.0, 0.0)
+    c.notify_applied(c.last_command_pa)
+    return c.get_state()
+
+
+def lane_spectral_radii(
+    controller: Controller,
+    plant_configs,
+    references_m,
+    *,
+    newton_iterations: int = 16,
+    nthread: int | None = None,
+    model_cache: dict | None = None,
+) -> np.ndarray:
+    """:func:`sampled_data_stability`'s spectral radius for many (plant, reference) pairs at once.
+
+    All maps are evaluated as lanes of one native batch: the residuals with one lane per
+    pair, the central-difference Jacobians with ``2n`` lanes per pair. Newton's method keeps
+    the Jacobian of its start for several steps (a chord method: one batched residual per
+    step) and refreshes it every fourth step; the radius is taken from a fresh Jacobian at
+    the fixed point. Pairs whose fixed point is not found, or is saturated, get ``inf``
+    (what :func:`sampled_data_stability` reports as a ``RuntimeError``).
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller (its lanes are used; it is not modified).
+    plant_configs : sequence of PlantConfig
+        One per pair; Coulomb friction is set to 0 for the linearisation.
+    references_m : sequence of float
+        Constant reference of each pair [m], in [0, 0.045].
+    newton_iterations : int
+        Most Newton (chord) steps.
+    nthread : int, optional
+        Threads of the batch.
+    model_cache : dict, optional
+        Compiled models by config, shared between calls.
+
+    Returns
+    -------
+    numpy.ndarray
+        Spectral radius per pair.
+    """
+    from .batch import default_nthread
+
+    configs = [c.replace(coulomb_friction_n=0.0) for c in plant_configs]
+    refs = np.array([check_range("reference_m", r, 0.0, 0.045, unit="m") for r in references_m], dtype=float)
+    m = len(configs)
+    rate = 1.0 / controller.dt_s
+    nthread = default_nthread() if nthread is None else nthread
+    cache = {} if model_cache is None else model_cache
+    phi = _LaneMap(controller, configs, refs, rate, nthread, cache)
+    head_names = ["x", "xd"] + (["act"] if phi.has_act else [])
+    n = len(head_names) + len(phi.float_keys)
+    jac_map = _LaneMap(controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache)
+
+    # initial guess: rest at the reference, valve at the command, memory after one sample
+    template_ctrl = controller.lanes(m)
+    template_ctrl.reset()
+    template_ctrl.compute(0.0, refs, np.zeros(m), refs, 0.0, 0.0)
+    template_ctrl.notify_applied(template_ctrl.last_command_pa)
+    mem = template_ctrl.get_state()
+    head = [refs, np.zeros(m)] + ([template_ctrl.last_command_pa] if phi.has_act else [])
+    S = np.column_stack(head + [mem[k] for k in phi.float_keys])
+    scales = np.maximum(np.abs(S), 1.0)
+    scales[:, 0] = 1e-3  # x [m]
+    scales[:, 1] = 1e-2  # xd [m/s]
+
+    def jacobian(S: np.ndarray, scales: np.ndarray) -> np.ndarray:
+        h = 1e-6 * scales  # (m, n)
+        plus = np.repeat(S[None], n, axis=0)  # (n, m, n): perturbation j of every pair
+        minus = plus.copy()
+        idx = np.arange(n)
+        plus[idx, :, idx] += h.T
+        minus[idx, :, idx] -= h.T
+        out = jac_map(np.concatenate([plus.reshape(-1, n), minus.reshape(-1, n)]))
+        fp, fm = out[: n * m].reshape(n, m, n), out[n * m :].reshape(n, m, n)
+        return np.transpose((fp - fm) / (2 * h.T[:, :, None]), (1, 2, 0))  # (m, n_out, n_in)
+
+    eye = np.eye(n)
+    with np.errstate(all="ignore"):
+        jac = jacobian(S, scales)
+        for it in range(newton_iterations):
+            f = phi(S) - S
+            residual = np.max(np.abs(f) / scales, axis=1)
+            todo = residual >= 1e-12
+            if not todo.any():
+                break
+            if it and it % 4 == 0:
+                jac = jacobian(S, scales)
+            step = np.zeros_like(S)
+            ok = todo & np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(f), axis=1)
+            if ok.any():
+                try:
+                    step[ok] = np.linalg.solve(jac[ok] - eye, f[ok][:, :, None])[:, :, 0]
+                except np.linalg.LinAlgError:
+                    for i in np.flatnonzero(ok):
+                        try:
+                            step[i] = np.linalg.solve(jac[i] - eye, f[i])
+                        except np.linalg.LinAlgError:
+                            step[i] = np.nan
+            S = S - step
+            scales = np.maximum(scales, np.abs(np.nan_to_num(S)))
+        f = phi(S) - S
+        residual = np.max(np.abs(f) / scales, axis=1)
+        p_op = phi.lanes._ctrl.copy()  # the command the map applied at the fixed point
+        pmin = np.array([c.pressure_min_pa for c in configs])
+        pmax = np.array([c.pressure_max_pa for c in configs])
+        jac = jacobian(S, scales)
+    radii = np.full(m, math.inf)
+    good = (residual <= 1e-9) & (pmin < p_op) & (p_op < pmax) & np.all(np.isfinite(jac), axis=(1, 2))
+    if good.any():
+        radii[good] = np.max(np.abs(np.linalg.eigvals(jac[good])), axis=1)
+    return radii

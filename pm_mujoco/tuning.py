@@ -38,10 +38,10 @@ from scipy.optimize import minimize
 
 from controllers import Controller
 
+from .batch import run_closed_loop_batch
 from .params import PlantConfig, corner_params, muscle_set
 from .references import Reference, Sine, Step
-from .rollout import run_closed_loop
-from .stability import sampled_data_stability
+from .stability import lane_spectral_radii
 
 __all__ = [
     "CORNER_RMS_FLOOR_MM",
@@ -114,42 +114,36 @@ class TuningResult:
         )
 
 
+#: Compiled models by plant, shared by every evaluation of a tuning run (the corners recur).
+_MODELS: dict = {}
+
+
 def corner_radii(make: Callable[[], Controller], config: PlantConfig | None = None) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
+    All 192 linearisations run as lanes of one batch (:func:`~pm_mujoco.stability.lane_spectral_radii`).
     Coulomb friction is excluded from the linearisation (see :mod:`pm_mujoco.stability`).
     """
     base = config or PlantConfig()
-    radii = []
-    for _label, params in corner_params():
-        worst = 0.0
-        for xr in OPERATING_POINTS_M:
-            try:
-                r = sampled_data_stability(
-                    make(), base.replace(muscle=params), reference_m=xr
-                ).spectral_radius
-            except RuntimeError:  # no fixed point / saturated: count as unstable
-                r = math.inf
-            worst = max(worst, r)
-        radii.append(worst)
-    return radii
+    plants = [base.replace(muscle=params) for _label, params in corner_params()]
+    points = len(OPERATING_POINTS_M)
+    radii = lane_spectral_radii(
+        make(),
+        [p for p in plants for _ in range(points)],
+        [xr for _ in plants for xr in OPERATING_POINTS_M],
+        model_cache=_MODELS,
+    )
+    return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
 
 
 def scenario_cost(make: Callable[[], Controller], duration_s: float = 10.0) -> float:
-    """Worst sine RMS [mm] over plant sets C, C1, C2 (inf if a run diverges)."""
-    worst = 0.0
-    for name in _SETS:
-        traj = run_closed_loop(
-            make(),
-            Sine(),
-            PlantConfig(muscle=muscle_set(name)),
-            duration_s=duration_s,
-            on_divergence="return",
-        )
-        if traj.diverged:
-            return math.inf
-        worst = max(worst, traj.metrics().rms_mm)
-    return worst
+    """Worst sine RMS [mm] over plant sets C, C1, C2 (inf if a run diverges); one batch."""
+    result = run_closed_loop_batch(
+        make(), Sine(), [PlantConfig(muscle=muscle_set(name)) for name in _SETS], duration_s=duration_s
+    )
+    if result.diverged.any():
+        return math.inf
+    return max(result.metrics(i).rms_mm for i in range(result.n))
 
 
 def corner_rollouts(
@@ -160,18 +154,20 @@ def corner_rollouts(
 ) -> list[tuple[str, str, bool, float]]:
     """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
-    With ``stop_at_divergence`` the list ends at the first diverged run.
+    Every reference and corner runs as a lane of one batch. With ``stop_at_divergence``
+    the list ends at the first diverged run (in reference, then corner order).
     """
+    corners = list(corner_params())
+    refs = [r for r in references for _ in corners]
+    plants = [PlantConfig(muscle=params) for _ in references for _label, params in corners]
+    result = run_closed_loop_batch(make(), refs, plants, duration_s=duration_s)
     out = []
-    for reference in references:
-        for label, params in corner_params():
-            traj = run_closed_loop(
-                make(), reference, PlantConfig(muscle=params), duration_s=duration_s, on_divergence="return"
-            )
-            rms = math.nan if traj.diverged else traj.metrics().rms_mm
-            out.append((reference.name, label, traj.diverged, rms))
-            if traj.diverged and stop_at_divergence:
-                return out
+    for i, (reference, (label, _params)) in enumerate((r, c) for r in references for c in corners):
+        diverged = bool(result.diverged[i])
+        rms = math.nan if diverged else result.metrics(i).rms_mm
+        out.append((reference.name, label, diverged, rms))
+        if diverged and stop_at_divergence:
+            return out
     return out
 
 
@@ -263,9 +259,7 @@ def tune(
             return cost
 
         z0 = np.log10([start[n] for n in names])
-        minimize(
-            objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5}
-        )
+        minimize(objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5})
         ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
         for cost, key in ranked[:max_verifications]:
             if key not in verified:
