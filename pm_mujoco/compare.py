@@ -24,7 +24,9 @@ Reported per episode
 from __future__ import annotations
 
 import csv
+import itertools
 import math
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -32,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 from dm_control.rl import control
+from tqdm import tqdm
 
 from controllers import CONTROLLER_KINDS, make_controller
 
@@ -212,7 +215,7 @@ def run_comparison(
     backend: str = "native",
     verify: bool = False,
     task_kwargs: dict | None = None,
-    progress=None,
+    progress: bool = False,
 ) -> list[Episode]:
     """Run every controller on every task and plant through the dm_control environment.
 
@@ -234,8 +237,8 @@ def run_comparison(
         Also run :func:`pm_mujoco.rollout.run_closed_loop` and record ``direct_max_dx_m``.
     task_kwargs : dict, optional
         Further task keyword arguments (e.g. friction).
-    progress : callable, optional
-        Called with each finished :class:`Episode`.
+    progress : bool
+        Show a tqdm progress bar of the episodes on stderr.
 
     Returns
     -------
@@ -253,35 +256,39 @@ def run_comparison(
         raise ValueError(f"Parameter `verify`: must be a bool, got {verify!r}")
     extra = dict(task_kwargs or {})
     episodes = []
-    for kind in controllers:
-        for task_name in tasks:
-            for plant in plants:
-                kwargs = {**extra, "plant": plant, "time_limit": duration, "random": seed, "backend": backend}
-                env = suite.load(task_name, kwargs)
-                policy = ControllerPolicy.for_environment(make_controller(kind), env)
-                t0 = time.perf_counter()
-                rec = run_episode(env, policy)
-                wall = time.perf_counter() - t0
-                ep = Episode(
-                    controller=kind,
-                    task=task_name,
-                    plant=plant,
-                    reference=env.task.reference,
-                    wall_time_s=wall,
-                    meta={"controller_repr": repr(policy.controller), "backend": backend, "seed": seed},
-                    **rec,
-                )
-                if verify:
-                    config = make_plant_config(
-                        plant,
-                        extra.get("scales"),
-                        extra.get("coulomb_friction_n"),
-                        extra.get("viscous_friction_ns_per_m"),
-                    )
-                    ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
-                episodes.append(ep)
-                if progress is not None:
-                    progress(ep)
+    runs = tqdm(
+        list(itertools.product(controllers, tasks, plants)),
+        desc="compare",
+        unit="episode",
+        file=sys.stderr,
+        disable=not progress,
+    )
+    for kind, task_name, plant in runs:
+        runs.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
+        kwargs = {**extra, "plant": plant, "time_limit": duration, "random": seed, "backend": backend}
+        env = suite.load(task_name, kwargs)
+        policy = ControllerPolicy.for_environment(make_controller(kind), env)
+        t0 = time.perf_counter()
+        rec = run_episode(env, policy)
+        wall = time.perf_counter() - t0
+        ep = Episode(
+            controller=kind,
+            task=task_name,
+            plant=plant,
+            reference=env.task.reference,
+            wall_time_s=wall,
+            meta={"controller_repr": repr(policy.controller), "backend": backend, "seed": seed},
+            **rec,
+        )
+        if verify:
+            config = make_plant_config(
+                plant,
+                extra.get("scales"),
+                extra.get("coulomb_friction_n"),
+                extra.get("viscous_friction_ns_per_m"),
+            )
+            ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
+        episodes.append(ep)
     return episodes
 
 
@@ -352,17 +359,12 @@ def format_table(episodes: Sequence[Episode], *, markdown: bool = True) -> str:
     }
     cells = [[header[c] for c in columns]]
     for r in rows:
-        cells.append(
-            [CONTROLLER_LABELS.get(r[c], r[c]) if c == "controller" else _fmt(c, r[c]) for c in columns]
-        )
+        cells.append([CONTROLLER_LABELS.get(r[c], r[c]) if c == "controller" else _fmt(c, r[c]) for c in columns])
     widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
     numeric = {"return", "steps", "rms_mm", "max_mm", "direct_max_dx_m"}
 
     def line(row):
-        parts = [
-            row[i].rjust(widths[i]) if columns[i] in numeric else row[i].ljust(widths[i])
-            for i in range(len(row))
-        ]
+        parts = [row[i].rjust(widths[i]) if columns[i] in numeric else row[i].ljust(widths[i]) for i in range(len(row))]
         return "| " + " | ".join(parts) + " |" if markdown else "  ".join(parts)
 
     out = [line(cells[0])]
@@ -370,8 +372,7 @@ def format_table(episodes: Sequence[Episode], *, markdown: bool = True) -> str:
         out.append(
             "|"
             + "|".join(
-                ("-" * (w + 1) + ":") if c in numeric else ("-" * (w + 2))
-                for c, w in zip(columns, widths, strict=True)
+                ("-" * (w + 1) + ":") if c in numeric else ("-" * (w + 2)) for c, w in zip(columns, widths, strict=True)
             )
             + "|"
         )
@@ -406,39 +407,7 @@ def write_markdown(episodes: Sequence[Episode], path: str | Path, *, title: str 
 
 
 def plot_episodes(episodes: Sequence[Episode], path: str | Path) -> Path:
-    """Tracking error [mm] vs time, one panel per (task, plant), one line per controller (PNG).
+    """Tracking error [mm] of every episode (PNG): :func:`pm_mujoco.plotting.plot_compare_episodes`."""
+    from .plotting import plot_compare_episodes  # matplotlib only when a figure is asked for
 
-    The error axis is symmetric-log (linear within +-0.1 mm); an ``x`` marks an episode that
-    ended early (end stop or physics error).
-    """
-    from matplotlib.figure import Figure
-
-    path = Path(path)
-    tasks = list(dict.fromkeys(ep.task for ep in episodes))
-    plants = list(dict.fromkeys(ep.plant for ep in episodes))
-    kinds = list(dict.fromkeys(ep.controller for ep in episodes))
-    fig = Figure(figsize=(4.0 * len(plants), 2.6 * len(tasks)), layout="constrained")
-    axes = fig.subplots(len(tasks), len(plants), squeeze=False, sharex=True)
-    colors = {k: f"C{i}" for i, k in enumerate(kinds)}
-    for ep in episodes:
-        ax = axes[tasks.index(ep.task)][plants.index(ep.plant)]
-        label = CONTROLLER_LABELS.get(ep.controller, ep.controller)
-        error_mm = 1e3 * ep.error_m
-        ax.plot(ep.t_s, error_mm, color=colors[ep.controller], lw=1.0, label=label)
-        if ep.terminated and ep.t_s.size:  # mark the safety stop
-            ax.plot(ep.t_s[-1], error_mm[-1], "x", color=colors[ep.controller], ms=8)
-    for i, task_name in enumerate(tasks):
-        for j, plant in enumerate(plants):
-            ax = axes[i][j]
-            ax.set_yscale("symlog", linthresh=0.1)
-            ax.axhline(0.0, color="0.6", lw=0.5)
-            ax.grid(True, which="both", alpha=0.3)
-            ax.set_title(f"{task_name}, plant {plant}", fontsize=9)
-            if j == 0:
-                ax.set_ylabel("x - xr [mm]")
-            if i == len(tasks) - 1:
-                ax.set_xlabel("t [s]")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper center", ncols=max(1, len(kinds)), fontsize=8)
-    fig.savefig(path, dpi=110)
-    return path
+    return plot_compare_episodes(episodes, path)

@@ -33,8 +33,9 @@ value, and well defined with failed runs). The worst case is the run with the la
 64 corners.
 
 The sweep is cut into tasks (one controller, one reference, up to ``chunk_size`` plants);
-:func:`run_sweep` runs them in-process or on any executor with a ``map`` method such as
-:class:`pm_mujoco.distributed.DaskExecutor`. A lane of the batched loop does not depend on
+:func:`run_sweep` runs them in-process or on any :class:`concurrent.futures.Executor`
+(a process pool, or Dask's ``Client.get_executor()``, see :mod:`pm_mujoco.distributed`),
+and puts the results back in task order. A lane of the batched loop does not depend on
 which other lanes share its batch, so every executor returns the same numbers, to the bit.
 """
 
@@ -45,10 +46,12 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from .batch import run_closed_loop_batch
 from .params import COEFFICIENT_NAMES, PlantConfig, check_range, corner_params
@@ -57,7 +60,6 @@ from .rollout import control_substeps
 
 __all__ = [
     "FAMILIES",
-    "LocalExecutor",
     "SweepCase",
     "SweepConfig",
     "SweepResult",
@@ -65,7 +67,6 @@ __all__ = [
     "build_tasks",
     "plot_distributions",
     "plot_worst_trajectories",
-    "progress_bar",
     "run_sweep",
     "run_task",
     "task_size",
@@ -300,48 +301,6 @@ def run_task(task: dict, progress: Callable[[float], object] | None = None) -> d
     }
 
 
-class LocalExecutor:
-    """Runs tasks one after the other in this process (each batched on its own threads)."""
-
-    def map(self, fn: Callable[..., dict], tasks: Sequence[dict], progress=None) -> list[dict]:
-        """``[fn(task, progress) for task in tasks]``; ``progress`` is called with step counts."""
-        return [fn(task, progress) for task in tasks]
-
-
-# -- progress ----------------------------------------------------------------------------------
-class _StderrProgress:
-    """A one-line progress display on stderr (used when tqdm is not installed)."""
-
-    def __init__(self, total: int, desc: str) -> None:
-        self.total, self.desc, self.n, self._shown = total, desc, 0, -1
-
-    def update(self, amount: int) -> None:
-        self.n += amount
-        percent = int(100 * self.n / self.total) if self.total else 100
-        if percent != self._shown:
-            self._shown = percent
-            sys.stderr.write(f"\r{self.desc}: {percent:3d} %")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
-def progress_bar(total: int, desc: str = "sweep", enabled: bool = True):
-    """A progress bar with ``update(amount)`` and ``close()``: tqdm if installed, else a stderr line.
-
-    ``None`` when ``enabled`` is False.
-    """
-    if not enabled:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm comes with dm_control
-        return _StderrProgress(total, desc)
-    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
-
-
 # -- the result -----------------------------------------------------------------------------
 @dataclass
 class SweepResult:
@@ -528,7 +487,7 @@ def _json_float(v):
 def run_sweep(
     config: SweepConfig | None = None,
     *,
-    executor=None,
+    executor: Executor | None = None,
     progress: bool = False,
 ) -> SweepResult:
     """Run the sweep of ``config`` (default ``SweepConfig()``).
@@ -536,26 +495,37 @@ def run_sweep(
     Parameters
     ----------
     config : SweepConfig, optional
-    executor : object with ``map(fn, tasks, progress)``, optional
-        Where the tasks run: :class:`LocalExecutor` (default, this process) or
-        :class:`pm_mujoco.distributed.DaskExecutor`. The numbers do not depend on it.
+    executor : concurrent.futures.Executor, optional
+        Where the tasks run (:func:`run_task` is submitted once per task): e.g. a
+        ``ProcessPoolExecutor`` or Dask's ``Client.get_executor()``. Default: one after the
+        other in this process. Results are put back in task order, so the numbers do not
+        depend on the executor or on the order in which tasks finish.
     progress : bool
-        Show a progress bar on stderr (tqdm), counting physics steps of all trajectories.
+        Show a tqdm progress bar on stderr, counting the physics steps of all trajectories
+        (in-process: as they run; on an executor: as tasks finish).
 
     Returns
     -------
     SweepResult
     """
     config = SweepConfig() if config is None else config
-    executor = LocalExecutor() if executor is None else executor
     cases = build_cases(config)
     tasks = build_tasks(config, cases)
-    bar = progress_bar(sum(task_size(t) for t in tasks), enabled=progress)
-    try:
-        outputs = executor.map(run_task, tasks, None if bar is None else bar.update)
-    finally:
-        if bar is not None:
-            bar.close()
+    total = sum(task_size(t) for t in tasks)
+    with tqdm(total=total, desc="sweep", unit="step", unit_scale=True, file=sys.stderr, disable=not progress) as bar:
+        if executor is None:
+            outputs = [run_task(task, bar.update) for task in tasks]
+        else:
+            futures = {executor.submit(run_task, task): i for i, task in enumerate(tasks)}
+            outputs = [None] * len(tasks)
+            try:
+                for future in as_completed(futures):
+                    i = futures[future]
+                    outputs[i] = future.result()  # re-raises a task's exception here
+                    bar.update(task_size(tasks[i]))
+            finally:
+                for future in futures:
+                    future.cancel()  # no-op on finished futures
     return _assemble(config, cases, outputs)
 
 
@@ -590,126 +560,16 @@ def _assemble(config: SweepConfig, cases: list[SweepCase], outputs: Iterable[dic
     return SweepResult(config, list(cases), names, rms, mx, div, t_div, worst)
 
 
-# -- plots ----------------------------------------------------------------------------------
-_FAMILY_COLOURS = {"corner": "tab:red", "monte-carlo": "tab:blue", "friction": "tab:green"}
-
-
+# -- plots (drawn by pm_mujoco.plotting; matplotlib is imported only when a figure is asked for) --
 def plot_distributions(result: SweepResult, path: str | Path) -> Path:
-    """Per reference (columns) and metric (rows: RMS, max error): one strip per controller.
+    """Strips of every run's RMS and max error [mm]: :func:`pm_mujoco.plotting.plot_sweep_distributions`."""
+    from .plotting import plot_sweep_distributions
 
-    Each dot is a run, coloured by family, on a log scale; failed runs are drawn as
-    crosses at the top. Box: median and the 5th-95th percentile range (inverted CDF).
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    path = Path(path)
-    nref = len(result.references)
-    nctrl = len(result.controller_names)
-    fig = Figure(figsize=(4.0 + 1.6 * nctrl * nref, 8.0), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(2, nref, squeeze=False)
-    rng = np.random.default_rng(0)  # jitter only
-    families = np.array([c.family for c in result.cases])
-    for ri, ref in enumerate(result.references):
-        for row, (metric, label) in enumerate(
-            ((result.rms_mm, "RMS error [mm]"), (result.max_abs_mm, "max |error| [mm]"))
-        ):
-            ax = axes[row, ri]
-            finite_all = metric[:, ri][np.isfinite(metric[:, ri])]
-            top = float(finite_all.max()) * 3.0 if finite_all.size else 1.0
-            for ci in range(nctrl):
-                values = metric[ci, ri]
-                jitter = ci + rng.uniform(-0.25, 0.25, values.size)
-                for fam in FAMILIES:
-                    sel = (families == fam) & np.isfinite(values)
-                    ax.scatter(
-                        jitter[sel],
-                        values[sel],
-                        s=6,
-                        alpha=0.6,
-                        color=_FAMILY_COLOURS[fam],
-                        label=fam if ci == 0 else None,
-                    )
-                failed = ~np.isfinite(values)
-                if failed.any():
-                    ax.scatter(
-                        jitter[failed],
-                        np.full(failed.sum(), top),
-                        marker="x",
-                        s=14,
-                        color="k",
-                        label="failed" if ci == 0 else None,
-                    )
-                p5, p50, p95 = (_percentile(values, q) for q in (5, 50, 95))
-                for v, style in ((p50, "-"), (p95, "--"), (p5, "--")):
-                    if math.isfinite(v):
-                        ax.hlines(v, ci - 0.35, ci + 0.35, colors="k", linestyles=style, linewidth=1.0)
-            ax.set_yscale("log")
-            ax.set_xticks(range(nctrl))
-            ax.set_xticklabels([_short(n) for n in result.controller_names], rotation=20, fontsize=8)
-            ax.set_ylabel(label)
-            ax.set_title(f"{ref}: {label.split(' [')[0]}")
-            ax.grid(True, axis="y", which="both", alpha=0.3)
-            if row == 0 and ri == 0:
-                ax.legend(fontsize=7, loc="upper left")
-    fig.suptitle(
-        f"Robustness sweep: {len(result.cases)} plants (64 corners +-{result.config.spread:.0%}, "
-        f"{result.config.n_monte_carlo} Monte Carlo, friction grid); lines: median, 5/95th pct."
-    )
-    fig.savefig(path, dpi=120)
-    return path
+    return plot_sweep_distributions(result, path)
 
 
 def plot_worst_trajectories(result: SweepResult, path: str | Path) -> Path:
-    """The worst run of every controller (row pairs) and reference (columns).
+    """The worst run of every controller and reference: :func:`pm_mujoco.plotting.plot_sweep_worst_trajectories`."""
+    from .plotting import plot_sweep_worst_trajectories
 
-    Upper panel: ``x`` and ``xr`` [mm]; lower panel: the error ``x - xr`` [mm], its axis scaled
-    to the metrics window (``t >= t_start_s``, unshaded).
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    path = Path(path)
-    nref = len(result.references)
-    nctrl = len(result.controller_names)
-    t0 = result.config.t_start_s
-    fig = Figure(figsize=(6.0 * nref, 3.2 * nctrl), layout="constrained")
-    FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(2 * nctrl, nref, height_ratios=[2, 1] * nctrl)
-    for ci, name in enumerate(result.controller_names):
-        for ri, ref in enumerate(result.references):
-            w = result.worst[(ci, ri)]
-            i = w["index"]
-            case = result.cases[i]
-            t, x, xr = w["t_s"], 1e3 * w["x_m"], 1e3 * w["xr_m"]
-            ax = fig.add_subplot(grid[2 * ci, ri])
-            ex = fig.add_subplot(grid[2 * ci + 1, ri], sharex=ax)
-            ax.plot(t, xr, "k--", linewidth=1.0, label="reference")
-            ax.plot(t, x, color="tab:red", linewidth=1.2, label="x")
-            ax.set_ylabel("x [mm]")
-            ex.plot(t, x - xr, color="tab:blue", linewidth=0.9)
-            ex.set_ylabel("error [mm]")
-            window = t >= t0
-            if window.any():
-                lim = 1.2 * float(np.max(np.abs(x - xr)[window])) or 1e-6
-                ex.set_ylim(-lim, lim)
-            for a in (ax, ex):
-                a.axvspan(t[0], min(t0, t[-1]), color="0.9", zorder=0)
-                a.grid(True, alpha=0.3)
-            if result.diverged[ci, ri, i]:
-                status = f"FAILED at {result.divergence_time_s[ci, ri, i]:.2f} s"
-            else:
-                status = f"RMS {result.rms_mm[ci, ri, i]:.3g} mm, max {result.max_abs_mm[ci, ri, i]:.3g} mm"
-            ax.set_title(f"{_short(name)}, {ref}: worst = {case.label}\n({status})", fontsize=9)
-            if ci == 0 and ri == 0:
-                ax.legend(fontsize=7, loc="lower right")
-            if ci == nctrl - 1:
-                ex.set_xlabel("t [s]")
-    fig.suptitle("Worst-case runs of the sweep (shaded: before the metrics window)")
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def _short(name: str) -> str:
-    return name.replace("without observer", "w/o obs.")
+    return plot_sweep_worst_trajectories(result, path)

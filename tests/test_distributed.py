@@ -14,8 +14,8 @@ pytest.importorskip(
     reason="the optional extra pm-mujoco[distributed] (dask[distributed]) is not installed",
 )
 
-from pm_mujoco.distributed import DaskExecutor, dask_available
-from pm_mujoco.sweep import SweepConfig, build_tasks, run_sweep, run_task, task_size
+from pm_mujoco.distributed import dask_available, dask_client
+from pm_mujoco.sweep import SweepConfig, run_sweep
 
 CONFIG = SweepConfig(
     controllers=("ndobc", "pid"),
@@ -30,25 +30,22 @@ CONFIG = SweepConfig(
 
 
 @pytest.fixture(scope="module")
-def executor():
-    ex = DaskExecutor.local(n_workers=2, threads_per_worker=1)
-    try:
-        yield ex
-    finally:
-        ex.close()
+def client():
+    with dask_client(n_workers=2, threads_per_worker=1) as client:
+        yield client
 
 
-def test_cluster_is_real(executor):
+def test_cluster_is_real(client):
     assert dask_available()
-    workers = executor.client.scheduler_info()["workers"]
+    workers = client.scheduler_info()["workers"]
     assert len(workers) == 2
-    pids = executor.client.run(lambda: __import__("os").getpid())
+    pids = client.run(lambda: __import__("os").getpid())
     assert len(set(pids.values())) == 2  # two worker processes
 
 
-def test_dask_sweep_equals_local(executor):
+def test_dask_sweep_equals_local(client, capsys):
     local = run_sweep(CONFIG)
-    remote = run_sweep(CONFIG, executor=executor)
+    remote = run_sweep(CONFIG, executor=client.get_executor(), progress=True)
     for name in ("rms_mm", "max_abs_mm", "diverged", "divergence_time_s"):
         np.testing.assert_array_equal(getattr(remote, name), getattr(local, name), err_msg=name)
     assert remote.summary() == local.summary()
@@ -56,24 +53,19 @@ def test_dask_sweep_equals_local(executor):
     for key, w in local.worst.items():
         assert remote.worst[key]["index"] == w["index"]
         np.testing.assert_array_equal(remote.worst[key]["x_m"], w["x_m"])
+    err = capsys.readouterr().err  # the tqdm bar counts every task's steps
+    assert "sweep: 100%" in err
 
 
-def test_progress_counts_every_task(executor):
-    tasks = build_tasks(CONFIG)[:3]
-    done = []
-    results = executor.map(run_task, tasks, done.append)
-    assert sorted(done) == sorted(task_size(t) for t in tasks)
-    assert [r["case_indices"] for r in results] == [t["case_indices"] for t in tasks]
+def test_task_errors_reach_the_caller(client, monkeypatch):
+    def boom(task, progress=None):  # shipped to a worker (cloudpickle), raises there
+        raise RuntimeError(f"task at case {task['case_indices'][0]} failed")
+
+    monkeypatch.setattr("pm_mujoco.sweep.run_task", boom)
+    with pytest.raises(RuntimeError, match="task at case 0 failed"):
+        run_sweep(SweepConfig(controllers=("pid",), references=("step",)), executor=client.get_executor())
 
 
-def test_task_errors_reach_the_caller(executor):
-    def boom(task, progress=None):
-        raise RuntimeError(f"task {task['i']} failed")
-
-    with pytest.raises(RuntimeError, match="task 0 failed"):
-        executor.map(boom, [{"i": 0}])
-
-
-def test_bad_client_argument():
-    with pytest.raises(ValueError, match="client_or_address"):
-        DaskExecutor(42)
+def test_bad_address():
+    with pytest.raises(ValueError, match="`address`"):
+        dask_client(42)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm_mujoco.reproduce import reproduce
+from pm_mujoco.reproduce.running import run_scenarios
 
 FIXTURE = Path(__file__).parent / "fixtures" / "reproduce_trajectories.npz"
 X_TOLERANCE_M = 1e-12
@@ -27,9 +27,9 @@ def stored():
 
 
 @pytest.fixture(scope="module")
-def now(tmp_path_factory):
-    summary = reproduce(tmp_path_factory.mktemp("regression"), 10.0, formats=("png",), quiet=True)
-    return summary.trajectories
+def now():
+    _, trajectories, _ = run_scenarios(10.0)
+    return trajectories
 
 
 def test_fixture_covers_all_26_scenarios(stored, now):
@@ -38,7 +38,9 @@ def test_fixture_covers_all_26_scenarios(stored, now):
     assert ids == set(now)
 
 
-@pytest.mark.parametrize("channel", ["x_m", "xd_m_per_s", "pressure_pa", "disturbance_estimate_n", "disturbance_true_n"])
+@pytest.mark.parametrize(
+    "channel", ["x_m", "xd_m_per_s", "pressure_pa", "disturbance_estimate_n", "disturbance_true_n"]
+)
 def test_trajectories_match_the_stored_ones(stored, now, channel):
     worst = 0.0
     for sid, traj in now.items():
@@ -49,5 +51,11 @@ def test_trajectories_match_the_stored_ones(stored, now, channel):
         ok = ~np.isnan(old)
         worst = max(worst, float(np.max(np.abs(new[ok] - old[ok]), initial=0.0)))
     # positions to 1e-12 m; the other channels to the same relative precision
-    scale = {"x_m": 1.0, "xd_m_per_s": 10.0, "pressure_pa": 6e5, "disturbance_estimate_n": 1e3, "disturbance_true_n": 1e3}
+    scale = {
+        "x_m": 1.0,
+        "xd_m_per_s": 10.0,
+        "pressure_pa": 6e5,
+        "disturbance_estimate_n": 1e3,
+        "disturbance_true_n": 1e3,
+    }
     assert worst <= X_TOLERANCE_M * scale[channel], f"{channel}: max deviation {worst:.3g}"

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -18,9 +20,11 @@ from pm_mujoco.sweep import (
     _percentile,
     _worst_index,
     build_cases,
+    build_tasks,
     plot_distributions,
     plot_worst_trajectories,
     run_sweep,
+    run_task,
 )
 
 SMALL = {
@@ -138,6 +142,56 @@ def test_chunking_does_not_change_the_numbers():
     np.testing.assert_array_equal(a.rms_mm, b.rms_mm)
     np.testing.assert_array_equal(a.max_abs_mm, b.max_abs_mm)
     assert a.summary() == b.summary()
+
+
+def test_any_executor_gives_the_same_numbers_in_any_completion_order(monkeypatch):
+    cfg = SweepConfig(controllers=("ndobc", "pid"), chunk_size=30, **{**SMALL, "duration_s": 0.7})
+    expected = run_sweep(cfg)
+    keys = [(t["controller_index"], t["reference_index"], t["case_indices"][0]) for t in build_tasks(cfg)]
+    n = len(keys)
+    released = [threading.Event() for _ in range(n + 1)]
+    released[n].set()
+    finished = []
+
+    def last_first(task, progress=None):  # task i returns only after task i + 1
+        i = keys.index((task["controller_index"], task["reference_index"], task["case_indices"][0]))
+        out = run_task(task)
+        assert released[i + 1].wait(120)
+        finished.append(i)
+        released[i].set()
+        return out
+
+    monkeypatch.setattr("pm_mujoco.sweep.run_task", last_first)
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        result = run_sweep(cfg, executor=pool)
+    assert n == 6 and finished == list(range(n))[::-1]
+    for name in ("rms_mm", "max_abs_mm", "diverged", "divergence_time_s"):
+        np.testing.assert_array_equal(getattr(result, name), getattr(expected, name), err_msg=name)
+    assert result.summary() == expected.summary()
+    for key, w in expected.worst.items():
+        assert result.worst[key]["index"] == w["index"]
+        np.testing.assert_array_equal(result.worst[key]["x_m"], w["x_m"])
+
+
+def test_task_errors_reach_the_caller(monkeypatch):
+    def boom(task, progress=None):
+        raise RuntimeError("task failed")
+
+    monkeypatch.setattr("pm_mujoco.sweep.run_task", boom)
+    cfg = SweepConfig(controllers=("pid",), **SMALL)
+    with pytest.raises(RuntimeError, match="task failed"):
+        run_sweep(cfg)
+    with ThreadPoolExecutor(max_workers=2) as pool, pytest.raises(RuntimeError, match="task failed"):
+        run_sweep(cfg, executor=pool)
+
+
+def test_progress_bar_on_stderr_only_when_asked(capsys):
+    cfg = SweepConfig(controllers=("constant",), **{**SMALL, "duration_s": 0.6, "t_start_s": 0.2})
+    run_sweep(cfg)
+    assert capsys.readouterr() == ("", "")
+    run_sweep(cfg, progress=True)
+    out, err = capsys.readouterr()
+    assert out == "" and "sweep: 100%" in err
 
 
 def test_config_validation():

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -59,9 +58,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="SET",
         help="plant coefficient sets, of C, C1, C2 (default: all three)",
     )
-    parser.add_argument(
-        "--duration", type=float, default=10.0, metavar="S", help="episode length [s] (default 10)"
-    )
+    parser.add_argument("--duration", type=float, default=10.0, metavar="S", help="episode length [s] (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random_steps targets (default 0)")
     parser.add_argument("--backend", choices=BACKENDS, default="native", help="force path (default native)")
     parser.add_argument(
@@ -102,10 +99,6 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     prepare_out(out)
 
-    def progress(ep) -> None:
-        if not args.quiet:
-            sys.stderr.write(f"  {ep.controller:<18} {ep.task:<13} {ep.plant:<3} {ep.wall_time_s:6.2f} s\n")
-
     t0 = time.perf_counter()
     episodes = run_comparison(
         args.controllers,
@@ -115,21 +108,16 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         backend=args.backend,
         verify=args.verify,
-        progress=progress,
+        progress=not args.quiet,
     )
     wall = time.perf_counter() - t0
     print(format_table(episodes))
     files = [write_csv(episodes, out / "compare.csv")]
-    files.append(
-        write_markdown(episodes, out / "compare.md", title="Controller comparison (pm_mujoco.suite)")
-    )
+    files.append(write_markdown(episodes, out / "compare.md", title="Controller comparison (pm_mujoco.suite)"))
     if not args.no_plot:
         files.append(plot_episodes(episodes, out / "compare.png"))
     if not args.quiet:
-        print(
-            f"\n{len(episodes)} episodes of {args.duration:g} s in {wall:.1f} s; wrote "
-            + ", ".join(map(str, files))
-        )
+        print(f"\n{len(episodes)} episodes of {args.duration:g} s in {wall:.1f} s; wrote " + ", ".join(map(str, files)))
     if args.verify:
         worst = max(ep.direct_max_dx_m for ep in episodes)
         print(f"env vs direct rollout: max |dx| = {worst:.3g} m (tolerance {VERIFY_TOLERANCE_M:g} m)")

@@ -86,7 +86,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument("--t-start", type=float, default=1.0, metavar="S", help="metrics window start [s] (default 1)")
     p.add_argument("--chunk-size", type=int, default=256, metavar="N", help="plants per task (default 256)")
-    p.add_argument("--nthread", type=int, default=None, help="threads per batched loop (default min(2, CPUs))")
+    p.add_argument(
+        "--nthread",
+        type=int,
+        default=None,
+        help="threads per batched loop (default min(2, CPUs); 1 with --dask-workers)",
+    )
     p.add_argument("--out", type=Path, default=Path("results/sweep"), metavar="DIR", help="default results/sweep")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG files")
     progress = p.add_mutually_exclusive_group()
@@ -116,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
         control_rate_hz=args.rate,
         t_start_s=args.t_start,
         chunk_size=args.chunk_size,
-        nthread=args.nthread,
+        # A local Dask cluster has one single-threaded process per worker.
+        nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
         **kwargs,
     )
     if args.t_start + 1.0 / args.rate > args.duration + 1e-12:
@@ -124,24 +130,19 @@ def run(args: argparse.Namespace) -> int:
     prepare_out(args.out)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
 
-    executor = None
-    if args.scheduler or args.dask_workers is not None:
-        from ..distributed import DaskExecutor
+    if args.scheduler is None and args.dask_workers is None:
+        result = run_sweep(config, progress=progress)
+    else:
+        from ..distributed import dask_client
 
+        if args.dask_workers is not None and args.dask_workers < 1:
+            raise ValueError(f"--dask-workers: must be >= 1, got {args.dask_workers}")
         try:
-            if args.dask_workers is not None:
-                if args.dask_workers < 1:
-                    raise ValueError(f"--dask-workers: must be >= 1, got {args.dask_workers}")
-                executor = DaskExecutor.local(n_workers=args.dask_workers)
-            else:
-                executor = DaskExecutor(args.scheduler)
+            client = dask_client(args.scheduler) if args.scheduler else dask_client(n_workers=args.dask_workers)
         except ImportError as exc:
             raise ValueError(str(exc)) from None
-    try:
-        result = run_sweep(config, executor=executor, progress=progress)
-    finally:
-        if executor is not None:
-            executor.close()
+        with client:
+            result = run_sweep(config, executor=client.get_executor(), progress=progress)
 
     files = [result.to_json(args.out / "summary.json"), result.to_csv(args.out / "runs.csv")]
     if not args.no_plots:

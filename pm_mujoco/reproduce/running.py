@@ -1,0 +1,298 @@
+"""Run the scenarios of :mod:`pm_mujoco.reproduce.scenarios` and turn each run into a row.
+
+:func:`run_scenarios` runs all 26 scenarios (no files written): one closed loop each,
+recording the true lumped disturbance, plus the sampled-data spectral radius of every
+(controller, preset, plant, rate), computed once (:class:`SpectralRadii`). Each run gives
+a row (a dict, :func:`scenario_row`), the JSON row of ``metrics.json``.
+
+JSON row fields
+---------------
+``scenario``
+    Identifier ``controller/preset/plant/reference/rate``, e.g. ``ndobc/100hz/C1/sine/100Hz``.
+``group``
+    ``"seed"`` (the seed's scenarios) or ``"100hz-finding"`` (the extra paper-gain runs).
+``controller``
+    ``"ndobc"``, ``"ndobc-no-observer"`` or ``"pid"`` (:func:`controllers.presets.make_controller`).
+``preset``
+    NDOBC gain preset (``"100hz"``, ``"paper"``); ``null`` for PID.
+``gains``
+    The gains used, read from ``NDOBC_PRESETS``/``PID_GAINS`` at run time.
+``plant``
+    Table 1 set of the simulated plant: ``"C"``, ``"C1"`` (0.9*C) or ``"C2"`` (1.1*C).
+``controller_model``
+    Table 1 set of the controller's model: always ``"C"``.
+``reference``, ``reference_description``
+    ``"step"`` or ``"sine"``, and its full description.
+``rate_hz``
+    Control rate [Hz].
+``diverged``, ``divergence_time_s``, ``divergence_message``
+    Whether the run hit the rollout's safety stop, when [s] (``null`` if not) and why.
+``spectral_radius``
+    Spectral radius of the sampled-data loop linearised at a constant 15 mm reference, on this
+    row's plant (Coulomb friction left out) at this row's rate; < 1 is stable; ``null`` if the
+    analysis found no unsaturated fixed point.
+``saturated_samples``, ``samples``
+    Control samples whose command hit the pressure limits; samples recorded.
+``wall_time_s``
+    Wall-clock time of the rollout [s].
+``rms_mm`` ... ``t_start_s``
+    Every field of :meth:`pm_mujoco.metrics.TrackingMetrics.to_dict` (definitions there);
+    all ``null`` for a diverged run (a truncated run has no meaningful metrics).
+``observer_error_rms_n``
+    RMS over ``t >= t_start_s`` of ``w_hat - w`` [N], the observer's estimate minus the true
+    lumped disturbance; ``null`` for controllers without observer and for diverged runs.
+
+In memory a row also holds ``"_metrics"``, the :class:`~pm_mujoco.metrics.TrackingMetrics`
+(``None`` if diverged), which keeps ``inf`` and NaN apart for the tables; keys starting
+with ``_`` are dropped before writing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+from typing import TextIO
+
+import numpy as np
+
+from ..metrics import TrackingMetrics
+from ..params import PlantConfig, check_range, muscle_set
+from ..rollout import Trajectory, run_closed_loop
+from ..stability import sampled_data_stability
+from .scenarios import (
+    CONTROLLER_MODEL,
+    REFERENCES,
+    STABILITY_REFERENCE_M,
+    T_START_S,
+    Scenario,
+    make_scenario_controller,
+    scenario_gains,
+    scenario_plant,
+    scenarios,
+)
+
+__all__ = [
+    "METRIC_FIELDS",
+    "ROW_FIELDS",
+    "SpectralRadii",
+    "check_base_config",
+    "check_duration",
+    "find_row",
+    "progress",
+    "run_scenarios",
+    "scenario_row",
+]
+
+#: Metric fields, in TrackingMetrics order.
+METRIC_FIELDS = tuple(f.name for f in dataclasses.fields(TrackingMetrics))
+
+#: Every JSON row field and its meaning (also written into metrics.json as "fields").
+ROW_FIELDS: dict[str, str] = {
+    "scenario": "identifier controller/preset/plant/reference/rate",
+    "group": "'seed' (the seed's scenarios) or '100hz-finding' (paper gains at 100 Hz and 1 kHz)",
+    "controller": "make_controller kind: ndobc, ndobc-no-observer or pid",
+    "preset": "NDOBC gain preset (100hz, paper); null for pid",
+    "gains": "gains used, read from controllers.presets at run time",
+    "plant": "Table 1 set of the simulated plant (C, C1 = 0.9*C, C2 = 1.1*C)",
+    "controller_model": "Table 1 set of the controller's model (always C)",
+    "reference": "step or sine",
+    "reference_description": "full description of the reference",
+    "rate_hz": "control rate [Hz]",
+    "diverged": "true if the run hit the safety stop (end stop, non-finite state, MuJoCo warning)",
+    "divergence_time_s": "time of the safety stop [s]; null if none",
+    "divergence_message": "why the run stopped; null if it did not",
+    "spectral_radius": "sampled-data spectral radius at a 15 mm hold on this plant and rate "
+    "(< 1 stable; Coulomb friction left out); null if no unsaturated fixed point",
+    "saturated_samples": "control samples whose command hit the pressure limits",
+    "samples": "samples recorded",
+    "wall_time_s": "wall-clock time of the rollout [s]",
+    "rms_mm": "RMS error over t >= t_start_s [mm] (null if diverged)",
+    "max_abs_mm": "max |error| over the window [mm] (null if diverged)",
+    "final_error_mm": "signed error at the last sample [mm] (null if diverged)",
+    "overshoot_percent": "step overshoot [%] (null if not a step or diverged)",
+    "settling_time_s": "2 % settling time [s] (null if not a step, never settled or diverged)",
+    "pressure_min_kpa": "min applied pressure over the window [kPa] (null if diverged)",
+    "pressure_max_kpa": "max applied pressure over the window [kPa] (null if diverged)",
+    "pressure_rate_rms_kpa_per_s": "RMS pressure rate over the window [kPa/s] (null if diverged)",
+    "t_start_s": "start of the metrics window [s] (null if diverged)",
+    "observer_error_rms_n": "RMS of observer estimate minus true lumped disturbance over the window [N] "
+    "(null without observer or if diverged)",
+}
+
+
+def progress(stream: TextIO | None, text: str) -> None:
+    """Write one progress line to ``stream`` (nothing if ``None``)."""
+    if stream is not None:
+        stream.write(text + "\n")
+        stream.flush()
+
+
+def check_duration(duration_s: float) -> float:
+    """``duration_s`` [s] if in [1.1, 3600] (metrics use ``t >= 1 s``); else ValueError naming it."""
+    return check_range("duration_s", duration_s, 1.1, 3600.0, unit="s")
+
+
+def check_base_config(base_config: PlantConfig | None) -> PlantConfig:
+    """``base_config``, default ``PlantConfig()``; ValueError naming it if it is no PlantConfig."""
+    base = PlantConfig() if base_config is None else base_config
+    if not isinstance(base, PlantConfig):
+        raise ValueError(f"Parameter `base_config`: must be a PlantConfig, got {type(base).__name__}")
+    return base
+
+
+def find_row(rows: Sequence[dict], **match) -> dict | None:
+    """The first row whose fields equal ``match``, or ``None``."""
+    for r in rows:
+        if all(r[k] == v for k, v in match.items()):
+            return r
+    return None
+
+
+class SpectralRadii:
+    """The sampled-data spectral radius per :meth:`Scenario.stability_key`, each computed once.
+
+    Attributes
+    ----------
+    elapsed_s : float
+        Wall-clock time spent in the analysis so far [s].
+    """
+
+    def __init__(self) -> None:
+        self._cache: dict[tuple, float | None] = {}
+        self.elapsed_s = 0.0
+
+    def __call__(self, sc: Scenario, config: PlantConfig) -> float | None:
+        """The radius of ``sc`` on ``config`` at a constant 15 mm reference; ``None`` if no fixed point."""
+        key = sc.stability_key()
+        if key not in self._cache:
+            t0 = time.perf_counter()
+            self._cache[key] = self._compute(sc, config)
+            self.elapsed_s += time.perf_counter() - t0
+        return self._cache[key]
+
+    @staticmethod
+    def _compute(sc: Scenario, config: PlantConfig) -> float | None:
+        try:
+            res = sampled_data_stability(
+                make_scenario_controller(sc, config),
+                config,
+                control_rate_hz=sc.rate_hz,
+                reference_m=STABILITY_REFERENCE_M,
+            )
+        except RuntimeError:
+            return None
+        return res.spectral_radius if math.isfinite(res.spectral_radius) else None
+
+
+def _rollout(sc: Scenario, config: PlantConfig, duration_s: float) -> tuple[Trajectory, dict, float]:
+    """One closed loop of ``sc``: the trajectory, the controller's flags, the wall-clock time [s]."""
+    ctrl = make_scenario_controller(sc, config)
+    t0 = time.perf_counter()
+    traj = run_closed_loop(
+        ctrl,
+        REFERENCES[sc.reference],
+        config,
+        control_rate_hz=sc.rate_hz,
+        duration_s=duration_s,
+        on_divergence="return",
+        record_true_disturbance=True,
+        controller_model=muscle_set(CONTROLLER_MODEL),
+    )
+    return traj, ctrl.flags, time.perf_counter() - t0
+
+
+def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict, wall_s: float) -> dict:
+    """The row of one run (fields: the module docstring), with ``"_metrics"``."""
+    row = {
+        "scenario": sc.id,
+        "group": sc.group,
+        "controller": sc.controller,
+        "preset": sc.preset,
+        "gains": scenario_gains(sc),
+        "plant": sc.plant,
+        "controller_model": CONTROLLER_MODEL,
+        "reference": sc.reference,
+        "reference_description": REFERENCES[sc.reference].describe(),
+        "rate_hz": float(sc.rate_hz),
+        "diverged": bool(traj.diverged),
+        "divergence_time_s": float(traj.divergence_time_s) if traj.diverged else None,
+        "divergence_message": traj.divergence if traj.diverged else None,
+        "spectral_radius": rho,
+        "saturated_samples": int(flags.get("saturated", 0)),
+        "samples": len(traj.t_s),
+        "wall_time_s": round(wall_s, 4),
+    }
+    if traj.diverged:
+        row.update({name: None for name in METRIC_FIELDS})
+        row["_metrics"] = None
+        row["observer_error_rms_n"] = None
+    else:
+        m = traj.metrics(T_START_S)
+        row.update(m.to_dict())
+        row["_metrics"] = m
+        window = traj.t_s >= T_START_S
+        d = (traj.disturbance_estimate_n - traj.disturbance_true_n)[window]
+        row["observer_error_rms_n"] = float(np.sqrt(np.mean(d * d))) if np.all(np.isfinite(d)) else None
+    return row
+
+
+def _progress_line(i: int, n: int, sc: Scenario, row: dict, wall_s: float) -> str:
+    if row["diverged"]:
+        result = f"DIVERGED at {row['divergence_time_s']:.3g} s"
+    else:
+        result = f"rms {row['rms_mm']:.4g} mm"
+    rho = row["spectral_radius"]
+    rho_txt = "n/a" if rho is None else f"{rho:.3g}"
+    return (
+        f"[{i:2d}/{n}] {sc.controller:<17} {sc.preset or '-':<5} {sc.plant:<2} {sc.reference:<4} "
+        f"{sc.rate_hz:>4g} Hz  {result:<24} rho {rho_txt:<6} ({wall_s:.2f} s)"
+    )
+
+
+def run_scenarios(
+    duration_s: float = 10.0, base_config: PlantConfig | None = None, stream: TextIO | None = None
+) -> tuple[list[dict], dict[str, Trajectory], dict[str, float]]:
+    """Run every scenario of :func:`~pm_mujoco.reproduce.scenarios.scenarios`, in order; write no file.
+
+    Parameters
+    ----------
+    duration_s : float
+        Simulated time of every run [s], in [1.1, 3600] (metrics use ``t >= 1 s``).
+    base_config : PlantConfig, optional
+        Plant settings other than the muscle set (friction, limits, physics step, ...);
+        default ``PlantConfig()``. Its ``muscle`` is replaced by each scenario's set.
+    stream : file-like or None
+        Where the progress goes, one line per scenario (default: nowhere), e.g. ``sys.stderr``.
+
+    Returns
+    -------
+    rows : list of dict
+        One row per scenario, in run order (fields: the module docstring; with ``"_metrics"``).
+    trajectories : dict of str to Trajectory
+        Every run, keyed by :attr:`Scenario.id`.
+    timing : dict of str to float
+        Wall-clock time of the ``"rollouts"`` and of the ``"stability"`` analysis [s].
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter: duration out of range, bad base_config.
+    """
+    duration = check_duration(duration_s)
+    base = check_base_config(base_config)
+    scs = scenarios()
+    radii = SpectralRadii()
+    rows: list[dict] = []
+    trajectories: dict[str, Trajectory] = {}
+    t_roll = 0.0
+    for i, sc in enumerate(scs, 1):
+        config = scenario_plant(sc, base)
+        traj, flags, wall = _rollout(sc, config, duration)
+        t_roll += wall
+        row = scenario_row(sc, traj, radii(sc, config), flags, wall)
+        rows.append(row)
+        trajectories[sc.id] = traj
+        progress(stream, _progress_line(i, len(scs), sc, row, wall))
+    return rows, trajectories, {"rollouts": t_roll, "stability": radii.elapsed_s}
