@@ -3,7 +3,7 @@
 Inputs are arrays sampled on the control grid: times ``t`` [s] (strictly increasing),
 position ``x`` [m], reference ``xr`` [m] and applied gauge pressure ``P`` [Pa]. The error
 is ``e = x - xr`` (positive = above the reference). ``W`` is the evaluation window, the
-samples with ``t >= t_start_s`` (default 1 s, DESIGN.md section 4); it must hold at
+samples with ``t >= t_start_s`` (default 1 s, docs/design.md, "Scenarios and metrics"); it must hold at
 least 2 samples.
 
 Definitions

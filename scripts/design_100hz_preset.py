@@ -18,7 +18,7 @@ def main() -> int:
     def factory(g):
         return NDOBC(dt_s=0.01, **g)
 
-    # Start: the seed-like damping and stiffness scaled for 100 Hz (see DESIGN.md sec. 3).
+    # Start: the seed-like damping and stiffness scaled for 100 Hz (see docs/design.md, "Tuning procedure").
     start = {"K": 100.0, "Kp": 500.0, "c2": 60.0}
     result = tune(factory, start, fixed={"c1": 10.0}, max_evaluations=100, log=lambda s: print(s, flush=True))
     print("\n" + result.summary())

@@ -18,7 +18,7 @@ def main() -> int:
     def factory(g):
         return PID(dt_s=0.01, **g)
 
-    # Start: a slow, stable PID (about 1/5 of the set-C-only tuning quoted in DESIGN.md sec. 3).
+    # Start: a slow, stable PID (about 1/5 of the set-C-only tuning in docs/design.md, "Tuning procedure").
     start = {"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}
     result = tune(factory, start, max_evaluations=100, log=lambda s: print(s, flush=True))
     print("\n" + result.summary())

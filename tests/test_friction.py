@@ -2,7 +2,7 @@
 
 The MJCF uses ``solreffriction="0.002 1"``, ``solimpfriction`` d0 = 0.9999 and
 ``noslip_iterations="3"``; with MuJoCo's defaults a stuck mass creeps at ~1 cm/s and sliding
-friction is far below the Coulomb level at low speed (DESIGN.md sec. 3).
+friction is far below the Coulomb level at low speed (docs/design.md, "Friction").
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ from pm_mujoco.params import (
     muscle_set,
 )
 
-# Table 1 of the seed converted to SI by hand (DESIGN.md sec. 1), the independent reference.
+# Table 1 of the seed converted to SI by hand (docs/design.md, "The plant"), the independent reference.
 SI_TABLE1_C = {
     "F0": -103.36,  # N
     "F1": 7.1975e-4,  # N/Pa
@@ -95,7 +95,7 @@ def test_unknown_set_raises():
         muscle_set("C3")
 
 
-# -- holding pressures (DESIGN sec. 1) ----------------------------------------------------------
+# -- holding pressures (docs/design.md, "The plant") --------------------------------------------
 
 
 @pytest.mark.parametrize(

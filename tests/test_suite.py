@@ -393,7 +393,7 @@ def test_environment_matches_direct_rollout(task, backend):
 
 
 def test_hook_under_legacy_euler_step_matches_direct_rollout():
-    """dm_control's legacy step starts with mj_step2 for Euler (DESIGN.md section 3): the hook
+    """dm_control's legacy step starts with mj_step2 for Euler (docs/design.md, "Decisions"): the hook
     must still use the new action on the first substep; asymmetric damping exercises the mode."""
     muscle = MuscleParams(B0d=40.0, B1d=-1.0e-4).scaled(F=1.05)
     config = PlantConfig(muscle=muscle, integrator="Euler")
