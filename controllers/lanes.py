@@ -63,21 +63,15 @@ class ControllerLanes:
         self._law = controller.law
         self._params = controller.params
         self._events = controller.EVENTS
-        self._dt_s = controller.dt_s
         self._p_min, self._p_max = controller.pressure_limits_pa
         self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
         self.reset()
 
     # -- configuration -------------------------------------------------------------------
-    @property
-    def dt_s(self) -> float:
-        """Control period [s]."""
-        return self._dt_s
-
-    @property
-    def pressure_limits_pa(self) -> tuple[float, float]:
-        """(min, max) commanded gauge pressure [Pa]."""
-        return (self._p_min, self._p_max)
+    dt_s = property(lambda self: self.controller.dt_s, doc="Control period [s].")
+    pressure_limits_pa = property(
+        lambda self: self.controller.pressure_limits_pa, doc="(min, max) commanded gauge pressure [Pa]."
+    )
 
     @property
     def scalar_repr(self) -> str:
@@ -163,8 +157,9 @@ class ControllerLanes:
             bad &= mask
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise FloatingPointError(
-                f"{self.name}: the pressure law gave NaN at lane {i} (inputs too large for float arithmetic)"
+            raise ValueError(
+                f"Parameter `inputs`: {self.name}'s pressure law gave NaN at lane {i} "
+                "(inputs too large for float arithmetic)"
             )
         self._state = type(state)(*(self._keep(new, old, mask) for new, old in zip(state, self._state, strict=True)))
         for key, hit in zip(self._events, events, strict=True):

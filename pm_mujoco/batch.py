@@ -214,6 +214,7 @@ def run_closed_loop_batch(
     sensor: Sensor | None = None,
     record_true_disturbance: bool = False,
     controller_model: MuscleParams | None = None,
+    stop_at_first_failure: bool = False,
 ) -> BatchResult:
     """Run ``N`` closed loops together; lane ``i`` equals ``run_closed_loop`` on plant ``i``.
 
@@ -250,6 +251,9 @@ def run_closed_loop_batch(
         Also record the true lumped disturbance, as in ``run_closed_loop``.
     controller_model : MuscleParams, optional
         Model for ``disturbance_true_n`` (default the controller's ``model`` or set C).
+    stop_at_first_failure : bool
+        End every trajectory as soon as one fails (a verification that only needs to know
+        whether any run fails); the others are cut there, not flagged ``diverged``.
 
     Returns
     -------
@@ -320,6 +324,7 @@ def run_closed_loop_batch(
         measure=measure,
         disturbance_model=model_params if record_true_disturbance else None,
         progress=progress,
+        stop_at_first_failure=stop_at_first_failure,
     )
     lanes = run.lanes
     n_samples = lanes.n_samples

@@ -10,9 +10,12 @@ At every control instant ``t_k = k*T`` (``T = 1/control_rate_hz``) the engine
    ``notify_applied`` with the pressure the plant took,
 4. records one sample, then holds the pressures for ``T`` (zero-order hold) while MuJoCo
    takes ``T/dt`` physics steps of every live lane,
-5. stops a lane like a rig's safety stop: a non-finite state, MuJoCo's own error, or the
-   mass within :data:`END_STOP_MARGIN_M` of an end stop. The lane keeps the samples up to
-   the one recorded before the failing period; the other lanes run on.
+5. stops a lane like a rig's safety stop (:class:`~pm_mujoco.errors.DivergenceError`, with
+   its ``kind``): the mass within :data:`END_STOP_MARGIN_M` of an end stop at any physics
+   step of the hold (the hold is stepped one physics step at a time and checked after each,
+   so a stop reached and left inside one period is seen), a non-finite state, or a MuJoCo
+   instability (a state beyond 1e10, or an error MuJoCo raised). The lane keeps the samples
+   up to the one recorded before the failing period; the other lanes run on.
 
 The loop body is arithmetic on "lanes": Python floats for one plant (:class:`PlantLane`,
 either force path, used by :func:`pm_mujoco.rollout.run_closed_loop`), numpy arrays for N
@@ -39,7 +42,7 @@ from .hook import callback_free
 from .lanes import clip
 from .model import build_model
 from .params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
-from .plant import MSG_UNSTABLE, Plant, unstable_state
+from .plant import Plant, bad_state
 from .references import Reference
 
 __all__ = [
@@ -50,6 +53,8 @@ __all__ = [
     "PlantLane",
     "control_sample",
     "control_substeps",
+    "hold_mean_factor",
+    "hold_mean_pressure",
     "reference_table",
     "run_engine",
     "run_meta",
@@ -69,6 +74,8 @@ CHANNELS = (
     "disturbance_true_n",
 )
 
+_UNSTABLE = "MuJoCo instability"
+_TIME = mujoco.mjtState.mjSTATE_TIME
 MSG_END_STOP = "the mass reached an end stop (safety stop: the loop is unstable or the reference is out of reach)"
 
 _INF = math.inf
@@ -94,7 +101,30 @@ def control_substeps(control_rate_hz: float, timestep_s: float) -> int:
     return n
 
 
-def control_sample(controller, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, supply, active=None):
+def hold_mean_factor(valve_time_constant_s, period_s: float):
+    """``f`` of :func:`hold_mean_pressure` for a first-order valve: ``(tau/T)*(1 - exp(-T/tau))``; 0 without lag."""
+    tau = np.asarray(valve_time_constant_s, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(tau > 0.0, tau / period_s * -np.expm1(-period_s / np.where(tau > 0.0, tau, 1.0)), 0.0)
+    return float(f) if f.ndim == 0 else f
+
+
+def hold_mean_pressure(chamber_pa, command_pa, factor):
+    """The mean chamber pressure over the coming hold [Pa], one lane or N.
+
+    A first-order valve (time constant ``tau``) starting at ``chamber_pa`` and driven by the
+    held ``command_pa`` has the mean ``command + (chamber - command)*f`` over a period ``T``,
+    with ``f = (tau/T)*(1 - exp(-T/tau))`` (:func:`hold_mean_factor`). With a valve lag this
+    is the pressure the observers are told (``notify_applied``): the pressure the chamber
+    actually had on average during the sample, from a pressure reading at the sample and
+    the valve's time constant. Without a lag ``f = 0`` and it is the command.
+    """
+    return command_pa + (chamber_pa - command_pa) * factor
+
+
+def control_sample(
+    controller, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, supply, active=None, observed=None
+):
     """One sample of the zero-order-hold protocol: compute, clamp by the plant, notify.
 
     Parameters
@@ -108,6 +138,10 @@ def control_sample(controller, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_p
         it) and returns the pressure it applies [Pa].
     active : ndarray of bool, optional
         Lanes to advance (N lanes only); ``None``: all.
+    observed : callable, optional
+        ``observed(p_applied) -> p`` [Pa], the pressure the controller is told it had, when
+        it differs from the valve command: with a valve lag, the mean chamber pressure over
+        the hold (:func:`hold_mean_pressure`).
 
     Returns
     -------
@@ -117,11 +151,11 @@ def control_sample(controller, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_p
     if active is None:
         p_cmd = controller.compute(t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
         p = supply(p_cmd)
-        controller.notify_applied(p)
+        controller.notify_applied(p if observed is None else observed(p))
     else:
         p_cmd = controller.compute(t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, active=active)
         p = supply(p_cmd)
-        controller.notify_applied(p, active=active)
+        controller.notify_applied(p if observed is None else observed(p), active=active)
     return p_cmd, p
 
 
@@ -165,6 +199,14 @@ class PlantLane:
     def reset(self, x0_m: float) -> None:
         self.plant.reset(x0_m=x0_m)
 
+    def observer_pressure(self, period_s: float):
+        """The ``observed`` callable of :func:`control_sample` (``None`` without a valve lag)."""
+        tau = self.plant.config.valve_time_constant_s
+        if tau <= 0.0:
+            return None
+        factor, plant = hold_mean_factor(tau, period_s), self.plant
+        return lambda p: hold_mean_pressure(plant.pressure_pa, p, factor)
+
     def read(self) -> tuple[float, float]:
         return self.plant.x_m, self.plant.xd_m_per_s
 
@@ -182,9 +224,9 @@ class PlantLane:
     def chamber_pressure(self) -> float:
         return self.plant.pressure_pa
 
-    def hold(self, nsub: int) -> None:
+    def hold(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
         try:
-            self.plant.step(nsub)
+            self.plant.hold(nsub, x_low_m, x_high_m)
         except DivergenceError as exc:
             self.failure = exc
             self.alive = False
@@ -195,9 +237,9 @@ class PlantLane:
     def running(self) -> bool:
         return self.alive
 
-    def fail(self, where, reason: str, t, x, xd) -> None:
+    def fail(self, where, reason: str, t, x, xd, kind: str) -> None:
         if where and self.alive:
-            self.failure = DivergenceError(reason, t, x, xd)
+            self.failure = DivergenceError(reason, t, x, xd, kind)
             self.alive = False
 
     def start_records(self, nsamples: int, nchannels: int) -> None:
@@ -264,12 +306,20 @@ class BatchLanes:
         self._pmin = np.array([c.pressure_min_pa for c in configs])
         self._pmax = np.array([c.pressure_max_pa for c in configs])
         self._muscle = _LaneMuscle(*(np.array([getattr(c.muscle, f) for c in configs]) for f in _LaneMuscle._fields))
+        self._taus = np.array([c.valve_time_constant_s for c in configs])
         tension_only = np.array([c.tension_only for c in configs])
         self._tension_only = tension_only if tension_only.any() else False
         self.alive = np.ones(n, dtype=bool)
         self.n_samples = np.zeros(n, dtype=np.int64)
         self.failure_time_s = np.full(n, math.nan)
         self.messages: list[str | None] = [None] * n
+
+    def observer_pressure(self, period_s: float):
+        """The ``observed`` callable of :func:`control_sample` for these lanes (``None`` without a lag)."""
+        if self._act is None:
+            return None
+        factor = hold_mean_factor(self._taus, period_s)
+        return lambda p: hold_mean_pressure(self._act.copy(), p, factor)
 
     @property
     def mask(self) -> np.ndarray | None:
@@ -313,17 +363,43 @@ class BatchLanes:
             self.batch.forward()
         return self._qfrc_passive.copy(), self._qfrc_constraint.copy()
 
-    def hold(self, nsub: int) -> None:
+    def hold(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
+        """``nsub`` physics steps of every live lane; a lane whose position leaves the band
+        ``(x_low_m, x_high_m)`` at any of them (an end stop) fails with that step's time and
+        state. ``Batch.rollout`` records the position after every substep in the same call."""
         ids = None if self.alive.all() else np.flatnonzero(self.alive).astype(np.int32)
         t0, x0, xd0 = self._time.copy(), self._qpos.copy(), self._qvel.copy()
+        watch = x_low_m > -_INF or x_high_m < _INF
         try:
             with callback_free():
-                self.batch.step(ids, nstep=nsub)
+                if watch:
+                    rec = self.batch.rollout(nsub, record=("qpos", "qvel", _TIME), ids=ids)
+                else:
+                    self.batch.step(ids, nstep=nsub)
         except self._mj_batch.SimulationError as exc:
-            failed = np.zeros(self.n, dtype=bool)
-            failed[exc.ids] = True
-            self.fail(failed, f"MuJoCo raised an error: {self.batch.error(int(exc.ids[0]))}", t0, x0, xd0)
-        self.fail(unstable_state(self._qpos, self._qvel), MSG_UNSTABLE, t0, x0, xd0)
+            for i in exc.ids:
+                one = np.zeros(self.n, dtype=bool)
+                one[i] = True
+                self.fail(one, f"MuJoCo raised an error: {self.batch.error(int(i))}", t0, x0, xd0, _UNSTABLE)
+            watch = False
+        if watch:
+            lanes = np.arange(self.n) if ids is None else ids
+            q = rec["qpos"][:, :, 0]
+            out = ~((x_low_m < q) & (q < x_high_m))  # NaN counts as out, and is reported below
+            out_rows = np.flatnonzero(out.any(axis=1) & np.all(np.isfinite(q), axis=1))
+            if out_rows.size:
+                k = out[out_rows].argmax(axis=1)
+                where = np.zeros(self.n, dtype=bool)
+                where[lanes[out_rows]] = True
+                t = np.full(self.n, math.nan)
+                x, xd = t.copy(), t.copy()
+                t[lanes[out_rows]] = rec[_TIME][out_rows, k, 0]
+                x[lanes[out_rows]] = q[out_rows, k]
+                xd[lanes[out_rows]] = rec["qvel"][out_rows, k, 0]
+                self.fail(where, MSG_END_STOP, t, x, xd, "end stop")
+        non_finite, beyond = bad_state(self._qpos, self._qvel)
+        self.fail(non_finite, "the state became NaN or infinite", t0, x0, xd0, "non-finite state")
+        self.fail(beyond, "bad qacc/qpos/qvel: |qpos| or |qvel| beyond 1e10", t0, x0, xd0, _UNSTABLE)
 
     def time(self) -> np.ndarray:
         return self._time.copy()
@@ -331,9 +407,9 @@ class BatchLanes:
     def running(self) -> bool:
         return bool(self.alive.any())
 
-    def fail(self, where: np.ndarray, reason: str, t, x, xd) -> None:
+    def fail(self, where: np.ndarray, reason: str, t, x, xd, kind: str) -> None:
         for i in np.flatnonzero(where & self.alive):
-            exc = DivergenceError(reason, t[i], x[i], xd[i])
+            exc = DivergenceError(reason, t[i], x[i], xd[i], kind)
             self.failure_time_s[i] = exc.time_s
             self.messages[i] = str(exc)
             self.alive[i] = False
@@ -387,6 +463,7 @@ def run_engine(
     measure: Callable | None = None,
     disturbance_model: MuscleParams | None = None,
     progress: Callable[[int], object] | None = None,
+    stop_at_first_failure: bool = False,
 ) -> EngineRun:
     """Run the closed loop of the module docstring on ``lanes``.
 
@@ -413,6 +490,8 @@ def run_engine(
         forces (one ``mj_forward`` per sample).
     progress : callable, optional
         Called with the number of periods done after each period.
+    stop_at_first_failure : bool
+        End the whole run as soon as any lane fails (the others keep the samples so far).
     """
     lo_stop, hi_stop = SLIDER_RANGE_M[0] + END_STOP_MARGIN_M, SLIDER_RANGE_M[1] - END_STOP_MARGIN_M
     lanes.reset(x0_m)
@@ -421,6 +500,7 @@ def run_engine(
     ref_at = table[0].tolist() if lanes.n == 1 else np.ascontiguousarray(table.transpose(1, 2, 0))
     nchannels = len(CHANNELS) + (2 if measure is not None else 0)
     lanes.start_records(nsamples, nchannels)
+    observed = lanes.observer_pressure(period_s)
     last = nsamples - 1
     for k in range(nsamples):
         t = k * period_s
@@ -428,7 +508,7 @@ def run_engine(
         x, xd = lanes.read()
         xr, xrd, xrdd = ref_at[k]
         xm, xdm = (x, xd) if measure is None else measure(x, xd)
-        p_cmd, p = control_sample(controller, t, xm, xdm, xr, xrd, xrdd, lanes.apply, mask)
+        p_cmd, p = control_sample(controller, t, xm, xdm, xr, xrd, xrdd, lanes.apply, mask, observed)
         force = lanes.muscle_force(x, xd)
         w_true = math.nan
         if disturbance_model is not None:
@@ -439,12 +519,12 @@ def run_engine(
         lanes.record(k, values if measure is None else (*values, xm, xdm))
         if k == last:
             break
-        lanes.hold(nsub)
+        lanes.hold(nsub, lo_stop, hi_stop)
         x, xd = lanes.read()
-        lanes.fail((x <= lo_stop) | (x >= hi_stop), MSG_END_STOP, lanes.time(), x, xd)
+        lanes.fail((x <= lo_stop) | (x >= hi_stop), MSG_END_STOP, lanes.time(), x, xd, "end stop")
         if progress is not None:
             progress(1)
-        if not lanes.running():
+        if not lanes.running() or (stop_at_first_failure and lanes.mask is not None):
             if progress is not None and last - 1 - k > 0:
                 progress(last - 1 - k)
             break

@@ -18,21 +18,24 @@ from .hook import MuscleForceHook, callback_free
 from .model import build_model
 from .params import SLIDER_RANGE_M, PlantConfig, check_range
 
-__all__ = ["MSG_UNSTABLE", "MUJOCO_MAX_VALUE", "Plant", "unstable_state"]
+__all__ = ["MUJOCO_MAX_VALUE", "Plant", "bad_state"]
 
 #: MuJoCo's bound on a sane qpos/qvel (``mjMAXVAL``): beyond it MuJoCo warns of a bad state.
 MUJOCO_MAX_VALUE = 1.0e10
-MSG_UNSTABLE = "MuJoCo instability (bad qacc/qpos/qvel): the state is non-finite or beyond 1e10"
+_NONFINITE = ("non-finite state", "the state became NaN or infinite")
+_UNSTABLE = ("MuJoCo instability", "bad qacc/qpos/qvel: |qpos| or |qvel| beyond 1e10")
 
 
-def unstable_state(x_m, xd_m_per_s):
-    """Where the state is one MuJoCo would flag as bad: non-finite or beyond ``1e10``; one lane or N.
+def bad_state(x_m, xd_m_per_s):
+    """``(non_finite, beyond)``: where the state is NaN/infinite, and where it is finite but
+    beyond MuJoCo's ``1e10`` (what MuJoCo flags as a bad qpos/qvel); one lane or N.
 
     The models are built with MuJoCo's automatic reset disabled, so a divergence leaves such
     a state (instead of a silent restart at rest) and this is how it is seen.
     """
-    sane = (abs(x_m) < MUJOCO_MAX_VALUE) & (abs(xd_m_per_s) < MUJOCO_MAX_VALUE)  # False for NaN
-    return sane ^ True  # logical not, for a bool and for a bool array alike
+    finite = (abs(x_m) < math.inf) & (abs(xd_m_per_s) < math.inf)  # False for NaN
+    sane = (abs(x_m) < MUJOCO_MAX_VALUE) & (abs(xd_m_per_s) < MUJOCO_MAX_VALUE)
+    return finite ^ True, finite & (sane ^ True)  # ^ True: logical not, for bools and bool arrays
 
 
 class Plant:
@@ -116,12 +119,55 @@ class Plant:
             self._hook.set_command(p)
         return p
 
+    def hold(self, nstep: int, x_low_m: float, x_high_m: float) -> bool:
+        """Advance up to ``nstep`` physics steps, stopping after the first that leaves the band.
+
+        Used by the closed loop to see an end stop reached inside a held period. The steps
+        are single ``mj_step`` calls (bit-identical to one ``mj_step(nstep)``).
+
+        Parameters
+        ----------
+        nstep : int
+            Physics steps of the hold.
+        x_low_m, x_high_m : float
+            The band [m]: the hold stops once ``x <= x_low_m`` or ``x >= x_high_m`` (or the
+            position is not a number).
+
+        Returns
+        -------
+        bool
+            True if it stopped early (left the band).
+
+        Raises
+        ------
+        DivergenceError
+            As :meth:`step`.
+        """
+        m, d, q = self.model, self.data, self._qpos
+        step = mujoco.mj_step
+        t0, x0, xd0 = d.time, q[0], self._qvel[0]
+        left = False
+        with callback_free() if self._hook is None else self._hook.installed():
+            for _ in range(nstep):
+                step(m, d)
+                if not x_low_m < q[0] < x_high_m:
+                    left = True
+                    break
+        self._check_state(t0, x0, xd0)
+        return left
+
+    def _check_state(self, t0: float, x0: float, xd0: float) -> None:
+        non_finite, beyond = bad_state(self._qpos[0], self._qvel[0])
+        if non_finite or beyond:
+            kind, reason = _NONFINITE if non_finite else _UNSTABLE
+            raise DivergenceError(reason, t0, x0, xd0, kind)
+
     def step(self, nstep: int = 1) -> None:
         """Advance ``nstep`` physics steps.
 
         The model is built with MuJoCo's automatic reset disabled, so a diverging
-        simulation shows as a bad state (:func:`unstable_state`) instead of a silent
-        restart at rest.
+        simulation shows as a bad state (:func:`bad_state`) instead of a silent restart at
+        rest.
 
         Raises
         ------
@@ -135,8 +181,7 @@ class Plant:
         else:
             with self._hook.installed():
                 mujoco.mj_step(self.model, self.data, nstep)
-        if not (abs(self._qpos[0]) < MUJOCO_MAX_VALUE and abs(self._qvel[0]) < MUJOCO_MAX_VALUE):
-            raise DivergenceError(MSG_UNSTABLE, t0, x0, xd0)
+        self._check_state(t0, x0, xd0)
 
     def forward(self) -> None:
         """Recompute derived quantities (``mj_forward``) without advancing time."""

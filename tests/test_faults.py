@@ -55,7 +55,8 @@ def test_unstable_loop_raises_divergence_error_with_time_and_state():
     """The seed's gains at 100 Hz (docs/design.md, "The 100 Hz finding"): the safety stop, never NaN results."""
     reference = _sine_run()
     ctrl = make_controller("ndobc", preset="paper")
-    with pytest.raises(DivergenceError, match=r"diverged at t=\d+\.\d{3} s: the mass reached an end stop") as info:
+    end_stop = r"diverged at t=\d+\.\d{3} s: end stop: the mass reached an end stop"
+    with pytest.raises(DivergenceError, match=end_stop) as info:
         run_closed_loop(ctrl, Step(), duration_s=2.0)
     err = info.value
     assert 0.0 < err.time_s < 1.0
@@ -98,9 +99,11 @@ class _Saboteur(Controller):
 def test_numerical_blow_up_mid_run_is_reported_not_silently_reset(backend, value):
     plant = Plant(PlantConfig(), backend)
     saboteur = _Saboteur(make_controller("ndobc"), plant, at_sample=50, value=value)
-    with pytest.raises(DivergenceError, match="MuJoCo instability") as info:
+    kind = "non-finite state" if math.isnan(value) else "MuJoCo instability"
+    with pytest.raises(DivergenceError, match=kind) as info:
         run_closed_loop(saboteur, Sine(), plant=plant, duration_s=1.0)
     err = info.value
+    assert err.kind == kind
     assert err.time_s == pytest.approx(0.5, abs=1e-12)
     assert err.xd_m_per_s == value or (math.isnan(value) and math.isnan(err.xd_m_per_s))
     assert math.isfinite(err.x_m) and err.x_m > 0.001  # the last state, not MuJoCo's reset (x = 0)
@@ -122,16 +125,16 @@ class _Boom(Exception):
 def test_exception_in_hook_reaches_the_caller_of_run_closed_loop(monkeypatch, on_divergence):
     reference = _sine_run("hook")
     plant = Plant(PlantConfig(), "hook")
-    force_n = plant._hook.force_n
+    force = plant._hook._force
     calls = {"n": 0}
 
-    def flaky():
+    def flaky(mode):
         calls["n"] += 1
         if calls["n"] == 2000:  # mid-run, inside an RK4 stage of mj_step
             raise _Boom("force law failed")
-        return force_n()
+        return force(mode)
 
-    monkeypatch.setattr(plant._hook, "force_n", flaky)
+    monkeypatch.setattr(plant._hook, "_force", flaky)
     with pytest.raises(_Boom, match="force law failed"):
         run_closed_loop(make_controller("ndobc"), Sine(), plant=plant, duration_s=1.0, on_divergence=on_divergence)
     assert calls["n"] == 2000
@@ -227,7 +230,7 @@ def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another
 
 
 def test_batched_loop_in_a_thread_while_a_hook_plant_runs_in_another():
-    batch = pytest.importorskip("pm_mujoco.batch")
+    from pm_mujoco import batch
 
     def go():
         return batch.run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, duration_s=2.0)

@@ -328,10 +328,10 @@ def test_exception_in_hook_reaches_caller(monkeypatch):
     plant.set_pressure(2e5)
     plant.step(3)
 
-    def explode():
+    def explode(mode):
         raise _Boom("force law failed")
 
-    monkeypatch.setattr(plant._hook, "force_n", explode)
+    monkeypatch.setattr(plant._hook, "_force", explode)
     with pytest.raises(_Boom, match="force law failed"):
         plant.step(5)
     assert mujoco.get_mjcb_control() is None

@@ -5,6 +5,11 @@ reproduce`` (10 s each) as they were computed on commit f6a0461, before the cont
 the closed loop were each written once (``tests/fixtures/make_reproduce_trajectories.py``).
 The restructuring keeps the floating-point operation order, so positions must agree to
 1e-12 m (and do so bit for bit where the order is kept); a change of behaviour shows here.
+
+One change of behaviour is intended: the safety stop now checks the end stops at every
+physics step of a hold, not only at the control samples, so a run that diverges may stop
+earlier than it did. Such a run must agree with the stored one up to its (earlier) end and
+must still diverge; every run that did not diverge must be unchanged.
 """
 
 from __future__ import annotations
@@ -13,8 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from pm_mujoco.reproduce.running import run_scenarios
 
 FIXTURE = Path(__file__).parent / "fixtures" / "reproduce_trajectories.npz"
 X_TOLERANCE_M = 1e-12
@@ -26,10 +29,27 @@ def stored():
         return {key: data[key] for key in data.files}
 
 
+#: The ``100hz`` NDOBC preset as it was when the fixture was stored (it has since been re-tuned
+#: under the in-hold safety stop); the fixture checks the engine, so it runs these gains.
+STORED_100HZ = {"Kp": 775.410, "K": 110.454, "c1": 10.0, "c2": 75.5571}
+
+
 @pytest.fixture(scope="module")
 def now():
-    _, trajectories, _ = run_scenarios(10.0)
+    """The 26 trajectories of ``run_scenarios(10.0)`` with the presets of the stored run."""
+    from controllers import presets
+    from pm_mujoco.reproduce.running import run_scenarios
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)
+        _, trajectories, _ = run_scenarios(10.0)
     return trajectories
+
+
+def test_only_runs_that_diverged_before_end_early(stored, now):
+    for sid, traj in now.items():
+        was_diverged = stored[f"{sid}|x_m"].size < 1001
+        assert traj.diverged == was_diverged, sid
 
 
 def test_fixture_covers_all_26_scenarios(stored, now):
@@ -46,6 +66,9 @@ def test_trajectories_match_the_stored_ones(stored, now, channel):
     for sid, traj in now.items():
         old = stored[f"{sid}|{channel}"]
         new = getattr(traj, channel)
+        if traj.diverged:  # the in-hold safety stop may see the failure earlier
+            assert 0 < new.size <= old.size and len(stored[f"{sid}|x_m"]) < 1001, sid
+            old = old[: new.size]
         assert new.shape == old.shape, f"{sid}: {new.shape} samples, stored {old.shape}"
         assert np.array_equal(np.isnan(new), np.isnan(old)), sid
         ok = ~np.isnan(old)
