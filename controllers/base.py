@@ -274,8 +274,9 @@ class Controller:
         ------
         ValueError
             If an input is not finite (the message names it).
-        FloatingPointError
-            If the law gives NaN (only through overflow of huge finite inputs).
+        ValueError
+            Also if the law gives NaN (only through overflow of huge finite inputs); the
+            message names the inputs.
         """
         x = float(x_m)
         xd = float(xd_m_per_s)
@@ -304,7 +305,9 @@ class Controller:
         if saturated:
             self.flags["saturated"] += 1
         elif p != p:
-            raise FloatingPointError(f"{self.name}: the pressure law gave NaN (inputs too large for float arithmetic)")
+            raise ValueError(
+                f"Parameter `inputs`: {self.name}'s pressure law gave NaN (inputs too large for float arithmetic)"
+            )
         self._last_command_pa = p
         self._applied_pa = p
         return p

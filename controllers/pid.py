@@ -17,9 +17,12 @@ more pressure. Per sample::
   command computed with the integral as it stands (before this sample's update) is at or
   beyond a limit of ``pressure_limits_pa`` and the error has the sign that pushes it
   further out (``e > 0`` at/above the max, ``e < 0`` at/below the min). The integral can
-  thus pass the limit by at most one step, ``ki*dt_s*|e|``. Frozen samples are counted in
-  ``flags["integral_frozen"]``. The controller's ``pressure_limits_pa`` should equal the
-  plant's supply limits.
+  thus pass the limit by at most one step, ``ki*dt_s*|e|``. The pressure the plant applied
+  (``notify_applied``) counts too: if the previous sample's applied pressure was below the
+  previous (clamped) command, a tighter supply held it, and a positive error does not
+  advance the integral; likewise above the command and a negative error. (A tolerance of
+  10 Pa, ``APPLIED_TOLERANCE_PA``, absorbs rounding and the linearisation's steps.) Frozen
+  samples are counted in ``flags["integral_frozen"]``.
 * ``p_offset`` [Pa]: a constant feed-forward bias, by default the pressure that holds the
   model's mass at ``x = 0`` without friction (``model.holding_pressure_pa(0.0)``, about
   154.9 kPa for set C). It is not adapted to the reference; the integral removes the rest.
@@ -27,9 +30,10 @@ more pressure. Per sample::
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
-from pm_mujoco.lanes import where
+from pm_mujoco.lanes import clip, where
 from pm_mujoco.params import MuscleParams, check_finite, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -37,6 +41,11 @@ from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 __all__ = ["PID", "PIDParams", "PIDState", "pid_law"]
 
 _DERIVATIVE_MODES = ("measured", "filtered")
+
+#: How far the applied pressure must lie below (above) the command before the plant counts as
+#: holding it [Pa]: far above rounding (normalised actions) and the finite-difference steps of
+#: :mod:`pm_mujoco.stability` (about 0.3 Pa), far below a real supply limit (kPa).
+APPLIED_TOLERANCE_PA = 10.0
 
 
 class PIDParams(NamedTuple):
@@ -51,6 +60,7 @@ class PIDParams(NamedTuple):
     measured: bool  #: derivative from the measured velocity (else filtered difference)
     p_min_pa: float  #: anti-windup limits [Pa]
     p_max_pa: float
+    applied_tolerance_pa: float  #: applied below/above the command by more than this: held by the plant
 
 
 class PIDState(NamedTuple):
@@ -60,6 +70,7 @@ class PIDState(NamedTuple):
     integral: float  #: error integral I [m*s]
     d: float  #: derivative term D [m/s]
     e_prev: float  #: previous error [m]
+    command: float  #: previous command, clamped to the controller's limits [Pa] (NaN before the first)
 
 
 def pid_law(g: PIDParams, s: PIDState, x, xd, xr, xrd, xrdd, p_applied):
@@ -86,10 +97,12 @@ def pid_law(g: PIDParams, s: PIDState, x, xd, xr, xrd, xrdd, p_applied):
     # Conditional integration: hold the integral if the output with the integral as it
     # stands is already at or past a limit and the error pushes further out.
     p_held = base + g.ki * s.integral
-    frozen = ((p_held >= g.p_max_pa) & (e > 0.0)) | ((p_held <= g.p_min_pa) & (e < 0.0))
+    held_low = p_applied < s.command - g.applied_tolerance_pa  # the plant applied less: a tighter supply
+    held_high = p_applied > s.command + g.applied_tolerance_pa
+    frozen = (((p_held >= g.p_max_pa) | held_low) & (e > 0.0)) | (((p_held <= g.p_min_pa) | held_high) & (e < 0.0))
     integral = where(frozen, s.integral, s.integral + dt * e)
     pressure = where(frozen, p_held, base + g.ki * integral)
-    return pressure, PIDState(True, integral, d, e), (frozen,)
+    return pressure, PIDState(True, integral, d, e, clip(pressure, g.p_min_pa, g.p_max_pa)), (frozen,)
 
 
 class PID(Controller):
@@ -117,7 +130,8 @@ class PID(Controller):
         Derivative filter time constant ``Tf`` [s], in [0, 10]; must be > 0 for
         ``"filtered"``. With ``"measured"``, 0 (default) means unfiltered.
     model : MuscleParams, optional
-        Only used for the default ``p_offset_pa``; default ``muscle_set("C")``.
+        The controller's model: the default ``p_offset_pa``, and the model a run's true
+        lumped disturbance is measured against; default ``muscle_set("C")``.
     name : str
         Label; default ``"PID"``.
 
@@ -155,11 +169,12 @@ class PID(Controller):
         tf = check_range("derivative_filter_s", derivative_filter_s, 0.0, 10.0, unit="s")
         if derivative == "filtered" and tf <= 0.0:
             raise ValueError(f"Parameter `derivative_filter_s`: must be > 0 s with derivative='filtered', got {tf!r}")
+        if model is None:
+            model = muscle_set("C")
+        if not isinstance(model, MuscleParams):
+            raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
+        self._model = model
         if p_offset_pa is None:
-            if model is None:
-                model = muscle_set("C")
-            if not isinstance(model, MuscleParams):
-                raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
             p_offset_pa = model.holding_pressure_pa(0.0)
         self._derivative = derivative
         p_min, p_max = self.pressure_limits_pa
@@ -173,12 +188,19 @@ class PID(Controller):
             measured=derivative == "measured",
             p_min_pa=p_min,
             p_max_pa=p_max,
+            applied_tolerance_pa=APPLIED_TOLERANCE_PA,
         )
         self.reset()
 
     def initial_state(self) -> PIDState:
-        """Not started, integral, derivative and previous error 0."""
-        return PIDState(False, 0.0, 0.0, 0.0)
+        """Not started, integral, derivative and previous error 0, no command yet."""
+        return PIDState(False, 0.0, 0.0, 0.0, math.nan)
+
+    @property
+    def model(self) -> MuscleParams:
+        """The controller's model of the muscle (sets the default bias; the model against which
+        the true lumped disturbance of a run is measured)."""
+        return self._model
 
     # -- configuration ------------------------------------------------------------------
     @property

@@ -2,14 +2,18 @@
 
 ``paper``
     The seed's gains ``K = 700 N*s/m``, ``Kp = 500 N/m``. The seed gives no observer gains;
-    we use ``c1 = 10``, ``c2 = 60 N*s/m`` (observer time constant ``M/c2`` = 13.8 ms). These
+    we use ``c1 = 10 N/m``, ``c2 = 60 N*s/m`` (observer time constant ``M/c2`` = 13.8 ms). These
     gains are unstable under a 100 Hz zero-order hold (their continuous closed-loop poles are
     -21 and -886 rad/s) and stable at 1 kHz: see :mod:`pm_mujoco.stability`.
 ``100hz``
     Gains designed for a 100 Hz zero-order hold by ``scripts/design_100hz_preset.py`` with the
     procedure of :mod:`pm_mujoco.tuning` (stable on all 64 corners with a margin, then the
     best worst-case sine RMS over C/C1/C2, then verified by rollouts with friction on all 64
-    corners, sine and step). Found under the radius limit 0.80 (worst corner radius 0.800).
+    corners, sine and step, with the safety stop checked at every physics step). Found under
+    the radius limit 0.80 (worst corner radius 0.7999). The gains before that safety stop
+    (Kp = 775.410, K = 110.454, c2 = 75.5571) reach 49.75 mm inside a hold on the corner
+    ``F0- F1- K0+ K1- B0- B1+`` during the sine's start transient, 0.25 mm from the end
+    stop, and are rejected now.
 ``PID_GAINS``
     PID gains from ``scripts/tune_pid.py``, the same procedure (found under the limit 0.95).
 """
@@ -25,10 +29,10 @@ from .pid import PID
 
 __all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "make_controller"]
 
-#: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N*s/m], c2 [N*s/m].
+#: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
     "paper": {"Kp": 500.0, "K": 700.0, "c1": 10.0, "c2": 60.0},
-    "100hz": {"Kp": 775.410, "K": 110.454, "c1": 10.0, "c2": 75.5571},
+    "100hz": {"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224},
 }
 
 #: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m], tuned for 100 Hz.

@@ -68,9 +68,9 @@ PLANTS = ("C", "C1", "C2")
 #: Short labels of the controller kinds.
 CONTROLLER_LABELS = {
     "ndobc": "NDOBC",
-    "ndobc-no-observer": "NDOBC w/o observer",
+    "ndobc-no-observer": "NDOBC without observer",
     "pid": "PID",
-    "constant": "constant (gravity hold)",
+    "constant": "constant",
 }
 #: Largest allowed env-vs-direct deviation with ``verify=True`` [m].
 VERIFY_TOLERANCE_M = 1.0e-9

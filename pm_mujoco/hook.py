@@ -28,7 +28,7 @@ from collections.abc import Iterator
 
 import mujoco
 
-from .force_law import INFLATING, damping_mode, muscle_gain_bias
+from .force_law import INFLATING, damping_mode, muscle_force
 from .params import PlantConfig
 
 __all__ = ["MuscleForceHook", "callback_free", "hook_window"]
@@ -158,25 +158,31 @@ class MuscleForceHook:
         return float(self._act[0]) if self._has_lag else self.commanded_pa
 
     def force_n(self) -> float:
-        """The muscle force for the data's current state and pressure [N]."""
-        x = self._qpos[0]
-        xd = self._qvel[0]
+        """The muscle force for the data's current state and pressure [N]; changes nothing.
+
+        With a valve lag and separate deflation damping, the damping mode is the one the
+        next integrator stage will use (the sign of command minus chamber pressure).
+        """
+        return self._force(self._mode_now())
+
+    def _mode_now(self) -> int:
+        if self._symmetric:
+            return INFLATING
         if self._has_lag:
-            p = self._act[0]
-            if not self._symmetric:
-                self.mode = damping_mode(self.commanded_pa - p, self.mode)
-        else:
-            p = self.commanded_pa
-        gain, bias = muscle_gain_bias(self._params, x, xd, self.mode if not self._symmetric else INFLATING)
-        f = gain * p + bias
-        if self._tension_only and f < 0.0:
-            f = 0.0
-        return f
+            return damping_mode(self.commanded_pa - self._act[0], self.mode)
+        return self.mode
+
+    def _force(self, mode: int) -> float:
+        p = self._act[0] if self._has_lag else self.commanded_pa
+        return muscle_force(self._params, p, self._qpos[0], self._qvel[0], mode, self._tension_only)
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if d is not self.data:
             raise RuntimeError("MuscleForceHook called for a model/data it does not own")
-        f = self.force_n()
+        mode = self._mode_now()
+        if self._has_lag and not self._symmetric:
+            self.mode = mode  # each integrator stage follows the chamber pressure
+        f = self._force(mode)
         self._qfrc[0] = f
         self.last_force_n = f
 

@@ -119,16 +119,26 @@ def check_range(
 
 
 def check_seed(name: str, value, *, allow_none: bool = True, allow_generator: bool = True):
-    """Validate a random seed: an int (not bool) in [0, 2**32 - 1], ``None`` or a numpy generator.
+    """Validate a random seed: an int (not bool) in [0, 2**32 - 1], ``None`` or a ``numpy.random.RandomState``.
 
-    Returns the value unchanged; raises ``ValueError`` naming ``name`` otherwise.
+    ``allow_generator`` admits a ``RandomState`` (what dm_control's tasks draw from). A
+    ``numpy.random.Generator`` is refused with its own message: dm_control would pass it to
+    ``RandomState(...)``, which cannot take one. Returns the value unchanged; raises
+    ``ValueError`` naming ``name`` otherwise.
     """
     import numpy as np  # local: params has no hard numpy dependency otherwise
 
     if value is None and allow_none:
         return None
-    if allow_generator and isinstance(value, (np.random.RandomState, np.random.Generator)):
+    if allow_generator and isinstance(value, np.random.RandomState):
         return value
+    if isinstance(value, np.random.Generator):
+        raise ValueError(
+            f"Parameter `{name}`: a numpy.random.Generator is not accepted (dm_control draws from a "
+            f"numpy.random.RandomState); pass an int in [0, 2**32 - 1]"
+            + (" or a RandomState" if allow_generator else "")
+            + f", got {value!r}"
+        )
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= int(value) <= 2**32 - 1:
         raise ValueError(f"Parameter `{name}`: must be an int in [0, 2**32 - 1], got {value!r}")
     return int(value)

@@ -470,10 +470,6 @@ def plot_comparison(
 
 
 # -- robustness sweep (pm_mujoco.sweep) -------------------------------------------------------
-def _short(name: str) -> str:
-    return name.replace("without observer", "w/o obs.")
-
-
 def plot_sweep_distributions(result: SweepResult, path: str | Path) -> Path:
     """Per reference (columns) and metric (rows: RMS, max error [mm]): one strip per controller.
 
@@ -533,7 +529,7 @@ def plot_sweep_distributions(result: SweepResult, path: str | Path) -> Path:
                             ax.hlines(v, ci - 0.35, ci + 0.35, colors="k", linestyles=linestyle, linewidth=1.0)
                 ax.set_yscale("log")
                 ax.set_xticks(range(nctrl))
-                ax.set_xticklabels([_short(n) for n in result.controller_names], rotation=20)
+                ax.set_xticklabels(list(result.controller_names), rotation=20)
                 ax.set_ylabel(label)
                 ax.set_title(f"{ref}: {label.split(' [')[0]}")
                 ax.grid(True, axis="y", which="both")
@@ -582,7 +578,7 @@ def plot_sweep_worst_trajectories(result: SweepResult, path: str | Path) -> Path
                     status = f"FAILED at {result.divergence_time_s[ci, ri, i]:.2f} s"
                 else:
                     status = f"RMS {result.rms_mm[ci, ri, i]:.3g} mm, max {result.max_abs_mm[ci, ri, i]:.3g} mm"
-                ax.set_title(f"{_short(name)}, {ref}: worst = {result.cases[i].label}\n({status})", fontsize=9)
+                ax.set_title(f"{name}, {ref}: worst = {result.cases[i].label}\n({status})", fontsize=9)
                 if ci == 0 and ri == 0:
                     ax.legend(loc="lower right")
                 if ci == nctrl - 1:

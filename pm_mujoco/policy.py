@@ -23,12 +23,13 @@ Example
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from controllers import Controller
 
-from .engine import control_sample
+from .engine import control_sample, hold_mean_factor, hold_mean_pressure
 from .lanes import clip
 from .params import check_finite
 from .suite.pneumatic_muscle import action_from_pressure, pressure_from_action
@@ -56,6 +57,12 @@ class ControllerPolicy:
         The plant's (min, max) pressure [Pa] (the actuator's ``ctrlrange``); default 0..600 kPa.
     normalized_action : bool
         Return actions in [-1, 1] (for environments built with ``normalized_action=True``).
+    chamber_pressure : callable, optional
+        Reads the chamber pressure now [Pa] (a pressure sensor); needed with a valve lag.
+    valve_time_constant_s : float
+        The valve's first-order time constant [s] (0: no lag). With a lag the controller is told
+        the mean chamber pressure over each hold (:func:`pm_mujoco.engine.hold_mean_pressure`),
+        as in :func:`pm_mujoco.rollout.run_closed_loop`. :meth:`for_environment` sets both.
 
     Attributes
     ----------
@@ -72,6 +79,8 @@ class ControllerPolicy:
         *,
         pressure_range_pa: tuple[float, float] = (0.0, 6.0e5),
         normalized_action: bool = False,
+        chamber_pressure: Callable[[], float] | None = None,
+        valve_time_constant_s: float = 0.0,
     ) -> None:
         if not isinstance(controller, Controller):
             raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
@@ -87,6 +96,16 @@ class ControllerPolicy:
             raise ValueError(f"Parameter `pressure_range_pa`: max must be > min, got ({lo!r}, {hi!r}) Pa")
         if not isinstance(normalized_action, bool):
             raise ValueError(f"Parameter `normalized_action`: must be a bool, got {normalized_action!r}")
+        tau = check_finite("valve_time_constant_s", valve_time_constant_s)
+        if tau < 0.0 or (tau > 0.0 and chamber_pressure is None):
+            raise ValueError(
+                "Parameter `valve_time_constant_s`: must be >= 0 s, and a valve lag needs `chamber_pressure`, "
+                f"got {tau!r}"
+            )
+        self._observed = None
+        if tau > 0.0:
+            factor = hold_mean_factor(tau, controller.dt_s)
+            self._observed = lambda p: hold_mean_pressure(chamber_pressure(), p, factor)
         self.controller = controller
         self._range = (lo, hi)
         self._normalized = normalized_action
@@ -110,10 +129,14 @@ class ControllerPolicy:
                 f"Parameter `controller`: its dt_s ({controller.dt_s:g} s) must equal the environment's "
                 f"control step ({dt_env:g} s)"
             )
+        physics = environment.physics
+        lagged = physics.model.na > 0
         return cls(
             controller,
-            pressure_range_pa=environment.physics.pressure_range(),
+            pressure_range_pa=physics.pressure_range(),
             normalized_action=bool(getattr(environment.task, "normalized_action", False)),
+            chamber_pressure=(lambda: float(physics.data.act[0])) if lagged else None,
+            valve_time_constant_s=float(physics.model.actuator_dynprm[0, 0]) if lagged else 0.0,
         )
 
     @property
@@ -156,7 +179,7 @@ class ControllerPolicy:
             ) from None
         controller = self.controller
         t = self._k * controller.dt_s
-        p_cmd, p = control_sample(controller, t, x, xd, xr, xrd, xrdd, self._supply)
+        p_cmd, p = control_sample(controller, t, x, xd, xr, xrd, xrdd, self._supply, observed=self._observed)
         self._k += 1
         self.last_command_pa = p_cmd
         self.last_applied_pa = p

@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers import Controller
 
-from .engine import BatchLanes, control_sample, control_substeps
+from .engine import BatchLanes, PlantLane, control_sample, control_substeps
 from .params import PlantConfig, check_range
 from .plant import Plant
 
@@ -93,6 +93,7 @@ class closed_loop_map:
         self.nsub = control_substeps(control_rate_hz, plant_config.timestep_s)
         self.reference_m = reference_m
         self._has_act = self.plant.model.na > 0
+        self._observed = PlantLane(self.plant).observer_pressure(1.0 / control_rate_hz)
         # Controller memory: the float entries are state, bools are fixed (started = True).
         self.controller.compute(0.0, reference_m, 0.0, reference_m, 0.0, 0.0)
         self.controller.notify_applied(self.controller.last_command_pa)
@@ -118,7 +119,9 @@ class closed_loop_map:
             p.data.act[0] = s[2]
             i = 3
         c.set_state({**self._fixed, **{k: float(v) for k, v in zip(self._float_keys, s[i:], strict=True)}})
-        control_sample(c, 0.0, float(s[0]), float(s[1]), self.reference_m, 0.0, 0.0, p.set_pressure)
+        control_sample(
+            c, 0.0, float(s[0]), float(s[1]), self.reference_m, 0.0, 0.0, p.set_pressure, observed=self._observed
+        )
         p.step(self.nsub)
         head = [p.x_m, p.xd_m_per_s] + ([float(p.data.act[0])] if self._has_act else [])
         mem = c.get_state()
@@ -225,6 +228,7 @@ class _LaneMap:
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
         self.xr = np.asarray(references_m, dtype=float)
         self.has_act = self.lanes._act is not None
+        self.observed = self.lanes.observer_pressure(1.0 / rate_hz)
         template = phi_template(controller)
         self.fixed = {k: v for k, v in template.items() if isinstance(v, bool)}
         self.float_keys = [k for k, v in template.items() if not isinstance(v, bool)]
@@ -234,9 +238,9 @@ class _LaneMap:
         head = 3 if self.has_act else 2
         lanes.reset(S[:, 0], S[:, 1], S[:, 2] if self.has_act else None)
         c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
-        control_sample(c, 0.0, S[:, 0].copy(), S[:, 1].copy(), self.xr, 0.0, 0.0, lanes.apply)
+        control_sample(c, 0.0, S[:, 0].copy(), S[:, 1].copy(), self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
         with np.errstate(all="ignore"):
-            lanes.hold(self.nsub)
+            lanes.hold(self.nsub, -math.inf, math.inf)  # no safety stop inside the linearisation
         x, xd = lanes.read()
         cols = [x, xd] + ([lanes.chamber_pressure()] if self.has_act else [])
         mem = c.get_state()
@@ -260,7 +264,9 @@ def lane_spectral_radii(
     newton_iterations: int = 16,
     nthread: int | None = None,
     model_cache: dict | None = None,
-) -> np.ndarray:
+    chord_jacobian: np.ndarray | None = None,
+    return_jacobians: bool = False,
+):
     """:func:`sampled_data_stability`'s spectral radius for many (plant, reference) pairs at once.
 
     All maps are evaluated as lanes of one native batch: the residuals with one lane per
@@ -284,11 +290,19 @@ def lane_spectral_radii(
         Threads of the batch.
     model_cache : dict, optional
         Compiled models by config, shared between calls.
+    chord_jacobian : ndarray, optional
+        ``(pairs, n, n)`` Jacobians to start the chord method with instead of computing them
+        at the initial guess (e.g. those of a nearby gain set, from ``return_jacobians``); it
+        only steers the search for the fixed point, the radius always comes from a fresh
+        Jacobian there. Ignored unless its shape fits and it is finite.
+    return_jacobians : bool
+        Also return the Jacobians at the fixed points.
 
     Returns
     -------
     numpy.ndarray
-        Spectral radius per pair.
+        Spectral radius per pair (and the ``(pairs, n, n)`` Jacobians with
+        ``return_jacobians``).
     """
     from .batch import default_nthread
 
@@ -311,9 +325,15 @@ def lane_spectral_radii(
     mem = template_ctrl.get_state()
     head = [refs, np.zeros(m)] + ([template_ctrl.last_command_pa] if phi.has_act else [])
     S = np.column_stack(head + [mem[k] for k in phi.float_keys])
-    scales = np.maximum(np.abs(S), 1.0)
-    scales[:, 0] = 1e-3  # x [m]
-    scales[:, 1] = 1e-2  # xd [m/s]
+
+    def scales_at(S: np.ndarray) -> np.ndarray:
+        """Per-entry scale of the state: 1 mm, 10 mm/s, else max(|s|, 1)."""
+        out = np.maximum(np.abs(np.nan_to_num(S)), 1.0)
+        out[:, 0] = 1e-3  # x [m]
+        out[:, 1] = 1e-2  # xd [m/s]
+        return out
+
+    scales = scales_at(S)
 
     def jacobian(S: np.ndarray, scales: np.ndarray) -> np.ndarray:
         h = 1e-6 * scales  # (m, n)
@@ -328,7 +348,8 @@ def lane_spectral_radii(
 
     eye = np.eye(n)
     with np.errstate(all="ignore"):
-        jac = jacobian(S, scales)
+        usable = chord_jacobian is not None and chord_jacobian.shape == (m, n, n) and np.isfinite(chord_jacobian).all()
+        jac = chord_jacobian if usable else jacobian(S, scales)
         for it in range(newton_iterations):
             f = phi(S) - S
             residual = np.max(np.abs(f) / scales, axis=1)
@@ -355,9 +376,9 @@ def lane_spectral_radii(
         p_op = phi.lanes._ctrl.copy()  # the command the map applied at the fixed point
         pmin = np.array([c.pressure_min_pa for c in configs])
         pmax = np.array([c.pressure_max_pa for c in configs])
-        jac = jacobian(S, scales)
+        jac = jacobian(S, scales_at(S))  # steps from the fixed point alone: the radius does not depend on the path
     radii = np.full(m, math.inf)
     good = (residual <= 1e-9) & (pmin < p_op) & (p_op < pmax) & np.all(np.isfinite(jac), axis=(1, 2))
     if good.any():
         radii[good] = np.max(np.abs(np.linalg.eigvals(jac[good])), axis=1)
-    return radii
+    return (radii, jac) if return_jacobians else radii

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,8 @@ class TuningResult:
     evaluations : int
         Nelder-Mead evaluations.
     rejected : int
-        Better-cost candidates rejected because a corner rollout diverged.
+        Distinct better-cost candidates rejected by the verification (a diverged corner
+        rollout or the spread rule), each counted once over all radius limits.
     corner_median_rms_mm, corner_worst_rms_mm : float
         Sine RMS over the 64 corner rollouts with friction [mm].
     step_corner_median_rms_mm, step_corner_worst_rms_mm : float
@@ -118,21 +120,30 @@ class TuningResult:
 _MODELS: dict = {}
 
 
-def corner_radii(make: Callable[[], Controller], config: PlantConfig | None = None) -> list[float]:
+def corner_radii(
+    make: Callable[[], Controller], config: PlantConfig | None = None, chord: dict | None = None
+) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
     All 192 linearisations run as lanes of one batch (:func:`~pm_mujoco.stability.lane_spectral_radii`).
     Coulomb friction is excluded from the linearisation (see :mod:`pm_mujoco.stability`).
+    ``chord``, a dict kept by the caller between calls (as :func:`tune` does), carries the
+    last call's Jacobians to start the next call's fixed-point search (it saves one batched
+    Jacobian per call; the radii come from fresh Jacobians either way).
     """
     base = config or PlantConfig()
     plants = [base.replace(muscle=params) for _label, params in corner_params()]
     points = len(OPERATING_POINTS_M)
-    radii = lane_spectral_radii(
+    radii, jac = lane_spectral_radii(
         make(),
         [p for p in plants for _ in range(points)],
         [xr for _ in plants for xr in OPERATING_POINTS_M],
         model_cache=_MODELS,
+        chord_jacobian=None if chord is None else chord.get("jacobian"),
+        return_jacobians=True,
     )
+    if chord is not None:
+        chord["jacobian"] = jac
     return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
 
 
@@ -154,21 +165,22 @@ def corner_rollouts(
 ) -> list[tuple[str, str, bool, float]]:
     """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
-    Every reference and corner runs as a lane of one batch. With ``stop_at_divergence``
-    the list ends at the first diverged run (in reference, then corner order).
+    Every reference and corner runs as a lane of one batch. With ``stop_at_divergence`` the
+    batch ends as soon as a run fails, and the list holds only the failed run(s).
     """
     corners = list(corner_params())
     refs = [r for r in references for _ in corners]
     plants = [PlantConfig(muscle=params) for _ in references for _label, params in corners]
-    result = run_closed_loop_batch(make(), refs, plants, duration_s=duration_s)
-    out = []
-    for i, (reference, (label, _params)) in enumerate((r, c) for r in references for c in corners):
-        diverged = bool(result.diverged[i])
-        rms = math.nan if diverged else result.metrics(i).rms_mm
-        out.append((reference.name, label, diverged, rms))
-        if diverged and stop_at_divergence:
-            return out
-    return out
+    result = run_closed_loop_batch(
+        make(), refs, plants, duration_s=duration_s, stop_at_first_failure=stop_at_divergence
+    )
+    runs = [(r.name, label) for r in references for label, _params in corners]
+    if stop_at_divergence and result.diverged.any():
+        return [(*runs[i], True, math.nan) for i in np.flatnonzero(result.diverged)]
+    return [
+        (name, label, bool(result.diverged[i]), math.nan if result.diverged[i] else result.metrics(i).rms_mm)
+        for i, (name, label) in enumerate(runs)
+    ]
 
 
 _VERIFY = (Sine(), Step())
@@ -230,61 +242,78 @@ def tune(
     def gains_of(key) -> dict[str, float]:
         return {**fixed, **{n: float(10.0**v) for n, v in zip(names, key, strict=True)}}
 
+    chord: dict = {}
+
     def radius_of(key) -> float:
         if key not in radii:
             try:
-                radii[key] = max(corner_radii(lambda: factory(gains_of(key))))
+                radii[key] = max(corner_radii(lambda: factory(gains_of(key)), chord=chord))
             except ValueError:  # gain outside the controller's valid range
                 radii[key] = math.inf
         return radii[key]
 
     def cost_of(key) -> float:
         if key not in costs:
-            cost = scenario_cost(lambda: factory(gains_of(key)))
+            try:
+                cost = scenario_cost(lambda: factory(gains_of(key)))
+            except ValueError:  # gain outside the controller's valid range
+                cost = math.inf
             costs[key] = cost if math.isfinite(cost) else 2.0e3
         return costs[key]
 
-    rejected = 0
-    for limit in radius_limits:
-        evaluated: set[tuple[float, ...]] = set()
+    # The cost of a new candidate is computed in a second thread while its radii are: the
+    # small cost batch (3 plants) leaves a core idle that the radii batch then uses. A cost
+    # whose candidate turns out too close to instability is kept but never used.
 
-        def objective(z: np.ndarray, limit=limit, evaluated=evaluated) -> float:
-            key = tuple(np.round(z, 12))
-            radius = radius_of(key)
-            cost = cost_of(key) if radius < limit else 1.0e3 + (radius if math.isfinite(radius) else 1.0e3)
-            if log and key not in evaluated:
-                shown = ", ".join(f"{n}={gains_of(key)[n]:.4g}" for n in names)
-                log(f"[limit {limit:.2f}] {shown}  worst radius {radius:.4f}  cost {cost:.5g} mm")
-            evaluated.add(key)
-            return cost
+    with ThreadPoolExecutor(1) as pool:
+        rejected: set[tuple[float, ...]] = set()  # distinct candidates (a key can be re-ranked under a later limit)
+        for limit in radius_limits:
+            evaluated: set[tuple[float, ...]] = set()
 
-        z0 = np.log10([start[n] for n in names])
-        minimize(objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5})
-        ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
-        for cost, key in ranked[:max_verifications]:
-            if key not in verified:
-                runs = corner_rollouts(lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY)
-                bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
-                ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
-                verified[key] = (ok, runs)
-                if log:
-                    log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {verdict}")
-            ok, runs = verified[key]
-            if not ok:
-                rejected += 1
-                continue
-            sine = [r[3] for r in runs if r[0] == "sine"]
-            step = [r[3] for r in runs if r[0] == "step"]
-            return TuningResult(
-                gains=gains_of(key),
-                cost_mm=cost,
-                worst_radius=radii[key],
-                radius_limit=limit,
-                evaluations=len(radii),
-                rejected=rejected,
-                corner_median_rms_mm=float(np.median(sine)),
-                corner_worst_rms_mm=float(np.max(sine)),
-                step_corner_median_rms_mm=float(np.median(step)),
-                step_corner_worst_rms_mm=float(np.max(step)),
+            def objective(z: np.ndarray, limit=limit, evaluated=evaluated) -> float:
+                key = tuple(np.round(z, 12))
+                pending = pool.submit(cost_of, key) if key not in radii and key not in costs else None
+                radius = radius_of(key)
+                if pending is not None:
+                    pending.result()
+                cost = cost_of(key) if radius < limit else 1.0e3 + (radius if math.isfinite(radius) else 1.0e3)
+                if log and key not in evaluated:
+                    shown = ", ".join(f"{n}={gains_of(key)[n]:.4g}" for n in names)
+                    log(f"[limit {limit:.2f}] {shown}  worst radius {radius:.4f}  cost {cost:.5g} mm")
+                evaluated.add(key)
+                return cost
+
+            z0 = np.log10([start[n] for n in names])
+            minimize(
+                objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5}
             )
+            ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
+            for cost, key in ranked[:max_verifications]:
+                if key not in verified:
+                    runs = corner_rollouts(
+                        lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY
+                    )
+                    bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
+                    ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
+                    verified[key] = (ok, runs)
+                    if log:
+                        log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {verdict}")
+                ok, runs = verified[key]
+                if not ok:
+                    rejected.add(key)
+                    continue
+                sine = [r[3] for r in runs if r[0] == "sine"]
+                step = [r[3] for r in runs if r[0] == "step"]
+                return TuningResult(
+                    gains=gains_of(key),
+                    cost_mm=cost,
+                    worst_radius=radii[key],
+                    radius_limit=limit,
+                    evaluations=len(radii),
+                    rejected=len(rejected),
+                    corner_median_rms_mm=float(np.median(sine)),
+                    corner_worst_rms_mm=float(np.max(sine)),
+                    step_corner_median_rms_mm=float(np.median(step)),
+                    step_corner_worst_rms_mm=float(np.max(step)),
+                )
     raise RuntimeError(f"tune: no candidate passed the verification under radius limits {tuple(radius_limits)}")

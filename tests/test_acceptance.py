@@ -16,7 +16,7 @@ from pm_mujoco import DivergenceError, PlantConfig, muscle_set
 from pm_mujoco.references import Sine, Step
 from pm_mujoco.rollout import run_closed_loop
 from pm_mujoco.stability import sampled_data_stability
-from pm_mujoco.tuning import CORNER_SPREAD_LIMIT, OPERATING_POINTS_M, RADIUS_LIMIT, corner_radii, tune
+from pm_mujoco.tuning import OPERATING_POINTS_M, RADIUS_LIMIT, corner_radii
 
 SETS = ("C", "C1", "C2")
 
@@ -35,9 +35,7 @@ def sine_table():
 def test_ndobc_sine_rms_at_100hz(sine_table, plant_set):
     with_obs = sine_table[("ndobc", plant_set)].rms_mm
     without = sine_table[("ndobc-no-observer", plant_set)].rms_mm
-    print(
-        f"{plant_set}: NDOBC {with_obs:.4f} mm, without observer {without:.4f} mm, ratio {without / with_obs:.1f}"
-    )
+    print(f"{plant_set}: NDOBC {with_obs:.4f} mm, without observer {without:.4f} mm, ratio {without / with_obs:.1f}")
     assert with_obs <= 0.03
     assert without >= 5.0 * with_obs
 
@@ -136,8 +134,8 @@ def test_observer_fed_the_applied_pressure_stays_right_under_saturation():
 
     Fed the pressure actually applied (eq. 17, general form), the estimate equals the true
     lumped disturbance once the transient is over and the step settles; fed its own command
-    (what eq. 25 assumes), the estimate stays hundreds of newtons off and the mass swings by
-    millimetres.
+    (what eq. 25 assumes), the estimate is hundreds of newtons off while the plant saturates and
+    the mass swings by centimetres.
     """
     good = _saturating_step(feed_applied=True)
     assert np.sum(good.pressure_cmd_pa > good.pressure_pa) >= 1  # it did saturate
@@ -146,30 +144,32 @@ def test_observer_fed_the_applied_pressure_stays_right_under_saturation():
     assert float(np.max(gap)) < 1e-6
     assert abs(good.error_m[-1]) < 1e-9
     bad = _saturating_step(feed_applied=False)
-    late_bad = bad.t_s > 3.0
-    bad_gap = np.abs(bad.disturbance_estimate_n[late_bad] - bad.disturbance_true_n[late_bad])
-    assert float(np.max(bad_gap)) > 1.0  # measured: about 640 N
-    assert float(np.max(np.abs(bad.error_m[(bad.t_s > 0.5) & (bad.t_s < 3.0)]))) > 1e-3  # about 21 mm
+    saturated = (bad.t_s > 0.1) & (bad.t_s < 0.8)  # the plant holds 240 kPa until about 1 s
+    bad_gap = np.abs(bad.disturbance_estimate_n[saturated] - bad.disturbance_true_n[saturated])
+    assert float(np.max(bad_gap)) > 100.0  # measured: about 635 N
+    assert float(np.max(np.abs(bad.error_m[(bad.t_s > 0.5) & (bad.t_s < 3.0)]))) > 1e-2  # about 17 mm
 
 
-@pytest.mark.parametrize(
-    ("kind", "fixed"),
-    [("ndobc", {"c1": NDOBC_PRESETS["100hz"]["c1"]}), ("pid", {})],
-)
-def test_shipped_gains_pass_the_tuning_verification(kind, fixed):
-    """Started at the shipped gains, the shared tuning procedure accepts them as they are.
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+def test_shipped_gains_pass_the_tuning_verification(kind):
+    """The shipped gains pass the tuning procedure's own checks, called directly.
 
-    A short search (so the start point is the best evaluated or close to it) followed by the
-    verification: all 64 corner rollouts with friction stay clear of the end stops and no
-    corner is more than CORNER_SPREAD_LIMIT times worse than the median.
+    Not a search: the checks of :func:`pm_mujoco.tuning.tune` applied to the shipped gains.
+    The worst spectral radius over the 64 corners and 3 operating points is below the radius
+    limit under which the gains were found (0.80 for NDOBC, 0.95 for the PID), and all 64
+    corner rollouts with friction, sine and step, stay clear of the end stops with no corner
+    more than CORNER_SPREAD_LIMIT times worse than the median (+ CORNER_RMS_FLOOR_MM).
     """
+    from pm_mujoco.tuning import _VERIFY, _spread_ok, corner_radii, corner_rollouts
+
     shipped = dict(NDOBC_PRESETS["100hz"]) if kind == "ndobc" else dict(PID_GAINS)
-    start = {k: v for k, v in shipped.items() if k not in fixed}
+    limit = 0.80 if kind == "ndobc" else RADIUS_LIMIT
 
-    def factory(gains):
-        return make_controller(kind, gains=gains)
+    def factory():
+        return make_controller(kind, gains=shipped)
 
-    result = tune(factory, start, fixed=fixed, max_evaluations=1, max_verifications=1)
-    assert result.gains == pytest.approx(shipped, rel=1e-9)
-    assert result.worst_radius < RADIUS_LIMIT
-    assert result.corner_worst_rms_mm <= CORNER_SPREAD_LIMIT * result.corner_median_rms_mm
+    assert max(corner_radii(factory)) < limit
+    runs = corner_rollouts(factory, references=_VERIFY)
+    assert len(runs) == 128 and not any(diverged for _, _, diverged, _ in runs)
+    ok, verdict = _spread_ok(runs)
+    assert ok, verdict

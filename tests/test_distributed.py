@@ -1,18 +1,13 @@
 """The Dask backend of the sweep, on a real local cluster started (and closed) here.
 
-Skipped only where the optional extra is not installed (``pip install 'pm-mujoco[distributed]'``;
-the ``test`` extra, which CI installs, includes it).
+The ``test`` extra installs dask[distributed], so these tests always run (a missing install
+fails them instead of skipping them).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-
-pytest.importorskip(
-    "distributed",
-    reason="the optional extra pm-mujoco[distributed] (dask[distributed]) is not installed",
-)
 
 from pm_mujoco.distributed import dask_available, dask_client
 from pm_mujoco.sweep import SweepConfig, run_sweep

@@ -9,9 +9,8 @@ contract of the table:
 * CLI: ``pm_mujoco.cli.main`` returns (or exits with) 2, with exactly one line on stderr and
   no traceback.
 
-``test_every_documented_row_has_a_test`` keeps the table and the tests in step. Rows whose
-behaviour is a known gap (the fix lies in a file this suite does not own) are marked
-``xfail`` with the fix in the reason. The hypothesis properties at the end check the force
+``test_every_documented_row_has_a_test`` keeps the table and the tests in step.
+The hypothesis properties at the end check the force
 law against an independent evaluation of eq. (1) and that every controller preset returns a
 finite pressure inside its limits for any state and reference inside the documented ranges.
 
@@ -66,6 +65,13 @@ def _sweep_config(**kw):
     from pm_mujoco.sweep import SweepConfig
 
     return SweepConfig(**kw)
+
+
+def _sweep_resume(**kw):
+    from pm_mujoco.sweep import run_sweep
+
+    args = {"checkpoint": "/nonexistent/pm-mujoco-checkpoint", "resume": True} | kw
+    return run_sweep(_sweep_config(controllers=("constant",), n_monte_carlo=0, duration_s=0.1, t_start_s=0.0), **args)
 
 
 def _compare(**kw):
@@ -286,22 +292,24 @@ API_ROWS: dict[str, tuple[str, list]] = {
     ),
     "sweep-grid": ("coulomb_grid_n", [(lambda: _sweep_config(coulomb_grid_n=(0.0, 101.0)), "101.0")]),
     "sweep-chunk_size": ("chunk_size", [(lambda: _sweep_config(chunk_size=0), "0")]),
+    "sweep-resume": (
+        "resume",
+        [
+            (
+                lambda: _sweep_resume(checkpoint="/nonexistent/pm-mujoco-checkpoint"),
+                "/nonexistent/pm-mujoco-checkpoint",
+            ),
+            (lambda: _sweep_resume(checkpoint=None), "None"),
+            (lambda: _sweep_resume(resume="yes"), "'yes'"),
+        ],
+    ),
     "compare-seed": ("seed", [(lambda: _compare(seed=-1), "-1"), (lambda: _compare(seed=0.5), "0.5")]),
     "compare-duration": ("duration_s", [(lambda: _compare(duration_s=1001.0), "1001.0")]),
     "stability-reference_m": ("reference_m", [(lambda: _stability(reference_m=0.05), "0.05")]),
 }
 
-#: API rows with a known gap: the fix, outside the files of this test suite.
-API_GAPS: dict[str, str] = {}  # rows whose fix is pending (xfail with the fix as reason)
 
-
-def _api_params():
-    for row in API_ROWS:
-        marks = [pytest.mark.xfail(reason=API_GAPS[row], strict=False)] if row in API_GAPS else []
-        yield pytest.param(row, id=row, marks=marks)
-
-
-@pytest.mark.parametrize("row", list(_api_params()))
+@pytest.mark.parametrize("row", list(API_ROWS))
 def test_api_row(row):
     param, calls = API_ROWS[row]
     for call, shown in calls:
@@ -412,6 +420,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-sweep-duration": ("duration", [["sweep", "--duration", "inf"], ["sweep", "--duration", "-1"]]),
     "cli-sweep-workers": ("nthread", [["sweep", "--nthread", "0"]]),
     "cli-sweep-out": ("--out", [["sweep", "--monte-carlo", "0", "--out", "/proc/forbidden"]]),
+    "cli-sweep-resume": ("--resume", [["sweep", "--resume", "--out", "no-sweep-here"], ["sweep", "--resume"]]),
     "cli-bench-counts": ("--n", [["bench", "--n", "0"], ["bench", "--n", "-5"]]),
     "cli-bench-duration": ("--duration", [["bench", "--duration", "nan"], ["bench", "--duration", "inf"]]),
     "cli-bench-json": (
@@ -433,20 +442,8 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     ),
 }
 
-_ONE_LINE_FIX = (
-    "pm_mujoco/cli.py main() lets OSError (and OverflowError) escape as a traceback; fix: also catch "
-    "OSError there and print one line, and check output paths before running"
-)
-CLI_GAPS: dict[str, str] = {}  # rows whose fix is pending (xfail with the fix as reason)
 
-
-def _cli_params():
-    for row in CLI_ROWS:
-        marks = [pytest.mark.xfail(reason=CLI_GAPS[row], strict=False)] if row in CLI_GAPS else []
-        yield pytest.param(row, id=row, marks=marks)
-
-
-@pytest.mark.parametrize("row", list(_cli_params()))
+@pytest.mark.parametrize("row", list(CLI_ROWS))
 def test_cli_row(row, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # default --out folders land here
     needle, argvs = CLI_ROWS[row]
@@ -477,9 +474,6 @@ def test_every_documented_row_has_a_test():
     assert len(ids) == len(set(ids)), "duplicate IDs in docs/INPUTS.md"
     tested = set(API_ROWS) | set(CLI_ROWS) | {"nan-inf"}
     assert set(ids) == tested, (sorted(set(ids) - tested), sorted(tested - set(ids)))
-    text = DOC.read_text()
-    for row in (*API_GAPS, *CLI_GAPS):  # the known gaps are marked in the table too
-        assert re.search(rf"\|\s*`{re.escape(row)}`\s*\|[^\n]*gap", text), row
 
 
 # -- properties (hypothesis) -------------------------------------------------------------------------

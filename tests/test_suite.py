@@ -78,9 +78,7 @@ def test_load_rejects_unknown_task_and_accepts_domain_prefix():
 
 
 def test_task_kwargs_choose_the_plant():
-    env = _load(
-        "step", plant="C1", scales={"K0": 1.05}, coulomb_friction_n=1.0, viscous_friction_ns_per_m=3.0
-    )
+    env = _load("step", plant="C1", scales={"K0": 1.05}, coulomb_friction_n=1.0, viscous_friction_ns_per_m=3.0)
     config = env.physics.config
     assert config.muscle == muscle_set("C1").scaled(K0=1.05)
     assert config.coulomb_friction_n == 1.0
@@ -411,6 +409,15 @@ def test_valve_lag_plant_matches_direct_rollout(backend):
     lagged = env.step([2.0e5]).observation["pressure"][0]
     assert 0.5 * 2.0e5 < lagged < 2.0e5  # the chamber follows the command with tau = 10 ms
     _assert_matches_direct(env, "constant", config, backend, 1.0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_observers_get_the_same_chamber_pressure_in_the_suite_and_the_rollout(backend):
+    """With a valve lag both loops tell the controller the hold's mean chamber pressure."""
+    config = PlantConfig(muscle=muscle_set("C1"), valve_time_constant_s=0.002)
+    env = _load("sine", time_limit=1.0, plant=config, backend=backend)
+    for kind in ("ndobc", "pid"):
+        _assert_matches_direct(env, kind, config, backend, 1.0)
 
 
 # -- isolation: two environments with different plants in one process ---------------------------------------

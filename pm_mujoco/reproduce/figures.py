@@ -51,7 +51,7 @@ PLANT_COLORS = dict(zip(PLANTS, PALETTE, strict=False))
 #: Length of the transient panel of the error figures and of the step inset [s].
 TRANSIENT_S = 0.5
 
-_LABEL = {"ndobc": "NDOBC with NDO", "ndobc-no-observer": "NDOBC without NDO", "pid": "PID"}
+_LABEL = {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID"}
 _LINESTYLE = {"ndobc": "-", "ndobc-no-observer": "-.", "pid": ":"}
 #: The 100 Hz finding's cases: (preset, rate [Hz], colour).
 _FINDING_CASES = (
@@ -283,11 +283,11 @@ _NO_NDO, _NDO, _VS_PID = ("ndobc-no-observer",), ("ndobc",), ("ndobc", "pid")
 _MAKERS: dict[str, tuple[Callable[..., Figure], str, tuple]] = {
     "fig02_step_without_ndo": (_fig_tracking, "Step 15 mm, NDOBC without observer, 100 Hz", ("step", _NO_NDO)),
     "fig03_step_with_ndo": (_fig_tracking, "Step 15 mm, NDOBC with observer, 100 Hz", ("step", _NDO)),
-    "fig04_step_comparison": (_fig_tracking, "Step 15 mm: with against without NDO", ("step", _WITH_WITHOUT)),
+    "fig04_step_comparison": (_fig_tracking, "Step 15 mm: with against without the observer", ("step", _WITH_WITHOUT)),
     "fig05_step_error": (_fig_error, "Step 15 mm: tracking error", ("step", _WITH_WITHOUT)),
     "fig06_sine_without_ndo": (_fig_tracking, "Sine, NDOBC without observer, 100 Hz", ("sine", _NO_NDO)),
     "fig07_sine_with_ndo": (_fig_tracking, "Sine, NDOBC with observer, 100 Hz", ("sine", _NDO)),
-    "fig08_sine_comparison": (_fig_tracking, "Sine: with against without NDO", ("sine", _WITH_WITHOUT)),
+    "fig08_sine_comparison": (_fig_tracking, "Sine: with against without the observer", ("sine", _WITH_WITHOUT)),
     "fig09_sine_error": (_fig_error, "Sine: tracking error", ("sine", _WITH_WITHOUT)),
     "fig10a_ndobc_vs_pid_step": (_fig_tracking, "Step 15 mm: NDOBC against PID, 100 Hz", ("step", _VS_PID)),
     "fig10b_ndobc_vs_pid_sine": (_fig_tracking, "Sine: NDOBC against PID, 100 Hz", ("sine", _VS_PID)),

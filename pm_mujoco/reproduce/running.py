@@ -57,9 +57,10 @@ from typing import TextIO
 
 import numpy as np
 
+from ..batch import run_closed_loop_batch
 from ..metrics import TrackingMetrics
 from ..params import PlantConfig, check_range, muscle_set
-from ..rollout import Trajectory, run_closed_loop
+from ..rollout import Trajectory
 from ..stability import sampled_data_stability
 from .scenarios import (
     CONTROLLER_MODEL,
@@ -186,21 +187,33 @@ class SpectralRadii:
         return res.spectral_radius if math.isfinite(res.spectral_radius) else None
 
 
-def _rollout(sc: Scenario, config: PlantConfig, duration_s: float) -> tuple[Trajectory, dict, float]:
-    """One closed loop of ``sc``: the trajectory, the controller's flags, the wall-clock time [s]."""
-    ctrl = make_scenario_controller(sc, config)
-    t0 = time.perf_counter()
-    traj = run_closed_loop(
-        ctrl,
-        REFERENCES[sc.reference],
-        config,
-        control_rate_hz=sc.rate_hz,
-        duration_s=duration_s,
-        on_divergence="return",
-        record_true_disturbance=True,
-        controller_model=muscle_set(CONTROLLER_MODEL),
-    )
-    return traj, ctrl.flags, time.perf_counter() - t0
+def _rollouts(scs: Sequence[Scenario], base: PlantConfig, duration_s: float) -> dict[str, tuple]:
+    """Every scenario's run, batched: one batch per controller, preset and rate, with the plants
+    and references of its scenarios as lanes (each lane equals the scalar run bit for bit).
+
+    Returns ``{scenario id: (trajectory, controller flags, wall-clock time [s])}``; a
+    scenario's time is its batch's time divided by the batch's lanes.
+    """
+    groups: dict[tuple, list[Scenario]] = {}
+    for sc in scs:
+        groups.setdefault((sc.controller, sc.preset, sc.rate_hz), []).append(sc)
+    out = {}
+    for members in groups.values():
+        configs = [scenario_plant(sc, base) for sc in members]
+        t0 = time.perf_counter()
+        result = run_closed_loop_batch(
+            make_scenario_controller(members[0], configs[0]),
+            [REFERENCES[sc.reference] for sc in members],
+            configs,
+            control_rate_hz=members[0].rate_hz,
+            duration_s=duration_s,
+            record_true_disturbance=True,
+            controller_model=muscle_set(CONTROLLER_MODEL),
+        )
+        wall = (time.perf_counter() - t0) / len(members)
+        for i, sc in enumerate(members):
+            out[sc.id] = (result.trajectory(i), result.meta[i]["flags"], wall)
+    return out
 
 
 def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict, wall_s: float) -> dict:
@@ -286,10 +299,11 @@ def run_scenarios(
     radii = SpectralRadii()
     rows: list[dict] = []
     trajectories: dict[str, Trajectory] = {}
+    runs = _rollouts(scs, base, duration)
     t_roll = 0.0
     for i, sc in enumerate(scs, 1):
         config = scenario_plant(sc, base)
-        traj, flags, wall = _rollout(sc, config, duration)
+        traj, flags, wall = runs[sc.id]
         t_roll += wall
         row = scenario_row(sc, traj, radii(sc, config), flags, wall)
         rows.append(row)
