@@ -381,4 +381,15 @@ def lane_spectral_radii(
     good = (residual <= 1e-9) & (pmin < p_op) & (p_op < pmax) & np.all(np.isfinite(jac), axis=(1, 2))
     if good.any():
         radii[good] = np.max(np.abs(np.linalg.eigvals(jac[good])), axis=1)
+    if usable and not good.all():  # the borrowed Jacobian misled the search: those pairs again, from scratch
+        again = np.flatnonzero(~good)
+        radii[again], jac[again] = lane_spectral_radii(
+            controller,
+            [plant_configs[i] for i in again],
+            [references_m[i] for i in again],
+            newton_iterations=newton_iterations,
+            nthread=nthread,
+            model_cache=model_cache,
+            return_jacobians=True,
+        )
     return (radii, jac) if return_jacobians else radii
