@@ -9,7 +9,7 @@
   The pressure is clamped to the supply limits 0..600 kPa by ctrlrange.
   Friction (the seed's disturbance, values not given there; our defaults): Coulomb 2 N
   (frictionloss), viscous 5 N*s/m (damping). MuJoCo's default soft friction acts like a
-  viscous damper below ~0.2 m/s (0.2 N instead of 2 N at 20 mm/s) and lets a stuck mass creep:
+  viscous damper at low speed (1.0 N instead of 2 N at 20 mm/s on MuJoCo 4.1) and lets a stuck mass creep:
   solreffriction timeconst 0.002 s (2 x timestep) makes sliding friction saturate at the
   Coulomb level, solimpfriction d0 = 0.9999 and noslip_iterations = 3 make a stuck mass stay put.
   End stops at -10 mm (muscle stretched past its deflated length) and +50 mm (maximum

@@ -1,7 +1,8 @@
 """Re-derive the NDOBC ``100hz`` preset (controllers/presets.py) by pm_mujoco.tuning's procedure.
 
-Usage: ``python scripts/design_100hz_preset.py`` (about 5-15 minutes on an idle 2-core machine). Prints every
-evaluation, the chosen gains, the worst corner radius, and the 64-corner sine rollouts.
+Usage: ``python scripts/design_100hz_preset.py`` (about 4 minutes on a 2-core machine; 14 minutes
+before the batched procedure). Prints every evaluation, the chosen gains, the worst corner
+radius, and the 64-corner sine rollouts.
 ``c1`` is held at 10: in continuous time it cancels out of the estimate's dynamics
 (d(w_hat)/dt = c2/M (w - w_hat)); only the discretisation sees it.
 """

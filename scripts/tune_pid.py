@@ -3,7 +3,7 @@
 The same procedure as the NDOBC preset: stable (spectral radius < 0.95) on all 64 corners of
 the +-10 % coefficient box first, then the lowest worst-case sine RMS over C, C1, C2. The PID
 has the set-C gravity-holding pressure as a constant offset and uses the measured velocity for
-its derivative. Usage: ``python scripts/tune_pid.py`` (about 5-15 minutes on an idle 2-core machine).
+its derivative. Usage: ``python scripts/tune_pid.py`` (about 2.5 minutes on a 2-core machine).
 """
 
 from __future__ import annotations

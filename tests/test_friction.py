@@ -1,8 +1,9 @@
 """Coulomb friction on the slider: true stick below the level, ideal Coulomb sliding above it.
 
 The MJCF uses ``solreffriction="0.002 1"``, ``solimpfriction`` d0 = 0.9999 and
-``noslip_iterations="3"``; with MuJoCo's defaults a stuck mass creeps at ~1 cm/s and sliding
-friction is far below the Coulomb level at low speed (docs/design.md, "Friction").
+``noslip_iterations="3"``; with MuJoCo's defaults a stuck mass creeps (1.8 mm/s after 0.1 s
+under a 1.9 N net force) and sliding friction is far below the Coulomb level at low speed
+(1.0 N at 20 mm/s, tests/test_readme_claims.py); see docs/design.md, "Friction".
 """
 
 from __future__ import annotations
@@ -62,11 +63,11 @@ def test_below_coulomb_level_the_mass_stays_put(x0, net):
         plant.step(10)
         vmax = max(vmax, abs(plant.xd_m_per_s))
     assert plant.time_s == pytest.approx(1.0, abs=1e-9)
-    print(f"x0={x0 * 1e3:.0f} mm net={net:+.1f} N: creep max |v| = {vmax:.2e} m/s, "
-          f"|dx| = {abs(plant.x_m - x0):.2e} m")
-    assert vmax < 1e-5
-    assert abs(plant.xd_m_per_s) < 1e-5
-    assert abs(plant.x_m - x0) < 1e-6
+    print(f"x0={x0 * 1e3:.0f} mm net={net:+.1f} N: creep max |v| = {vmax:.2e} m/s, |dx| = {abs(plant.x_m - x0):.2e} m")
+    # README, "The model": "a stuck mass stays put (creep < 1e-18 m/s)"; measured 2e-19..7e-19 m/s.
+    assert vmax < 1e-18
+    assert abs(plant.xd_m_per_s) < 1e-18
+    assert abs(plant.x_m - x0) < 1e-15
     # Control: without friction the same net force moves the mass by far more than the threshold.
     free = Plant(CFG.replace(coulomb_friction_n=0.0))
     free.reset(x0_m=x0, pressure0_pa=p)
@@ -87,7 +88,8 @@ def test_sliding_mass_decelerates_as_ideal_coulomb():
     rel = abs(loss_mj / loss_ode - 1.0)
     print(f"Coulomb deceleration: velocity loss MuJoCo {loss_mj:.6e}, ODE {loss_ode:.6e}, rel err {rel:.1e}")
     assert loss_ode > 0.01  # friction (2 N) dominates the loss, not the muscle damping (~0.5 N)
-    assert rel <= 0.01
+    # README, "The model": "decelerates as ideal Coulomb friction predicts (3.6e-8 relative)".
+    assert 3.55e-8 <= rel < 3.65e-8
     # Without the tuned solref the friction would be a soft damper: check it is not "just damping"
     # by comparing with the loss the muscle damping alone would give.
     no_fc = solve(coulomb_ode(p, 0.0), 0.005, [x0, v0])
@@ -110,8 +112,10 @@ def test_above_coulomb_level_the_mass_slides(net):
     sol = solve(coulomb_ode(p, direction), 1e-3, [x0, 0.0])
     mean_a_mj = plant.xd_m_per_s / 1e-3
     mean_a_ode = sol.y[1, -1] / 1e-3
-    print(f"net {net:+.0f} N: a0 = {a0:.6f} m/s^2 vs (net-Fc)/M = {expected:.6f}; "
-          f"first-step mean a {mean_a_mj:.6f} vs ODE {mean_a_ode:.6f}")
+    print(
+        f"net {net:+.0f} N: a0 = {a0:.6f} m/s^2 vs (net-Fc)/M = {expected:.6f}; "
+        f"first-step mean a {mean_a_mj:.6f} vs ODE {mean_a_ode:.6f}"
+    )
     assert mean_a_mj * direction > 0.0
     assert abs(mean_a_mj / mean_a_ode - 1.0) <= 0.01
     # It keeps sliding: after 20 ms it has moved by more than 0.1 mm in the direction of the force.

@@ -167,15 +167,23 @@ CONDITIONS = {
 }
 
 
+#: Measured: the time [s] at which each controller's 2 s sine run takes the safety stop under
+#: each condition (every one does; noise and the encoder imply a differenced velocity).
+STOP_TIME_S = {
+    "ndobc": {"noise": 0.036, "encoder": 0.036, "delay": 0.015, "differenced": 0.036, "all": 0.015},
+    "ndobc-no-observer": {"noise": 0.073, "encoder": 0.073, "delay": 0.016, "differenced": 0.073, "all": 0.016},
+    "pid": {"noise": 0.088, "encoder": 0.088, "delay": 0.027, "differenced": 0.088, "all": 0.026},
+}
+
+
 @pytest.mark.parametrize("kind", ["ndobc", "ndobc-no-observer", "pid"])
 @pytest.mark.parametrize("condition", CONDITIONS)
-def test_imperfect_sensing_tracks_or_stops_cleanly_never_nan(kind, condition):
-    """Either the loop tracks (finite metrics) or it ends in the clean safety stop, never NaN.
-
-    With the 100 Hz presets of this writing every controller takes the safety stop within 0.5 s
-    once the velocity is differenced or delayed by a sample (scripts/sensing_table.py): they were
-    tuned on the exact state and have no margin for that lag. This test does not pin that (it
-    must survive retuning); it pins that the failure is the documented one.
+def test_imperfect_sensing_ends_in_the_safety_stop_at_the_measured_time(kind, condition):
+    """Every shipped 100 Hz design takes the safety stop once the velocity is differenced or the
+    measurement is one sample late (README, "Inputs, faults and sensing"; scripts/sensing_table.py):
+    they were tuned on the exact state and have no margin for that lag. Pinned: the clean stop
+    at an end stop, at the measured time (to the 1 ms physics step), with every channel finite.
+    A retuned design that changes an outcome must update ``STOP_TIME_S`` and the README.
     """
     traj = _run(kind, CONDITIONS[condition], 2.0, on_divergence="return")
     for name in (
@@ -187,11 +195,24 @@ def test_imperfect_sensing_tracks_or_stops_cleanly_never_nan(kind, condition):
         "xd_measured_m_per_s",
     ):
         assert np.all(np.isfinite(getattr(traj, name))), name
-    if traj.diverged:
-        assert traj.divergence.startswith("diverged at t=") and 0.0 < traj.divergence_time_s <= 2.0
-        assert "end stop" in traj.divergence
-    else:
-        assert math.isfinite(traj.metrics().rms_mm)
+    assert traj.diverged, f"{kind} under {condition} no longer diverges (rms {traj.metrics().rms_mm:.4g} mm)"
+    assert traj.divergence.startswith("diverged at t=") and ": end stop: " in traj.divergence
+    assert traj.divergence_time_s == pytest.approx(STOP_TIME_S[kind][condition], abs=5e-4), traj.divergence
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "ndobc-no-observer", "pid"])
+def test_with_the_exact_velocity_noise_and_quantisation_cost_little(kind):
+    """README: "With the exact velocity, noise and quantisation cost little": 5 um noise or a
+    10 um encoder with the exact velocity change the sine RMS by under 5 % (measured at most 3.0 %,
+    NDOBC with the encoder), where a differenced velocity ends in the safety stop (above)."""
+    exact = _run(kind).metrics().rms_mm
+    for sensor in (
+        Sensor(position_noise_std_m=5e-6, velocity="exact"),
+        Sensor(encoder_resolution_m=1e-5, velocity="exact"),
+    ):
+        traj = _run(kind, sensor)
+        assert not traj.diverged
+        assert abs(traj.metrics().rms_mm / exact - 1.0) < 0.05, sensor.describe()
 
 
 def test_sensor_argument_is_checked():

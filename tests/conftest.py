@@ -1,0 +1,19 @@
+"""Fixtures shared by several test modules."""
+
+from __future__ import annotations
+
+import pytest
+
+from pm_mujoco.reproduce.running import run_scenarios
+
+
+@pytest.fixture(scope="session")
+def scenario_runs():
+    """``run_scenarios(10.0)``: every scenario of ``pm-mujoco reproduce`` at its full length, run once.
+
+    ``(rows, trajectories, timing)``; about 10 s on 2 cores. Used by tests/test_readme_claims.py (the
+    rows: headline table, ratios, radii). tests/test_regression_fixture.py runs its own: it needs
+    the ``100hz`` gains of the stored run, not the shipped ones.
+    Read-only: a test must not change the rows or trajectories.
+    """
+    return run_scenarios(10.0)

@@ -1,0 +1,360 @@
+"""Every number README.md states is pinned by a test at the precision it is stated (issue #14).
+
+``CLAIMS`` maps each number of the README (the text as it appears there) to the test that
+pins it; many live in the modules where the quantity is measured anyway (friction, accuracy,
+acceptance, ...), the rest are below. :func:`test_every_claim_is_in_the_readme_and_has_its_test`
+checks that each listed text is still in README.md and that each named test exists, so a
+changed claim fails here until its test is changed too.
+
+A number stated to ``n`` significant digits is checked to round to it (``_rounds_to``), a
+bound ("< 1e-18") as a bound. The README's headline table and ``docs/results_table.md`` are
+regenerated from ``run_scenarios(10.0)`` (the session fixture ``scenario_runs`` of
+tests/conftest.py, run once for every test here) and compared text for text.
+
+Not pinned (measurements of one machine and day, stated as such): the benchmark's wall
+times (only their arithmetic and targets are checked here), "about 12 s on 2 cores", and the
+history of the tuning run ("30 candidates", re-derived by ``scripts/design_100hz_preset.py``
+in 5-15 minutes).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import re
+import runpy
+from decimal import Decimal
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from controllers import NDOBC_PRESETS
+from pm_mujoco import tuning
+from pm_mujoco.bench import TARGETS
+from pm_mujoco.model import build_model
+from pm_mujoco.params import SLIDER_RANGE_M, PlantConfig, corner_params, muscle_set
+from pm_mujoco.reproduce import FIGURES, headline_markdown
+from pm_mujoco.reproduce.running import find_row
+from pm_mujoco.rollout import Trajectory, run_closed_loop
+
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+
+#: README text -> the test that pins it ("file::test"; this file when no file is given).
+CLAIMS: dict[str, str] = {
+    # The model
+    "0.829 kg": "test_params.py::test_table1_c_in_si",
+    "| F0 | -103.36 | N |": "test_params.py::test_table1_c_in_si",
+    "| F1 | 7.1975e-4 | N/Pa |": "test_params.py::test_table1_c_in_si",
+    "| K0 | 1.5010e4 | N/m |": "test_params.py::test_table1_c_in_si",
+    "| K1 | -5.703e-2 | N/(m*Pa) |": "test_params.py::test_table1_c_in_si",
+    "| B0 | 52.08 | N*s/m |": "test_params.py::test_table1_c_in_si",
+    "| B1 | -1.245e-4 | N*s/(m*Pa) |": "test_params.py::test_table1_c_in_si",
+    "C1 = 0.9*C and C2 = 1.1*C": "test_params.py::test_c1_c2_match_printed_table1",
+    "`g` = 9.81 m/s^2": "test_params.py::test_table1_c_in_si",
+    "end stops at -10 mm and +50 mm": "test_rig_and_procedure_constants",
+    "(default 2 N)": "test_params.py::test_plant_config_defaults_and_replace",
+    "(default 5 N*s/m)": "test_model.py::test_mjcf_holds_the_default_numbers",
+    "at 20 mm/s it gives 1.0 N instead of 2 N": "test_default_soft_friction_is_a_damper_at_low_speed",
+    "`solreffriction` 0.002 s, `solimpfriction` d0 0.9999 and `noslip_iterations` 3": (
+        "test_friction.py::test_friction_settings_in_model"
+    ),
+    "creep < 1e-18 m/s": "test_friction.py::test_below_coulomb_level_the_mass_stays_put",
+    "(3.6e-8 relative)": "test_friction.py::test_sliding_mass_decelerates_as_ideal_coulomb",
+    "clamped to 0..600 kPa": "test_plant.py::test_pressure_clamped_to_supply_limits",
+    "valve lag is off by default": "test_params.py::test_plant_config_defaults_and_replace",
+    "RK4 at 1 ms": "test_params.py::test_plant_config_defaults_and_replace",
+    "the error is 2e-9 m with RK4": "test_accuracy.py::test_rk4_matches_exact_solution",
+    "3e-4 m with Euler": "test_accuracy.py::test_first_order_integrators_are_much_worse",
+    "`gainprm = F1 -K1 -B1`": "test_model.py::test_mjcf_holds_the_default_numbers",
+    "`biasprm = F0 -K0 -B0`": "test_model.py::test_mjcf_holds_the_default_numbers",
+    "bit-identical where both apply": "test_plant.py::test_hook_equals_native",
+    # Using it
+    "# 64 corners, Monte Carlo and friction grid": (
+        "test_sweep.py::test_cases_cover_the_corners_the_sample_and_the_grid"
+    ),
+    "over t >= 1 s of a 10 s run": "test_rig_and_procedure_constants",
+    "2 % settling time": "test_metrics.py::test_known_overshoot_and_settling",
+    # Controllers and the 100 Hz finding
+    "(K = 700 N*s/m, Kp = 500 N/m)": "test_gains_are_the_shipped_ones",
+    "-21 and\n-886 rad/s": "test_paper_gains_continuous_poles",
+    "ρ = 6.83 at 100 Hz": "test_paper_gains_radii_and_safety_stop",
+    "hits the safety stop within 0.03 s": "test_paper_gains_radii_and_safety_stop",
+    "ρ = 0.979 at\n1 kHz": "test_paper_gains_radii_and_safety_stop",
+    "(K = 110.461 N*s/m, Kp = 760.248 N/m, c1 = 10,\nc2 = 75.622 N*s/m)": "test_gains_are_the_shipped_ones",
+    "ρ = 0.38 at a 15 mm hold on C": "test_100hz_preset_radius_on_c",
+    "at most 0.80 over the 64 corners": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
+    "at 2, 15 and 30 mm": "test_rig_and_procedure_constants",
+    "64 corners of the ±10 % box": "test_rig_and_procedure_constants",
+    "more than 5 times the median RMS (+0.01 mm)": "test_rig_and_procedure_constants",
+    "0.95, 0.90, ..., 0.75": "test_rig_and_procedure_constants",
+    "The PID passed under 0.95.": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
+    "NDOBC needed 0.80": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
+    # Headline result
+    "Figures 2-10": "test_reproduce_writes_figures_2_to_10",
+    "100 Hz control, 1 ms RK4 physics, Coulomb 2 N plus\nviscous 5 N*s/m friction, and 10 s": (
+        "test_reproduce.py::test_json_parses_with_the_documented_fields"
+    ),
+    "| NDOBC (`100hz`) | C | 0.0006231 |": "test_headline_table_in_the_readme_is_the_regenerated_one",
+    "sine RMS is 8.2-8.8x higher": "test_observer_and_pid_ratios",
+    "11.7-12.8x higher": "test_observer_and_pid_ratios",
+    # Scale
+    "| (b) `run_closed_loop`, native path | 0.107 | 94k |": "test_benchmark_table_is_consistent",
+    "(b)/(a) = 1.27 (target ≤ 1.3)": "test_benchmark_table_is_consistent",
+    "(c)/(b) = 1.64 (target ≤ 2.5)": "test_benchmark_table_is_consistent",
+    "110 % of (e)'s steps per second (target ≥ 85 %)": "test_benchmark_table_is_consistent",
+    "exits with\n  130 or 143": "test_checkpoint.py::test_sigterm_exits_143_and_resumes_exactly",
+    "It refuses a\n  differing setting with exit 2": (
+        "test_checkpoint.py::test_resume_refuses_a_different_configuration"
+    ),
+    # Inputs, faults and sensing
+    "exits with code 2 and one line": "test_cli_rollout.py::test_bad_arguments_exit_2_with_one_line",
+    "With the exact velocity, noise and quantisation cost little": (
+        "test_sensing.py::test_with_the_exact_velocity_noise_and_quantisation_cost_little"
+    ),
+    "diverges once the velocity is differenced from the\n  position or the measurement is one sample late": (
+        "test_sensing.py::test_imperfect_sensing_ends_in_the_safety_stop_at_the_measured_time"
+    ),
+    "about\n  12 000 N/m of pressure-dependent stiffness": "test_pressure_dependent_stiffness_at_the_sine_midpoint",
+    "one simulated hour": "test_soak.py::test_one_simulated_hour_error_bounded_and_estimate_without_drift",
+}
+
+
+def _normalise(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _rounds_to(value: float, claim: str) -> bool:
+    """True if ``value`` rounded to the significant digits of ``claim`` (e.g. "0.979") equals it."""
+    exponent = Decimal(claim).as_tuple().exponent
+    return Decimal(repr(float(value))).quantize(Decimal(1).scaleb(exponent)) == Decimal(claim)
+
+
+def test_rounds_to():
+    assert _rounds_to(6.834, "6.83") and not _rounds_to(6.836, "6.83")
+    assert _rounds_to(0.3839, "0.38") and _rounds_to(11.66, "11.7") and not _rounds_to(0.32, "0.38")
+
+
+def test_every_claim_is_in_the_readme_and_has_its_test():
+    readme = _normalise(README)
+    for claim, where in CLAIMS.items():
+        assert _normalise(claim) in readme, f"README.md no longer says {claim!r}: update its test and CLAIMS"
+        path, _, name = where.rpartition("::")
+        source = (Path(__file__).parent / (path or Path(__file__).name)).read_text()
+        assert re.search(rf"^def {name}\(", source, re.M), f"{where} (pinning {claim!r}) does not exist"
+
+
+# -- the headline table ------------------------------------------------------------------------
+def _tables(text: str) -> list[str]:
+    """The Markdown tables of ``text`` (runs of lines starting with ``|``), in order."""
+    tables, current = [], []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            current.append(line)
+        elif current:
+            tables.append("\n".join(current))
+            current = []
+    return tables
+
+
+def _section(text: str, title: str) -> str:
+    """The body of the ``## title`` section of ``text``."""
+    body = text.split(f"\n## {title}\n", 1)[1]
+    return body.split("\n## ", 1)[0]
+
+
+def _docs_script() -> dict:
+    return runpy.run_path(str(ROOT / "scripts" / "make_docs_figures.py"))
+
+
+def test_headline_table_in_the_readme_is_the_regenerated_one(scenario_runs):
+    rows, _, _ = scenario_runs
+    seed_table, finding_table = _tables(headline_markdown(rows))
+    assert _tables(_section(README, "Headline result")) == [seed_table], (
+        "README.md's headline table differs from headline_markdown(run_scenarios(10.0)): "
+        "run `python scripts/make_docs_figures.py`"
+    )
+    assert "diverged at" in finding_table  # the 100 Hz finding is in docs/results_table.md only
+    assert _docs_script()["readme_with_headline"](README, rows) == README  # what the script would write
+
+
+def test_results_table_file_is_the_regenerated_one(scenario_runs):
+    """docs/results_table.md equals what scripts/make_docs_figures.py writes now, up to the MuJoCo
+    version it names (the one it was generated with; the numbers must not depend on it)."""
+    rows, _, _ = scenario_runs
+    text = (ROOT / "docs" / "results_table.md").read_text()
+    stated = re.search(r", MuJoCo (\S+)\)\. ", text)
+    assert stated, "docs/results_table.md names no MuJoCo version"
+    config = PlantConfig()
+    settings = {
+        "duration_s": 10.0,
+        "coulomb_friction_n": config.coulomb_friction_n,
+        "viscous_friction_ns_per_m": config.viscous_friction_ns_per_m,
+        "versions": {"mujoco": stated.group(1)},
+    }
+    expected = _docs_script()["results_table_text"](rows, settings)
+    assert text == expected, "docs/results_table.md is stale: run `python scripts/make_docs_figures.py`"
+
+
+def _sine_rms(rows, controller: str, plant: str) -> float:
+    return find_row(rows, group="seed", controller=controller, plant=plant, reference="sine")["rms_mm"]
+
+
+def test_observer_and_pid_ratios(scenario_runs):
+    """README: "Without the observer, the sine RMS is 8.2-8.8x higher. The fairly tuned PID is 11.7-12.8x higher"."""
+    rows, _, _ = scenario_runs
+    without = [_sine_rms(rows, "ndobc-no-observer", p) / _sine_rms(rows, "ndobc", p) for p in ("C", "C1", "C2")]
+    pid = [_sine_rms(rows, "pid", p) / _sine_rms(rows, "ndobc", p) for p in ("C", "C1", "C2")]
+    assert _rounds_to(min(without), "8.2") and _rounds_to(max(without), "8.8"), without
+    assert _rounds_to(min(pid), "11.7") and _rounds_to(max(pid), "12.8"), pid
+
+
+# -- the 100 Hz finding ------------------------------------------------------------------------
+def test_paper_gains_continuous_poles():
+    """Independent reference: the designed error ODE M*edd + (B0 + K)*ed + (K0 + Kp)*e = 0 on set C."""
+    mp, g = muscle_set("C"), NDOBC_PRESETS["paper"]
+    poles = np.roots([mp.mass_kg, mp.B0 + g["K"], mp.K0 + g["Kp"]])
+    assert np.all(poles.imag == 0.0)
+    assert sorted(round(float(p)) for p in poles.real) == [-886, -21]
+
+
+def test_paper_gains_radii_and_safety_stop(scenario_runs):
+    """README: "ρ = 6.83 at 100 Hz, where the rollout hits the safety stop within 0.03 s; ρ = 0.979 at 1 kHz"."""
+    rows, _, _ = scenario_runs
+    at_100 = [r for r in rows if r["controller"] == "ndobc" and r["preset"] == "paper" and r["rate_hz"] == 100.0]
+    at_1k = [r for r in rows if r["controller"] == "ndobc" and r["preset"] == "paper" and r["rate_hz"] == 1000.0]
+    assert {r["reference"] for r in at_100} == {r["reference"] for r in at_1k} == {"step", "sine"}
+    for r in at_100:
+        assert _rounds_to(r["spectral_radius"], "6.83"), r["scenario"]
+        assert r["diverged"] and _rounds_to(r["divergence_time_s"], "0.03"), (r["scenario"], r["divergence_time_s"])
+        assert ": end stop: " in r["divergence_message"]
+    for r in at_1k:
+        assert _rounds_to(r["spectral_radius"], "0.979") and not r["diverged"], r["scenario"]
+
+
+def test_100hz_preset_radius_on_c(scenario_runs):
+    """README: "The `100hz` preset ... gives ρ = 0.38 at a 15 mm hold on C"."""
+    rows, _, _ = scenario_runs
+    row = find_row(rows, group="seed", controller="ndobc", preset="100hz", plant="C", reference="sine")
+    assert _rounds_to(row["spectral_radius"], "0.38"), row["spectral_radius"]
+
+
+def test_gains_are_the_shipped_ones():
+    """The gains the README states are those of controllers.presets, to the digits stated."""
+    paper, fast = NDOBC_PRESETS["paper"], NDOBC_PRESETS["100hz"]
+    assert (paper["K"], paper["Kp"]) == (700.0, 500.0)
+    stated = {"K": "110.461", "Kp": "760.248", "c1": "10", "c2": "75.622"}
+    for name, text in stated.items():
+        assert _rounds_to(fast[name], text), (name, fast[name])
+
+
+def test_rig_and_procedure_constants():
+    """Constants the README names: end stops, metric window and run length, the tuning procedure."""
+    assert SLIDER_RANGE_M == (-0.010, 0.050)
+    run = inspect.signature(run_closed_loop).parameters
+    assert run["duration_s"].default == 10.0 and run["control_rate_hz"].default == 100.0
+    assert inspect.signature(Trajectory.metrics).parameters["t_start_s"].default == 1.0
+    corners = list(corner_params())
+    assert len(corners) == 64
+    c = muscle_set("C")
+    for _label, p in corners:
+        for name in ("F0", "F1", "K0", "K1", "B0", "B1"):
+            scale = getattr(p, name) / getattr(c, name)
+            assert scale == pytest.approx(0.9, rel=1e-12) or scale == pytest.approx(1.1, rel=1e-12), (name, scale)
+    assert tuning.OPERATING_POINTS_M == (0.002, 0.015, 0.030)
+    assert (tuning.CORNER_SPREAD_LIMIT, tuning.CORNER_RMS_FLOOR_MM) == (5.0, 0.01)
+    assert tuning.RADIUS_LIMITS == (0.95, 0.90, 0.85, 0.80, 0.75) and tuning.RADIUS_LIMIT == 0.95
+
+
+def test_reproduce_writes_figures_2_to_10():
+    """README: "Figures 2-10, plus pressure and disturbance-estimate plots" (the seed's Fig. 10 has two panels)."""
+    seed = [name for name in FIGURES if int(re.match(r"fig(\d+)", name).group(1)) <= 10]
+    numbers = sorted({int(re.match(r"fig(\d+)", name).group(1)) for name in seed})
+    assert numbers == list(range(2, 11))
+    extra = [name for name in FIGURES if name not in seed]
+    assert any("pressure" in n for n in extra) and any("disturbance" in n for n in extra)
+
+
+# -- the model ---------------------------------------------------------------------------------
+def test_default_soft_friction_is_a_damper_at_low_speed():
+    """README: "MuJoCo's default soft friction acts like a damper at low speed: at 20 mm/s it gives
+    1.0 N instead of 2 N".
+
+    The default plant (Coulomb 2 N, viscous 5 N*s/m) with MuJoCo's default friction settings
+    (``solreffriction`` 0.02 1, ``solimpfriction`` 0.9 0.95 0.001 0.5 2, no noslip): the mass
+    at 15 mm under its holding pressure, sliding up at 20 mm/s; the friction force is the
+    joint's constraint force. With the model's settings it is the full Coulomb level.
+    """
+
+    def friction_n(model: mujoco.MjModel, v: float) -> float:
+        data = mujoco.MjData(model)
+        data.qpos[0], data.qvel[0] = 0.015, v
+        data.ctrl[0] = muscle_set("C").holding_pressure_pa(0.015)
+        mujoco.mj_forward(model, data)
+        return -float(data.qfrc_constraint[0])
+
+    tuned = build_model(PlantConfig(), "native")
+    soft = build_model(PlantConfig(), "native")
+    soft.dof_solref[0] = (0.02, 1.0)
+    soft.dof_solimp[0] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    soft.opt.noslip_iterations = 0
+    assert friction_n(tuned, 0.02) == pytest.approx(2.0, abs=1e-9)
+    f = friction_n(soft, 0.02)
+    assert _rounds_to(f, "1.0"), f
+    # a damper: proportional to the speed below the Coulomb level
+    assert friction_n(soft, 0.002) == pytest.approx(f / 10.0, rel=1e-6)
+
+
+# -- sensing -----------------------------------------------------------------------------------
+def test_pressure_dependent_stiffness_at_the_sine_midpoint():
+    """README: dividing by H1(x) "cancels about 12 000 N/m of pressure-dependent stiffness":
+    -K1*P at the holding pressure of the sine's mid-point (15 mm) on set C."""
+    c = muscle_set("C")
+    stiffness = -c.K1 * c.holding_pressure_pa(0.015)
+    assert _rounds_to(stiffness, "1.2e4"), stiffness
+
+
+# -- the benchmark table -----------------------------------------------------------------------
+def _interval(text: str) -> tuple[float, float]:
+    """The values a number printed as ``text`` (e.g. "0.107", "119k") can have been."""
+    scale = 1e3 if text.endswith("k") else 1.0
+    d = Decimal(text.rstrip("k"))
+    half = Decimal(5).scaleb(d.as_tuple().exponent - 1)
+    return float(d - half) * scale, float(d + half) * scale
+
+
+def _overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    return a[0] <= b[1] and b[0] <= a[1]
+
+
+def test_benchmark_table_is_consistent():
+    """The benchmark figures are one day's measurement and are not re-measured here; what is
+    checked: the steps/s follow from the wall times (10 s at 1 ms; N = 1000 for (d), (e)), the
+    ratios from the rows, the targets are those of pm_mujoco.bench, and each stated ratio meets
+    its target."""
+    section = _section(README, "Scale: batches, sweeps, benchmark")
+    rows = {}
+    for line in _tables(section)[0].splitlines()[2:]:
+        label, wall, rate = (c.strip() for c in line.strip("|").split("|"))
+        rows[label[1]] = (_interval(wall), _interval(rate))
+    assert set(rows) == set("abcde")
+    steps = {k: 10_000 * (1000 if k in "de" else 1) for k in rows}
+    for k, (wall, rate) in rows.items():
+        assert _overlap((steps[k] / wall[1], steps[k] / wall[0]), rate), k
+
+    def ratio(text: str) -> tuple[float, float]:
+        return _interval(re.search(text, section).group(1))
+
+    def quotient(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+        return a[0] / b[1], a[1] / b[0]
+
+    native_bare = ratio(r"\(b\)/\(a\) = ([\d.]+) \(target ≤ 1\.3\)")
+    hook_native = ratio(r"\(c\)/\(b\) = ([\d.]+) \(target ≤ 2\.5\)")
+    batched = ratio(r"\(d\) reaches (\d+) % of \(e\)'s steps per second \(target ≥ 85 %\)")
+    assert _overlap(native_bare, quotient(rows["b"][0], rows["a"][0]))
+    assert _overlap(hook_native, quotient(rows["c"][0], rows["b"][0]))
+    assert _overlap(tuple(100 * v for v in quotient(rows["d"][1], rows["e"][1])), batched)
+    assert (TARGETS["native/bare"], TARGETS["hook/native"], TARGETS["batched/rollout"]) == (1.3, 2.5, 0.85)
+    assert math.fsum(native_bare) / 2 <= 1.3 and math.fsum(hook_native) / 2 <= 2.5 and math.fsum(batched) / 2 >= 85
