@@ -24,11 +24,13 @@ Reported per episode
 from __future__ import annotations
 
 import csv
+import dataclasses
+import io
 import itertools
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +41,7 @@ from tqdm import tqdm
 from controllers import CONTROLLER_KINDS, make_controller
 
 from . import suite
+from .checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
 from .metrics import tracking_metrics
 from .params import PlantConfig, check_seed
 from .policy import ControllerPolicy
@@ -52,6 +55,7 @@ __all__ = [
     "TASKS",
     "VERIFY_TOLERANCE_M",
     "Episode",
+    "checkpoint_config",
     "format_table",
     "plot_episodes",
     "run_comparison",
@@ -145,11 +149,14 @@ class Episode:
         return m.rms_mm, m.max_abs_mm
 
 
-def run_episode(env: control.Environment, policy) -> dict[str, np.ndarray | bool | str]:
+def run_episode(
+    env: control.Environment, policy, progress: Callable[[int], object] | None = None
+) -> dict[str, np.ndarray | bool | str]:
     """Run one episode of ``env`` with ``policy`` (``TimeStep -> action``); record it.
 
     The policy is also asked for the final observation (as the direct rollout does), so that
-    every sample has a pressure; that last action is not applied.
+    every sample has a pressure; that last action is not applied. ``progress(1)`` is called
+    after every step (it may raise to abandon the episode).
 
     Returns
     -------
@@ -180,6 +187,8 @@ def run_episode(env: control.Environment, policy) -> dict[str, np.ndarray | bool
             terminated, status = True, f"physics error: {exc}"
             break
         rs.append(float(time_step.reward))
+        if progress is not None:
+            progress(1)
     n = len(xs)
     return {
         "t_s": np.arange(n) * dt,
@@ -216,6 +225,9 @@ def run_comparison(
     verify: bool = False,
     task_kwargs: dict | None = None,
     progress: bool = False,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
 ) -> list[Episode]:
     """Run every controller on every task and plant through the dm_control environment.
 
@@ -239,11 +251,28 @@ def run_comparison(
         Further task keyword arguments (e.g. friction).
     progress : bool
         Show a tqdm progress bar of the episodes on stderr.
+    checkpoint : str or Path, optional
+        A folder where each finished episode is saved at once (:mod:`pm_mujoco.checkpoint`);
+        without ``resume``, the episodes of an earlier comparison there are deleted first.
+    resume : bool
+        Load the finished episodes in ``checkpoint`` (of the same :func:`checkpoint_config`)
+        and run only the others; the result equals an uninterrupted run's (``wall_time_s``
+        aside, a loaded episode keeps the one it was run with).
+    stop : StopOnSignals, optional
+        Polled after every environment step; once set, the episode in progress is abandoned
+        and :class:`~pm_mujoco.checkpoint.Interrupted` is raised.
 
     Returns
     -------
     list of Episode
         In the order controller, task, plant (plant fastest).
+
+    Raises
+    ------
+    CheckpointError
+        ``resume=True`` and no checkpoint, or one of another configuration.
+    Interrupted
+        On a stop request; the finished episodes are on disk.
     """
     seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
     controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
@@ -254,42 +283,118 @@ def run_comparison(
         raise ValueError(f"Parameter `duration_s`: must be in (0, 1000] s, got {duration_s!r}")
     if not isinstance(verify, bool):
         raise ValueError(f"Parameter `verify`: must be a bool, got {verify!r}")
+    if not isinstance(resume, bool):
+        raise ValueError(f"Parameter `resume`: must be a bool, got {resume!r}")
+    if resume and checkpoint is None:
+        raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
-    episodes = []
-    runs = tqdm(
-        list(itertools.product(controllers, tasks, plants)),
-        desc="compare",
-        unit="episode",
-        file=sys.stderr,
-        disable=not progress,
-    )
-    for kind, task_name, plant in runs:
-        runs.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
-        kwargs = {**extra, "plant": plant, "time_limit": duration, "random": seed, "backend": backend}
-        env = suite.load(task_name, kwargs)
-        policy = ControllerPolicy.for_environment(make_controller(kind), env)
-        t0 = time.perf_counter()
-        rec = run_episode(env, policy)
-        wall = time.perf_counter() - t0
-        ep = Episode(
-            controller=kind,
-            task=task_name,
-            plant=plant,
-            reference=env.task.reference,
-            wall_time_s=wall,
-            meta={"controller_repr": repr(policy.controller), "backend": backend, "seed": seed},
-            **rec,
-        )
-        if verify:
-            config = make_plant_config(
-                plant,
-                extra.get("scales"),
-                extra.get("coulomb_friction_n"),
-                extra.get("viscous_friction_ns_per_m"),
+    runs = list(itertools.product(controllers, tasks, plants))
+    ckpt = None
+    if checkpoint is not None:
+        config = checkpoint_config(controllers, tasks, plants, duration, seed, backend, verify, extra)
+        ckpt = Checkpoint.open(checkpoint, kind="compare", config=config, n_chunks=len(runs), resume=resume)
+
+    def env_kwargs(plant: str) -> dict:
+        return {**extra, "plant": plant, "time_limit": duration, "random": seed, "backend": backend}
+
+    with tqdm(total=len(runs), desc="compare", unit="episode", file=sys.stderr, disable=not progress) as bar:
+
+        def episode(run: tuple[str, str, str], report: Callable[[int], object]) -> dict:
+            kind, task_name, plant = run
+            bar.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
+            env = suite.load(task_name, env_kwargs(plant))
+            policy = ControllerPolicy.for_environment(make_controller(kind), env)
+            t0 = time.perf_counter()
+            rec = run_episode(env, policy, report)
+            wall = time.perf_counter() - t0
+            ep = Episode(
+                controller=kind,
+                task=task_name,
+                plant=plant,
+                reference=env.task.reference,
+                wall_time_s=wall,
+                meta={"controller_repr": repr(policy.controller), "backend": backend, "seed": seed},
+                **rec,
             )
-            ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
-        episodes.append(ep)
+            if verify:
+                config = make_plant_config(
+                    plant,
+                    extra.get("scales"),
+                    extra.get("coulomb_friction_n"),
+                    extra.get("viscous_friction_ns_per_m"),
+                )
+                ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
+            references[run] = ep.reference
+            bar.update(1)
+            return {f.name: getattr(ep, f.name) for f in dataclasses.fields(ep) if f.name != "reference"}
+
+        references: dict[tuple[str, str, str], Reference] = {}
+        if ckpt is not None:
+            bar.update(len(ckpt.finished()))
+        payloads = run_chunks(episode, runs, checkpoint=ckpt, stop=stop)
+    episodes = []
+    for run, payload in zip(runs, payloads, strict=True):
+        reference = references.get(run)
+        if reference is None:  # loaded from the checkpoint: the task's reference, as the episode saw it
+            env = suite.load(run[1], env_kwargs(run[2]))
+            env.reset()
+            reference = env.task.reference
+        episodes.append(Episode(reference=reference, **payload))
     return episodes
+
+
+def checkpoint_config(
+    controllers: Sequence[str],
+    tasks: Sequence[str],
+    plants: Sequence[str],
+    duration_s: float,
+    seed: int,
+    backend: str,
+    verify: bool,
+    task_kwargs: dict,
+) -> dict:
+    """What a comparison's episodes depend on, as JSON: what a checkpoint must match to resume.
+
+    The arguments of :func:`run_comparison` (``task_kwargs`` values that are not plain JSON by
+    their ``repr``), the type, name, parameters and pressure limits of each controller, and
+    the versions of pm-mujoco and MuJoCo.
+    """
+    import mujoco
+
+    from . import __version__
+
+    def plain(value):
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            return dataclasses.asdict(value)
+        if value is None or isinstance(value, (bool, int, float, str, list, tuple, dict)):
+            return value
+        return repr(value)
+
+    built = []
+    for kind in controllers:
+        c = make_controller(kind)
+        built.append(
+            {
+                "type": type(c).__name__,
+                "name": c.name,
+                "params": dict(c.params._asdict()),
+                "pressure_limits_pa": list(c.pressure_limits_pa),
+            }
+        )
+    return {
+        "compare": {
+            "controllers": list(controllers),
+            "tasks": list(tasks),
+            "plants": list(plants),
+            "duration_s": float(duration_s),
+            "seed": int(seed),
+            "backend": backend,
+            "verify": bool(verify),
+            "task_kwargs": {str(k): plain(v) for k, v in sorted(task_kwargs.items())},
+        },
+        "controllers": built,
+        "versions": {"pm_mujoco": __version__, "mujoco": mujoco.__version__},
+    }
 
 
 def _direct_deviation(ep: Episode, kind: str, config: PlantConfig, backend: str, duration: float) -> float:
@@ -383,12 +488,12 @@ def format_table(episodes: Sequence[Episode], *, markdown: bool = True) -> str:
 def write_csv(episodes: Sequence[Episode], path: str | Path) -> Path:
     """Write :func:`summary_rows` as CSV (full precision)."""
     path = Path(path)
-    with path.open("w", newline="") as fh:
+    with io.StringIO(newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(_COLUMNS))
         writer.writeheader()
         for row in summary_rows(episodes):
             writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
-    return path
+        return atomic_write_bytes(path, fh.getvalue().encode())
 
 
 def write_markdown(episodes: Sequence[Episode], path: str | Path, *, title: str | None = None) -> Path:
@@ -402,8 +507,7 @@ def write_markdown(episodes: Sequence[Episode], path: str | Path, *, title: str 
         "RMS/max: |x - xr| over t >= 1 s (pm_mujoco.metrics).",
         "",
     ]
-    path.write_text("\n".join(lines))
-    return path
+    return atomic_write_bytes(path, "\n".join(lines).encode())
 
 
 def plot_episodes(episodes: Sequence[Episode], path: str | Path) -> Path:

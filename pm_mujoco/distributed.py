@@ -31,6 +31,16 @@ __all__ = ["dask_available", "dask_client"]
 
 _MISSING = "the Dask backend needs the optional extra: pip install 'pm-mujoco[distributed]' (dask[distributed])"
 
+#: Preload (Python source) of the workers of a local cluster: they ignore SIGINT. A Ctrl-C in a
+#: terminal reaches the whole process group; the client alone handles it (the sweep stops and
+#: keeps its finished tasks, pm_mujoco.checkpoint) and then closes the cluster, instead of every
+#: worker dying with a KeyboardInterrupt traceback.
+_IGNORE_SIGINT = """
+import signal, threading
+if threading.current_thread() is threading.main_thread():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+"""
+
 
 def dask_available() -> bool:
     """True if ``dask.distributed`` can be imported."""
@@ -49,7 +59,8 @@ def dask_client(address: str | None = None, *, n_workers: int = 2, threads_per_w
     address : str, optional
         A scheduler address such as ``"tcp://host:8786"``. ``None`` (default) starts a
         ``distributed.LocalCluster`` of ``n_workers`` processes with ``threads_per_worker``
-        threads each (no dashboard), which closes with the client.
+        threads each (no dashboard), which closes with the client. Its workers ignore SIGINT:
+        a Ctrl-C is the client's to handle (it closes the cluster).
 
     Use the client as a context manager (or call its ``close()``); pass
     ``client.get_executor()`` to :func:`pm_mujoco.sweep.run_sweep`.
@@ -65,7 +76,11 @@ def dask_client(address: str | None = None, *, n_workers: int = 2, threads_per_w
         raise ImportError(_MISSING) from exc
     if address is None:
         return distributed.Client(
-            n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True, dashboard_address=None
+            n_workers=n_workers,
+            threads_per_worker=threads_per_worker,
+            processes=True,
+            dashboard_address=None,
+            preload=[_IGNORE_SIGINT],
         )
     if not isinstance(address, str):
         raise ValueError(f"Parameter `address`: must be a scheduler address (str), got {address!r}")

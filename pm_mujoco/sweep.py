@@ -37,16 +37,28 @@ The sweep is cut into tasks (one controller, one reference, up to ``chunk_size``
 (a process pool, or Dask's ``Client.get_executor()``, see :mod:`pm_mujoco.distributed`),
 and puts the results back in task order. A lane of the batched loop does not depend on
 which other lanes share its batch, so every executor returns the same numbers, to the bit.
+
+Checkpoints
+-----------
+With ``run_sweep(..., checkpoint=DIR)`` every finished task is written to ``DIR`` at once
+(``manifest.json`` with :func:`checkpoint_config`, and ``chunks/<task index>.npz``; see
+:mod:`pm_mujoco.checkpoint`). ``resume=True`` loads the finished tasks of an interrupted
+sweep of the same configuration and runs only the others, on any executor: the result is
+the uninterrupted run's, to the bit. ``stop=`` (a :class:`~pm_mujoco.checkpoint.StopOnSignals`)
+stops the sweep between two control periods of the task in progress, which is abandoned,
+and raises :class:`~pm_mujoco.checkpoint.Interrupted`.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import io
 import json
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, as_completed
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,6 +66,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .batch import run_closed_loop_batch
+from .checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
 from .params import COEFFICIENT_NAMES, PlantConfig, check_range, corner_params
 from .references import make_reference
 from .rollout import control_substeps
@@ -65,6 +78,7 @@ __all__ = [
     "SweepResult",
     "build_cases",
     "build_tasks",
+    "checkpoint_config",
     "plot_distributions",
     "plot_worst_trajectories",
     "run_sweep",
@@ -109,7 +123,10 @@ class SweepConfig:
     t_start_s : float
         Start of the metrics window [s] (default 1).
     chunk_size : int
-        Most plants per task (one batched loop), >= 1 (default 256).
+        Most plants per task (one batched loop, one checkpoint chunk), >= 1 (default 64: the
+        default sweep's 179 plants make 3 tasks per controller and reference, so an
+        interrupt loses at most 64 runs in progress; measured on 2 shared cores, best of 3,
+        NDOBC on both references: 17.2 s against 16.3 s with one task of 179 plants).
     nthread : int, optional
         Threads of each batched loop; default ``min(2, os.cpu_count())`` where it runs.
     """
@@ -126,7 +143,7 @@ class SweepConfig:
     duration_s: float = 10.0
     control_rate_hz: float = 100.0
     t_start_s: float = 1.0
-    chunk_size: int = 256
+    chunk_size: int = 64
     nthread: int | None = None
 
     def __post_init__(self) -> None:
@@ -427,13 +444,12 @@ class SweepResult:
             "summary": [{k: _json_float(v) for k, v in row.items()} for row in self.summary()],
             "runs": runs,
         }
-        path.write_text(json.dumps(doc, indent=1) + "\n")
-        return path
+        return atomic_write_bytes(path, (json.dumps(doc, indent=1) + "\n").encode())
 
     def to_csv(self, path: str | Path) -> Path:
         """Write one row per run (controller, reference, family, case, metrics)."""
         path = Path(path)
-        with path.open("w", newline="") as fh:
+        with io.StringIO(newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(
                 [
@@ -462,7 +478,7 @@ class SweepResult:
                                 repr(float(self.divergence_time_s[ci, ri, i])),
                             ]
                         )
-        return path
+            return atomic_write_bytes(path, fh.getvalue().encode())
 
 
 def _percentile(values: np.ndarray, q: float) -> float:
@@ -484,11 +500,55 @@ def _json_float(v):
 
 
 # -- the sweep --------------------------------------------------------------------------------
+def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) -> dict:
+    """Everything a sweep's numbers depend on, as JSON: what a checkpoint must match to resume.
+
+    ``sweep`` holds the fields of ``config`` except ``nthread`` (threads do not change the
+    numbers), with ``controllers`` spelled out; ``controllers`` the type, display name,
+    parameters and pressure limits of each built controller (so a resume after a change of
+    the presets is refused); ``references`` each reference's ``repr``; ``versions`` those of
+    pm-mujoco and MuJoCo. Executors and thread counts are not part of it: a sweep started on
+    Dask can be resumed locally, and the other way round.
+    """
+    import mujoco
+
+    from . import __version__
+
+    tasks = build_tasks(config) if tasks is None else tasks
+    fields = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name != "nthread"}
+    fields["controllers"] = list(config.controller_kinds)
+    fields["base_plant"] = dataclasses.asdict(config.base_plant)
+    controllers: dict[int, dict] = {}
+    references: dict[int, str] = {}
+    for task in tasks:
+        c = task["controller"]
+        controllers.setdefault(
+            task["controller_index"],
+            {
+                "type": type(c).__name__,
+                "name": c.name,
+                "params": dict(c.params._asdict()),
+                "pressure_limits_pa": list(c.pressure_limits_pa),
+            },
+        )
+        references.setdefault(task["reference_index"], repr(task["reference"]))
+    return {
+        "sweep": fields,
+        "controllers": [controllers[i] for i in sorted(controllers)],
+        "references": [references[i] for i in sorted(references)],
+        "versions": {"pm_mujoco": __version__, "mujoco": mujoco.__version__},
+    }
+
+
 def run_sweep(
     config: SweepConfig | None = None,
     *,
     executor: Executor | None = None,
     progress: bool = False,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+    broadcast: Callable[..., object] | None = None,
 ) -> SweepResult:
     """Run the sweep of ``config`` (default ``SweepConfig()``).
 
@@ -499,33 +559,61 @@ def run_sweep(
         Where the tasks run (:func:`run_task` is submitted once per task): e.g. a
         ``ProcessPoolExecutor`` or Dask's ``Client.get_executor()``. Default: one after the
         other in this process. Results are put back in task order, so the numbers do not
-        depend on the executor or on the order in which tasks finish.
+        depend on the executor or on the order in which tasks finish. A task lost with a
+        Dask worker is re-run by Dask.
     progress : bool
         Show a tqdm progress bar on stderr, counting the physics steps of all trajectories
         (in-process: as they run; on an executor: as tasks finish).
+    checkpoint : str or Path, optional
+        A folder where each finished task is saved at once (:mod:`pm_mujoco.checkpoint`).
+        Without ``resume``, chunks of an earlier sweep there are deleted first.
+    resume : bool
+        Load the finished tasks in ``checkpoint`` and run only the others. The checkpoint
+        must be of the same :func:`checkpoint_config`.
+    stop : StopOnSignals, optional
+        Polled after every control period (in-process) or every 0.1 s (executor); once it
+        is set, the sweep stops and raises :class:`~pm_mujoco.checkpoint.Interrupted`.
+    broadcast : callable, optional
+        On Dask, ``client.run``: on a stop, the tasks running on the workers end within a
+        control period too, instead of running to their end (see
+        :func:`~pm_mujoco.checkpoint.run_chunks`).
 
     Returns
     -------
     SweepResult
+
+    Raises
+    ------
+    CheckpointError
+        ``resume=True`` and no checkpoint in the folder, or one of another configuration
+        (the message names the first differing setting).
+    Interrupted
+        On a stop request; the finished tasks are on disk.
     """
     config = SweepConfig() if config is None else config
+    if not isinstance(resume, bool):
+        raise ValueError(f"Parameter `resume`: must be a bool, got {resume!r}")
+    if resume and checkpoint is None:
+        raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     cases = build_cases(config)
     tasks = build_tasks(config, cases)
+    ckpt = None
+    if checkpoint is not None:
+        ckpt = Checkpoint.open(
+            checkpoint, kind="sweep", config=checkpoint_config(config, tasks), n_chunks=len(tasks), resume=resume
+        )
     total = sum(task_size(t) for t in tasks)
     with tqdm(total=total, desc="sweep", unit="step", unit_scale=True, file=sys.stderr, disable=not progress) as bar:
-        if executor is None:
-            outputs = [run_task(task, bar.update) for task in tasks]
-        else:
-            futures = {executor.submit(run_task, task): i for i, task in enumerate(tasks)}
-            outputs = [None] * len(tasks)
-            try:
-                for future in as_completed(futures):
-                    i = futures[future]
-                    outputs[i] = future.result()  # re-raises a task's exception here
-                    bar.update(task_size(tasks[i]))
-            finally:
-                for future in futures:
-                    future.cancel()  # no-op on finished futures
+        outputs = run_chunks(
+            run_task,
+            tasks,
+            checkpoint=ckpt,
+            executor=executor,
+            stop=stop,
+            progress=bar.update,
+            task_size=task_size,
+            broadcast=broadcast,
+        )
     return _assemble(config, cases, outputs)
 
 

@@ -305,6 +305,10 @@ API_ROWS: dict[str, tuple[str, list]] = {
     ),
     "compare-seed": ("seed", [(lambda: _compare(seed=-1), "-1"), (lambda: _compare(seed=0.5), "0.5")]),
     "compare-duration": ("duration_s", [(lambda: _compare(duration_s=1001.0), "1001.0")]),
+    "compare-resume": (
+        "resume",
+        [(lambda: _compare(checkpoint=None, resume=True), "None"), (lambda: _compare(resume=1), "1")],
+    ),
     "stability-reference_m": ("reference_m", [(lambda: _stability(reference_m=0.05), "0.05")]),
 }
 
@@ -409,6 +413,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     ),
     "cli-compare-seed": ("seed", [["compare", "--duration", "0.5", "--seed", "-1"]]),
     "cli-compare-out": ("forbidden", [["compare", "--duration", "0.5", "--out", "/proc/forbidden"]]),
+    "cli-compare-resume": ("--resume", [["compare", "--resume", "--out", "no-comparison-here"]]),
     "cli-sweep-box": ("spread", [["sweep", "--spread", "0"], ["sweep", "--spread", "nan"]]),
     "cli-sweep-seed": ("seed", [["sweep", "--seed", "-1"], ["sweep", "--seed", "x"]]),
     "cli-sweep-monte-carlo": ("monte", [["sweep", "--monte-carlo", "-3"], ["sweep", "--monte-carlo", "2.5"]]),

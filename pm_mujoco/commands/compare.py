@@ -5,19 +5,44 @@ on set C with :func:`controllers.make_controller`'s defaults) through each task 
 :mod:`pm_mujoco.suite` on plants C, C1 and C2; prints a table (return, RMS and max error in
 mm) and writes ``compare.png``, ``compare.csv`` and ``compare.md`` to ``--out``. See
 :mod:`pm_mujoco.compare` for the definitions.
+
+Each finished episode is saved to ``--out`` at once (``manifest.json``, ``chunks/``,
+:mod:`pm_mujoco.checkpoint`). Ctrl-C (SIGINT) or SIGTERM stops within an environment step,
+keeps the finished episodes and prints how to resume; ``--resume`` continues in the same
+``--out`` (settings left out are those of the interrupted comparison, settings given must
+match them) and writes the same ``compare.csv`` and ``compare.md`` as an uninterrupted run.
+
+Exit codes: 0 success, 1 ``--verify`` found a deviation, 2 bad arguments (or a ``--resume``
+that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import shlex
+import sys
 import time
 import warnings
 from pathlib import Path
 
+from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
 from . import prepare_out
 
 __all__ = ["add_parser", "run"]
+
+#: The settings of a comparison: argparse dest, flag, run_comparison argument. Their flags
+#: default to None, so that ``--resume`` can tell a setting given from one left out.
+_SETTINGS = (
+    ("controllers", "--controllers", "controllers"),
+    ("tasks", "--tasks", "tasks"),
+    ("plants", "--plants", "plants"),
+    ("duration", "--duration", "duration_s"),
+    ("seed", "--seed", "seed"),
+    ("backend", "--backend", "backend"),
+    ("verify", "--verify", "verify"),
+)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -40,7 +65,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--controllers",
         nargs="+",
         choices=CONTROLLER_KINDS,
-        default=list(CONTROLLER_KINDS),
+        default=None,
         metavar="KIND",
         help=f"controller kinds (default: all of {', '.join(CONTROLLER_KINDS)})",
     )
@@ -54,13 +79,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--plants",
         nargs="+",
-        default=["C", "C1", "C2"],
+        default=None,
         metavar="SET",
         help="plant coefficient sets, of C, C1, C2 (default: all three)",
     )
-    parser.add_argument("--duration", type=float, default=10.0, metavar="S", help="episode length [s] (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random_steps targets (default 0)")
-    parser.add_argument("--backend", choices=BACKENDS, default="native", help="force path (default native)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="episode length [s] (default 10)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the random_steps targets (default 0)")
+    parser.add_argument("--backend", choices=BACKENDS, default=None, help="force path (default native)")
     parser.add_argument(
         "--out",
         type=Path,
@@ -72,11 +97,51 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--verify",
         action="store_true",
+        default=None,
         help="also run the direct closed loop and report max |x_env - x_direct| (exit 1 if > 1e-9 m)",
     )
     parser.add_argument("--quiet", action="store_true", help="print only the table")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help=(
+            "continue the interrupted comparison in --out: finished episodes are loaded, the others run; "
+            "settings left out are taken from it, settings given must match it"
+        ),
+    )
     parser.set_defaults(run=run)
     return parser
+
+
+def _settings(args: argparse.Namespace, defaults: dict) -> dict:
+    """run_comparison's settings from the flags; with ``--resume`` those left out come from ``--out``."""
+    given = {name: getattr(args, dest) for dest, _, name in _SETTINGS if getattr(args, dest) is not None}
+    if not args.resume:
+        return defaults | given
+    try:
+        manifest = read_manifest(args.out)
+    except CheckpointError as exc:
+        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
+    stored = manifest.get("config", {}).get("compare") if manifest.get("kind") == "compare" else None
+    if not isinstance(stored, dict) or any(name not in stored for _, _, name in _SETTINGS):
+        raise ValueError(f"--resume: {str(args.out)!r} holds no comparison checkpoint (kind {manifest.get('kind')!r})")
+    return {name: stored[name] for _, _, name in _SETTINGS} | given
+
+
+def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
+    flags = {f"compare.{name}": flag for _, flag, name in _SETTINGS}
+    old, new = json.dumps(exc.stored), json.dumps(exc.current)
+    setting = exc.setting or ""
+    flag = flags.get(setting.split("[")[0])
+    if flag and setting in flags:
+        what = f"with {flag} {old}, not {new}"
+    elif flag:  # one element of a list
+        what = f"with a different {flag} (`{setting}` is {old} there, {new} now)"
+    else:
+        what = f"with a different `{setting}` ({old} there, {new} now)"
+    return (
+        f"--resume: the comparison in {str(out)!r} was run {what}; drop --resume to start over, or choose another --out"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         # dm_control probes GLFW at import; headless, that only warns (nothing here renders).
         warnings.filterwarnings("ignore", message=".*DISPLAY environment variable is missing")
         from ..compare import (
+            PLANTS,
             TASKS,
             VERIFY_TOLERANCE_M,
             format_table,
@@ -93,32 +159,56 @@ def run(args: argparse.Namespace) -> int:
             write_csv,
             write_markdown,
         )
+    from controllers import CONTROLLER_KINDS
 
-    if not (math.isfinite(args.duration) and 0.0 < args.duration <= 1000.0):
-        raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {args.duration!r}")
+    defaults = {
+        "controllers": list(CONTROLLER_KINDS),
+        "tasks": list(TASKS),
+        "plants": list(PLANTS),
+        "duration_s": 10.0,
+        "seed": 0,
+        "backend": "native",
+        "verify": False,
+    }
+    settings = _settings(args, defaults)
+    duration = settings["duration_s"]
+    if not (math.isfinite(duration) and 0.0 < duration <= 1000.0):
+        raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {duration!r}")
     out: Path = args.out
     prepare_out(out)
 
     t0 = time.perf_counter()
-    episodes = run_comparison(
-        args.controllers,
-        TASKS if args.tasks is None else args.tasks,
-        args.plants,
-        duration_s=args.duration,
-        seed=args.seed,
-        backend=args.backend,
-        verify=args.verify,
-        progress=not args.quiet,
-    )
-    wall = time.perf_counter() - t0
-    print(format_table(episodes))
-    files = [write_csv(episodes, out / "compare.csv")]
-    files.append(write_markdown(episodes, out / "compare.md", title="Controller comparison (pm_mujoco.suite)"))
-    if not args.no_plot:
-        files.append(plot_episodes(episodes, out / "compare.png"))
+    with StopOnSignals() as stop:
+        try:
+            episodes = run_comparison(
+                settings["controllers"],
+                settings["tasks"],
+                settings["plants"],
+                duration_s=duration,
+                seed=settings["seed"],
+                backend=settings["backend"],
+                verify=settings["verify"],
+                progress=not args.quiet,
+                checkpoint=out,
+                resume=args.resume,
+                stop=stop,
+            )
+            wall = time.perf_counter() - t0
+            print(format_table(episodes))
+            files = [write_csv(episodes, out / "compare.csv")]
+            files.append(write_markdown(episodes, out / "compare.md", title="Controller comparison (pm_mujoco.suite)"))
+            if not args.no_plot:  # a signal after the last episode: the tables are written, the plot skipped
+                stop.check(kept=len(episodes), total=len(episodes), directory=out)
+                files.append(plot_episodes(episodes, out / "compare.png"))
+        except Interrupted as exc:
+            command = shlex.join(["pm-mujoco", "compare", "--out", str(out), "--resume"])
+            sys.stderr.write(f"pm-mujoco compare: {exc}; resume with: {command}\n")
+            return exc.exit_code
+        except CheckpointError as exc:
+            raise ValueError(_resume_mismatch(exc, out)) from None
     if not args.quiet:
-        print(f"\n{len(episodes)} episodes of {args.duration:g} s in {wall:.1f} s; wrote " + ", ".join(map(str, files)))
-    if args.verify:
+        print(f"\n{len(episodes)} episodes of {duration:g} s in {wall:.1f} s; wrote " + ", ".join(map(str, files)))
+    if settings["verify"]:
         worst = max(ep.direct_max_dx_m for ep in episodes)
         print(f"env vs direct rollout: max |dx| = {worst:.3g} m (tolerance {VERIFY_TOLERANCE_M:g} m)")
         if not worst <= VERIFY_TOLERANCE_M:
