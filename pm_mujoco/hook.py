@@ -51,32 +51,46 @@ class _TwoSidedRoom:
         self._turn = _FREE
         self._previous = None
 
-    @contextlib.contextmanager
-    def enter(self, side: int) -> Iterator[None]:
+    def enter(self, side: int) -> None:
         other = 1 - side
         with self._cond:
-            self._waiting[side] += 1
-            while self._inside[other] > 0 or (self._waiting[other] > 0 and self._turn == other):
-                self._cond.wait()
-            self._waiting[side] -= 1
+            if self._inside[other] > 0 or (self._waiting[other] > 0 and self._turn == other):
+                self._waiting[side] += 1
+                while self._inside[other] > 0 or (self._waiting[other] > 0 and self._turn == other):
+                    self._cond.wait()
+                self._waiting[side] -= 1
             self._inside[side] += 1
             if self._inside[side] == 1:
                 self._turn = side
                 if side == _HOOK:
                     self._previous = mujoco.get_mjcb_control()
                     mujoco.set_mjcb_control(_dispatch)
-        try:
-            yield
-        finally:
-            with self._cond:
-                self._inside[side] -= 1
-                if self._inside[side] == 0:
-                    if side == _HOOK:
-                        mujoco.set_mjcb_control(self._previous)
-                        self._previous = None
-                    if self._waiting[other] > 0:
-                        self._turn = other
+
+    def leave(self, side: int) -> None:
+        with self._cond:
+            self._inside[side] -= 1
+            if self._inside[side] == 0:
+                if side == _HOOK:
+                    mujoco.set_mjcb_control(self._previous)
+                    self._previous = None
+                if self._waiting[1 - side] > 0:
+                    self._turn = 1 - side
                     self._cond.notify_all()
+
+
+class _Side:
+    """A context manager that enters one side of the room (cheap: no generator)."""
+
+    __slots__ = ("_room", "_side")
+
+    def __init__(self, room: _TwoSidedRoom, side: int) -> None:
+        self._room, self._side = room, side
+
+    def __enter__(self) -> None:
+        self._room.enter(self._side)
+
+    def __exit__(self, *exc) -> None:
+        self._room.leave(self._side)
 
 
 _ROOM = _TwoSidedRoom()
@@ -94,17 +108,21 @@ def _dispatch(m: mujoco.MjModel, d: mujoco.MjData) -> None:
             previous(m, d)
 
 
-def callback_free():
+_FREE_SIDE = _Side(_ROOM, _FREE)
+_HOOK_SIDE = _Side(_ROOM, _HOOK)
+
+
+def callback_free() -> _Side:
     """Context manager: no Python control callback is installed inside (compiles, batches).
 
     Waits while hook runs are stepping; does not wait for other callback-free work.
     """
-    return _ROOM.enter(_FREE)
+    return _FREE_SIDE
 
 
-def hook_window():
+def hook_window() -> _Side:
     """Context manager: the dispatcher is installed inside; waits while callback-free work runs."""
-    return _ROOM.enter(_HOOK)
+    return _HOOK_SIDE
 
 
 class MuscleForceHook:

@@ -178,3 +178,21 @@ def test_observers_are_told_the_mean_chamber_pressure_of_the_hold():
     assert hold_mean_factor(0.0, 0.01) == 0.0  # no lag: the command
     lanes = hold_mean_pressure(np.array([1e5, 2e5]), 3e5, hold_mean_factor(np.array([0.01, 0.0]), 0.01))
     assert lanes[0] == predicted and lanes[1] == 3e5
+
+
+def test_the_single_call_is_replayed_only_near_the_band():
+    from pm_mujoco.plant import HOLD_GUARD_M, _clear_of_band
+
+    band = (LOW, HIGH)
+    assert _clear_of_band(0.015, 0.0, 0.015, 0.0, 0.01, *band)  # a hold at 15 mm: one call
+    assert not _clear_of_band(0.030, 2.0, 0.0259, -0.5, 0.1, *band)  # the kick: ends inside, bulges out
+    assert not _clear_of_band(HIGH - 0.5 * HOLD_GUARD_M, 0.0, 0.03, 0.0, 0.01, *band)  # an end near the stop
+    assert not _clear_of_band(0.03, math.nan, 0.03, 0.0, 0.01, *band)
+    # the replay gives the single call's state bit for bit when nothing is hit
+    a, b = Plant(PlantConfig()), Plant(PlantConfig())
+    for p in (a, b):
+        p.reset(x0_m=0.015)
+        p.set_pressure(2.1e5)
+    a.hold(10, LOW, HIGH)
+    b.step(10)
+    assert a.x_m == b.x_m and a.xd_m_per_s == b.xd_m_per_s and a.time_s == b.time_s
