@@ -13,7 +13,7 @@ tests/conftest.py, run once for every test here) and compared text for text.
 
 Not pinned (measurements of one machine and day, stated as such): the benchmark's wall
 times (only their arithmetic and targets are checked here), "about 12 s on 2 cores", and the
-history of the tuning run ("30 candidates", re-derived by ``scripts/design_100hz_preset.py``
+history of the tuning run ("36 distinct candidates", re-derived by ``scripts/design_100hz_preset.py``
 in 5-15 minutes).
 """
 
@@ -101,10 +101,11 @@ CLAIMS: dict[str, str] = {
     "sine RMS is 8.2-8.8x higher": "test_observer_and_pid_ratios",
     "11.7-12.8x higher": "test_observer_and_pid_ratios",
     # Scale
-    "| (b) `run_closed_loop`, native path | 0.107 | 94k |": "test_benchmark_table_is_consistent",
-    "(b)/(a) = 1.27 (target ≤ 1.3)": "test_benchmark_table_is_consistent",
-    "(c)/(b) = 1.64 (target ≤ 2.5)": "test_benchmark_table_is_consistent",
-    "110 % of (e)'s steps per second (target ≥ 85 %)": "test_benchmark_table_is_consistent",
+    "| (b) `run_closed_loop`, native path | 0.0923 | 108k |": "test_benchmark_table_is_consistent",
+    "(b)/(a) = 1.11 (target ≤ 1.3)": "test_benchmark_table_is_consistent",
+    "(c)/(b) = 1.84 (target ≤ 2.5)": "test_benchmark_table_is_consistent",
+    "98 % of (e)'s steps per second (target ≥ 85 %)": "test_benchmark_table_is_consistent",
+    "(f2) gives 1.45 times the throughput of (f1)": "test_benchmark_table_is_consistent",
     "exits with\n  130 or 143": "test_checkpoint.py::test_sigterm_exits_143_and_resumes_exactly",
     "It refuses a\n  differing setting with exit 2": (
         "test_checkpoint.py::test_resume_refuses_a_different_configuration"
@@ -331,16 +332,17 @@ def _overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
 
 def test_benchmark_table_is_consistent():
     """The benchmark figures are one day's measurement and are not re-measured here; what is
-    checked: the steps/s follow from the wall times (10 s at 1 ms; N = 1000 for (d), (e)), the
+    checked: the steps/s follow from the wall times (10 s at 1 ms; N = 1000 for (d), (e); 4 runs
+    for (f1), (f2)), the
     ratios from the rows, the targets are those of pm_mujoco.bench, and each stated ratio meets
     its target."""
     section = _section(README, "Scale: batches, sweeps, benchmark")
     rows = {}
     for line in _tables(section)[0].splitlines()[2:]:
         label, wall, rate = (c.strip() for c in line.strip("|").split("|"))
-        rows[label[1]] = (_interval(wall), _interval(rate))
-    assert set(rows) == set("abcde")
-    steps = {k: 10_000 * (1000 if k in "de" else 1) for k in rows}
+        rows[label[1 : label.index(")")]] = (_interval(wall), _interval(rate))
+    assert set(rows) == {"a", "b", "c", "d", "e", "f1", "f2"}
+    steps = {k: 10_000 * (1000 if k in "de" else 4 if k.startswith("f") else 1) for k in rows}
     for k, (wall, rate) in rows.items():
         assert _overlap((steps[k] / wall[1], steps[k] / wall[0]), rate), k
 
@@ -358,3 +360,6 @@ def test_benchmark_table_is_consistent():
     assert _overlap(tuple(100 * v for v in quotient(rows["d"][1], rows["e"][1])), batched)
     assert (TARGETS["native/bare"], TARGETS["hook/native"], TARGETS["batched/rollout"]) == (1.3, 2.5, 0.85)
     assert math.fsum(native_bare) / 2 <= 1.3 and math.fsum(hook_native) / 2 <= 2.5 and math.fsum(batched) / 2 >= 85
+    threads = ratio(r"\(f2\) gives ([\d.]+) times the throughput of \(f1\)")
+    assert _overlap(threads, quotient(rows["f1"][0], rows["f2"][0])) and TARGETS["threads/one"] == 1.5
+    assert "missed" in section  # the threads ratio is below its target, and the README says so
