@@ -19,7 +19,6 @@ that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shlex
 import sys
@@ -28,7 +27,7 @@ import warnings
 from pathlib import Path
 
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
-from . import prepare_out
+from . import prepare_out, resume_mismatch
 
 __all__ = ["add_parser", "run"]
 
@@ -129,19 +128,7 @@ def _settings(args: argparse.Namespace, defaults: dict) -> dict:
 
 
 def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
-    flags = {f"compare.{name}": flag for _, flag, name in _SETTINGS}
-    old, new = json.dumps(exc.stored), json.dumps(exc.current)
-    setting = exc.setting or ""
-    flag = flags.get(setting.split("[")[0])
-    if flag and setting in flags:
-        what = f"with {flag} {old}, not {new}"
-    elif flag:  # one element of a list
-        what = f"with a different {flag} (`{setting}` is {old} there, {new} now)"
-    else:
-        what = f"with a different `{setting}` ({old} there, {new} now)"
-    return (
-        f"--resume: the comparison in {str(out)!r} was run {what}; drop --resume to start over, or choose another --out"
-    )
+    return resume_mismatch(exc, out, "comparison", {f"compare.{name}": flag for _, flag, name in _SETTINGS})
 
 
 def run(args: argparse.Namespace) -> int:

@@ -84,12 +84,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "arguments."
         ),
     )
-    p.add_argument(
-        "--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)"
-    )
-    p.add_argument(
-        "--preset", choices=tuple(NDOBC_PRESETS), default="100hz", help="NDOBC gain set (default 100hz)"
-    )
+    p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
+    p.add_argument("--preset", choices=tuple(NDOBC_PRESETS), default="100hz", help="NDOBC gain set (default 100hz)")
     p.add_argument(
         "--gain",
         type=_gain,
@@ -121,12 +117,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="HZ",
         help="control rate [Hz]; 1/HZ must be whole 1 ms steps (default 100)",
     )
-    p.add_argument(
-        "--duration", type=_finite_float, default=10.0, metavar="S", help="simulated time [s] (default 10)"
-    )
-    p.add_argument(
-        "--backend", choices=("hook", "native"), default="native", help="force path (default native)"
-    )
+    p.add_argument("--duration", type=_finite_float, default=10.0, metavar="S", help="simulated time [s] (default 10)")
+    p.add_argument("--backend", choices=("hook", "native"), default="native", help="force path (default native)")
     p.add_argument(
         "--t-start", type=_finite_float, default=1.0, metavar="S", help="metrics window start [s] (default 1)"
     )

@@ -28,7 +28,6 @@ Exit codes: 0 success (failed runs are results, not errors), 2 bad arguments (or
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shlex
 import sys
@@ -36,7 +35,7 @@ from pathlib import Path
 
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
 from ..sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
-from . import prepare_out
+from . import prepare_out, resume_mismatch
 
 __all__ = ["add_parser", "run"]
 
@@ -177,17 +176,7 @@ def _note_discarded(out: Path) -> None:
 
 
 def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
-    flags = {f"sweep.{field}": flag for _, flag, field, _ in _SETTINGS}
-    old, new = json.dumps(exc.stored), json.dumps(exc.current)
-    setting = exc.setting or ""
-    flag = flags.get(setting.split("[")[0])
-    if flag and setting in flags:
-        what = f"with {flag} {old}, not {new}"
-    elif flag:  # one element of a list
-        what = f"with a different {flag} (`{setting}` is {old} there, {new} now)"
-    else:
-        what = f"with a different `{setting}` ({old} there, {new} now)"
-    return f"--resume: the sweep in {str(out)!r} was run {what}; drop --resume to start over, or choose another --out"
+    return resume_mismatch(exc, out, "sweep", {f"sweep.{field}": flag for _, flag, field, _ in _SETTINGS})
 
 
 def _report_interrupt(exc: Interrupted, args: argparse.Namespace) -> int:
