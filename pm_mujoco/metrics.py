@@ -109,9 +109,7 @@ def _check_step(step) -> tuple[float, float, float]:
     try:
         t_step, x0, x1 = step
     except (TypeError, ValueError):
-        raise ValueError(
-            f"Parameter `step`: must be a (t_step_s, initial_m, final_m) tuple, got {step!r}"
-        ) from None
+        raise ValueError(f"Parameter `step`: must be a (t_step_s, initial_m, final_m) tuple, got {step!r}") from None
     t_step = check_finite("step[0] (t_step_s)", t_step)
     x0 = check_finite("step[1] (initial_m)", x0)
     x1 = check_finite("step[2] (final_m)", x1)
@@ -184,16 +182,13 @@ def tracking_metrics(
     if t.size >= 2 and not np.all(np.diff(t) > 0.0):
         bad = int(np.flatnonzero(np.diff(t) <= 0.0)[0])
         raise ValueError(
-            f"Parameter `t_s`: must be strictly increasing, "
-            f"got t[{bad}]={t[bad]!r} >= t[{bad + 1}]={t[bad + 1]!r}"
+            f"Parameter `t_s`: must be strictly increasing, got t[{bad}]={t[bad]!r} >= t[{bad + 1}]={t[bad + 1]!r}"
         )
     t_start = check_finite("t_start_s", t_start_s)
     window = t >= t_start
     n_window = int(np.count_nonzero(window))
     if n_window < 2:
-        raise ValueError(
-            f"Parameter `t_start_s`: at least 2 samples must have t >= {t_start!r} s, got {n_window}"
-        )
+        raise ValueError(f"Parameter `t_start_s`: at least 2 samples must have t >= {t_start!r} s, got {n_window}")
 
     e = (x - xr)[window]
     tw, pw = t[window], p[window]

@@ -191,9 +191,7 @@ class MuscleParams:
             object.__setattr__(self, "B0d", check_range("B0d", self.B0d, 0.0, low_open=True))
         if self.B1d is not None:
             object.__setattr__(self, "B1d", check_finite("B1d", self.B1d))
-        object.__setattr__(
-            self, "mass_kg", check_range("mass_kg", self.mass_kg, 0.0, 100.0, low_open=True, unit="kg")
-        )
+        object.__setattr__(self, "mass_kg", check_range("mass_kg", self.mass_kg, 0.0, 100.0, low_open=True, unit="kg"))
         object.__setattr__(
             self,
             "gravity_m_per_s2",
@@ -353,9 +351,7 @@ class PlantConfig:
         pmin = check_range("pressure_min_pa", self.pressure_min_pa, 0.0, 1.0e7, unit="Pa")
         pmax = check_range("pressure_max_pa", self.pressure_max_pa, 0.0, 1.0e7, unit="Pa")
         if pmax <= pmin:
-            raise ValueError(
-                f"Parameter `pressure_max_pa`: must be > pressure_min_pa ({pmin:g} Pa), got {pmax!r}"
-            )
+            raise ValueError(f"Parameter `pressure_max_pa`: must be > pressure_min_pa ({pmin:g} Pa), got {pmax!r}")
         object.__setattr__(self, "pressure_min_pa", pmin)
         object.__setattr__(self, "pressure_max_pa", pmax)
         object.__setattr__(
@@ -368,8 +364,7 @@ class PlantConfig:
         )
         if self.integrator not in ("RK4", "Euler", "implicit", "implicitfast"):
             raise ValueError(
-                "Parameter `integrator`: must be one of RK4, Euler, implicit, implicitfast, "
-                f"got {self.integrator!r}"
+                f"Parameter `integrator`: must be one of RK4, Euler, implicit, implicitfast, got {self.integrator!r}"
             )
         if not isinstance(self.tension_only, bool):
             raise ValueError(f"Parameter `tension_only`: must be a bool, got {self.tension_only!r}")

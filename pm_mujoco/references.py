@@ -228,9 +228,7 @@ class Sine(Reference):
     name: ClassVar[str] = "sine"
 
     def __post_init__(self) -> None:
-        _set(
-            self, "amplitude_m", check_range("amplitude_m", self.amplitude_m, 0.0, _BAND_WIDTH / 2, unit="m")
-        )
+        _set(self, "amplitude_m", check_range("amplitude_m", self.amplitude_m, 0.0, _BAND_WIDTH / 2, unit="m"))
         _set(
             self,
             "omega_rad_s",
@@ -286,9 +284,7 @@ class Square(Reference):
     name: ClassVar[str] = "square"
 
     def __post_init__(self) -> None:
-        _set(
-            self, "amplitude_m", check_range("amplitude_m", self.amplitude_m, 0.0, _BAND_WIDTH / 2, unit="m")
-        )
+        _set(self, "amplitude_m", check_range("amplitude_m", self.amplitude_m, 0.0, _BAND_WIDTH / 2, unit="m"))
         _set(
             self,
             "period_s",
@@ -312,9 +308,7 @@ class Square(Reference):
         return self._lo, self._hi  # type: ignore[attr-defined]
 
     def describe(self) -> str:
-        return (
-            f"square +-{_mm(self.amplitude_m)} mm about {_mm(self.offset_m)} mm, period {self.period_s:g} s"
-        )
+        return f"square +-{_mm(self.amplitude_m)} mm about {_mm(self.offset_m)} mm, period {self.period_s:g} s"
 
 
 @dataclass(frozen=True)
@@ -341,9 +335,7 @@ class MultiStep(Reference):
             raise ValueError(f"Parameter `levels_m`: must be a sequence of levels in m, got {levels!r}")
         if not 1 <= len(levels) <= 1000:
             raise ValueError(f"Parameter `levels_m`: must have 1 to 1000 levels, got {len(levels)}")
-        checked = tuple(
-            check_range(f"levels_m[{i}]", v, _BAND_LO, _BAND_HI, unit="m") for i, v in enumerate(levels)
-        )
+        checked = tuple(check_range(f"levels_m[{i}]", v, _BAND_LO, _BAND_HI, unit="m") for i, v in enumerate(levels))
         _set(self, "levels_m", checked)
         _set(self, "dwell_s", check_range("dwell_s", self.dwell_s, 0.0, _MAX_TIME_S, low_open=True, unit="s"))
         _set(self, "_levels_array", np.array(checked, dtype=float))
@@ -398,9 +390,7 @@ class Chirp(Reference):
     name: ClassVar[str] = "chirp"
 
     def __post_init__(self) -> None:
-        _set(
-            self, "amplitude_m", check_range("amplitude_m", self.amplitude_m, 0.0, _BAND_WIDTH / 2, unit="m")
-        )
+        _set(self, "amplitude_m", check_range("amplitude_m", self.amplitude_m, 0.0, _BAND_WIDTH / 2, unit="m"))
         _set(self, "offset_m", check_range("offset_m", self.offset_m, _BAND_LO, _BAND_HI, unit="m"))
         for name in ("f0_hz", "f1_hz"):
             _set(
@@ -495,9 +485,7 @@ def make_reference(name: str, **kwargs) -> Reference:
     """
     cls = REFERENCES.get(name) if isinstance(name, str) else None
     if cls is None:
-        raise ValueError(
-            f"Parameter `name`: unknown reference {name!r}; valid names: {', '.join(REFERENCES)}"
-        )
+        raise ValueError(f"Parameter `name`: unknown reference {name!r}; valid names: {', '.join(REFERENCES)}")
     accepted = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
     unknown = sorted(set(kwargs) - set(accepted))
     if unknown:

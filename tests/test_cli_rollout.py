@@ -68,9 +68,7 @@ def test_json_fields_and_types(capsys):
 
 
 def test_json_rms_equals_run_closed_loop(capsys):
-    code, res, _ = _json(
-        capsys, *SHORT, "--plant", "C1", "--coulomb", "1.5", "--viscous", "3", "--reference", "chirp"
-    )
+    code, res, _ = _json(capsys, *SHORT, "--plant", "C1", "--coulomb", "1.5", "--viscous", "3", "--reference", "chirp")
     assert code == 0
     config = PlantConfig(muscle=muscle_set("C1"), coulomb_friction_n=1.5, viscous_friction_ns_per_m=3.0)
     controller = make_controller("ndobc", preset="100hz", control_rate_hz=100.0, model=muscle_set("C"))

@@ -64,9 +64,19 @@ def test_mjcf_holds_the_default_numbers(xml_model):
 def test_build_model_default_equals_the_file(xml_model):
     built = build_model(PlantConfig(), "native")
     fields_model = [
-        "body_mass", "dof_frictionloss", "dof_damping", "dof_solref", "dof_solimp", "jnt_range",
-        "jnt_solref", "actuator_gainprm", "actuator_biasprm", "actuator_ctrlrange", "actuator_dyntype",
-        "actuator_forcelimited", "actuator_forcerange",
+        "body_mass",
+        "dof_frictionloss",
+        "dof_damping",
+        "dof_solref",
+        "dof_solimp",
+        "jnt_range",
+        "jnt_solref",
+        "actuator_gainprm",
+        "actuator_biasprm",
+        "actuator_ctrlrange",
+        "actuator_dyntype",
+        "actuator_forcelimited",
+        "actuator_forcerange",
     ]
     for f in fields_model:
         assert np.array_equal(getattr(built, f), getattr(xml_model, f)), f

@@ -98,9 +98,7 @@ def test_unknown_set_raises():
 # -- holding pressures (docs/design.md, "The plant") --------------------------------------------
 
 
-@pytest.mark.parametrize(
-    ("x_m", "p_kpa", "tol_kpa"), [(0.0, 154.9, 0.05), (0.015, 213.7, 0.05), (0.030, 231.0, 0.5)]
-)
+@pytest.mark.parametrize(("x_m", "p_kpa", "tol_kpa"), [(0.0, 154.9, 0.05), (0.015, 213.7, 0.05), (0.030, 231.0, 0.5)])
 def test_holding_pressure(x_m, p_kpa, tol_kpa):
     mp = MuscleParams()
     p = mp.holding_pressure_pa(x_m)
@@ -132,9 +130,7 @@ def test_per_coefficient_scaling(coef):
     assert base.coefficients() == SI_TABLE1_C  # the original is untouched
 
 
-@pytest.mark.parametrize(
-    ("group", "members"), [("F", ("F0", "F1")), ("K", ("K0", "K1")), ("B", ("B0", "B1"))]
-)
+@pytest.mark.parametrize(("group", "members"), [("F", ("F0", "F1")), ("K", ("K0", "K1")), ("B", ("B0", "B1"))])
 def test_group_scaling(group, members):
     s = MuscleParams().scaled(**{group: 0.85})
     for coef in COEFFICIENT_NAMES:

@@ -18,9 +18,7 @@ from pm_mujoco.rollout import run_closed_loop
 
 def _run(kind="ndobc", preset="100hz", reference="sine", duration_s=1.5):
     controller = make_controller(kind, preset=preset)
-    return run_closed_loop(
-        controller, make_reference(reference), duration_s=duration_s, on_divergence="return"
-    )
+    return run_closed_loop(controller, make_reference(reference), duration_s=duration_s, on_divergence="return")
 
 
 @pytest.fixture(scope="module")
