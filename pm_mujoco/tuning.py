@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -261,59 +260,47 @@ def tune(
             costs[key] = cost if math.isfinite(cost) else 2.0e3
         return costs[key]
 
-    # The cost of a new candidate is computed in a second thread while its radii are: the
-    # small cost batch (3 plants) leaves a core idle that the radii batch then uses. A cost
-    # whose candidate turns out too close to instability is kept but never used.
+    rejected: set[tuple[float, ...]] = set()  # distinct candidates (a key can be re-ranked under a later limit)
+    for limit in radius_limits:
+        evaluated: set[tuple[float, ...]] = set()
 
-    with ThreadPoolExecutor(1) as pool:
-        rejected: set[tuple[float, ...]] = set()  # distinct candidates (a key can be re-ranked under a later limit)
-        for limit in radius_limits:
-            evaluated: set[tuple[float, ...]] = set()
+        def objective(z: np.ndarray, limit=limit, evaluated=evaluated) -> float:
+            key = tuple(np.round(z, 12))
+            radius = radius_of(key)
+            cost = cost_of(key) if radius < limit else 1.0e3 + (radius if math.isfinite(radius) else 1.0e3)
+            if log and key not in evaluated:
+                shown = ", ".join(f"{n}={gains_of(key)[n]:.4g}" for n in names)
+                log(f"[limit {limit:.2f}] {shown}  worst radius {radius:.4f}  cost {cost:.5g} mm")
+            evaluated.add(key)
+            return cost
 
-            def objective(z: np.ndarray, limit=limit, evaluated=evaluated) -> float:
-                key = tuple(np.round(z, 12))
-                pending = pool.submit(cost_of, key) if key not in radii and key not in costs else None
-                radius = radius_of(key)
-                if pending is not None:
-                    pending.result()
-                cost = cost_of(key) if radius < limit else 1.0e3 + (radius if math.isfinite(radius) else 1.0e3)
-                if log and key not in evaluated:
-                    shown = ", ".join(f"{n}={gains_of(key)[n]:.4g}" for n in names)
-                    log(f"[limit {limit:.2f}] {shown}  worst radius {radius:.4f}  cost {cost:.5g} mm")
-                evaluated.add(key)
-                return cost
-
-            z0 = np.log10([start[n] for n in names])
-            minimize(
-                objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5}
+        z0 = np.log10([start[n] for n in names])
+        minimize(objective, z0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5})
+        ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
+        for cost, key in ranked[:max_verifications]:
+            if key not in verified:
+                runs = corner_rollouts(lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY)
+                bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
+                ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
+                verified[key] = (ok, runs)
+                if log:
+                    log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {verdict}")
+            ok, runs = verified[key]
+            if not ok:
+                rejected.add(key)
+                continue
+            sine = [r[3] for r in runs if r[0] == "sine"]
+            step = [r[3] for r in runs if r[0] == "step"]
+            return TuningResult(
+                gains=gains_of(key),
+                cost_mm=cost,
+                worst_radius=radii[key],
+                radius_limit=limit,
+                evaluations=len(radii),
+                rejected=len(rejected),
+                corner_median_rms_mm=float(np.median(sine)),
+                corner_worst_rms_mm=float(np.max(sine)),
+                step_corner_median_rms_mm=float(np.median(step)),
+                step_corner_worst_rms_mm=float(np.max(step)),
             )
-            ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
-            for cost, key in ranked[:max_verifications]:
-                if key not in verified:
-                    runs = corner_rollouts(
-                        lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY
-                    )
-                    bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
-                    ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
-                    verified[key] = (ok, runs)
-                    if log:
-                        log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {verdict}")
-                ok, runs = verified[key]
-                if not ok:
-                    rejected.add(key)
-                    continue
-                sine = [r[3] for r in runs if r[0] == "sine"]
-                step = [r[3] for r in runs if r[0] == "step"]
-                return TuningResult(
-                    gains=gains_of(key),
-                    cost_mm=cost,
-                    worst_radius=radii[key],
-                    radius_limit=limit,
-                    evaluations=len(radii),
-                    rejected=len(rejected),
-                    corner_median_rms_mm=float(np.median(sine)),
-                    corner_worst_rms_mm=float(np.max(sine)),
-                    step_corner_median_rms_mm=float(np.median(step)),
-                    step_corner_worst_rms_mm=float(np.max(step)),
-                )
     raise RuntimeError(f"tune: no candidate passed the verification under radius limits {tuple(radius_limits)}")
