@@ -57,7 +57,8 @@ def test_task_errors_reach_the_caller(client, monkeypatch):
         raise RuntimeError(f"task at case {task['case_indices'][0]} failed")
 
     monkeypatch.setattr("pm_mujoco.sweep.run_task", boom)
-    with pytest.raises(RuntimeError, match="task at case 0 failed"):
+    # every task fails; the first to finish on the cluster (any of them) reaches the caller
+    with pytest.raises(RuntimeError, match=r"task at case \d+ failed"):
         run_sweep(SweepConfig(controllers=("pid",), references=("step",)), executor=client.get_executor())
 
 
