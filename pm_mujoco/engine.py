@@ -314,9 +314,14 @@ class BatchLanes:
         self.failure_time_s = np.full(n, math.nan)
         self.messages: list[str | None] = [None] * n
 
+    @property
+    def has_valve_lag(self) -> bool:
+        """Whether the plants have a valve lag (a chamber-pressure state)."""
+        return self._act is not None
+
     def observer_pressure(self, period_s: float):
         """The ``observed`` callable of :func:`control_sample` for these lanes (``None`` without a lag)."""
-        if self._act is None:
+        if not self.has_valve_lag:
             return None
         factor = hold_mean_factor(self._taus, period_s)
         return lambda p: hold_mean_pressure(self._act.copy(), p, factor)

@@ -97,9 +97,7 @@ class closed_loop_map:
         # Controller memory: the float entries are state, bools are fixed (started = True).
         self.controller.compute(0.0, reference_m, 0.0, reference_m, 0.0, 0.0)
         self.controller.notify_applied(self.controller.last_command_pa)
-        template = self.controller.get_state()
-        self._fixed = {k: v for k, v in template.items() if isinstance(v, bool)}
-        self._float_keys = [k for k, v in template.items() if not isinstance(v, bool)]
+        self._fixed, self._float_keys = split_memory(self.controller.get_state())
         names = ["x_m", "xd_m_per_s"] + (["valve_pressure_pa"] if self._has_act else [])
         self.state_names = tuple(names + [f"controller{k}" for k in self._float_keys])
 
@@ -227,11 +225,9 @@ class _LaneMap:
         self.ctrl = controller.lanes(len(configs))
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
         self.xr = np.asarray(references_m, dtype=float)
-        self.has_act = self.lanes._act is not None
+        self.has_act = self.lanes.has_valve_lag
         self.observed = self.lanes.observer_pressure(1.0 / rate_hz)
-        template = phi_template(controller)
-        self.fixed = {k: v for k, v in template.items() if isinstance(v, bool)}
-        self.float_keys = [k for k, v in template.items() if not isinstance(v, bool)]
+        self.fixed, self.float_keys = split_memory(phi_template(controller))
 
     def __call__(self, S: np.ndarray) -> np.ndarray:
         lanes, c = self.lanes, self.ctrl
@@ -245,6 +241,13 @@ class _LaneMap:
         cols = [x, xd] + ([lanes.chamber_pressure()] if self.has_act else [])
         mem = c.get_state()
         return np.column_stack(cols + [mem[k] for k in self.float_keys])
+
+
+def split_memory(memory: dict) -> tuple[dict, list[str]]:
+    """A controller's ``get_state()`` split into its fixed flags (bools, e.g. ``started``) and
+    the names of its float entries, which are the period map's controller state."""
+    fixed = {k: v for k, v in memory.items() if isinstance(v, bool)}
+    return fixed, [k for k in memory if k not in fixed]
 
 
 def phi_template(controller: Controller) -> dict:
