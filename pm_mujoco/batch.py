@@ -39,6 +39,7 @@ from .engine import BatchLanes, control_substeps, run_engine, run_meta
 from .metrics import TrackingMetrics, step_spec, tracking_metrics
 from .params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
 from .references import Reference
+from .rig import IDEAL, Rig, check_rig
 from .rollout import _FIELDS, Trajectory
 from .sensing import Sensor
 
@@ -215,6 +216,7 @@ def run_closed_loop_batch(
     record_true_disturbance: bool = False,
     controller_model: MuscleParams | None = None,
     stop_at_first_failure: bool = False,
+    rig: Rig | None = None,
 ) -> BatchResult:
     """Run ``N`` closed loops together; lane ``i`` equals ``run_closed_loop`` on plant ``i``.
 
@@ -254,6 +256,8 @@ def run_closed_loop_batch(
     stop_at_first_failure : bool
         End every trajectory as soon as one fails (a verification that only needs to know
         whether any run fails); the others are cut there, not flagged ``diverged``.
+    rig : Rig, optional
+        A rig profile, as in ``run_closed_loop``: its sensing, valve lag and start, per lane.
 
     Returns
     -------
@@ -276,7 +280,12 @@ def run_closed_loop_batch(
         raise ValueError(f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}")
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
         raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
+    rig = check_rig(rig, sensor)
     configs = _as_configs(plant_configs, n)
+    if rig is not None:
+        configs = [rig.plant_config(c) for c in configs]
+        if not rig.senses_exactly:
+            sensor = rig.sensor()
     count = len(configs)
     if isinstance(controller, ControllerLanes):
         if controller.n != count:
@@ -313,6 +322,12 @@ def run_closed_loop_batch(
             return readings[:, 0].copy(), readings[:, 1].copy()
 
     model_params = controller_model or getattr(lanes_ctrl.controller, "model", None) or MuscleParams()
+    p0 = None
+    if rig is not None and rig.equilibrium_start:
+        ctrl_model = getattr(lanes_ctrl.controller, "model", None) or MuscleParams()
+        starts = [rig.start(c, ctrl_model, v) for c, v in zip(configs, x0, strict=True)]
+        x0 = np.array([s[0] for s in starts])
+        p0 = np.array([s[1] for s in starts])
     run = run_engine(
         lanes_ctrl,
         BatchLanes(configs, nthread),
@@ -321,6 +336,7 @@ def run_closed_loop_batch(
         nsub=nsub,
         nsamples=nsamples,
         x0_m=x0,
+        p0_pa=p0,
         measure=measure,
         disturbance_model=model_params if record_true_disturbance else None,
         progress=progress,
@@ -348,6 +364,7 @@ def run_closed_loop_batch(
         )
         if sensor is not None:
             lane_meta["sensor"] = sensor.describe()
+        lane_meta["rig"] = (rig or IDEAL).describe()
         meta.append(lane_meta)
     return BatchResult(
         t_s=np.arange(nsamples) * period,

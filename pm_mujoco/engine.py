@@ -196,8 +196,8 @@ class PlantLane:
         self.n_samples = 0
         self._data = plant.data
 
-    def reset(self, x0_m: float) -> None:
-        self.plant.reset(x0_m=x0_m)
+    def reset(self, x0_m: float, p0_pa: float | None = None) -> None:
+        self.plant.reset(x0_m=x0_m, pressure0_pa=p0_pa)
 
     def observer_pressure(self, period_s: float):
         """The ``observed`` callable of :func:`control_sample` (``None`` without a valve lag)."""
@@ -331,16 +331,18 @@ class BatchLanes:
         """The live lanes, or ``None`` while all are live."""
         return None if self.alive.all() else self.alive
 
-    def reset(self, x0_m, xd0_m_per_s=0.0, chamber_pa=None) -> None:
+    def reset(self, x0_m, p0_pa=None, xd0_m_per_s=0.0, chamber_pa=None) -> None:
         """State ``x0_m`` [m], ``xd0_m_per_s`` [m/s] at time 0; command (and chamber pressure,
-        unless ``chamber_pa`` [Pa] is given) at the lower supply limit; every lane live."""
+        unless ``chamber_pa`` [Pa] is given) at ``p0_pa`` [Pa] (default the lower supply
+        limit); every lane live."""
         with callback_free():
             self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
         self._qpos[:] = x0_m
         self._qvel[:] = xd0_m_per_s
-        self._ctrl[:] = self._pmin
+        p0 = self._pmin if p0_pa is None else p0_pa
+        self._ctrl[:] = p0
         if self._act is not None:
-            self._act[:] = self._pmin if chamber_pa is None else chamber_pa
+            self._act[:] = p0 if chamber_pa is None else chamber_pa
         self.alive[:] = True
         with callback_free():
             self.batch.forward()
@@ -465,6 +467,7 @@ def run_engine(
     nsub: int,
     nsamples: int,
     x0_m,
+    p0_pa=None,
     measure: Callable | None = None,
     disturbance_model: MuscleParams | None = None,
     progress: Callable[[int], object] | None = None,
@@ -487,6 +490,8 @@ def run_engine(
         Samples at ``0, T, ..., (nsamples-1)*T``.
     x0_m : float or ndarray
         Initial contraction(s) [m], at rest.
+    p0_pa : float or ndarray, optional
+        Initial valve command and chamber pressure(s) [Pa]; default the lower supply limit.
     measure : callable, optional
         ``measure(x, xd) -> (x_measured, xd_measured)``, called once per sample.
     disturbance_model : MuscleParams, optional
@@ -499,7 +504,7 @@ def run_engine(
         End the whole run as soon as any lane fails (the others keep the samples so far).
     """
     lo_stop, hi_stop = SLIDER_RANGE_M[0] + END_STOP_MARGIN_M, SLIDER_RANGE_M[1] - END_STOP_MARGIN_M
-    lanes.reset(x0_m)
+    lanes.reset(x0_m, p0_pa)
     controller.reset()
     table = reference_table(refs, period_s, nsamples)
     ref_at = table[0].tolist() if lanes.n == 1 else np.ascontiguousarray(table.transpose(1, 2, 0))

@@ -22,6 +22,7 @@ from .metrics import TrackingMetrics, step_spec, tracking_metrics
 from .params import MuscleParams, PlantConfig, check_range
 from .plant import Plant
 from .references import Reference
+from .rig import IDEAL, Rig, check_rig
 from .sensing import Sensor
 
 __all__ = ["END_STOP_MARGIN_M", "Trajectory", "control_substeps", "run_closed_loop"]
@@ -138,6 +139,7 @@ def run_closed_loop(
     controller_model: MuscleParams | None = None,
     plant: Plant | None = None,
     sensor: Sensor | None = None,
+    rig: Rig | None = None,
 ) -> Trajectory:
     """Run ``controller`` against the MuJoCo plant and record the run.
 
@@ -174,6 +176,11 @@ def run_closed_loop(
         state. With a sensor the controller gets its reading (a fresh seeded stream per run,
         so the same sensor gives the same noise every run); ``x_m``/``xd_m_per_s`` still
         record the true state and ``x_measured_m``/``xd_measured_m_per_s`` the reading.
+    rig : Rig, optional
+        A rig profile (:mod:`pm_mujoco.rig`): its sensing (instead of ``sensor``), its valve
+        lag (on ``plant_config``) and its start (the equilibrium start moves ``x0_m`` to the
+        plant's equilibrium under the controller model's holding pressure at ``x0_m``).
+        ``None`` or :data:`pm_mujoco.rig.IDEAL`: the ideal loop.
 
     Returns
     -------
@@ -191,6 +198,14 @@ def run_closed_loop(
         raise ValueError(f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}")
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
         raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
+    rig = check_rig(rig, sensor)
+    if rig is not None:
+        if not rig.senses_exactly:
+            sensor = rig.sensor()
+        if plant is None:
+            plant_config = rig.plant_config(plant_config or PlantConfig())
+        elif rig.plant_config(plant.config) != plant.config:
+            raise ValueError("Parameter `rig`: its valve lag differs from the config of the given `plant`")
     if plant is None:
         plant = Plant(plant_config, backend=backend)
     elif not isinstance(plant, Plant):
@@ -212,6 +227,9 @@ def run_closed_loop(
     measure = None
     if sensor is not None:
         measure = sensor.make_stream(period).measure
+    p0 = None
+    if rig is not None:
+        x0_m, p0 = rig.start(config, model_params, x0_m)
     run = run_engine(
         controller,
         PlantLane(plant),
@@ -220,6 +238,7 @@ def run_closed_loop(
         nsub=nsub,
         nsamples=nsamples,
         x0_m=x0_m,
+        p0_pa=p0,
         measure=measure,
         disturbance_model=model_params if record_true_disturbance else None,
     )
@@ -243,6 +262,7 @@ def run_closed_loop(
     )
     if sensor is not None:
         meta["sensor"] = sensor.describe()
+    meta["rig"] = (rig or IDEAL).describe()
     failure = lane.failure
     return Trajectory(
         **cols,

@@ -23,9 +23,10 @@ The measurement model, once per control sample ``k`` (period ``T``), from the tr
    With a perfect position reading (``"auto"``, no noise, no quantisation) the exact
    velocity is passed through: a delay alone does not make the velocity unavailable (it
    delays it, see 4). ``velocity="difference"`` or ``"exact"`` forces either source.
-4. **Delay** (``delay_samples = 1``): the controller receives the pair ``(y, v)`` measured at
-   the previous sample, ``k - 1`` (one control period of transport/processing delay). At the
-   first sample there is no older reading and the current one is used.
+4. **Delay** (``delay_samples = d``, a whole number of control samples, 0 to
+   :data:`MAX_DELAY_SAMPLES`): the controller receives the pair ``(y, v)`` measured at sample
+   ``k - d`` (transport and processing delay). Before ``d`` readings exist, the oldest one
+   (the first) is used.
 
 A :class:`Sensor` is a frozen, validated description; :meth:`Sensor.make_stream` builds the
 stateful :class:`SensorStream` that a run uses (``reset()``, ``measure(x, xd)``).
@@ -35,18 +36,29 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from .params import check_range
 
-__all__ = ["MAX_NOISE_STD_M", "MAX_RESOLUTION_M", "NOISE_BLOCK", "VELOCITY_SOURCES", "Sensor", "SensorStream"]
+__all__ = [
+    "MAX_DELAY_SAMPLES",
+    "MAX_NOISE_STD_M",
+    "MAX_RESOLUTION_M",
+    "NOISE_BLOCK",
+    "VELOCITY_SOURCES",
+    "Sensor",
+    "SensorStream",
+]
 
 #: Largest accepted position-noise standard deviation [m] (1 mm: 1/60 of the slider's travel).
 MAX_NOISE_STD_M = 1.0e-3
 #: Largest accepted encoder resolution [m].
 MAX_RESOLUTION_M = 1.0e-3
+#: Largest accepted measurement delay [control samples].
+MAX_DELAY_SAMPLES = 10
 #: Largest accepted velocity-filter time constant [s].
 MAX_VELOCITY_FILTER_S = 1.0
 #: Standard normals drawn per call of the generator (part of the noise stream's definition).
@@ -80,7 +92,7 @@ class Sensor:
         Quantisation step [m], in [0, 1e-3]; 0 means none. The reading is
         ``round(x/q)*q``.
     delay_samples : int
-        Measurement delay in control samples: 0 (none) or 1.
+        Measurement delay in whole control samples, 0 (none) to :data:`MAX_DELAY_SAMPLES`.
     velocity : {"auto", "exact", "difference"}
         Velocity source. ``"auto"`` (default): the backward difference of the measured
         position when noise or quantisation is on, else the exact velocity.
@@ -110,7 +122,7 @@ class Sensor:
             "encoder_resolution_m",
             check_range("encoder_resolution_m", self.encoder_resolution_m, 0.0, MAX_RESOLUTION_M, unit="m"),
         )
-        _set(self, "delay_samples", _check_int("delay_samples", self.delay_samples, 0, 1))
+        _set(self, "delay_samples", _check_int("delay_samples", self.delay_samples, 0, MAX_DELAY_SAMPLES))
         if self.velocity not in VELOCITY_SOURCES:
             raise ValueError(
                 f"Parameter `velocity`: must be one of {', '.join(VELOCITY_SOURCES)}, got {self.velocity!r}"
@@ -157,7 +169,8 @@ class Sensor:
         if self.encoder_resolution_m:
             parts.append(f"encoder {self.encoder_resolution_m * 1e6:g} um")
         if self.delay_samples:
-            parts.append("delay 1 sample")
+            d = self.delay_samples
+            parts.append(f"delay {d} sample{'s' if d > 1 else ''}")
         if self.differentiates:
             filt = f" (filter {self.velocity_filter_s:g} s)" if self.velocity_filter_s else ""
             parts.append(f"velocity differenced{filt}")
@@ -183,7 +196,7 @@ class SensorStream:
         self.period_s = check_range("period_s", period_s, 0.0, 1.0, low_open=True, unit="s")
         self._std = sensor.position_noise_std_m
         self._res = sensor.encoder_resolution_m
-        self._delay = sensor.delay_samples == 1
+        self._delay = sensor.delay_samples
         self._diff = sensor.differentiates
         self._tf = sensor.velocity_filter_s
         self.reset()
@@ -195,7 +208,7 @@ class SensorStream:
         self._next = 0
         self._y_prev = math.nan
         self._v_prev = 0.0
-        self._held: tuple[float, float] | None = None
+        self._held: deque[tuple[float, float]] = deque()
         self.samples = 0
 
     def _normal(self) -> float:
@@ -234,7 +247,7 @@ class SensorStream:
             v = float(xd_m_per_s)
         self.samples += 1
         if self._delay:
-            out = (y, v) if self._held is None else self._held
-            self._held = (y, v)
-            return out
+            held = self._held
+            held.append((y, v))
+            return held.popleft() if len(held) > self._delay else held[0]
         return y, v

@@ -232,7 +232,7 @@ class _LaneMap:
     def __call__(self, S: np.ndarray) -> np.ndarray:
         lanes, c = self.lanes, self.ctrl
         head = 3 if self.has_act else 2
-        lanes.reset(S[:, 0], S[:, 1], S[:, 2] if self.has_act else None)
+        lanes.reset(S[:, 0], None, S[:, 1], S[:, 2] if self.has_act else None)
         c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
         control_sample(c, 0.0, S[:, 0].copy(), S[:, 1].copy(), self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
         with np.errstate(all="ignore"):

@@ -256,7 +256,7 @@ API_ROWS: dict[str, tuple[str, list]] = {
     "encoder_resolution_m": ("encoder_resolution_m", [(lambda: Sensor(encoder_resolution_m=0.002), "0.002")]),
     "delay_samples": (
         "delay_samples",
-        [(lambda: Sensor(delay_samples=2), "2"), (lambda: Sensor(delay_samples=1.0), "1.0")],
+        [(lambda: Sensor(delay_samples=11), "11"), (lambda: Sensor(delay_samples=1.0), "1.0")],
     ),
     "velocity": ("velocity", [(lambda: Sensor(velocity="measured"), "'measured'")]),
     "velocity_filter_s": (
