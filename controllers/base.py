@@ -164,6 +164,15 @@ class Controller:
         """The law's memory after :meth:`reset` (a named tuple of floats and bools)."""
         return _NoState()
 
+    def settle_memory(self, memory: dict) -> dict:
+        """``memory`` (a :meth:`get_state` dict, floats or lane arrays) as it is long after the start.
+
+        The period map of :mod:`pm_mujoco.stability` linearises the loop in steady state; memory
+        that only describes the start (a soft start's clock) is set to its final value here.
+        The default returns ``memory`` unchanged.
+        """
+        return memory
+
     @staticmethod
     def estimate_of(params, state):
         """The disturbance estimate [N] held in ``state``; NaN for controllers without one."""

@@ -65,6 +65,10 @@ class ControllerLanes:
         self._events = controller.EVENTS
         self._p_min, self._p_max = controller.pressure_limits_pa
         self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
+        #: Raise ``ValueError`` when the law gives NaN on a lane, or NaN is notified as applied (the
+        #: protocol); the period map of
+        #: :mod:`pm_mujoco.stability` turns it off and lets such a lane's linearisation fail alone.
+        self.raise_on_nan = True
         self.reset()
 
     # -- configuration -------------------------------------------------------------------
@@ -155,7 +159,7 @@ class ControllerLanes:
         bad = p != p
         if mask is not None:
             bad &= mask
-        if bad.any():
+        if bad.any() and self.raise_on_nan:
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(
                 f"Parameter `inputs`: {self.name}'s pressure law gave NaN at lane {i} "
@@ -174,7 +178,8 @@ class ControllerLanes:
         """The pressure each lane's plant applied this sample [Pa] (see the scalar method)."""
         mask = self._mask(active)
         p = self._lanes("pressure_pa", pressure_pa)
-        self._check_finite("pressure_pa", p, mask)
+        if self.raise_on_nan:
+            self._check_finite("pressure_pa", p, mask)
         self._applied_pa = p.copy() if mask is None else np.where(mask, p, self._applied_pa)
 
     # -- helpers ---------------------------------------------------------------------------

@@ -72,6 +72,7 @@ class NDOBCParams(NamedTuple):
     h1_min: float  #: lower bound on the denominator H1 [N/Pa]
     dt_s: float  #: control period [s]
     use_observer: bool
+    h1_at_reference: bool = False  #: H1 from the reference (xr, xrd) instead of the measured state
 
 
 class NDOBCState(NamedTuple):
@@ -94,10 +95,14 @@ _STARTED_WITHOUT_OBSERVER = NoObserverState(True)
 
 
 def h0_h1(g: NDOBCParams, x, xd, xr, xrd, xrdd):
-    """The law's ``H0`` [N] and ``H1`` [N/Pa] (eq. 24's numerator terms and denominator)."""
+    """The law's ``H0`` [N] and ``H1`` [N/Pa] (eq. 24's numerator terms and denominator).
+
+    ``H1 = F1 - B1*xd - K1*x``, or ``F1 - B1*xrd - K1*xr`` with ``h1_at_reference``.
+    """
     h0 = g.M * xrdd + g.B0 * xrd + g.K0 * xr + g.mg_minus_f0 - g.Kp * (x - xr)
-    h1 = g.F1 - g.B1 * xd - g.K1 * x
-    return h0, h1
+    if g.h1_at_reference:
+        return h0, g.F1 - g.B1 * xrd - g.K1 * xr
+    return h0, g.F1 - g.B1 * xd - g.K1 * x
 
 
 def ndobc_law(g: NDOBCParams, s: NDOBCState, x, xd, xr, xrd, xrdd, p_applied):
@@ -210,6 +215,15 @@ class NDOBC(Controller):
         False gives the seed's "without NDO": ``w_hat = 0`` always, same law.
     pressure_limits_pa : (float, float)
         (min, max) commanded pressure [Pa]; default (0, 6e5).
+    h1_at_reference : bool
+        Evaluate the denominator ``H1`` on the reference, ``F1 - B1*xrd - K1*xr``, instead of
+        the measured state (default False: the seed's eq. 24). Eq. 24 then is the model's
+        inverse along the reference plus the feedback ``(-Kp*e - K*ed - w_hat)/H1``, and no
+        longer cancels the pressure-dependent stiffness ``K1*P*x`` through the measured
+        position: on a rig, where the position arrives late, that cancellation (about
+        -12 000 N/m at 15 mm) turns a delay into a large loop-gain error. The uncancelled
+        part ``-K1*P*e`` is the plant's own stiffness change and stays stabilising for
+        ``K(P) > 0``.
     h1_min : float, optional
         Lower bound on the law's denominator ``H1`` [N/Pa], > 0; default ``0.25*model.F1``.
         ``H1 = F1 - B1*xd - K1*x`` is the model's pressure-to-force gain; with set C it is
@@ -245,6 +259,7 @@ class NDOBC(Controller):
         use_observer: bool = True,
         pressure_limits_pa: tuple[float, float] = DEFAULT_PRESSURE_LIMITS_PA,
         h1_min: float | None = None,
+        h1_at_reference: bool = False,
         name: str | None = None,
     ) -> None:
         if model is None:
@@ -253,6 +268,8 @@ class NDOBC(Controller):
             raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
         if not isinstance(use_observer, bool):
             raise ValueError(f"Parameter `use_observer`: must be a bool, got {use_observer!r}")
+        if not isinstance(h1_at_reference, bool):
+            raise ValueError(f"Parameter `h1_at_reference`: must be a bool, got {h1_at_reference!r}")
         if name is None:
             name = "NDOBC" if use_observer else "NDOBC without observer"
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
@@ -295,6 +312,7 @@ class NDOBC(Controller):
             h1_min=h1_min,
             dt_s=self.dt_s,
             use_observer=use_observer,
+            h1_at_reference=h1_at_reference,
         )
         self.reset()
 

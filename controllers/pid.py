@@ -23,9 +23,16 @@ more pressure. Per sample::
   advance the integral; likewise above the command and a negative error. (A tolerance of
   10 Pa, ``APPLIED_TOLERANCE_PA``, absorbs rounding and the linearisation's steps.) Frozen
   samples are counted in ``flags["integral_frozen"]``.
-* ``p_offset`` [Pa]: a constant feed-forward bias, by default the pressure that holds the
-  model's mass at ``x = 0`` without friction (``model.holding_pressure_pa(0.0)``, about
-  154.9 kPa for set C). It is not adapted to the reference; the integral removes the rest.
+* The feedforward ``p_offset`` [Pa], one of two:
+
+  - ``feedforward="model"``: the inverse model along the reference,
+    ``P_ff = (M*xrdd + B0*xrd + K0*xr + M*g - F0)/(F1 - B1*xrd - K1*xr)``
+    (:func:`pm_mujoco.force_law.inverse_model_pressure` on the controller's model), the same
+    feedforward the NDOBC's eq. 24 contains. The PID is feedback around it.
+  - ``feedforward="constant"`` (the plain PID): a constant bias, by default the pressure that
+    holds the model's mass at ``x = 0`` without friction (``model.holding_pressure_pa(0.0)``,
+    about 154.9 kPa for set C). It is not adapted to the reference; the integral removes
+    the rest.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from pm_mujoco.force_law import inverse_model_pressure
 from pm_mujoco.lanes import clip, where
 from pm_mujoco.params import MuscleParams, check_finite, check_range, muscle_set
 
@@ -41,6 +49,8 @@ from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 __all__ = ["PID", "PIDParams", "PIDState", "pid_law"]
 
 _DERIVATIVE_MODES = ("measured", "filtered")
+#: Accepted values of the PID's ``feedforward``.
+FEEDFORWARD_MODES = ("model", "constant")
 
 #: How far the applied pressure must lie below (above) the command before the plant counts as
 #: holding it [Pa]: far above rounding (normalised actions) and the finite-difference steps of
@@ -61,6 +71,7 @@ class PIDParams(NamedTuple):
     p_min_pa: float  #: anti-windup limits [Pa]
     p_max_pa: float
     applied_tolerance_pa: float  #: applied below/above the command by more than this: held by the plant
+    feedforward_model: MuscleParams | None = None  #: inverse-model feedforward on this model (else p_offset_pa)
 
 
 class PIDState(NamedTuple):
@@ -93,7 +104,10 @@ def pid_law(g: PIDParams, s: PIDState, x, xd, xr, xrd, xrdd, p_applied):
             d = where(s.started, (tf * s.d + dt * d) / (tf + dt), d)
     else:
         d = where(s.started, (tf * s.d + (e - s.e_prev)) / (tf + dt), 0.0)
-    base = g.p_offset_pa + g.kp * e + g.kd * d
+    feedforward = (
+        g.p_offset_pa if g.feedforward_model is None else inverse_model_pressure(g.feedforward_model, xr, xrd, xrdd)
+    )
+    base = feedforward + g.kp * e + g.kd * d
     # Conditional integration: hold the integral if the output with the integral as it
     # stands is already at or past a limit and the error pushes further out.
     p_held = base + g.ki * s.integral
@@ -121,7 +135,12 @@ class PID(Controller):
     dt_s : float
         Control period [s], in (0, 1]; the integration and differencing step.
     p_offset_pa : float, optional
-        Constant bias [Pa]; default ``model.holding_pressure_pa(0.0)`` (set C: 154.9 kPa).
+        Constant bias [Pa] of ``feedforward="constant"``; default
+        ``model.holding_pressure_pa(0.0)`` (set C: 154.9 kPa).
+    feedforward : {"constant", "model"}
+        ``"model"``: the inverse-model feedforward along the reference on ``model`` (the
+        fair comparison with NDOBC); ``"constant"`` (default here; ``make_controller("pid-plain")``):
+        the constant bias ``p_offset_pa``.
     pressure_limits_pa : (float, float)
         (min, max) commanded pressure [Pa]; default (0, 6e5). Also the anti-windup limits.
     derivative : {"measured", "filtered"}
@@ -156,6 +175,7 @@ class PID(Controller):
         derivative: str = "measured",
         derivative_filter_s: float = 0.0,
         model: MuscleParams | None = None,
+        feedforward: str = "constant",
         name: str = "PID",
     ) -> None:
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
@@ -173,7 +193,14 @@ class PID(Controller):
             model = muscle_set("C")
         if not isinstance(model, MuscleParams):
             raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
+        if feedforward not in FEEDFORWARD_MODES:
+            raise ValueError(
+                f"Parameter `feedforward`: must be one of {', '.join(FEEDFORWARD_MODES)}, got {feedforward!r}"
+            )
+        if feedforward == "model" and p_offset_pa is not None:
+            raise ValueError("Parameter `p_offset_pa`: only for feedforward='constant' (the model gives the bias)")
         self._model = model
+        self._feedforward = feedforward
         if p_offset_pa is None:
             p_offset_pa = model.holding_pressure_pa(0.0)
         self._derivative = derivative
@@ -189,6 +216,7 @@ class PID(Controller):
             p_min_pa=p_min,
             p_max_pa=p_max,
             applied_tolerance_pa=APPLIED_TOLERANCE_PA,
+            feedforward_model=model if feedforward == "model" else None,
         )
         self.reset()
 
@@ -222,6 +250,11 @@ class PID(Controller):
     def p_offset_pa(self) -> float:
         """Constant pressure bias [Pa]."""
         return self._params.p_offset_pa
+
+    @property
+    def feedforward(self) -> str:
+        """``"model"`` (inverse model along the reference) or ``"constant"`` (``p_offset_pa``)."""
+        return self._feedforward
 
     @property
     def derivative(self) -> str:

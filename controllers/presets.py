@@ -16,6 +16,16 @@
     stop, and are rejected now.
 ``PID_GAINS``
     PID gains from ``scripts/tune_pid.py``, the same procedure (found under the limit 0.95).
+    ``pid`` puts them around the inverse-model feedforward NDOBC has (the fair comparison);
+    ``pid-plain`` around a constant holding-pressure bias (the first version's PID).
+``rig``
+    Gains for the rig profile (:data:`pm_mujoco.rig.RIG`): each controller behind the
+    estimator of :mod:`controllers.estimator` (:class:`controllers.estimated.Estimated`), with
+    the rig's delay and valve lag known to it. NDOBC evaluates eq. 24's ``H1`` on the
+    reference and takes the estimator's disturbance estimate; the PIDs take the estimator's
+    position and velocity only. ``RIG_PRESETS`` holds the gains, found by a Nelder-Mead
+    search on the rig's worst sine RMS over C/C1/C2 and verified on the 64 corners
+    (``scripts/design_rig_presets.py``).
 """
 
 from __future__ import annotations
@@ -24,10 +34,11 @@ from pm_mujoco.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
 from .constant import ConstantPressure
+from .estimated import Estimated
 from .ndobc import NDOBC
 from .pid import PID
 
-__all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "make_controller"]
+__all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "PRESETS", "RIG_PRESETS", "make_controller"]
 
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
@@ -38,8 +49,35 @@ NDOBC_PRESETS: dict[str, dict[str, float]] = {
 #: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m], tuned for 100 Hz.
 PID_GAINS: dict[str, float] = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}
 
+#: Rig presets: the inner law's gains plus the estimator's bandwidths [rad/s], the share of the
+#: valve-lag lead and the soft-start time [s] (:class:`controllers.estimated.Estimated`).
+RIG_PRESETS: dict[str, dict[str, float]] = {
+    "ndobc": {
+        "Kp": 1000.0,
+        "K": 150.0,
+        "bandwidth_rad_s": 250.0,
+        "disturbance_bandwidth_rad_s": 100.0,
+        "valve_compensation": 0.5,
+        "start_blend_s": 0.3,
+    },
+    "pid": {
+        "kp": 5.0e5,
+        "ki": 1.0e7,
+        "kd": 2.0e4,
+        "bandwidth_rad_s": 220.0,
+        "disturbance_bandwidth_rad_s": 220.0,
+        "valve_compensation": 0.5,
+        "start_blend_s": 0.3,
+    },
+}
+
 #: Controller kinds known to :func:`make_controller`.
-CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "constant")
+CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant")
+
+#: Preset names (``rig`` applies to every controller but ``constant``).
+PRESETS = ("paper", "100hz", "rig")
+
+_ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
 
 
 def make_controller(
@@ -50,15 +88,19 @@ def make_controller(
     model: MuscleParams | None = None,
     pressure_limits_pa: tuple[float, float] = (0.0, 6.0e5),
     gains: dict[str, float] | None = None,
+    rig=None,
 ) -> Controller:
     """Build a controller by name.
 
     Parameters
     ----------
-    kind : {"ndobc", "ndobc-no-observer", "pid", "constant"}
+    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant"}
+        ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias.
         ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``.
-    preset : {"paper", "100hz"}
-        NDOBC gain set (ignored by the others).
+    preset : {"paper", "100hz", "rig"}
+        Gain set. ``paper`` and ``100hz`` choose the NDOBC gains (the PIDs have one set,
+        :data:`PID_GAINS`); ``rig`` builds the controller behind the rig estimator with
+        :data:`RIG_PRESETS`.
     control_rate_hz : float
         Controller rate [Hz]; sets ``dt_s``.
     model : MuscleParams, optional
@@ -66,7 +108,11 @@ def make_controller(
     pressure_limits_pa : (float, float)
         Output limits [Pa]; should equal the plant's supply limits.
     gains : dict, optional
-        Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``.
+        Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``; with the
+        ``rig`` preset also ``bandwidth_rad_s`` and ``valve_compensation``.
+    rig : pm_mujoco.rig.Rig, optional
+        The rig the ``rig`` preset is built for: its delay and valve lag are known to the
+        estimator. Default :data:`pm_mujoco.rig.RIG`. Ignored by the other presets.
 
     Raises
     ------
@@ -79,6 +125,10 @@ def make_controller(
     dt = 1.0 / rate
     model = model or MuscleParams()
     gains = dict(gains or {})
+    if preset not in PRESETS:
+        raise ValueError(f"Parameter `preset`: must be one of {', '.join(PRESETS)}, got {preset!r}")
+    if preset == "rig" and kind != "constant":
+        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
             raise ValueError(f"Parameter `preset`: must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
@@ -86,12 +136,44 @@ def make_controller(
         observer = kind == "ndobc"
         name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
         return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
-    if kind == "pid":
+    if kind in ("pid", "pid-plain"):
         values = _merge(PID_GAINS, gains, "PID")
-        return PID(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name="PID", **values)
+        feedforward, name = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
+        return PID(
+            dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, feedforward=feedforward, name=name, **values
+        )
     if gains:
         raise ValueError("Parameter `gains`: the constant controller takes no gains")
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name="constant")
+
+
+def _rig_controller(kind, dt, model, limits, gains, rig) -> Estimated:
+    """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
+    from pm_mujoco.rig import RIG, Rig
+
+    rig = RIG if rig is None else rig
+    if not isinstance(rig, Rig):
+        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.rig.Rig or None, got {rig!r}")
+    family = "ndobc" if kind.startswith("ndobc") else "pid"
+    values = _merge(RIG_PRESETS[family], gains, f"rig {family.upper()}")
+    estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}
+    if family == "ndobc":
+        observer = kind == "ndobc"
+        inner = NDOBC(model, dt_s=dt, use_observer=False, h1_at_reference=True, pressure_limits_pa=limits, **values)
+        name = "NDOBC (rig)" if observer else "NDOBC without observer (rig)"
+    else:
+        feedforward = "model" if kind == "pid" else "constant"
+        inner = PID(dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, **values)
+        name = "PID (rig)" if kind == "pid" else "PID plain (rig)"
+        observer = False
+    return Estimated(
+        inner,
+        delay_samples=rig.delay_samples,
+        valve_time_constant_s=rig.valve_time_constant_s,
+        use_disturbance=observer,
+        name=name,
+        **estimator,
+    )
 
 
 def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> dict[str, float]:

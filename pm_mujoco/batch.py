@@ -36,7 +36,14 @@ from controllers import Controller
 from controllers.lanes import ControllerLanes
 
 from .engine import BatchLanes, control_substeps, run_engine, run_meta
-from .metrics import TrackingMetrics, step_spec, tracking_metrics
+from .metrics import (
+    TRANSIENT_WINDOW_S,
+    TrackingMetrics,
+    TransientMetrics,
+    step_spec,
+    tracking_metrics,
+    transient_metrics,
+)
 from .params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
 from .references import Reference
 from .rig import IDEAL, Rig, check_rig
@@ -149,6 +156,19 @@ muscle_force_n, disturbance_estimate_n, disturbance_true_n : numpy.ndarray
             self.pressure_pa[i, :k],
             t_start_s=t_start_s,
             step=step_spec(self.references[i]),
+        )
+
+    def transient(self, i: int, window_s: float = TRANSIENT_WINDOW_S) -> TransientMetrics:
+        """The start transient of trajectory ``i`` (:func:`pm_mujoco.metrics.transient_metrics`)."""
+        k = int(self.n_samples[i])
+        c = self.plant_configs[i]
+        return transient_metrics(
+            self.t_s[:k],
+            self.x_m[i, :k],
+            self.xr_m[i, :k],
+            self.pressure_pa[i, :k],
+            supply_pa=(c.pressure_min_pa, c.pressure_max_pa),
+            window_s=window_s,
         )
 
 

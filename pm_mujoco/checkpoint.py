@@ -41,6 +41,7 @@ Example::
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import math
@@ -160,9 +161,16 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
 
 def _jsonable(value: Any) -> Any:
-    """``value`` as plain JSON types: tuples to lists, numpy scalars and arrays to Python."""
+    """``value`` as plain JSON types: tuples to lists, numpy scalars and arrays to Python,
+    dataclasses (e.g. a controller's model) to dicts, functions and classes to their names."""
     if isinstance(value, Mapping):
         return {str(k): _jsonable(v) for k, v in value.items()}
+    if hasattr(value, "_asdict"):  # a named tuple (a law's parameters): keep the field names
+        return _jsonable(value._asdict())
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _jsonable(dataclasses.asdict(value))
+    if isinstance(value, type) or callable(value):
+        return f"{getattr(value, '__module__', '?')}.{getattr(value, '__qualname__', repr(value))}"
     if isinstance(value, (list, tuple)):
         return [_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):

@@ -556,5 +556,8 @@ def run_meta(controller_name: str, controller_repr: str, reference: Reference, c
         "duration_s": loop.pop("duration_s"),
         "coulomb_friction_n": config.coulomb_friction_n,
         "viscous_friction_ns_per_m": config.viscous_friction_ns_per_m,
+        "pressure_min_pa": config.pressure_min_pa,
+        "pressure_max_pa": config.pressure_max_pa,
+        "valve_time_constant_s": config.valve_time_constant_s,
         **loop,
     }

@@ -20,7 +20,7 @@ from __future__ import annotations
 from .lanes import where
 from .params import MuscleParams
 
-__all__ = ["DEFLATING", "INFLATING", "damping_mode", "muscle_force", "muscle_gain_bias"]
+__all__ = ["DEFLATING", "INFLATING", "damping_mode", "inverse_model_pressure", "muscle_force", "muscle_gain_bias"]
 
 INFLATING = 1
 DEFLATING = -1
@@ -109,3 +109,26 @@ def muscle_force(
     if tension_only is False:
         return force
     return where(tension_only & (force < 0.0), 0.0, force)
+
+
+def inverse_model_pressure(params: MuscleParams, xr_m, xrd_m_per_s, xrdd_m_per_s2):
+    """The pressure that makes ``params``' mass follow a reference without friction [Pa].
+
+    Eq. 1-5 solved for ``P`` along ``xr(t)`` (inflation damping)::
+
+        P = (M*xrdd + B0*xrd + K0*xr + M*g - F0) / (F1 - B1*xrd - K1*xr)
+
+    It is eq. 24 with zero tracking error and no disturbance estimate; at rest it is
+    :meth:`MuscleParams.holding_pressure_pa`. Floats or arrays of N lanes.
+
+    Parameters
+    ----------
+    params : MuscleParams
+        The model (a controller's model: set C by default).
+    xr_m, xrd_m_per_s, xrdd_m_per_s2 : float or ndarray
+        Reference position [m], velocity [m/s] and acceleration [m/s^2].
+    """
+    numerator = (
+        params.mass_kg * xrdd_m_per_s2 + params.B0 * xrd_m_per_s + params.K0 * xr_m + params.weight_n - params.F0
+    )
+    return numerator / (params.F1 - params.B1 * xrd_m_per_s - params.K1 * xr_m)

@@ -31,6 +31,23 @@ Definitions
 ``t_start_s``
     The window start used [s].
 
+The start transient (:func:`transient_metrics`, over the first ``window_s`` = 1 s, the
+samples with ``t < window_s``, which the window ``W`` above leaves out):
+
+``overshoot_percent``
+    How far the mass passes the reference in the direction of the start's jump, relative
+    to the jump: with ``J = xr[0] - x[0]``,
+    ``max(0, 100 * max over t < window_s of (x - xr) * sign(J) / |J|)``; NaN if
+    ``|J| < 1 um``. For a step at ``t = 0`` this is the step overshoot; for the sine (whose
+    reference starts at 15 mm) it is relative to the 15 mm jump at the start.
+``pressure_peak_kpa``, ``pressure_low_kpa``
+    ``max(P)``, ``min(P)`` over ``t < window_s`` [kPa].
+``time_at_limit_s``
+    Time the applied pressure spends at a supply limit (within 1 Pa) over ``t < window_s``:
+    the number of such samples times the sample interval [s].
+``bang_bang``
+    Whether both supply limits are reached in that time.
+
 :meth:`TrackingMetrics.to_dict` gives a JSON-safe dict: NaN and +-inf become ``None``
 (so "not a step" and "never settled" both read ``None`` there; use the dataclass to
 tell them apart).
@@ -47,10 +64,22 @@ import numpy as np
 from .params import check_finite
 from .references import Reference, Step
 
-__all__ = ["SETTLING_BAND", "TrackingMetrics", "step_spec", "tracking_metrics"]
+__all__ = [
+    "SETTLING_BAND",
+    "TRANSIENT_WINDOW_S",
+    "TrackingMetrics",
+    "TransientMetrics",
+    "step_spec",
+    "tracking_metrics",
+    "transient_metrics",
+]
 
 #: Settling band, as a fraction of the step size.
 SETTLING_BAND = 0.02
+#: The start transient's window [s]: the first second, which the tracking window leaves out.
+TRANSIENT_WINDOW_S = 1.0
+#: Distance from a supply limit that counts as at it [Pa].
+LIMIT_TOLERANCE_PA = 1.0
 
 
 @dataclass(frozen=True)
@@ -219,3 +248,86 @@ def step_spec(reference: Reference) -> tuple[float, float, float] | None:
     if isinstance(reference, Step) and reference.amplitude_m != 0.0:
         return reference.t_step_s, reference.initial_m, reference.final_m
     return None
+
+
+@dataclass(frozen=True)
+class TransientMetrics:
+    """The start transient of one run; see the module docstring for the definitions.
+
+    Attributes
+    ----------
+    overshoot_percent : float
+        Overshoot past the reference relative to the start's jump [%] (NaN without a jump).
+    pressure_peak_kpa, pressure_low_kpa : float
+        Highest and lowest applied pressure [kPa].
+    time_at_limit_s : float
+        Time at a supply limit [s].
+    bang_bang : bool
+        Both supply limits reached.
+    window_s : float
+        The transient window [s].
+    """
+
+    overshoot_percent: float
+    pressure_peak_kpa: float
+    pressure_low_kpa: float
+    time_at_limit_s: float
+    bang_bang: bool
+    window_s: float
+
+    def to_dict(self) -> dict[str, float | bool | None]:
+        """JSON-safe dict (NaN becomes ``None``)."""
+        out: dict[str, float | bool | None] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v if isinstance(v, bool) else (float(v) if math.isfinite(v) else None)
+        return out
+
+
+def transient_metrics(
+    t_s,
+    x_m,
+    xr_m,
+    pressure_pa,
+    *,
+    supply_pa: tuple[float, float],
+    window_s: float = TRANSIENT_WINDOW_S,
+) -> TransientMetrics:
+    """Metrics of the start transient (module docstring) over ``t < window_s``.
+
+    Parameters
+    ----------
+    t_s, x_m, xr_m, pressure_pa : array_like
+        The run's samples [s, m, m, Pa].
+    supply_pa : (float, float)
+        The plant's supply limits [Pa].
+    window_s : float
+        The transient window [s], > 0.
+    """
+    t = _as_1d("t_s", t_s)
+    x, xr, p = (_as_1d(name, v) for name, v in (("x_m", x_m), ("xr_m", xr_m), ("pressure_pa", pressure_pa)))
+    if not (len(x) == len(xr) == len(p) == len(t)):
+        raise ValueError("Parameter `x_m`: t_s, x_m, xr_m and pressure_pa must have the same length")
+    window = float(check_finite("window_s", window_s))
+    if not window > 0.0:
+        raise ValueError(f"Parameter `window_s`: must be > 0 s, got {window_s!r}")
+    low, high = (float(check_finite("supply_pa", v)) for v in supply_pa)
+    w = t < window
+    if w.sum() < 2:
+        raise ValueError(f"Parameter `t_s`: at least 2 samples must have t < {window!r} s, got {int(w.sum())}")
+    jump = xr[0] - x[0]
+    if abs(jump) < 1e-6:
+        overshoot = math.nan
+    else:
+        overshoot = max(0.0, 100.0 * float(np.max((x[w] - xr[w]) * math.copysign(1.0, jump))) / abs(jump))
+    at_low = p[w] <= low + LIMIT_TOLERANCE_PA
+    at_high = p[w] >= high - LIMIT_TOLERANCE_PA
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return TransientMetrics(
+        overshoot_percent=overshoot,
+        pressure_peak_kpa=float(np.max(p[w])) / 1000.0,
+        pressure_low_kpa=float(np.min(p[w])) / 1000.0,
+        time_at_limit_s=float(np.count_nonzero(at_low | at_high)) * dt,
+        bang_bang=bool(at_low.any() and at_high.any()),
+        window_s=window,
+    )

@@ -18,7 +18,14 @@ import numpy as np
 from controllers import Controller
 
 from .engine import END_STOP_MARGIN_M, PlantLane, control_substeps, run_engine, run_meta
-from .metrics import TrackingMetrics, step_spec, tracking_metrics
+from .metrics import (
+    TRANSIENT_WINDOW_S,
+    TrackingMetrics,
+    TransientMetrics,
+    step_spec,
+    tracking_metrics,
+    transient_metrics,
+)
 from .params import MuscleParams, PlantConfig, check_range
 from .plant import Plant
 from .references import Reference
@@ -104,6 +111,17 @@ class Trajectory:
             self.pressure_pa,
             t_start_s=t_start_s,
             step=step_spec(self.reference),
+        )
+
+    def transient(self, window_s: float = TRANSIENT_WINDOW_S) -> TransientMetrics:
+        """The start transient of :func:`pm_mujoco.metrics.transient_metrics` (first second)."""
+        return transient_metrics(
+            self.t_s,
+            self.x_m,
+            self.xr_m,
+            self.pressure_pa,
+            supply_pa=(self.meta["pressure_min_pa"], self.meta["pressure_max_pa"]),
+            window_s=window_s,
         )
 
     def to_csv(self, path: str | Path) -> Path:

@@ -11,6 +11,13 @@ Jacobian: < 1 means the sampled-data loop is locally asymptotically stable.
 Coulomb friction is left out of the linearisation (it is not differentiable; at a stuck
 equilibrium it would freeze the state), the viscous part stays. Rollouts with friction are
 the complement: see ``scripts/design_100hz_preset.py``.
+
+With a sensor (:func:`lane_spectral_radii`'s ``sensor``, e.g. a rig profile's), the state also
+holds the sensor's memory: the ``d`` positions (and, with an exact delayed velocity, the ``d``
+velocities) of the samples a delay of ``d`` still has to deliver, plus one more position
+when the velocity is differenced. Noise and quantisation are left out (they are not
+differentiable either); the delay, the differencing, the valve lag and every state of the
+controller (an estimator's included) are in the map.
 """
 
 from __future__ import annotations
@@ -28,7 +35,13 @@ from .engine import BatchLanes, PlantLane, control_sample, control_substeps
 from .params import PlantConfig, check_range
 from .plant import Plant
 
-__all__ = ["StabilityResult", "closed_loop_map", "lane_spectral_radii", "sampled_data_stability"]
+__all__ = [
+    "StabilityResult",
+    "closed_loop_map",
+    "lane_spectral_radii",
+    "sampled_data_stability",
+    "sensor_memory",
+]
 
 
 @dataclass(frozen=True)
@@ -97,14 +110,14 @@ class closed_loop_map:
         # Controller memory: the float entries are state, bools are fixed (started = True).
         self.controller.compute(0.0, reference_m, 0.0, reference_m, 0.0, 0.0)
         self.controller.notify_applied(self.controller.last_command_pa)
-        self._fixed, self._float_keys = split_memory(self.controller.get_state())
+        self._fixed, self._float_keys = split_memory(self.controller.settle_memory(self.controller.get_state()))
         names = ["x_m", "xd_m_per_s"] + (["valve_pressure_pa"] if self._has_act else [])
         self.state_names = tuple(names + [f"controller{k}" for k in self._float_keys])
 
     def initial_guess(self) -> np.ndarray:
         """Rest at the reference, valve at the command, controller memory after one sample."""
         head = [self.reference_m, 0.0] + ([self.controller.last_command_pa] if self._has_act else [])
-        mem = self.controller.get_state()
+        mem = self.controller.settle_memory(self.controller.get_state())
         return np.array(head + [float(mem[k]) for k in self._float_keys])
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
@@ -220,27 +233,76 @@ class _LaneMap:
     Lane ``l`` runs plant ``configs[l]`` at the constant reference ``references_m[l]``.
     """
 
-    def __init__(self, controller: Controller, configs, references_m, rate_hz: float, nthread, model_cache) -> None:
+    def __init__(
+        self, controller: Controller, configs, references_m, rate_hz: float, nthread, model_cache, sensor=None
+    ) -> None:
         self.lanes = BatchLanes(configs, nthread, model_cache)
         self.ctrl = controller.lanes(len(configs))
+        self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
+        self.period_s = 1.0 / rate_hz
         self.xr = np.asarray(references_m, dtype=float)
         self.has_act = self.lanes.has_valve_lag
         self.observed = self.lanes.observer_pressure(1.0 / rate_hz)
         self.fixed, self.float_keys = split_memory(phi_template(controller))
+        self.delay, self.differenced = sensor_memory(sensor)
+        self.n_past_x = self.delay + (1 if self.differenced else 0)
+        self.n_past_v = 0 if self.differenced else self.delay
+        self.head = (3 if self.has_act else 2) + self.n_past_x + self.n_past_v
+
+    def measured(self, S: np.ndarray):
+        """The sensor's reading at this sample: positions ``d`` samples back (differenced)."""
+        base = 3 if self.has_act else 2
+        past_x = [S[:, 0]] + [S[:, base + i] for i in range(self.n_past_x)]
+        past_v = [S[:, 1]] + [S[:, base + self.n_past_x + i] for i in range(self.n_past_v)]
+        d = self.delay
+        if self.differenced:
+            return past_x[d].copy(), (past_x[d] - past_x[d + 1]) / self.period_s
+        return past_x[d].copy(), past_v[d].copy()
 
     def __call__(self, S: np.ndarray) -> np.ndarray:
+        bad = ~np.all(np.isfinite(S), axis=1)
+        if bad.any():  # a lane whose Newton step failed: run it from a finite state, report NaN
+            S = np.where(bad[:, None], np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0), S)
+            S[bad, 0] = self.xr[bad]
+            out = self._map(S)
+            out[bad] = np.nan
+            return out
+        return self._map(S)
+
+    def _map(self, S: np.ndarray) -> np.ndarray:
         lanes, c = self.lanes, self.ctrl
-        head = 3 if self.has_act else 2
+        head = self.head
+        base = 3 if self.has_act else 2
         lanes.reset(S[:, 0], None, S[:, 1], S[:, 2] if self.has_act else None)
         c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
-        control_sample(c, 0.0, S[:, 0].copy(), S[:, 1].copy(), self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
+        xm, xdm = self.measured(S)
+        control_sample(c, 0.0, xm, xdm, self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
         with np.errstate(all="ignore"):
             lanes.hold(self.nsub, -math.inf, math.inf)  # no safety stop inside the linearisation
         x, xd = lanes.read()
         cols = [x, xd] + ([lanes.chamber_pressure()] if self.has_act else [])
+        # the sensor's memory shifts by one sample: this sample's state becomes the newest past one
+        nx, nv = self.n_past_x, self.n_past_v
+        cols += [S[:, 0]] + [S[:, base + i] for i in range(nx - 1)] if nx else []
+        cols += [S[:, 1]] + [S[:, base + nx + i] for i in range(nv - 1)] if nv else []
         mem = c.get_state()
         return np.column_stack(cols + [mem[k] for k in self.float_keys])
+
+
+def sensor_memory(sensor) -> tuple[int, bool]:
+    """``(delay_samples, differenced)`` of a sensor for the period map (``(0, False)`` for none).
+
+    Raises
+    ------
+    ValueError
+        For a filtered differenced velocity (its filter state is not part of the map).
+    """
+    if sensor is None:
+        return 0, False
+    if sensor.velocity_filter_s > 0.0:
+        raise ValueError("Parameter `sensor`: a filtered velocity is not supported by the period map")
+    return sensor.delay_samples, sensor.differentiates
 
 
 def split_memory(memory: dict) -> tuple[dict, list[str]]:
@@ -256,7 +318,7 @@ def phi_template(controller: Controller) -> dict:
     c.reset()
     c.compute(0.0, 0.015, 0.0, 0.015, 0.0, 0.0)
     c.notify_applied(c.last_command_pa)
-    return c.get_state()
+    return c.settle_memory(c.get_state())
 
 
 def lane_spectral_radii(
@@ -269,6 +331,7 @@ def lane_spectral_radii(
     model_cache: dict | None = None,
     chord_jacobian: np.ndarray | None = None,
     return_jacobians: bool = False,
+    sensor=None,
 ):
     """:func:`sampled_data_stability`'s spectral radius for many (plant, reference) pairs at once.
 
@@ -300,6 +363,9 @@ def lane_spectral_radii(
         Jacobian there. Ignored unless its shape fits and it is finite.
     return_jacobians : bool
         Also return the Jacobians at the fixed points.
+    sensor : Sensor, optional
+        What the controller measures: its delay and differencing enter the map (noise and
+        quantisation do not; see the module docstring).
 
     Returns
     -------
@@ -315,18 +381,18 @@ def lane_spectral_radii(
     rate = 1.0 / controller.dt_s
     nthread = default_nthread() if nthread is None else nthread
     cache = {} if model_cache is None else model_cache
-    phi = _LaneMap(controller, configs, refs, rate, nthread, cache)
-    head_names = ["x", "xd"] + (["act"] if phi.has_act else [])
-    n = len(head_names) + len(phi.float_keys)
-    jac_map = _LaneMap(controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache)
+    phi = _LaneMap(controller, configs, refs, rate, nthread, cache, sensor)
+    n = phi.head + len(phi.float_keys)
+    jac_map = _LaneMap(controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache, sensor)
 
-    # initial guess: rest at the reference, valve at the command, memory after one sample
+    # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
     template_ctrl = controller.lanes(m)
     template_ctrl.reset()
     template_ctrl.compute(0.0, refs, np.zeros(m), refs, 0.0, 0.0)
     template_ctrl.notify_applied(template_ctrl.last_command_pa)
-    mem = template_ctrl.get_state()
+    mem = controller.settle_memory(template_ctrl.get_state())
     head = [refs, np.zeros(m)] + ([template_ctrl.last_command_pa] if phi.has_act else [])
+    head += [refs] * phi.n_past_x + [np.zeros(m)] * phi.n_past_v
     S = np.column_stack(head + [mem[k] for k in phi.float_keys])
 
     def scales_at(S: np.ndarray) -> np.ndarray:
@@ -334,6 +400,9 @@ def lane_spectral_radii(
         out = np.maximum(np.abs(np.nan_to_num(S)), 1.0)
         out[:, 0] = 1e-3  # x [m]
         out[:, 1] = 1e-2  # xd [m/s]
+        base = 3 if phi.has_act else 2
+        out[:, base : base + phi.n_past_x] = 1e-3  # past positions [m]
+        out[:, base + phi.n_past_x : phi.head] = 1e-2  # past velocities [m/s]
         return out
 
     scales = scales_at(S)
@@ -394,5 +463,6 @@ def lane_spectral_radii(
             nthread=nthread,
             model_cache=model_cache,
             return_jacobians=True,
+            sensor=sensor,
         )
     return (radii, jac) if return_jacobians else radii

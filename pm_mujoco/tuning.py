@@ -41,6 +41,7 @@ from controllers import Controller
 from .batch import run_closed_loop_batch
 from .params import PlantConfig, corner_params, muscle_set
 from .references import Reference, Sine, Step
+from .rig import Rig
 from .stability import lane_spectral_radii
 
 __all__ = [
@@ -120,7 +121,7 @@ _MODELS: dict = {}
 
 
 def corner_radii(
-    make: Callable[[], Controller], config: PlantConfig | None = None, chord: dict | None = None
+    make: Callable[[], Controller], config: PlantConfig | None = None, chord: dict | None = None, rig: Rig | None = None
 ) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
@@ -128,9 +129,13 @@ def corner_radii(
     Coulomb friction is excluded from the linearisation (see :mod:`pm_mujoco.stability`).
     ``chord``, a dict kept by the caller between calls (as :func:`tune` does), carries the
     last call's Jacobians to start the next call's fixed-point search (it saves one batched
-    Jacobian per call; the radii come from fresh Jacobians either way).
+    Jacobian per call; the radii come from fresh Jacobians either way). With a ``rig``, the
+    linearisation includes its valve lag and its sensor's delay and differencing
+    (:mod:`pm_mujoco.stability`).
     """
     base = config or PlantConfig()
+    if rig is not None:
+        base = rig.plant_config(base)
     plants = [base.replace(muscle=params) for _label, params in corner_params()]
     points = len(OPERATING_POINTS_M)
     radii, jac = lane_spectral_radii(
@@ -140,16 +145,17 @@ def corner_radii(
         model_cache=_MODELS,
         chord_jacobian=None if chord is None else chord.get("jacobian"),
         return_jacobians=True,
+        sensor=None if rig is None or rig.senses_exactly else rig.sensor(),
     )
     if chord is not None:
         chord["jacobian"] = jac
     return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
 
 
-def scenario_cost(make: Callable[[], Controller], duration_s: float = 10.0) -> float:
-    """Worst sine RMS [mm] over plant sets C, C1, C2 (inf if a run diverges); one batch."""
+def scenario_cost(make: Callable[[], Controller], duration_s: float = 10.0, rig: Rig | None = None) -> float:
+    """Worst sine RMS [mm] over plant sets C, C1, C2 (inf if a run diverges); one batch, on ``rig``."""
     result = run_closed_loop_batch(
-        make(), Sine(), [PlantConfig(muscle=muscle_set(name)) for name in _SETS], duration_s=duration_s
+        make(), Sine(), [PlantConfig(muscle=muscle_set(name)) for name in _SETS], duration_s=duration_s, rig=rig
     )
     if result.diverged.any():
         return math.inf
@@ -161,17 +167,22 @@ def corner_rollouts(
     duration_s: float = 10.0,
     stop_at_divergence: bool = False,
     references: Sequence[Reference] = (Sine(),),
+    rig: Rig | None = None,
+    config: PlantConfig | None = None,
 ) -> list[tuple[str, str, bool, float]]:
     """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
-    Every reference and corner runs as a lane of one batch. With ``stop_at_divergence`` the
-    batch ends as soon as a run fails, and the list holds only the failed run(s).
+    Every reference and corner runs as a lane of one batch, on ``rig`` (default the ideal
+    loop), with ``config``'s friction and supply (default ``PlantConfig()``). With
+    ``stop_at_divergence`` the batch ends as soon as a run fails, and the list holds only the
+    failed run(s).
     """
     corners = list(corner_params())
+    base = config or PlantConfig()
     refs = [r for r in references for _ in corners]
-    plants = [PlantConfig(muscle=params) for _ in references for _label, params in corners]
+    plants = [base.replace(muscle=params) for _ in references for _label, params in corners]
     result = run_closed_loop_batch(
-        make(), refs, plants, duration_s=duration_s, stop_at_first_failure=stop_at_divergence
+        make(), refs, plants, duration_s=duration_s, stop_at_first_failure=stop_at_divergence, rig=rig
     )
     runs = [(r.name, label) for r in references for label, _params in corners]
     if stop_at_divergence and result.diverged.any():
@@ -207,6 +218,7 @@ def tune(
     names: Sequence[str] | None = None,
     max_verifications: int = 10,
     radius_limits: Sequence[float] = RADIUS_LIMITS,
+    rig: Rig | None = None,
 ) -> TuningResult:
     """Tune the gains ``names`` (default all of ``start``) by the module's procedure.
 
@@ -226,6 +238,8 @@ def tune(
         How many candidates (best cost first) may be verified per radius limit.
     radius_limits : sequence of float
         The radius limits tried in turn (largest first); see the module docstring.
+    rig : Rig, optional
+        Tune for this rig profile: every step (radii, cost, verification) runs on it.
 
     Raises
     ------
@@ -246,7 +260,7 @@ def tune(
     def radius_of(key) -> float:
         if key not in radii:
             try:
-                radii[key] = max(corner_radii(lambda: factory(gains_of(key)), chord=chord))
+                radii[key] = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, rig=rig))
             except ValueError:  # gain outside the controller's valid range
                 radii[key] = math.inf
         return radii[key]
@@ -254,7 +268,7 @@ def tune(
     def cost_of(key) -> float:
         if key not in costs:
             try:
-                cost = scenario_cost(lambda: factory(gains_of(key)))
+                cost = scenario_cost(lambda: factory(gains_of(key)), rig=rig)
             except ValueError:  # gain outside the controller's valid range
                 cost = math.inf
             costs[key] = cost if math.isfinite(cost) else 2.0e3
@@ -279,7 +293,9 @@ def tune(
         ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
         for cost, key in ranked[:max_verifications]:
             if key not in verified:
-                runs = corner_rollouts(lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY)
+                runs = corner_rollouts(
+                    lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY, rig=rig
+                )
                 bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
                 ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
                 verified[key] = (ok, runs)

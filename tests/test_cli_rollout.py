@@ -97,7 +97,7 @@ def test_gain_changes_the_result(capsys):
 def test_pid_gain_override(capsys):
     _, base, _ = _json(capsys, *SHORT, "--controller", "pid")
     _, tuned, _ = _json(capsys, *SHORT, "--controller", "pid", "--gain", "kd=2e4")
-    assert base["preset"] is None  # presets are NDOBC gain sets
+    assert base["preset"] == "100hz"  # the PIDs have one gain set for the paper and 100hz presets
     assert base["gains"] == PID_GAINS
     assert tuned["gains"]["kd"] == 2.0e4
     assert tuned["rms_mm"] != base["rms_mm"]

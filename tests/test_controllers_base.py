@@ -30,7 +30,12 @@ def test_no_mujoco_import_in_controllers():
     Only ``lanes.py``, the N-lane runner of the same laws, imports numpy.
     """
     for path in pathlib.Path(controllers.__file__).parent.glob("*.py"):
-        banned = ("mujoco", "dm_control") if path.name == "lanes.py" else ("mujoco", "dm_control", "numpy")
+        # lanes.py runs the laws on arrays; estimator_design.py designs a gain at construction
+        banned = (
+            ("mujoco", "dm_control")
+            if path.name in ("lanes.py", "estimator_design.py")
+            else ("mujoco", "dm_control", "numpy")
+        )
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):

@@ -40,8 +40,14 @@ def now():
     from controllers import presets
     from pm_mujoco.reproduce.running import run_scenarios
 
+    make = presets.make_controller
+
+    def plain_pid(kind, **kwargs):  # the stored PID is today's pid-plain (pid has the model feedforward now)
+        return make("pid-plain" if kind == "pid" else kind, **kwargs)
+
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)
+        mp.setattr(presets, "make_controller", plain_pid)
         _, trajectories, _ = run_scenarios(10.0)
     return trajectories
 

@@ -7,6 +7,8 @@ Examples
     pm-mujoco rollout                                  # NDOBC (100hz) on the sine, plant C
     pm-mujoco rollout --controller pid --reference step --plant C2 --json
     pm-mujoco rollout --preset paper --rate 1000 --gain K=600 --out results/paper_1khz
+    pm-mujoco rollout --controller ndobc --rig --plant C1 --reference sine --json
+    pm-mujoco rollout --controller pid --rig --valve-lag 0.015 --coulomb 4
 
 Exit codes: 0 success, 1 the run diverged (one line on stderr giving the time), 2 bad
 arguments (one line on stderr, no traceback).
@@ -23,11 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, make_controller
+from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
 
 from ..metrics import TrackingMetrics
 from ..params import PlantConfig, check_range, muscle_set
 from ..references import REFERENCES, make_reference
+from ..rig import Rig, add_rig_arguments, rig_from_args
 from ..rollout import Trajectory, control_substeps, run_closed_loop
 from . import prepare_out
 
@@ -45,6 +48,11 @@ _FLAG_NAMES = {
     "control_rate_hz": "--rate",
     "duration_s": "--duration",
     "t_start_s": "--t-start",
+    "position_noise_std_m": "--noise",
+    "encoder_resolution_m": "--encoder",
+    "delay_samples": "--delay",
+    "valve_time_constant_s": "--valve-lag",
+    "sensor_seed": "--sensor-seed",
 }
 
 
@@ -85,7 +93,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
-    p.add_argument("--preset", choices=tuple(NDOBC_PRESETS), default="100hz", help="NDOBC gain set (default 100hz)")
+    p.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default=None,
+        help="gain set: paper, 100hz (NDOBC gains; the PIDs have one set) or rig (every controller behind "
+        "the rig estimator); default rig with a rig profile, else 100hz",
+    )
     p.add_argument(
         "--gain",
         type=_gain,
@@ -124,8 +138,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", type=Path, metavar="DIR", help="write DIR/trajectory.csv and DIR/trajectory.png")
+    add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
+
+
+def default_preset(preset: str | None, rig: Rig) -> str:
+    """``--preset`` as given, else ``rig`` for a rig profile and ``100hz`` for the ideal loop."""
+    if preset is not None:
+        return preset
+    return "100hz" if rig.is_ideal else "rig"
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -141,9 +163,9 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
     """The effective gains (preset merged with ``--gain``), checking the names."""
     given = dict(overrides)
     if kind in ("ndobc", "ndobc-no-observer"):
-        base, label = NDOBC_PRESETS[preset], "NDOBC"
-    elif kind == "pid":
-        base, label = PID_GAINS, "PID"
+        base, label = (RIG_PRESETS["ndobc"], "rig NDOBC") if preset == "rig" else (NDOBC_PRESETS[preset], "NDOBC")
+    elif kind in ("pid", "pid-plain"):
+        base, label = (RIG_PRESETS["pid"], "rig PID") if preset == "rig" else (PID_GAINS, "PID")
     else:
         if given:
             raise ValueError("--gain: the constant controller takes no gains")
@@ -203,6 +225,14 @@ def _summary(result: dict, traj: Trajectory, outputs: dict[str, str] | None) -> 
             settle = result["settling_time_s"]
             settle_text = "never (within the run)" if settle is None else f"{settle:.3f} s"
             lines.append(f"  step: overshoot {result['overshoot_percent']:.2f} %, 2 % settling {settle_text}")
+    start = result.get("transient")
+    if start:
+        over = start["overshoot_percent"]
+        lines.append(
+            f"  start (t < {start['window_s']:g} s): overshoot {'n/a' if over is None else f'{over:.1f} %'}, "
+            f"pressure {start['pressure_low_kpa']:.1f} .. {start['pressure_peak_kpa']:.1f} kPa, "
+            f"{start['time_at_limit_s']:.2f} s at a supply limit{' (bang-bang)' if start['bang_bang'] else ''}"
+        )
     if outputs:
         lines.append(f"  wrote {outputs['csv']} and {outputs['png']}")
     return "\n".join(lines)
@@ -222,17 +252,20 @@ def run(args: argparse.Namespace) -> int:
             viscous_friction_ns_per_m=args.viscous,
         )
         control_substeps(rate, config.timestep_s)
+        rig = rig_from_args(args)
     except ValueError as exc:
         raise _flagged(exc) from None
-    gains = _gains(args.controller, args.preset, args.gain)
+    preset = default_preset(args.preset, rig)
+    gains = _gains(args.controller, preset, args.gain)
     _check_window(duration, rate, t_start)
     out = prepare_out(args.out) if args.out is not None else None
 
-    uses_preset = args.controller in ("ndobc", "ndobc-no-observer")
+    uses_preset = args.controller != "constant"
     try:
         controller = make_controller(
             args.controller,
-            preset=args.preset,
+            preset=preset,
+            rig=rig,
             control_rate_hz=rate,
             model=muscle_set("C"),
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
@@ -252,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
         control_rate_hz=rate,
         duration_s=duration,
         on_divergence="return",
+        rig=rig,
     )
 
     if traj.diverged:
@@ -260,6 +294,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         metrics = traj.metrics(t_start_s=t_start).to_dict()
     divergence = " ".join(str(traj.divergence).split()) if traj.diverged else None
+    try:
+        transient = traj.transient().to_dict()
+    except ValueError:  # fewer than two samples in the first second (a run that stopped at once)
+        transient = None
     result = {
         **metrics,
         "diverged": bool(traj.diverged),
@@ -267,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         "divergence_time_s": _finite_or_none(traj.divergence_time_s) if traj.diverged else None,
         "controller": args.controller,
         "controller_name": traj.meta["controller"],
-        "preset": args.preset if uses_preset else None,
+        "preset": preset if uses_preset else None,
         "gains": gains,
         "plant": args.plant,
         "controller_model": "C",
@@ -279,6 +317,9 @@ def run(args: argparse.Namespace) -> int:
         "coulomb_n": config.coulomb_friction_n,
         "viscous_ns_per_m": config.viscous_friction_ns_per_m,
         "samples": int(traj.t_s.size),
+        "rig": rig.as_dict(),
+        "rig_description": rig.describe(),
+        "transient": transient,
     }
     title = f"{traj.meta['controller']}, plant {args.plant}, {args.reference}, {rate:g} Hz"
     outputs = _write_outputs(traj, out, title) if out is not None else None

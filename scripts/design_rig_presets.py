@@ -1,0 +1,83 @@
+"""Derive the ``rig`` presets (controllers/presets.py, ``RIG_PRESETS``) by pm_mujoco.tuning's procedure.
+
+Usage: ``python scripts/design_rig_presets.py [ndobc|pid]`` (both by default). Every step of the
+procedure runs on the rig profile (:data:`pm_mujoco.rig.RIG`): the sampled-data radius includes
+the sensor's delay and differencing, the valve and the estimator; the cost and the 64-corner
+verification are rollouts on the rig. The tuned values are the inner law's gains, the
+estimator's two bandwidths and the share of the valve-lag lead; the soft start (0.3 s) is
+fixed. The radius limits start at 1.0 (stable on every corner, no margin): no design of this
+family reached 0.95 on all 64 corners with the rig's delay and lag (see docs/design.md,
+"The rig"). Afterwards the result is also rolled out on the 64 corners with a 15 ms valve lag
+and 4 N Coulomb friction, the issue's robustness check.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from controllers import make_controller
+from pm_mujoco.params import PlantConfig
+from pm_mujoco.references import Sine, Step
+from pm_mujoco.rig import RIG
+from pm_mujoco.tuning import corner_rollouts, tune
+
+#: Radius limits of the rig procedure (see the module docstring).
+RIG_RADIUS_LIMITS = (1.0, 0.98, 0.96)
+
+STARTS = {
+    "ndobc": {
+        "Kp": 1000.0,
+        "K": 150.0,
+        "bandwidth_rad_s": 250.0,
+        "disturbance_bandwidth_rad_s": 100.0,
+        "valve_compensation": 0.5,
+    },
+    "pid": {
+        "kp": 5.0e5,
+        "ki": 1.0e7,
+        "kd": 2.0e4,
+        "bandwidth_rad_s": 220.0,
+        "disturbance_bandwidth_rad_s": 220.0,
+        "valve_compensation": 0.5,
+    },
+}
+
+
+def design(kind: str) -> None:
+    def factory(gains):
+        return make_controller(kind, preset="rig", gains=gains, rig=RIG)
+
+    result = tune(
+        factory,
+        STARTS[kind],
+        fixed={"start_blend_s": 0.3},
+        max_evaluations=80,
+        radius_limits=RIG_RADIUS_LIMITS,
+        rig=RIG,
+        log=lambda s: print(s, flush=True),
+    )
+    print("\n" + result.summary(), flush=True)
+    harsh = RIG.replace(valve_time_constant_s=0.015)
+    runs = corner_rollouts(
+        lambda: make_controller(kind, preset="rig", gains=result.gains, rig=RIG),
+        references=(Sine(), Step()),
+        rig=harsh,
+        config=PlantConfig(coulomb_friction_n=4.0),
+    )
+    failed = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
+    worst = max(r[3] for r in runs if not r[2]) if len(failed) < len(runs) else float("nan")
+    print(
+        f"15 ms valve lag + 4 N Coulomb on the 64 corners: {len(failed)} safety stops {failed[:3]}; "
+        f"worst RMS {worst:.4f} mm",
+        flush=True,
+    )
+
+
+def main(argv: list[str]) -> int:
+    for kind in argv or ["ndobc", "pid"]:
+        design(kind)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
