@@ -50,6 +50,7 @@ def make_controller(
     model: MuscleParams | None = None,
     pressure_limits_pa: tuple[float, float] = (0.0, 6.0e5),
     gains: dict[str, float] | None = None,
+    name: str | None = None,
 ) -> Controller:
     """Build a controller by name.
 
@@ -67,6 +68,8 @@ def make_controller(
         Output limits [Pa]; should equal the plant's supply limits.
     gains : dict, optional
         Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``.
+    name : str, optional
+        The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``).
 
     Raises
     ------
@@ -84,14 +87,15 @@ def make_controller(
             raise ValueError(f"Parameter `preset`: must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
-        name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
+        if name is None:
+            name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
         return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
     if kind == "pid":
         values = _merge(PID_GAINS, gains, "PID")
-        return PID(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name="PID", **values)
+        return PID(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name=name or "PID", **values)
     if gains:
         raise ValueError("Parameter `gains`: the constant controller takes no gains")
-    return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name="constant")
+    return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
 
 
 def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> dict[str, float]:

@@ -288,6 +288,7 @@ def run_comparison(
     if resume and checkpoint is None:
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
+    gains_files = _checked_gains_files(extra.get("gains_file"), controllers)
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -303,7 +304,7 @@ def run_comparison(
             kind, task_name, plant = run
             bar.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
             env = suite.load(task_name, env_kwargs(plant))
-            policy = ControllerPolicy.for_environment(make_controller(kind), env)
+            policy = ControllerPolicy.for_environment(_controller(kind, env.task.gains_files), env)
             t0 = time.perf_counter()
             rec = run_episode(env, policy, report)
             wall = time.perf_counter() - t0
@@ -323,7 +324,7 @@ def run_comparison(
                     extra.get("coulomb_friction_n"),
                     extra.get("viscous_friction_ns_per_m"),
                 )
-                ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
+                ep.direct_max_dx_m = _direct_deviation(ep, _controller(kind, gains_files), config, backend, duration)
             references[run] = ep.reference
             bar.update(1)
             return {f.name: getattr(ep, f.name) for f in dataclasses.fields(ep) if f.name != "reference"}
@@ -371,8 +372,9 @@ def checkpoint_config(
         return repr(value)
 
     built = []
+    gains_files = _checked_gains_files(task_kwargs.get("gains_file"), controllers)
     for kind in controllers:
-        c = make_controller(kind)
+        c = _controller(kind, gains_files)
         built.append(
             {
                 "type": type(c).__name__,
@@ -397,10 +399,37 @@ def checkpoint_config(
     }
 
 
-def _direct_deviation(ep: Episode, kind: str, config: PlantConfig, backend: str, duration: float) -> float:
+def _checked_gains_files(value, controllers: Sequence[str]) -> tuple:
+    """The gains files of the task keyword ``gains_file``, each serving a compared controller
+    at the suite's 100 Hz with the set-C model the comparison builds its controllers on."""
+    from .gains_file import check_gains_match, load_gains_files
+    from .params import muscle_set
+
+    flag = "task keyword `gains_file`"
+    files = load_gains_files(value, flag=flag)
+    for f in files:
+        served = [kind for kind in controllers if kind in f.kinds()]
+        if not served:
+            raise ValueError(f"{flag} {str(f.path)!r}: holds {f.controller} gains, and no such controller is compared")
+        for kind in served:
+            check_gains_match(f, kind=kind, control_rate_hz=100.0, model=muscle_set("C"), flag=flag)
+    return files
+
+
+def _controller(kind: str, gains_files: Sequence = ()):
+    """``make_controller(kind)`` with the gains of the gains file serving ``kind``, if any."""
+    from .gains_file import gains_for_kind
+
+    gains = gains_for_kind(gains_files, kind)
+    if gains is None:
+        return make_controller(kind)
+    return make_controller(kind, gains=gains, name=f"{make_controller(kind).name.split(' (')[0]} (gains file)")
+
+
+def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str, duration: float) -> float:
     """Max ``|x_env - x_direct|`` [m] over the common samples (inf if the lengths differ by > 1)."""
     traj = run_closed_loop(
-        make_controller(kind),
+        controller,
         ep.reference,
         config,
         backend=backend,

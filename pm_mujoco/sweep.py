@@ -129,6 +129,9 @@ class SweepConfig:
         NDOBC on both references: 17.2 s against 16.3 s with one task of 179 plants).
     nthread : int, optional
         Threads of each batched loop; default ``min(2, os.cpu_count())`` where it runs.
+    gains : dict, optional
+        Gains by controller kind, e.g. ``{"pid": {"kp": ..., "ki": ..., "kd": ...}}`` (from
+        gains files, :mod:`pm_mujoco.gains_file`), overriding the preset of those kinds.
     """
 
     controllers: tuple[str, ...] | None = None
@@ -145,9 +148,20 @@ class SweepConfig:
     t_start_s: float = 1.0
     chunk_size: int = 64
     nthread: int | None = None
+    gains: dict[str, dict[str, float]] | None = None
 
     def __post_init__(self) -> None:
         from controllers import CONTROLLER_KINDS
+
+        if self.gains is not None:
+            if not isinstance(self.gains, dict):
+                raise ValueError(f"Parameter `gains`: must be a dict of controller kind to gains, got {self.gains!r}")
+            for kind, values in self.gains.items():
+                if kind not in CONTROLLER_KINDS or kind == "constant" or not isinstance(values, dict):
+                    raise ValueError(
+                        f"Parameter `gains`: must map ndobc, ndobc-no-observer or pid to a dict, got {kind!r}"
+                    )
+            object.__setattr__(self, "gains", {k: {n: float(v) for n, v in g.items()} for k, g in self.gains.items()})
 
         if self.controllers is not None:
             kinds = tuple(self.controllers)
@@ -239,7 +253,9 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
     cases = build_cases(config) if cases is None else list(cases)
     tasks = []
     for ci, kind in enumerate(config.controller_kinds):
-        controller = make_controller(kind, preset=config.preset, control_rate_hz=config.control_rate_hz)
+        controller = make_controller(
+            kind, preset=config.preset, control_rate_hz=config.control_rate_hz, gains=(config.gains or {}).get(kind)
+        )
         for ri, ref_name in enumerate(config.references):
             reference = make_reference(ref_name)
             for start in range(0, len(cases), config.chunk_size):
@@ -440,6 +456,7 @@ class SweepResult:
                 "duration_s": cfg.duration_s,
                 "control_rate_hz": cfg.control_rate_hz,
                 "t_start_s": cfg.t_start_s,
+                **({} if cfg.gains is None else {"gains": cfg.gains}),
             },
             "summary": [{k: _json_float(v) for k, v in row.items()} for row in self.summary()],
             "runs": runs,
@@ -516,6 +533,8 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
 
     tasks = build_tasks(config) if tasks is None else tasks
     fields = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name != "nthread"}
+    if fields["gains"] is None:  # the manifest of a sweep with presets only is as it was
+        del fields["gains"]
     fields["controllers"] = list(config.controller_kinds)
     fields["base_plant"] = dataclasses.asdict(config.base_plant)
     controllers: dict[int, dict] = {}

@@ -39,19 +39,21 @@ from scipy.optimize import minimize
 from controllers import Controller
 
 from .batch import run_closed_loop_batch
-from .params import PlantConfig, corner_params, muscle_set
+from .params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, corner_params, muscle_set
 from .references import Reference, Sine, Step
 from .stability import lane_spectral_radii
 
 __all__ = [
     "CORNER_RMS_FLOOR_MM",
     "CORNER_SPREAD_LIMIT",
+    "COST_SCALES",
     "OPERATING_POINTS_M",
     "RADIUS_LIMIT",
     "RADIUS_LIMITS",
     "TuningResult",
     "corner_radii",
     "corner_rollouts",
+    "cost_plants",
     "scenario_cost",
     "tune",
 ]
@@ -66,7 +68,8 @@ CORNER_SPREAD_LIMIT = 5.0
 CORNER_RMS_FLOOR_MM = 0.01
 #: Constant references at which the loop is linearised [m].
 OPERATING_POINTS_M = (0.002, 0.015, 0.030)
-_SETS = ("C", "C1", "C2")
+#: Factors on every coefficient of the model giving the cost's plants (set C -> C, C1, C2).
+COST_SCALES = (1.0, 0.9, 1.1)
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,9 @@ class TuningResult:
         Sine RMS over the 64 corner rollouts with friction [mm].
     step_corner_median_rms_mm, step_corner_worst_rms_mm : float
         The same for the 15 mm step [mm].
+    runs : tuple of (str, str, bool, float)
+        The verification of the result: (reference name, corner label, diverged, RMS [mm])
+        for every reference and corner, as :func:`corner_rollouts` returns them.
     """
 
     gains: dict[str, float]
@@ -103,6 +109,7 @@ class TuningResult:
     corner_worst_rms_mm: float
     step_corner_median_rms_mm: float
     step_corner_worst_rms_mm: float
+    runs: tuple[tuple[str, str, bool, float], ...] = ()
 
     def summary(self) -> str:
         """A few lines for the terminal: the gains and every number the choice rests on."""
@@ -120,9 +127,14 @@ _MODELS: dict = {}
 
 
 def corner_radii(
-    make: Callable[[], Controller], config: PlantConfig | None = None, chord: dict | None = None
+    make: Callable[[], Controller],
+    config: PlantConfig | None = None,
+    chord: dict | None = None,
+    model: MuscleParams | None = None,
 ) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
+
+    The corners are those of the +-10 % box about ``model`` (default set C).
 
     All 192 linearisations run as lanes of one batch (:func:`~pm_mujoco.stability.lane_spectral_radii`).
     Coulomb friction is excluded from the linearisation (see :mod:`pm_mujoco.stability`).
@@ -131,7 +143,7 @@ def corner_radii(
     Jacobian per call; the radii come from fresh Jacobians either way).
     """
     base = config or PlantConfig()
-    plants = [base.replace(muscle=params) for _label, params in corner_params()]
+    plants = [base.replace(muscle=params) for _label, params in corner_params(model)]
     points = len(OPERATING_POINTS_M)
     radii, jac = lane_spectral_radii(
         make(),
@@ -146,10 +158,32 @@ def corner_radii(
     return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
 
 
-def scenario_cost(make: Callable[[], Controller], duration_s: float = 10.0) -> float:
-    """Worst sine RMS [mm] over plant sets C, C1, C2 (inf if a run diverges); one batch."""
+def cost_plants(model: MuscleParams | None = None) -> list[MuscleParams]:
+    """The plants of the cost: ``model`` and ``model`` with every coefficient x0.9 and x1.1.
+
+    For set C (the default) these are exactly the seed's sets C, C1 and C2.
+    """
+    base = model or muscle_set("C")
+    return [base.scaled(**dict.fromkeys(COEFFICIENT_NAMES, scale)) for scale in COST_SCALES]
+
+
+def scenario_cost(
+    make: Callable[[], Controller],
+    duration_s: float = 10.0,
+    *,
+    model: MuscleParams | None = None,
+    control_rate_hz: float = 100.0,
+    progress: Callable[[int], object] | None = None,
+) -> float:
+    """Worst sine RMS [mm] over the :func:`cost_plants` of ``model`` (default C, C1, C2; inf if a
+    run diverges); one batch. ``progress`` is called after every control period."""
     result = run_closed_loop_batch(
-        make(), Sine(), [PlantConfig(muscle=muscle_set(name)) for name in _SETS], duration_s=duration_s
+        make(),
+        Sine(),
+        [PlantConfig(muscle=params) for params in cost_plants(model)],
+        duration_s=duration_s,
+        control_rate_hz=control_rate_hz,
+        progress=progress,
     )
     if result.diverged.any():
         return math.inf
@@ -161,17 +195,29 @@ def corner_rollouts(
     duration_s: float = 10.0,
     stop_at_divergence: bool = False,
     references: Sequence[Reference] = (Sine(),),
+    *,
+    model: MuscleParams | None = None,
+    control_rate_hz: float = 100.0,
+    progress: Callable[[int], object] | None = None,
 ) -> list[tuple[str, str, bool, float]]:
     """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
-    Every reference and corner runs as a lane of one batch. With ``stop_at_divergence`` the
-    batch ends as soon as a run fails, and the list holds only the failed run(s).
+    The corners are those of the +-10 % box about ``model`` (default set C). Every reference
+    and corner runs as a lane of one batch. With ``stop_at_divergence`` the batch ends as soon
+    as a run fails, and the list holds only the failed run(s). ``progress`` is called after
+    every control period.
     """
-    corners = list(corner_params())
+    corners = list(corner_params(model))
     refs = [r for r in references for _ in corners]
     plants = [PlantConfig(muscle=params) for _ in references for _label, params in corners]
     result = run_closed_loop_batch(
-        make(), refs, plants, duration_s=duration_s, stop_at_first_failure=stop_at_divergence
+        make(),
+        refs,
+        plants,
+        duration_s=duration_s,
+        stop_at_first_failure=stop_at_divergence,
+        control_rate_hz=control_rate_hz,
+        progress=progress,
     )
     runs = [(r.name, label) for r in references for label, _params in corners]
     if stop_at_divergence and result.diverged.any():
@@ -207,13 +253,18 @@ def tune(
     names: Sequence[str] | None = None,
     max_verifications: int = 10,
     radius_limits: Sequence[float] = RADIUS_LIMITS,
+    model: MuscleParams | None = None,
+    control_rate_hz: float = 100.0,
+    memo: Callable[[str, tuple[float, ...], Callable[[], dict]], dict] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> TuningResult:
     """Tune the gains ``names`` (default all of ``start``) by the module's procedure.
 
     Parameters
     ----------
     factory : callable
-        ``factory(gains) -> Controller``, a fresh controller for a gain dict.
+        ``factory(gains) -> Controller``, a fresh controller for a gain dict (its model
+        should be ``model``, its period ``1/control_rate_hz``).
     start : dict
         Starting gains (all > 0).
     max_evaluations : int
@@ -222,10 +273,27 @@ def tune(
         Receives one progress line per evaluation and verification.
     fixed : dict, optional
         Gains held constant.
+    names : sequence of str, optional
+        The gains searched (default all of ``start``).
     max_verifications : int
         How many candidates (best cost first) may be verified per radius limit.
     radius_limits : sequence of float
         The radius limits tried in turn (largest first); see the module docstring.
+    model : MuscleParams, optional
+        The muscle tuned for (default set C): the corners are the +-10 % box about it and
+        the cost's plants are :func:`cost_plants` of it.
+    control_rate_hz : float
+        Control rate of the rollouts [Hz] (the radii use the controller's ``dt_s``).
+    memo : callable, optional
+        ``memo(what, key, compute) -> dict``: every radius, cost and verification goes
+        through it, in the order the search needs them (``what`` is ``"radius"``, ``"cost"``
+        or ``"verify"``, ``key`` the candidate's log-gains, ``compute()`` the payload). A
+        checkpoint returns a stored payload instead of computing it
+        (:mod:`pm_mujoco.tuning_job`); the search is deterministic, so the result is the
+        same to the bit.
+    progress : callable, optional
+        Called with ``1`` after every control period of the rollouts (it may raise to
+        abandon the search, e.g. on a stop request).
 
     Raises
     ------
@@ -237,28 +305,53 @@ def tune(
     radii: dict[tuple[float, ...], float] = {}
     costs: dict[tuple[float, ...], float] = {}
     verified: dict[tuple[float, ...], tuple[bool, list]] = {}
+    recall = memo or (lambda what, key, compute: compute())
+    where = {"model": model, "control_rate_hz": control_rate_hz, "progress": progress}
 
     def gains_of(key) -> dict[str, float]:
         return {**fixed, **{n: float(10.0**v) for n, v in zip(names, key, strict=True)}}
 
     chord: dict = {}
 
+    def radius_payload(key) -> dict:
+        try:
+            radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model))
+        except ValueError:  # gain outside the controller's valid range
+            return {"radius": math.inf}
+        return {"radius": radius, "jacobian": chord["jacobian"]}
+
     def radius_of(key) -> float:
         if key not in radii:
-            try:
-                radii[key] = max(corner_radii(lambda: factory(gains_of(key)), chord=chord))
-            except ValueError:  # gain outside the controller's valid range
-                radii[key] = math.inf
+            payload = recall("radius", key, lambda: radius_payload(key))
+            if "jacobian" in payload:  # the next search starts from it, whether computed or stored
+                chord["jacobian"] = payload["jacobian"]
+            radii[key] = float(payload["radius"])
         return radii[key]
+
+    def cost_payload(key) -> dict:
+        try:
+            cost = scenario_cost(lambda: factory(gains_of(key)), **where)
+        except ValueError:  # gain outside the controller's valid range
+            cost = math.inf
+        return {"cost": cost if math.isfinite(cost) else 2.0e3}
 
     def cost_of(key) -> float:
         if key not in costs:
-            try:
-                cost = scenario_cost(lambda: factory(gains_of(key)))
-            except ValueError:  # gain outside the controller's valid range
-                cost = math.inf
-            costs[key] = cost if math.isfinite(cost) else 2.0e3
+            costs[key] = float(recall("cost", key, lambda: cost_payload(key))["cost"])
         return costs[key]
+
+    def verify_payload(key) -> dict:
+        runs = corner_rollouts(lambda: factory(gains_of(key)), stop_at_divergence=True, references=_VERIFY, **where)
+        bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
+        ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
+        return {
+            "ok": ok,
+            "verdict": verdict,
+            "references": np.array([r[0] for r in runs]),
+            "corners": np.array([r[1] for r in runs]),
+            "diverged": np.array([r[2] for r in runs], dtype=bool),
+            "rms_mm": np.array([r[3] for r in runs], dtype=float),
+        }
 
     rejected: set[tuple[float, ...]] = set()  # distinct candidates (a key can be re-ranked under a later limit)
     for limit in radius_limits:
@@ -279,12 +372,20 @@ def tune(
         ranked = sorted((costs[k], k) for k in evaluated if radii[k] < limit and costs.get(k, 2e3) < 1.0e3)
         for cost, key in ranked[:max_verifications]:
             if key not in verified:
-                runs = corner_rollouts(lambda k=key: factory(gains_of(k)), stop_at_divergence=True, references=_VERIFY)
-                bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
-                ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
-                verified[key] = (ok, runs)
+                payload = recall("verify", key, lambda k=key: verify_payload(k))
+                runs = [
+                    (str(name), str(label), bool(div), float(rms))
+                    for name, label, div, rms in zip(
+                        np.atleast_1d(payload["references"]).tolist(),
+                        np.atleast_1d(payload["corners"]).tolist(),
+                        np.atleast_1d(payload["diverged"]).tolist(),
+                        np.atleast_1d(payload["rms_mm"]).tolist(),
+                        strict=True,
+                    )
+                ]
+                verified[key] = (bool(payload["ok"]), runs)
                 if log:
-                    log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {verdict}")
+                    log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {payload['verdict']}")
             ok, runs = verified[key]
             if not ok:
                 rejected.add(key)
@@ -302,5 +403,6 @@ def tune(
                 corner_worst_rms_mm=float(np.max(sine)),
                 step_corner_median_rms_mm=float(np.median(step)),
                 step_corner_worst_rms_mm=float(np.max(step)),
+                runs=tuple(runs),
             )
     raise RuntimeError(f"tune: no candidate passed the verification under radius limits {tuple(radius_limits)}")

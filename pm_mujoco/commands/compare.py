@@ -92,6 +92,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="DIR",
         help="output directory for compare.png/.csv/.md (default results/compare)",
     )
+    parser.add_argument(
+        "--gains",
+        nargs="+",
+        default=None,
+        metavar="FILE.json",
+        help="gains files of `pm-mujoco tune`, one per controller, instead of its default gains "
+        "(passed to the suite tasks as task_kwargs gains_file)",
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
     parser.add_argument(
         "--verify",
@@ -162,6 +170,10 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(duration) and 0.0 < duration <= 1000.0):
         raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {duration!r}")
     out: Path = args.out
+    gains_files = args.gains
+    if gains_files is None and args.resume:  # those of the interrupted comparison
+        gains_files = read_manifest(out).get("config", {}).get("compare", {}).get("task_kwargs", {}).get("gains_file")
+    task_kwargs = {} if gains_files is None else {"gains_file": [str(p) for p in gains_files]}
     prepare_out(out)
 
     t0 = time.perf_counter()
@@ -175,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
                 seed=settings["seed"],
                 backend=settings["backend"],
                 verify=settings["verify"],
+                task_kwargs=task_kwargs,
                 progress=not args.quiet,
                 checkpoint=out,
                 resume=args.resume,

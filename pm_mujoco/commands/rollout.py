@@ -25,6 +25,7 @@ import numpy as np
 
 from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, make_controller
 
+from ..gains_file import check_gains_match, load_gains
 from ..metrics import TrackingMetrics
 from ..params import PlantConfig, check_range, muscle_set
 from ..references import REFERENCES, make_reference
@@ -94,6 +95,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help=f"override a gain (repeatable): NDOBC {ndobc_names}; PID {pid_names}",
     )
+    p.add_argument(
+        "--gains",
+        type=Path,
+        default=None,
+        metavar="FILE.json",
+        help="gains from a gains.json of `pm-mujoco tune` (instead of the preset; --gain still overrides)",
+    )
     p.add_argument("--reference", choices=tuple(REFERENCES), default="sine", help="reference (default sine)")
     p.add_argument("--plant", choices=("C", "C1", "C2"), default="C", help="plant muscle set (default C)")
     p.add_argument(
@@ -152,6 +160,11 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
     if unknown:
         raise ValueError(f"--gain: unknown {label} gain {unknown[0]!r}; expected one of {', '.join(base)}")
     return {**base, **given}
+
+
+def traj_label(kind: str) -> str:
+    """The controller's display name without its preset: ``NDOBC``, ``NDOBC without observer``, ``PID``."""
+    return {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID"}.get(kind, kind)
 
 
 def _check_window(duration_s: float, rate_hz: float, t_start_s: float) -> None:
@@ -224,19 +237,27 @@ def run(args: argparse.Namespace) -> int:
         control_substeps(rate, config.timestep_s)
     except ValueError as exc:
         raise _flagged(exc) from None
-    gains = _gains(args.controller, args.preset, args.gain)
+    model = muscle_set("C")
+    file_gains, name = {}, None
+    if args.gains is not None:
+        gains_file = load_gains(args.gains, flag="--gains")
+        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model)
+        file_gains = gains_file.gains
+        name = f"{traj_label(args.controller)} ({args.gains.name})"
+    gains = {**_gains(args.controller, args.preset, args.gain), **file_gains, **dict(args.gain)}
     _check_window(duration, rate, t_start)
     out = prepare_out(args.out) if args.out is not None else None
 
-    uses_preset = args.controller in ("ndobc", "ndobc-no-observer")
+    uses_preset = args.controller in ("ndobc", "ndobc-no-observer") and args.gains is None
     try:
         controller = make_controller(
             args.controller,
             preset=args.preset,
             control_rate_hz=rate,
-            model=muscle_set("C"),
+            model=model,
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
-            gains=dict(args.gain),
+            gains={**file_gains, **dict(args.gain)},
+            name=name,
         )
     except ValueError as exc:  # e.g. a negative gain: name the flag
         message = str(exc)
@@ -269,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
         "controller_name": traj.meta["controller"],
         "preset": args.preset if uses_preset else None,
         "gains": gains,
+        "gains_file": None if args.gains is None else str(args.gains),
         "plant": args.plant,
         "controller_model": "C",
         "reference": args.reference,

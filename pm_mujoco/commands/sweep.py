@@ -125,6 +125,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="threads per batched loop (default min(2, CPUs); 1 with --dask-workers)",
     )
+    p.add_argument(
+        "--gains",
+        type=Path,
+        action="append",
+        default=None,
+        metavar="FILE.json",
+        help="gains of one controller from a gains.json of `pm-mujoco tune` instead of its preset (repeatable)",
+    )
     p.add_argument("--out", type=Path, default=Path("results/sweep"), metavar="DIR", help="default results/sweep")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG files")
     p.add_argument(
@@ -190,11 +198,37 @@ def _report_interrupt(exc: Interrupted, args: argparse.Namespace) -> int:
     return exc.exit_code
 
 
+def _file_gains(args: argparse.Namespace, settings: dict) -> dict | None:
+    """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
+    and no ``--gains``, those of the interrupted sweep."""
+    from controllers import CONTROLLER_KINDS
+
+    from ..gains_file import check_gains_match, gains_for_kind, load_gains
+    from ..params import muscle_set
+
+    if not args.gains:
+        if args.resume:
+            return read_manifest(args.out).get("config", {}).get("sweep", {}).get("gains")
+        return None
+    files = [load_gains(path, flag="--gains") for path in args.gains]
+    kinds = settings["controllers"] or CONTROLLER_KINDS
+    gains = {}
+    for f in files:
+        served = [kind for kind in kinds if kind in f.kinds()]
+        if not served:
+            raise ValueError(f"--gains {str(f.path)!r}: holds {f.controller} gains, and no such controller is swept")
+        for kind in served:
+            check_gains_match(f, kind=kind, control_rate_hz=settings["control_rate_hz"], model=muscle_set("C"))
+            gains[kind] = gains_for_kind(files, kind)
+    return gains
+
+
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco sweep``; returns the exit code."""
     settings = _settings(args)
     config = SweepConfig(
         **settings,
+        gains=_file_gains(args, settings),
         # A local Dask cluster has one single-threaded process per worker.
         nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
     )

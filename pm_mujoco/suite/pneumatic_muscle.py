@@ -46,6 +46,11 @@ Task keyword arguments (all tasks)
 ``terminate_at_end_stop`` : bool, default True
     End the episode (discount 0) when the mass comes within 0.5 mm of an end stop, the
     safety stop of :func:`pm_mujoco.rollout.run_closed_loop`.
+``gains_file`` : str, Path or sequence of them, optional
+    Gains files of ``pm-mujoco tune`` (:mod:`pm_mujoco.gains_file`), validated when the task
+    is built; ``env.task.controller_gains(kind)`` gives a controller kind's gains from them
+    (``None`` for a kind no file serves), for the agent to build its controller with, as
+    ``pm-mujoco compare --gains`` does.
 
 Reward
 ------
@@ -426,7 +431,11 @@ def _make_environment(
     backend: str = "native",
     normalized_action: bool = False,
     terminate_at_end_stop: bool = True,
+    gains_file=None,
 ) -> control.Environment:
+    from ..gains_file import load_gains_files
+
+    gains_files = load_gains_files(gains_file)
     if not float(time_limit) > 0.0:
         raise ValueError(f"Parameter `time_limit`: must be > 0 s (inf allowed), got {time_limit!r}")
     config = make_plant_config(plant, scales, coulomb_friction_n, viscous_friction_ns_per_m)
@@ -445,6 +454,7 @@ def _make_environment(
         "random": random,
     }
     task = task_cls(time_limit, **kwargs) if reference is None else task_cls(reference, **kwargs)
+    task.gains_files = gains_files
     return control.Environment(physics, task, time_limit=time_limit, **environment_kwargs)
 
 
@@ -545,6 +555,15 @@ class Tracking(base.Task):
         self._episodes = 0
         self._ref_k = -1
         self._ref_value = (math.nan, math.nan, math.nan)
+
+    #: Gains files given as the task keyword ``gains_file`` (validated), or ``()``.
+    gains_files: tuple = ()
+
+    def controller_gains(self, kind: str) -> dict[str, float] | None:
+        """The gains of controller ``kind`` from :attr:`gains_files`, or ``None`` if no file gives them."""
+        from ..gains_file import gains_for_kind
+
+        return gains_for_kind(self.gains_files, kind, flag="task keyword `gains_file`")
 
     # -- properties ----------------------------------------------------------------------
     @property

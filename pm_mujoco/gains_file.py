@@ -1,0 +1,283 @@
+"""Gains files: the ``gains.json`` that ``pm-mujoco tune`` writes and ``--gains FILE`` reads.
+
+A gains file is one JSON object::
+
+    {
+      "format": "pm-mujoco gains",
+      "version": 1,
+      "controller": "ndobc",                       # or "pid"
+      "gains": {"Kp": 760.2, "K": 110.5, "c1": 10.0, "c2": 75.6},
+      "units": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
+      "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
+      "model": {"name": "C", "muscle": {"F0": ..., "F1": ..., ...}},   # the controller's model
+      "radius_limit": 0.8,                         # what the tuning found (informative)
+      "tuning": {...}
+    }
+
+The keys read are ``format``, ``version``, ``controller``, ``gains`` (exactly the gain
+names of that controller, each a finite number > 0), ``control_rate_hz`` (> 0) and
+``model`` (``name`` and ``muscle``, the fields of :class:`~pm_mujoco.params.MuscleParams`);
+``units`` must match the controller's units when present. Every problem raises a
+``ValueError`` naming the file and the key (the CLI exits 2 with that line). A file of
+controller ``ndobc`` serves the kinds ``ndobc`` and ``ndobc-no-observer``; ``pid`` serves
+``pid``.
+
+Gains numbers are written with Python's shortest round-trip repr, so a file read back
+gives the tuned floats to the bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from .params import MuscleParams
+
+__all__ = [
+    "GAINS_FORMAT",
+    "GAINS_VERSION",
+    "GAIN_UNITS",
+    "GainsFile",
+    "check_gains_match",
+    "gains_document",
+    "gains_for_kind",
+    "load_gains",
+    "load_gains_files",
+    "write_gains",
+]
+
+GAINS_FORMAT = "pm-mujoco gains"
+GAINS_VERSION = 1
+
+#: The gains of each tunable controller and their units (the keys of ``NDOBC_PRESETS`` / ``PID_GAINS``).
+GAIN_UNITS: dict[str, dict[str, str]] = {
+    "ndobc": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
+    "pid": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
+}
+
+#: make_controller kinds served by a file of each controller.
+_KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",)}
+
+
+@dataclass(frozen=True)
+class GainsFile:
+    """A validated gains file.
+
+    Attributes
+    ----------
+    path : Path
+    controller : str
+        ``"ndobc"`` or ``"pid"``.
+    gains : dict of str to float
+        In the units of :data:`GAIN_UNITS`.
+    control_rate_hz : float
+        The control rate the gains were tuned for [Hz].
+    model_name : str
+        The model's name (``"C"``, ``"C1"``, ``"C2"`` or a muscle file).
+    model : MuscleParams
+        The controller's model the gains were tuned with.
+    """
+
+    path: Path
+    controller: str
+    gains: dict[str, float]
+    control_rate_hz: float
+    model_name: str
+    model: MuscleParams
+
+    def kinds(self) -> tuple[str, ...]:
+        """The make_controller kinds these gains serve."""
+        return _KINDS[self.controller]
+
+
+def gains_document(
+    controller: str,
+    gains: dict[str, float],
+    *,
+    control_rate_hz: float,
+    model_name: str,
+    model: MuscleParams,
+    extra: dict | None = None,
+) -> dict:
+    """The JSON object of a gains file (see the module docstring); ``extra`` keys are appended."""
+    if controller not in GAIN_UNITS:
+        raise ValueError(f"Parameter `controller`: must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
+    units = GAIN_UNITS[controller]
+    return {
+        "format": GAINS_FORMAT,
+        "version": GAINS_VERSION,
+        "controller": controller,
+        "gains": {name: float(gains[name]) for name in units},
+        "units": dict(units),
+        "control_rate_hz": float(control_rate_hz),
+        "model": {"name": model_name, "muscle": dataclasses.asdict(model)},
+        **(extra or {}),
+    }
+
+
+def write_gains(path: str | Path, document: dict) -> Path:
+    """Write ``document`` as indented JSON (atomically: temporary file, then rename)."""
+    from .checkpoint import atomic_write_bytes
+
+    text = json.dumps(document, indent=2, allow_nan=False) + "\n"
+    return atomic_write_bytes(path, text.encode())
+
+
+def _number(where: str, value, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}: must be a finite number, got {json.dumps(value)}")
+    if positive and not value > 0:
+        raise ValueError(f"{where}: must be > 0, got {json.dumps(value)}")
+    return float(value)
+
+
+def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsFile:
+    """Read and validate a gains file.
+
+    Parameters
+    ----------
+    path : str or Path
+    flag : str
+        How the file is named in errors (the CLI passes ``"--gains"``).
+
+    Raises
+    ------
+    ValueError
+        One line: ``"<flag> FILE: key `gains.Kp`: must be > 0, got -1"`` (missing file, not
+        JSON, another format, a missing, unknown or bad key).
+    """
+    path = Path(path)
+    head = f"{flag} {str(path)!r}"
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{head}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{head}: cannot read ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{head}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{head}: must hold a JSON object, got {type(doc).__name__}")
+
+    def key(name: str) -> str:
+        return f"{head}: key `{name}`"
+
+    for name in ("format", "version", "controller", "gains", "control_rate_hz", "model"):
+        if name not in doc:
+            raise ValueError(f"{key(name)}: missing (a gains file is written by `pm-mujoco tune`)")
+    if doc["format"] != GAINS_FORMAT:
+        raise ValueError(f"{key('format')}: must be {GAINS_FORMAT!r}, got {json.dumps(doc['format'])}")
+    if doc["version"] != GAINS_VERSION:
+        raise ValueError(
+            f"{key('version')}: this pm-mujoco reads version {GAINS_VERSION}, got {json.dumps(doc['version'])}"
+        )
+    controller = doc["controller"]
+    if controller not in GAIN_UNITS:
+        raise ValueError(f"{key('controller')}: must be one of {', '.join(GAIN_UNITS)}, got {json.dumps(controller)}")
+    units = GAIN_UNITS[controller]
+    gains = doc["gains"]
+    if not isinstance(gains, dict):
+        raise ValueError(f"{key('gains')}: must be an object of {', '.join(units)}, got {json.dumps(gains)}")
+    for name in gains:
+        if name not in units:
+            raise ValueError(f"{key('gains.' + name)}: not a {controller} gain; expected {', '.join(units)}")
+    values = {}
+    for name in units:
+        if name not in gains:
+            raise ValueError(f"{key('gains.' + name)}: missing")
+        values[name] = _number(key(f"gains.{name}"), gains[name], positive=True)
+    if "units" in doc:
+        given = doc["units"]
+        if not isinstance(given, dict):
+            raise ValueError(f"{key('units')}: must be an object, got {json.dumps(given)}")
+        for name, unit in given.items():
+            if units.get(name) != unit:
+                raise ValueError(
+                    f"{key('units.' + name)}: must be {json.dumps(units.get(name))}, got {json.dumps(unit)}"
+                )
+    rate = _number(key("control_rate_hz"), doc["control_rate_hz"], positive=True)
+    model = doc["model"]
+    if (
+        not isinstance(model, dict)
+        or not isinstance(model.get("name"), str)
+        or not isinstance(model.get("muscle"), dict)
+    ):
+        raise ValueError(f"{key('model')}: must be an object with a string `name` and an object `muscle`")
+    fields = {f.name for f in dataclasses.fields(MuscleParams)}
+    for name, value in model["muscle"].items():
+        if name not in fields:
+            raise ValueError(
+                f"{key('model.muscle.' + name)}: not a muscle coefficient; expected {', '.join(sorted(fields))}"
+            )
+        if value is not None:
+            _number(key(f"model.muscle.{name}"), value, positive=False)
+    try:
+        params = MuscleParams(**model["muscle"])
+    except ValueError as exc:
+        raise ValueError(f"{key('model.muscle')}: {exc}") from None
+    return GainsFile(path, controller, values, rate, model["name"], params)
+
+
+def gains_for_kind(files, kind: str, flag: str = "--gains") -> dict[str, float] | None:
+    """The gains of ``kind`` from the loaded gains files ``files`` (``None`` if none serves it).
+
+    Raises
+    ------
+    ValueError
+        If two files serve the same kind.
+    """
+    found = [f for f in files if kind in f.kinds()]
+    if len(found) > 1:
+        raise ValueError(f"{flag}: {str(found[0].path)!r} and {str(found[1].path)!r} both give {kind} gains")
+    return dict(found[0].gains) if found else None
+
+
+def check_gains_match(
+    gains_file: GainsFile,
+    *,
+    kind: str,
+    control_rate_hz: float,
+    model: MuscleParams,
+    flag: str = "--gains",
+    rate_flag: str = "--rate",
+) -> None:
+    """Refuse a gains file made for another controller, control rate or model.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag``, the file and what differs.
+    """
+    head = f"{flag} {str(gains_file.path)!r}"
+    if kind not in gains_file.kinds():
+        raise ValueError(f"{head}: holds {gains_file.controller} gains, not gains for the controller {kind!r}")
+    if float(control_rate_hz) != gains_file.control_rate_hz:
+        raise ValueError(
+            f"{head}: the gains were tuned for {gains_file.control_rate_hz:g} Hz, the control rate is "
+            f"{float(control_rate_hz):g} Hz (use {rate_flag} {gains_file.control_rate_hz:g})"
+        )
+    if model != gains_file.model:
+        raise ValueError(
+            f"{head}: the gains were tuned with the model {gains_file.model_name!r}, which is not the "
+            "controller's model here"
+        )
+
+
+def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[GainsFile, ...]:
+    """Gains files from ``None``, one path or a sequence of paths, each validated (:func:`load_gains`).
+
+    Raises
+    ------
+    ValueError
+        A bad file, or two files for the same controller.
+    """
+    if value is None:
+        return ()
+    paths = [value] if isinstance(value, (str, Path)) else list(value)
+    files = tuple(load_gains(p, flag=flag) for p in paths)
+    for kind in ("ndobc", "ndobc-no-observer", "pid"):
+        gains_for_kind(files, kind, flag=flag)  # refuses two files for one controller
+    return files

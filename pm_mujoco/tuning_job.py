@@ -1,0 +1,417 @@
+"""The tuning job of ``pm-mujoco tune`` (and of ``scripts/design_100hz_preset.py``, ``scripts/tune_pid.py``).
+
+:func:`run_tuning` runs :func:`pm_mujoco.tuning.tune` for one controller from its documented
+start (:data:`TUNING_SETUPS`, docs/design.md section 10) on a given model and control rate.
+With ``out`` it is resumable: every radius, cost and verification the search computes is a
+chunk of a :class:`~pm_mujoco.checkpoint.Checkpoint` in ``out`` (kind ``"tune"``), written
+atomically as soon as it is known. The search is deterministic, so a resumed run replays it:
+the chunk with sequence number ``i`` answers the ``i``-th computation (checked: the same kind
+and the same candidate), and the computations after the last chunk are run. Each radius
+chunk also holds the batched Jacobians its fixed-point search ended with, which start the
+next candidate's search (:func:`pm_mujoco.tuning.corner_radii`); restoring them makes the
+resumed radii equal to the uninterrupted ones to the bit. Only the newest Jacobians can be
+needed, so the chunk that held the previous ones is rewritten without them (about 100 kB
+each); a stop between the two writes leaves both, which is harmless.
+
+:func:`gains_json` and :func:`report_markdown` turn the result into ``gains.json``
+(:mod:`pm_mujoco.gains_file`) and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
+from .gains_file import GAIN_UNITS, gains_document
+from .params import MuscleParams
+from .tuning import (
+    CORNER_RMS_FLOOR_MM,
+    CORNER_SPREAD_LIMIT,
+    COST_SCALES,
+    OPERATING_POINTS_M,
+    RADIUS_LIMITS,
+    TuningResult,
+    tune,
+)
+
+__all__ = [
+    "TUNING_SETUPS",
+    "TuningCheckpoint",
+    "TuningSetup",
+    "controller_factory",
+    "gains_json",
+    "report_markdown",
+    "run_tuning",
+    "tuning_config",
+]
+
+
+@dataclass(frozen=True)
+class TuningSetup:
+    """The documented start of one controller's tuning.
+
+    Attributes
+    ----------
+    start : dict
+        Starting gains of the search (their order is the search's coordinate order).
+    fixed : dict
+        Gains held constant.
+    max_evaluations : int
+        Nelder-Mead budget per radius limit used for the shipped gains.
+    max_verifications : int
+        Candidates verified per radius limit.
+    """
+
+    start: dict[str, float]
+    fixed: dict[str, float]
+    max_evaluations: int = 100
+    max_verifications: int = 10
+
+
+#: The starts of docs/design.md section 10. NDOBC: an earlier 100 Hz hand design, ``c1`` held
+#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). PID: a slow, stable PID.
+TUNING_SETUPS: dict[str, TuningSetup] = {
+    "ndobc": TuningSetup(start={"K": 100.0, "Kp": 500.0, "c2": 60.0}, fixed={"c1": 10.0}),
+    "pid": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
+}
+
+
+def controller_factory(kind: str, model: MuscleParams, control_rate_hz: float) -> Callable[[dict], object]:
+    """``factory(gains) -> Controller`` for :func:`~pm_mujoco.tuning.tune`: ``kind`` on ``model`` at the rate."""
+    from controllers import NDOBC, PID
+
+    dt = 1.0 / control_rate_hz
+    if kind == "ndobc":
+        return lambda gains: NDOBC(model, dt_s=dt, **gains)
+    if kind == "pid":
+        return lambda gains: PID(dt_s=dt, model=model, **gains)
+    raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+
+
+def tuning_config(
+    kind: str, model_name: str, model: MuscleParams, control_rate_hz: float, max_evaluations: int
+) -> dict:
+    """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume."""
+    import mujoco
+    import scipy
+
+    setup = TUNING_SETUPS[kind]
+    return {
+        "tune": {
+            "controller": kind,
+            "model": model_name,
+            "muscle": dataclasses.asdict(model),
+            "control_rate_hz": float(control_rate_hz),
+            "max_evaluations": int(max_evaluations),
+            "max_verifications": setup.max_verifications,
+            "start": dict(setup.start),
+            "fixed": dict(setup.fixed),
+            "radius_limits": list(RADIUS_LIMITS),
+            "operating_points_m": list(OPERATING_POINTS_M),
+            "cost_scales": list(COST_SCALES),
+            "corner_spread_limit": CORNER_SPREAD_LIMIT,
+            "corner_rms_floor_mm": CORNER_RMS_FLOOR_MM,
+        },
+        "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
+    }
+
+
+class TuningCheckpoint:
+    """The ``memo`` of :func:`~pm_mujoco.tuning.tune` backed by a checkpoint folder.
+
+    Computation ``i`` of the search (a radius, a cost or a verification) is chunk ``i``. On
+    a resume the stored chunks answer the computations in order; the first one missing is
+    computed and saved, and so on.
+
+    Parameters
+    ----------
+    directory : str or Path
+    config : dict
+        :func:`tuning_config`.
+    max_evaluations : int
+        Bounds the number of chunks: at most one radius and one cost per distinct candidate
+        and ``max_verifications`` verifications per radius limit.
+    resume : bool
+        Keep the chunks in ``directory`` (of the same ``config``) instead of starting over.
+
+    Attributes
+    ----------
+    done : int
+        Computations answered so far (loaded or computed, all on disk).
+    loaded, computed : collections.Counter
+        By kind (``"radius"``, ``"cost"``, ``"verify"``): answered from disk, computed now.
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        config: dict,
+        *,
+        max_evaluations: int,
+        resume: bool = False,
+    ) -> None:
+        tune_cfg = config["tune"]
+        limits = len(tune_cfg["radius_limits"])
+        n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * limits
+        self.checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
+        self._stored = self.checkpoint.load_finished() if resume else {}
+        # The chunk holding the newest Jacobians (the others are dropped as newer ones arrive).
+        with_jacobian = [i for i, payload in self._stored.items() if "jacobian" in payload]
+        self._chord_index = max(with_jacobian, default=None)
+        self.done = 0
+        self.loaded: Counter = Counter()
+        self.computed: Counter = Counter()
+
+    @property
+    def directory(self) -> Path:
+        return self.checkpoint.directory
+
+    def __call__(self, what: str, key: tuple[float, ...], compute: Callable[[], dict]) -> dict:
+        index = self.done
+        stored = self._stored.pop(index, None)
+        if stored is not None:
+            same = stored.get("what") == what and np.atleast_1d(stored.get("key")).tolist() == [float(k) for k in key]
+            if not same:
+                raise CheckpointError(
+                    f"Parameter `resume`: chunk {index} in {str(self.directory)!r} holds the {stored.get('what')} "
+                    f"of another candidate than the search asks for now (the checkpoint is of another run)",
+                    self.directory,
+                )
+            self.done += 1
+            self.loaded[what] += 1
+            return stored
+        payload = compute()
+        self.checkpoint.save(index, {"what": what, "key": np.asarray(key, dtype=float), **payload})
+        if "jacobian" in payload:
+            self._drop_older_jacobian(index)
+        self.done += 1
+        self.computed[what] += 1
+        return payload
+
+    def _drop_older_jacobian(self, index: int) -> None:
+        """Only the newest Jacobians can start a search: rewrite the chunk that held the previous ones without."""
+        previous, self._chord_index = self._chord_index, index
+        if previous is None:
+            return
+        payload = self.checkpoint.load(previous)
+        if payload is not None and "jacobian" in payload:
+            del payload["jacobian"]
+            self.checkpoint.save(previous, payload)
+
+    def describe(self) -> str:
+        """``"12 radii, 11 costs, 1 verification"`` of everything on disk."""
+        total = self.loaded + self.computed
+        words = (("radius", "radius", "radii"), ("cost", "cost", "costs"), ("verify", "verification", "verifications"))
+        return ", ".join(f"{total[k]} {one if total[k] == 1 else many}" for k, one, many in words)
+
+
+def run_tuning(
+    kind: str,
+    *,
+    model_name: str = "C",
+    model: MuscleParams | None = None,
+    control_rate_hz: float = 100.0,
+    max_evaluations: int | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+    log: Callable[[str], None] | None = None,
+    progress: bool = False,
+) -> tuple[TuningResult, TuningCheckpoint | None]:
+    """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.tuning.tune` from its documented start.
+
+    Parameters
+    ----------
+    kind : {"ndobc", "pid"}
+    model_name : str
+        The model's name, for the files (``"C"``, ``"C1"``, ``"C2"``).
+    model : MuscleParams, optional
+        The controller's model and the centre of the corners (default set C).
+    control_rate_hz : float
+        Control rate [Hz] (> 0).
+    max_evaluations : int, optional
+        Nelder-Mead budget per radius limit (default that of :data:`TUNING_SETUPS`, 100).
+    out : str or Path, optional
+        Checkpoint folder (see the module docstring); ``None``: nothing is saved.
+    resume : bool
+        Continue the tuning checkpointed in ``out``.
+    stop : StopOnSignals, optional
+        Polled between computations and after every control period of a rollout; once set,
+        :class:`~pm_mujoco.checkpoint.Interrupted` is raised (``kept``: the chunks on disk).
+    log : callable, optional
+        One line per evaluation and verification (:func:`~pm_mujoco.tuning.tune`'s ``log``).
+    progress : bool
+        A tqdm counter of the computations on stderr.
+
+    Returns
+    -------
+    result : TuningResult
+    checkpoint : TuningCheckpoint or None
+        What was loaded and computed (``None`` without ``out``).
+
+    Raises
+    ------
+    ValueError
+        Unknown controller, bad rate or budget.
+    CheckpointError
+        ``resume`` without a checkpoint in ``out`` or with one of another configuration.
+    Interrupted
+        On a stop request; its ``kept`` is the number of computations on disk and its
+        ``detail`` says which (``"12 radii, 11 costs, 1 verification"``).
+    RuntimeError
+        No candidate passed the verification.
+    """
+    from tqdm import tqdm
+
+    from .params import check_range, muscle_set
+
+    if kind not in TUNING_SETUPS:
+        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    model = muscle_set("C") if model is None else model
+    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    setup = TUNING_SETUPS[kind]
+    budget = setup.max_evaluations if max_evaluations is None else max_evaluations
+    if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:
+        raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
+    if resume and out is None:
+        raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
+
+    bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
+    memo: TuningCheckpoint | None = None
+
+    def check_stop() -> None:
+        if stop is not None and stop.requested:
+            kept = 0 if memo is None else memo.done
+            exc = Interrupted(stop.signum, kept=kept, total=kept, directory=None if memo is None else memo.directory)
+            exc.detail = "nothing saved" if memo is None else memo.describe()
+            raise exc
+
+    def on_period(amount: int = 1) -> None:
+        check_stop()
+
+    if out is not None:
+        config = tuning_config(kind, model_name, model, rate, budget)
+        memo = TuningCheckpoint(out, config, max_evaluations=budget, resume=resume)
+
+    def recall(what, key, compute):
+        check_stop()
+        payload = compute() if memo is None else memo(what, key, compute)
+        bar.set_postfix_str(f"{what}", refresh=False)
+        bar.update(1)
+        return payload
+
+    try:
+        result = tune(
+            controller_factory(kind, model, rate),
+            setup.start,
+            fixed=setup.fixed,
+            max_evaluations=budget,
+            max_verifications=setup.max_verifications,
+            model=model,
+            control_rate_hz=rate,
+            memo=recall,
+            progress=on_period,
+            log=log,
+        )
+    finally:
+        bar.close()
+    return result, memo
+
+
+def gains_json(
+    result: TuningResult, kind: str, *, model_name: str, model: MuscleParams, control_rate_hz: float
+) -> dict:
+    """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.gains_file.gains_document`)."""
+    setup = TUNING_SETUPS[kind]
+    return gains_document(
+        kind,
+        result.gains,
+        control_rate_hz=control_rate_hz,
+        model_name=model_name,
+        model=model,
+        extra={
+            "radius_limit": result.radius_limit,
+            "tuning": {
+                "worst_corner_radius": result.worst_radius,
+                "worst_cost_rms_mm": result.cost_mm,
+                "evaluations": result.evaluations,
+                "rejected_candidates": result.rejected,
+                "sine_corner_median_rms_mm": result.corner_median_rms_mm,
+                "sine_corner_worst_rms_mm": result.corner_worst_rms_mm,
+                "step_corner_median_rms_mm": result.step_corner_median_rms_mm,
+                "step_corner_worst_rms_mm": result.step_corner_worst_rms_mm,
+                "start": dict(setup.start),
+                "fixed": dict(setup.fixed),
+                "procedure": "pm_mujoco.tuning (docs/design.md, section 10)",
+            },
+        },
+    )
+
+
+def _mm(value: float) -> str:
+    return "diverged" if not math.isfinite(value) else f"{value:.4g}"
+
+
+def report_markdown(
+    result: TuningResult, kind: str, *, model_name: str, control_rate_hz: float, max_evaluations: int
+) -> str:
+    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
+    units = GAIN_UNITS[kind]
+    label = {"ndobc": "NDOBC", "pid": "PID"}[kind]
+    fixed = TUNING_SETUPS[kind].fixed
+    lines = [
+        f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
+        "",
+        "Procedure: `pm_mujoco.tuning` (docs/design.md, section 10): spectral radius below the radius limit "
+        "on all 64 corners of the +-10 % box of the model's coefficients (at 2, 15 and 30 mm), then the "
+        "lowest worst sine RMS over the model and the model x0.9 and x1.1 (Nelder-Mead on log-gains, "
+        f"at most {max_evaluations} evaluations per limit), then rollouts with friction on all 64 corners, "
+        f"sine and 15 mm step: no safety stop and, per reference, worst corner RMS <= {CORNER_SPREAD_LIMIT:g} x "
+        f"median + {CORNER_RMS_FLOOR_MM:g} mm. Radius limits tried in turn: "
+        + ", ".join(f"{v:.2f}" for v in RADIUS_LIMITS)
+        + ".",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| radius limit used | {result.radius_limit:.2f} |",
+        f"| worst corner spectral radius | {result.worst_radius:.4f} |",
+        f"| worst sine RMS over the cost's 3 plants | {result.cost_mm:.5f} mm |",
+        f"| distinct candidates evaluated | {result.evaluations} |",
+        f"| distinct candidates rejected by the verification | {result.rejected} |",
+        "",
+        "## Gains",
+        "",
+        "| gain | value | unit |",
+        "|---|---|---|",
+    ]
+    for name, unit in units.items():
+        note = " (held fixed)" if name in fixed else ""
+        lines.append(f"| `{name}` | {result.gains[name]:.6g}{note} | {unit} |")
+    sine = {r[1]: r[3] for r in result.runs if r[0] == "sine"}
+    step = {r[1]: r[3] for r in result.runs if r[0] == "step"}
+    lines += [
+        "",
+        "## Verification: 64 corners, with friction",
+        "",
+        "RMS tracking error over t >= 1 s [mm], 10 s runs; corner labels give the sign of each coefficient's "
+        "10 % change.",
+        "",
+        "| corner | sine RMS [mm] | step RMS [mm] |",
+        "|---|---|---|",
+    ]
+    for corner in sine:
+        lines.append(f"| {corner} | {_mm(sine[corner])} | {_mm(step.get(corner, math.nan))} |")
+    lines += [
+        f"| **median** | {_mm(result.corner_median_rms_mm)} | {_mm(result.step_corner_median_rms_mm)} |",
+        f"| **worst** | {_mm(result.corner_worst_rms_mm)} | {_mm(result.step_corner_worst_rms_mm)} |",
+        "",
+    ]
+    return "\n".join(lines)
