@@ -121,7 +121,10 @@ def test_json_parses_with_the_documented_fields(job):
     assert settings["control_rate_hz"] == 100.0 and settings["timestep_s"] == 1e-3
     assert settings["integrator"] == "RK4" and settings["controller_model"] == "C"
     assert settings["coulomb_friction_n"] == 2.0 and settings["viscous_friction_ns_per_m"] == 5.0
-    assert {"rollouts", "stability", "figures", "total"} <= set(settings["timing_s"])
+    assert "timing_s" not in settings  # wall-clock times are kept apart, in timing.json
+    timing = json.loads((summary.out_dir / "timing.json").read_text())
+    assert {"rollouts", "stability", "figures", "total", "groups"} <= set(timing)
+    assert sorted(i for g in timing["groups"] for i in g["scenarios"]) == sorted(r["scenario"] for r in data["rows"])
     for row in data["rows"]:
         assert list(row) == list(ROW_FIELDS), row["scenario"]
         assert row["controller_model"] == "C"
@@ -184,8 +187,7 @@ def test_report_numbers_equal_the_json(job):
             and f"{r['rate_hz']:g}" == cells["rate [Hz]"]
         ]
         assert match and all(_matches(cells["spectral radius"], r["spectral_radius"]) for r in match)
-    total = _json(summary)["settings"]["timing_s"]["total"]
-    assert f"in {total:.3g} s wall-clock" in report
+    assert "[timing.json](timing.json)" in report and "wall-clock" in report
     # every figure is linked
     for name in FIGURES:
         assert f"figures/{name}.png" in report and f"figures/{name}.svg" in report

@@ -1,10 +1,21 @@
-"""``pm-mujoco reproduce``: the seed's Section 5, headless (see :mod:`pm_mujoco.reproduce`)."""
+"""``pm-mujoco reproduce``: the seed's Section 5, headless (see :mod:`pm_mujoco.reproduce`).
+
+Each finished group of scenarios is saved in ``--out/checkpoint`` at once. Ctrl-C (SIGINT) or
+SIGTERM stops within a control period, keeps the finished groups and prints how to resume;
+``--resume`` continues in the same ``--out`` and writes the same files as an uninterrupted
+job, except ``timing.json`` (wall-clock times). Exit codes: 0 success, 2 bad arguments (or a
+``--resume`` that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
+"""
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
+
+from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from . import resume_mismatch
 
 __all__ = ["add_parser", "run"]
 
@@ -27,7 +38,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--duration",
         type=float,
-        default=10.0,
+        default=None,
         metavar="S",
         help="simulated time of every run [s], >= 1.1 (default: 10)",
     )
@@ -38,14 +49,58 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="figure formats, comma-separated, of png, svg, pdf (default: png,svg)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.add_argument("--no-figures", action="store_true", help="write the tables and REPORT.md only (quicker)")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help=(
+            "continue the interrupted job in --out: the finished groups of scenarios in --out/checkpoint are "
+            "loaded, the others run (--duration defaults to the interrupted job's and must match it)"
+        ),
+    )
     parser.set_defaults(run=run)
     return parser
 
 
+def _duration(args: argparse.Namespace) -> float:
+    """``--duration``; with ``--resume`` and no ``--duration``, that of the interrupted job."""
+    if args.duration is not None or not args.resume:
+        return 10.0 if args.duration is None else args.duration
+    from pm_mujoco.reproduce import CHECKPOINT_DIR
+
+    try:
+        manifest = read_manifest(args.out / CHECKPOINT_DIR)
+    except CheckpointError as exc:
+        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
+    stored = manifest.get("config", {}).get("reproduce", {}) if manifest.get("kind") == "reproduce" else {}
+    if "duration_s" not in stored:
+        raise ValueError(f"--resume: {str(args.out)!r} holds no reproduce checkpoint")
+    return float(stored["duration_s"])
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the job; print the report's path. Bad values raise ValueError (exit 2 in the CLI)."""
-    from pm_mujoco.reproduce import reproduce
+    from pm_mujoco.reproduce import CHECKPOINT_DIR, reproduce
 
-    summary = reproduce(args.out, args.duration, formats=args.formats, quiet=args.quiet)
+    duration = _duration(args)
+    with StopOnSignals() as stop:
+        try:
+            summary = reproduce(
+                args.out,
+                duration,
+                formats=args.formats,
+                quiet=args.quiet,
+                resume=args.resume,
+                stop=stop,
+                figures=not args.no_figures,
+            )
+        except Interrupted as exc:
+            command = shlex.join(["pm-mujoco", "reproduce", "--out", str(args.out), "--resume"])
+            sys.stderr.write(f"pm-mujoco reproduce: {exc}; resume with: {command}\n")
+            sys.stderr.flush()
+            return exc.exit_code
+        except CheckpointError as exc:
+            flags = {"reproduce.duration_s": "--duration"}
+            raise ValueError(resume_mismatch(exc, args.out / CHECKPOINT_DIR, "reproduce job", flags)) from None
     sys.stdout.write(f"{summary.report}\n")
     return 0

@@ -20,6 +20,14 @@ records every run with the true lumped disturbance, computes the metrics of
     metrics.csv          the same rows (CSV; gains as a JSON string)
     metrics.json         {"settings": {...}, "fields": {...}, "rows": [...]}
     figures/<name>.png   each figure of FIGURES, in every requested format (png, svg, pdf)
+    timing.json          every wall-clock time of the job (the one file that depends on them)
+    checkpoint/          manifest.json and chunks/: the runs, one chunk per group of scenarios
+
+The scenarios run in groups that share a batch (controller, preset, rate); each finished group
+is saved at once in ``checkpoint/`` (:mod:`pm_mujoco.checkpoint`). A job stopped by a signal
+(:class:`~pm_mujoco.checkpoint.StopOnSignals`) keeps the finished groups, and
+``reproduce(..., resume=True)`` runs only the others: every file but ``timing.json`` is then
+byte for byte that of an uninterrupted job.
 
 The JSON row fields are documented in :mod:`pm_mujoco.reproduce.running` (and in
 ``metrics.json`` itself, as ``"fields"``). The modules: ``scenarios`` (what is run),
@@ -29,6 +37,7 @@ The JSON row fields are documented in :mod:`pm_mujoco.reproduce.running` (and in
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import sys
@@ -44,6 +53,7 @@ import numpy as np
 
 import controllers.presets as presets
 
+from ..checkpoint import StopOnSignals, atomic_write_bytes
 from ..commands import prepare_out
 from ..params import PlantConfig, muscle_set
 from ..rollout import Trajectory
@@ -63,6 +73,7 @@ from .scenarios import (
 from .tables import TABLE_COLUMNS, headline_markdown, public_rows, write_tables
 
 __all__ = [
+    "CHECKPOINT_DIR",
     "FIGURES",
     "METRIC_FIELDS",
     "ROW_FIELDS",
@@ -72,6 +83,10 @@ __all__ = [
     "reproduce",
     "scenarios",
 ]
+
+
+#: The checkpoint folder inside ``out_dir``: ``manifest.json`` and one chunk per group of scenarios.
+CHECKPOINT_DIR = "checkpoint"
 
 
 @dataclass
@@ -93,6 +108,8 @@ class ReproduceSummary:
         The JSON ``settings`` object.
     elapsed_s : float
         Wall-clock time of the whole job [s].
+    timing : dict
+        What ``timing.json`` holds: every wall-clock time of the job [s].
     trajectories : dict of str to Trajectory
         Every run, keyed by :attr:`~pm_mujoco.reproduce.scenarios.Scenario.id`.
     """
@@ -107,12 +124,13 @@ class ReproduceSummary:
     settings: dict
     elapsed_s: float
     trajectories: dict[str, Trajectory] = field(repr=False, default_factory=dict)
+    timing: dict = field(default_factory=dict)
 
     @property
     def files(self) -> list[Path]:
         """Every file written."""
         figs = [p for paths in self.figures.values() for p in paths]
-        return [self.report, self.table_md, self.table_csv, self.table_json, *figs]
+        return [self.report, self.table_md, self.table_csv, self.table_json, self.out_dir / "timing.json", *figs]
 
 
 def reproduce(
@@ -123,6 +141,9 @@ def reproduce(
     quiet: bool = False,
     stream: TextIO | None = None,
     base_config: PlantConfig | None = None,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+    figures: bool = True,
 ) -> ReproduceSummary:
     """Run every scenario, write the figures, tables and ``REPORT.md`` into ``out_dir``.
 
@@ -141,6 +162,14 @@ def reproduce(
     base_config : PlantConfig, optional
         Plant settings other than the muscle set (friction, limits, physics step, ...);
         default ``PlantConfig()``. Its ``muscle`` is replaced by each scenario's set.
+    resume : bool
+        Continue an interrupted job in ``out_dir``: the finished groups of scenarios in
+        ``out_dir/checkpoint`` are loaded, the others run (see the module docstring).
+    stop : StopOnSignals, optional
+        Polled after every control period and between figures; once set,
+        :class:`~pm_mujoco.checkpoint.Interrupted` is raised (finished groups stay on disk).
+    figures : bool
+        Draw the figures (default); ``False`` writes the tables and the report only.
 
     Returns
     -------
@@ -161,26 +190,37 @@ def reproduce(
     stream = None if quiet else (stream if stream is not None else sys.stderr)
 
     progress(stream, f"pm-mujoco reproduce: {len(scenarios())} scenarios, {duration:g} s each -> {out}")
-    rows, trajs, timing = run_scenarios(duration, base, stream)
+    checkpoint = out / CHECKPOINT_DIR
+    rows, trajs, timing = run_scenarios(duration, base, stream, checkpoint=checkpoint, resume=resume, stop=stop)
     t_roll, t_stab = timing["rollouts"], timing["stability"]
-    t0 = time.perf_counter()
-    figures = write_figures(rows, trajs, fig_dir, fmts, duration, stream)
-    t_fig = time.perf_counter() - t0
+    n_groups = len(timing["groups"])
 
-    settings = _settings(base, duration, fmts)
-    settings["timing_s"] = {
+    def check_stop() -> None:  # between figures: the runs are all on disk
+        if stop is not None:
+            stop.check(kept=n_groups, total=n_groups, directory=checkpoint)
+
+    t0 = time.perf_counter()
+    drawn = write_figures(rows, trajs, fig_dir, fmts, duration, stream, before_each=check_stop) if figures else {}
+    t_fig = time.perf_counter() - t0
+    check_stop()
+
+    settings = _settings(base, duration, fmts if figures else ())
+    table_md, table_csv, table_json = write_tables(out, rows, settings)
+    report = out / "REPORT.md"
+    report.write_text(report_markdown(rows, settings, drawn, out))
+    elapsed = time.perf_counter() - t_job
+    timing_doc = {
+        "note": "wall-clock times [s] of this job; every other output file is independent of them",
+        "total": round(elapsed, 3),
         "rollouts": round(t_roll, 3),
         "stability": round(t_stab, 3),
         "figures": round(t_fig, 3),
-        "total": round(time.perf_counter() - t_job, 3),
+        "groups": timing["groups"],
     }
-    table_md, table_csv, table_json = write_tables(out, rows, settings)
-    report = out / "REPORT.md"
-    report.write_text(report_markdown(rows, settings, figures, out))
-    elapsed = time.perf_counter() - t_job
+    atomic_write_bytes(out / "timing.json", (json.dumps(timing_doc, indent=1) + "\n").encode())
     progress(
         stream,
-        f"done: {len(rows)} scenarios, {len(figures)} figures x {','.join(fmts)} in {elapsed:.1f} s "
+        f"done: {len(rows)} scenarios, {len(drawn)} figures x {','.join(fmts)} in {elapsed:.1f} s "
         f"(rollouts {t_roll:.1f} s, stability {t_stab:.1f} s, figures {t_fig:.1f} s) -> {report}",
     )
     return ReproduceSummary(
@@ -189,10 +229,11 @@ def reproduce(
         table_md=table_md,
         table_csv=table_csv,
         table_json=table_json,
-        figures=figures,
+        figures=drawn,
         rows=public_rows(rows),
         settings=settings,
         elapsed_s=elapsed,
+        timing=timing_doc,
         trajectories=trajs,
     )
 

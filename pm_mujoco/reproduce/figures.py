@@ -312,6 +312,7 @@ def write_figures(
     formats: Sequence[str],
     duration_s: float,
     stream: TextIO | None = None,
+    before_each: Callable[[], None] | None = None,
 ) -> dict[str, list[Path]]:
     """Draw every figure of :data:`FIGURES` and save it into ``fig_dir`` in every format.
 
@@ -327,6 +328,8 @@ def write_figures(
         Simulated time of the runs [s] (the time axes).
     stream : file-like, optional
         Progress, one line per figure.
+    before_each : callable, optional
+        Called before each figure (it may raise to stop, e.g. on a signal).
 
     Returns
     -------
@@ -336,6 +339,8 @@ def write_figures(
     out: dict[str, list[Path]] = {}
     with style():
         for i, (name, (make, title, args)) in enumerate(_MAKERS.items(), 1):
+            if before_each is not None:
+                before_each()
             t0 = time.perf_counter()
             fig = make(rows, trajectories, duration_s, title, *args)
             out[name] = [save_figure(fig, fig_dir / f"{name}.{f}") for f in formats]

@@ -33,8 +33,6 @@ JSON row fields
     analysis found no unsaturated fixed point.
 ``saturated_samples``, ``samples``
     Control samples whose command hit the pressure limits; samples recorded.
-``wall_time_s``
-    Wall-clock time of the rollout [s].
 ``rms_mm`` ... ``t_start_s``
     Every field of :meth:`pm_mujoco.metrics.TrackingMetrics.to_dict` (definitions there);
     all ``null`` for a diverged run (a truncated run has no meaningful metrics).
@@ -50,14 +48,17 @@ with ``_`` are dropped before writing.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
-from ..batch import run_closed_loop_batch
+from ..batch import _CHANNELS, run_closed_loop_batch
+from ..checkpoint import Checkpoint, StopOnSignals, run_chunks
 from ..metrics import TrackingMetrics
 from ..params import PlantConfig, check_range, muscle_set
 from ..rollout import Trajectory
@@ -80,9 +81,12 @@ __all__ = [
     "SpectralRadii",
     "check_base_config",
     "check_duration",
+    "checkpoint_config",
     "find_row",
     "progress",
+    "run_group",
     "run_scenarios",
+    "scenario_groups",
     "scenario_row",
 ]
 
@@ -108,7 +112,6 @@ ROW_FIELDS: dict[str, str] = {
     "(< 1 stable; Coulomb friction left out); null if no unsaturated fixed point",
     "saturated_samples": "control samples whose command hit the pressure limits",
     "samples": "samples recorded",
-    "wall_time_s": "wall-clock time of the rollout [s]",
     "rms_mm": "RMS error over t >= t_start_s [mm] (null if diverged)",
     "max_abs_mm": "max |error| over the window [mm] (null if diverged)",
     "final_error_mm": "signed error at the last sample [mm] (null if diverged)",
@@ -187,36 +190,93 @@ class SpectralRadii:
         return res.spectral_radius if math.isfinite(res.spectral_radius) else None
 
 
-def _rollouts(scs: Sequence[Scenario], base: PlantConfig, duration_s: float) -> dict[str, tuple]:
-    """Every scenario's run, batched: one batch per controller, preset and rate, with the plants
-    and references of its scenarios as lanes (each lane equals the scalar run bit for bit).
-
-    Returns ``{scenario id: (trajectory, controller flags, wall-clock time [s])}``; a
-    scenario's time is its batch's time divided by the batch's lanes.
-    """
+def scenario_groups(scs: Sequence[Scenario]) -> list[list[Scenario]]:
+    """The scenarios that share a batch: one group per controller, preset and rate, in run order."""
     groups: dict[tuple, list[Scenario]] = {}
     for sc in scs:
         groups.setdefault((sc.controller, sc.preset, sc.rate_hz), []).append(sc)
-    out = {}
-    for members in groups.values():
-        configs = [scenario_plant(sc, base) for sc in members]
-        t0 = time.perf_counter()
-        result = run_closed_loop_batch(
-            make_scenario_controller(members[0], configs[0]),
-            [REFERENCES[sc.reference] for sc in members],
-            configs,
-            control_rate_hz=members[0].rate_hz,
-            duration_s=duration_s,
-            record_true_disturbance=True,
-            controller_model=muscle_set(CONTROLLER_MODEL),
+    return list(groups.values())
+
+
+def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict:
+    """One group of :func:`scenario_groups`: its batch (the plants and references of its scenarios
+    as lanes, each equal to the scalar run bit for bit) and the spectral radius of each scenario.
+
+    ``task`` holds ``"scenarios"``, ``"base"`` (PlantConfig) and ``"duration_s"``; ``report`` is
+    called after every control period. Returns a checkpoint chunk
+    (:class:`~pm_mujoco.checkpoint.Checkpoint`): per lane ``i``, ``lanes/<i>/`` with every
+    recorded channel, the divergence, the metadata and flags as JSON, and the radius; and the
+    wall-clock times ``rollout_s`` (of the batch) and ``stability_s``, kept apart from the results.
+    """
+    members, base = task["scenarios"], task["base"]
+    configs = [scenario_plant(sc, base) for sc in members]
+    t0 = time.perf_counter()
+    result = run_closed_loop_batch(
+        make_scenario_controller(members[0], configs[0]),
+        [REFERENCES[sc.reference] for sc in members],
+        configs,
+        control_rate_hz=members[0].rate_hz,
+        duration_s=task["duration_s"],
+        record_true_disturbance=True,
+        controller_model=muscle_set(CONTROLLER_MODEL),
+        progress=report,
+    )
+    rollout_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    radii = SpectralRadii()
+    lanes = {}
+    for i, (sc, config) in enumerate(zip(members, configs, strict=True)):
+        traj = result.trajectory(i)
+        rho = radii(sc, config)
+        lane = {"t_s": traj.t_s, **{name: getattr(traj, name) for name in _CHANNELS}}
+        lane.update(
+            diverged=bool(traj.diverged),
+            divergence="" if traj.divergence is None else str(traj.divergence),
+            has_divergence=traj.divergence is not None,
+            divergence_time_s=float(traj.divergence_time_s),
+            meta=json.dumps(traj.meta, sort_keys=True),
+            spectral_radius=math.nan if rho is None else float(rho),
+            has_spectral_radius=rho is not None,
         )
-        wall = (time.perf_counter() - t0) / len(members)
-        for i, sc in enumerate(members):
-            out[sc.id] = (result.trajectory(i), result.meta[i]["flags"], wall)
-    return out
+        lanes[str(i)] = lane
+    return {"lanes": lanes, "rollout_s": rollout_s, "stability_s": time.perf_counter() - t0}
 
 
-def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict, wall_s: float) -> dict:
+def _lane_run(sc: Scenario, lane: dict) -> tuple[Trajectory, float | None, dict]:
+    """The trajectory, radius and controller flags of one lane of a :func:`run_group` chunk."""
+    meta = json.loads(lane["meta"])
+    traj = Trajectory(
+        t_s=np.asarray(lane["t_s"]),
+        **{name: np.asarray(lane[name]) for name in _CHANNELS},
+        reference=REFERENCES[sc.reference],
+        diverged=bool(lane["diverged"]),
+        divergence=str(lane["divergence"]) if lane["has_divergence"] else None,
+        divergence_time_s=float(lane["divergence_time_s"]),
+        meta=meta,
+    )
+    rho = float(lane["spectral_radius"]) if lane["has_spectral_radius"] else None
+    return traj, rho, meta.get("flags", {})
+
+
+def checkpoint_config(scs: Sequence[Scenario], duration_s: float, base: PlantConfig) -> dict:
+    """What the runs depend on, as JSON: what a checkpoint must match to resume."""
+    import mujoco
+
+    import controllers.presets as presets
+
+    return {
+        "reproduce": {
+            "duration_s": float(duration_s),
+            "base_config": dataclasses.asdict(base),
+            "scenarios": [sc.id for sc in scs],
+            "ndobc_presets": {k: dict(v) for k, v in presets.NDOBC_PRESETS.items()},
+            "pid_gains": dict(presets.PID_GAINS),
+        },
+        "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__},
+    }
+
+
+def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict) -> dict:
     """The row of one run (fields: the module docstring), with ``"_metrics"``."""
     row = {
         "scenario": sc.id,
@@ -235,7 +295,6 @@ def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict,
         "spectral_radius": rho,
         "saturated_samples": int(flags.get("saturated", 0)),
         "samples": len(traj.t_s),
-        "wall_time_s": round(wall_s, 4),
     }
     if traj.diverged:
         row.update({name: None for name in METRIC_FIELDS})
@@ -265,9 +324,18 @@ def _progress_line(i: int, n: int, sc: Scenario, row: dict, wall_s: float) -> st
 
 
 def run_scenarios(
-    duration_s: float = 10.0, base_config: PlantConfig | None = None, stream: TextIO | None = None
-) -> tuple[list[dict], dict[str, Trajectory], dict[str, float]]:
-    """Run every scenario of :func:`~pm_mujoco.reproduce.scenarios.scenarios`, in order; write no file.
+    duration_s: float = 10.0,
+    base_config: PlantConfig | None = None,
+    stream: TextIO | None = None,
+    *,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+) -> tuple[list[dict], dict[str, Trajectory], dict]:
+    """Run every scenario of :func:`~pm_mujoco.reproduce.scenarios.scenarios`, in order; write no result file.
+
+    The scenarios run in groups (:func:`scenario_groups`, one batch each); each group is one
+    task of :func:`~pm_mujoco.checkpoint.run_chunks`.
 
     Parameters
     ----------
@@ -278,6 +346,15 @@ def run_scenarios(
         default ``PlantConfig()``. Its ``muscle`` is replaced by each scenario's set.
     stream : file-like or None
         Where the progress goes, one line per scenario (default: nowhere), e.g. ``sys.stderr``.
+    checkpoint : str or Path, optional
+        A folder where each finished group is saved at once (:mod:`pm_mujoco.checkpoint`,
+        kind ``"reproduce"``).
+    resume : bool
+        Load the finished groups in ``checkpoint`` (of the same :func:`checkpoint_config`) and
+        run only the others; the rows and trajectories equal an uninterrupted run's.
+    stop : StopOnSignals, optional
+        Polled after every control period; once set, the group in progress is abandoned and
+        :class:`~pm_mujoco.checkpoint.Interrupted` is raised.
 
     Returns
     -------
@@ -285,28 +362,54 @@ def run_scenarios(
         One row per scenario, in run order (fields: the module docstring; with ``"_metrics"``).
     trajectories : dict of str to Trajectory
         Every run, keyed by :attr:`Scenario.id`.
-    timing : dict of str to float
-        Wall-clock time of the ``"rollouts"`` and of the ``"stability"`` analysis [s].
+    timing : dict
+        Wall-clock times [s]: ``"rollouts"``, ``"stability"`` (sums over the groups) and
+        ``"groups"``, per group ``{"scenarios": [ids], "rollout_s", "stability_s"}`` (a loaded
+        group keeps the times it was run with).
 
     Raises
     ------
     ValueError
         Naming the parameter: duration out of range, bad base_config.
+    CheckpointError
+        ``resume`` without a checkpoint, or with one of another configuration.
+    Interrupted
+        On a stop request; the finished groups are on disk.
     """
     duration = check_duration(duration_s)
     base = check_base_config(base_config)
     scs = scenarios()
-    radii = SpectralRadii()
+    if resume and checkpoint is None:
+        raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
+    groups = scenario_groups(scs)
+    tasks = [{"scenarios": g, "base": base, "duration_s": duration} for g in groups]
+    ckpt = None
+    if checkpoint is not None:
+        config = checkpoint_config(scs, duration, base)
+        ckpt = Checkpoint.open(checkpoint, kind="reproduce", config=config, n_chunks=len(tasks), resume=resume)
+    payloads = run_chunks(run_group, tasks, checkpoint=ckpt, stop=stop)
+    lanes: dict[str, tuple] = {}
+    walls: dict[str, float] = {}
+    timing: dict = {"rollouts": 0.0, "stability": 0.0, "groups": []}
+    for group, payload in zip(groups, payloads, strict=True):
+        for i, sc in enumerate(group):
+            lanes[sc.id] = _lane_run(sc, payload["lanes"][str(i)])
+            walls[sc.id] = float(payload["rollout_s"]) / len(group)  # the batch's time per lane
+        timing["rollouts"] += float(payload["rollout_s"])
+        timing["stability"] += float(payload["stability_s"])
+        timing["groups"].append(
+            {
+                "scenarios": [sc.id for sc in group],
+                "rollout_s": round(float(payload["rollout_s"]), 4),
+                "stability_s": round(float(payload["stability_s"]), 4),
+            }
+        )
     rows: list[dict] = []
     trajectories: dict[str, Trajectory] = {}
-    runs = _rollouts(scs, base, duration)
-    t_roll = 0.0
     for i, sc in enumerate(scs, 1):
-        config = scenario_plant(sc, base)
-        traj, flags, wall = runs[sc.id]
-        t_roll += wall
-        row = scenario_row(sc, traj, radii(sc, config), flags, wall)
+        traj, rho, flags = lanes[sc.id]
+        row = scenario_row(sc, traj, rho, flags)
         rows.append(row)
         trajectories[sc.id] = traj
-        progress(stream, _progress_line(i, len(scs), sc, row, wall))
-    return rows, trajectories, {"rollouts": t_roll, "stability": radii.elapsed_s}
+        progress(stream, _progress_line(i, len(scs), sc, row, walls[sc.id]))
+    return rows, trajectories, timing
