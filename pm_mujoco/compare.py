@@ -55,6 +55,7 @@ __all__ = [
     "TASKS",
     "VERIFY_TOLERANCE_M",
     "Episode",
+    "checked_gains_files",
     "checkpoint_config",
     "format_table",
     "plot_episodes",
@@ -288,7 +289,7 @@ def run_comparison(
     if resume and checkpoint is None:
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
-    gains_files = _checked_gains_files(extra.get("gains_file"), controllers)
+    gains_files = checked_gains_files(extra.get("gains_file"), controllers)
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -372,7 +373,7 @@ def checkpoint_config(
         return repr(value)
 
     built = []
-    gains_files = _checked_gains_files(task_kwargs.get("gains_file"), controllers)
+    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers)
     for kind in controllers:
         c = _controller(kind, gains_files)
         built.append(
@@ -399,13 +400,18 @@ def checkpoint_config(
     }
 
 
-def _checked_gains_files(value, controllers: Sequence[str]) -> tuple:
+def checked_gains_files(value, controllers: Sequence[str], flag: str = "task keyword `gains_file`") -> tuple:
     """The gains files of the task keyword ``gains_file``, each serving a compared controller
-    at the suite's 100 Hz with the set-C model the comparison builds its controllers on."""
+    at the suite's 100 Hz with the set-C model the comparison builds its controllers on.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag``: a bad file, or one that serves no compared controller.
+    """
     from .gains_file import check_gains_match, load_gains_files
     from .params import muscle_set
 
-    flag = "task keyword `gains_file`"
     files = load_gains_files(value, flag=flag)
     for f in files:
         served = [kind for kind in controllers if kind in f.kinds()]

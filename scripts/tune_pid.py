@@ -1,29 +1,29 @@
 """Re-derive the PID gains (controllers/presets.py ``PID_GAINS``) by pm_mujoco.tuning's procedure.
 
-The same procedure as the NDOBC preset: stable (spectral radius < 0.95) on all 64 corners of
-the +-10 % coefficient box first, then the lowest worst-case sine RMS over C, C1, C2. The PID
-has the set-C gravity-holding pressure as a constant offset and uses the measured velocity for
-its derivative. Usage: ``python scripts/tune_pid.py`` (about 2.5 minutes on a 2-core machine).
+The same procedure as the NDOBC preset: stable (spectral radius below the limit) on all 64
+corners of the +-10 % coefficient box first, then the lowest worst-case sine RMS over C, C1,
+C2, then verified by rollouts. The PID has the set-C gravity-holding pressure as a constant
+offset and uses the measured velocity for its derivative. Usage:
+``python scripts/tune_pid.py [DIR]``; it runs the code of
+``pm-mujoco tune --controller pid --model C --out DIR`` (:func:`pm_mujoco.tuning_job.run_tuning`
+from the documented start ``kp = 1e6, ki = 1e8, kd = 2e4``). About 2.5 minutes on a 2-core machine.
 """
 
 from __future__ import annotations
 
 import sys
 
-from controllers import PID
-from pm_mujoco.tuning import tune
+from pm_mujoco.cli import main as cli_main
+from pm_mujoco.tuning_job import run_tuning
 
 
-def main() -> int:
-    def factory(g):
-        return PID(dt_s=0.01, **g)
-
-    # Start: a slow, stable PID (about 1/5 of the set-C-only tuning in docs/design.md, "Tuning procedure").
-    start = {"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}
-    result = tune(factory, start, max_evaluations=100, log=lambda s: print(s, flush=True))
+def main(argv: list[str]) -> int:
+    if argv:
+        return cli_main(["tune", "--controller", "pid", "--model", "C", "--out", argv[0], "--verbose"])
+    result, _ = run_tuning("pid", model_name="C", log=lambda s: print(s, flush=True))
     print("\n" + result.summary())
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

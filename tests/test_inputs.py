@@ -310,7 +310,46 @@ API_ROWS: dict[str, tuple[str, list]] = {
         [(lambda: _compare(checkpoint=None, resume=True), "None"), (lambda: _compare(resume=1), "1")],
     ),
     "stability-reference_m": ("reference_m", [(lambda: _stability(reference_m=0.05), "0.05")]),
+    "gains_file": (
+        "gains_file",
+        [
+            (lambda: _load_gains("/nonexistent/gains.json"), "no such file"),
+            (lambda: _suite_gains("/nonexistent/g.json"), "g.json"),
+        ],
+    ),
+    "tune-controller": (
+        "max_evaluations",
+        [
+            (lambda: _run_tuning("pid", max_evaluations=0), "0"),
+            (lambda: _run_tuning("pid", max_evaluations=2.5), "2.5"),
+        ],
+    ),
+    "reproduce-resume": ("resume", [(lambda: _run_scenarios(resume=True), "None")]),
 }
+
+
+def _load_gains(path):
+    from pm_mujoco.gains_file import load_gains
+
+    return load_gains(path)
+
+
+def _suite_gains(path):
+    from pm_mujoco import suite
+
+    return suite.load("sine", task_kwargs={"gains_file": path})
+
+
+def _run_tuning(kind, **kwargs):
+    from pm_mujoco.tuning_job import run_tuning
+
+    return run_tuning(kind, **kwargs)
+
+
+def _run_scenarios(**kwargs):
+    from pm_mujoco.reproduce.running import run_scenarios
+
+    return run_scenarios(1.1, **kwargs)
 
 
 @pytest.mark.parametrize("row", list(API_ROWS))
@@ -426,6 +465,25 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-sweep-workers": ("nthread", [["sweep", "--nthread", "0"]]),
     "cli-sweep-out": ("--out", [["sweep", "--monte-carlo", "0", "--out", "/proc/forbidden"]]),
     "cli-sweep-resume": ("--resume", [["sweep", "--resume", "--out", "no-sweep-here"], ["sweep", "--resume"]]),
+    "cli-reproduce-resume": ("--resume", [["reproduce", "--resume", "--out", "no-job-here"]]),
+    "cli-gains": (
+        "--gains",
+        [
+            ["rollout", "--gains", "missing.json"],
+            ["sweep", "--gains", "missing.json", "--monte-carlo", "0"],
+            ["compare", "--gains", "missing.json", "--duration", "0.5"],
+        ],
+    ),
+    "cli-tune-settings": (
+        "tune: error: --",
+        [
+            ["tune", "--out", "t"],
+            ["tune", "--controller", "pid", "--model", "C9", "--out", "t"],
+            ["tune", "--controller", "pid", "--rate", "-1", "--out", "t"],
+            ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
+        ],
+    ),
+    "cli-tune-resume": ("--resume", [["tune", "--resume", "--out", "no-tune-here"]]),
     "cli-bench-counts": ("--n", [["bench", "--n", "0"], ["bench", "--n", "-5"]]),
     "cli-bench-duration": ("--duration", [["bench", "--duration", "nan"], ["bench", "--duration", "inf"]]),
     "cli-bench-json": (

@@ -148,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             PLANTS,
             TASKS,
             VERIFY_TOLERANCE_M,
+            checked_gains_files,
             format_table,
             plot_episodes,
             run_comparison,
@@ -174,6 +175,8 @@ def run(args: argparse.Namespace) -> int:
     if gains_files is None and args.resume:  # those of the interrupted comparison
         gains_files = read_manifest(out).get("config", {}).get("compare", {}).get("task_kwargs", {}).get("gains_file")
     task_kwargs = {} if gains_files is None else {"gains_file": [str(p) for p in gains_files]}
+    if args.gains is not None:
+        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains")
     prepare_out(out)
 
     t0 = time.perf_counter()
