@@ -318,7 +318,7 @@ def tune(
             radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model))
         except ValueError:  # gain outside the controller's valid range
             return {"radius": math.inf}
-        return {"radius": radius, "jacobian": chord["jacobian"]}
+        return {"radius": radius, **({"jacobian": chord["jacobian"]} if "jacobian" in chord else {})}
 
     def radius_of(key) -> float:
         if key not in radii:

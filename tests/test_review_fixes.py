@@ -122,15 +122,15 @@ def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
 
     failed = set()
 
-    def rollouts(make, stop_at_divergence=False, references=()):
+    def rollouts(make, stop_at_divergence=False, references=(), **where):
         a = make().a
         ok = abs(a - 1.0) >= 0.0008
         if not ok:
             failed.add(a)
         return [("sine", "c", not ok, 0.01 if ok else math.nan), ("step", "c", not ok, 0.001 if ok else math.nan)]
 
-    monkeypatch.setattr(tuning, "corner_radii", lambda make, chord=None: [0.93 if make().a == 1.0 else 0.5])
-    monkeypatch.setattr(tuning, "scenario_cost", lambda make: abs(make().a - 1.0))
+    monkeypatch.setattr(tuning, "corner_radii", lambda make, chord=None, model=None: [0.93 if make().a == 1.0 else 0.5])
+    monkeypatch.setattr(tuning, "scenario_cost", lambda make, **where: abs(make().a - 1.0))
     monkeypatch.setattr(tuning, "corner_rollouts", rollouts)
     result = tuning.tune(
         lambda g: Fake(g["a"]), {"a": 1.0}, max_evaluations=6, max_verifications=6, radius_limits=(0.95, 0.90)
