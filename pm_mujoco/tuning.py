@@ -1,7 +1,8 @@
 """One gain-tuning procedure for every controller, so that comparisons are fair.
 
-Procedure (used by ``scripts/design_100hz_preset.py`` for NDOBC and ``scripts/tune_pid.py``
-for PID):
+Procedure (run by ``pm-mujoco tune``, :mod:`pm_mujoco.tuning_job`, and through it by
+``scripts/design_100hz_preset.py`` for NDOBC and ``scripts/tune_pid.py`` for PID; for set C,
+the model of the shipped gains, as written below, for another model about that model):
 
 1. **Stable on every corner first.** A candidate's sampled-data spectral radius
    (:func:`pm_mujoco.stability.sampled_data_stability`) is computed on all 64 corners of the
@@ -80,7 +81,7 @@ class TuningResult:
     ----------
     gains : dict
     cost_mm : float
-        Worst sine RMS over C, C1, C2 [mm].
+        Worst sine RMS over :func:`cost_plants` (C, C1, C2 for set C) [mm].
     worst_radius : float
         Worst corner spectral radius.
     radius_limit : float
@@ -114,7 +115,8 @@ class TuningResult:
     def summary(self) -> str:
         """A few lines for the terminal: the gains and every number the choice rests on."""
         return (
-            f"chosen: {self.gains}\n  worst sine RMS over C/C1/C2 {self.cost_mm:.5f} mm, worst corner radius "
+            f"chosen: {self.gains}\n  worst sine RMS over the model x1/x0.9/x1.1 (C/C1/C2 for set C) "
+            f"{self.cost_mm:.5f} mm, worst corner radius "
             f"{self.worst_radius:.4f} (limit {self.radius_limit:.2f}), {self.evaluations} evaluations, "
             f"{self.rejected} candidates rejected in verification\n  64-corner rollouts with friction: sine RMS median "
             f"{self.corner_median_rms_mm:.4f} mm, worst {self.corner_worst_rms_mm:.4f} mm; step RMS median "
