@@ -271,12 +271,14 @@ def run_tuning(
     """
     from tqdm import tqdm
 
-    from .params import check_range, muscle_set
+    from .params import PlantConfig, check_range, muscle_set
+    from .rollout import control_substeps
 
     if kind not in TUNING_SETUPS:
         raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
     model = muscle_set("C") if model is None else model
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    control_substeps(rate, PlantConfig().timestep_s)  # a whole number of physics steps per period
     setup = TUNING_SETUPS[kind]
     budget = setup.max_evaluations if max_evaluations is None else max_evaluations
     if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:

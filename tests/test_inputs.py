@@ -480,6 +480,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["tune", "--out", "t"],
             ["tune", "--controller", "pid", "--model", "C9", "--out", "t"],
             ["tune", "--controller", "pid", "--rate", "-1", "--out", "t"],
+            ["tune", "--controller", "pid", "--rate", "300", "--out", "t"],
             ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
         ],
     ),

@@ -139,7 +139,8 @@ def _report_interrupt(exc: Interrupted, out: Path) -> int:
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco tune``; returns the exit code."""
     from ..gains_file import write_gains
-    from ..params import check_range
+    from ..params import PlantConfig, check_range
+    from ..rollout import control_substeps
     from ..tuning_job import TUNING_SETUPS, gains_json, report_markdown, run_tuning
 
     settings = _settings(args)
@@ -149,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
     model_name, model = model_from_arg(settings["model"])
     try:
         rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
+        control_substeps(rate, PlantConfig().timestep_s)
     except ValueError as exc:
         raise ValueError(str(exc).replace("Parameter `control_rate_hz`", "--rate")) from None
     budget = settings["max_evaluations"]
