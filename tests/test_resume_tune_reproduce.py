@@ -226,3 +226,29 @@ def test_gains_files_are_checked_against_their_use(tmp_path, capsys):
     assert env.task.controller_gains("pid") is None
     with pytest.raises(ValueError, match="no such file"):
         suite.load("sine", task_kwargs={"gains_file": str(missing)})
+
+
+def test_sweep_and_compare_with_the_presets_gains_files_equal_the_presets(tmp_path, capsys):
+    from controllers.presets import NDOBC_PRESETS, PID_GAINS
+
+    files = [
+        str(_gains_file(tmp_path / "ndobc.json", "ndobc", NDOBC_PRESETS["100hz"])),
+        str(_gains_file(tmp_path / "pid.json", "pid", PID_GAINS)),
+    ]
+    sweep = ["sweep", "--controllers", "ndobc,pid", "--references", "step", "--monte-carlo", "2", "--coulomb", "2"]
+    sweep += ["--viscous", "5", "--duration", "0.5", "--t-start", "0.2", "--no-plots", "--no-progress"]
+    assert main([*sweep, "--out", str(tmp_path / "s0")]) == 0
+    assert (
+        main([*sweep, "--out", str(tmp_path / "s1"), "--gains", *[x for f in files for x in ("--gains", f)][1:]]) == 0
+    )
+    assert (tmp_path / "s1" / "runs.csv").read_bytes() == (tmp_path / "s0" / "runs.csv").read_bytes()
+    stored = json.loads((tmp_path / "s1" / "summary.json").read_text())["config"]["gains"]
+    assert stored == {"ndobc": NDOBC_PRESETS["100hz"], "pid": PID_GAINS}
+    compare = ["compare", "--controllers", "ndobc", "pid", "--tasks", "sine", "--plants", "C1", "--duration", "1"]
+    compare += ["--no-plot", "--quiet"]
+    assert main([*compare, "--out", str(tmp_path / "c0")]) == 0
+    assert main([*compare, "--out", str(tmp_path / "c1"), "--gains", *files]) == 0
+    assert (tmp_path / "c1" / "compare.csv").read_bytes() == (tmp_path / "c0" / "compare.csv").read_bytes()
+    # A file for a controller that is not compared is refused.
+    assert main(["compare", "--controllers", "ndobc", "--gains", files[1], "--out", str(tmp_path / "c2")]) == 2
+    assert "holds pid gains, and no such controller is compared" in capsys.readouterr().err
