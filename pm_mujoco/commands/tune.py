@@ -159,6 +159,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
     out: Path = args.out
     prepare_out(out)
+    if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
+        for name in ("gains.json", "report.md"):
+            (out / name).unlink(missing_ok=True)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     log = (lambda line: sys.stderr.write(line + "\n")) if args.verbose else None
 
