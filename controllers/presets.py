@@ -89,6 +89,7 @@ def make_controller(
     pressure_limits_pa: tuple[float, float] = (0.0, 6.0e5),
     gains: dict[str, float] | None = None,
     rig=None,
+    name: str | None = None,
 ) -> Controller:
     """Build a controller by name.
 
@@ -109,10 +110,12 @@ def make_controller(
         Output limits [Pa]; should equal the plant's supply limits.
     gains : dict, optional
         Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``; with the
-        ``rig`` preset also ``bandwidth_rad_s`` and ``valve_compensation``.
+        ``rig`` preset also the estimator's keys of :data:`RIG_PRESETS`.
     rig : pm_mujoco.rig.Rig, optional
         The rig the ``rig`` preset is built for: its delay and valve lag are known to the
         estimator. Default :data:`pm_mujoco.rig.RIG`. Ignored by the other presets.
+    name : str, optional
+        The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
 
     Raises
     ------
@@ -128,26 +131,32 @@ def make_controller(
     if preset not in PRESETS:
         raise ValueError(f"Parameter `preset`: must be one of {', '.join(PRESETS)}, got {preset!r}")
     if preset == "rig" and kind != "constant":
-        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig)
+        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
             raise ValueError(f"Parameter `preset`: must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
-        name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
+        if name is None:
+            name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
         return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
     if kind in ("pid", "pid-plain"):
         values = _merge(PID_GAINS, gains, "PID")
-        feedforward, name = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
+        feedforward, default = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
         return PID(
-            dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, feedforward=feedforward, name=name, **values
+            dt_s=dt,
+            pressure_limits_pa=pressure_limits_pa,
+            model=model,
+            feedforward=feedforward,
+            name=name or default,
+            **values,
         )
     if gains:
         raise ValueError("Parameter `gains`: the constant controller takes no gains")
-    return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name="constant")
+    return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
 
 
-def _rig_controller(kind, dt, model, limits, gains, rig) -> Estimated:
+def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated:
     """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
     from pm_mujoco.rig import RIG, Rig
 
@@ -160,18 +169,18 @@ def _rig_controller(kind, dt, model, limits, gains, rig) -> Estimated:
     if family == "ndobc":
         observer = kind == "ndobc"
         inner = NDOBC(model, dt_s=dt, use_observer=False, h1_at_reference=True, pressure_limits_pa=limits, **values)
-        name = "NDOBC (rig)" if observer else "NDOBC without observer (rig)"
+        default = "NDOBC (rig)" if observer else "NDOBC without observer (rig)"
     else:
         feedforward = "model" if kind == "pid" else "constant"
         inner = PID(dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, **values)
-        name = "PID (rig)" if kind == "pid" else "PID plain (rig)"
+        default = "PID (rig)" if kind == "pid" else "PID plain (rig)"
         observer = False
     return Estimated(
         inner,
         delay_samples=rig.delay_samples,
         valve_time_constant_s=rig.valve_time_constant_s,
         use_disturbance=observer,
-        name=name,
+        name=name or default,
         **estimator,
     )
 

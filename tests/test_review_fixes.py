@@ -21,7 +21,7 @@ def test_pid_anti_windup_sees_a_tighter_plant_supply():
     Before, the integral wound up while the plant held 240 kPa, and the step to 40 mm
     overshot into the end stop; now it settles on the reference.
     """
-    pid = make_controller("pid")
+    pid = make_controller("pid-plain")  # the anti-windup case as found (the fair pid jumps its feedforward)
     traj = run_closed_loop(pid, Step(amplitude_m=0.040), PlantConfig(pressure_max_pa=2.4e5), duration_s=3.0)
     assert not traj.diverged
     assert abs(traj.x_m[-1] - 0.040) < 1e-4
@@ -30,7 +30,7 @@ def test_pid_anti_windup_sees_a_tighter_plant_supply():
 
 
 def test_pid_anti_windup_unchanged_when_the_plant_applies_the_command():
-    a, b = make_controller("pid"), make_controller("pid")
+    a, b = make_controller("pid-plain"), make_controller("pid-plain")
     for k in range(300):
         x, xd = 0.001 * math.sin(0.05 * k), 0.0
         pa = a.compute(0.01 * k, x, xd, 0.045, 0.0, 0.0)
@@ -122,15 +122,17 @@ def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
 
     failed = set()
 
-    def rollouts(make, stop_at_divergence=False, references=()):
+    def rollouts(make, stop_at_divergence=False, references=(), **where):
         a = make().a
         ok = abs(a - 1.0) >= 0.0008
         if not ok:
             failed.add(a)
         return [("sine", "c", not ok, 0.01 if ok else math.nan), ("step", "c", not ok, 0.001 if ok else math.nan)]
 
-    monkeypatch.setattr(tuning, "corner_radii", lambda make, chord=None: [0.93 if make().a == 1.0 else 0.5])
-    monkeypatch.setattr(tuning, "scenario_cost", lambda make: abs(make().a - 1.0))
+    monkeypatch.setattr(
+        tuning, "corner_radii", lambda make, chord=None, model=None, rig=None: [0.93 if make().a == 1.0 else 0.5]
+    )
+    monkeypatch.setattr(tuning, "scenario_cost", lambda make, **where: abs(make().a - 1.0))
     monkeypatch.setattr(tuning, "corner_rollouts", rollouts)
     result = tuning.tune(
         lambda g: Fake(g["a"]), {"a": 1.0}, max_evaluations=6, max_verifications=6, radius_limits=(0.95, 0.90)
