@@ -7,6 +7,7 @@ control period; see :class:`Controller` for the calling protocol (``compute`` th
 
 from __future__ import annotations
 
+from .adrc import ADRC, ADRC_GAINS
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 from .constant import ConstantPressure
 from .ndobc import NDOBC, eq25_zdot
@@ -14,6 +15,8 @@ from .pid import PID
 from .presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, make_controller
 
 __all__ = [
+    "ADRC",
+    "ADRC_GAINS",
     "CONTROLLER_KINDS",
     "DEFAULT_PRESSURE_LIMITS_PA",
     "NDOBC",

@@ -39,7 +39,7 @@ NDOBC_PRESETS: dict[str, dict[str, float]] = {
 PID_GAINS: dict[str, float] = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}
 
 #: Controller kinds known to :func:`make_controller`.
-CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "constant")
+CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "constant", "adrc")
 
 
 def make_controller(
@@ -55,8 +55,9 @@ def make_controller(
 
     Parameters
     ----------
-    kind : {"ndobc", "ndobc-no-observer", "pid", "constant"}
-        ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``.
+    kind : {"ndobc", "ndobc-no-observer", "pid", "constant", "adrc"}
+        ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``;
+        ``adrc`` is pyadrc's discrete ADRC (:mod:`controllers.adrc`, gains ``ADRC_GAINS``).
     preset : {"paper", "100hz"}
         NDOBC gain set (ignored by the others).
     control_rate_hz : float
@@ -66,7 +67,8 @@ def make_controller(
     pressure_limits_pa : (float, float)
         Output limits [Pa]; should equal the plant's supply limits.
     gains : dict, optional
-        Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``.
+        Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``; ADRC
+        ``w_cl``, ``k_eso``, ``b0``.
 
     Raises
     ------
@@ -89,6 +91,11 @@ def make_controller(
     if kind == "pid":
         values = _merge(PID_GAINS, gains, "PID")
         return PID(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name="PID", **values)
+    if kind == "adrc":
+        from .adrc import ADRC, ADRC_GAINS
+
+        values = _merge(ADRC_GAINS, gains, "ADRC")
+        return ADRC(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name="ADRC", **values)
     if gains:
         raise ValueError("Parameter `gains`: the constant controller takes no gains")
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name="constant")

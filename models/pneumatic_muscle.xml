@@ -14,6 +14,10 @@
   Coulomb level, solimpfriction d0 = 0.9999 and noslip_iterations = 3 make a stuck mass stay put.
   End stops at -10 mm (muscle stretched past its deflated length) and +50 mm (maximum
   contraction, ~25 % of a 200 mm muscle).
+  Visual-only elements (no mass, no contact, no degree of freedom; the dynamics are
+  bit-identical without them): end-stop blocks and a scale beside the load, a pointer site on
+  the load, and the mocap body reference_ghost, which pm_mujoco.rig_view moves to the
+  reference position in each rendered frame (it widens the muscle tendon with the pressure).
   These numbers are pinned to pm_mujoco/params.py by tests/test_model.py; pm_mujoco rewrites
   them from its parameter objects when it loads this file, so this file is the default plant
   and loads on its own in MuJoCo's viewer:  python -m mujoco.viewer --mjcf=models/pneumatic_muscle.xml
@@ -24,14 +28,20 @@
 
   <visual>
     <global offwidth="640" offheight="480"/>
+    <headlight ambient=".25 .25 .25" diffuse=".4 .4 .4"/>
   </visual>
 
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1=".42 .47 .55" rgb2=".08 .09 .11" width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1=".25 .26 .28" rgb2=".32 .33 .35" width="256" height="256"/>
     <material name="grid" texture="grid" texrepeat="4 4" reflectance=".1"/>
     <material name="frame" rgba=".55 .55 .6 1"/>
     <material name="load" rgba=".8 .35 .2 1"/>
     <material name="muscle" rgba=".85 .75 .45 1"/>
+    <material name="stop" rgba=".75 .1 .1 1"/>
+    <material name="scale" rgba=".85 .85 .85 1"/>
+    <material name="ghost" rgba=".2 .9 .3 .45"/>
+    <material name="ghost_pointer" rgba=".2 .9 .3 1"/>
   </asset>
 
   <worldbody>
@@ -42,6 +52,14 @@
     <site name="muscle_origin" pos="0 0 0.61" size="0.008"/>
     <camera name="front" pos="0 -0.9 0.4" xyaxes="1 0 0 0 0.2 1"/>
     <camera name="close" pos="0 -0.35 0.32" xyaxes="1 0 0 0 0.1 1"/>
+    <camera name="rig" pos="0.02 -0.52 0.44" xyaxes="1 0 0 0 0 1"/>
+    <!-- end stops at x = -10 mm and +50 mm: where the pointer on the load meets a block -->
+    <geom name="end_stop_low" type="box" pos="0.05 0 0.2865" size="0.016 0.008 0.0035" material="stop"
+          contype="0" conaffinity="0"/>
+    <geom name="end_stop_high" type="box" pos="0.05 0 0.3535" size="0.016 0.008 0.0035" material="stop"
+          contype="0" conaffinity="0"/>
+    <geom name="scale" type="box" pos="0.068 0.006 0.32" size="0.0015 0.0015 0.03" material="scale"
+          contype="0" conaffinity="0"/>
 
     <body name="load" pos="0 0 0.30">
       <joint name="slider" type="slide" axis="0 0 1" range="-0.01 0.05" limited="true"
@@ -49,6 +67,14 @@
              solreflimit="0.002 1"/>
       <geom name="load_mass" type="cylinder" size="0.03 0.03" mass="0.829" material="load" contype="0" conaffinity="0"/>
       <site name="muscle_insertion" pos="0 0 0.03" size="0.008"/>
+      <site name="pointer" type="box" pos="0.045 0 0" size="0.016 0.004 0.0012" material="scale"/>
+    </body>
+
+    <body name="reference_ghost" mocap="true" pos="0 0 0.30">
+      <geom name="ghost_load" type="cylinder" pos="0 0 0.0305" size="0.038 0.0008" material="ghost" contype="0"
+            conaffinity="0" mass="0"/>
+      <geom name="ghost_pointer" type="box" pos="0.045 0 0" size="0.018 0.005 0.0012" material="ghost_pointer"
+            contype="0" conaffinity="0" mass="0"/>
     </body>
   </worldbody>
 

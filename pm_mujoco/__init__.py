@@ -20,3 +20,17 @@ __all__ = [
     "muscle_set",
 ]
 __version__ = "0.1.0"
+
+
+def _register_gymnasium_ids() -> None:
+    """Register the Gymnasium ids (pm_mujoco/Step-v0, ...) when gymnasium is installed."""
+    try:
+        import gymnasium  # noqa: F401
+    except ImportError:
+        return
+    from .gymnasium_env import register_envs
+
+    register_envs()
+
+
+_register_gymnasium_ids()

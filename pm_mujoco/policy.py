@@ -165,11 +165,24 @@ class ControllerPolicy:
             If the observation lacks a key of :data:`OBSERVATION_KEYS` (e.g. with
             ``flat_observation=True``), or the first time step seen is not a FIRST one.
         """
-        if time_step.first():
+        return self.action(time_step.observation, first=time_step.first())
+
+    def action(self, observation, first: bool) -> np.ndarray:
+        """The action for an observation dict (the task's keys), e.g. a Gymnasium env's; shape ``(1,)``.
+
+        ``first`` marks the first observation of an episode (it resets the controller); this is
+        what :meth:`__call__` does with a dm_env ``TimeStep``.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`__call__`.
+        """
+        if first:
             self.reset()
         elif self._k is None:
             raise ValueError("Parameter `time_step`: the first time step given to a policy must be a FIRST one")
-        obs = time_step.observation
+        obs = observation
         try:
             x, xd, xr, xrd, xrdd = (float(obs[key][0]) for key in OBSERVATION_KEYS)
         except (KeyError, TypeError, IndexError):

@@ -92,7 +92,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help=f"override a gain (repeatable): NDOBC {ndobc_names}; PID {pid_names}",
+        help=f"override a gain (repeatable): NDOBC {ndobc_names}; PID {pid_names}; ADRC w_cl, k_eso, b0",
     )
     p.add_argument("--reference", choices=tuple(REFERENCES), default="sine", help="reference (default sine)")
     p.add_argument("--plant", choices=("C", "C1", "C2"), default="C", help="plant muscle set (default C)")
@@ -144,6 +144,10 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
         base, label = NDOBC_PRESETS[preset], "NDOBC"
     elif kind == "pid":
         base, label = PID_GAINS, "PID"
+    elif kind == "adrc":
+        from controllers.adrc import ADRC_GAINS
+
+        base, label = ADRC_GAINS, "ADRC"
     else:
         if given:
             raise ValueError("--gain: the constant controller takes no gains")
