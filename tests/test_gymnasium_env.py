@@ -1,0 +1,208 @@
+"""The Gymnasium ids over the dm_control tasks: check_env, the same episodes, the spaces."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+import warnings
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import pm_mujoco  # noqa: F401  (registers the ids)
+from pm_mujoco import suite
+from pm_mujoco.compare import run_comparison
+from pm_mujoco.gl_backend import NoBackendError, select_backend
+from pm_mujoco.gymnasium_env import END_STOP_GIVE_M, GYMNASIUM_IDS, PneumaticMuscleEnv, velocity_bound_m_per_s
+from pm_mujoco.params import SLIDER_RANGE_M
+
+IDS = tuple(GYMNASIUM_IDS)
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "gymnasium_rollout.py"
+
+
+def _gl_or_reason() -> str | None:
+    try:
+        select_backend()
+    except NoBackendError as exc:
+        return str(exc)
+    return None
+
+
+def test_the_four_ids_are_registered():
+    assert set(IDS) == {"pm_mujoco/Step-v0", "pm_mujoco/Sine-v0", "pm_mujoco/RandomSteps-v0", "pm_mujoco/Chirp-v0"}
+    assert set(GYMNASIUM_IDS.values()) == set(suite.TASK_NAMES)
+    for env_id in IDS:
+        assert env_id in gymnasium.registry
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env_with_warnings_as_errors(env_id):
+    why = _gl_or_reason()
+    env = gymnasium.make(env_id, time_limit=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=why is not None)
+    env.close()
+    if why is not None:
+        pytest.skip(f"check_env passed without its render check: no OpenGL backend ({why})")
+
+
+def _episode(env_id: str, seed: int, **kwargs):
+    """A seeded episode under a noisy proportional law on the observation: (rows, actions)."""
+    env = gymnasium.make(env_id, **kwargs)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    rows, actions = [(obs, None, False, False)], []
+    while True:
+        error = obs["reference_position"][0] - obs["position"][0]
+        a = np.array([-0.48 + 20.0 * error + rng.normal(0.0, 0.05)])
+        actions.append(a)
+        obs, reward, terminated, truncated, _ = env.step(a)
+        rows.append((obs, reward, terminated, truncated))
+        if terminated or truncated:
+            return rows, actions
+
+
+def _same(a: dict, b) -> bool:
+    return all(np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in b)
+
+
+@pytest.mark.parametrize("env_id", ["pm_mujoco/RandomSteps-v0", "pm_mujoco/Chirp-v0"])
+def test_seeded_episode_is_bit_identical_twice_and_equals_the_dm_control_episode(env_id):
+    kwargs = {"time_limit": 1.5, "plant": "C1"}
+    first, actions = _episode(env_id, 7, **kwargs)
+    second, _ = _episode(env_id, 7, **kwargs)
+    assert len(first) == len(second) == 151
+    for (o1, r1, t1, u1), (o2, r2, t2, u2) in zip(first, second, strict=True):
+        assert _same(o1, o2) and r1 == r2 and (t1, u1) == (t2, u2)
+    dm = suite.load(GYMNASIUM_IDS[env_id], {"random": 7, "normalized_action": True, **kwargs})
+    ts = dm.reset()
+    assert _same(first[0][0], ts.observation)
+    moved = 0.0
+    for a, (obs, reward, terminated, truncated) in zip(actions, first[1:], strict=True):
+        ts = dm.step(a)
+        assert _same(obs, ts.observation)
+        assert reward == ts.reward
+        assert terminated == (ts.last() and ts.discount == 0.0)
+        assert truncated == (ts.last() and ts.discount != 0.0)
+        moved = max(moved, abs(obs["position"][0]))
+    assert first[-1][3] and not first[-1][2]  # the time limit ended it
+    assert moved > 0.002  # a real motion was compared (mm, not a mass at rest)
+
+
+def test_another_seed_draws_other_targets():
+    a = gymnasium.make("pm_mujoco/RandomSteps-v0", time_limit=1.0)
+    a.reset(seed=1)
+    b = gymnasium.make("pm_mujoco/RandomSteps-v0", time_limit=1.0)
+    b.reset(seed=2)
+    assert a.unwrapped.dm_env.task.reference != b.unwrapped.dm_env.task.reference
+
+
+def test_end_at_the_safety_stop_is_terminated():
+    env = gymnasium.make("pm_mujoco/Step-v0")
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _obs, _r, terminated, truncated, info = env.step(np.array([1.0]))  # 600 kPa: up into the stop
+        steps += 1
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and steps < 100
+    assert info["time_s"] == pytest.approx(steps * 0.01)
+    with pytest.raises(ValueError, match="call reset"):
+        env.step(np.array([0.0]))
+
+
+def test_normalised_action_mapping():
+    env = gymnasium.make("pm_mujoco/Sine-v0", time_limit=0.1)
+    env.reset(seed=0)
+    assert env.action_space.low[0] == -1.0 and env.action_space.high[0] == 1.0
+    for a, p in ((-1.0, 0.0), (0.0, 3.0e5), (1.0, 6.0e5), (-0.5, 1.5e5)):
+        obs, *_ = env.step(np.array([a]))
+        assert obs["pressure"][0] == p
+    pascals = gymnasium.make("pm_mujoco/Sine-v0", normalized_action=False)
+    assert pascals.action_space.high[0] == 6.0e5
+
+
+def test_finite_bounds_hold_in_a_hard_episode():
+    """Random full-range pressures with the stops unchecked: the mass bangs into both stops,
+    and every observation stays in its box (nothing clipped)."""
+    env = gymnasium.make("pm_mujoco/Sine-v0", time_limit=5.0, terminate_at_end_stop=False, plant="C2")
+    space = env.observation_space
+    for key, box in space.spaces.items():
+        assert np.all(np.isfinite(box.low)) and np.all(np.isfinite(box.high)), key
+    assert tuple(space["position"].low) == (SLIDER_RANGE_M[0] - END_STOP_GIVE_M,)
+    assert tuple(space["pressure"].high) == (6.0e5,)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    xs, vs = [], []
+    while True:
+        obs, _r, terminated, truncated, info = env.step(env.action_space.sample())
+        assert obs in space
+        xs.append(obs["position"][0])
+        vs.append(abs(obs["velocity"][0]))
+        if terminated or truncated:
+            break
+    assert info["observation_clipped"] == 0
+    assert min(xs) < SLIDER_RANGE_M[0] and max(xs) > SLIDER_RANGE_M[1]  # both stops were hit
+    assert max(vs) < space["velocity"].high[0]
+
+
+def test_velocity_bound_by_hand():
+    """Set C, default friction: F = |(F1 - K1*x)*P + F0 - K0*x| at x = 65 mm, P = 600 kPa, + M*g + 2 N."""
+    env = PneumaticMuscleEnv("sine")
+    x, p = SLIDER_RANGE_M[1] + END_STOP_GIVE_M, 6.0e5
+    f = abs((7.1975e-4 + 5.703e-2 * x) * p - 103.36 - 1.5010e4 * x) + 0.829 * 9.81 + 2.0
+    bn = -(52.08 - 1.245e-4 * p) - 5.0  # negative damping at 600 kPa [N*s/m]
+    span = SLIDER_RANGE_M[1] - SLIDER_RANGE_M[0] + 2 * END_STOP_GIVE_M
+    a = bn * span / 0.829
+    assert velocity_bound_m_per_s(env.dm_env.physics) == pytest.approx(a + math.sqrt(a * a + 2 * f * span / 0.829))
+
+
+def test_task_kwargs_pass_through_and_render_fps():
+    env = gymnasium.make("pm_mujoco/Sine-v0", plant="C2", time_limit=0.25, coulomb_friction_n=1.5)
+    env.reset(seed=0)
+    physics = env.unwrapped.dm_env.physics
+    assert physics.config.muscle.K0 == pytest.approx(1.1 * 1.5010e4)
+    assert physics.config.coulomb_friction_n == 1.5
+    steps = 0
+    while True:
+        *_, terminated, truncated, _ = env.step(np.array([-0.45]))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert steps == 25
+    assert env.metadata["render_fps"] == 100.0
+    with pytest.raises(TypeError, match="no_such_option"):
+        gymnasium.make("pm_mujoco/Sine-v0", no_such_option=1)
+
+
+def test_render_rgb_array():
+    why = _gl_or_reason()
+    if why is not None:
+        pytest.skip(f"no OpenGL backend: {why}")
+    env = gymnasium.make("pm_mujoco/Sine-v0", render_mode="rgb_array", render_size=(96, 64))
+    env.reset(seed=0)
+    first = env.render()
+    for _ in range(30):
+        env.step(np.array([-0.3]))  # 210 kPa: the mass rises about 13 mm
+    later = env.render()
+    assert first.shape == later.shape == (64, 96, 3) and first.dtype == np.uint8
+    assert not np.array_equal(first, later)  # the mass moved, the muscle swelled
+    env.close()
+
+
+def test_example_return_equals_the_dm_control_compare():
+    spec = importlib.util.spec_from_file_location("gymnasium_rollout", EXAMPLE)
+    example = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("gymnasium_rollout", example)
+    spec.loader.exec_module(example)
+    total, steps, terminated = example.gymnasium_return("ndobc", "pm_mujoco/Sine-v0", seed=0)
+    episode = run_comparison(("ndobc",), ("sine",), ("C",))[0]
+    assert steps == episode.n_steps == 1000 and not terminated
+    assert total == episode.episode_return
+    assert total > 990.0  # NDOBC tracks the sine within the 0.5 mm full-reward band almost throughout
