@@ -2,6 +2,7 @@
 
 from .errors import DivergenceError
 from .force_law import DEFLATING, INFLATING, muscle_force
+from .gymnasium_ids import register_envs as register_gymnasium_ids
 from .model import build_model, model_path
 from .params import MuscleParams, PlantConfig, corner_params, muscle_set
 from .plant import Plant
@@ -22,15 +23,4 @@ __all__ = [
 __version__ = "0.1.0"
 
 
-def _register_gymnasium_ids() -> None:
-    """Register the Gymnasium ids (pm_mujoco/Step-v0, ...) when gymnasium is installed."""
-    try:
-        import gymnasium  # noqa: F401
-    except ImportError:
-        return
-    from .gymnasium_env import register_envs
-
-    register_envs()
-
-
-_register_gymnasium_ids()
+register_gymnasium_ids()  # pm_mujoco/Step-v0, ... when gymnasium is installed (nothing is built until make)

@@ -1,6 +1,6 @@
 """Gymnasium environments over the dm_control tasks of :mod:`pm_mujoco.suite`.
 
-``import pm_mujoco`` registers (when gymnasium is installed):
+``import pm_mujoco`` registers (when gymnasium is installed; :mod:`pm_mujoco.gymnasium_ids`):
 
 ============================ ================
 id                           dm_control task
@@ -75,6 +75,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import suite
+from .gymnasium_ids import GYMNASIUM_IDS, register_envs
 from .params import SLIDER_RANGE_M
 from .references import REFERENCE_BAND_M
 from .suite.pneumatic_muscle import DEFAULT_TIME_LIMIT_S, OBSERVATION_NAMES, PiecewiseConstant, Tracking
@@ -87,13 +88,6 @@ __all__ = [
     "velocity_bound_m_per_s",
 ]
 
-#: Gymnasium id -> dm_control task name.
-GYMNASIUM_IDS = {
-    "pm_mujoco/Step-v0": "step",
-    "pm_mujoco/Sine-v0": "sine",
-    "pm_mujoco/RandomSteps-v0": "random_steps",
-    "pm_mujoco/Chirp-v0": "chirp",
-}
 #: How far the mass may be observed past an end stop [m] (the stops are soft constraints).
 END_STOP_GIVE_M = 0.015
 _RELATIVE_SLACK = 1.0e-9
@@ -301,17 +295,3 @@ class PneumaticMuscleEnv(gymnasium.Env):
     def close(self) -> None:
         """Free the renderer (safe to call twice)."""
         self._close_view()
-
-
-def register_envs() -> None:
-    """Register :data:`GYMNASIUM_IDS` with gymnasium (idempotent; ``import pm_mujoco`` calls it)."""
-    registry = gymnasium.envs.registration.registry
-    for env_id, task in GYMNASIUM_IDS.items():
-        if env_id in registry:
-            continue
-        gymnasium.register(
-            id=env_id,
-            entry_point="pm_mujoco.gymnasium_env:PneumaticMuscleEnv",
-            kwargs={"task": task},
-            nondeterministic=False,
-        )

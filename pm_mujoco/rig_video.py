@@ -84,7 +84,8 @@ class _Panel:
         from . import plotting
 
         self._traj = traj
-        dpi = plotting.DPI / 1.5
+        # the layout is made for a 480 px high panel and scaled as a whole to ``height``
+        dpi = 100.0 * height / 480.0
         with plotting.style():
             fig, axes = plotting.new_figure(width / dpi, height / dpi, 2, 1, title=title)
             fig.set_dpi(dpi)
@@ -176,7 +177,8 @@ def render_trajectory(
     view_size : (int, int)
         (width, height) of the rig view [pixels].
     panel_width : int
-        Width of the side panel [pixels] (0 or ``panel=False``: no panel).
+        Width of the side panel [pixels] at a view height of 480 px, scaled with the height
+        (0 or ``panel=False``: no panel).
     panel : bool
         Draw the side panel.
     title : str
@@ -200,7 +202,8 @@ def render_trajectory(
     if ext == ".mp4" and (width % _MACRO_BLOCK or height % _MACRO_BLOCK):
         raise ValueError(f"Parameter `view_size`: must be multiples of {_MACRO_BLOCK} px for .mp4, got {view_size!r}")
     indices = frame_indices(traj.t_s, fps) if ext != ".png" else np.array([traj.t_s.size - 1])
-    side = _Panel(traj, panel_width, height, title) if panel and panel_width > 0 else None
+    panel_px = round(panel_width * height / 480.0)
+    side = _Panel(traj, panel_px, height, title) if panel and panel_px > 0 else None
     with RigView(build_model(config), width, height, backend=backend) as view:
         used = view.backend
 
