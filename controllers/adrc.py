@@ -50,7 +50,7 @@ __all__ = ["ADRC", "ADRC_GAINS", "ADRCParams", "ADRCState", "adrc_law", "pyadrc_
 
 #: Bandwidths and input gain tuned for 100 Hz by ``scripts/tune_adrc.py`` (the procedure of
 #: :mod:`pm_mujoco.tuning`): w_cl [rad/s], k_eso [1], b0 [(m/s^2)/Pa].
-ADRC_GAINS: dict[str, float] = {"w_cl": 40.0, "k_eso": 3.0, "b0": 1.2e-3}
+ADRC_GAINS: dict[str, float] = {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3}
 
 
 def pyadrc_available() -> bool:

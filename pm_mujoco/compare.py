@@ -75,6 +75,7 @@ CONTROLLER_LABELS = {
     "ndobc-no-observer": "NDOBC without observer",
     "pid": "PID",
     "constant": "constant",
+    "adrc": "ADRC (pyadrc)",
 }
 #: Largest allowed env-vs-direct deviation with ``verify=True`` [m].
 VERIFY_TOLERANCE_M = 1.0e-9
@@ -234,7 +235,7 @@ def run_comparison(
     Parameters
     ----------
     controllers : sequence of str
-        Kinds of :func:`controllers.make_controller` (default all four).
+        Kinds of :func:`controllers.make_controller` (default all of ``CONTROLLER_KINDS``).
     tasks : sequence of str
         Task names of :mod:`pm_mujoco.suite` (default all).
     plants : sequence of {"C", "C1", "C2"}
