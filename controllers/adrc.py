@@ -40,8 +40,6 @@ import math
 import threading
 from typing import NamedTuple
 
-import numpy as np
-
 from pm_mujoco.params import MuscleParams, check_finite, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -102,21 +100,28 @@ def _step(engine, g: ADRCParams, started, z1, z2, z3, ukm1, x, xr, p_applied):
     """One sample of pyadrc on floats: (unclamped u [Pa], z1, z2, z3, ukm1)."""
     if started:
         u_prev = p_applied
-        engine.xhat = np.array([[z1], [z2], [z3]], dtype=np.float64)
+        engine.reset((z1, z2, z3))
         engine.ukm1 = ukm1
     else:
         u_prev = g.p_init_pa
-        engine.xhat = np.array([[x], [0.0], [-g.b0 * g.p_init_pa]], dtype=np.float64)
+        engine.reset((x, 0.0, -g.b0 * g.p_init_pa))
         engine.ukm1 = g.p_init_pa
     u = engine(x, u_prev, xr)
     xhat = engine.xhat
     return u, float(xhat[0, 0]), float(xhat[1, 0]), float(xhat[2, 0]), float(engine.ukm1)
 
 
+def _lane(value, i: int):
+    """Lane ``i`` of an array, or a scalar common to every lane."""
+    return value[i] if hasattr(value, "shape") and value.shape else value
+
+
 def adrc_law(g: ADRCParams, s: ADRCState, x, xd, xr, xrd, xrdd, p_applied):
     """pyadrc's second-order discrete ADRC for one sample; one lane (floats) or N (arrays).
 
-    Uses only ``x`` and ``xr`` (``xd``, ``xrd``, ``xrdd`` are ignored: position only).
+    Uses only ``x`` and ``xr`` (``xd``, ``xrd``, ``xrdd`` are ignored: position only). On
+    arrays (the state's fields are arrays in :class:`controllers.lanes.ControllerLanes`) the
+    scalar step runs lane by lane.
 
     Returns
     -------
@@ -126,26 +131,26 @@ def adrc_law(g: ADRCParams, s: ADRCState, x, xd, xr, xrd, xrdd, p_applied):
     events : ()
     """
     engine = _scratch(g)
-    if np.ndim(x) == 0 and np.ndim(s.z1) == 0:
+    if not hasattr(s.z1, "shape"):
         u, z1, z2, z3, ukm1 = _step(engine, g, bool(s.started), s.z1, s.z2, s.z3, s.ukm1, x, xr, p_applied)
         return u, ADRCState(True, z1, z2, z3, ukm1), ()
-    started, z1, z2, z3, ukm1, xs, xrs, ps = np.broadcast_arrays(s.started, s.z1, s.z2, s.z3, s.ukm1, x, xr, p_applied)
-    out = np.empty((5, started.shape[0]))
-    for i in range(started.shape[0]):
-        out[:, i] = _step(
+    out = [s.z1 * 0.0 for _ in range(5)]  # float arrays of the lanes' shape, every entry written below
+    for i in range(s.z1.shape[0]):
+        values = _step(
             engine,
             g,
-            bool(started[i]),
-            float(z1[i]),
-            float(z2[i]),
-            float(z3[i]),
-            float(ukm1[i]),
-            float(xs[i]),
-            float(xrs[i]),
-            float(ps[i]),
+            bool(s.started[i]),
+            float(s.z1[i]),
+            float(s.z2[i]),
+            float(s.z3[i]),
+            float(s.ukm1[i]),
+            float(_lane(x, i)),
+            float(_lane(xr, i)),
+            float(_lane(p_applied, i)),
         )
-    n = started.shape[0]
-    return out[0], ADRCState(np.ones(n, dtype=bool), out[1], out[2], out[3], out[4]), ()
+        for column, value in zip(out, values, strict=True):
+            column[i] = value
+    return out[0], ADRCState(s.started | True, *out[1:]), ()
 
 
 class ADRC(Controller):
