@@ -92,7 +92,6 @@ __all__ = [
 END_STOP_GIVE_M = 0.015
 _RELATIVE_SLACK = 1.0e-9
 _HORIZON_S = 3600.0  # reference derivatives are bounded over this long when the time limit is infinite
-_ENV_KWARGS = ("render_mode", "render_size", "camera", "environment_kwargs")
 
 
 def velocity_bound_m_per_s(physics) -> float:
@@ -187,9 +186,11 @@ class PneumaticMuscleEnv(gymnasium.Env):
         try:
             width, height = render_size
         except (TypeError, ValueError):
+            width = height = None
+        if not all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 4096 for v in (width, height)):
             raise ValueError(
-                f"Parameter `render_size`: must be (width, height) in pixels, got {render_size!r}"
-            ) from None
+                f"Parameter `render_size`: must be (width, height), integers in [16, 4096] px, got {render_size!r}"
+            )
         self._task_name = task
         self._task_kwargs = {"normalized_action": True, **task_kwargs}
         self._environment_kwargs = environment_kwargs

@@ -92,6 +92,31 @@ def _stability(**kw):
     return sampled_data_stability(make_controller("ndobc"), **kw)
 
 
+def _adrc(**kw):
+    from controllers import ADRC, ADRC_GAINS
+
+    return ADRC(**(ADRC_GAINS | kw))
+
+
+def _gym(**kw):
+    from pm_mujoco.gymnasium_env import PneumaticMuscleEnv
+
+    return PneumaticMuscleEnv(**({"time_limit": 0.1} | kw))
+
+
+def _rig_view(**kw):
+    from pm_mujoco.model import build_model
+    from pm_mujoco.rig_view import RigView
+
+    return RigView(build_model(), **kw)
+
+
+def _render(**kw):
+    from pm_mujoco.rig_video import render_trajectory
+
+    return render_trajectory(_run(), PlantConfig(), **kw)
+
+
 # -- Python API rows: ID -> (parameter named in the message, [(call, text of the bad value)]) ----------
 API_ROWS: dict[str, tuple[str, list]] = {
     # plant coefficients (MuscleParams)
@@ -310,6 +335,23 @@ API_ROWS: dict[str, tuple[str, list]] = {
         [(lambda: _compare(checkpoint=None, resume=True), "None"), (lambda: _compare(resume=1), "1")],
     ),
     "stability-reference_m": ("reference_m", [(lambda: _stability(reference_m=0.05), "0.05")]),
+    # ADRC, Gymnasium, rendering (issue 13)
+    "gains-ADRC": (
+        "w_cl",
+        [(lambda: make_controller("adrc", gains={"w_cl": 2.0e4}), "20000.0"), (lambda: _adrc(w_cl=0.0), "0.0")],
+    ),
+    "gymnasium-task": ("task", [(lambda: _gym(task="swingup"), "'swingup'")]),
+    "gymnasium-render": (
+        "render_mode",
+        [(lambda: _gym(render_mode="human"), "'human'"), (lambda: _gym(render_mode=1), "1")],
+    ),
+    "gymnasium-render-size": (
+        "render_size",
+        [(lambda: _gym(render_size=(8, 64)), "(8, 64)"), (lambda: _gym(render_size=64), "64")],
+    ),
+    "gymnasium-step": ("action", [(lambda: _gym().step([0.0]), "reset()")]),
+    "rig-view": ("width", [(lambda: _rig_view(width=8), "8"), (lambda: _rig_view(width=16.5), "16.5")]),
+    "render-out": ("out", [(lambda: _render(out="x.avi"), "'x.avi'")]),
 }
 
 
@@ -336,6 +378,7 @@ _NONFINITE_TARGETS: list[tuple[str, str, object]] = [
     *((f"NDOBC.{n}", n, lambda v, n=n: _ndobc(**{n: v})) for n in ("Kp", "K", "c1", "c2", "dt_s", "h1_min")),
     *((f"PID.{n}", n, lambda v, n=n: _pid(**{n: v})) for n in ("kp", "ki", "kd", "dt_s", "p_offset_pa")),
     ("PID.derivative_filter_s", "derivative_filter_s", lambda v: _pid(derivative_filter_s=v)),
+    *((f"ADRC.{n}", n, lambda v, n=n: _adrc(**{n: v})) for n in ("w_cl", "k_eso", "b0", "dt_s", "p_init_pa")),
     ("ConstantPressure.pressure_pa", "pressure_pa", lambda v: ConstantPressure(v)),
     *(
         (f"{cls.__name__}.{n}", n, lambda v, cls=cls, n=n: cls(**{n: v}))
@@ -357,7 +400,7 @@ _NONFINITE_TARGETS: list[tuple[str, str, object]] = [
             name,
             lambda v, kind=kind, i=i: make_controller(kind).compute(*[v if j == i else 0.01 for j in range(6)]),
         )
-        for kind in ("ndobc", "ndobc-no-observer", "pid", "constant")
+        for kind in ("ndobc", "ndobc-no-observer", "pid", "constant", "adrc")
         for i, name in enumerate(("t_s", "x_m", "xd_m_per_s", "xr_m", "xrd_m_per_s", "xrdd_m_per_s2"))
     ),
 ]
@@ -382,6 +425,15 @@ def test_nan_inf_rejected_in_every_float_input(target, param, call, value):
 # -- CLI rows: ID -> (text the one line must contain, [argv, ...]) ------------------------------------
 CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-rollout-rate": ("--rate", [["rollout", "--rate", "300"], ["rollout", "--rate", "-100"]]),
+    "cli-render-out": ("--out", [["render", "--out", "x.avi"], ["render", "--out", "x"]]),
+    "cli-render-size": (
+        "--size",
+        [["render", "--size", "8x8", "--out", "x.png"], ["render", "--size", "big", "--out", "x.png"]],
+    ),
+    "cli-render-duration": (
+        "duration_s",
+        [["render", "--duration", "0", "--out", "x.png"], ["render", "--duration", "601", "--out", "x.png"]],
+    ),
     "cli-rollout-duration": (
         "--duration",
         [["rollout", "--duration", "0"], ["rollout", "--duration", "inf"]],
