@@ -5,12 +5,14 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+import unittest
 import warnings
 from pathlib import Path
 
 import gymnasium
 import numpy as np
 import pytest
+from dm_env import test_utils
 from gymnasium.utils.env_checker import check_env
 
 import pm_mujoco  # noqa: F401  (registers the ids)
@@ -206,3 +208,19 @@ def test_example_return_equals_the_dm_control_compare():
     assert steps == episode.n_steps == 1000 and not terminated
     assert total == episode.episode_return
     assert total > 990.0  # NDOBC tracks the sine within the 0.5 mm full-reward band almost throughout
+
+
+class _NormalisedContract(test_utils.EnvironmentTestMixin):
+    """dm_env's own contract on the dm_control tasks as the Gymnasium ids configure them
+    (normalised actions; tests/test_suite.py runs it on the defaults)."""
+
+    task = "step"
+
+    def make_object_under_test(self):
+        return suite.load(self.task, task_kwargs={"time_limit": 0.15, "normalized_action": True})
+
+
+for _task in suite.TASK_NAMES:
+    _name = f"TestDmEnvContractNormalised_{_task}"
+    globals()[_name] = type(_name, (_NormalisedContract, unittest.TestCase), {"task": _task})
+del _task, _name

@@ -54,7 +54,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "compare",
         help="compare the controllers on every suite task and plant (dm_control environment)",
         description=(
-            "Run NDOBC, NDOBC without observer, PID and a constant gravity-holding pressure (all built "
+            "Run NDOBC, NDOBC without observer, PID, a constant gravity-holding pressure and pyadrc's ADRC (all built "
             "on set C with their default gains) through every pm_mujoco.suite task on plants C, C1 and "
             "C2; print a table (return, RMS and max error in mm over t >= 1 s) and write compare.png, "
             "compare.csv and compare.md to --out."
