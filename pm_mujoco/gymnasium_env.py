@@ -30,7 +30,7 @@ Spaces
     each side, because the end stops are soft constraints (measured: 8.2 mm past the upper
     stop at 10 m/s under random pressures with the stops left unchecked);
   - ``velocity``: +-:func:`velocity_bound_m_per_s`, an energy bound over the widened range
-    (for set C with the default friction 17.6 m/s; measured at most 10.5 m/s);
+    (for set C with the default friction 20.6 m/s; measured at most 10.5 m/s);
   - ``reference_position``: the reference band (-8 mm, +48 mm) of :mod:`pm_mujoco.references`;
   - ``reference_velocity``, ``reference_acceleration``: the task reference's largest
     magnitude at the control instants of the time limit (times 1 + 1e-9), or 1 m/s and

@@ -162,7 +162,9 @@ def test_velocity_bound_by_hand():
     bn = -(52.08 - 1.245e-4 * p) - 5.0  # negative damping at 600 kPa [N*s/m]
     span = SLIDER_RANGE_M[1] - SLIDER_RANGE_M[0] + 2 * END_STOP_GIVE_M
     a = bn * span / 0.829
-    assert velocity_bound_m_per_s(env.dm_env.physics) == pytest.approx(a + math.sqrt(a * a + 2 * f * span / 0.829))
+    bound = velocity_bound_m_per_s(env.dm_env.physics)
+    assert bound == pytest.approx(a + math.sqrt(a * a + 2 * f * span / 0.829))
+    assert round(bound, 1) == 20.6  # the value quoted in the docs
 
 
 def test_task_kwargs_pass_through_and_render_fps():
