@@ -25,7 +25,7 @@ __all__ = ["HEADLESS_BACKENDS", "Backend", "NoBackendError", "gl_context", "sele
 #: Backends tried in order when ``MUJOCO_GL`` is unset.
 HEADLESS_BACKENDS = ("egl", "osmesa")
 _KNOWN = ("egl", "osmesa", "glfw")
-_PROBE_TIMEOUT_S = 60.0
+_PROBE_TIMEOUT_S = 30.0
 
 _PROBE = """
 import mujoco
