@@ -202,6 +202,9 @@ class PneumaticMuscleEnv(gymnasium.Env):
         self._time_step = None
         self._clipped = 0
         physics, dm_task = self._env.physics, self._env.task
+        cameras = [physics.model.id2name(i, "camera") for i in range(physics.model.ncam)]
+        if camera not in cameras:
+            raise ValueError(f"Parameter `camera`: must be one of {', '.join(cameras)}, got {camera!r}")
         dt = float(self._env.control_timestep())
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / dt}
         spec = self._env.action_spec()

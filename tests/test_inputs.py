@@ -345,6 +345,7 @@ API_ROWS: dict[str, tuple[str, list]] = {
         "render_mode",
         [(lambda: _gym(render_mode="human"), "'human'"), (lambda: _gym(render_mode=1), "1")],
     ),
+    "gymnasium-camera": ("camera", [(lambda: _gym(camera="top"), "'top'")]),
     "gymnasium-render-size": (
         "render_size",
         [(lambda: _gym(render_size=(8, 64)), "(8, 64)"), (lambda: _gym(render_size=64), "64")],
