@@ -72,9 +72,9 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
 }
 
 #: Controller kinds known to :func:`make_controller`.
-CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant")
+CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc")
 
-#: Preset names (``rig`` applies to every controller but ``constant``).
+#: Preset names (``rig`` applies to NDOBC and the PIDs; ``adrc`` measures the position only and keeps its gains).
 PRESETS = ("paper", "100hz", "rig")
 
 _ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
@@ -95,9 +95,10 @@ def make_controller(
 
     Parameters
     ----------
-    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant"}
+    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc"}
         ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias.
-        ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``.
+        ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``;
+        ``adrc`` is pyadrc's discrete ADRC (:mod:`controllers.adrc`, gains ``ADRC_GAINS``).
     preset : {"paper", "100hz", "rig"}
         Gain set. ``paper`` and ``100hz`` choose the NDOBC gains (the PIDs have one set,
         :data:`PID_GAINS`); ``rig`` builds the controller behind the rig estimator with
@@ -109,7 +110,8 @@ def make_controller(
     pressure_limits_pa : (float, float)
         Output limits [Pa]; should equal the plant's supply limits.
     gains : dict, optional
-        Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``; with the
+        Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``; ADRC
+        ``w_cl``, ``k_eso``, ``b0``; with the
         ``rig`` preset also the estimator's keys of :data:`RIG_PRESETS`.
     rig : pm_mujoco.rig.Rig, optional
         The rig the ``rig`` preset is built for: its delay and valve lag are known to the
@@ -130,7 +132,7 @@ def make_controller(
     gains = dict(gains or {})
     if preset not in PRESETS:
         raise ValueError(f"Parameter `preset`: must be one of {', '.join(PRESETS)}, got {preset!r}")
-    if preset == "rig" and kind != "constant":
+    if preset == "rig" and kind not in ("constant", "adrc"):
         return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
@@ -151,6 +153,11 @@ def make_controller(
             name=name or default,
             **values,
         )
+    if kind == "adrc":
+        from .adrc import ADRC, ADRC_GAINS
+
+        values = _merge(ADRC_GAINS, gains, "ADRC")
+        return ADRC(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name=name or "ADRC", **values)
     if gains:
         raise ValueError("Parameter `gains`: the constant controller takes no gains")
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")

@@ -107,7 +107,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help=f"override a gain (repeatable): NDOBC {ndobc_names}; PID {pid_names}",
+        help=f"override a gain (repeatable): NDOBC {ndobc_names}; PID {pid_names}; ADRC w_cl, k_eso, b0",
     )
     p.add_argument(
         "--gains",
@@ -174,6 +174,10 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
         base, label = (RIG_PRESETS["ndobc"], "rig NDOBC") if preset == "rig" else (NDOBC_PRESETS[preset], "NDOBC")
     elif kind in ("pid", "pid-plain"):
         base, label = (RIG_PRESETS["pid"], "rig PID") if preset == "rig" else (PID_GAINS, "PID")
+    elif kind == "adrc":
+        from controllers.adrc import ADRC_GAINS
+
+        base, label = ADRC_GAINS, "ADRC"
     else:
         if given:
             raise ValueError("--gain: the constant controller takes no gains")
