@@ -45,7 +45,16 @@ from .sensing import MAX_DELAY_SAMPLES, Sensor
 from .stability import lane_spectral_radii
 from .tuning import OPERATING_POINTS_M
 
-__all__ = ["LAG_TOLERANCE_S", "MAX_LAG_S", "NOISE_FACTOR", "SHIPPED", "Margin", "margins", "preset_profile"]
+__all__ = [
+    "LAG_TOLERANCE_S",
+    "MAX_LAG_S",
+    "NOISE_FACTOR",
+    "SHIPPED",
+    "Margin",
+    "format_table",
+    "margins",
+    "preset_profile",
+]
 
 #: Every shipped (controller kind, preset) pair.
 SHIPPED: tuple[tuple[str, str], ...] = (
@@ -271,3 +280,25 @@ def _noise_margin(controller, profile: Rig, base, stable0):
                 hi = mid
         out[i] = lo
     return out, top
+
+
+def _cell(value, at_limit: bool, fmt: str) -> str:
+    if value is None:
+        return "unstable"
+    text = format(value, fmt)
+    return f">= {text}" if at_limit else text
+
+
+def format_table(rows: list[Margin]) -> str:
+    """The margins as a Markdown table (one row per preset and plant)."""
+    lines = [
+        "| controller | preset | plant | radius (own profile) | delay [samples] | valve lag [ms] | noise [um] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m in rows:
+        lines.append(
+            f"| {m.controller} | {m.preset} | {m.plant} | {m.nominal_radius:.3f} | "
+            f"{_cell(m.delay_samples, m.delay_at_limit, 'd')} | {_cell(m.valve_lag_ms, m.valve_lag_at_limit, '.1f')} | "
+            f"{_cell(m.noise_um, m.noise_at_limit, '.3g')} |"
+        )
+    return "\n".join(lines)

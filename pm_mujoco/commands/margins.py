@@ -17,9 +17,9 @@ import argparse
 import json
 import sys
 
-from ..margins import SHIPPED, Margin, margins
+from ..margins import SHIPPED, format_table, margins
 
-__all__ = ["add_parser", "format_table", "run"]
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -42,28 +42,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(run=run)
     return p
-
-
-def _cell(value, at_limit: bool, fmt: str) -> str:
-    if value is None:
-        return "unstable"
-    text = format(value, fmt)
-    return f">= {text}" if at_limit else text
-
-
-def format_table(rows: list[Margin]) -> str:
-    """The margins as a Markdown table (one row per preset and plant)."""
-    lines = [
-        "| controller | preset | plant | radius (own profile) | delay [samples] | valve lag [ms] | noise [um] |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for m in rows:
-        lines.append(
-            f"| {m.controller} | {m.preset} | {m.plant} | {m.nominal_radius:.3f} | "
-            f"{_cell(m.delay_samples, m.delay_at_limit, 'd')} | {_cell(m.valve_lag_ms, m.valve_lag_at_limit, '.1f')} | "
-            f"{_cell(m.noise_um, m.noise_at_limit, '.3g')} |"
-        )
-    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:

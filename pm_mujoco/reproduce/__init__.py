@@ -55,7 +55,9 @@ import controllers.presets as presets
 
 from ..checkpoint import StopOnSignals, atomic_write_bytes
 from ..commands import prepare_out
+from ..margins import format_table, margins
 from ..params import PlantConfig, muscle_set
+from ..rig import RIG
 from ..rollout import Trajectory
 from .figures import FIGURES, check_formats, write_figures
 from .report import report_markdown
@@ -204,10 +206,19 @@ def reproduce(
     t_fig = time.perf_counter() - t0
     check_stop()
 
+    t0 = time.perf_counter()
+    progress(stream, "margins: every shipped preset on C, C1, C2 (delay, valve lag, position noise)")
+    margin_rows = margins(progress=lambda line: progress(stream, f"margins: {line}"))
+    t_margins = time.perf_counter() - t0
+    check_stop()
+    atomic_write_bytes(
+        out / "margins.json", (json.dumps({"margins": [m.to_dict() for m in margin_rows]}, indent=1) + "\n").encode()
+    )
+
     settings = _settings(base, duration, fmts if figures else ())
     table_md, table_csv, table_json = write_tables(out, rows, settings)
     report = out / "REPORT.md"
-    report.write_text(report_markdown(rows, settings, drawn, out))
+    report.write_text(report_markdown(rows, settings, drawn, out, margins_table=format_table(margin_rows)))
     elapsed = time.perf_counter() - t_job
     timing_doc = {
         "note": "wall-clock times [s] of this job; every other output file is independent of them",
@@ -215,6 +226,7 @@ def reproduce(
         "rollouts": round(t_roll, 3),
         "stability": round(t_stab, 3),
         "figures": round(t_fig, 3),
+        "margins": round(t_margins, 3),
         "groups": timing["groups"],
     }
     atomic_write_bytes(out / "timing.json", (json.dumps(timing_doc, indent=1) + "\n").encode())
@@ -259,6 +271,8 @@ def _settings(base: PlantConfig, duration_s: float, fmts: tuple[str, ...]) -> di
         "initial_state": "at rest at x = 0 m",
         "ndobc_presets": {k: dict(v) for k, v in presets.NDOBC_PRESETS.items()},
         "pid_gains": dict(presets.PID_GAINS),
+        "rig_presets": {k: dict(v) for k, v in presets.RIG_PRESETS.items()},
+        "rig": RIG.as_dict(),
         "stability_reference_m": STABILITY_REFERENCE_M,
         "formats": list(fmts),
         "versions": {

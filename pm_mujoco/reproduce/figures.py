@@ -51,8 +51,8 @@ PLANT_COLORS = dict(zip(PLANTS, PALETTE, strict=False))
 #: Length of the transient panel of the error figures and of the step inset [s].
 TRANSIENT_S = 0.5
 
-_LABEL = {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID"}
-_LINESTYLE = {"ndobc": "-", "ndobc-no-observer": "-.", "pid": ":"}
+_LABEL = {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID", "pid-plain": "PID plain"}
+_LINESTYLE = {"ndobc": "-", "ndobc-no-observer": "-.", "pid": ":", "pid-plain": (0, (5, 2, 1, 2))}
 #: The 100 Hz finding's cases: (preset, rate [Hz], colour).
 _FINDING_CASES = (
     ("paper", SEED_RATE_HZ, PALETTE[3]),
@@ -86,8 +86,10 @@ def check_formats(formats: Iterable[str] | str) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _seed_traj(rows: Rows, trajs: Trajectories, controller: str, plant: str, reference: str) -> Trajectory:
-    r = find_row(rows, group="seed", controller=controller, plant=plant, reference=reference)
+def _seed_traj(
+    rows: Rows, trajs: Trajectories, controller: str, plant: str, reference: str, group: str = "seed"
+) -> Trajectory:
+    r = find_row(rows, group=group, controller=controller, plant=plant, reference=reference)
     return trajs[r["scenario"]]
 
 
@@ -147,7 +149,7 @@ def _transient_inset(ax, items) -> None:
 
 
 def _fig_tracking(
-    rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str, controllers
+    rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str, controllers, group: str = "seed"
 ) -> Figure:
     fig, axes = new_figure(FIGURE_WIDTH_IN, FIGURE_HEIGHT_IN, 2, height_ratios=[2, 1])
     items = []
@@ -155,7 +157,12 @@ def _fig_tracking(
         for p in PLANTS:
             linestyle = _LINESTYLE[c] if len(controllers) > 1 else "-"
             items.append(
-                (_seed_traj(rows, trajs, c, p, reference), f"{_LABEL[c]}, plant {p}", PLANT_COLORS[p], linestyle)
+                (
+                    _seed_traj(rows, trajs, c, p, reference, group),
+                    f"{_LABEL[c]}, plant {p}",
+                    PLANT_COLORS[p],
+                    linestyle,
+                )
             )
     _plot_tracking(axes[0, 0], axes[1, 0], items, duration_s, title)
     if reference == "step":
@@ -191,11 +198,13 @@ def _fig_error(rows: Rows, trajs: Trajectories, duration_s: float, title: str, r
     return fig
 
 
-def _fig_pressure(rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str) -> Figure:
-    fig, axes = new_figure(FIGURE_WIDTH_IN, 6.5, 3, title=title)
+def _fig_pressure(
+    rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str, group: str = "seed"
+) -> Figure:
+    fig, axes = new_figure(FIGURE_WIDTH_IN, 8.0, len(CONTROLLERS), title=title)
     for ax, c in zip(axes[:, 0], CONTROLLERS, strict=True):
         for p in PLANTS:
-            tr = _seed_traj(rows, trajs, c, p, reference)
+            tr = _seed_traj(rows, trajs, c, p, reference, group)
             ax.plot(tr.t_s, kpa(tr.pressure_pa), color=PLANT_COLORS[p], drawstyle="steps-post", label=f"plant {p}")
             mark_stop(ax, tr.t_s, kpa(tr.pressure_pa), PLANT_COLORS[p], tr.diverged)
         ax.set_title(_LABEL[c], loc="left", fontsize=10)
@@ -206,17 +215,20 @@ def _fig_pressure(rows: Rows, trajs: Trajectories, duration_s: float, title: str
     return fig
 
 
-def _fig_disturbance(rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str) -> Figure:
+def _fig_disturbance(
+    rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str, group: str = "seed"
+) -> Figure:
     fig, axes = new_figure(FIGURE_WIDTH_IN, 6.5, 3, title=title)
+    estimate = "rig estimator's" if group == "rig" else "observer"
     for ax, p in zip(axes[:, 0], PLANTS, strict=True):
-        tr = _seed_traj(rows, trajs, "ndobc", p, reference)
+        tr = _seed_traj(rows, trajs, "ndobc", p, reference, group)
         ax.plot(
             tr.t_s,
             tr.disturbance_estimate_n,
             color=PLANT_COLORS[p],
             linewidth=2.6,
             alpha=0.75,
-            label=r"observer estimate $\hat w$",
+            label=estimate + r" estimate $\hat w$",
         )
         ax.plot(tr.t_s, tr.disturbance_true_n, color="black", linewidth=0.9, label="true $w$ (simulation)")
         ax.set_title(f"plant {p} (controller model C)", loc="left", fontsize=10)
@@ -256,6 +268,34 @@ def _fig_finding(rows: Rows, trajs: Trajectories, duration_s: float, title: str,
     return fig
 
 
+def _fig_measured(rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str) -> Figure:
+    """The rig NDOBC: true against measured position (delayed, noisy, quantised), per plant."""
+    fig, axes = new_figure(FIGURE_WIDTH_IN, 6.5, 3, title=title)
+    t_max = min(2.0, duration_s)
+    for ax, p in zip(axes[:, 0], PLANTS, strict=True):
+        tr = _seed_traj(rows, trajs, "ndobc", p, reference, "rig")
+        keep = tr.t_s <= t_max + 1e-9
+        t_ref = np.linspace(0.0, t_max, 1001)
+        plot_reference(ax, t_ref, tr.reference.sample(t_ref)[0])
+        if tr.x_measured_m is not None:
+            ax.plot(
+                tr.t_s[keep],
+                mm(tr.x_measured_m[keep]),
+                color="0.45",
+                linestyle="none",
+                marker=".",
+                markersize=3,
+                label="measured (1 sample late, 5 um noise, 10 um encoder)",
+            )
+        ax.plot(tr.t_s[keep], mm(tr.x_m[keep]), color=PLANT_COLORS[p], label="true position (simulation)")
+        ax.set_title(f"plant {p}", loc="left", fontsize=10)
+        ax.set_ylabel(LABELS["position"])
+        ax.legend(loc="lower right", fontsize=8)
+    axes[-1, 0].set_xlabel(LABELS["time"])
+    axes[0, 0].set_xlim(0.0, t_max)
+    return fig
+
+
 #: Figure names and captions, in order (seed figure numbers where they match one).
 FIGURES: dict[str, str] = {
     "fig02_step_without_ndo": "Fig. 2: step tracking without the observer (NDOBC `100hz`, 100 Hz), plants C, C1, C2",
@@ -275,10 +315,17 @@ FIGURES: dict[str, str] = {
     "fig15_100hz_finding": "The 100 Hz finding, NDOBC with observer: paper gains at 100 Hz and 1 kHz "
     "against the `100hz` preset (plant C)",
     "fig16_100hz_finding_no_observer": "The 100 Hz finding, NDOBC without observer",
+    "fig17_rig_step_comparison": "The rig profile: step tracking of NDOBC and both PIDs (`rig` presets)",
+    "fig18_rig_sine_comparison": "The rig profile: sine tracking of NDOBC and both PIDs",
+    "fig19_rig_measured_position": "The rig profile: what the controller measures against the true position "
+    "(rig NDOBC, sine, first 2 s)",
+    "fig20_rig_disturbance_sine": "The rig profile: the estimator's disturbance estimate against the true lumped "
+    "disturbance (rig NDOBC, sine)",
+    "fig21_rig_pressure_sine": "The rig profile: pressure of every sine run",
 }
 
 _WITH_WITHOUT = ("ndobc", "ndobc-no-observer")
-_NO_NDO, _NDO, _VS_PID = ("ndobc-no-observer",), ("ndobc",), ("ndobc", "pid")
+_NO_NDO, _NDO, _VS_PID = ("ndobc-no-observer",), ("ndobc",), ("ndobc", "pid", "pid-plain")
 #: name -> (figure function, title, the function's last arguments), in the order of FIGURES.
 _MAKERS: dict[str, tuple[Callable[..., Figure], str, tuple]] = {
     "fig02_step_without_ndo": (_fig_tracking, "Step 15 mm, NDOBC without observer, 100 Hz", ("step", _NO_NDO)),
@@ -301,6 +348,23 @@ _MAKERS: dict[str, tuple[Callable[..., Figure], str, tuple]] = {
         "NDOBC without observer, plant C: the seed's gains at 100 Hz",
         ("ndobc-no-observer",),
     ),
+    "fig17_rig_step_comparison": (
+        _fig_tracking,
+        "Rig profile, step 15 mm: NDOBC against both PIDs",
+        ("step", _VS_PID, "rig"),
+    ),
+    "fig18_rig_sine_comparison": (
+        _fig_tracking,
+        "Rig profile, sine: NDOBC against both PIDs",
+        ("sine", _VS_PID, "rig"),
+    ),
+    "fig19_rig_measured_position": (_fig_measured, "Rig profile, sine: measured against true position", ("sine",)),
+    "fig20_rig_disturbance_sine": (
+        _fig_disturbance,
+        "Rig profile, sine: lumped disturbance (rig NDOBC)",
+        ("sine", "rig"),
+    ),
+    "fig21_rig_pressure_sine": (_fig_pressure, "Rig profile, pressure, sine", ("sine", "rig")),
 }
 assert list(_MAKERS) == list(FIGURES)
 

@@ -100,7 +100,71 @@ def _observer_text(rows: Sequence[dict]) -> str:
     )
 
 
-def report_markdown(rows: Sequence[dict], settings: dict, figures: dict[str, list[Path]], out: Path) -> str:
+def _rig_text(settings: dict, margins_table: str | None, first: dict) -> list[str]:
+    """The section on the rig profile: what it is, the start, the controllers, the margins."""
+    rig = settings.get("rig", {})
+    figs = ", ".join(
+        f"[{n}]({first[n]})"
+        for n in (
+            "fig17_rig_step_comparison",
+            "fig18_rig_sine_comparison",
+            "fig19_rig_measured_position",
+            "fig20_rig_disturbance_sine",
+            "fig21_rig_pressure_sine",
+        )
+        if n in first
+    )
+    lines = [
+        "## The rig profile",
+        "",
+        "The seed's loop is ideal: the controller reads MuJoCo's exact state and its pressure acts at once. "
+        "The rig scenarios (group `rig`, `pm_mujoco/rig.py`) add what a laboratory rig has: no velocity "
+        f"sensor, a {rig.get('encoder_resolution_m', 0) * 1e6:g} um encoder, "
+        f"{rig.get('position_noise_std_m', 0) * 1e6:g} um white position noise (seed "
+        f"{rig.get('sensor_seed', 0)}), a delay of {rig.get('delay_samples', 0)} control sample on the "
+        f"position, a {rig.get('valve_time_constant_s', 0) * 1e3:g} ms first-order lag of the chamber "
+        "pressure behind the valve (read by a pressure transducer: the controllers are told the mean "
+        "chamber pressure of each hold), and a start at rest at the static equilibrium of the initial "
+        "pressure, valve state included (the controller model's holding pressure at 0 mm; each plant "
+        "starts where that pressure balances it).",
+        "",
+        "**The start.** The ideal profile keeps the seed's start (at rest at 0 mm with the valve at "
+        "0 Pa, not an equilibrium: the net force there is -111 N), so its results are unchanged; the "
+        "start columns of the headline show what that start costs. The rig profile starts at "
+        "equilibrium, and its controllers fade from where the mass is to the reference over 0.3 s "
+        "(a soft start: no jump, no bang-bang).",
+        "",
+        "**The controllers.** Every rig controller runs behind one estimator "
+        "(`controllers/estimator.py`): an extended state observer of position, velocity and lumped "
+        "disturbance on the controller's model, run in the measurement's delayed time and predicted over "
+        "the delay with the pressures of the holds since. NDOBC (`rig`) is eq. 24 with the estimator's "
+        "state and disturbance estimate and `H1` on the reference (`controllers/estimated.py`); the PIDs "
+        "get the estimator's position and velocity only. All get the same valve-lag lead. "
+        "Figures: " + figs + ".",
+        "",
+    ]
+    if margins_table:
+        lines += [
+            "## Robustness margins",
+            "",
+            "Each shipped preset on C, C1 and C2, one knob at a time from the preset's own profile "
+            "(`pm-mujoco margins`, `pm_mujoco/margins.py`): the largest position delay and valve lag with "
+            "a sampled-data spectral radius below 1 at 2, 15 and 30 mm, and the largest position noise "
+            "with which the sine runs without a safety stop.",
+            "",
+            margins_table,
+            "",
+        ]
+    return lines
+
+
+def report_markdown(
+    rows: Sequence[dict],
+    settings: dict,
+    figures: dict[str, list[Path]],
+    out: Path,
+    margins_table: str | None = None,
+) -> str:
     """The text of ``REPORT.md``.
 
     Parameters
@@ -113,6 +177,8 @@ def report_markdown(rows: Sequence[dict], settings: dict, figures: dict[str, lis
         Figure name -> its files; linked relative to ``out``.
     out : Path
         The output folder of the job (where ``REPORT.md`` goes).
+    margins_table : str, optional
+        The Markdown table of :func:`pm_mujoco.margins.format_table`.
     """
     s = settings
     presets_txt = "; ".join(
@@ -120,7 +186,8 @@ def report_markdown(rows: Sequence[dict], settings: dict, figures: dict[str, lis
     )
     pid_txt = ", ".join(f"{k} = {v:g}" for k, v in s["pid_gains"].items())
     n_seed = sum(r["group"] == "seed" for r in rows)
-    n_find = len(rows) - n_seed
+    n_rig = sum(r["group"] == "rig" for r in rows)
+    n_find = len(rows) - n_seed - n_rig
     diverged = [r for r in rows if r["diverged"]]
     fig_lines = []
     for name, paths in figures.items():
@@ -138,8 +205,12 @@ def report_markdown(rows: Sequence[dict], settings: dict, figures: dict[str, lis
         "## What was run",
         "",
         f"- **Seed scenarios ({n_seed} runs):** controllers NDOBC with observer and NDOBC without observer "
-        "(both the `100hz` preset) and PID, each against plants C, C1 and C2, on the step and the sine; "
+        "(both the `100hz` preset), the PID around the inverse-model feedforward NDOBC has (`pid`, the "
+        "fair comparison) and the plain PID with a constant holding-pressure bias (`pid-plain`), each "
+        "against plants C, C1 and C2, on the step and the sine; "
         f"{s['control_rate_hz']:g} Hz control. Figures 2-10 of the seed.",
+        f"- **Rig scenarios ({n_rig} runs):** the same four controllers with their `rig` presets on the rig "
+        "profile (see below).",
         f"- **The 100 Hz finding ({n_find} runs):** the seed's gains (`paper` preset), with and without the "
         f"observer, on plant C, both references, at {s['control_rate_hz']:g} Hz and at "
         f"{s['fast_rate_hz']:g} Hz, "
@@ -214,6 +285,7 @@ def report_markdown(rows: Sequence[dict], settings: dict, figures: dict[str, lis
         )
         + ".",
         "",
+        *_rig_text(s, margins_table, first),
         "## What the seed claims but does not show",
         "",
         "- **Control effort:** the pressure of every run, "

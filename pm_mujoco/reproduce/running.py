@@ -61,8 +61,9 @@ from ..batch import _CHANNELS, run_closed_loop_batch
 from ..checkpoint import Checkpoint, StopOnSignals, run_chunks
 from ..metrics import TrackingMetrics
 from ..params import PlantConfig, check_range, muscle_set
+from ..rig import RIG
 from ..rollout import Trajectory
-from ..stability import sampled_data_stability
+from ..stability import lane_spectral_radii, sampled_data_stability
 from .scenarios import (
     CONTROLLER_MODEL,
     REFERENCES,
@@ -72,6 +73,7 @@ from .scenarios import (
     make_scenario_controller,
     scenario_gains,
     scenario_plant,
+    scenario_rig,
     scenarios,
 )
 
@@ -96,9 +98,11 @@ METRIC_FIELDS = tuple(f.name for f in dataclasses.fields(TrackingMetrics))
 #: Every JSON row field and its meaning (also written into metrics.json as "fields").
 ROW_FIELDS: dict[str, str] = {
     "scenario": "identifier controller/preset/plant/reference/rate",
-    "group": "'seed' (the seed's scenarios) or '100hz-finding' (paper gains at 100 Hz and 1 kHz)",
-    "controller": "make_controller kind: ndobc, ndobc-no-observer or pid",
-    "preset": "NDOBC gain preset (100hz, paper); null for pid",
+    "group": "'seed' (the seed's scenarios, ideal loop), 'rig' (the same on the rig profile) or "
+    "'100hz-finding' (paper gains at 100 Hz and 1 kHz)",
+    "profile": "'ideal' (exact state, instant pressure) or 'rig' (pm_mujoco.rig.RIG)",
+    "controller": "make_controller kind: ndobc, ndobc-no-observer, pid (inverse-model feedforward) or pid-plain",
+    "preset": "gain preset (100hz, paper, rig); null for the PIDs in the ideal loop",
     "gains": "gains used, read from controllers.presets at run time",
     "plant": "Table 1 set of the simulated plant (C, C1 = 0.9*C, C2 = 1.1*C)",
     "controller_model": "Table 1 set of the controller's model (always C)",
@@ -123,6 +127,21 @@ ROW_FIELDS: dict[str, str] = {
     "t_start_s": "start of the metrics window [s] (null if diverged)",
     "observer_error_rms_n": "RMS of observer estimate minus true lumped disturbance over the window [N] "
     "(null without observer or if diverged)",
+    "start_overshoot_percent": "start transient (t < 1 s): overshoot past the reference relative to the "
+    "start's jump [%] (pm_mujoco.metrics.transient_metrics)",
+    "start_pressure_peak_kpa": "start transient: highest applied pressure [kPa]",
+    "start_pressure_low_kpa": "start transient: lowest applied pressure [kPa]",
+    "start_time_at_limit_s": "start transient: time at a supply limit [s]",
+    "start_bang_bang": "start transient: both supply limits reached",
+}
+
+#: The start-transient fields of a row and their TransientMetrics attributes.
+START_FIELDS = {
+    "start_overshoot_percent": "overshoot_percent",
+    "start_pressure_peak_kpa": "pressure_peak_kpa",
+    "start_pressure_low_kpa": "pressure_low_kpa",
+    "start_time_at_limit_s": "time_at_limit_s",
+    "start_bang_bang": "bang_bang",
 }
 
 
@@ -178,6 +197,15 @@ class SpectralRadii:
 
     @staticmethod
     def _compute(sc: Scenario, config: PlantConfig) -> float | None:
+        rig = scenario_rig(sc)
+        if rig is not None:  # the period map with the rig's sensor memory and valve
+            radius = lane_spectral_radii(
+                make_scenario_controller(sc, config),
+                [rig.plant_config(config)],
+                [STABILITY_REFERENCE_M],
+                sensor=rig.sensor(),
+            )[0]
+            return float(radius) if math.isfinite(radius) else None
         try:
             res = sampled_data_stability(
                 make_scenario_controller(sc, config),
@@ -220,6 +248,7 @@ def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict
         record_true_disturbance=True,
         controller_model=muscle_set(CONTROLLER_MODEL),
         progress=report,
+        rig=scenario_rig(members[0]),
     )
     rollout_s = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -229,6 +258,8 @@ def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict
         traj = result.trajectory(i)
         rho = radii(sc, config)
         lane = {"t_s": traj.t_s, **{name: getattr(traj, name) for name in _CHANNELS}}
+        for name in ("x_measured_m", "xd_measured_m_per_s"):  # empty without a sensor
+            lane[name] = np.full(0, np.nan) if getattr(traj, name) is None else getattr(traj, name)
         lane.update(
             diverged=bool(traj.diverged),
             divergence="" if traj.divergence is None else str(traj.divergence),
@@ -248,6 +279,8 @@ def _lane_run(sc: Scenario, lane: dict) -> tuple[Trajectory, float | None, dict]
     traj = Trajectory(
         t_s=np.asarray(lane["t_s"]),
         **{name: np.asarray(lane[name]) for name in _CHANNELS},
+        x_measured_m=np.asarray(lane["x_measured_m"]) if np.size(lane["x_measured_m"]) else None,
+        xd_measured_m_per_s=np.asarray(lane["xd_measured_m_per_s"]) if np.size(lane["xd_measured_m_per_s"]) else None,
         reference=REFERENCES[sc.reference],
         diverged=bool(lane["diverged"]),
         divergence=str(lane["divergence"]) if lane["has_divergence"] else None,
@@ -271,6 +304,8 @@ def checkpoint_config(scs: Sequence[Scenario], duration_s: float, base: PlantCon
             "scenarios": [sc.id for sc in scs],
             "ndobc_presets": {k: dict(v) for k, v in presets.NDOBC_PRESETS.items()},
             "pid_gains": dict(presets.PID_GAINS),
+            "rig_presets": {k: dict(v) for k, v in presets.RIG_PRESETS.items()},
+            "rig": RIG.as_dict(),
         },
         "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__},
     }
@@ -281,6 +316,7 @@ def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict)
     row = {
         "scenario": sc.id,
         "group": sc.group,
+        "profile": sc.profile,
         "controller": sc.controller,
         "preset": sc.preset,
         "gains": scenario_gains(sc),
@@ -307,6 +343,15 @@ def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict)
         window = traj.t_s >= T_START_S
         d = (traj.disturbance_estimate_n - traj.disturbance_true_n)[window]
         row["observer_error_rms_n"] = float(np.sqrt(np.mean(d * d))) if np.all(np.isfinite(d)) else None
+    try:
+        start = traj.transient()
+    except ValueError:  # fewer than two samples in the first second
+        start = None
+    for key, attr in START_FIELDS.items():
+        value = None if start is None else getattr(start, attr)
+        if not (isinstance(value, bool) or value is None):
+            value = float(value) if math.isfinite(value) else None
+        row[key] = value
     return row
 
 

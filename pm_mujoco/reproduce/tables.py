@@ -22,6 +22,8 @@ __all__ = [
     "headline_markdown",
     "metrics_markdown",
     "public_rows",
+    "ratio_range",
+    "ratios_text",
     "status",
     "write_tables",
 ]
@@ -45,8 +47,17 @@ TABLE_COLUMNS = (
     ("P max [kPa]", "pressure_max_kpa"),
     ("dP/dt RMS [kPa/s]", "pressure_rate_rms_kpa_per_s"),
     ("ŵ − w RMS [N]", "observer_error_rms_n"),
+    ("start overshoot [%]", "start_overshoot_percent"),
+    ("start P low [kPa]", "start_pressure_low_kpa"),
+    ("start P peak [kPa]", "start_pressure_peak_kpa"),
+    ("start at a limit [s]", "start_time_at_limit_s"),
 )
-_NAMES = {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID"}
+_NAMES = {
+    "ndobc": "NDOBC",
+    "ndobc-no-observer": "NDOBC without observer",
+    "pid": "PID (model feedforward)",
+    "pid-plain": "PID plain (constant bias)",
+}
 
 
 def fmt(v, digits: int = 4) -> str:
@@ -102,12 +113,24 @@ def _rms_or_status(r: dict | None) -> str:
     return status(r) if r["diverged"] else fmt(r["rms_mm"])
 
 
-def _seed_table(rows: Sequence[dict]) -> str:
+def _start_cells(step: dict | None) -> list[str]:
+    """The step's start transient: overshoot, pressure range and time at a supply limit."""
+    if step is None or step.get("start_pressure_peak_kpa") is None:
+        return ["—", "—", "—"]
+    low, peak = step["start_pressure_low_kpa"], step["start_pressure_peak_kpa"]
+    return [
+        fmt(step["start_overshoot_percent"], 3),
+        f"{fmt(low, 3)}..{fmt(peak, 3)}",
+        fmt(step["start_time_at_limit_s"], 2),
+    ]
+
+
+def _seed_table(rows: Sequence[dict], group: str = "seed") -> str:
     body = []
     for c in CONTROLLERS:
         for p in PLANTS:
-            step = find_row(rows, group="seed", controller=c, plant=p, reference="step")
-            sine = find_row(rows, group="seed", controller=c, plant=p, reference="sine")
+            step = find_row(rows, group=group, controller=c, plant=p, reference="step")
+            sine = find_row(rows, group=group, controller=c, plant=p, reference="sine")
             label = _NAMES[c] + (f" (`{step['preset']}`)" if step and step["preset"] else "")
             body.append(
                 [
@@ -117,6 +140,7 @@ def _seed_table(rows: Sequence[dict]) -> str:
                     _cell(step, "settling_time_s") if step and not step["diverged"] else "—",
                     _rms_or_status(sine),
                     _cell(sine, "max_abs_mm") if sine and not sine["diverged"] else "—",
+                    *_start_cells(step),
                     fmt(sine["spectral_radius"]) if sine else "—",
                 ]
             )
@@ -127,9 +151,37 @@ def _seed_table(rows: Sequence[dict]) -> str:
         "step settling [s]",
         "sine RMS [mm]",
         "sine max [mm]",
+        "step start overshoot [%]",
+        "step start P [kPa]",
+        "at a supply limit [s]",
         "spectral radius",
     ]
     return _md_table(headers, body)
+
+
+def ratio_range(rows: Sequence[dict], group: str, numerator: str, denominator: str = "ndobc") -> tuple[float, float]:
+    """Min and max over C, C1, C2 of the sine RMS of ``numerator`` over ``denominator`` in ``group``."""
+    values = []
+    for p in PLANTS:
+        a = find_row(rows, group=group, controller=numerator, plant=p, reference="sine")
+        b = find_row(rows, group=group, controller=denominator, plant=p, reference="sine")
+        if a is None or b is None or a["diverged"] or b["diverged"]:
+            return math.nan, math.nan
+        values.append(a["rms_mm"] / b["rms_mm"])
+    return min(values), max(values)
+
+
+def ratios_text(rows: Sequence[dict], group: str) -> str:
+    """One sentence: the sine RMS of the other controllers relative to NDOBC's, on C, C1, C2."""
+    parts = []
+    for c, what in (
+        ("ndobc-no-observer", "without the observer"),
+        ("pid", "the PID with the same model feedforward (the fair comparison)"),
+        ("pid-plain", "the plain PID"),
+    ):
+        lo, hi = ratio_range(rows, group, c)
+        parts.append(f"{what} {fmt(lo, 3)}-{fmt(hi, 3)}x")
+    return "Sine RMS relative to NDOBC on C, C1, C2: " + "; ".join(parts) + "."
 
 
 def _finding_table(rows: Sequence[dict]) -> str:
@@ -156,10 +208,19 @@ def _finding_table(rows: Sequence[dict]) -> str:
 
 
 def headline_markdown(rows: Sequence[dict]) -> str:
-    """Two compact tables: the seed scenarios at 100 Hz, and the 100 Hz finding."""
+    """Three compact tables: the seed scenarios in the ideal loop and on the rig, each with its
+    ratios line, and the 100 Hz finding."""
     return (
-        "Seed scenarios (controller model C, 100 Hz control, 1 ms RK4 physics, metrics over t >= 1 s):\n\n"
-        + _seed_table(rows)
+        "Seed scenarios, ideal loop (controller model C, 100 Hz control, 1 ms RK4 physics, metrics "
+        "over t >= 1 s; the start columns over t < 1 s of the step):\n\n"
+        + _seed_table(rows, "seed")
+        + "\n\n"
+        + ratios_text(rows, "seed")
+        + "\n\nThe same on the rig profile (position only, 10 um encoder, 5 um noise, 1-sample delay, "
+        "10 ms valve lag, equilibrium start; the `rig` presets):\n\n"
+        + _seed_table(rows, "rig")
+        + "\n\n"
+        + ratios_text(rows, "rig")
         + "\n\nThe 100 Hz finding (the seed's K = 700, Kp = 500 against the `100hz` preset):\n\n"
         + _finding_table(rows)
     )
