@@ -45,6 +45,7 @@ __all__ = [
     "check_rig",
     "equilibrium_position_m",
     "rig_from_args",
+    "task_rig",
 ]
 
 #: Largest accepted valve time constant [s].
@@ -280,3 +281,20 @@ def rig_from_args(args: argparse.Namespace) -> Rig:
     if base is IDEAL and any(k in changes for k in ("position_noise_std_m", "encoder_resolution_m", "delay_samples")):
         changes["position_only"] = True
     return base.replace(**changes)
+
+
+def task_rig(value) -> Rig:
+    """A task keyword ``rig``: a :class:`Rig`, ``"rig"`` (:data:`RIG`), ``"ideal"`` or ``None`` (:data:`IDEAL`).
+
+    Raises
+    ------
+    ValueError
+        For anything else.
+    """
+    if value is None or value == "ideal":
+        return IDEAL
+    if value == "rig":
+        return RIG
+    if isinstance(value, Rig):
+        return value
+    raise ValueError(f"Parameter `rig`: must be a pm_mujoco.rig.Rig, 'rig', 'ideal' or None, got {value!r}")

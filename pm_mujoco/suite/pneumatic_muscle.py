@@ -46,6 +46,12 @@ Task keyword arguments (all tasks)
 ``terminate_at_end_stop`` : bool, default True
     End the episode (discount 0) when the mass comes within 0.5 mm of an end stop, the
     safety stop of :func:`pm_mujoco.rollout.run_closed_loop`.
+``rig`` : :class:`pm_mujoco.rig.Rig`, ``"rig"`` or ``"ideal"``, optional
+    The rig profile (:mod:`pm_mujoco.rig`; default the ideal loop). Its valve lag goes into
+    the plant; with its equilibrium start every episode starts at rest where set C's holding
+    pressure at 0 mm balances the plant, valve at that pressure; its sensor gives the
+    observations ``position`` and ``velocity`` (one seeded stream per episode, read once per
+    control step); the reward and the termination use the true position.
 ``gains_file`` : str, Path or sequence of them, optional
     Gains files of ``pm-mujoco tune`` (:mod:`pm_mujoco.gains_file`), validated when the task
     is built; ``env.task.controller_gains(kind)`` gives a controller kind's gains from them
@@ -432,13 +438,16 @@ def _make_environment(
     normalized_action: bool = False,
     terminate_at_end_stop: bool = True,
     gains_file=None,
+    rig=None,
 ) -> control.Environment:
     from ..gains_file import load_gains_files
+    from ..rig import task_rig
 
     gains_files = load_gains_files(gains_file)
+    rig = task_rig(rig)
     if not float(time_limit) > 0.0:
         raise ValueError(f"Parameter `time_limit`: must be > 0 s (inf allowed), got {time_limit!r}")
-    config = make_plant_config(plant, scales, coulomb_friction_n, viscous_friction_ns_per_m)
+    config = rig.plant_config(make_plant_config(plant, scales, coulomb_friction_n, viscous_friction_ns_per_m))
     physics = Physics.from_config(config, backend)
     environment_kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" not in environment_kwargs:
@@ -455,6 +464,7 @@ def _make_environment(
     }
     task = task_cls(time_limit, **kwargs) if reference is None else task_cls(reference, **kwargs)
     task.gains_files = gains_files
+    task.set_rig(rig, config, control_timestep)
     return control.Environment(physics, task, time_limit=time_limit, **environment_kwargs)
 
 
@@ -558,6 +568,16 @@ class Tracking(base.Task):
 
     #: Gains files given as the task keyword ``gains_file`` (validated), or ``()``.
     gains_files: tuple = ()
+    #: The rig profile (task keyword ``rig``); the ideal loop by default.
+    rig = None
+    _start: tuple[float, float | None] = (0.0, None)
+    _sensor_stream = None
+
+    def set_rig(self, rig, config: PlantConfig, control_timestep_s: float) -> None:
+        """Use the rig profile ``rig`` (see the module docstring) for the plant ``config``."""
+        self.rig = rig
+        self._start = rig.start(config, muscle_set("C"), 0.0)
+        self._sensor_stream = None if rig.senses_exactly else rig.sensor().make_stream(control_timestep_s)
 
     def controller_gains(self, kind: str) -> dict[str, float] | None:
         """The gains of controller ``kind`` from :attr:`gains_files`, or ``None`` if no file gives them."""
@@ -605,11 +625,15 @@ class Tracking(base.Task):
         self._k = 0
         self._ref_k = -1
         lo, _ = physics.pressure_range()
-        physics.named.data.qpos["slider"] = 0.0
+        x0, p0 = self._start
+        p0 = lo if p0 is None else p0
+        physics.named.data.qpos["slider"] = x0
         physics.named.data.qvel["slider"] = 0.0
-        physics.named.data.ctrl["muscle"] = lo
+        physics.named.data.ctrl["muscle"] = p0
         if physics.model.na > 0:
-            physics.data.act[0] = lo
+            physics.data.act[0] = p0
+        if self._sensor_stream is not None:
+            self._sensor_stream.reset()
         super().initialize_episode(physics)
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
@@ -646,9 +670,12 @@ class Tracking(base.Task):
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """State, reference at the current decision time and applied pressure (fresh arrays)."""
         xr, xrd, xrdd = self._reference_now()
+        x, xd = physics.position(), physics.velocity()
+        if self._sensor_stream is not None:  # the rig's sensor: delayed, noisy, quantised, differenced
+            x, xd = self._sensor_stream.measure(x, xd)
         obs = collections.OrderedDict()
-        obs["position"] = np.array([physics.position()])
-        obs["velocity"] = np.array([physics.velocity()])
+        obs["position"] = np.array([x])
+        obs["velocity"] = np.array([xd])
         obs["reference_position"] = np.array([xr])
         obs["reference_velocity"] = np.array([xrd])
         obs["reference_acceleration"] = np.array([xrdd])
