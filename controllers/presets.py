@@ -23,9 +23,13 @@
     estimator of :mod:`controllers.estimator` (:class:`controllers.estimated.Estimated`), with
     the rig's delay and valve lag known to it. NDOBC evaluates eq. 24's ``H1`` on the
     reference and takes the estimator's disturbance estimate; the PIDs take the estimator's
-    position and velocity only. ``RIG_PRESETS`` holds the gains, found by a Nelder-Mead
-    search on the rig's worst sine RMS over C/C1/C2 and verified on the 64 corners
-    (``scripts/design_rig_presets.py``).
+    position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The
+    project's procedure (``scripts/design_rig_presets.py``) found no candidate with a radius
+    below 1 on all 64 corners with the rig's delay and lag, nor one passing its spread rule
+    (docs/design.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
+    search on the worst 64-corner sine RMS on the rig with no safety stop allowed on any corner
+    (sine and step; ``scripts/design_rig_presets.py --robust``), the NDOBC's then refined on
+    the sine over C, C1 and C2 while keeping every corner free of safety stops.
 """
 
 from __future__ import annotations
@@ -53,20 +57,20 @@ PID_GAINS: dict[str, float] = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4
 #: valve-lag lead and the soft-start time [s] (:class:`controllers.estimated.Estimated`).
 RIG_PRESETS: dict[str, dict[str, float]] = {
     "ndobc": {
-        "Kp": 1000.0,
-        "K": 150.0,
-        "bandwidth_rad_s": 250.0,
-        "disturbance_bandwidth_rad_s": 100.0,
-        "valve_compensation": 0.5,
+        "Kp": 2650.0,
+        "K": 66.265,
+        "bandwidth_rad_s": 136.92,
+        "disturbance_bandwidth_rad_s": 163.58,
+        "valve_compensation": 0.48739,
         "start_blend_s": 0.3,
     },
     "pid": {
-        "kp": 5.0e5,
-        "ki": 1.0e7,
-        "kd": 2.0e4,
-        "bandwidth_rad_s": 220.0,
-        "disturbance_bandwidth_rad_s": 220.0,
-        "valve_compensation": 0.5,
+        "kp": 1.7359e6,
+        "ki": 4.6859e7,
+        "kd": 1.7761e4,
+        "bandwidth_rad_s": 161.0,
+        "disturbance_bandwidth_rad_s": 268.09,
+        "valve_compensation": 0.5008,
         "start_blend_s": 0.3,
     },
 }

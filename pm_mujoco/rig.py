@@ -117,8 +117,8 @@ class Rig:
     # -- derived -------------------------------------------------------------------------
     @property
     def is_ideal(self) -> bool:
-        """True for the ideal loop: exact state, instant pressure, the seed's start."""
-        return self == IDEAL
+        """True for the ideal loop: exact state, instant pressure, the seed's start (any noise seed)."""
+        return self.replace(sensor_seed=0) == IDEAL
 
     @property
     def senses_exactly(self) -> bool:

@@ -1,6 +1,6 @@
 """Derive the ``rig`` presets (controllers/presets.py, ``RIG_PRESETS``) by pm_mujoco.tuning's procedure.
 
-Usage: ``python scripts/design_rig_presets.py [ndobc|pid]`` (both by default). Every step of the
+Usage: ``python scripts/design_rig_presets.py [--robust] [ndobc|pid]`` (both by default). Every step of the
 procedure runs on the rig profile (:data:`pm_mujoco.rig.RIG`): the sampled-data radius includes
 the sensor's delay and differencing, the valve and the estimator; the cost and the 64-corner
 verification are rollouts on the rig. The tuned values are the inner law's gains, the
@@ -9,6 +9,15 @@ fixed. The radius limits start at 1.0 (stable on every corner, no margin): no de
 family reached 0.95 on all 64 corners with the rig's delay and lag (see docs/design.md,
 "The rig"). Afterwards the result is also rolled out on the 64 corners with a 15 ms valve lag
 and 4 N Coulomb friction, the issue's robustness check.
+
+That procedure finds no passing candidate on the rig (docs/design.md, section 18). ``--robust``
+runs the search the shipped ``rig`` presets come from instead: Nelder-Mead on the log-gains
+minimising the worst sine RMS over the 64 corners on the rig (6 s runs, metrics over
+t >= 1 s), any safety stop on a corner (sine or step) penalised out, from ``ROBUST_STARTS``
+(the radius-limited candidates closest to stable). The shipped gains are the best of such a
+run stopped after about 50 evaluations per controller (it takes about 10 s per evaluation on 2
+cores); the NDOBC's were then refined by hand on the sine over C, C1 and C2, keeping every
+corner free of safety stops.
 """
 
 from __future__ import annotations
@@ -73,9 +82,59 @@ def design(kind: str) -> None:
     )
 
 
+ROBUST_STARTS = {
+    "ndobc": {
+        "Kp": 1504.0,
+        "K": 185.9,
+        "bandwidth_rad_s": 138.2,
+        "disturbance_bandwidth_rad_s": 113.3,
+        "valve_compensation": 0.4969,
+    },
+    "pid": {
+        "kp": 7.501e5,
+        "ki": 2.227e7,
+        "kd": 1.357e4,
+        "bandwidth_rad_s": 277.5,
+        "disturbance_bandwidth_rad_s": 237.1,
+        "valve_compensation": 0.5112,
+    },
+}
+
+
+def robust(kind: str, max_evaluations: int = 70) -> None:
+    import math
+
+    import numpy as np
+    from scipy.optimize import minimize
+
+    names = list(ROBUST_STARTS[kind])
+    best = [math.inf, None]
+
+    def cost(z):
+        gains = {**dict(zip(names, np.exp(z), strict=True)), "start_blend_s": 0.3}
+        try:
+            make = lambda: make_controller(kind, preset="rig", gains=gains, rig=RIG)  # noqa: E731
+            runs = corner_rollouts(make, duration_s=6.0, references=(Sine(), Step()), rig=RIG)
+        except ValueError:
+            return 1e4
+        failed = sum(r[2] for r in runs)
+        if failed:
+            return 1e3 + failed
+        worst = max(r[3] for r in runs if r[0] == "sine")
+        if worst < best[0]:
+            best[:] = [worst, gains]
+            print(f"worst corner sine RMS {worst:.4f} mm: {gains}", flush=True)
+        return worst
+
+    start = np.log([ROBUST_STARTS[kind][n] for n in names])
+    minimize(cost, start, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 0.01, "fatol": 1e-4})
+    print(f"best: {best}", flush=True)
+
+
 def main(argv: list[str]) -> int:
-    for kind in argv or ["ndobc", "pid"]:
-        design(kind)
+    run = robust if "--robust" in argv else design
+    for kind in [a for a in argv if a != "--robust"] or ["ndobc", "pid"]:
+        run(kind)
     return 0
 
 

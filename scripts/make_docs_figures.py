@@ -7,10 +7,13 @@ Usage: ``python scripts/make_docs_figures.py [--duration S] [--docs DIR] [--read
 
 * ``figures/fig08_sine_comparison.png``  -> ``docs/sine_with_without_observer.png``
 * ``figures/fig15_100hz_finding.png``    -> ``docs/100hz_finding.png``
+* ``figures/fig18_rig_sine_comparison.png`` -> ``docs/rig_sine_comparison.png``
+* ``figures/fig20_rig_disturbance_sine.png`` -> ``docs/rig_disturbance.png``
 
-writes ``docs/results_table.md`` (the headline tables of ``REPORT.md``), and replaces the table
-of the README's "Headline result" section with the first of them (the seed scenarios; nothing
-else of the README changes; ``--readme ''`` leaves it alone). The README shows these files; the
+writes ``docs/results_table.md`` (the headline tables of ``REPORT.md``), and replaces in the
+README the table and ratios line of the "Headline result" section (the ideal loop), those of the
+"On a rig" section (the rig profile), and the table of "Robustness margins" (``pm-mujoco
+margins``); nothing else of the README changes; ``--readme ''`` leaves it alone. The README shows these files; the
 full output of ``pm-mujoco reproduce`` goes to the git-ignored ``results/``.
 ``tests/test_readme_claims.py`` checks that the committed tables equal regenerated ones.
 """
@@ -24,11 +27,14 @@ import tempfile
 from pathlib import Path
 
 from pm_mujoco.reproduce import headline_markdown, reproduce
+from pm_mujoco.reproduce.tables import ratios_text
 
 #: Figure of the job -> file name under docs/.
 DOCS_FIGURES = {
     "fig08_sine_comparison": "sine_with_without_observer.png",
     "fig15_100hz_finding": "100hz_finding.png",
+    "fig18_rig_sine_comparison": "rig_sine_comparison.png",
+    "fig20_rig_disturbance_sine": "rig_disturbance.png",
 }
 
 
@@ -52,31 +58,51 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     if args.readme:
         readme = Path(args.readme)
-        readme.write_text(readme_with_headline(readme.read_text(), summary.rows))
+        readme.write_text(readme_with_headline(readme.read_text(), summary.rows, summary.margins_table))
         print(readme)
     return 0
 
 
-def readme_with_headline(text: str, rows: list[dict]) -> str:
-    """``text`` (a README) with the table of its ``## Headline result`` section replaced by the
-    seed-scenario table of :func:`headline_markdown` of ``rows``.
+def _replace_in_section(lines: list[str], title: str, table: str, ratios: str | None = None) -> list[str]:
+    """``lines`` with the one table of section ``## title`` replaced by ``table`` (and the line
+    starting "Sine RMS relative to NDOBC" by ``ratios``)."""
+    try:
+        start = lines.index(f"## {title}")
+    except ValueError:
+        raise ValueError(f"README: no '## {title}' section") from None
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+    rows = [i for i in range(start + 1, end) if lines[i].startswith("|")]
+    if not rows or rows[-1] - rows[0] + 1 != len(rows):
+        raise ValueError(f"README: the '{title}' section must hold exactly one table")
+    out = [*lines[: rows[0]], *table.split("\n"), *lines[rows[-1] + 1 :]]
+    if ratios is not None:
+        shift = len(table.split("\n")) - len(rows)
+        hits = [i for i in range(start + 1, end + shift) if out[i].startswith("Sine RMS relative to NDOBC")]
+        if len(hits) != 1:
+            raise ValueError(f"README: the '{title}' section must hold one 'Sine RMS relative to NDOBC' line")
+        out[hits[0]] = ratios
+    return out
+
+
+def readme_with_headline(text: str, rows: list[dict], margins_table: str | None = None) -> str:
+    """``text`` (a README) with its generated tables replaced: the ideal-loop table and ratios of
+    ``## Headline result``, the rig table and ratios of ``## On a rig`` (both from
+    :func:`headline_markdown` of ``rows``), and, given ``margins_table``, the table of
+    ``## Robustness margins``.
 
     Raises
     ------
     ValueError
-        If the section or its table is missing, or the section holds more than one table.
+        If a section, its table or its ratios line is missing, or a section holds more than one table.
     """
-    seed_table = headline_markdown(rows).split("\n\n")[1]
+    parts = headline_markdown(rows).split("\n\n")
+    ideal, rig = parts[1], parts[4]
     lines = text.split("\n")
-    try:
-        start = lines.index("## Headline result")
-    except ValueError:
-        raise ValueError("README: no '## Headline result' section") from None
-    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
-    table = [i for i in range(start + 1, end) if lines[i].startswith("|")]
-    if not table or table[-1] - table[0] + 1 != len(table):
-        raise ValueError("README: the 'Headline result' section must hold exactly one table")
-    return "\n".join([*lines[: table[0]], seed_table, *lines[table[-1] + 1 :]])
+    lines = _replace_in_section(lines, "Headline result", ideal, ratios_text(rows, "seed"))
+    lines = _replace_in_section(lines, "On a rig", rig, ratios_text(rows, "rig"))
+    if margins_table is not None:
+        lines = _replace_in_section(lines, "Robustness margins", margins_table)
+    return "\n".join(lines)
 
 
 def results_table_text(rows: list[dict], settings: dict) -> str:

@@ -37,10 +37,13 @@ from pm_mujoco.model import build_model
 from pm_mujoco.params import SLIDER_RANGE_M, PlantConfig, corner_params, muscle_set
 from pm_mujoco.reproduce import FIGURES, headline_markdown
 from pm_mujoco.reproduce.running import find_row
+from pm_mujoco.reproduce.tables import ratio_range
 from pm_mujoco.rollout import Trajectory, run_closed_loop
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
+
+_RIG_FLAGS = "test_rig.py::test_rig_flag_gives_the_rig_profile_and_each_knob_overrides_it"
 
 #: README text -> the test that pins it ("file::test"; this file when no file is given).
 CLAIMS: dict[str, str] = {
@@ -98,8 +101,13 @@ CLAIMS: dict[str, str] = {
         "test_reproduce.py::test_json_parses_with_the_documented_fields"
     ),
     "| NDOBC (`100hz`) | C | 0.0006231 |": "test_headline_table_in_the_readme_is_the_regenerated_one",
-    "sine RMS is 8.2-8.8x higher": "test_observer_and_pid_ratios",
-    "11.7-12.8x higher": "test_observer_and_pid_ratios",
+    "Sine RMS relative to NDOBC on C, C1, C2:": "test_headline_table_in_the_readme_is_the_regenerated_one",
+    "**The fair comparison is the PID with the model feedforward**": "test_observer_and_pid_ratios",
+    "its results above are unchanged": "test_rig.py::test_the_ideal_profile_keeps_the_seed_start_and_its_results",
+    "| transport delay of the position | `--delay N` | 1 control sample |": _RIG_FLAGS,
+    "| encoder resolution | `--encoder M` | 1e-5 m |": _RIG_FLAGS,
+    "| first-order chamber-pressure lag | `--valve-lag S` | 0.010 s |": _RIG_FLAGS,
+    "`pm-mujoco margins [--json]`": "test_margins_table_in_the_readme_is_the_regenerated_one",
     # Scale
     "| (b) `run_closed_loop`, native path | 0.0923 | 108k |": "test_benchmark_table_is_consistent",
     "(b)/(a) = 1.11 (target ≤ 1.3)": "test_benchmark_table_is_consistent",
@@ -172,13 +180,15 @@ def _docs_script() -> dict:
 
 def test_headline_table_in_the_readme_is_the_regenerated_one(scenario_runs):
     rows, _, _ = scenario_runs
-    seed_table, finding_table = _tables(headline_markdown(rows))
+    seed_table, rig_table, finding_table = _tables(headline_markdown(rows))
     assert _tables(_section(README, "Headline result")) == [seed_table], (
         "README.md's headline table differs from headline_markdown(run_scenarios(10.0)): "
         "run `python scripts/make_docs_figures.py`"
     )
+    assert _tables(_section(README, "On a rig"))[-1] == rig_table
     assert "diverged at" in finding_table  # the 100 Hz finding is in docs/results_table.md only
-    assert _docs_script()["readme_with_headline"](README, rows) == README  # what the script would write
+    # what the script would write: both tables and both ratio lines
+    assert _docs_script()["readme_with_headline"](README, rows) == README
 
 
 def test_results_table_file_is_the_regenerated_one(scenario_runs):
@@ -204,12 +214,28 @@ def _sine_rms(rows, controller: str, plant: str) -> float:
 
 
 def test_observer_and_pid_ratios(scenario_runs):
-    """README: "Without the observer, the sine RMS is 8.2-8.8x higher. The fairly tuned PID is 11.7-12.8x higher"."""
+    """README: the fair ratio is against the PID with the model feedforward, the plain one beside it.
+
+    The ratio lines themselves are generated (tests above); here what the prose says of them: the
+    fair PID is within the issue's 0.06 mm, the observer still wins against it, and the plain
+    PID's ratio is several times the fair one.
+    """
     rows, _, _ = scenario_runs
-    without = [_sine_rms(rows, "ndobc-no-observer", p) / _sine_rms(rows, "ndobc", p) for p in ("C", "C1", "C2")]
-    pid = [_sine_rms(rows, "pid", p) / _sine_rms(rows, "ndobc", p) for p in ("C", "C1", "C2")]
-    assert _rounds_to(min(without), "8.2") and _rounds_to(max(without), "8.8"), without
-    assert _rounds_to(min(pid), "11.7") and _rounds_to(max(pid), "12.8"), pid
+    fair = [_sine_rms(rows, "pid", p) for p in ("C", "C1", "C2")]
+    assert max(fair) <= 0.06, fair  # measured 0.037-0.044 mm
+    fair_lo, fair_hi = ratio_range(rows, "seed", "pid")
+    plain_lo, _ = ratio_range(rows, "seed", "pid-plain")
+    assert 1.5 < fair_lo <= fair_hi < 3.0 and plain_lo > 3 * fair_hi, (fair_lo, fair_hi, plain_lo)
+
+
+def test_margins_table_in_the_readme_is_the_regenerated_one():
+    """The README's margins table equals ``format_table(margins())`` now (about a minute)."""
+    from pm_mujoco.margins import format_table, margins
+
+    table = format_table(margins())
+    assert _tables(_section(README, "Robustness margins")) == [table], (
+        "README.md's margins table is stale: run `python scripts/make_docs_figures.py`"
+    )
 
 
 # -- the 100 Hz finding ------------------------------------------------------------------------

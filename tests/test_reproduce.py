@@ -32,7 +32,7 @@ def job(tmp_path_factory):
     """One short run of the whole job, with its progress output."""
     out = tmp_path_factory.mktemp("reproduce")
     progress = io.StringIO()
-    summary = reproduce(out, DURATION_S, formats=("png", "svg"), stream=progress)
+    summary = reproduce(out, DURATION_S, formats=("png", "svg"), stream=progress, margins=False)
     return summary, progress.getvalue()
 
 
@@ -92,7 +92,7 @@ def test_every_promised_file_exists_and_is_non_trivial(job):
 def test_tables_have_a_row_for_every_scenario(job):
     summary, _ = job
     ids = [sc.id for sc in scenarios()]
-    assert len(ids) == len(set(ids)) == 26
+    assert len(ids) == len(set(ids)) == 56  # 24 seed, 24 rig, 8 of the 100 Hz finding
     md = _md_rows(summary.table_md.read_text(), "scenario")
     assert [r["scenario"].strip("`") for r in md] == ids
     with summary.table_csv.open() as fh:
@@ -100,13 +100,15 @@ def test_tables_have_a_row_for_every_scenario(job):
         assert reader.fieldnames == list(ROW_FIELDS)
         assert [r["scenario"] for r in reader] == ids
     # every controller x plant x reference of the seed, at 100 Hz
-    seed = {(r["controller"], r["plant"], r["reference"]) for r in summary.rows if r["group"] == "seed"}
-    assert seed == {
-        (c, p, ref)
-        for c in ("ndobc", "ndobc-no-observer", "pid")
-        for p in ("C", "C1", "C2")
-        for ref in ("step", "sine")
-    }
+    for group, profile in (("seed", "ideal"), ("rig", "rig")):
+        runs = {(r["controller"], r["plant"], r["reference"]) for r in summary.rows if r["group"] == group}
+        assert runs == {
+            (c, p, ref)
+            for c in ("ndobc", "ndobc-no-observer", "pid", "pid-plain")
+            for p in ("C", "C1", "C2")
+            for ref in ("step", "sine")
+        }
+        assert {r["profile"] for r in summary.rows if r["group"] == group} == {profile}
 
 
 def test_json_parses_with_the_documented_fields(job):
@@ -123,7 +125,8 @@ def test_json_parses_with_the_documented_fields(job):
     assert settings["coulomb_friction_n"] == 2.0 and settings["viscous_friction_ns_per_m"] == 5.0
     assert "timing_s" not in settings  # wall-clock times are kept apart, in timing.json
     timing = json.loads((summary.out_dir / "timing.json").read_text())
-    assert {"rollouts", "stability", "figures", "total", "groups"} <= set(timing)
+    assert {"rollouts", "stability", "figures", "margins", "total", "groups"} <= set(timing)
+    assert summary.margins_table is None and not (summary.out_dir / "margins.json").exists()  # margins=False
     assert sorted(i for g in timing["groups"] for i in g["scenarios"]) == sorted(r["scenario"] for r in data["rows"])
     for row in data["rows"]:
         assert list(row) == list(ROW_FIELDS), row["scenario"]
@@ -136,7 +139,7 @@ def test_json_parses_with_the_documented_fields(job):
             assert math.isfinite(row["rms_mm"]) and row["t_start_s"] == 1.0
             assert row["pressure_min_kpa"] <= row["pressure_max_kpa"]
             assert (row["overshoot_percent"] is None) == (row["reference"] == "sine")
-        has_observer = row["controller"] == "ndobc" and not row["diverged"]
+        has_observer = row["controller"] == "ndobc" and not row["diverged"]  # the rig NDOBC's estimator too
         assert (row["observer_error_rms_n"] is not None) == has_observer
         assert row["spectral_radius"] is None or row["spectral_radius"] > 0
     assert data["rows"] == json.loads(json.dumps(summary.rows))

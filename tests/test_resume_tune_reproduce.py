@@ -105,7 +105,7 @@ def test_tune_resume_refuses_a_different_configuration(tuned, capsys):
 
 
 # -- reproduce --------------------------------------------------------------------------------------------
-REPRODUCE_ARGS = ["reproduce", "--duration", "3", "--no-figures", "--quiet"]
+REPRODUCE_ARGS = ["reproduce", "--duration", "3", "--no-figures", "--no-margins", "--quiet"]
 
 
 def _outputs(folder: Path) -> dict[str, bytes]:
@@ -132,13 +132,13 @@ def test_reproduce_interrupted_by_sigint_then_resumed_equals_the_uninterrupted_r
         f"resume with: pm-mujoco reproduce --out {out} --resume"
     ) in done.stderr
     capsys.readouterr()
-    assert main(["reproduce", "--out", str(out), "--resume", "--no-figures", "--quiet"]) == 0
+    assert main(["reproduce", "--out", str(out), "--resume", "--no-figures", "--no-margins", "--quiet"]) == 0
     files = _outputs(out)
     assert set(files) == {"REPORT.md", "metrics.md", "metrics.csv", "metrics.json"}
     assert files == _outputs(expected)
     timing = json.loads((out / "timing.json").read_text())
     assert len(timing["groups"]) == n and timing["total"] > 0
-    assert main(["reproduce", "--out", str(out), "--resume", "--duration", "4", "--no-figures"]) == 2
+    assert main(["reproduce", "--out", str(out), "--resume", "--duration", "4", "--no-figures", "--no-margins"]) == 2
     assert f"--resume: the reproduce job in '{out / 'checkpoint'}' was run with --duration 3.0, not 4.0" in (
         capsys.readouterr().err
     )

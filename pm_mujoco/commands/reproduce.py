@@ -51,6 +51,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--no-figures", action="store_true", help="write the tables and REPORT.md only (quicker)")
     parser.add_argument(
+        "--no-margins",
+        action="store_true",
+        help="leave out the robustness margins of the presets (about a minute on 2 cores)",
+    )
+    parser.add_argument(
         "--resume",
         action="store_true",
         help=(
@@ -93,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
                 resume=args.resume,
                 stop=stop,
                 figures=not args.no_figures,
+                margins=not args.no_margins,
             )
         except Interrupted as exc:
             command = shlex.join(["pm-mujoco", "reproduce", "--out", str(args.out), "--resume"])

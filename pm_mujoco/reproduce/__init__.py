@@ -55,7 +55,8 @@ import controllers.presets as presets
 
 from ..checkpoint import StopOnSignals, atomic_write_bytes
 from ..commands import prepare_out
-from ..margins import format_table, margins
+from ..margins import format_table
+from ..margins import margins as compute_margins
 from ..params import PlantConfig, muscle_set
 from ..rig import RIG
 from ..rollout import Trajectory
@@ -114,6 +115,8 @@ class ReproduceSummary:
         What ``timing.json`` holds: every wall-clock time of the job [s].
     trajectories : dict of str to Trajectory
         Every run, keyed by :attr:`~pm_mujoco.reproduce.scenarios.Scenario.id`.
+    margins_table : str or None
+        The Markdown table of the robustness margins (``None`` with ``margins=False``).
     """
 
     out_dir: Path
@@ -127,6 +130,7 @@ class ReproduceSummary:
     elapsed_s: float
     trajectories: dict[str, Trajectory] = field(repr=False, default_factory=dict)
     timing: dict = field(default_factory=dict)
+    margins_table: str | None = None
 
     @property
     def files(self) -> list[Path]:
@@ -146,6 +150,7 @@ def reproduce(
     resume: bool = False,
     stop: StopOnSignals | None = None,
     figures: bool = True,
+    margins: bool = True,
 ) -> ReproduceSummary:
     """Run every scenario, write the figures, tables and ``REPORT.md`` into ``out_dir``.
 
@@ -172,6 +177,9 @@ def reproduce(
         :class:`~pm_mujoco.checkpoint.Interrupted` is raised (finished groups stay on disk).
     figures : bool
         Draw the figures (default); ``False`` writes the tables and the report only.
+    margins : bool
+        Compute the robustness margins of every shipped preset (:mod:`pm_mujoco.margins`, about
+        a minute on 2 cores) into ``margins.json`` and ``REPORT.md`` (default).
 
     Returns
     -------
@@ -207,18 +215,20 @@ def reproduce(
     check_stop()
 
     t0 = time.perf_counter()
-    progress(stream, "margins: every shipped preset on C, C1, C2 (delay, valve lag, position noise)")
-    margin_rows = margins(progress=lambda line: progress(stream, f"margins: {line}"))
+    margins_table = None
+    if margins:
+        progress(stream, "margins: every shipped preset on C, C1, C2 (delay, valve lag, position noise)")
+        margin_rows = compute_margins(progress=lambda line: progress(stream, f"margins: {line}"))
+        check_stop()
+        margins_table = format_table(margin_rows)
+        doc = {"margins": [m.to_dict() for m in margin_rows]}
+        atomic_write_bytes(out / "margins.json", (json.dumps(doc, indent=1) + "\n").encode())
     t_margins = time.perf_counter() - t0
-    check_stop()
-    atomic_write_bytes(
-        out / "margins.json", (json.dumps({"margins": [m.to_dict() for m in margin_rows]}, indent=1) + "\n").encode()
-    )
 
     settings = _settings(base, duration, fmts if figures else ())
     table_md, table_csv, table_json = write_tables(out, rows, settings)
     report = out / "REPORT.md"
-    report.write_text(report_markdown(rows, settings, drawn, out, margins_table=format_table(margin_rows)))
+    report.write_text(report_markdown(rows, settings, drawn, out, margins_table=margins_table))
     elapsed = time.perf_counter() - t_job
     timing_doc = {
         "note": "wall-clock times [s] of this job; every other output file is independent of them",
@@ -247,6 +257,7 @@ def reproduce(
         elapsed_s=elapsed,
         timing=timing_doc,
         trajectories=trajs,
+        margins_table=margins_table,
     )
 
 
