@@ -29,7 +29,9 @@
     (docs/design.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
     search on the worst 64-corner sine RMS on the rig with no safety stop allowed on any corner
     (sine and step; ``scripts/design_rig_presets.py --robust``), the NDOBC's then refined on
-    the sine over C, C1 and C2 while keeping every corner free of safety stops.
+    the sine over C, C1 and C2 while keeping every corner free of safety stops, with a 0.5 s
+    soft start (0.3 s let the hardest corner dip into the lower end stop; the PID keeps 0.3 s,
+    with which its corners pass and with 0.5 s three do not).
 """
 
 from __future__ import annotations
@@ -59,10 +61,10 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
     "ndobc": {
         "Kp": 2650.0,
         "K": 66.265,
-        "bandwidth_rad_s": 136.92,
+        "bandwidth_rad_s": 150.612,
         "disturbance_bandwidth_rad_s": 163.58,
         "valve_compensation": 0.48739,
-        "start_blend_s": 0.3,
+        "start_blend_s": 0.5,
     },
     "pid": {
         "kp": 1.7359e6,

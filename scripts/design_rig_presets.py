@@ -4,7 +4,7 @@ Usage: ``python scripts/design_rig_presets.py [--robust] [ndobc|pid]`` (both by 
 procedure runs on the rig profile (:data:`pm_mujoco.rig.RIG`): the sampled-data radius includes
 the sensor's delay and differencing, the valve and the estimator; the cost and the 64-corner
 verification are rollouts on the rig. The tuned values are the inner law's gains, the
-estimator's two bandwidths and the share of the valve-lag lead; the soft start (0.3 s) is
+estimator's two bandwidths and the share of the valve-lag lead; the soft start (0.5 s; the search ran with 0.3 s) is
 fixed. The radius limits start at 1.0 (stable on every corner, no margin): no design of this
 family reached 0.95 on all 64 corners with the rig's delay and lag (see docs/design.md,
 "The rig"). Afterwards the result is also rolled out on the 64 corners with a 15 ms valve lag
@@ -16,8 +16,11 @@ minimising the worst sine RMS over the 64 corners on the rig (6 s runs, metrics 
 t >= 1 s), any safety stop on a corner (sine or step) penalised out, from ``ROBUST_STARTS``
 (the radius-limited candidates closest to stable). The shipped gains are the best of such a
 run stopped after about 50 evaluations per controller (it takes about 10 s per evaluation on 2
-cores); the NDOBC's were then refined by hand on the sine over C, C1 and C2, keeping every
-corner free of safety stops.
+cores, with a 0.3 s soft start). Then, by hand: NDOBC's estimator bandwidth x1.1 brought its
+sine RMS on C1 from 0.152 to 0.1475 mm but put the hardest corner into the lower end stop during
+the start; a 0.5 s soft start removed that, with every corner free of safety stops again (rig
+and 15 ms / 4 N), which is what was shipped. The PID keeps 0.3 s (with 0.5 s three of its
+corners reach the lower end stop).
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ def design(kind: str) -> None:
     result = tune(
         factory,
         STARTS[kind],
-        fixed={"start_blend_s": 0.3},
+        fixed={"start_blend_s": 0.5},
         max_evaluations=80,
         radius_limits=RIG_RADIUS_LIMITS,
         rig=RIG,

@@ -131,7 +131,8 @@ def _rig_text(settings: dict, margins_table: str | None, first: dict) -> list[st
         "**The start.** The ideal profile keeps the seed's start (at rest at 0 mm with the valve at "
         "0 Pa, not an equilibrium: the net force there is -111 N), so its results are unchanged; the "
         "start columns of the headline show what that start costs. The rig profile starts at "
-        "equilibrium, and its controllers fade from where the mass is to the reference over 0.3 s "
+        "equilibrium, and its controllers fade from where the mass is to the reference over 0.5 s "
+        "(NDOBC) or 0.3 s (the PIDs) "
         "(a soft start: no jump, no bang-bang).",
         "",
         "**The controllers.** Every rig controller runs behind one estimator "
