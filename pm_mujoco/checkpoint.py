@@ -165,7 +165,7 @@ def _jsonable(value: Any) -> Any:
     dataclasses (e.g. a controller's model) to dicts, functions and classes to their names."""
     if isinstance(value, Mapping):
         return {str(k): _jsonable(v) for k, v in value.items()}
-    if hasattr(value, "_asdict"):  # a named tuple (a law's parameters): keep the field names
+    if hasattr(value, "_asdict") and not isinstance(value, type):  # a named tuple (a law's parameters)
         return _jsonable(value._asdict())
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return _jsonable(dataclasses.asdict(value))

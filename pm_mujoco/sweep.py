@@ -69,6 +69,7 @@ from .batch import run_closed_loop_batch
 from .checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
 from .params import COEFFICIENT_NAMES, PlantConfig, check_range, corner_params
 from .references import make_reference
+from .rig import Rig, check_rig
 from .rollout import control_substeps
 
 __all__ = [
@@ -149,10 +150,12 @@ class SweepConfig:
     chunk_size: int = 64
     nthread: int | None = None
     gains: dict[str, dict[str, float]] | None = None
+    rig: Rig | None = None
 
     def __post_init__(self) -> None:
         from controllers import CONTROLLER_KINDS
 
+        check_rig(self.rig)
         if self.gains is not None:
             if not isinstance(self.gains, dict):
                 raise ValueError(f"Parameter `gains`: must be a dict of controller kind to gains, got {self.gains!r}")
@@ -254,7 +257,11 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
     tasks = []
     for ci, kind in enumerate(config.controller_kinds):
         controller = make_controller(
-            kind, preset=config.preset, control_rate_hz=config.control_rate_hz, gains=(config.gains or {}).get(kind)
+            kind,
+            preset=config.preset,
+            control_rate_hz=config.control_rate_hz,
+            gains=(config.gains or {}).get(kind),
+            rig=config.rig,
         )
         for ri, ref_name in enumerate(config.references):
             reference = make_reference(ref_name)
@@ -272,6 +279,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
                         "control_rate_hz": config.control_rate_hz,
                         "t_start_s": config.t_start_s,
                         "nthread": config.nthread,
+                        "rig": config.rig,
                     }
                 )
     return tasks
@@ -305,6 +313,7 @@ def run_task(task: dict, progress: Callable[[float], object] | None = None) -> d
         duration_s=task["duration_s"],
         nthread=task["nthread"],
         progress=step_progress,
+        rig=task.get("rig"),
     )
     rms = np.full(n, math.inf)
     max_abs = np.full(n, math.inf)
@@ -447,6 +456,7 @@ class SweepResult:
             "config": {
                 "controllers": list(cfg.controller_kinds),
                 "preset": cfg.preset,
+                **({} if cfg.rig is None else {"rig": cfg.rig.as_dict()}),
                 "references": list(cfg.references),
                 "spread": cfg.spread,
                 "n_monte_carlo": cfg.n_monte_carlo,
@@ -535,6 +545,10 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
     fields = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name != "nthread"}
     if fields["gains"] is None:  # the manifest of a sweep with presets only is as it was
         del fields["gains"]
+    if fields["rig"] is None:  # likewise for the ideal loop
+        del fields["rig"]
+    else:
+        fields["rig"] = config.rig.as_dict()
     fields["controllers"] = list(config.controller_kinds)
     fields["base_plant"] = dataclasses.asdict(config.base_plant)
     controllers: dict[int, dict] = {}

@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _replace_in_section(lines: list[str], title: str, table: str, ratios: str | None = None) -> list[str]:
-    """``lines`` with the one table of section ``## title`` replaced by ``table`` (and the line
+    """``lines`` with the last table of section ``## title`` replaced by ``table`` (and its line
     starting "Sine RMS relative to NDOBC" by ``ratios``)."""
     try:
         start = lines.index(f"## {title}")
@@ -72,11 +72,14 @@ def _replace_in_section(lines: list[str], title: str, table: str, ratios: str | 
         raise ValueError(f"README: no '## {title}' section") from None
     end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
     rows = [i for i in range(start + 1, end) if lines[i].startswith("|")]
-    if not rows or rows[-1] - rows[0] + 1 != len(rows):
-        raise ValueError(f"README: the '{title}' section must hold exactly one table")
-    out = [*lines[: rows[0]], *table.split("\n"), *lines[rows[-1] + 1 :]]
+    if not rows:
+        raise ValueError(f"README: the '{title}' section holds no table")
+    first = rows[-1]
+    while first - 1 in rows:  # the last run of table lines
+        first -= 1
+    out = [*lines[:first], *table.split("\n"), *lines[rows[-1] + 1 :]]
     if ratios is not None:
-        shift = len(table.split("\n")) - len(rows)
+        shift = len(table.split("\n")) - (rows[-1] + 1 - first)
         hits = [i for i in range(start + 1, end + shift) if out[i].startswith("Sine RMS relative to NDOBC")]
         if len(hits) != 1:
             raise ValueError(f"README: the '{title}' section must hold one 'Sine RMS relative to NDOBC' line")

@@ -34,6 +34,7 @@ import sys
 from pathlib import Path
 
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from ..rig import add_rig_arguments, rig_from_args
 from ..sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
 from . import prepare_out, resume_mismatch
 
@@ -76,7 +77,7 @@ def _names(text: str) -> tuple[str, ...]:
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``sweep`` subcommand."""
-    from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS
+    from controllers.presets import CONTROLLER_KINDS, PRESETS
 
     p = subparsers.add_parser(
         "sweep",
@@ -98,7 +99,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="K1,K2",
         help=f"controller kinds (default all: {','.join(CONTROLLER_KINDS)})",
     )
-    p.add_argument("--preset", choices=tuple(NDOBC_PRESETS), default=None, help="NDOBC gains (default 100hz)")
+    p.add_argument(
+        "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
+    )
     p.add_argument("--references", type=_names, default=None, metavar="R1,R2", help="default step,sine")
     p.add_argument("--spread", type=float, default=None, help="half-width of the coefficient box (default 0.1)")
     p.add_argument("--monte-carlo", type=int, default=None, metavar="N", help="Monte Carlo samples (default 100)")
@@ -149,6 +152,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     dask = p.add_mutually_exclusive_group()
     dask.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
     dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
+    add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
 
@@ -226,8 +230,12 @@ def _file_gains(args: argparse.Namespace, settings: dict) -> dict | None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco sweep``; returns the exit code."""
     settings = _settings(args)
+    rig = rig_from_args(args)
+    if not rig.is_ideal and args.preset is None:
+        settings["preset"] = "rig"
     config = SweepConfig(
         **settings,
+        rig=None if rig.is_ideal else rig,
         gains=_file_gains(args, settings),
         # A local Dask cluster has one single-threaded process per worker.
         nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
