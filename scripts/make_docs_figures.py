@@ -54,11 +54,11 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copyfile(summary.figures[name][0], args.docs / target)
             print(args.docs / target)
     table = args.docs / "results_table.md"
-    table.write_text(results_table_text(summary.rows, summary.settings))
+    table.write_text(results_table_text(summary.table_rows, summary.settings))
     print(table)
     if args.readme:
         readme = Path(args.readme)
-        readme.write_text(readme_with_headline(readme.read_text(), summary.rows, summary.margins_table))
+        readme.write_text(readme_with_headline(readme.read_text(), summary.table_rows, summary.margins_table))
         print(readme)
     return 0
 

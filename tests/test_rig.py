@@ -203,3 +203,16 @@ def test_transient_metrics_on_a_known_signal():
     assert continuous - 2.0 < tm.overshoot_percent <= continuous
     assert tm.time_at_limit_s == pytest.approx(0.08, abs=1e-9)  # 5 samples at 600 kPa, 3 at 0
     assert tm.bang_bang and tm.pressure_peak_kpa == 600.0 and tm.pressure_low_kpa == 0.0
+
+
+def test_the_ideal_profile_keeps_the_seed_start_and_its_results():
+    """rig=IDEAL is the loop without a rig, bit for bit: at rest at 0 mm with the valve at 0 Pa."""
+    cfg = PlantConfig(muscle=muscle_set("C1"))
+    plain = run_closed_loop(make_controller("ndobc"), Sine(), cfg, duration_s=2.0)
+    ideal = run_closed_loop(make_controller("ndobc"), Sine(), cfg, duration_s=2.0, rig=IDEAL)
+    assert np.array_equal(plain.x_m, ideal.x_m) and np.array_equal(plain.pressure_pa, ideal.pressure_pa)
+    assert ideal.x_m[0] == 0.0 and ideal.meta["rig"].startswith("ideal")
+    # the rig profile starts at the plant's own equilibrium under set C's holding pressure at 0 mm
+    rig = run_closed_loop(make_controller("ndobc", preset="rig"), Sine(), cfg, duration_s=2.0, rig=RIG)
+    p0 = muscle_set("C").holding_pressure_pa(0.0)
+    assert rig.x_m[0] == pytest.approx(equilibrium_position_m(muscle_set("C1"), p0), abs=1e-15)

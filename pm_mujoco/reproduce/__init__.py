@@ -117,6 +117,9 @@ class ReproduceSummary:
         Every run, keyed by :attr:`~pm_mujoco.reproduce.scenarios.Scenario.id`.
     margins_table : str or None
         The Markdown table of the robustness margins (``None`` with ``margins=False``).
+    table_rows : list of dict
+        The rows as the tables use them (with their private ``_metrics``, which tell a step
+        that never settled from one without a settling time).
     """
 
     out_dir: Path
@@ -131,6 +134,7 @@ class ReproduceSummary:
     trajectories: dict[str, Trajectory] = field(repr=False, default_factory=dict)
     timing: dict = field(default_factory=dict)
     margins_table: str | None = None
+    table_rows: list[dict] = field(repr=False, default_factory=list)
 
     @property
     def files(self) -> list[Path]:
@@ -258,6 +262,7 @@ def reproduce(
         timing=timing_doc,
         trajectories=trajs,
         margins_table=margins_table,
+        table_rows=list(rows),
     )
 
 
