@@ -269,6 +269,23 @@ class MuscleParams:
             changes["B1d"] = self.B1d * factors["B1"]
         return dataclasses.replace(self, **changes)
 
+    # -- muscle files (pm_mujoco.muscle_files) -----------------------------------------
+    @classmethod
+    def from_json(cls, path) -> MuscleParams:
+        """Read a muscle file (:mod:`pm_mujoco.muscle_files`); friction keys are checked but not kept.
+
+        Use :func:`pm_mujoco.muscle_files.load_muscle` to get the friction too.
+        """
+        from .muscle_files import load_muscle
+
+        return load_muscle(path).muscle
+
+    def to_json(self, path, *, coulomb_n: float | None = None, viscous_ns_per_m: float | None = None):
+        """Write this muscle as a muscle file (:mod:`pm_mujoco.muscle_files`); returns the path."""
+        from .muscle_files import save_muscle
+
+        return save_muscle(path, self, coulomb_n=coulomb_n, viscous_ns_per_m=viscous_ns_per_m)
+
 
 def muscle_set(name: str = "C") -> MuscleParams:
     """Return one of the seed's Table 1 sets: ``"C"``, ``"C1"`` (0.9*C) or ``"C2"`` (1.1*C)."""

@@ -2,10 +2,45 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
-__all__ = ["prepare_out", "resume_mismatch"]
+__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out", "resume_mismatch"]
+
+
+def muscle_arg(text: str):
+    """argparse type of ``--plant``/``--model``: ``C``, ``C1``, ``C2`` or a muscle JSON file.
+
+    Returns a :class:`pm_mujoco.muscle_files.MuscleSpec`; a bad value is one argparse error
+    line (exit 2) naming the flag and, for a file, the key.
+    """
+    from ..muscle_files import resolve_muscle
+
+    try:
+        return resolve_muscle(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_muscle_arguments(parser: argparse.ArgumentParser, *, plant: bool = True, model: bool = True) -> None:
+    """Add ``--plant`` (the simulated muscle) and ``--model`` (the controller's), both default C."""
+    if plant:
+        parser.add_argument(
+            "--plant",
+            type=muscle_arg,
+            default="C",
+            metavar="{C,C1,C2,FILE.json}",
+            help="plant muscle: a seed set or a muscle JSON file (default C)",
+        )
+    if model:
+        parser.add_argument(
+            "--model",
+            type=muscle_arg,
+            default="C",
+            metavar="{C,C1,C2,FILE.json}",
+            help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
+        )
 
 
 def resume_mismatch(exc, out: Path, job: str, flags: dict[str, str]) -> str:

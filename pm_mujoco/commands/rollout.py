@@ -26,10 +26,10 @@ import numpy as np
 from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, make_controller
 
 from ..metrics import TrackingMetrics
-from ..params import PlantConfig, check_range, muscle_set
+from ..params import check_range
 from ..references import REFERENCES, make_reference
 from ..rollout import Trajectory, control_substeps, run_closed_loop
-from . import prepare_out
+from . import add_muscle_arguments, prepare_out
 
 __all__ = ["METRIC_FIELDS", "add_parser", "run"]
 
@@ -79,9 +79,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="run one closed loop and report its tracking metrics",
         description=(
             "Run one closed loop (a controller at a fixed rate over the MuJoCo plant) and report "
-            "the tracking metrics over t >= --t-start. The controller always uses muscle set C as "
-            "its model; --plant picks the simulated muscle. Exit codes: 0 ok, 1 diverged, 2 bad "
-            "arguments."
+            "the tracking metrics over t >= --t-start. --plant picks the simulated muscle and "
+            "--model the controller's model of it (each C, C1, C2 or a muscle JSON file; default C). "
+            "Exit codes: 0 ok, 1 diverged, 2 bad arguments."
         ),
     )
     p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
@@ -95,20 +95,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help=f"override a gain (repeatable): NDOBC {ndobc_names}; PID {pid_names}",
     )
     p.add_argument("--reference", choices=tuple(REFERENCES), default="sine", help="reference (default sine)")
-    p.add_argument("--plant", choices=("C", "C1", "C2"), default="C", help="plant muscle set (default C)")
+    add_muscle_arguments(p)
     p.add_argument(
         "--coulomb",
         type=_finite_float,
-        default=2.0,
+        default=None,
         metavar="N",
-        help="plant Coulomb friction [N] (default 2)",
+        help="plant Coulomb friction [N] (default: the --plant file's coulomb_n, else 2)",
     )
     p.add_argument(
         "--viscous",
         type=_finite_float,
-        default=5.0,
+        default=None,
         metavar="N*s/m",
-        help="plant viscous friction [N*s/m] (default 5)",
+        help="plant viscous friction [N*s/m] (default: the --plant file's viscous_ns_per_m, else 5)",
     )
     p.add_argument(
         "--rate",
@@ -183,7 +183,8 @@ def _finite_or_none(value: float) -> float | None:
 
 def _summary(result: dict, traj: Trajectory, outputs: dict[str, str] | None) -> str:
     lines = [
-        f"{traj.meta['controller']} on plant {result['plant']}, {traj.reference.describe()}; "
+        f"{traj.meta['controller']} (model {result['controller_model']}) on plant {result['plant']}, "
+        f"{traj.reference.describe()}; "
         f"{result['rate_hz']:g} Hz, {result['duration_s']:g} s, {result['backend']} backend, "
         f"friction {result['coulomb_n']:g} N + {result['viscous_ns_per_m']:g} N*s/m"
     ]
@@ -216,11 +217,7 @@ def run(args: argparse.Namespace) -> int:
         duration = check_range("duration_s", args.duration, 0.0, 1.0e5, low_open=True, unit="s")
         rate = check_range("control_rate_hz", args.rate, 0.0, low_open=True, unit="Hz")
         t_start = check_range("t_start_s", args.t_start, 0.0, unit="s")
-        config = PlantConfig(
-            muscle=muscle_set(args.plant),
-            coulomb_friction_n=args.coulomb,
-            viscous_friction_ns_per_m=args.viscous,
-        )
+        config = args.plant.plant_config(args.coulomb, args.viscous)
         control_substeps(rate, config.timestep_s)
     except ValueError as exc:
         raise _flagged(exc) from None
@@ -234,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
             args.controller,
             preset=args.preset,
             control_rate_hz=rate,
-            model=muscle_set("C"),
+            model=args.model.muscle,
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
             gains=dict(args.gain),
         )
@@ -269,8 +266,8 @@ def run(args: argparse.Namespace) -> int:
         "controller_name": traj.meta["controller"],
         "preset": args.preset if uses_preset else None,
         "gains": gains,
-        "plant": args.plant,
-        "controller_model": "C",
+        "plant": args.plant.label,
+        "controller_model": args.model.label,
         "reference": args.reference,
         "reference_description": reference.describe(),
         "rate_hz": rate,
@@ -280,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
         "viscous_ns_per_m": config.viscous_friction_ns_per_m,
         "samples": int(traj.t_s.size),
     }
-    title = f"{traj.meta['controller']}, plant {args.plant}, {args.reference}, {rate:g} Hz"
+    title = f"{traj.meta['controller']}, plant {args.plant.label}, {args.reference}, {rate:g} Hz"
     outputs = _write_outputs(traj, out, title) if out is not None else None
     result["out"] = outputs
 
