@@ -1,0 +1,78 @@
+"""An open-loop controller that plays a prepared pressure signal, one value per sample.
+
+Used by :mod:`pm_mujoco.excite` to drive the simulated rig with an identification signal
+through the project's one closed loop (:func:`pm_mujoco.rollout.run_closed_loop`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from pm_mujoco.params import check_finite
+
+from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
+
+__all__ = ["PlaybackPressure", "playback_law"]
+
+
+class PlaybackParams(NamedTuple):
+    """The fixed parameter of :func:`playback_law`: the signal, one pressure [Pa] per sample."""
+
+    pressures_pa: np.ndarray
+
+
+class PlaybackState(NamedTuple):
+    """The law's memory: the index of the next sample."""
+
+    k: int
+
+
+def playback_law(g: PlaybackParams, s: PlaybackState, x, xd, xr, xrd, xrdd, p_applied):
+    """Sample ``k`` of the signal (the last one once it is played out); no feedback, no events."""
+    last = g.pressures_pa.size - 1
+    k = np.minimum(s.k, last)
+    return float(g.pressures_pa[k]), PlaybackState(s.k + 1), ()
+
+
+class PlaybackPressure(Controller):
+    """Command ``pressures_pa[k]`` at sample ``k`` after :meth:`reset` (law: :func:`playback_law`).
+
+    Parameters
+    ----------
+    pressures_pa : array_like of float
+        The signal [Pa], one value per control sample, finite, at least one value. After the
+        last value it is held.
+    dt_s : float
+        Control period [s], in (0, 1].
+    pressure_limits_pa : (float, float)
+        (min, max) commanded pressure [Pa]; the signal is clamped to it.
+    name : str
+        Label; default ``"playback"``.
+    """
+
+    law = staticmethod(playback_law)
+
+    def __init__(
+        self,
+        pressures_pa,
+        *,
+        dt_s: float = 0.01,
+        pressure_limits_pa: tuple[float, float] = DEFAULT_PRESSURE_LIMITS_PA,
+        name: str = "playback",
+    ) -> None:
+        super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
+        signal = np.array(pressures_pa, dtype=float).ravel()
+        if signal.size == 0:
+            raise ValueError("Parameter `pressures_pa`: must hold at least one pressure, got none")
+        bad = np.flatnonzero(~np.isfinite(signal))
+        if bad.size:
+            check_finite(f"pressures_pa[{bad[0]}]", signal[bad[0]])
+        signal.setflags(write=False)
+        self._params = PlaybackParams(signal)
+        self.reset()
+
+    def initial_state(self) -> PlaybackState:
+        """Start at sample 0."""
+        return PlaybackState(0)
