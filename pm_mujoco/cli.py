@@ -14,7 +14,7 @@ import sys
 __all__ = ["COMMANDS", "main"]
 
 #: Subcommand modules under pm_mujoco.commands, in help order.
-COMMANDS = ("rollout", "reproduce", "compare", "sweep", "bench")
+COMMANDS = ("rollout", "reproduce", "compare", "sweep", "bench", "excite", "identify")
 
 
 class _Parser(argparse.ArgumentParser):

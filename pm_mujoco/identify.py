@@ -53,8 +53,10 @@ from .rig_log import RigLog, check_log
 
 __all__ = [
     "PARAMETER_NAMES",
+    "PARAMETER_UNITS",
     "PRESSURE_MODES",
     "IdentifyResult",
+    "curves_at",
     "identify",
     "simulate_log",
 ]
@@ -73,7 +75,8 @@ _MIN_POSITION_SPAN_M = 1.0e-3
 _MIN_MOVING_FRACTION = 0.05
 _MAX_CONDITION = 1.0e6
 _MIN_DURATION_S = 2.0
-_UNITS = {
+#: Unit of each parameter.
+PARAMETER_UNITS = {
     "F0": "N",
     "F1": "N/Pa",
     "K0": "N/m",

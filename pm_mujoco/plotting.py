@@ -60,6 +60,7 @@ __all__ = [
     "new_figure",
     "plot_compare_episodes",
     "plot_comparison",
+    "plot_identification",
     "plot_reference",
     "plot_sweep_distributions",
     "plot_sweep_worst_trajectories",
@@ -619,4 +620,46 @@ def plot_compare_episodes(episodes: Sequence[Episode], path: str | Path) -> Path
         if any(ep.terminated for ep in episodes):
             handles.append(stop_handle("episode ended early"))
         figure_legend(fig, handles, ncol=len(handles))
+    return save_figure(fig, path)
+
+
+# -- identification (pm_mujoco.identify) ------------------------------------------------------
+def plot_identification(result, path: str | Path) -> Path:
+    """The fit of ``pm-mujoco identify``: three panels sharing the time axis.
+
+    1. logged position over the whole log, and the fitted model's simulation of the held-out
+       part (shaded: the training part) [mm];
+    2. simulated minus logged position on the held-out part [mm], with its RMS;
+    3. logged pressure [kPa].
+
+    ``result`` is a :class:`pm_mujoco.identify.IdentifyResult`. Saved with :func:`save_figure`.
+    """
+    t0 = float(result.log_t_s[0])
+    with style():
+        fig, (ax_x, ax_e, ax_p) = _stacked(3, "Identified model on the held-out part of the log")
+        ax_x.axvspan(t0, result.split_time_s, label="training part", **_WINDOW_SHADE)
+        ax_x.plot(result.log_t_s, mm(result.log_x_m), color=PALETTE[0], linewidth=0.8, label="logged")
+        ax_x.plot(
+            result.validation_t_s,
+            mm(result.validation_x_sim_m),
+            color=PALETTE[1],
+            linewidth=0.9,
+            linestyle="--",
+            label="simulated (fitted model)",
+        )
+        ax_x.set_ylabel(LABELS["position"])
+        err = mm(result.validation_x_sim_m - result.validation_x_log_m)
+        ax_e.axvspan(t0, result.split_time_s, **_WINDOW_SHADE)
+        ax_e.plot(
+            result.validation_t_s,
+            err,
+            color=PALETTE[3],
+            linewidth=0.7,
+            label=f"simulated - logged (RMS {result.validation_rms_mm:.3g} mm)",
+        )
+        ax_e.axhline(0.0, color="0.4", linewidth=0.7)
+        ax_e.set_ylabel("model error [mm]")
+        ax_p.plot(result.log_t_s, kpa(result.log_p_pa), color=PALETTE[2], linewidth=0.7, label="logged pressure")
+        ax_p.set_ylabel(LABELS["pressure"])
+        _legends((ax_x, ax_e, ax_p))
     return save_figure(fig, path)

@@ -1,0 +1,124 @@
+"""The files of ``pm-mujoco identify``: the muscle file, the report and the figure.
+
+``DIR/muscle.json`` is a muscle file (:mod:`pm_mujoco.muscle_files`) of the fitted
+coefficients, the mass used, the fitted Coulomb level and ``viscous_ns_per_m = 0`` (the rig's
+viscous friction is inside ``B0``). ``DIR/report.md`` lists the coefficients with their
+uncertainty, the curves at both ends of the pressure range and the held-out validation;
+``DIR/fit.png`` is :func:`pm_mujoco.plotting.plot_identification`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .identify import PARAMETER_NAMES, PARAMETER_UNITS, IdentifyResult
+from .muscle_files import muscle_to_dict, save_muscle
+
+__all__ = ["result_summary", "write_identification"]
+
+
+def result_summary(result: IdentifyResult) -> dict:
+    """The JSON of ``identify --json``: ``{"muscle": {...}, "validation_rms_mm": ...}`` and more."""
+    return {
+        "muscle": muscle_to_dict(result.muscle, coulomb_n=result.coulomb_n, viscous_ns_per_m=0.0),
+        "validation_rms_mm": result.validation_rms_mm,
+        "train_rms_mm": result.train_rms_mm,
+        "std": result.std,
+        "pressure_range_pa": list(result.pressure_range_pa),
+        "curves": {k: list(v) for k, v in result.curves().items()},
+        "curve_std": {k: list(v) for k, v in result.curve_std.items()},
+        "split_time_s": result.split_time_s,
+        "runtime_s": result.runtime_s,
+    }
+
+
+def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
+    p_lo, p_hi = result.pressure_range_pa
+    params = result.parameters()
+    lines = [
+        "# Identified muscle",
+        "",
+        f"Log: `{source}`, {result.log_t_s.size} samples over {result.log_t_s[-1] - result.log_t_s[0]:.4g} s "
+        f"(mean rate {result.rate_hz:.5g} Hz). Mass {result.muscle.mass_kg:g} kg (given, not fitted). "
+        f"Pressure between samples: `{result.pressure_mode}`. Fit on t < {result.split_time_s:.4g} s "
+        f"({result.windows} windows, RK4 step {result.step_s * 1e3:.4g} ms, {result.iterations} evaluations, "
+        f"{result.runtime_s:.3g} s); the rest is held out.",
+        "",
+        "## Coefficients",
+        "",
+        "| parameter | value | 1-sigma | unit | equation-error start |",
+        "|---|---|---|---|---|",
+    ]
+    for name in PARAMETER_NAMES:
+        lines.append(
+            f"| `{name}` | {params[name]:.6g} | {result.std[name]:.2g} | {PARAMETER_UNITS[name]} | "
+            f"{result.equation_error[name]:.6g} |"
+        )
+    lines += [
+        "",
+        "`B0` includes the rig's viscous friction: a viscous force `c*xd` cannot be told apart from "
+        "`B0*xd`, so `muscle.json` has `viscous_ns_per_m` = 0. (On the simulated rig, with its default "
+        "5 N*s/m, the fitted `B0` is the muscle's `B0` + 5 N*s/m.)",
+        "",
+        "## The curves at both ends of the logged pressure range",
+        "",
+        f"Pressure range: {p_lo / 1e3:.4g} kPa to {p_hi / 1e3:.4g} kPa (1st and 99th percentile of the log). "
+        "Outside it the fit is an extrapolation.",
+        "",
+        f"| curve | at {p_lo / 1e3:.4g} kPa | at {p_hi / 1e3:.4g} kPa | unit |",
+        "|---|---|---|---|",
+    ]
+    curves = result.curves()
+    for name, unit in (("F", "N"), ("K", "N/m"), ("B", "N*s/m")):
+        lo, hi = curves[name]
+        s_lo, s_hi = result.curve_std[name]
+        lines.append(f"| `{name}(P)` | {lo:.5g} +- {s_lo:.2g} | {hi:.5g} +- {s_hi:.2g} | {unit} |")
+    lines += [
+        "",
+        "## Validation on the held-out part",
+        "",
+        f"The fitted model, driven by the logged pressure from the smoothed state at t = {result.split_time_s:.4g} s, "
+        f"simulated in one piece to the end of the log: **RMS of simulated minus logged position "
+        f"{result.validation_rms_mm:.4g} mm** ({result.validation_t_s.size} samples). On the training windows "
+        f"the RMS is {result.train_rms_mm:.4g} mm. Both include the position sensor's noise and quantisation and "
+        "the motion that the pressure sensor's noise drives in the simulation.",
+        "",
+        "## Method",
+        "",
+        "1. Equation error: least squares of `M*(xdd + g)` on `[1, P, -x, -P*x, -xd, -P*xd, -sgn(xd)]` over the "
+        "samples where the mass moves, with derivatives from a Savitzky-Golay filter (cubic, about 21 ms). "
+        "Biased by noise and quantisation; used as the start.",
+        "2. Output error: the training part in 1 s windows, each simulated (RK4, eq. 1-5 with Coulomb "
+        "friction that sticks) from the smoothed state at its start and driven by the logged pressure; "
+        "`scipy.optimize.least_squares` (Levenberg-Marquardt) on the position error.",
+        "3. Uncertainty: `s^2 (J^T J)^-1` at the solution, `J` the Jacobian of the output-error residual and "
+        "`s^2` its mean square per degree of freedom. It assumes white residuals; they are not (quantisation, "
+        "pressure noise filtered by the plant), so read it as a lower bound.",
+        "",
+        "## Use it",
+        "",
+        "```bash",
+        f"pm-mujoco rollout --model {files['muscle']}            # the controller's model",
+        f"pm-mujoco rollout --plant {files['muscle']}            # simulate this muscle",
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_identification(result: IdentifyResult, out: str | Path, source: str = "log") -> dict[str, str]:
+    """Write ``muscle.json``, ``report.md`` and ``fit.png`` into ``out``; returns their paths."""
+    from .plotting import plot_identification  # matplotlib only when writing
+
+    out = Path(out)
+    files = {"muscle": str(out / "muscle.json"), "report": str(out / "report.md"), "figure": str(out / "fit.png")}
+    save_muscle(
+        files["muscle"],
+        result.muscle,
+        coulomb_n=result.coulomb_n,
+        viscous_ns_per_m=0.0,
+        name=f"identified from {Path(source).name}",
+    )
+    Path(files["report"]).write_text(_report(result, source, files))
+    plot_identification(result, files["figure"])
+    return files
