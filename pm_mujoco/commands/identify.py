@@ -68,9 +68,8 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco identify``; returns the exit code."""
     from ..identify import identify
     from ..identify_report import result_summary, write_identification
-    from ..rig_log import parse_columns, read_log
-
     from ..params import check_range
+    from ..rig_log import parse_columns, read_log
 
     try:
         mass = check_range("mass_kg", args.mass, 0.0, 100.0, low_open=True, unit="kg")
