@@ -38,7 +38,14 @@ from .rig_log import RigLog
 from .rollout import control_substeps, run_closed_loop
 from .sensing import MAX_NOISE_STD_M, MAX_RESOLUTION_M, Sensor
 
-__all__ = ["DEFAULT_BAND_M", "ExcitationRun", "excitation_path", "excitation_pressures", "run_excitation"]
+__all__ = [
+    "DEFAULT_BAND_M",
+    "ExcitationPath",
+    "ExcitationRun",
+    "excitation_path",
+    "excitation_pressures",
+    "run_excitation",
+]
 
 #: Default position band of the excitation path [m].
 DEFAULT_BAND_M = (0.002, 0.038)
@@ -72,27 +79,56 @@ class ExcitationRun:
     config: PlantConfig
 
 
-def _multisine(t: np.ndarray, freqs: np.ndarray, phases: np.ndarray) -> np.ndarray:
-    s = np.sin(2.0 * np.pi * freqs[:, None] * t[None, :] + phases[:, None]).sum(axis=0)
-    return s / np.max(np.abs(s))
+class ExcitationPath:
+    """The position path ``xc(t)`` [m]: two seeded multisines in a band, faded in.
+
+    Each multisine is scaled to a peak of 1 over the sample times ``t_s``, then their weighted
+    sum too: on those samples ``xc`` reaches one end of the band and stays inside it. The
+    scales are fixed at construction, so calling the path at any other time gives the same
+    continuous signal.
+
+    Parameters
+    ----------
+    t_s : array_like
+        The sample times [s] that fix the scaling.
+    band_m : (float, float)
+        The band [m].
+    seed : int
+        Seed of the phases.
+    """
+
+    def __init__(self, t_s, band_m: tuple[float, float] = DEFAULT_BAND_M, seed: int = 0) -> None:
+        self.low_m, self.high_m = _check_band(band_m)
+        rng = np.random.default_rng(check_seed("seed", seed, allow_none=False, allow_generator=False))
+        self._phases_slow = rng.uniform(0.0, 2.0 * np.pi, _SLOW_HZ.size)
+        self._phases_fast = rng.uniform(0.0, 2.0 * np.pi, _FAST_HZ.size)
+        t = np.asarray(t_s, dtype=float)
+        self._peak_slow = np.max(np.abs(self._sines(t, _SLOW_HZ, self._phases_slow)))
+        self._peak_fast = np.max(np.abs(self._sines(t, _FAST_HZ, self._phases_fast)))
+        self._peak = 1.0
+        self._peak = np.max(np.abs(self._shape(t)))
+
+    @staticmethod
+    def _sines(t: np.ndarray, freqs: np.ndarray, phases: np.ndarray) -> np.ndarray:
+        return np.sin(2.0 * np.pi * freqs[:, None] * t[None, :] + phases[:, None]).sum(axis=0)
+
+    def _shape(self, t: np.ndarray) -> np.ndarray:
+        slow = self._sines(t, _SLOW_HZ, self._phases_slow) / self._peak_slow
+        fast = self._sines(t, _FAST_HZ, self._phases_fast) / self._peak_fast
+        return (_SLOW_SHARE * slow + _FAST_SHARE * fast) / self._peak
+
+    def __call__(self, t_s) -> np.ndarray:
+        """``xc`` [m] at the times ``t_s`` [s] (an array)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        fade = np.clip(t / _FADE_S, 0.0, 1.0)
+        fade = fade * fade * (3.0 - 2.0 * fade)  # smoothstep: no kick at t = 0
+        lo, hi = self.low_m, self.high_m
+        return 0.5 * (lo + hi) + 0.5 * (hi - lo) * fade * self._shape(t)
 
 
 def excitation_path(t_s: np.ndarray, band_m: tuple[float, float] = DEFAULT_BAND_M, seed: int = 0) -> np.ndarray:
-    """The position path ``xc(t)`` [m] at times ``t_s``: two seeded multisines in ``band_m``, faded in.
-
-    Each multisine is scaled to a peak of 1 over ``t_s``, then their weighted sum too: ``xc``
-    reaches one end of the band and stays inside it.
-    """
-    lo, hi = _check_band(band_m)
-    rng = np.random.default_rng(check_seed("seed", seed, allow_none=False, allow_generator=False))
-    phases_slow = rng.uniform(0.0, 2.0 * np.pi, _SLOW_HZ.size)
-    phases_fast = rng.uniform(0.0, 2.0 * np.pi, _FAST_HZ.size)
-    t = np.asarray(t_s, dtype=float)
-    shape = _SLOW_SHARE * _multisine(t, _SLOW_HZ, phases_slow) + _FAST_SHARE * _multisine(t, _FAST_HZ, phases_fast)
-    shape = shape / np.max(np.abs(shape))
-    fade = np.clip(t / _FADE_S, 0.0, 1.0)
-    fade = fade * fade * (3.0 - 2.0 * fade)  # smoothstep: no kick at t = 0
-    return 0.5 * (lo + hi) + 0.5 * (hi - lo) * fade * shape
+    """The position path ``xc(t)`` [m] at the sample times ``t_s`` (:class:`ExcitationPath`)."""
+    return ExcitationPath(t_s, band_m, seed)(t_s)
 
 
 def _check_band(band_m) -> tuple[float, float]:

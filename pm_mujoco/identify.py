@@ -199,7 +199,7 @@ class _Grid:
 
 def _make_grid(log: RigLog) -> _Grid:
     h = _grid_step(log.t_s)
-    n = math.floor((log.t_s[-1] - log.t_s[0]) / h + 1e-9) + 1
+    n = math.ceil((log.t_s[-1] - log.t_s[0]) / h - 1e-9) + 1  # the last node at or after the last sample
     t = log.t_s[0] + h * np.arange(n)
     x = np.interp(t, log.t_s, log.x_m)
     p = np.interp(t, log.t_s, log.p_pa)

@@ -156,15 +156,16 @@ def check_log(log: RigLog, source: str = "log", *, min_samples: int = 200) -> Ri
     for name, a in (("t_s", t), ("x_m", x), ("p_pa", p)):
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
-            raise ValueError(f"{source}: {name}[{bad[0]}] is {a[bad[0]]!r} (must be finite)")
+            raise ValueError(f"{source}: `{name}[{bad[0]}]` is {float(a[bad[0]])!r} (must be finite)")
     if t.size < min_samples:
-        raise ValueError(f"{source}: too short: {t.size} samples, need at least {min_samples}")
+        raise ValueError(f"{source}: too short: `t_s` has {t.size} samples, need at least {min_samples}")
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0.0)
     if bad.size:
         i = int(bad[0])
         raise ValueError(
-            f"{source}: time must increase strictly: sample {i + 1} at t={t[i + 1]!r} s follows t={t[i]!r} s"
+            f"{source}: time `t_s` must increase strictly: sample {i + 1} at t={float(t[i + 1])!r} s "
+            f"follows t={float(t[i])!r} s"
         )
     rate = (t.size - 1) / (t[-1] - t[0])
     if rate < MIN_RATE_HZ:

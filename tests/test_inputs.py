@@ -92,6 +92,44 @@ def _stability(**kw):
     return sampled_data_stability(make_controller("ndobc"), **kw)
 
 
+def _muscle_file(extra: dict):
+    import json
+    import tempfile
+
+    from pm_mujoco.muscle_files import load_muscle
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "m.json"
+        path.write_text(json.dumps({**MuscleParams().coefficients(), **extra}))
+        return load_muscle(path)
+
+
+def _rig_log(t_s):
+    from pm_mujoco.rig_log import RigLog, check_log
+
+    return check_log(RigLog(t_s, np.zeros_like(t_s), np.zeros_like(t_s)))
+
+
+def _identify(**kw):
+    from pm_mujoco.identify import identify
+    from pm_mujoco.rig_log import RigLog
+
+    t = np.arange(3000) * 1e-3
+    return identify(RigLog(t, 0.02 + 0.01 * np.sin(5 * t), 2e5 + 2e4 * np.sin(5 * t)), **kw)
+
+
+def _excite(**kw):
+    from pm_mujoco.excite import run_excitation
+
+    return run_excitation(**({"duration_s": 2.0} | kw))
+
+
+def _playback(values):
+    from controllers.playback import PlaybackPressure
+
+    return PlaybackPressure(values)
+
+
 # -- Python API rows: ID -> (parameter named in the message, [(call, text of the bad value)]) ----------
 API_ROWS: dict[str, tuple[str, list]] = {
     # plant coefficients (MuscleParams)
@@ -286,6 +324,25 @@ API_ROWS: dict[str, tuple[str, list]] = {
         ],
     ),
     "suite-plant": ("plant", [(lambda: suite.load("step", {"plant": "C3"}), "'C3'")]),
+    # muscle files, identification, excitation
+    "muscle-file": (
+        "K2",
+        [(lambda: _muscle_file({"K2": 1.0}), "K2")],
+    ),
+    "rig-log": (
+        "t_s",
+        [
+            (lambda: _rig_log(t_s=np.r_[0.0, 0.001, 0.001, np.arange(3, 300) * 1e-3]), "sample 2"),
+            (lambda: _rig_log(t_s=np.r_[0.0, np.nan, np.arange(2, 300) * 1e-3]), "nan"),
+            (lambda: _rig_log(t_s=np.arange(100) * 1e-3), "100 samples"),
+        ],
+    ),
+    "identify": ("train_fraction", [(lambda: _identify(train_fraction=0.99), "0.99")]),
+    "excite": (
+        "band_m",
+        [(lambda: _excite(band_m=(0.01, 0.049)), "0.049"), (lambda: _excite(band_m=(0.01, 0.011)), "0.011")],
+    ),
+    "playback": ("pressures_pa", [(lambda: _playback([2e5, 2e5, math.nan]), "nan")]),
     "sweep-seed": (
         "seed",
         [(lambda: _sweep_config(seed=-5), "-5"), (lambda: _sweep_config(seed="0"), "'0'")],
@@ -426,6 +483,26 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-sweep-workers": ("nthread", [["sweep", "--nthread", "0"]]),
     "cli-sweep-out": ("--out", [["sweep", "--monte-carlo", "0", "--out", "/proc/forbidden"]]),
     "cli-sweep-resume": ("--resume", [["sweep", "--resume", "--out", "no-sweep-here"], ["sweep", "--resume"]]),
+    "cli-muscle-file": ("--model", [["rollout", "--model", "no-such-muscle.json"]]),
+    "cli-identify-log": ("log 'no-such-log.csv'", [["identify", "no-such-log.csv", "--out", "fit"]]),
+    "cli-identify-options": (
+        "--",
+        [
+            ["identify", "x.csv", "--out", "fit", "--mass", "-1"],
+            ["identify", "x.csv", "--out", "fit", "--columns", "q=1"],
+            ["identify", "x.csv", "--out", "fit", "--mass", "nan"],
+        ],
+    ),
+    "cli-excite": (
+        "--",
+        [
+            ["excite", "--out", "a.csv", "--duration", "1"],
+            ["excite", "--out", "a.csv", "--rate", "50"],
+            ["excite", "--out", "a.csv", "--band", "0,49"],
+            ["excite", "--out", "a.csv", "--noise", "-1"],
+            ["excite", "--out", "a.csv", "--seed", "-1"],
+        ],
+    ),
     "cli-bench-counts": ("--n", [["bench", "--n", "0"], ["bench", "--n", "-5"]]),
     "cli-bench-duration": ("--duration", [["bench", "--duration", "nan"], ["bench", "--duration", "inf"]]),
     "cli-bench-json": (

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -106,9 +107,11 @@ def run(args: argparse.Namespace) -> int:
             backend=backend,
         )
     except ValueError as exc:
-        message = str(exc)
-        for name, flag in _FLAGS.items():
-            message = message.replace(f"Parameter `{name}`", flag).replace(f"Parameter `{name}[", f"{flag}[")
+        message = re.sub(
+            r"Parameter `(\w+)(\[\d\])?`",
+            lambda m: (_FLAGS[m.group(1)] + (m.group(2) or "")) if m.group(1) in _FLAGS else m.group(0),
+            str(exc),
+        )
         raise ValueError(message) from None
     try:
         path = write_log(args.out, ex.log)

@@ -31,8 +31,9 @@ Task keyword arguments (all tasks)
 ----------------------------------
 ``time_limit`` : float, default 10 s
 ``random`` : int, ``numpy.random.RandomState`` or None
-``plant`` : {"C", "C1", "C2"}, MuscleParams or PlantConfig, default "C"
-    The plant's coefficient set (seed Table 1; C1 = 0.9*C, C2 = 1.1*C), or the full plant.
+``plant`` : {"C", "C1", "C2"}, a muscle file path, MuscleParams or PlantConfig, default "C"
+    The plant's coefficient set (seed Table 1; C1 = 0.9*C, C2 = 1.1*C), a muscle JSON file
+    (:mod:`pm_mujoco.muscle_files`), or the full plant.
 ``scales`` : dict, optional
     Per-coefficient factors applied on top, e.g. ``{"K0": 1.1, "B1": 0.9}``
     (see :meth:`pm_mujoco.params.MuscleParams.scaled`).
@@ -74,7 +75,7 @@ from dm_env import specs
 
 from ..hook import MuscleForceHook, callback_free
 from ..model import BACKENDS, build_model
-from ..params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
+from ..params import MuscleParams, PlantConfig, check_range, check_seed
 from ..references import Chirp, Reference, Sine, Step
 from ..rollout import END_STOP_MARGIN_M
 
@@ -145,8 +146,10 @@ def make_plant_config(
 
     Parameters
     ----------
-    plant : {"C", "C1", "C2"}, MuscleParams or PlantConfig
-        A seed Table 1 set by name, a coefficient set, or a full plant.
+    plant : {"C", "C1", "C2"}, str, MuscleParams or PlantConfig
+        A seed Table 1 set by name, the path of a muscle JSON file
+        (:mod:`pm_mujoco.muscle_files`; its friction is used unless overridden), a
+        coefficient set, or a full plant.
     scales : dict of str to float, optional
         Per-coefficient (or group ``F``/``K``/``B``) factors applied to the coefficients.
     coulomb_friction_n, viscous_friction_ns_per_m : float, optional
@@ -161,9 +164,12 @@ def make_plant_config(
     elif isinstance(plant, MuscleParams):
         config = PlantConfig(muscle=plant)
     elif isinstance(plant, str):
-        if plant not in ("C", "C1", "C2"):
-            raise ValueError(f"Parameter `plant`: must be one of C, C1, C2, got {plant!r}")
-        config = PlantConfig(muscle=muscle_set(plant))
+        from ..muscle_files import resolve_muscle  # a set name or a muscle file (with its friction)
+
+        try:
+            config = resolve_muscle(plant).plant_config()
+        except ValueError as exc:
+            raise ValueError(f"Parameter `plant`: {exc}") from None
     else:
         raise ValueError(f"Parameter `plant`: must be 'C', 'C1', 'C2', a MuscleParams or a PlantConfig, got {plant!r}")
     changes: dict = {}
