@@ -43,7 +43,7 @@ from controllers import CONTROLLER_KINDS, make_controller
 from . import suite
 from .checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
 from .metrics import tracking_metrics
-from .params import PlantConfig, check_seed
+from .params import MuscleParams, PlantConfig, check_seed
 from .policy import ControllerPolicy
 from .references import Reference
 from .rollout import run_closed_loop
@@ -202,6 +202,27 @@ def run_episode(
     }
 
 
+def _resolve(name: str, spec):
+    from .muscle_files import resolve_muscle
+
+    try:
+        return resolve_muscle(spec)
+    except ValueError as exc:
+        raise ValueError(f"Parameter `{name}`: {exc}") from None
+
+
+def _check_plants(values: Sequence[str]) -> tuple[str, ...]:
+    """Plant names of :data:`PLANTS` or muscle file paths (each checked now)."""
+    values = (values,) if isinstance(values, str) else tuple(values)
+    if not values:
+        raise ValueError(f"Parameter `plants`: must name at least one of {', '.join(PLANTS)} or a muscle file")
+    for v in values:
+        if not isinstance(v, str):
+            raise ValueError(f"Parameter `plants`: each must be one of {', '.join(PLANTS)} or a file path, got {v!r}")
+        _resolve("plants", v)
+    return values
+
+
 def _check_names(name: str, values: Sequence[str], allowed: Sequence[str]) -> tuple[str, ...]:
     if isinstance(values, str):
         values = (values,)
@@ -228,6 +249,7 @@ def run_comparison(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     stop: StopOnSignals | None = None,
+    model: str | MuscleParams = "C",
 ) -> list[Episode]:
     """Run every controller on every task and plant through the dm_control environment.
 
@@ -237,8 +259,8 @@ def run_comparison(
         Kinds of :func:`controllers.make_controller` (default all four).
     tasks : sequence of str
         Task names of :mod:`pm_mujoco.suite` (default all).
-    plants : sequence of {"C", "C1", "C2"}
-        Plant sets (default all three).
+    plants : sequence of {"C", "C1", "C2"} or muscle file paths
+        Plant sets (default all three), or muscle JSON files (:mod:`pm_mujoco.muscle_files`).
     duration_s : float
         Episode length [s], in (0, 1000]; default 10.
     seed : int
@@ -261,6 +283,8 @@ def run_comparison(
     stop : StopOnSignals, optional
         Polled after every environment step; once set, the episode in progress is abandoned
         and :class:`~pm_mujoco.checkpoint.Interrupted` is raised.
+    model : {"C", "C1", "C2"}, a muscle file path, or MuscleParams
+        The controllers' model of the muscle (default set C).
 
     Returns
     -------
@@ -277,7 +301,8 @@ def run_comparison(
     seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
     controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
     tasks = _check_names("tasks", tasks, suite.TASK_NAMES)
-    plants = _check_names("plants", plants, PLANTS)
+    plants = _check_plants(plants)
+    model_muscle = _resolve("model", model).muscle
     duration = float(duration_s)
     if not 0.0 < duration <= 1000.0:
         raise ValueError(f"Parameter `duration_s`: must be in (0, 1000] s, got {duration_s!r}")
@@ -291,7 +316,10 @@ def run_comparison(
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
-        config = checkpoint_config(controllers, tasks, plants, duration, seed, backend, verify, extra)
+        model_name = model if isinstance(model, str) else "custom"
+        config = checkpoint_config(
+            controllers, tasks, plants, duration, seed, backend, verify, extra, model_muscle, model_name
+        )
         ckpt = Checkpoint.open(checkpoint, kind="compare", config=config, n_chunks=len(runs), resume=resume)
 
     def env_kwargs(plant: str) -> dict:
@@ -303,7 +331,7 @@ def run_comparison(
             kind, task_name, plant = run
             bar.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
             env = suite.load(task_name, env_kwargs(plant))
-            policy = ControllerPolicy.for_environment(make_controller(kind), env)
+            policy = ControllerPolicy.for_environment(make_controller(kind, model=model_muscle), env)
             t0 = time.perf_counter()
             rec = run_episode(env, policy, report)
             wall = time.perf_counter() - t0
@@ -323,7 +351,7 @@ def run_comparison(
                     extra.get("coulomb_friction_n"),
                     extra.get("viscous_friction_ns_per_m"),
                 )
-                ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration)
+                ep.direct_max_dx_m = _direct_deviation(ep, kind, config, backend, duration, model_muscle)
             references[run] = ep.reference
             bar.update(1)
             return {f.name: getattr(ep, f.name) for f in dataclasses.fields(ep) if f.name != "reference"}
@@ -352,6 +380,8 @@ def checkpoint_config(
     backend: str,
     verify: bool,
     task_kwargs: dict,
+    model: MuscleParams | None = None,
+    model_name: str = "C",
 ) -> dict:
     """What a comparison's episodes depend on, as JSON: what a checkpoint must match to resume.
 
@@ -372,7 +402,7 @@ def checkpoint_config(
 
     built = []
     for kind in controllers:
-        c = make_controller(kind)
+        c = make_controller(kind, model=model)
         built.append(
             {
                 "type": type(c).__name__,
@@ -391,16 +421,19 @@ def checkpoint_config(
             "backend": backend,
             "verify": bool(verify),
             "task_kwargs": {str(k): plain(v) for k, v in sorted(task_kwargs.items())},
+            "model": model_name,
         },
         "controllers": built,
         "versions": {"pm_mujoco": __version__, "mujoco": mujoco.__version__},
     }
 
 
-def _direct_deviation(ep: Episode, kind: str, config: PlantConfig, backend: str, duration: float) -> float:
+def _direct_deviation(
+    ep: Episode, kind: str, config: PlantConfig, backend: str, duration: float, model: MuscleParams | None = None
+) -> float:
     """Max ``|x_env - x_direct|`` [m] over the common samples (inf if the lengths differ by > 1)."""
     traj = run_closed_loop(
-        make_controller(kind),
+        make_controller(kind, model=model),
         ep.reference,
         config,
         backend=backend,

@@ -41,6 +41,7 @@ _SETTINGS = (
     ("seed", "--seed", "seed"),
     ("backend", "--backend", "backend"),
     ("verify", "--verify", "verify"),
+    ("model", "--model", "model"),
 )
 
 
@@ -80,7 +81,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         nargs="+",
         default=None,
         metavar="SET",
-        help="plant coefficient sets, of C, C1, C2 (default: all three)",
+        help="plant coefficient sets, of C, C1, C2, or muscle JSON files (default: C C1 C2)",
+    )
+    parser.add_argument(
+        "--model",
+        default=None,
+        metavar="{C,C1,C2,FILE.json}",
+        help="the controllers' model of the muscle: a seed set or a muscle JSON file (default C)",
     )
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="episode length [s] (default 10)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the random_steps targets (default 0)")
@@ -156,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": 0,
         "backend": "native",
         "verify": False,
+        "model": "C",
     }
     settings = _settings(args, defaults)
     duration = settings["duration_s"]
@@ -179,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
                 checkpoint=out,
                 resume=args.resume,
                 stop=stop,
+                model=settings["model"],
             )
             wall = time.perf_counter() - t0
             print(format_table(episodes))
