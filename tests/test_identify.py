@@ -143,6 +143,7 @@ def _scipy_log(muscle, duration_s: float, seed: int) -> RigLog:
     t_s[0] = 0.0
     x_true = np.empty(n)
     t, y, mode, k = 0.0, np.array([path(0.0)[0], 0.0]), 0, 0  # mode 0 stuck, +-1 sliding up/down
+    stalled = False
     while k < n:
         if mode == 0:
 
@@ -163,15 +164,34 @@ def _scipy_log(muscle, duration_s: float, seed: int) -> RigLog:
 
             event.direction = -mode
         event.terminal = True
+        # After an event that made no progress (a grazing contact: v = 0 and |q| = Fc at once)
+        # take 1 us in the new mode without events, so the integration cannot stall.
+        end = min(t + 1e-6, t_s[-1]) if stalled else t_s[-1]
         sol = solve_ivp(
-            fun, (t, t_s[-1]), y, "DOP853", t_eval=t_s[k:], events=event, rtol=1e-10, atol=1e-13, max_step=5e-3
+            fun,
+            (t, end),
+            y,
+            "DOP853",
+            t_eval=t_s[k:][t_s[k:] <= end],
+            events=None if stalled else event,
+            rtol=1e-10,
+            atol=1e-13,
+            max_step=5e-3,
         )
         got = np.asarray(sol.t).size
-        x_true[k : k + got] = np.asarray(sol.y)[0] if got else x_true[k : k + got]
+        if got:
+            x_true[k : k + got] = np.asarray(sol.y)[0]
         k += got
-        if sol.status != 1:
-            break
-        t, y = float(sol.t_events[0][0]), sol.y_events[0][0].copy()
+        if stalled or sol.status != 1:
+            if end >= t_s[-1]:
+                break
+            t, y, stalled = end, np.asarray(sol.y)[:, -1].copy() if got else y, False
+            if mode != 0 and abs(q(t, y[0], 0.0)) <= fc and abs(y[1]) < 1e-9:
+                y[1], mode = 0.0, 0
+            continue
+        t_event = float(sol.t_events[0][0])
+        stalled = t_event - t < 1e-9
+        t, y = t_event, sol.y_events[0][0].copy()
         if mode != 0:
             y[1] = 0.0
         force = q(t, y[0], 0.0)
