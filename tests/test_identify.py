@@ -221,7 +221,7 @@ def test_excite_is_seeded_and_refuses_a_muscle_it_cannot_hold(tmp_path):
     assert np.allclose(a.log.x_m / 1e-5, np.round(a.log.x_m / 1e-5), atol=1e-6)
     assert 3e-6 < np.std(a.log.x_m - a.x_true_m) < 8e-6
     assert 400.0 < np.std(a.log.p_pa - a.p_true_pa) < 600.0
-    soft = PlantConfig(muscle=muscle_set("C").scaled(K0=0.75, K1=1.25))  # K(P) <= 0 in the band
+    soft = PlantConfig(muscle=muscle_set("C").scaled(F1=0.75, K0=0.75, K1=1.25))  # K(P) < 0 in the band
     with pytest.raises(ValueError, match="stiffness K"):
         run_excitation(soft, duration_s=2.0)
 
