@@ -12,12 +12,12 @@ Method, in three steps (:func:`identify`):
 
 1. **Checks and equation error.** The log is put on a uniform grid of step ``h`` <= 1 ms
    (linear interpolation; a uniform log at >= 1 kHz is its own grid). A Savitzky-Golay filter
-   (cubic, about 41 ms) gives smoothed ``x``, ``xd`` and ``xdd``. On the samples where the mass
+   (cubic, about 21 ms) gives smoothed ``x``, ``xd`` and ``xdd``. On the samples where the mass
    moves (``|xd|`` >= 5 mm/s), linear least squares of ``M*(xdd + g)`` on
    ``[1, P, -x, -P*x, -xd, -P*xd, -sgn(xd)]`` gives a first estimate. Before that, the
    excitation is checked (pressure span, position span, motion, and the conditioning of the
    regressor); a log that cannot identify a coefficient is refused, naming it. Differentiated
-   noisy, quantised signals bias this estimate (by about 10 % here).
+   noisy, quantised signals bias this estimate (by 10-30 % on F and K here, more on B).
 2. **Output error.** The training part (by default the first 70 % of the log) is cut into
    windows (1 s). Each window is simulated from the smoothed state at its start, with the
    logged pressure as input (held from each sample to the next by default; linearly
@@ -29,7 +29,8 @@ Method, in three steps (:func:`identify`):
    sliding it is ``Fc*sgn(xd)``, and a mass it can hold stops and stays (like MuJoCo's
    friction constraint; the simulation matches the MuJoCo rig to 3 nm over 6 s).
    Pressure noise enters this simulation as an input (errors in variables); at 0.5 kPa it is
-   the largest error left (about 1.5 % on ``B(P)``, 0.4 % on ``F(P)`` and ``K(P)``).
+   the largest error left (up to 0.3 % on ``F(P)`` and ``K(P)`` and 4 % on ``B(P)`` on the
+   muscles of docs/IDENTIFY.md).
 3. **Uncertainty and validation.** The 1-sigma uncertainty is the square root of the
    diagonal of ``s^2 (J^T J)^-1`` at the solution (``J`` the Jacobian of the output-error
    residual, ``s^2`` its mean square per degree of freedom). It treats the residual as white;
