@@ -1,14 +1,14 @@
 """An open-loop controller that plays a prepared pressure signal, one value per sample.
 
 Used by :mod:`pm_mujoco.excite` to drive the simulated rig with an identification signal
-through the project's one closed loop (:func:`pm_mujoco.rollout.run_closed_loop`).
+through the project's one closed loop (:func:`pm_mujoco.rollout.run_closed_loop`). Plain
+floats, like every scalar controller: one lane only (the law indexes a tuple).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
-
-import numpy as np
 
 from pm_mujoco.params import check_finite
 
@@ -20,7 +20,7 @@ __all__ = ["PlaybackPressure", "playback_law"]
 class PlaybackParams(NamedTuple):
     """The fixed parameter of :func:`playback_law`: the signal, one pressure [Pa] per sample."""
 
-    pressures_pa: np.ndarray
+    pressures_pa: tuple[float, ...]
 
 
 class PlaybackState(NamedTuple):
@@ -31,9 +31,7 @@ class PlaybackState(NamedTuple):
 
 def playback_law(g: PlaybackParams, s: PlaybackState, x, xd, xr, xrd, xrdd, p_applied):
     """Sample ``k`` of the signal (the last one once it is played out); no feedback, no events."""
-    last = g.pressures_pa.size - 1
-    k = np.minimum(s.k, last)
-    return float(g.pressures_pa[k]), PlaybackState(s.k + 1), ()
+    return g.pressures_pa[min(s.k, len(g.pressures_pa) - 1)], PlaybackState(s.k + 1), ()
 
 
 class PlaybackPressure(Controller):
@@ -63,13 +61,12 @@ class PlaybackPressure(Controller):
         name: str = "playback",
     ) -> None:
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
-        signal = np.array(pressures_pa, dtype=float).ravel()
-        if signal.size == 0:
+        signal = tuple(float(p) for p in pressures_pa)
+        if not signal:
             raise ValueError("Parameter `pressures_pa`: must hold at least one pressure, got none")
-        bad = np.flatnonzero(~np.isfinite(signal))
-        if bad.size:
-            check_finite(f"pressures_pa[{bad[0]}]", signal[bad[0]])
-        signal.setflags(write=False)
+        for i, p in enumerate(signal):
+            if not math.isfinite(p):
+                check_finite(f"pressures_pa[{i}]", p)
         self._params = PlaybackParams(signal)
         self.reset()
 
