@@ -14,7 +14,18 @@ import sys
 __all__ = ["COMMANDS", "main"]
 
 #: Subcommand modules under pm_mujoco.commands, in help order.
-COMMANDS = ("rollout", "reproduce", "compare", "sweep", "tune", "margins", "bench", "render")
+COMMANDS = (
+    "rollout",
+    "reproduce",
+    "compare",
+    "sweep",
+    "tune",
+    "margins",
+    "identify",
+    "excite",
+    "bench",
+    "render",
+)
 
 
 class _Parser(argparse.ArgumentParser):

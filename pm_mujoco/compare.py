@@ -43,9 +43,10 @@ from controllers import CONTROLLER_KINDS, make_controller
 from . import suite
 from .checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
 from .metrics import tracking_metrics
-from .params import PlantConfig, check_seed
+from .params import MuscleParams, PlantConfig, check_seed
 from .policy import ControllerPolicy
 from .references import Reference
+from .rig import task_rig
 from .rollout import run_closed_loop
 from .suite.pneumatic_muscle import make_plant_config
 
@@ -204,6 +205,27 @@ def run_episode(
     }
 
 
+def _resolve(name: str, spec):
+    from .muscle_files import resolve_muscle
+
+    try:
+        return resolve_muscle(spec)
+    except ValueError as exc:
+        raise ValueError(f"Parameter `{name}`: {exc}") from None
+
+
+def _check_plants(values: Sequence[str]) -> tuple[str, ...]:
+    """Plant names of :data:`PLANTS` or muscle file paths (each checked now)."""
+    values = (values,) if isinstance(values, str) else tuple(values)
+    if not values:
+        raise ValueError(f"Parameter `plants`: must name at least one of {', '.join(PLANTS)} or a muscle file")
+    for v in values:
+        if not isinstance(v, str):
+            raise ValueError(f"Parameter `plants`: each must be one of {', '.join(PLANTS)} or a file path, got {v!r}")
+        _resolve("plants", v)
+    return values
+
+
 def _check_names(name: str, values: Sequence[str], allowed: Sequence[str]) -> tuple[str, ...]:
     if isinstance(values, str):
         values = (values,)
@@ -230,6 +252,7 @@ def run_comparison(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     stop: StopOnSignals | None = None,
+    model: str | MuscleParams = "C",
 ) -> list[Episode]:
     """Run every controller on every task and plant through the dm_control environment.
 
@@ -239,8 +262,8 @@ def run_comparison(
         Kinds of :func:`controllers.make_controller` (default all of ``CONTROLLER_KINDS``).
     tasks : sequence of str
         Task names of :mod:`pm_mujoco.suite` (default all).
-    plants : sequence of {"C", "C1", "C2"}
-        Plant sets (default all three).
+    plants : sequence of {"C", "C1", "C2"} or muscle file paths
+        Plant sets (default all three), or muscle JSON files (:mod:`pm_mujoco.muscle_files`).
     duration_s : float
         Episode length [s], in (0, 1000]; default 10.
     seed : int
@@ -263,6 +286,8 @@ def run_comparison(
     stop : StopOnSignals, optional
         Polled after every environment step; once set, the episode in progress is abandoned
         and :class:`~pm_mujoco.checkpoint.Interrupted` is raised.
+    model : {"C", "C1", "C2"}, a muscle file path, or MuscleParams
+        The controllers' model of the muscle (default set C).
 
     Returns
     -------
@@ -279,7 +304,8 @@ def run_comparison(
     seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
     controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
     tasks = _check_names("tasks", tasks, suite.TASK_NAMES)
-    plants = _check_names("plants", plants, PLANTS)
+    plants = _check_plants(plants)
+    model_muscle = _resolve("model", model).muscle
     duration = float(duration_s)
     if not 0.0 < duration <= 1000.0:
         raise ValueError(f"Parameter `duration_s`: must be in (0, 1000] s, got {duration_s!r}")
@@ -291,10 +317,14 @@ def run_comparison(
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
     gains_files = checked_gains_files(extra.get("gains_file"), controllers)
+    rig = task_rig(extra.get("rig"))
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
-        config = checkpoint_config(controllers, tasks, plants, duration, seed, backend, verify, extra)
+        model_name = model if isinstance(model, str) else "custom"
+        config = checkpoint_config(
+            controllers, tasks, plants, duration, seed, backend, verify, extra, model_muscle, model_name
+        )
         ckpt = Checkpoint.open(checkpoint, kind="compare", config=config, n_chunks=len(runs), resume=resume)
 
     def env_kwargs(plant: str) -> dict:
@@ -306,7 +336,7 @@ def run_comparison(
             kind, task_name, plant = run
             bar.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
             env = suite.load(task_name, env_kwargs(plant))
-            policy = ControllerPolicy.for_environment(_controller(kind, env.task.gains_files), env)
+            policy = ControllerPolicy.for_environment(_controller(kind, env.task.gains_files, model_muscle, rig), env)
             t0 = time.perf_counter()
             rec = run_episode(env, policy, report)
             wall = time.perf_counter() - t0
@@ -326,7 +356,9 @@ def run_comparison(
                     extra.get("coulomb_friction_n"),
                     extra.get("viscous_friction_ns_per_m"),
                 )
-                ep.direct_max_dx_m = _direct_deviation(ep, _controller(kind, gains_files), config, backend, duration)
+                ep.direct_max_dx_m = _direct_deviation(
+                    ep, _controller(kind, gains_files, model_muscle, rig), config, backend, duration, rig
+                )
             references[run] = ep.reference
             bar.update(1)
             return {f.name: getattr(ep, f.name) for f in dataclasses.fields(ep) if f.name != "reference"}
@@ -355,6 +387,8 @@ def checkpoint_config(
     backend: str,
     verify: bool,
     task_kwargs: dict,
+    model: MuscleParams | None = None,
+    model_name: str = "C",
 ) -> dict:
     """What a comparison's episodes depend on, as JSON: what a checkpoint must match to resume.
 
@@ -376,7 +410,7 @@ def checkpoint_config(
     built = []
     gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers)
     for kind in controllers:
-        c = _controller(kind, gains_files)
+        c = _controller(kind, gains_files, model, task_rig(task_kwargs.get("rig")))
         built.append(
             {
                 "type": type(c).__name__,
@@ -395,6 +429,7 @@ def checkpoint_config(
             "backend": backend,
             "verify": bool(verify),
             "task_kwargs": {str(k): plain(v) for k, v in sorted(task_kwargs.items())},
+            "model": model_name,
         },
         "controllers": built,
         "versions": {"pm_mujoco": __version__, "mujoco": mujoco.__version__},
@@ -423,17 +458,22 @@ def checked_gains_files(value, controllers: Sequence[str], flag: str = "task key
     return files
 
 
-def _controller(kind: str, gains_files: Sequence = ()):
-    """``make_controller(kind)`` with the gains of the gains file serving ``kind``, if any."""
+def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | None = None, rig=None):
+    """``make_controller(kind)`` on ``model`` with the gains of the gains file serving ``kind``, if
+    any; on a rig profile (not the ideal loop) its ``rig`` preset."""
     from .gains_file import gains_for_kind
 
+    options = {"model": model}
+    if rig is not None and not rig.is_ideal:
+        options.update(preset="rig", rig=rig)
     gains = gains_for_kind(gains_files, kind)
     if gains is None:
-        return make_controller(kind)
-    return make_controller(kind, gains=gains, name=f"{make_controller(kind).name.split(' (')[0]} (gains file)")
+        return make_controller(kind, **options)
+    label = make_controller(kind, **options).name.split(" (")[0]
+    return make_controller(kind, gains=gains, name=f"{label} (gains file)", **options)
 
 
-def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str, duration: float) -> float:
+def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str, duration: float, rig=None) -> float:
     """Max ``|x_env - x_direct|`` [m] over the common samples (inf if the lengths differ by > 1)."""
     traj = run_closed_loop(
         controller,
@@ -442,6 +482,7 @@ def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str
         backend=backend,
         duration_s=duration,
         on_divergence="return",
+        rig=None if rig is None or rig.is_ideal else rig,
     )
     n = min(traj.x_m.size, ep.x_m.size)
     if abs(traj.x_m.size - ep.x_m.size) > 1 or n == 0:

@@ -27,6 +27,7 @@ import warnings
 from pathlib import Path
 
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from ..rig import add_rig_arguments, rig_from_args
 from . import prepare_out, resume_mismatch
 
 __all__ = ["add_parser", "run"]
@@ -41,6 +42,7 @@ _SETTINGS = (
     ("seed", "--seed", "seed"),
     ("backend", "--backend", "backend"),
     ("verify", "--verify", "verify"),
+    ("model", "--model", "model"),
 )
 
 
@@ -80,7 +82,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         nargs="+",
         default=None,
         metavar="SET",
-        help="plant coefficient sets, of C, C1, C2 (default: all three)",
+        help="plant coefficient sets, of C, C1, C2, or muscle JSON files (default: C C1 C2)",
+    )
+    parser.add_argument(
+        "--model",
+        default=None,
+        metavar="{C,C1,C2,FILE.json}",
+        help="the controllers' model of the muscle: a seed set or a muscle JSON file (default C)",
     )
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="episode length [s] (default 10)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the random_steps targets (default 0)")
@@ -116,6 +124,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "settings left out are taken from it, settings given must match it"
         ),
     )
+    add_rig_arguments(parser)
     parser.set_defaults(run=run)
     return parser
 
@@ -165,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": 0,
         "backend": "native",
         "verify": False,
+        "model": "C",
     }
     settings = _settings(args, defaults)
     duration = settings["duration_s"]
@@ -175,6 +185,9 @@ def run(args: argparse.Namespace) -> int:
     if gains_files is None and args.resume:  # those of the interrupted comparison
         gains_files = read_manifest(out).get("config", {}).get("compare", {}).get("task_kwargs", {}).get("gains_file")
     task_kwargs = {} if gains_files is None else {"gains_file": [str(p) for p in gains_files]}
+    rig = rig_from_args(args)
+    if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
+        task_kwargs["rig"] = rig
     if args.gains is not None:
         checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains")
     prepare_out(out)
@@ -195,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
                 checkpoint=out,
                 resume=args.resume,
                 stop=stop,
+                model=settings["model"],
             )
             wall = time.perf_counter() - t0
             print(format_table(episodes))

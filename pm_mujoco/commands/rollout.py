@@ -29,11 +29,11 @@ from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRES
 
 from ..gains_file import check_gains_match, load_gains
 from ..metrics import TrackingMetrics
-from ..params import PlantConfig, check_range, muscle_set
+from ..params import check_range
 from ..references import REFERENCES, make_reference
 from ..rig import Rig, add_rig_arguments, rig_from_args
 from ..rollout import Trajectory, control_substeps, run_closed_loop
-from . import prepare_out
+from . import add_muscle_arguments, prepare_out
 
 __all__ = ["METRIC_FIELDS", "add_parser", "run"]
 
@@ -88,9 +88,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="run one closed loop and report its tracking metrics",
         description=(
             "Run one closed loop (a controller at a fixed rate over the MuJoCo plant) and report "
-            "the tracking metrics over t >= --t-start. The controller always uses muscle set C as "
-            "its model; --plant picks the simulated muscle. Exit codes: 0 ok, 1 diverged, 2 bad "
-            "arguments."
+            "the tracking metrics over t >= --t-start. --plant picks the simulated muscle and "
+            "--model the controller's model of it (each C, C1, C2 or a muscle JSON file; default C). "
+            "Exit codes: 0 ok, 1 diverged, 2 bad arguments."
         ),
     )
     p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
@@ -117,20 +117,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="gains from a gains.json of `pm-mujoco tune` (instead of the preset; --gain still overrides)",
     )
     p.add_argument("--reference", choices=tuple(REFERENCES), default="sine", help="reference (default sine)")
-    p.add_argument("--plant", choices=("C", "C1", "C2"), default="C", help="plant muscle set (default C)")
+    add_muscle_arguments(p)
     p.add_argument(
         "--coulomb",
         type=_finite_float,
-        default=2.0,
+        default=None,
         metavar="N",
-        help="plant Coulomb friction [N] (default 2)",
+        help="plant Coulomb friction [N] (default: the --plant file's coulomb_n, else 2)",
     )
     p.add_argument(
         "--viscous",
         type=_finite_float,
-        default=5.0,
+        default=None,
         metavar="N*s/m",
-        help="plant viscous friction [N*s/m] (default 5)",
+        help="plant viscous friction [N*s/m] (default: the --plant file's viscous_ns_per_m, else 5)",
     )
     p.add_argument(
         "--rate",
@@ -222,7 +222,8 @@ def _finite_or_none(value: float) -> float | None:
 
 def _summary(result: dict, traj: Trajectory, outputs: dict[str, str] | None) -> str:
     lines = [
-        f"{traj.meta['controller']} on plant {result['plant']}, {traj.reference.describe()}; "
+        f"{traj.meta['controller']} (model {result['controller_model']}) on plant {result['plant']}, "
+        f"{traj.reference.describe()}; "
         f"{result['rate_hz']:g} Hz, {result['duration_s']:g} s, {result['backend']} backend, "
         f"friction {result['coulomb_n']:g} N + {result['viscous_ns_per_m']:g} N*s/m"
     ]
@@ -263,17 +264,13 @@ def run(args: argparse.Namespace) -> int:
         duration = check_range("duration_s", args.duration, 0.0, 1.0e5, low_open=True, unit="s")
         rate = check_range("control_rate_hz", args.rate, 0.0, low_open=True, unit="Hz")
         t_start = check_range("t_start_s", args.t_start, 0.0, unit="s")
-        config = PlantConfig(
-            muscle=muscle_set(args.plant),
-            coulomb_friction_n=args.coulomb,
-            viscous_friction_ns_per_m=args.viscous,
-        )
+        config = args.plant.plant_config(args.coulomb, args.viscous)
         control_substeps(rate, config.timestep_s)
         rig = rig_from_args(args)
     except ValueError as exc:
         raise _flagged(exc) from None
     preset = default_preset(args.preset, rig)
-    model = muscle_set("C")
+    model = args.model.muscle
     file_gains, name = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
@@ -291,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
             preset=preset,
             rig=rig,
             control_rate_hz=rate,
-            model=model,
+            model=args.model.muscle,
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
             gains={**file_gains, **dict(args.gain)},
             name=name,
@@ -333,8 +330,8 @@ def run(args: argparse.Namespace) -> int:
         "preset": preset if uses_preset else None,
         "gains": gains,
         "gains_file": None if args.gains is None else str(args.gains),
-        "plant": args.plant,
-        "controller_model": "C",
+        "plant": args.plant.label,
+        "controller_model": args.model.label,
         "reference": args.reference,
         "reference_description": reference.describe(),
         "rate_hz": rate,
@@ -347,7 +344,7 @@ def run(args: argparse.Namespace) -> int:
         "rig_description": rig.describe(),
         "transient": transient,
     }
-    title = f"{traj.meta['controller']}, plant {args.plant}, {args.reference}, {rate:g} Hz"
+    title = f"{traj.meta['controller']}, plant {args.plant.label}, {args.reference}, {rate:g} Hz"
     outputs = _write_outputs(traj, out, title) if out is not None else None
     result["out"] = outputs
 
