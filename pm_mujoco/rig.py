@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass, replace
 
 from .params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
-from .sensing import MAX_DELAY_SAMPLES, MAX_NOISE_STD_M, MAX_RESOLUTION_M, Sensor
+from .sensing import Sensor
 
 __all__ = [
     "IDEAL",
@@ -50,14 +50,6 @@ __all__ = [
 
 #: Largest accepted valve time constant [s].
 MAX_VALVE_LAG_S = 0.2
-
-
-def _check_int(name: str, value, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f"Parameter `{name}`: must be an integer, got {value!r}")
-    if not low <= value <= high:
-        raise ValueError(f"Parameter `{name}`: must be in [{low}, {high}], got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -92,27 +84,24 @@ class Rig:
     equilibrium_start: bool = False
 
     def __post_init__(self) -> None:
-        _set = object.__setattr__
         for name in ("position_only", "equilibrium_start"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"Parameter `{name}`: must be a bool, got {getattr(self, name)!r}")
-        _set(
-            self,
-            "position_noise_std_m",
-            check_range("position_noise_std_m", self.position_noise_std_m, 0.0, MAX_NOISE_STD_M, unit="m"),
+        # the sensor's fields are checked (and normalised to floats) by the Sensor they make up
+        sensor = Sensor(
+            position_noise_std_m=self.position_noise_std_m,
+            encoder_resolution_m=self.encoder_resolution_m,
+            delay_samples=self.delay_samples,
         )
-        _set(
-            self,
-            "encoder_resolution_m",
-            check_range("encoder_resolution_m", self.encoder_resolution_m, 0.0, MAX_RESOLUTION_M, unit="m"),
-        )
-        _check_int("delay_samples", self.delay_samples, 0, MAX_DELAY_SAMPLES)
-        _set(
+        object.__setattr__(self, "position_noise_std_m", sensor.position_noise_std_m)
+        object.__setattr__(self, "encoder_resolution_m", sensor.encoder_resolution_m)
+        object.__setattr__(
             self,
             "valve_time_constant_s",
             check_range("valve_time_constant_s", self.valve_time_constant_s, 0.0, MAX_VALVE_LAG_S, unit="s"),
         )
-        _check_int("sensor_seed", self.sensor_seed, 0, 2**63 - 1)
+        if isinstance(self.sensor_seed, bool) or not isinstance(self.sensor_seed, int) or self.sensor_seed < 0:
+            raise ValueError(f"Parameter `sensor_seed`: must be an integer >= 0, got {self.sensor_seed!r}")
 
     # -- derived -------------------------------------------------------------------------
     @property
@@ -268,19 +257,29 @@ def rig_from_args(args: argparse.Namespace) -> Rig:
     """
     base = RIG if getattr(args, "rig", False) else IDEAL
     changes: dict = {}
-    for flag, field_name in (
-        ("noise", "position_noise_std_m"),
-        ("encoder", "encoder_resolution_m"),
-        ("delay", "delay_samples"),
-        ("valve_lag", "valve_time_constant_s"),
-        ("sensor_seed", "sensor_seed"),
-    ):
-        value = getattr(args, flag, None)
+    for dest, field_name in _FLAGS.items():
+        value = getattr(args, dest, None)
         if value is not None:
             changes[field_name] = value
     if base is IDEAL and any(k in changes for k in ("position_noise_std_m", "encoder_resolution_m", "delay_samples")):
         changes["position_only"] = True
-    return base.replace(**changes)
+    try:
+        return base.replace(**changes)
+    except ValueError as exc:  # name the flag, not the field
+        message = str(exc)
+        for dest, field_name in _FLAGS.items():
+            message = message.replace(f"Parameter `{field_name}`", "--" + dest.replace("_", "-"))
+        raise ValueError(message) from None
+
+
+#: argparse dest of each knob's flag -> the Rig field it sets.
+_FLAGS = {
+    "noise": "position_noise_std_m",
+    "encoder": "encoder_resolution_m",
+    "delay": "delay_samples",
+    "valve_lag": "valve_time_constant_s",
+    "sensor_seed": "sensor_seed",
+}
 
 
 def task_rig(value) -> Rig:

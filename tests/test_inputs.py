@@ -157,6 +157,27 @@ def _playback(values):
 
 # -- Python API rows: ID -> (parameter named in the message, [(call, text of the bad value)]) ----------
 API_ROWS: dict[str, tuple[str, list]] = {
+    # the rig profile and the rig controllers
+    "rig-valve-lag": ("valve_time_constant_s", [(lambda: _rig(valve_time_constant_s=0.5), "0.5")]),
+    "rig-flags": ("equilibrium_start", [(lambda: _rig(equilibrium_start=1), "must be a bool")]),
+    "rig-sensor-seed": ("sensor_seed", [(lambda: _rig(sensor_seed=-1), "-1"), (lambda: _rig(sensor_seed=1.5), "1.5")]),
+    "rig": ("rig", [(lambda: _rollout_rig(rig="rig"), "'rig'")]),
+    "rig-and-sensor": ("sensor", [(lambda: _rollout_rig(rig=_rig_profile(), sensor=_sensor()), "give one")]),
+    "task-rig": ("rig", [(lambda: _suite_rig("lab"), "'lab'")]),
+    "estimator-bandwidth": (
+        "bandwidth_rad_s",
+        [(lambda: _estimated(bandwidth_rad_s=-1.0), "-1.0"), (lambda: _estimated(bandwidth_rad_s=301.0), "301.0")],
+    ),
+    "estimator-delay": ("delay_samples", [(lambda: _estimated(delay_samples=11), "11")]),
+    "estimator-substeps": ("substeps", [(lambda: _estimated(substeps=0), "0")]),
+    "estimator-valve": ("valve_compensation", [(lambda: _estimated(valve_compensation=1.5), "1.5")]),
+    "estimator-blend": ("start_blend_s", [(lambda: _estimated(start_blend_s=-1.0), "-1.0")]),
+    "estimator-advance": ("advance_s", [(lambda: _estimated(advance_s=0.2), "0.2")]),
+    "estimator-inner": ("inner", [(lambda: _estimated(inner=1), "law function")]),
+    "estimator-twice": ("use_disturbance", [(lambda: _estimated_ndo(), "second disturbance estimate")]),
+    "pid-feedforward": ("feedforward", [(lambda: _pid_ff(feedforward="inverse"), "'inverse'")]),
+    "pid-offset-with-model": ("p_offset_pa", [(lambda: _pid_ff(p_offset_pa=1e5), "feedforward='constant'")]),
+    "h1-at-reference": ("h1_at_reference", [(lambda: _ndobc_h1("yes"), "'yes'")]),
     # plant coefficients (MuscleParams)
     "mass_kg": (
         "mass_kg",
@@ -440,6 +461,64 @@ def _suite_gains(path):
     return suite.load("sine", task_kwargs={"gains_file": path})
 
 
+def _rig(**kw):
+    from pm_mujoco.rig import Rig
+
+    return Rig(**kw)
+
+
+def _rig_profile():
+    from pm_mujoco.rig import RIG
+
+    return RIG
+
+
+def _sensor():
+    from pm_mujoco.sensing import Sensor
+
+    return Sensor(delay_samples=1)
+
+
+def _rollout_rig(**kw):
+    from controllers import make_controller
+    from pm_mujoco.references import Sine
+    from pm_mujoco.rollout import run_closed_loop
+
+    return run_closed_loop(make_controller("pid"), Sine(), duration_s=0.05, **kw)
+
+
+def _suite_rig(value):
+    from pm_mujoco import suite
+
+    return suite.load("sine", task_kwargs={"rig": value})
+
+
+def _estimated(inner=None, **kw):
+    from controllers import NDOBC
+    from controllers.estimated import Estimated
+
+    inner = NDOBC(Kp=500.0, K=100.0, use_observer=False) if inner is None else inner
+    return Estimated(inner, **({"bandwidth_rad_s": 100.0} | kw))
+
+
+def _estimated_ndo():
+    from controllers import NDOBC
+
+    return _estimated(inner=NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=60.0), use_disturbance=True)
+
+
+def _pid_ff(**kw):
+    from controllers import PID
+
+    return PID(kp=1.0, ki=0.0, kd=0.0, **({"feedforward": "model"} | kw))
+
+
+def _ndobc_h1(value):
+    from controllers import NDOBC
+
+    return NDOBC(Kp=500.0, K=100.0, use_observer=False, h1_at_reference=value)
+
+
 def _run_tuning(kind, **kwargs):
     from pm_mujoco.tuning_job import run_tuning
 
@@ -521,6 +600,16 @@ def test_nan_inf_rejected_in_every_float_input(target, param, call, value):
 
 # -- CLI rows: ID -> (text the one line must contain, [argv, ...]) ------------------------------------
 CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
+    "cli-rig": (
+        "--",
+        [
+            ["rollout", "--delay", "11"],
+            ["rollout", "--rig", "--valve-lag", "0.5"],
+            ["sweep", "--noise", "-1e-6", "--monte-carlo", "0"],
+            ["compare", "--encoder", "0.002", "--duration", "0.5"],
+        ],
+    ),
+    "cli-margins": ("--controller/--preset", [["margins", "--controller", "pid-plain", "--preset", "rig"]]),
     "cli-rollout-rate": ("--rate", [["rollout", "--rate", "300"], ["rollout", "--rate", "-100"]]),
     "cli-render-out": ("--out", [["render", "--out", "x.avi"], ["render", "--out", "x"]]),
     "cli-render-size": (
