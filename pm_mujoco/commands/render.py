@@ -21,10 +21,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, make_controller
+from controllers.presets import CONTROLLER_KINDS, PRESETS, make_controller
 
 from ..params import PlantConfig, check_range, muscle_set
 from ..references import REFERENCES, make_reference
+from ..rig import add_rig_arguments, rig_from_args
 from ..rollout import control_substeps, run_closed_loop
 from .rollout import _finite_float
 
@@ -58,7 +59,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
-    p.add_argument("--preset", choices=tuple(NDOBC_PRESETS), default="100hz", help="NDOBC gain set (default 100hz)")
+    p.add_argument(
+        "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
+    )
     p.add_argument("--reference", choices=tuple(REFERENCES), default="sine", help="reference (default sine)")
     p.add_argument("--plant", choices=("C", "C1", "C2"), default="C", help="plant muscle set (default C)")
     p.add_argument("--duration", type=_finite_float, default=4.0, metavar="S", help="simulated time [s] (default 4)")
@@ -67,6 +70,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--camera", choices=("rig", "close", "front"), default="rig", help="MJCF camera (default rig)")
     p.add_argument("--no-panel", action="store_true", help="the rig only, without the x/xr/P panel")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="output: FILE.mp4, FILE.gif or FILE.png")
+    add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
 
@@ -80,7 +84,9 @@ def run(args: argparse.Namespace) -> int:
     fps = check_range("fps", args.fps, 0.0, 100.0, low_open=True, unit="1/s")
     if args.out.suffix.lower() not in FORMATS:
         raise ValueError(f"--out {str(args.out)!r}: must end in {', '.join(FORMATS)}")
-    config = PlantConfig(muscle=muscle_set(args.plant))
+    rig = rig_from_args(args)
+    preset = args.preset or ("100hz" if rig.is_ideal else "rig")
+    config = rig.plant_config(PlantConfig(muscle=muscle_set(args.plant)))
     rate = 100.0
     control_substeps(rate, config.timestep_s)
     try:
@@ -91,13 +97,14 @@ def run(args: argparse.Namespace) -> int:
     print(backend.describe())
     controller = make_controller(
         args.controller,
-        preset=args.preset,
+        preset=preset,
+        rig=rig,
         control_rate_hz=rate,
         model=muscle_set("C"),
         pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
     )
     traj = run_closed_loop(
-        controller, make_reference(args.reference), config, duration_s=duration, on_divergence="return"
+        controller, make_reference(args.reference), config, duration_s=duration, on_divergence="return", rig=rig
     )
     title = f"{controller.name}, {args.reference}, plant {args.plant}"
     result = render_trajectory(
