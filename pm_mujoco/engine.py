@@ -331,7 +331,7 @@ class BatchLanes:
         """The live lanes, or ``None`` while all are live."""
         return None if self.alive.all() else self.alive
 
-    def reset(self, x0_m, p0_pa=None, xd0_m_per_s=0.0, chamber_pa=None) -> None:
+    def reset(self, x0_m, xd0_m_per_s=0.0, chamber_pa=None, p0_pa=None) -> None:
         """State ``x0_m`` [m], ``xd0_m_per_s`` [m/s] at time 0; command (and chamber pressure,
         unless ``chamber_pa`` [Pa] is given) at ``p0_pa`` [Pa] (default the lower supply
         limit); every lane live."""
@@ -504,7 +504,7 @@ def run_engine(
         End the whole run as soon as any lane fails (the others keep the samples so far).
     """
     lo_stop, hi_stop = SLIDER_RANGE_M[0] + END_STOP_MARGIN_M, SLIDER_RANGE_M[1] - END_STOP_MARGIN_M
-    lanes.reset(x0_m, p0_pa)
+    lanes.reset(x0_m, p0_pa=p0_pa)
     controller.reset()
     table = reference_table(refs, period_s, nsamples)
     ref_at = table[0].tolist() if lanes.n == 1 else np.ascontiguousarray(table.transpose(1, 2, 0))

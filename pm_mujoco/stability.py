@@ -274,7 +274,7 @@ class _LaneMap:
         lanes, c = self.lanes, self.ctrl
         head = self.head
         base = 3 if self.has_act else 2
-        lanes.reset(S[:, 0], None, S[:, 1], S[:, 2] if self.has_act else None)
+        lanes.reset(S[:, 0], S[:, 1], S[:, 2] if self.has_act else None)
         c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
         xm, xdm = self.measured(S)
         control_sample(c, 0.0, xm, xdm, self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)

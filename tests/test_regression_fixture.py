@@ -40,16 +40,20 @@ def now():
     from controllers import presets
     from pm_mujoco.reproduce.running import run_scenarios
 
-    make = presets.make_controller
-
-    def plain_pid(kind, **kwargs):  # the stored PID is today's pid-plain (pid has the model feedforward now)
-        return make("pid-plain" if kind == "pid" else kind, **kwargs)
-
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)
-        mp.setattr(presets, "make_controller", plain_pid)
         _, trajectories, _ = run_scenarios(10.0)
-    return trajectories
+    # the stored PID is today's pid-plain (pid has the model feedforward now); the stored run had
+    # neither the fair PID nor the rig scenarios
+    return {
+        STORED_ID.get(sid, sid): traj
+        for sid, traj in trajectories.items()
+        if sid.split("/")[0] != "pid" and "/rig/" not in sid
+    }
+
+
+#: Today's scenario ids under which the stored runs are found.
+STORED_ID = {f"pid-plain/-/{p}/{r}/100Hz": f"pid/-/{p}/{r}/100Hz" for p in ("C", "C1", "C2") for r in ("step", "sine")}
 
 
 def test_only_runs_that_diverged_before_end_early(stored, now):

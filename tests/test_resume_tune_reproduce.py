@@ -121,7 +121,7 @@ def test_reproduce_interrupted_by_sigint_then_resumed_equals_the_uninterrupted_r
     expected = tmp_path / "uninterrupted"
     assert main([*REPRODUCE_ARGS, "--out", str(expected)]) == 0
     n = len(_chunks(expected / "checkpoint"))
-    assert n == 7  # one chunk per group of scenarios (controller, preset, rate)
+    assert n == 12  # one chunk per group of scenarios (controller, preset, rate): 4 ideal, 4 rig, 4 paper
     out = tmp_path / "reproduce"
     done, latency = _interrupt_after([*REPRODUCE_ARGS, "--out", str(out)], out / "checkpoint", 2, tmp_path)
     assert done.returncode == 130 and latency < STOP_LATENCY_S, (latency, done.stderr)

@@ -172,11 +172,12 @@ CONDITIONS = {
 STOP_TIME_S = {
     "ndobc": {"noise": 0.036, "encoder": 0.036, "delay": 0.015, "differenced": 0.036, "all": 0.015},
     "ndobc-no-observer": {"noise": 0.073, "encoder": 0.073, "delay": 0.016, "differenced": 0.073, "all": 0.016},
-    "pid": {"noise": 0.088, "encoder": 0.088, "delay": 0.027, "differenced": 0.088, "all": 0.026},
+    "pid": {"noise": 0.049, "encoder": 0.049, "delay": 0.021, "differenced": 0.049, "all": 0.021},
+    "pid-plain": {"noise": 0.088, "encoder": 0.088, "delay": 0.027, "differenced": 0.088, "all": 0.026},
 }
 
 
-@pytest.mark.parametrize("kind", ["ndobc", "ndobc-no-observer", "pid"])
+@pytest.mark.parametrize("kind", ["ndobc", "ndobc-no-observer", "pid", "pid-plain"])
 @pytest.mark.parametrize("condition", CONDITIONS)
 def test_imperfect_sensing_ends_in_the_safety_stop_at_the_measured_time(kind, condition):
     """Every shipped 100 Hz design takes the safety stop once the velocity is differenced or the

@@ -51,19 +51,22 @@ _SETTINGS = (
 def model_from_arg(text: str, flag: str = "--model") -> tuple[str, MuscleParams]:
     """The controller's model named on the command line: ``(name, MuscleParams)``.
 
-    The one place where ``--model`` is resolved: today the seed's sets ``C``, ``C1``, ``C2``
-    (a muscle file plugs in here).
+    The one place where ``--model`` is resolved: the seed's sets ``C``, ``C1``, ``C2`` or a
+    muscle file (:func:`pm_mujoco.muscle_files.resolve_muscle`; its friction keys do not
+    enter the tuning, which uses the default friction).
 
     Raises
     ------
     ValueError
         One line naming ``flag``.
     """
-    from ..params import muscle_set
+    from ..muscle_files import resolve_muscle
 
-    if text in ("C", "C1", "C2"):
-        return text, muscle_set(text)
-    raise ValueError(f"{flag}: must be one of C, C1, C2, got {text!r}")
+    try:
+        spec = resolve_muscle(text)
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None
+    return spec.label, spec.muscle
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -82,7 +85,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
-    p.add_argument("--model", default=None, metavar="SET", help="the controller's model: C, C1 or C2 (default C)")
+    p.add_argument("--model", default=None, metavar="SET", help="the controller's model: C, C1, C2 or a muscle JSON file (default C)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument(
         "--max-evaluations",
