@@ -85,7 +85,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
-    p.add_argument("--model", default=None, metavar="SET", help="the controller's model: C, C1, C2 or a muscle JSON file (default C)")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="SET",
+        help="the controller's model: C, C1, C2 or a muscle JSON file (default C)",
+    )
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument(
         "--max-evaluations",
