@@ -5,7 +5,7 @@ A gains file is one JSON object::
     {
       "format": "pm-mujoco gains",
       "version": 1,
-      "controller": "ndobc",                       # or "pid"
+      "controller": "ndobc",                       # or "pid", "pid-plain"
       "gains": {"Kp": 760.2, "K": 110.5, "c1": 10.0, "c2": 75.6},
       "units": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
       "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
@@ -56,10 +56,11 @@ GAINS_VERSION = 1
 GAIN_UNITS: dict[str, dict[str, str]] = {
     "ndobc": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
     "pid": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
+    "pid-plain": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
 }
 
 #: make_controller kinds served by a file of each controller.
-_KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",)}
+_KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",)}
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class GainsFile:
     ----------
     path : Path
     controller : str
-        ``"ndobc"`` or ``"pid"``.
+        ``"ndobc"``, ``"pid"`` or ``"pid-plain"``.
     gains : dict of str to float
         In the units of :data:`GAIN_UNITS`.
     control_rate_hz : float
@@ -278,6 +279,6 @@ def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[Gains
         return ()
     paths = [value] if isinstance(value, (str, Path)) else list(value)
     files = tuple(load_gains(p, flag=flag) for p in paths)
-    for kind in ("ndobc", "ndobc-no-observer", "pid"):
+    for kind in ("ndobc", "ndobc-no-observer", "pid", "pid-plain"):
         gains_for_kind(files, kind, flag=flag)  # refuses two files for one controller
     return files

@@ -77,10 +77,13 @@ class TuningSetup:
 
 
 #: The starts of docs/design.md section 10. NDOBC: an earlier 100 Hz hand design, ``c1`` held
-#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). PID: a slow, stable PID.
+#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). PID: a slow, stable PID,
+#: for both PIDs: ``pid-plain`` (the constant bias; the shipped ``PID_GAINS`` come from it) and
+#: ``pid`` (around the model's inverse-model feedforward).
 TUNING_SETUPS: dict[str, TuningSetup] = {
     "ndobc": TuningSetup(start={"K": 100.0, "Kp": 500.0, "c2": 60.0}, fixed={"c1": 10.0}),
     "pid": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
+    "pid-plain": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
 }
 
 
@@ -91,8 +94,9 @@ def controller_factory(kind: str, model: MuscleParams, control_rate_hz: float) -
     dt = 1.0 / control_rate_hz
     if kind == "ndobc":
         return lambda gains: NDOBC(model, dt_s=dt, **gains)
-    if kind == "pid":
-        return lambda gains: PID(dt_s=dt, model=model, **gains)
+    if kind in ("pid", "pid-plain"):
+        feedforward = "model" if kind == "pid" else "constant"
+        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, **gains)
     raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
 
 
@@ -230,7 +234,7 @@ def run_tuning(
 
     Parameters
     ----------
-    kind : {"ndobc", "pid"}
+    kind : {"ndobc", "pid", "pid-plain"}
     model_name : str
         The model's name, for the files (``"C"``, ``"C1"``, ``"C2"``).
     model : MuscleParams, optional
@@ -367,7 +371,7 @@ def report_markdown(
 ) -> str:
     """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
     units = GAIN_UNITS[kind]
-    label = {"ndobc": "NDOBC", "pid": "PID"}[kind]
+    label = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}[kind]
     fixed = TUNING_SETUPS[kind].fixed
     lines = [
         f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
