@@ -311,7 +311,8 @@ def report_markdown(
         "## Figures",
         "",
         "Reference dashed black; plants C, C1, C2 in blue, orange, green; solid = NDOBC with observer, "
-        "dash-dot = without observer, dotted = PID; x = where a run hit the safety stop.",
+        "dash-dot = without observer, dotted = PID with the model feedforward, dash-dot-dot = plain PID; "
+        "x = where a run hit the safety stop.",
         "",
         *fig_lines,
         "",
