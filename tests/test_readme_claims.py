@@ -108,6 +108,9 @@ CLAIMS: dict[str, str] = {
     "| encoder resolution | `--encoder M` | 1e-5 m |": _RIG_FLAGS,
     "| first-order chamber-pressure lag | `--valve-lag S` | 0.010 s |": _RIG_FLAGS,
     "`pm-mujoco margins [--json]`": "test_margins_table_in_the_readme_is_the_regenerated_one",
+    "these\nbandwidths hit the safety stop on C, C1 and C2": (
+        "test_rig_acceptance.py::test_adrc_on_the_rig_hits_the_safety_stop"
+    ),
     # Scale
     "| (b) `run_closed_loop`, native path | 0.0923 | 108k |": "test_benchmark_table_is_consistent",
     "(b)/(a) = 1.11 (target ≤ 1.3)": "test_benchmark_table_is_consistent",

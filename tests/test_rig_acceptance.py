@@ -101,3 +101,11 @@ def test_every_knob_works_alone_and_over_the_rig(capsys, flag, value, field, exp
     code, over = _rollout_json(capsys, "--controller", "pid", "--rig", flag, value)
     assert code == 0 and over["rig"] == {**RIG.as_dict(), field: expected}, over["divergence"]
     assert over["rig"] != alone["rig"] and IDEAL.as_dict()[field] != expected
+
+
+def test_adrc_on_the_rig_hits_the_safety_stop():
+    """README: ADRC's ideal-loop bandwidths are not a rig design (it has no rig preset)."""
+    configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS]
+    result = run_closed_loop_batch(make_controller("adrc", preset="rig"), Sine(), configs, rig=RIG)
+    assert result.diverged.all(), result.divergence
+    assert all(": end stop: " in m for m in result.divergence)
