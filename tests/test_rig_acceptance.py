@@ -109,3 +109,19 @@ def test_adrc_on_the_rig_hits_the_safety_stop():
     result = run_closed_loop_batch(make_controller("adrc", preset="rig"), Sine(), configs, rig=RIG)
     assert result.diverged.all(), result.divergence
     assert all(": end stop: " in m for m in result.divergence)
+
+
+def test_sweep_and_compare_take_the_rig(tmp_path, capsys):
+    """``sweep --rig`` and ``compare --rig``: the rig presets on the rig profile, recorded in the outputs."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--controllers", "pid", "--references", "sine", "--monte-carlo", "0", "--coulomb", "2"]
+    argv += ["--viscous", "5", "--duration", "2", "--rig", "--out", str(out), "--no-plots"]
+    assert main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["preset"] == "rig" and summary["config"]["rig"] == RIG.as_dict()
+    capsys.readouterr()
+    cmp_out = tmp_path / "compare"
+    argv = ["compare", "--controllers", "ndobc", "--tasks", "sine", "--plants", "C1", "--duration", "2", "--rig"]
+    assert main([*argv, "--out", str(cmp_out), "--no-plot", "--quiet"]) == 0
+    table = capsys.readouterr().out
+    assert "NDOBC" in table and "ok" in table
