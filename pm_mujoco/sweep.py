@@ -67,7 +67,7 @@ from tqdm import tqdm
 
 from .batch import run_closed_loop_batch
 from .checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
-from .params import COEFFICIENT_NAMES, PlantConfig, check_range, corner_params
+from .params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, corner_params
 from .references import make_reference
 from .rig import Rig, check_rig
 from .rollout import control_substeps
@@ -133,6 +133,11 @@ class SweepConfig:
     gains : dict, optional
         Gains by controller kind, e.g. ``{"pid": {"kp": ..., "ki": ..., "kd": ...}}`` (from
         gains files, :mod:`pm_mujoco.gains_file`), overriding the preset of those kinds.
+    rig : Rig, optional
+        Run on this rig profile (:mod:`pm_mujoco.rig`); ``None``: the ideal loop.
+    model : MuscleParams, optional
+        The controllers' model of the muscle; ``None``: set C. The plants are varied about
+        ``base_plant.muscle`` (e.g. a muscle file's), whatever the model.
     """
 
     controllers: tuple[str, ...] | None = None
@@ -151,11 +156,14 @@ class SweepConfig:
     nthread: int | None = None
     gains: dict[str, dict[str, float]] | None = None
     rig: Rig | None = None
+    model: MuscleParams | None = None
 
     def __post_init__(self) -> None:
         from controllers import CONTROLLER_KINDS
 
         check_rig(self.rig)
+        if self.model is not None and not isinstance(self.model, MuscleParams):
+            raise ValueError(f"Parameter `model`: must be a MuscleParams or None, got {self.model!r}")
         if self.gains is not None:
             if not isinstance(self.gains, dict):
                 raise ValueError(f"Parameter `gains`: must be a dict of controller kind to gains, got {self.gains!r}")
@@ -262,6 +270,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
             control_rate_hz=config.control_rate_hz,
             gains=(config.gains or {}).get(kind),
             rig=config.rig,
+            model=config.model,
         )
         for ri, ref_name in enumerate(config.references):
             reference = make_reference(ref_name)
@@ -457,6 +466,12 @@ class SweepResult:
                 "controllers": list(cfg.controller_kinds),
                 "preset": cfg.preset,
                 **({} if cfg.rig is None else {"rig": cfg.rig.as_dict()}),
+                **({} if cfg.model is None else {"model": dataclasses.asdict(cfg.model)}),
+                **(
+                    {}
+                    if cfg.base_plant.muscle == PlantConfig().muscle
+                    else {"plant_muscle": dataclasses.asdict(cfg.base_plant.muscle)}
+                ),
                 "references": list(cfg.references),
                 "spread": cfg.spread,
                 "n_monte_carlo": cfg.n_monte_carlo,
@@ -549,6 +564,10 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
         del fields["rig"]
     else:
         fields["rig"] = config.rig.as_dict()
+    if fields["model"] is None:  # and for the controllers' default model, set C
+        del fields["model"]
+    else:
+        fields["model"] = dataclasses.asdict(config.model)
     fields["controllers"] = list(config.controller_kinds)
     fields["base_plant"] = dataclasses.asdict(config.base_plant)
     controllers: dict[int, dict] = {}

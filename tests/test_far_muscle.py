@@ -55,3 +55,17 @@ def test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and not out["diverged"]
     assert out["rms_mm"] <= 0.03, out["rms_mm"]  # the issue's target; measured 0.0169 mm
+
+
+def test_sweep_about_the_far_muscle_with_its_tuned_gains(tmp_path, capsys):
+    """``sweep --plant FILE --model FILE --gains FILE``: the 64 corners about the far muscle."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--controllers", "ndobc", "--references", "sine", "--monte-carlo", "0", "--coulomb", "2"]
+    argv += ["--viscous", "5", "--duration", "3", "--plant", str(MUSCLE), "--model", str(MUSCLE)]
+    assert main([*argv, "--gains", str(NDOBC_GAINS), "--out", str(out), "--no-plots"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    far = resolve_muscle(str(MUSCLE)).muscle
+    assert summary["config"]["model"]["F1"] == far.F1 == summary["config"]["plant_muscle"]["F1"]
+    (row,) = summary["summary"]
+    assert row["n_runs"] == 65 and row["n_failed"] == 0  # 64 corners about the far muscle + 1 friction case
+    assert row["rms_worst_mm"] < 0.1  # the tune's verification: worst corner 0.060 mm over 10 s

@@ -36,7 +36,7 @@ from pathlib import Path
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
 from ..rig import add_rig_arguments, rig_from_args
 from ..sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
-from . import prepare_out, resume_mismatch
+from . import add_muscle_arguments, prepare_out, resume_mismatch
 
 __all__ = ["add_parser", "run"]
 
@@ -152,6 +152,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     dask = p.add_mutually_exclusive_group()
     dask.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
     dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
+    add_muscle_arguments(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -208,7 +209,6 @@ def _file_gains(args: argparse.Namespace, settings: dict) -> dict | None:
     from controllers import CONTROLLER_KINDS
 
     from ..gains_file import check_gains_match, gains_for_kind, load_gains
-    from ..params import muscle_set
 
     if not args.gains:
         if args.resume:
@@ -222,7 +222,7 @@ def _file_gains(args: argparse.Namespace, settings: dict) -> dict | None:
         if not served:
             raise ValueError(f"--gains {str(f.path)!r}: holds {f.controller} gains, and no such controller is swept")
         for kind in served:
-            check_gains_match(f, kind=kind, control_rate_hz=settings["control_rate_hz"], model=muscle_set("C"))
+            check_gains_match(f, kind=kind, control_rate_hz=settings["control_rate_hz"], model=args.model.muscle)
             gains[kind] = gains_for_kind(files, kind)
     return gains
 
@@ -233,9 +233,12 @@ def run(args: argparse.Namespace) -> int:
     rig = rig_from_args(args)
     if not rig.is_ideal and args.preset is None:
         settings["preset"] = "rig"
+    plant, model = args.plant, args.model
     config = SweepConfig(
         **settings,
         rig=None if rig.is_ideal else rig,
+        base_plant=plant.plant_config(),
+        model=None if model.label == "C" else model.muscle,
         gains=_file_gains(args, settings),
         # A local Dask cluster has one single-threaded process per worker.
         nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
