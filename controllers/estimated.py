@@ -98,13 +98,13 @@ def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applie
     later = time_prev + g.dt_s
     t = where(started, where(later < g.blend_s, later, g.blend_s), 0.0)
     offset = where(started, where(time_prev >= g.blend_s, 0.0, offset_prev), x - xr)
-    if g.blend_s > 0.0:
-        u = clip(t / g.blend_s, 0.0, 1.0)
-        u2 = u * u
+    if g.blend_s > 0.0:  # phase s = t/Tb in [0, 1] (t stops at Tb)
         tb = g.blend_s
-        xr = xr + offset * (1.0 - u * u2 * (10.0 - 15.0 * u + 6.0 * u2))
-        xrd = xrd - offset * (30.0 * u2 * (1.0 - 2.0 * u + u2)) / tb
-        xrdd = xrdd - offset * (60.0 * u * (1.0 - 3.0 * u + 2.0 * u2)) / (tb * tb)
+        s1 = t / tb
+        s2 = s1 * s1
+        xr = xr + offset * (1.0 - s1 * s2 * (10.0 - 15.0 * s1 + 6.0 * s2))
+        xrd = xrd - offset * (30.0 * s2 * (1.0 - 2.0 * s1 + s2)) / tb
+        xrdd = xrdd - offset * (60.0 * s1 * (1.0 - 3.0 * s1 + 2.0 * s2)) / (tb * tb)
     if g.lag:
         # the command the supply took during the last hold, and the chamber pressure now
         supplied = (p_applied - g.f * chamber_prev) / (1.0 - g.f)

@@ -49,11 +49,6 @@ _FLAG_NAMES = {
     "control_rate_hz": "--rate",
     "duration_s": "--duration",
     "t_start_s": "--t-start",
-    "position_noise_std_m": "--noise",
-    "encoder_resolution_m": "--encoder",
-    "delay_samples": "--delay",
-    "valve_time_constant_s": "--valve-lag",
-    "sensor_seed": "--sensor-seed",
 }
 
 
