@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.presets import PID_GAINS
+
 from .checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
 from .gains_file import GAIN_UNITS, gains_document
 from .params import MuscleParams
@@ -48,6 +50,7 @@ __all__ = [
     "TuningSetup",
     "controller_factory",
     "gains_json",
+    "input_gain_ratio",
     "report_markdown",
     "run_tuning",
     "tuning_config",
@@ -68,21 +71,61 @@ class TuningSetup:
         Nelder-Mead budget per radius limit used for the shipped gains.
     max_verifications : int
         Candidates verified per radius limit.
+    scale_to_model : bool
+        Multiply the start by :func:`input_gain_ratio` of the tuned model (gains in pressure
+        units, whose loop gain scales with the muscle's pressure-to-force gain).
     """
 
     start: dict[str, float]
     fixed: dict[str, float]
     max_evaluations: int = 100
     max_verifications: int = 10
+    scale_to_model: bool = False
+
+    def start_for(self, model: MuscleParams) -> dict[str, float]:
+        """The search's start for ``model``: :attr:`start`, scaled if :attr:`scale_to_model`."""
+        if not self.scale_to_model:
+            return dict(self.start)
+        ratio = input_gain_ratio(model)
+        return {name: value * ratio for name, value in self.start.items()}
+
+
+def input_gain_ratio(model: MuscleParams) -> float:
+    """Set C's pressure-to-force gain over ``model``'s, averaged over ``OPERATING_POINTS_M``.
+
+    The gain is ``dF/dP = F1 - K1*x`` at rest [N/Pa] (:func:`~pm_mujoco.force_law.muscle_gain_bias`).
+    A PID's gains are in pressure units, so the same loop on ``model`` needs them multiplied by
+    about this ratio (1 for set C; 1.25 for a muscle whose F1 and K1 are set C's x0.8).
+
+    Raises
+    ------
+    ValueError
+        If ``model``'s gain is not positive at an operating point (no pressure moves it there).
+    """
+    from .force_law import muscle_gain_bias
+    from .params import muscle_set
+
+    reference = muscle_set("C")
+    ratios = []
+    for x in OPERATING_POINTS_M:
+        gain = muscle_gain_bias(model, x, 0.0)[0]
+        if not gain > 0.0:
+            raise ValueError(
+                f"Parameter `model`: its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
+            )
+        ratios.append(muscle_gain_bias(reference, x, 0.0)[0] / gain)
+    return float(np.mean(ratios))
 
 
 #: The starts of docs/design.md section 10. NDOBC: an earlier 100 Hz hand design, ``c1`` held
-#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). PID: a slow, stable PID,
-#: for both PIDs: ``pid-plain`` (the constant bias; the shipped ``PID_GAINS`` come from it) and
-#: ``pid`` (around the model's inverse-model feedforward).
+#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). ``pid-plain`` (the
+#: constant bias): a slow, stable PID; the shipped ``PID_GAINS`` come from it. ``pid`` (around
+#: the model's inverse-model feedforward): ``PID_GAINS`` scaled by :func:`input_gain_ratio`. The
+#: feedforward depends on the reference only, so the fair PID's linearised loop is the plain
+#: one's and ``PID_GAINS`` are a stable start of its search (they are the fair PID's shipped gains).
 TUNING_SETUPS: dict[str, TuningSetup] = {
     "ndobc": TuningSetup(start={"K": 100.0, "Kp": 500.0, "c2": 60.0}, fixed={"c1": 10.0}),
-    "pid": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
+    "pid": TuningSetup(start=dict(PID_GAINS), fixed={}, scale_to_model=True),
     "pid-plain": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
 }
 
@@ -116,7 +159,7 @@ def tuning_config(
             "control_rate_hz": float(control_rate_hz),
             "max_evaluations": int(max_evaluations),
             "max_verifications": setup.max_verifications,
-            "start": dict(setup.start),
+            "start": setup.start_for(model),
             "fixed": dict(setup.fixed),
             "radius_limits": list(RADIUS_LIMITS),
             "operating_points_m": list(OPERATING_POINTS_M),
@@ -317,7 +360,7 @@ def run_tuning(
     try:
         result = tune(
             controller_factory(kind, model, rate),
-            setup.start,
+            setup.start_for(model),
             fixed=setup.fixed,
             max_evaluations=budget,
             max_verifications=setup.max_verifications,
@@ -354,7 +397,7 @@ def gains_json(
                 "sine_corner_worst_rms_mm": result.corner_worst_rms_mm,
                 "step_corner_median_rms_mm": result.step_corner_median_rms_mm,
                 "step_corner_worst_rms_mm": result.step_corner_worst_rms_mm,
-                "start": dict(setup.start),
+                "start": setup.start_for(model),
                 "fixed": dict(setup.fixed),
                 "procedure": "pm_mujoco.tuning (docs/design.md, section 10)",
             },

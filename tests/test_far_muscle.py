@@ -4,23 +4,30 @@
 F1, K1, B1 x0.8): its holding pressure at 15 mm is 319 kPa instead of 214 kPa.
 ``tests/fixtures/far_muscle_ndobc_gains.json`` is what
 ``pm-mujoco tune --controller ndobc --model tests/fixtures/far_muscle.json`` wrote (152 s on 2
-cores; found under the radius limit 0.95, worst corner radius 0.9498).
+cores; found under the radius limit 0.95, worst corner radius 0.9498), and
+``tests/fixtures/far_muscle_pid_gains.json`` what ``pm-mujoco tune --controller pid`` wrote for
+the same model (the PID around the model's feedforward, started from ``PID_GAINS`` x 1.25).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
+from controllers.presets import PID_GAINS
 from pm_mujoco.cli import main
 from pm_mujoco.commands.tune import model_from_arg
 from pm_mujoco.muscle_files import resolve_muscle
+from pm_mujoco.params import muscle_set
+from pm_mujoco.tuning_job import TUNING_SETUPS, input_gain_ratio
 
 FIXTURES = Path(__file__).parent / "fixtures"
 MUSCLE = FIXTURES / "far_muscle.json"
 NDOBC_GAINS = FIXTURES / "far_muscle_ndobc_gains.json"
+PID_GAINS_FILE = FIXTURES / "far_muscle_pid_gains.json"
 
 
 def test_tune_takes_a_muscle_file_as_its_model():
@@ -37,24 +44,42 @@ def test_the_tuned_gains_file_is_the_tunes_on_this_muscle():
     assert doc["tuning"]["procedure"].startswith("pm_mujoco.tuning") and doc["radius_limit"] == 0.95
 
 
-def test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
-    code = main(
-        [
-            "rollout",
-            "--controller",
-            "ndobc",
-            "--plant",
-            str(MUSCLE),
-            "--model",
-            str(MUSCLE),
-            "--gains",
-            str(NDOBC_GAINS),
-            "--json",
-        ]
-    )
+def _sine_on_far_muscle(kind: str, gains: Path, capsys) -> dict:
+    argv = ["rollout", "--controller", kind, "--plant", str(MUSCLE), "--model", str(MUSCLE)]
+    code = main([*argv, "--gains", str(gains), "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and not out["diverged"]
-    assert out["rms_mm"] <= 0.03, out["rms_mm"]  # the issue's target; measured 0.0169 mm
+    return out
+
+
+def test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
+    out = _sine_on_far_muscle("ndobc", NDOBC_GAINS, capsys)
+    assert out["rms_mm"] <= 0.03, out["rms_mm"]  # the issue's target
+    assert out["rms_mm"] == pytest.approx(0.0169, abs=5e-4)  # the README's 0.017 mm
+
+
+def test_pid_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
+    doc = json.loads(PID_GAINS_FILE.read_text())
+    assert doc["controller"] == "pid" and doc["model"]["name"] == "far"
+    # the documented start: PID_GAINS x (set C's dF/dP over the far muscle's) = x 1/0.8
+    assert doc["tuning"]["start"] == pytest.approx({k: v / 0.8 for k, v in PID_GAINS.items()}, rel=1e-12)
+    out = _sine_on_far_muscle("pid", PID_GAINS_FILE, capsys)
+    assert out["rms_mm"] <= 0.10, out["rms_mm"]  # the issue's target
+    assert out["rms_mm"] == pytest.approx(0.0385, abs=5e-4)  # the README's 0.038 mm
+
+
+def test_the_fair_pid_search_starts_from_the_shipped_gains_scaled_by_the_input_gain():
+    setup = TUNING_SETUPS["pid"]
+    assert setup.start_for(muscle_set("C")) == PID_GAINS  # set C: the ratio is 1 exactly
+    far = resolve_muscle(str(MUSCLE)).muscle
+    # F1 and K1 are set C's x0.8, so dF/dP = F1 - K1*x is x0.8 at every x: the ratio is 1/0.8
+    assert input_gain_ratio(far) == pytest.approx(1.25, rel=1e-12)
+    c = muscle_set("C")
+    # C1 scales F1 and K1 by 0.9, so the ratio is 1/0.9 (an independent check of the average)
+    assert input_gain_ratio(c.scaled(F1=0.9, K1=0.9)) == pytest.approx(1 / 0.9, rel=1e-12)
+    assert TUNING_SETUPS["pid-plain"].start_for(far) == TUNING_SETUPS["pid-plain"].start  # not scaled
+    with pytest.raises(ValueError, match=r"Parameter `model`: .*F1 - K1\*x must be > 0 N/Pa"):
+        input_gain_ratio(dataclasses.replace(c, K1=0.05))  # F1 - K1*x < 0 beyond 14 mm
 
 
 def test_sweep_about_the_far_muscle_with_its_tuned_gains(tmp_path, capsys):
