@@ -4,11 +4,11 @@ The pressure signal is the static holding pressure of a position path (the press
 hold the mass at ``xc(t)``, :meth:`~pm_mujoco.params.MuscleParams.holding_pressure_pa`), where
 the path is the sum of two seeded multisines inside a position band (default 2..38 mm):
 
-* a slow one, 10 components log-spaced over 0.05..1 Hz, 88 % of the half band: it visits
-  both ends of the band (and of the pressure range) quasi-statically, which fixes ``F(P)``
-  and ``K(P)``;
-* a fast one, 12 components log-spaced over 2..16 Hz (around the mass's resonance,
-  7-14 Hz), 12 % of the half band: it makes velocity and acceleration, which fix ``B(P)``
+* a slow one, 10 components log-spaced over 0.1..2 Hz, 60 % of the half band: it visits
+  both ends of the band (and of the pressure range) nearly quasi-statically, which fixes
+  ``F(P)`` and ``K(P)``;
+* a fast one, 12 components log-spaced over 3..20 Hz (around the mass's resonance,
+  7-14 Hz), 40 % of the half band: it makes velocity and acceleration, which fix ``B(P)``
   and the Coulomb level.
 
 The path is faded in over the first second from the band's middle, where the mass starts at
