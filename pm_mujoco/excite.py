@@ -16,8 +16,25 @@ rest. The signal is played open loop (:class:`controllers.playback.PlaybackPress
 the project's closed loop (:func:`pm_mujoco.rollout.run_closed_loop`), so the plant is the
 MuJoCo rig with its friction, supply clamp and end stops; the safety stop ends the run if the
 mass reaches an end stop. The log has the position seen through a
-:class:`~pm_mujoco.sensing.Sensor` (Gaussian noise, then an encoder's quantisation) and the
-applied pressure plus seeded Gaussian noise.
+:class:`~pm_mujoco.sensing.Sensor` (Gaussian noise, then an encoder's quantisation, then an
+optional delay) and the pressure acting on the muscle plus seeded Gaussian noise.
+
+**On the rig profile** (``valve_time_constant_s``, ``position_delay_s``; ``excite --rig`` takes
+:data:`~pm_mujoco.rig.RIG`'s 10 ms lag and 10 ms delay, docs/design.md decision 25):
+
+* the excitation pressure is the **valve command**; the muscle sees the chamber pressure, a
+  first-order lag of it. The loop records the command (``Trajectory.pressure_pa``), so the
+  logged pressure is the chamber pressure at each sample, the exact solution of the lag over
+  each held command (:func:`chamber_pressure_pa`, which MuJoCo's chamber state follows to
+  rounding), plus the pressure noise: what a transducer at the muscle reads, without delay.
+  It varies continuously: identify such a log with ``pressure="linear"``;
+* the position is **delayed** by ``position_delay_s`` (a whole number of log samples): the
+  log's position at ``t`` is the reading taken at ``t - position_delay_s`` (the first reading
+  before that). :data:`RIG`'s delay is one sample of the 100 Hz control loop, 10 ms, so
+  ``excite --rig`` delays the position by 10 ms (10 samples at 1 kHz) against the pressure;
+  :func:`pm_mujoco.identify.identify` takes a known delay (``position_delay_s``);
+* the run starts at rest at the static equilibrium of the first pressure, chamber included
+  (:meth:`pm_mujoco.rig.Rig.start` on the plant's own muscle).
 
 The holding pressure is taken from the simulated muscle itself: on a real rig the same
 curve is measured by a slow pressure ramp (docs/IDENTIFY.md). The static map needs
@@ -26,22 +43,28 @@ curve is measured by a slow pressure ramp (docs/IDENTIFY.md). The static map nee
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import lfilter
 
 from controllers.playback import PlaybackPressure
 
 from .params import SLIDER_RANGE_M, PlantConfig, check_range, check_seed
 from .references import Step
+from .rig import RIG, Rig
 from .rig_log import RigLog
-from .rollout import control_substeps, run_closed_loop
-from .sensing import MAX_NOISE_STD_M, MAX_RESOLUTION_M, Sensor
+from .rollout import Trajectory, control_substeps, run_closed_loop
+from .sensing import MAX_DELAY_SAMPLES
 
 __all__ = [
     "DEFAULT_BAND_M",
+    "RIG_CONTROL_RATE_HZ",
+    "RIG_POSITION_DELAY_S",
+    "RIG_VALVE_LAG_S",
     "ExcitationPath",
     "ExcitationRun",
+    "chamber_pressure_pa",
     "excitation_path",
     "excitation_pressures",
     "run_excitation",
@@ -54,6 +77,12 @@ _SLOW_HZ, _SLOW_SHARE = np.geomspace(0.1, 2.0, 10), 0.6
 _FAST_HZ, _FAST_SHARE = np.geomspace(3.0, 20.0, 12), 0.4
 #: Fade-in time of the path [s].
 _FADE_S = 1.0
+#: The control rate :data:`~pm_mujoco.rig.RIG`'s delay is counted in [Hz] (the closed loop's default).
+RIG_CONTROL_RATE_HZ = 100.0
+#: The position delay of ``excite --rig`` [s]: :data:`RIG`'s delay in time, 1 sample at 100 Hz.
+RIG_POSITION_DELAY_S = RIG.delay_samples / RIG_CONTROL_RATE_HZ
+#: The chamber lag of ``excite --rig`` [s] (:data:`RIG`'s).
+RIG_VALVE_LAG_S = RIG.valve_time_constant_s
 
 
 @dataclass(frozen=True)
@@ -63,13 +92,21 @@ class ExcitationRun:
     Attributes
     ----------
     log : RigLog
-        Time [s], measured position [m], measured pressure [Pa].
+        Time [s], measured position [m] (delayed by ``position_delay_s``), measured chamber
+        pressure [Pa].
     x_true_m, p_true_pa : ndarray
-        The true position and applied pressure at the same samples.
+        The true position (not delayed) [m] and the pressure acting on the muscle (the
+        chamber pressure; the command without a valve lag) [Pa] at the same samples.
     path_m : ndarray
         The position path the pressure was made from [m].
     config : PlantConfig
-        The simulated rig.
+        The simulated rig (with the valve lag the run used).
+    p_command_pa : ndarray
+        The valve command at the samples, after the supply clamp [Pa].
+    position_delay_s : float
+        The delay of the logged position [s].
+    trajectory : Trajectory
+        The closed-loop record of the run.
     """
 
     log: RigLog
@@ -77,6 +114,9 @@ class ExcitationRun:
     p_true_pa: np.ndarray
     path_m: np.ndarray
     config: PlantConfig
+    p_command_pa: np.ndarray = field(default=None, repr=False)
+    position_delay_s: float = 0.0
+    trajectory: Trajectory = field(default=None, repr=False)
 
 
 class ExcitationPath:
@@ -176,6 +216,45 @@ def excitation_pressures(config: PlantConfig, path_m: np.ndarray) -> np.ndarray:
     return p
 
 
+def chamber_pressure_pa(command_pa, period_s: float, valve_time_constant_s: float, p0_pa: float) -> np.ndarray:
+    """The chamber pressure at the samples [Pa] of a first-order valve driven by a held command.
+
+    ``tau*dPc/dt = u_k - Pc`` over ``[t_k, t_k + T)``, solved exactly:
+    ``Pc_{k+1} = u_k + (Pc_k - u_k)*exp(-T/tau)``, ``Pc_0 = p0_pa``; without a lag
+    (``tau = 0``) the chamber pressure is the command.
+
+    Parameters
+    ----------
+    command_pa : array_like
+        The held commands ``u_k`` [Pa].
+    period_s : float
+        Hold ``T`` [s], > 0.
+    valve_time_constant_s : float
+        ``tau`` [s], >= 0.
+    p0_pa : float
+        The chamber pressure at the first sample [Pa].
+    """
+    u = np.asarray(command_pa, dtype=float)
+    period = check_range("period_s", period_s, 0.0, np.inf, low_open=True, unit="s")
+    tau = check_range("valve_time_constant_s", valve_time_constant_s, 0.0, np.inf, unit="s")
+    if tau == 0.0:
+        return u.copy()
+    a = np.exp(-period / tau)
+    return lfilter([0.0, 1.0 - a], [1.0, -a], u, zi=[float(p0_pa)])[0]
+
+
+def _delay_samples(position_delay_s: float, period_s: float) -> int:
+    """``position_delay_s`` as whole log samples (at most :data:`MAX_DELAY_SAMPLES`)."""
+    delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_DELAY_SAMPLES * period_s, unit="s")
+    d = round(delay / period_s)
+    if abs(delay - d * period_s) > 1e-9 * period_s:
+        raise ValueError(
+            f"Parameter `position_delay_s`: must be a whole number of log periods (1/rate_hz = {period_s:g} s), "
+            f"got {delay!r} s"
+        )
+    return d
+
+
 def run_excitation(
     config: PlantConfig | None = None,
     *,
@@ -186,6 +265,8 @@ def run_excitation(
     position_noise_std_m: float = 5.0e-6,
     encoder_resolution_m: float = 1.0e-5,
     pressure_noise_std_pa: float = 500.0,
+    valve_time_constant_s: float = 0.0,
+    position_delay_s: float = 0.0,
     backend: str = "native",
 ) -> ExcitationRun:
     """Run the excitation on the simulated rig and return its log.
@@ -209,6 +290,13 @@ def run_excitation(
         Encoder step [m], in [0, 1e-3]; 0 means none.
     pressure_noise_std_pa : float
         Gaussian noise on the logged pressure [Pa], in [0, 1e5].
+    valve_time_constant_s : float
+        Chamber lag behind the valve command [s], in [0, 0.2] (:class:`~pm_mujoco.rig.Rig`'s
+        range); 0 keeps ``config``'s own lag (none by default). With a lag the logged pressure
+        is the chamber pressure (the module docstring).
+    position_delay_s : float
+        Delay of the logged position behind the pressure [s]: a whole number of log periods,
+        at most 10 of them (0.01 s at 1 kHz).
     backend : {"native", "hook"}
         Force path (``"hook"`` for a muscle with separate deflation damping).
 
@@ -225,13 +313,19 @@ def run_excitation(
     rate = check_range("rate_hz", rate_hz, 100.0, 1.0e4, unit="Hz")
     control_substeps(rate, config.timestep_s)
     seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
-    sensor = Sensor(
-        position_noise_std_m=check_range("position_noise_std_m", position_noise_std_m, 0.0, MAX_NOISE_STD_M, unit="m"),
-        encoder_resolution_m=check_range("encoder_resolution_m", encoder_resolution_m, 0.0, MAX_RESOLUTION_M, unit="m"),
-        seed=seed,
-    )
-    noise_p = check_range("pressure_noise_std_pa", pressure_noise_std_pa, 0.0, 1.0e5, unit="Pa")
     period = 1.0 / rate
+    # the rig profile of the run: its sensor (noise, encoder, delay), valve lag and start
+    rig = Rig(
+        position_only=True,
+        position_noise_std_m=position_noise_std_m,
+        encoder_resolution_m=encoder_resolution_m,
+        delay_samples=_delay_samples(position_delay_s, period),
+        valve_time_constant_s=valve_time_constant_s,
+        sensor_seed=seed,
+        equilibrium_start=True,
+    )
+    config = rig.plant_config(config)
+    noise_p = check_range("pressure_noise_std_pa", pressure_noise_std_pa, 0.0, 1.0e5, unit="Pa")
     n = round(duration / period) + 1
     t = np.arange(n) * period
     path = excitation_path(t, band_m, seed)
@@ -249,14 +343,27 @@ def run_excitation(
         duration_s=duration,
         x0_m=x_start,
         on_divergence="return",
-        sensor=sensor,
+        controller_model=config.muscle,  # the start: at rest where the first pressure holds the plant
+        rig=rig,
     )
     if traj.diverged:
         raise ValueError(
             f"the excitation drove the mass to the safety stop at t={traj.divergence_time_s:.3f} s "
             f"({traj.divergence}); narrow the band"
         )
+    _, p0 = rig.start(config, config.muscle, x_start)
+    # the loop records the valve command; the muscle (and a transducer at it) sees the chamber
+    chamber = chamber_pressure_pa(traj.pressure_pa, period, config.valve_time_constant_s, p0)
     rng = np.random.default_rng([seed, 1])  # a stream of its own, independent of the sensor's
-    p_log = traj.pressure_pa + noise_p * rng.standard_normal(traj.pressure_pa.size)
+    p_log = chamber + noise_p * rng.standard_normal(chamber.size)
     log = RigLog(traj.t_s.copy(), traj.x_measured_m.copy(), p_log)
-    return ExcitationRun(log, traj.x_m.copy(), traj.pressure_pa.copy(), path, config)
+    return ExcitationRun(
+        log,
+        traj.x_m.copy(),
+        chamber,
+        path,
+        config,
+        p_command_pa=traj.pressure_pa.copy(),
+        position_delay_s=rig.delay_samples * period,
+        trajectory=traj,
+    )

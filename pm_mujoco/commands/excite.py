@@ -6,11 +6,14 @@ Examples
 
     pm-mujoco excite --out rig.csv                       # set C, 30 s at 1 kHz, seed 0
     pm-mujoco excite --out rig.csv --plant my_muscle.json --seed 3 --duration 60
+    pm-mujoco excite --out rig.csv --rig                 # 10 ms chamber lag, position 10 ms late
 
 Plays an open-loop multisine of holding pressures around the middle of a position band
 (:mod:`pm_mujoco.excite`) on the MuJoCo rig and writes ``t_s,x_m,p_pa`` with position
-noise, encoder quantisation and pressure noise. The experiment to run on a real rig is in
-docs/IDENTIFY.md. Exit codes: 0 success, 2 a bad argument or an excitation that reached an
+noise, encoder quantisation and pressure noise. ``--rig`` adds the rig profile's 10 ms chamber
+lag (the logged pressure is the chamber pressure) and delays the logged position by the
+profile's 10 ms (``--valve-lag``, ``--position-delay`` override them). The experiment to run on
+a real rig is in docs/IDENTIFY.md. Exit codes: 0 success, 2 a bad argument or an excitation that reached an
 end stop.
 """
 
@@ -69,6 +72,28 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--pressure-noise", type=float, default=500.0, metavar="PA", help="pressure noise std [Pa] (default 500)"
     )
+    group = p.add_argument_group("rig profile (default: the ideal rig, no lag, no delay)")
+    group.add_argument(
+        "--rig",
+        action="store_true",
+        help="the rig profile's 10 ms chamber lag (the log holds the chamber pressure) and a position "
+        "logged 10 ms late (its 1-sample delay at 100 Hz); identify such a log with --pressure linear "
+        "--position-delay 0.01",
+    )
+    group.add_argument(
+        "--valve-lag",
+        type=float,
+        default=None,
+        metavar="S",
+        help="chamber-pressure time constant [s], in [0, 0.2] (rig 0.010, else 0)",
+    )
+    group.add_argument(
+        "--position-delay",
+        type=float,
+        default=None,
+        metavar="S",
+        help="delay of the logged position [s], whole log periods, at most 10 (rig 0.010, else 0)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -84,12 +109,21 @@ _FLAGS = {
     "position_noise_std_m": "--noise",
     "encoder_resolution_m": "--encoder",
     "pressure_noise_std_pa": "--pressure-noise",
+    "valve_time_constant_s": "--valve-lag",
+    "position_delay_s": "--position-delay",
 }
+
+
+def _knob(value: float | None, rig: bool, rig_value: float) -> float:
+    """A rig knob's value: the flag's if given, else the rig profile's with ``--rig``, else 0."""
+    if value is not None:
+        return value
+    return rig_value if rig else 0.0
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco excite``; returns the exit code."""
-    from ..excite import DEFAULT_BAND_M, run_excitation
+    from ..excite import DEFAULT_BAND_M, RIG_POSITION_DELAY_S, RIG_VALVE_LAG_S, run_excitation
     from ..rig_log import write_log
 
     try:
@@ -104,6 +138,8 @@ def run(args: argparse.Namespace) -> int:
             position_noise_std_m=args.noise,
             encoder_resolution_m=args.encoder,
             pressure_noise_std_pa=args.pressure_noise,
+            valve_time_constant_s=_knob(args.valve_lag, args.rig, RIG_VALVE_LAG_S),
+            position_delay_s=_knob(args.position_delay, args.rig, RIG_POSITION_DELAY_S),
             backend=backend,
         )
     except ValueError as exc:
@@ -118,9 +154,15 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise ValueError(f"--out {str(args.out)!r}: cannot write ({exc.strerror or exc})") from None
     log = ex.log
+    lag = ex.config.valve_time_constant_s
+    rig = (
+        f"; chamber lag {lag * 1e3:g} ms, position {ex.position_delay_s * 1e3:g} ms late"
+        if lag or ex.position_delay_s
+        else ""
+    )
     sys.stdout.write(
         f"excitation on plant {args.plant.label}: {log.t_s.size} samples over {log.duration_s:g} s "
         f"({log.rate_hz:g} Hz); position {log.x_m.min() * 1e3:.2f}..{log.x_m.max() * 1e3:.2f} mm, "
-        f"pressure {log.p_pa.min() / 1e3:.1f}..{log.p_pa.max() / 1e3:.1f} kPa; wrote {path}\n"
+        f"pressure {log.p_pa.min() / 1e3:.1f}..{log.p_pa.max() / 1e3:.1f} kPa{rig}; wrote {path}\n"
     )
     return 0
