@@ -8,6 +8,12 @@ The model fitted (the seed's eq. 1-5 with the rig's friction, one damping set)::
 ``Fc`` [N] the Coulomb level. A rig's viscous friction ``c*xd`` cannot be told apart from
 ``B0*xd``: the fitted ``B0`` includes it, and the muscle file gets ``viscous_ns_per_m = 0``.
 
+A known delay of the logged position behind the pressure (a position sensor read late, as on
+``excite --rig``) is taken out first: with ``position_delay_s = D`` the position logged at
+``t + D`` is taken as the position at ``t`` (linear interpolation in the log; exact on a
+uniform log when ``D`` is a whole number of samples), and the last ``D`` of the log, which
+has no position, is dropped.
+
 Method, in three steps (:func:`identify`):
 
 1. **Checks and equation error.** The log is put on a uniform grid of step ``h`` <= 1 ms
@@ -53,10 +59,12 @@ from .params import COEFFICIENT_NAMES, GRAVITY_M_PER_S2, MASS_KG, MuscleParams, 
 from .rig_log import RigLog, check_log
 
 __all__ = [
+    "MAX_POSITION_DELAY_S",
     "PARAMETER_NAMES",
     "PARAMETER_UNITS",
     "PRESSURE_MODES",
     "IdentifyResult",
+    "advance_position",
     "curves_at",
     "identify",
     "simulate_log",
@@ -76,6 +84,8 @@ _MIN_POSITION_SPAN_M = 1.0e-3
 _MIN_MOVING_FRACTION = 0.05
 _MAX_CONDITION = 1.0e6
 _MIN_DURATION_S = 2.0
+#: Largest accepted position delay [s].
+MAX_POSITION_DELAY_S = 1.0
 #: Unit of each parameter.
 PARAMETER_UNITS = {
     "F0": "N",
@@ -167,6 +177,28 @@ def curves_at(params: dict, pressures_pa) -> dict[str, tuple[float, ...]]:
     for name in ("F", "K", "B"):
         out[name] = tuple(float(params[f"{name}0"] + params[f"{name}1"] * p) for p in pressures_pa)
     return out
+
+
+def advance_position(log: RigLog, delay_s: float) -> RigLog:
+    """``log`` with its position moved ``delay_s`` [s] earlier: the reading logged at ``t + delay_s`` at ``t``.
+
+    Linear interpolation between the logged positions; the samples after
+    ``t_end - delay_s`` (whose position was never logged) are dropped. ``delay_s = 0``
+    returns ``log``.
+
+    Raises
+    ------
+    ValueError
+        ``delay_s`` outside [0, 1] s.
+    """
+    delay = check_range("position_delay_s", delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
+    if delay == 0.0:
+        return log
+    t = log.t_s
+    keep = t + delay <= t[-1] + 1e-9 * delay
+    t_keep = t[keep]
+    x = np.interp(np.minimum(t_keep + delay, t[-1]), t, log.x_m)
+    return RigLog(t_keep.copy(), x, log.p_pa[keep].copy())
 
 
 # -- the grid --------------------------------------------------------------------------------
@@ -378,6 +410,7 @@ def identify(
     pressure: str = "hold",
     train_fraction: float = 0.7,
     window_s: float = 1.0,
+    position_delay_s: float = 0.0,
 ) -> IdentifyResult:
     """Fit the six coefficients and the Coulomb level to a rig log (see the module docstring).
 
@@ -399,6 +432,10 @@ def identify(
         rest is held out for validation.
     window_s : float
         Length of the output-error windows [s], in [0.1, 10].
+    position_delay_s : float
+        Known delay of the logged position behind the logged pressure [s], in [0, 1]; it is
+        taken out before the fit (:func:`advance_position`), and the result's log, split and
+        validation are those of the shifted log.
 
     Raises
     ------
@@ -413,9 +450,10 @@ def identify(
         raise ValueError(f"Parameter `pressure`: must be one of {', '.join(PRESSURE_MODES)}, got {pressure!r}")
     frac = check_range("train_fraction", train_fraction, 0.3, 0.95)
     window = check_range("window_s", window_s, 0.1, 10.0, unit="s")
+    check_range("position_delay_s", position_delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
     if not isinstance(log, RigLog):
         raise ValueError(f"Parameter `log`: must be a RigLog, got {type(log).__name__}")
-    log = check_log(log)
+    log = advance_position(check_log(log), position_delay_s)
     if log.duration_s < _MIN_DURATION_S:
         raise ValueError(f"log: too short: {log.duration_s:.3g} s, need at least {_MIN_DURATION_S:g} s")
 

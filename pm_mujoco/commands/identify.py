@@ -59,6 +59,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "interpolated (a sampled chamber pressure); default hold"
         ),
     )
+    p.add_argument(
+        "--position-delay",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help=(
+            "known delay of the logged position behind the pressure [s], in [0, 1], taken out before the fit "
+            "(excite --rig: 0.01); default 0"
+        ),
+    )
     p.add_argument("--json", action="store_true", help='print {"muscle": {...}, "validation_rms_mm": ...}')
     p.set_defaults(run=run)
     return p
@@ -66,7 +76,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco identify``; returns the exit code."""
-    from ..identify import identify
+    from ..identify import MAX_POSITION_DELAY_S, identify
     from ..identify_report import result_summary, write_identification
     from ..params import check_range
     from ..rig_log import parse_columns, read_log
@@ -75,11 +85,15 @@ def run(args: argparse.Namespace) -> int:
         mass = check_range("mass_kg", args.mass, 0.0, 100.0, low_open=True, unit="kg")
     except ValueError as exc:
         raise ValueError(str(exc).replace("Parameter `mass_kg`", "--mass")) from None
+    try:
+        delay = check_range("position_delay_s", args.position_delay, 0.0, MAX_POSITION_DELAY_S, unit="s")
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("Parameter `position_delay_s`", "--position-delay")) from None
     columns = parse_columns(args.columns)
     log = read_log(args.log, columns)
     out = prepare_out(args.out)
     try:
-        result = identify(log, mass_kg=mass, pressure=args.pressure)
+        result = identify(log, mass_kg=mass, pressure=args.pressure, position_delay_s=delay)
     except ValueError as exc:
         raise ValueError(f"log {str(args.log)!r}: {exc}") from None
     files = write_identification(result, out, source=str(args.log))
