@@ -388,6 +388,12 @@ API_ROWS: dict[str, tuple[str, list]] = {
         "band_m",
         [(lambda: _excite(band_m=(0.01, 0.049)), "0.049"), (lambda: _excite(band_m=(0.01, 0.011)), "0.011")],
     ),
+    "excite-valve-lag": ("valve_time_constant_s", [(lambda: _excite(valve_time_constant_s=0.3), "0.3")]),
+    "excite-position-delay": (
+        "position_delay_s",
+        [(lambda: _excite(position_delay_s=0.0015), "0.0015"), (lambda: _excite(position_delay_s=0.011), "0.011")],
+    ),
+    "identify-position-delay": ("position_delay_s", [(lambda: _identify(position_delay_s=1.5), "1.5")]),
     "playback": ("pressures_pa", [(lambda: _playback([2e5, 2e5, math.nan]), "nan")]),
     "sweep-seed": (
         "seed",
@@ -570,6 +576,9 @@ _NONFINITE_TARGETS: list[tuple[str, str, object]] = [
     ("holding_pressure_pa.x_m", "x_m", lambda v: MuscleParams().holding_pressure_pa(v)),
     ("scaled.F", "scale F", lambda v: MuscleParams().scaled(F=v)),
     ("stability.reference_m", "reference_m", lambda v: _stability(reference_m=v)),
+    ("run_excitation.valve_time_constant_s", "valve_time_constant_s", lambda v: _excite(valve_time_constant_s=v)),
+    ("run_excitation.position_delay_s", "position_delay_s", lambda v: _excite(position_delay_s=v)),
+    ("identify.position_delay_s", "position_delay_s", lambda v: _identify(position_delay_s=v)),
     *(
         (
             f"{kind}.compute.{name}",
@@ -692,6 +701,22 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["identify", "x.csv", "--out", "fit", "--mass", "-1"],
             ["identify", "x.csv", "--out", "fit", "--columns", "q=1"],
             ["identify", "x.csv", "--out", "fit", "--mass", "nan"],
+        ],
+    ),
+    "cli-excite-valve-lag": (
+        "--valve-lag",
+        [
+            ["excite", "--out", "a.csv", "--valve-lag", "0.5"],
+            ["excite", "--out", "a.csv", "--rig", "--valve-lag", "-1"],
+        ],
+    ),
+    "cli-position-delay": (
+        "--position-delay",
+        [
+            ["excite", "--out", "a.csv", "--position-delay", "0.02"],
+            ["excite", "--out", "a.csv", "--position-delay", "0.0025"],
+            ["identify", "x.csv", "--out", "fit", "--position-delay", "-0.1"],
+            ["identify", "x.csv", "--out", "fit", "--position-delay", "nan"],
         ],
     ),
     "cli-excite": (
