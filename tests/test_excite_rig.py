@@ -11,7 +11,7 @@ What the rig profile means for an open-loop log (docs/design.md decision 25):
 * ``identify --pressure linear --position-delay 0.01`` on a 30 s ``excite --rig`` log meets
   issue 12's limits on set C and two scaled muscles: F(P) and K(P) within 2 % at both ends of
   the pressure range, B(P) within 10 %, Coulomb within 20 %; without ``--position-delay`` the
-  fit is far off (measured 14-38 % on F(P) and K(P));
+  fit is far off (measured 14-39 % on F(P) and K(P));
 * bad flags exit 2 with one line naming the flag.
 """
 
@@ -97,13 +97,13 @@ def test_excite_delays_the_position_by_whole_log_samples():
 # -- identify on excite --rig logs --------------------------------------------------------------
 @pytest.fixture(scope="module")
 def rig_cases(tmp_path_factory):
-    """30 s ``excite --rig`` logs (set C and two scaled muscles), written by the CLI."""
+    """30 s ``excite --rig`` logs (set C, seed 0; two scaled muscles, seeds 0 and 1), written by the CLI."""
     root = tmp_path_factory.mktemp("excite_rig")
     cases = []
-    for i, muscle in enumerate([muscle_set("C"), *_scaled_muscles(2)]):
+    for i, (muscle, seed) in enumerate(zip([muscle_set("C"), *_scaled_muscles(2)], (0, 0, 1), strict=True)):
         true_file = save_muscle(root / f"true{i}.json", muscle, coulomb_n=COULOMB_N, viscous_ns_per_m=VISCOUS_NS_PER_M)
         log_file = root / f"log{i}.csv"
-        argv = ["excite", "--out", str(log_file), "--rig", "--plant", str(true_file), "--seed", str(i)]
+        argv = ["excite", "--out", str(log_file), "--rig", "--plant", str(true_file), "--seed", str(seed)]
         assert main(argv) == 0
         cases.append((muscle, log_file))
     return cases
