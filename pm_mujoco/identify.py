@@ -134,6 +134,8 @@ class IdentifyResult:
         Number of training windows.
     pressure_mode : str
         ``"hold"`` or ``"linear"``.
+    position_delay_s : float
+        The position delay taken out before the fit [s] (0: none).
     iterations : int
         Function evaluations of the output-error fit.
     runtime_s : float
@@ -159,6 +161,7 @@ class IdentifyResult:
     step_s: float = math.nan
     windows: int = 0
     pressure_mode: str = "hold"
+    position_delay_s: float = 0.0
     iterations: int = 0
     runtime_s: float = math.nan
 
@@ -450,10 +453,10 @@ def identify(
         raise ValueError(f"Parameter `pressure`: must be one of {', '.join(PRESSURE_MODES)}, got {pressure!r}")
     frac = check_range("train_fraction", train_fraction, 0.3, 0.95)
     window = check_range("window_s", window_s, 0.1, 10.0, unit="s")
-    check_range("position_delay_s", position_delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
+    delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
     if not isinstance(log, RigLog):
         raise ValueError(f"Parameter `log`: must be a RigLog, got {type(log).__name__}")
-    log = advance_position(check_log(log), position_delay_s)
+    log = advance_position(check_log(log), delay)
     if log.duration_s < _MIN_DURATION_S:
         raise ValueError(f"log: too short: {log.duration_s:.3g} s, need at least {_MIN_DURATION_S:g} s")
 
@@ -545,6 +548,7 @@ def identify(
         step_s=grid.h,
         windows=nwin,
         pressure_mode=pressure,
+        position_delay_s=delay,
         iterations=int(fit.nfev),
         runtime_s=time.perf_counter() - t_wall,
     )

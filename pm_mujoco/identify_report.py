@@ -28,8 +28,18 @@ def result_summary(result: IdentifyResult) -> dict:
         "curves": {k: list(v) for k, v in result.curves().items()},
         "curve_std": {k: list(v) for k, v in result.curve_std.items()},
         "split_time_s": result.split_time_s,
+        "position_delay_s": result.position_delay_s,
         "runtime_s": result.runtime_s,
     }
+
+
+def _delay_text(delay_s: float) -> str:
+    if delay_s == 0.0:
+        return "No position delay taken out. "
+    return (
+        f"Position delay taken out: {delay_s * 1e3:.4g} ms (the position logged at t + {delay_s * 1e3:.4g} ms is "
+        "used at t; the samples counted here are those left). "
+    )
 
 
 def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
@@ -40,7 +50,8 @@ def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
         "",
         f"Log: `{source}`, {result.log_t_s.size} samples over {result.log_t_s[-1] - result.log_t_s[0]:.4g} s "
         f"(mean rate {result.rate_hz:.5g} Hz). Mass {result.muscle.mass_kg:g} kg (given, not fitted). "
-        f"Pressure between samples: `{result.pressure_mode}`. Fit on t < {result.split_time_s:.4g} s "
+        f"Pressure between samples: `{result.pressure_mode}`. {_delay_text(result.position_delay_s)}"
+        f"Fit on t < {result.split_time_s:.4g} s "
         f"({result.windows} windows, RK4 step {result.step_s * 1e3:.4g} ms, {result.iterations} evaluations, "
         f"{result.runtime_s:.3g} s); the rest is held out.",
         "",

@@ -121,7 +121,8 @@ def test_identify_excite_rig_logs_with_the_known_delay_meet_the_tolerances(rig_c
     assert code == 0
     data = json.loads(capsys.readouterr().out)
     fitted = json.loads((tmp_path / "fit" / "muscle.json").read_text())
-    assert fitted["K1"] == data["muscle"]["K1"]
+    assert fitted["K1"] == data["muscle"]["K1"] and data["position_delay_s"] == 0.01
+    assert "Position delay taken out: 10 ms" in (tmp_path / "fit" / "report.md").read_text()
     assert data["validation_rms_mm"] < 0.2  # measured 0.072 mm
     for muscle, log_file in rig_cases:
         result = identify(read_log(log_file), pressure="linear", position_delay_s=0.01)
