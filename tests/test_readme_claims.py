@@ -131,6 +131,18 @@ CLAIMS: dict[str, str] = {
     ),
     "about\n  12 000 N/m of pressure-dependent stiffness": "test_pressure_dependent_stiffness_at_the_sine_midpoint",
     "one simulated hour": "test_soak.py::test_one_simulated_hour_error_bounded_and_estimate_without_drift",
+    # Your own muscle
+    "tracks the sine on it to 0.017 mm RMS": (
+        "test_far_muscle.py::test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it"
+    ),
+    "`--controller pid`) at 0.038 mm": "test_far_muscle.py::test_pid_tuned_for_the_far_muscle_tracks_the_sine_on_it",
+    "(x1.25 here;": (
+        "test_far_muscle.py::test_the_fair_pid_search_starts_from_the_shipped_gains_scaled_by_the_input_gain"
+    ),
+    "`B(P)` within 10 % and the Coulomb\nlevel within 20 %": (
+        "test_excite_rig.py::test_identify_excite_rig_logs_with_the_known_delay_meet_the_tolerances"
+    ),
+    "more than 10 % off": "test_excite_rig.py::test_identify_an_excite_rig_log_without_the_delay_is_far_off",
 }
 
 
