@@ -237,6 +237,7 @@ def run_closed_loop_batch(
     controller_model: MuscleParams | None = None,
     stop_at_first_failure: bool = False,
     rig: Rig | None = None,
+    model_cache: dict | None = None,
 ) -> BatchResult:
     """Run ``N`` closed loops together; lane ``i`` equals ``run_closed_loop`` on plant ``i``.
 
@@ -278,6 +279,9 @@ def run_closed_loop_batch(
         whether any run fails); the others are cut there, not flagged ``diverged``.
     rig : Rig, optional
         A rig profile, as in ``run_closed_loop``: its sensing, valve lag and start, per lane.
+    model_cache : dict, optional
+        Compiled models by plant config, shared between calls (filled as needed; a tuning
+        reuses its corners' models instead of compiling them for every run).
 
     Returns
     -------
@@ -350,7 +354,7 @@ def run_closed_loop_batch(
         p0 = np.array([s[1] for s in starts])
     run = run_engine(
         lanes_ctrl,
-        BatchLanes(configs, nthread),
+        BatchLanes(configs, nthread, model_cache),
         refs,
         period_s=period,
         nsub=nsub,
