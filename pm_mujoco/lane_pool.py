@@ -80,9 +80,15 @@ def _helper(conn, ops: dict[str, Callable], slot: int, board) -> None:  # pragma
             break
         name, args = task
         try:
-            conn.send(("ok", ops[name](*args, slot=slot, board=board)))
-        except BaseException as exc:  # reported to the parent, which raises
-            conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+            reply = ("ok", ops[name](*args, slot=slot, board=board))
+        except ValueError as exc:  # the parent raises it, as if it had computed the share
+            reply = ("value", ValueError(str(exc)))
+        except BaseException as exc:
+            reply = ("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        try:
+            conn.send(reply)
+        except (OSError, ValueError):  # the parent is gone
+            break
     conn.close()
     os._exit(0)
 
@@ -114,6 +120,7 @@ class LanePool:
         self._helpers: list = []
         self._conns: list = []
         self._broken = False
+        self._busy = False
         ctx = multiprocessing.get_context("fork")
         self.board = ctx.RawArray("q", self.workers)
         for i in range(1, self.workers):
@@ -142,13 +149,15 @@ class LanePool:
 
         Share 0 runs here (it may call the caller's own callbacks, e.g. a stop check); the
         others run in the helpers meanwhile. ``poll`` is called every 20 ms while waiting for
-        them; whatever it raises (or an error in a share) ends the pool: the helpers are
-        terminated and the exception propagates.
+        them. A ``ValueError`` of a share (e.g. a gain a controller refuses) is raised once
+        every share is done, the first in share order, and the pool stays usable, as after
+        the same error in one process; anything else (what ``poll`` raises, another error)
+        ends the pool: the helpers are terminated and the exception propagates.
 
         Raises
         ------
         ValueError
-            More shares than processes.
+            More shares than processes; or a share's own ``ValueError``.
         RuntimeError
             A helper failed (its traceback in the message), or the pool was ended before.
         """
@@ -157,34 +166,52 @@ class LanePool:
         if self._broken:
             raise RuntimeError("LanePool: the pool was ended by an earlier error or stop")
         self.reset_board()
+        self._busy = True
         try:
             for conn, args in zip(self._conns, shares[1:], strict=False):
                 conn.send((name, tuple(args)))
-            results = [self.ops[name](*shares[0], slot=0, board=self.board)] if shares else []
+            results, errors = [], []
+            if shares:
+                try:
+                    results.append(self.ops[name](*shares[0], slot=0, board=self.board))
+                except ValueError as exc:
+                    errors.append(exc)
             for conn in self._conns[: max(0, len(shares) - 1)]:
                 while not conn.poll(_POLL_S):
                     if poll is not None:
                         poll()
-                status, value = conn.recv()
-                if status != "ok":
+                try:
+                    status, value = conn.recv()
+                except (EOFError, OSError):  # the helper died: a signal to the process group, or a crash
+                    if poll is not None:
+                        poll()  # a stop request is reported as such
+                    raise RuntimeError(f"LanePool: a helper process ended during {name!r}") from None
+                if status == "value":
+                    errors.append(value)
+                elif status != "ok":
                     raise RuntimeError(f"LanePool: a helper failed in {name!r}: {value}")
                 results.append(value)
         except BaseException:
             self.close()
             raise
+        self._busy = False
+        if errors:
+            raise errors[0]
         return results
 
     def close(self) -> None:
-        """End the helpers (at once if a task was cut short); the pool cannot be used after."""
+        """End the helpers (terminated at once if a task was cut short); the pool cannot be used after."""
         self._broken = True
         for conn in self._conns:
             try:
-                conn.send(None)
+                if not self._busy:
+                    conn.send(None)
             except (OSError, ValueError):
                 pass
             conn.close()
         for proc in self._helpers:
-            proc.join(timeout=0.2)
+            if not self._busy:
+                proc.join(timeout=1.0)
             if proc.is_alive():
                 proc.terminate()
                 proc.join(timeout=1.0)

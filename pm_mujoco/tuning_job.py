@@ -31,6 +31,7 @@ import numpy as np
 
 from .checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
 from .gains_file import GAIN_UNITS, gains_document
+from .lane_pool import check_workers
 from .params import MuscleParams
 from .tuning import (
     CORNER_RMS_FLOOR_MM,
@@ -229,6 +230,7 @@ def run_tuning(
     stop: StopOnSignals | None = None,
     log: Callable[[str], None] | None = None,
     progress: bool = False,
+    workers: int | None = None,
 ) -> tuple[TuningResult, TuningCheckpoint | None]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.tuning.tune` from its documented start.
 
@@ -254,6 +256,11 @@ def run_tuning(
         One line per evaluation and verification (:func:`~pm_mujoco.tuning.tune`'s ``log``).
     progress : bool
         A tqdm counter of the computations on stderr.
+    workers : int, optional
+        Processes sharing out every batch's lanes (:mod:`pm_mujoco.lane_pool`), in [1, 64];
+        default the cores this process may use; 1 computes everything in this process. The
+        result and the checkpoint's chunks are the same to the bit for any value (it is not
+        part of the checkpoint's configuration: a tuning may be resumed with another).
 
     Returns
     -------
@@ -264,7 +271,7 @@ def run_tuning(
     Raises
     ------
     ValueError
-        Unknown controller, bad rate or budget.
+        Unknown controller, bad rate, budget or workers.
     CheckpointError
         ``resume`` without a checkpoint in ``out`` or with one of another configuration.
     Interrupted
@@ -289,6 +296,7 @@ def run_tuning(
         raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
+    workers = check_workers(workers)
 
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
     memo: TuningCheckpoint | None = None
@@ -326,6 +334,7 @@ def run_tuning(
             memo=recall,
             progress=on_period,
             log=log,
+            workers=workers,
         )
     finally:
         bar.close()

@@ -108,6 +108,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "settings left out are taken from it, settings given must match it"
         ),
     )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help=(
+            "processes sharing out each batch's lanes, 1-64 (default: the available cores; 1: one process); "
+            "the result is the same for any N"
+        ),
+    )
     p.add_argument("--verbose", action="store_true", help="one line per evaluation and verification on stderr")
     progress = p.add_mutually_exclusive_group()
     progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress counter")
@@ -165,6 +175,9 @@ def run(args: argparse.Namespace) -> int:
     budget = TUNING_SETUPS[kind].max_evaluations if budget is None else budget
     if not 1 <= budget <= 10_000:
         raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
+    workers = args.workers
+    if workers is not None and not 1 <= workers <= 64:
+        raise ValueError(f"--workers: must be an integer in [1, 64] (processes), got {workers}")
     out: Path = args.out
     prepare_out(out)
     if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
@@ -187,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
                 stop=stop,
                 log=log,
                 progress=progress,
+                workers=workers,
             )
         except Interrupted as exc:
             return _report_interrupt(exc, out)
