@@ -234,9 +234,17 @@ class _LaneMap:
     """
 
     def __init__(
-        self, controller: Controller, configs, references_m, rate_hz: float, nthread, model_cache, sensor=None
+        self,
+        controller: Controller,
+        configs,
+        references_m,
+        rate_hz: float,
+        nthread,
+        model_cache,
+        sensor=None,
+        lanes=None,
     ) -> None:
-        self.lanes = BatchLanes(configs, nthread, model_cache)
+        self.lanes = BatchLanes(configs, nthread, model_cache) if lanes is None else lanes
         self.ctrl = controller.lanes(len(configs))
         self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
@@ -332,6 +340,7 @@ def lane_spectral_radii(
     chord_jacobian: np.ndarray | None = None,
     return_jacobians: bool = False,
     sensor=None,
+    lane_cache: dict | None = None,
 ):
     """:func:`sampled_data_stability`'s spectral radius for many (plant, reference) pairs at once.
 
@@ -366,6 +375,11 @@ def lane_spectral_radii(
     sensor : Sensor, optional
         What the controller measures: its delay and differencing enter the map (noise and
         quantisation do not; see the module docstring).
+    lane_cache : dict, optional
+        The batches of plants (:class:`~pm_mujoco.engine.BatchLanes`) by plant configs and
+        thread count, shared between calls with the same plants (a tuning's corners): every
+        map resets the batch's whole state first, so a reused batch gives the same numbers
+        as a new one, without building it again.
 
     Returns
     -------
@@ -381,9 +395,22 @@ def lane_spectral_radii(
     rate = 1.0 / controller.dt_s
     nthread = default_nthread() if nthread is None else nthread
     cache = {} if model_cache is None else model_cache
-    phi = _LaneMap(controller, configs, refs, rate, nthread, cache, sensor)
+    plants_key = tuple(configs) if lane_cache is not None else None
+
+    def lanes_of(copies: int) -> BatchLanes | None:
+        """The batch of ``copies`` times the plants, from ``lane_cache`` (``None``: build one)."""
+        if lane_cache is None:
+            return None
+        key = (plants_key, copies, nthread)
+        if key not in lane_cache:
+            lane_cache[key] = BatchLanes(configs * copies, nthread, cache)
+        return lane_cache[key]
+
+    phi = _LaneMap(controller, configs, refs, rate, nthread, cache, sensor, lanes_of(1))
     n = phi.head + len(phi.float_keys)
-    jac_map = _LaneMap(controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache, sensor)
+    jac_map = _LaneMap(
+        controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache, sensor, lanes_of(2 * n)
+    )
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
     template_ctrl = controller.lanes(m)

@@ -128,6 +128,8 @@ class TuningResult:
 
 #: Compiled models by plant, shared by every evaluation of a tuning run (the corners recur).
 _MODELS: dict = {}
+#: The radius batches by plants (:func:`~pm_mujoco.stability.lane_spectral_radii`'s ``lane_cache``).
+_LANES: dict = {}
 
 
 def corner_radii(
@@ -192,6 +194,7 @@ def _radius_share(controller, plants, refs, start, sensor, *, slot: int = 0, boa
         refs,
         nthread=nthread,
         model_cache=_MODELS,
+        lane_cache=_LANES,
         chord_jacobian=start,
         return_jacobians=True,
         sensor=sensor,
