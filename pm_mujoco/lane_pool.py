@@ -36,7 +36,10 @@ _POLL_S = 0.02
 
 
 def available_workers() -> int:
-    """The processes this process may run on: ``len(os.sched_getaffinity(0))`` (else ``os.cpu_count()``)."""
+    """The processes this process may run on: ``len(os.sched_getaffinity(0))`` (else ``os.cpu_count()``);
+    1 where processes cannot be forked (Windows)."""
+    if "fork" not in multiprocessing.get_all_start_methods():  # pragma: no cover - not on Linux
+        return 1
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
@@ -55,6 +58,8 @@ def check_workers(workers) -> int:
         return available_workers()
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= 64:
         raise ValueError(f"Parameter `workers`: must be an integer in [1, 64] (processes), got {workers!r}")
+    if workers > 1 and "fork" not in multiprocessing.get_all_start_methods():  # pragma: no cover - Windows
+        raise ValueError(f"Parameter `workers`: more than 1 needs processes started by fork (not here), got {workers}")
     return int(workers)
 
 

@@ -14,6 +14,10 @@ Runs :func:`pm_mujoco.tuning.tune` (batched engine) from the controller's docume
 model, the rate, the radius limit used) and ``report.md`` (radius limit, distinct rejected
 candidates, the 64-corner verification table for the sine and the step) to ``--out``.
 
+``--workers N`` (default: the available cores) shares out the lanes of every radius, cost and
+verification among ``N`` processes (:mod:`pm_mujoco.lane_pool`); the files are the same for
+any ``N``, and a tuning may be resumed with another.
+
 Every radius, cost and verification is saved to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.tuning_job`). Ctrl-C (SIGINT) or SIGTERM
 stops within a control period, keeps what was computed and prints how to resume;
