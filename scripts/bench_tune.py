@@ -9,8 +9,9 @@ the pool measurements, so that a change of load hits both alike):
   a row around the controller's documented start, each borrowing the previous one's
   Jacobians, as the search does; the time per candidate.
 * ``cost``: :func:`pm_mujoco.tuning.scenario_cost` (3 rollouts of 10 s) of the start.
-* ``verify-fail``: :func:`pm_mujoco.tuning.corner_rollouts` (128 rollouts of 10 s, stopping at
-  the first failure) of the documented start (the PID's slow start diverges early).
+* ``verify-start``: :func:`pm_mujoco.tuning.corner_rollouts` (128 rollouts of 10 s, stopping at
+  the first failure) of the documented start (the model-feedforward PID's start diverges early,
+  the others run their 10 s).
 * ``verify-pass``: the same of the shipped gains (``NDOBC_PRESETS['100hz']``, ``PID_GAINS``:
   every rollout runs its 10 s).
 
@@ -53,7 +54,7 @@ def _parts(kind: str) -> dict:
     return {
         "radius": (radius, len(candidates)),
         "cost": (lambda pool: scenario_cost(lambda: factory(start), model=model, pool=pool), 1),
-        "verify-fail": (
+        "verify-start": (
             lambda pool: corner_rollouts(lambda: factory(start), 10.0, True, _VERIFY, model=model, pool=pool),
             1,
         ),
