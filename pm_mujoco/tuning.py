@@ -481,7 +481,9 @@ def _search(
     costs: dict[tuple[float, ...], float] = {}
     verified: dict[tuple[float, ...], tuple[bool, list]] = {}
     recall = memo or (lambda what, key, compute: compute())
-    where = {"model": model, "control_rate_hz": control_rate_hz, "progress": progress, "rig": rig, "pool": pool}
+    where = {"model": model, "control_rate_hz": control_rate_hz, "progress": progress, "rig": rig}
+    if pool is not None:  # with workers=1 every part is called as before the pool existed
+        where["pool"] = pool
 
     def gains_of(key) -> dict[str, float]:
         return {**fixed, **{n: float(10.0**v) for n, v in zip(names, key, strict=True)}}
@@ -490,7 +492,8 @@ def _search(
 
     def radius_payload(key) -> dict:
         try:
-            radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model, rig=rig, pool=pool))
+            shared = {} if pool is None else {"pool": pool}
+            radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model, rig=rig, **shared))
         except ValueError:  # gain outside the controller's valid range
             return {"radius": math.inf}
         return {"radius": radius, **({"jacobian": chord["jacobian"]} if "jacobian" in chord else {})}
