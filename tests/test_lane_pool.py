@@ -25,7 +25,7 @@ from pm_mujoco.tuning import _VERIFY, POOL_OPS, corner_radii, corner_rollouts, s
 from pm_mujoco.tuning_job import TUNING_SETUPS
 
 C = muscle_set("C")
-START = TUNING_SETUPS["pid"].start  # a slow PID: its 15 mm step diverges on some corners
+START = TUNING_SETUPS["pid-plain"].start  # a slow PID: its 15 mm step diverges on some corners
 TUNED = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}  # PID_GAINS: passes the verification
 
 
