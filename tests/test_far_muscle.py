@@ -3,8 +3,8 @@
 ``tests/fixtures/far_muscle.json`` is set C with every coefficient 20 % off (F0, K0, B0 x1.2;
 F1, K1, B1 x0.8): its holding pressure at 15 mm is 319 kPa instead of 214 kPa.
 ``tests/fixtures/far_muscle_ndobc_gains.json`` is what
-``pm-mujoco tune --controller ndobc --model tests/fixtures/far_muscle.json`` wrote (152 s on 2
-cores; found under the radius limit 0.95, worst corner radius 0.9498), and
+``pm-mujoco tune --controller ndobc --model tests/fixtures/far_muscle.json`` wrote (62 s on 2 idle
+cores, 107 s for the PID below; found under the radius limit 0.95, worst corner radius 0.9498), and
 ``tests/fixtures/far_muscle_pid_gains.json`` what ``pm-mujoco tune --controller pid`` wrote for
 the same model (the PID around the model's feedforward, started from ``PID_GAINS`` x 1.25).
 """
