@@ -46,6 +46,7 @@ from .tuning import (
 )
 
 __all__ = [
+    "CONTROLLER_LABELS",
     "TUNING_SETUPS",
     "TuningCheckpoint",
     "TuningSetup",
@@ -55,6 +56,7 @@ __all__ = [
     "report_markdown",
     "run_tuning",
     "tuning_config",
+    "verification_figure",
 ]
 
 
@@ -129,6 +131,23 @@ TUNING_SETUPS: dict[str, TuningSetup] = {
     "pid": TuningSetup(start=dict(PID_GAINS), fixed={}, scale_to_model=True),
     "pid-plain": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
 }
+
+
+#: How reports and figures name each tuned controller.
+CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}
+
+
+def verification_figure(result: TuningResult, kind: str, *, model_name: str, path) -> Path:
+    """``verification.png``: the 64-corner verification of the result, per reference (:mod:`pm_mujoco.plotting`)."""
+    from .plotting import save_figure, tuning_verification_figure
+
+    fig = tuning_verification_figure(
+        result,
+        title=f"{CONTROLLER_LABELS[kind]} tuned for model {model_name}: 64 corners, with friction",
+        spread_limit=CORNER_SPREAD_LIMIT,
+        floor_mm=CORNER_RMS_FLOOR_MM,
+    )
+    return save_figure(fig, path)
 
 
 def controller_factory(kind: str, model: MuscleParams, control_rate_hz: float) -> Callable[[dict], object]:
@@ -423,7 +442,7 @@ def report_markdown(
 ) -> str:
     """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
     units = GAIN_UNITS[kind]
-    label = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}[kind]
+    label = CONTROLLER_LABELS[kind]
     fixed = TUNING_SETUPS[kind].fixed
     lines = [
         f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",

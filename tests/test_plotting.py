@@ -201,3 +201,45 @@ def test_error_panel_not_zoomed_without_a_large_transient(stable):
     low, high = fig.axes[1].get_ylim()
     e_mm = 1e3 * stable.error_m
     assert low <= float(e_mm.min()) and high >= float(e_mm.max())
+
+
+def _tuning_result(runs):
+    from pm_mujoco.tuning import TuningResult
+
+    return TuningResult(
+        gains={"kp": 1.0},
+        cost_mm=0.0,
+        worst_radius=0.5,
+        radius_limit=0.95,
+        evaluations=1,
+        rejected=0,
+        corner_median_rms_mm=0.0,
+        corner_worst_rms_mm=0.0,
+        step_corner_median_rms_mm=0.0,
+        step_corner_worst_rms_mm=0.0,
+        runs=tuple(runs),
+    )
+
+
+def test_tuning_verification_figure_draws_every_corner_its_median_and_the_spread_bound():
+    import numpy as np
+
+    from pm_mujoco.plotting import VERIFICATION_FLOOR_MM, tuning_verification_figure
+
+    sine = [0.04, 0.05, 0.06, 0.30]
+    step = [1e-3, 2e-3, 0.0, float("nan")]  # a run held to rounding, and a safety stop
+    runs = [("sine", f"c{i}", False, v) for i, v in enumerate(sine)]
+    runs += [("step", f"c{i}", not np.isfinite(v), v) for i, v in enumerate(step)]
+    fig = tuning_verification_figure(_tuning_result(runs), title="t", spread_limit=5.0, floor_mm=0.01)
+    ax_sine, ax_step = fig.axes
+    assert ax_sine.get_yscale() == "log" and "[mm]" in ax_sine.get_ylabel() and ax_step.get_xlabel()
+    points, median, bound = ax_sine.get_lines()[:3]
+    assert list(points.get_ydata()) == sine
+    assert median.get_ydata()[0] == pytest.approx(0.055) and bound.get_ydata()[0] == pytest.approx(5 * 0.055 + 0.01)
+    points, median, bound, stop = ax_step.get_lines()
+    drawn = points.get_ydata()
+    assert list(drawn[:3]) == [1e-3, 2e-3, VERIFICATION_FLOOR_MM] and np.isnan(drawn[3])
+    assert median.get_ydata()[0] == pytest.approx(1e-3)  # the median of the three finite runs
+    assert list(stop.get_xdata()) == [3] and stop.get_label() == "safety stop"
+    labels = [t.get_text() for t in ax_step.get_legend().get_texts()]
+    assert any("drawn at 1e-12" in t for t in labels) and any("5 x median + 0.01 mm" in t for t in labels)

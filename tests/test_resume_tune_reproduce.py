@@ -25,7 +25,7 @@ from pm_mujoco.cli import main
 
 STOP_LATENCY_S = 2.0  # the bound: stop within a second or two
 TUNE_ARGS = ["tune", "--controller", "pid", "--max-evaluations", "4", "--no-progress"]
-TUNE_FILES = ("gains.json", "report.md")
+TUNE_FILES = ("gains.json", "report.md", "verification.png")
 
 
 def _chunks(folder: Path) -> list[Path]:

@@ -12,7 +12,8 @@ Runs :func:`pm_mujoco.tuning.tune` (batched engine) from the controller's docume
 (:data:`pm_mujoco.tuning_job.TUNING_SETUPS`) for the controller's model ``--model`` at
 ``--rate``, and writes ``gains.json`` (:mod:`pm_mujoco.gains_file`: the gains with units, the
 model, the rate, the radius limit used) and ``report.md`` (radius limit, distinct rejected
-candidates, the 64-corner verification table for the sine and the step) to ``--out``.
+candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
+the same verification as a figure, ``verification.png``.
 
 ``--workers N`` (default: the available cores) shares out the lanes of every radius, cost and
 verification among ``N`` processes (:mod:`pm_mujoco.lane_pool`); the files are the same for
@@ -79,12 +80,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     p = subparsers.add_parser(
         "tune",
-        help="design a controller's gains by the project's tuning procedure (gains.json, report.md)",
+        help="design a controller's gains by the project's tuning procedure (gains.json, report.md, verification.png)",
         description=(
             "Tune NDOBC or the PID by pm_mujoco.tuning's procedure from its documented start: stable with a "
             "margin on the 64 corners of the +-10 %% box about the model, best worst-case sine RMS over the "
             "model and its x0.9/x1.1 sets, verified by rollouts on all corners. Writes --out/gains.json (for "
-            "rollout/compare/sweep --gains) and --out/report.md. Each computation is saved in --out at once; "
+            "rollout/compare/sweep --gains), --out/report.md and --out/verification.png. Each computation is "
+            "saved in --out at once; "
             "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result."
         ),
     )
@@ -163,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
     from ..gains_file import write_gains
     from ..params import PlantConfig, check_range
     from ..rollout import control_substeps
-    from ..tuning_job import TUNING_SETUPS, gains_json, report_markdown, run_tuning
+    from ..tuning_job import TUNING_SETUPS, gains_json, report_markdown, run_tuning, verification_figure
 
     settings = _settings(args)
     kind = settings["controller"]
@@ -185,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     prepare_out(out)
     if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
-        for name in ("gains.json", "report.md"):
+        for name in ("gains.json", "report.md", "verification.png"):
             (out / name).unlink(missing_ok=True)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     log = (lambda line: sys.stderr.write(line + "\n")) if args.verbose else None
@@ -219,6 +221,7 @@ def run(args: argparse.Namespace) -> int:
     files = [write_gains(out / "gains.json", doc)]
     report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget)
     files.append(atomic_write_bytes(out / "report.md", report.encode()))
+    files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png"))
     sys.stdout.write(result.summary() + "\n")
     sys.stdout.write(f"tuned in {wall:.1f} s; wrote " + ", ".join(str(f) for f in files) + "\n")
     return 0
