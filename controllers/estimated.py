@@ -77,7 +77,11 @@ class EstimatedParams(NamedTuple):
 def _state_type(delay: int, inner_state_type: type) -> type:
     est_fields = estimator_state_type(delay)._fields
     inner_fields = tuple(f"inner_{f}" for f in inner_state_type._fields)
-    return NamedTuple(f"EstimatedState{delay}", [(f, object) for f in (*est_fields, *inner_fields, *_OWN_FIELDS)])
+    name = f"EstimatedState{delay}_{inner_state_type.__name__}"
+    state = NamedTuple(name, [(f, object) for f in (*est_fields, *inner_fields, *_OWN_FIELDS)])
+    state.__module__ = __name__
+    globals()[name] = state  # found by name, so a state can be pickled (the tuning's process pool)
+    return state
 
 
 def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applied):

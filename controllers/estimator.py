@@ -87,7 +87,11 @@ def estimator_state_type(delay: int) -> type:
     latest measured time, and ``p1 .. p<delay>`` [Pa], the mean pressures of the holds since.
     """
     fields = ["started", "x", "xd", "w", *(f"p{i}" for i in range(1, delay + 1))]
-    return NamedTuple(f"EstimatorState{delay}", [(f, object) for f in fields])
+    name = f"EstimatorState{delay}"
+    state = NamedTuple(name, [(f, object) for f in fields])
+    state.__module__ = __name__
+    globals()[name] = state  # found by name, so a state can be pickled (the tuning's process pool)
+    return state
 
 
 def _derivatives(g: EstimatorParams, x, xd, w, p):

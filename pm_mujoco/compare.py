@@ -316,8 +316,8 @@ def run_comparison(
     if resume and checkpoint is None:
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
-    gains_files = checked_gains_files(extra.get("gains_file"), controllers)
     rig = task_rig(extra.get("rig"))
+    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig)
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -408,9 +408,10 @@ def checkpoint_config(
         return repr(value)
 
     built = []
-    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers)
+    rig = task_rig(task_kwargs.get("rig"))
+    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig)
     for kind in controllers:
-        c = _controller(kind, gains_files, model, task_rig(task_kwargs.get("rig")))
+        c = _controller(kind, gains_files, model, rig)
         built.append(
             {
                 "type": type(c).__name__,
@@ -436,9 +437,10 @@ def checkpoint_config(
     }
 
 
-def checked_gains_files(value, controllers: Sequence[str], flag: str = "task keyword `gains_file`") -> tuple:
+def checked_gains_files(value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None) -> tuple:
     """The gains files of the task keyword ``gains_file``, each serving a compared controller
-    at the suite's 100 Hz with the set-C model the comparison builds its controllers on.
+    at the suite's 100 Hz with the set-C model the comparison builds its controllers on, on
+    the profile ``rig`` (``None``: the ideal loop).
 
     Raises
     ------
@@ -454,7 +456,7 @@ def checked_gains_files(value, controllers: Sequence[str], flag: str = "task key
         if not served:
             raise ValueError(f"{flag} {str(f.path)!r}: holds {f.controller} gains, and no such controller is compared")
         for kind in served:
-            check_gains_match(f, kind=kind, control_rate_hz=100.0, model=muscle_set("C"), flag=flag)
+            check_gains_match(f, kind=kind, control_rate_hz=100.0, model=muscle_set("C"), flag=flag, rig=rig)
     return files
 
 

@@ -11,13 +11,18 @@ A gains file is one JSON object::
       "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
       "model": {"name": "C", "muscle": {"F0": ..., "F1": ..., ...}},   # the controller's model
       "radius_limit": 0.8,                         # what the tuning found (informative)
-      "tuning": {...}
+      "tuning": {...},
+      "rig": {...}                                 # only for gains tuned on a rig profile
     }
 
 The keys read are ``format``, ``version``, ``controller``, ``gains`` (exactly the gain
 names of that controller, each a finite number > 0), ``control_rate_hz`` (> 0) and
 ``model`` (``name`` and ``muscle``, the fields of :class:`~pm_mujoco.params.MuscleParams`);
-``units`` must match the controller's units when present. Every problem raises a
+``units`` must match the controller's units when present. Gains tuned on a rig profile
+(``pm-mujoco tune --rig``) carry ``rig`` (the fields of :class:`~pm_mujoco.rig.Rig`) and
+the estimator's keys :data:`RIG_GAIN_UNITS` next to the law's gains: they build the
+controller's ``rig`` variant, and are refused for a run on another profile, as an ideal-loop
+file is refused on a rig (:func:`check_gains_match`). Every problem raises a
 ``ValueError`` naming the file and the key (the CLI exits 2 with that line). A file of
 controller ``ndobc`` serves the kinds ``ndobc`` and ``ndobc-no-observer``; ``pid`` serves
 ``pid``.
@@ -40,8 +45,10 @@ __all__ = [
     "GAINS_FORMAT",
     "GAINS_VERSION",
     "GAIN_UNITS",
+    "RIG_GAIN_UNITS",
     "GainsFile",
     "check_gains_match",
+    "gain_units",
     "gains_document",
     "gains_for_kind",
     "load_gains",
@@ -58,6 +65,18 @@ GAIN_UNITS: dict[str, dict[str, str]] = {
     "pid": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
     "pid-plain": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
 }
+
+#: The estimator's keys of a rig variant (``controllers.presets.RIG_PRESETS``) and their units.
+RIG_GAIN_UNITS: dict[str, str] = {
+    "bandwidth_rad_s": "rad/s",
+    "disturbance_bandwidth_rad_s": "rad/s",
+    "valve_compensation": "1",
+    "start_blend_s": "s",
+}
+
+#: The law's gains of each rig variant (the NDOBC's observer gains c1, c2 are the estimator's
+#: there): with :data:`RIG_GAIN_UNITS`, the keys of ``controllers.presets.RIG_PRESETS``.
+_RIG_LAW_GAINS = {"ndobc": ("Kp", "K"), "pid": ("kp", "ki", "kd")}
 
 #: make_controller kinds served by a file of each controller.
 _KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",)}
@@ -80,6 +99,8 @@ class GainsFile:
         The model's name (``"C"``, ``"C1"``, ``"C2"`` or a muscle file).
     model : MuscleParams
         The controller's model the gains were tuned with.
+    rig : pm_mujoco.rig.Rig or None
+        The rig profile the gains were tuned on (``None``: the ideal loop).
     """
 
     path: Path
@@ -88,6 +109,7 @@ class GainsFile:
     control_rate_hz: float
     model_name: str
     model: MuscleParams
+    rig: object = None
 
     def kinds(self) -> tuple[str, ...]:
         """The make_controller kinds these gains serve."""
@@ -102,11 +124,16 @@ def gains_document(
     model_name: str,
     model: MuscleParams,
     extra: dict | None = None,
+    rig=None,
 ) -> dict:
-    """The JSON object of a gains file (see the module docstring); ``extra`` keys are appended."""
+    """The JSON object of a gains file (see the module docstring); ``extra`` keys are appended.
+
+    With ``rig`` (a :class:`~pm_mujoco.rig.Rig`) the gains also hold :data:`RIG_GAIN_UNITS`
+    and the document the profile.
+    """
     if controller not in GAIN_UNITS:
         raise ValueError(f"Parameter `controller`: must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
-    units = GAIN_UNITS[controller]
+    units = gain_units(controller, rig is not None)
     return {
         "format": GAINS_FORMAT,
         "version": GAINS_VERSION,
@@ -116,7 +143,18 @@ def gains_document(
         "control_rate_hz": float(control_rate_hz),
         "model": {"name": model_name, "muscle": dataclasses.asdict(model)},
         **(extra or {}),
+        **({"rig": dataclasses.asdict(rig)} if rig is not None else {}),
     }
+
+
+def gain_units(controller: str, on_rig: bool = False) -> dict[str, str]:
+    """The gain names and units of ``controller``'s file, with the estimator's keys on a rig."""
+    if on_rig and controller == "pid-plain":
+        raise ValueError("Parameter `controller`: pid-plain has no rig variant (use pid)")
+    if not on_rig:
+        return dict(GAIN_UNITS[controller])
+    law = {name: unit for name, unit in GAIN_UNITS[controller].items() if name in _RIG_LAW_GAINS[controller]}
+    return {**law, **RIG_GAIN_UNITS}
 
 
 def write_gains(path: str | Path, document: dict) -> Path:
@@ -178,7 +216,11 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
     controller = doc["controller"]
     if controller not in GAIN_UNITS:
         raise ValueError(f"{key('controller')}: must be one of {', '.join(GAIN_UNITS)}, got {json.dumps(controller)}")
-    units = GAIN_UNITS[controller]
+    rig = _rig_of(key("rig"), doc["rig"]) if "rig" in doc else None
+    try:
+        units = gain_units(controller, rig is not None)
+    except ValueError:
+        raise ValueError(f"{key('rig')}: a pid-plain file cannot be for a rig profile (no rig variant)") from None
     gains = doc["gains"]
     if not isinstance(gains, dict):
         raise ValueError(f"{key('gains')}: must be an object of {', '.join(units)}, got {json.dumps(gains)}")
@@ -219,7 +261,23 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
         params = MuscleParams(**model["muscle"])
     except ValueError as exc:
         raise ValueError(f"{key('model.muscle')}: {exc}") from None
-    return GainsFile(path, controller, values, rate, model["name"], params)
+    return GainsFile(path, controller, values, rate, model["name"], params, rig)
+
+
+def _rig_of(head: str, value):
+    """The :class:`~pm_mujoco.rig.Rig` of a file's ``rig`` object (errors name ``head``)."""
+    from .rig import Rig
+
+    fields = {f.name for f in dataclasses.fields(Rig)}
+    if not isinstance(value, dict):
+        raise ValueError(f"{head}: must be an object with the fields of a rig profile, got {json.dumps(value)}")
+    unknown = sorted(set(value) - fields)
+    if unknown:
+        raise ValueError(f"{head}: unknown field {unknown[0]!r}; expected {', '.join(sorted(fields))}")
+    try:
+        return Rig(**value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{head}: {exc}") from None
 
 
 def gains_for_kind(files, kind: str, flag: str = "--gains") -> dict[str, float] | None:
@@ -244,8 +302,13 @@ def check_gains_match(
     model: MuscleParams,
     flag: str = "--gains",
     rate_flag: str = "--rate",
+    rig=None,
 ) -> None:
-    """Refuse a gains file made for another controller, control rate or model.
+    """Refuse a gains file made for another controller, control rate, model or rig profile.
+
+    ``rig`` is the run's profile (``None`` or an ideal one: the ideal loop); a file tuned on
+    a rig serves only a run on that profile (the sensor's seed aside), an ideal-loop file
+    only an ideal run.
 
     Raises
     ------
@@ -265,6 +328,12 @@ def check_gains_match(
             f"{head}: the gains were tuned with the model {gains_file.model_name!r}, which is not the "
             "controller's model here"
         )
+    run_rig = None if rig is None or rig.is_ideal else rig.replace(sensor_seed=0)
+    file_rig = None if gains_file.rig is None else gains_file.rig.replace(sensor_seed=0)
+    if run_rig != file_rig:
+        tuned = "the ideal loop" if file_rig is None else f"the rig profile {file_rig}"
+        here = "the ideal loop" if run_rig is None else f"the rig profile {run_rig}"
+        raise ValueError(f"{head}: the gains were tuned on {tuned}, the run is on {here}")
 
 
 def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[GainsFile, ...]:

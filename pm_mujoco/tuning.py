@@ -435,6 +435,13 @@ def tune(
         If no candidate passes the verification under any radius limit.
     """
     workers = check_workers(workers)
+    if workers > 1:
+        # Build one controller first: its construction may define types on first use (the rig
+        # estimator's state types), which the forked helpers must inherit to unpickle states.
+        try:
+            factory({**dict(fixed or {}), **start})
+        except ValueError:
+            pass  # an invalid start is the search's to report (an infinite radius)
     pool = LanePool(workers, POOL_OPS) if workers > 1 else None
     try:
         return _search(

@@ -32,9 +32,10 @@ import numpy as np
 from controllers.presets import PID_GAINS
 
 from .checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
-from .gains_file import GAIN_UNITS, gains_document
+from .gains_file import gain_units, gains_document
 from .lane_pool import check_workers
 from .params import MuscleParams
+from .rig import Rig
 from .tuning import (
     CORNER_RMS_FLOOR_MM,
     CORNER_SPREAD_LIMIT,
@@ -47,6 +48,8 @@ from .tuning import (
 
 __all__ = [
     "CONTROLLER_LABELS",
+    "RIG_RADIUS_LIMITS",
+    "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
     "TuningCheckpoint",
     "TuningSetup",
@@ -55,6 +58,7 @@ __all__ = [
     "input_gain_ratio",
     "report_markdown",
     "run_tuning",
+    "setup_for",
     "tuning_config",
     "verification_figure",
 ]
@@ -77,6 +81,8 @@ class TuningSetup:
     scale_to_model : bool
         Multiply the start by :func:`input_gain_ratio` of the tuned model (gains in pressure
         units, whose loop gain scales with the muscle's pressure-to-force gain).
+    radius_limits : tuple of float
+        The radius limits tried in turn (:data:`~pm_mujoco.tuning.RADIUS_LIMITS` in the ideal loop).
     """
 
     start: dict[str, float]
@@ -84,6 +90,7 @@ class TuningSetup:
     max_evaluations: int = 100
     max_verifications: int = 10
     scale_to_model: bool = False
+    radius_limits: tuple[float, ...] = RADIUS_LIMITS
 
     def start_for(self, model: MuscleParams) -> dict[str, float]:
         """The search's start for ``model``: :attr:`start`, scaled if :attr:`scale_to_model`."""
@@ -137,24 +144,72 @@ TUNING_SETUPS: dict[str, TuningSetup] = {
 CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}
 
 
-def verification_figure(result: TuningResult, kind: str, *, model_name: str, path) -> Path:
+def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
     """``verification.png``: the 64-corner verification of the result, per reference (:mod:`pm_mujoco.plotting`)."""
     from .plotting import save_figure, tuning_verification_figure
 
     fig = tuning_verification_figure(
         result,
-        title=f"{CONTROLLER_LABELS[kind]} tuned for model {model_name}: 64 corners, with friction",
+        title=f"{CONTROLLER_LABELS[kind]}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
+        f"model {model_name}: 64 corners, with friction",
         spread_limit=CORNER_SPREAD_LIMIT,
         floor_mm=CORNER_RMS_FLOOR_MM,
     )
     return save_figure(fig, path)
 
 
-def controller_factory(kind: str, model: MuscleParams, control_rate_hz: float) -> Callable[[dict], object]:
-    """``factory(gains) -> Controller`` for :func:`~pm_mujoco.tuning.tune`: ``kind`` on ``model`` at the rate."""
-    from controllers import NDOBC, PID
+#: Radius limits on a rig profile: from 1.0 (stable on every corner, no margin); no design of
+#: the rig family reached 0.95 on all 64 corners with RIG's delay and lag (docs/design.md, section 18).
+RIG_RADIUS_LIMITS = (1.0, 0.98, 0.96)
+
+
+def _rig_setup(kind: str) -> TuningSetup:
+    """A rig variant's documented start: its ``RIG_PRESETS`` entry, the soft start held fixed."""
+    from controllers.presets import RIG_PRESETS
+
+    gains = dict(RIG_PRESETS[kind])
+    blend = gains.pop("start_blend_s")
+    return TuningSetup(start=gains, fixed={"start_blend_s": blend}, max_evaluations=80, radius_limits=RIG_RADIUS_LIMITS)
+
+
+#: The starts on a rig profile (``tune --rig``): the shipped ``rig`` presets; ``pid-plain`` has
+#: no rig variant.
+RIG_TUNING_SETUPS: dict[str, TuningSetup] = {kind: _rig_setup(kind) for kind in ("ndobc", "pid")}
+
+
+def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
+    """The documented setup of ``kind`` in the ideal loop (``rig`` None or ideal) or on a rig profile.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
+    """
+    if kind not in TUNING_SETUPS:
+        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    if rig is None or rig.is_ideal:
+        return TUNING_SETUPS[kind]
+    if kind not in RIG_TUNING_SETUPS:
+        raise ValueError(f"Parameter `controller`: {kind} has no rig variant; on a rig tune one of ndobc, pid")
+    return RIG_TUNING_SETUPS[kind]
+
+
+def controller_factory(
+    kind: str, model: MuscleParams, control_rate_hz: float, rig: Rig | None = None
+) -> Callable[[dict], object]:
+    """``factory(gains) -> Controller`` for :func:`~pm_mujoco.tuning.tune`: ``kind`` on ``model`` at the rate.
+
+    On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
+    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``).
+    """
+    from controllers import NDOBC, PID, make_controller
 
     dt = 1.0 / control_rate_hz
+    if rig is not None and not rig.is_ideal:
+        setup_for(kind, rig)  # refuses pid-plain
+        return lambda gains: make_controller(
+            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz
+        )
     if kind == "ndobc":
         return lambda gains: NDOBC(model, dt_s=dt, **gains)
     if kind in ("pid", "pid-plain"):
@@ -164,13 +219,19 @@ def controller_factory(kind: str, model: MuscleParams, control_rate_hz: float) -
 
 
 def tuning_config(
-    kind: str, model_name: str, model: MuscleParams, control_rate_hz: float, max_evaluations: int
+    kind: str,
+    model_name: str,
+    model: MuscleParams,
+    control_rate_hz: float,
+    max_evaluations: int,
+    rig: Rig | None = None,
 ) -> dict:
     """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume."""
     import mujoco
     import scipy
 
-    setup = TUNING_SETUPS[kind]
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
     return {
         "tune": {
             "controller": kind,
@@ -181,7 +242,9 @@ def tuning_config(
             "max_verifications": setup.max_verifications,
             "start": setup.start_for(model),
             "fixed": dict(setup.fixed),
-            "radius_limits": list(RADIUS_LIMITS),
+            "radius_limits": list(setup.radius_limits),
+            "rig": rig is not None,
+            "rig_profile": None if rig is None else dataclasses.asdict(rig),
             "operating_points_m": list(OPERATING_POINTS_M),
             "cost_scales": list(COST_SCALES),
             "corner_spread_limit": CORNER_SPREAD_LIMIT,
@@ -293,6 +356,7 @@ def run_tuning(
     log: Callable[[str], None] | None = None,
     progress: bool = False,
     workers: int | None = None,
+    rig: Rig | None = None,
 ) -> tuple[TuningResult, TuningCheckpoint | None]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.tuning.tune` from its documented start.
 
@@ -318,6 +382,10 @@ def run_tuning(
         One line per evaluation and verification (:func:`~pm_mujoco.tuning.tune`'s ``log``).
     progress : bool
         A tqdm counter of the computations on stderr.
+    rig : Rig, optional
+        Tune ``kind``'s rig variant on this profile (``ndobc`` or ``pid``; its documented start
+        is the ``rig`` preset, the radius limits :data:`RIG_RADIUS_LIMITS`); ``None`` or an
+        ideal profile: the ideal loop.
     workers : int, optional
         Processes sharing out every batch's lanes (:mod:`pm_mujoco.lane_pool`), in [1, 64];
         default the cores this process may use; 1 computes everything in this process. The
@@ -347,12 +415,13 @@ def run_tuning(
     from .params import PlantConfig, check_range, muscle_set
     from .rollout import control_substeps
 
-    if kind not in TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    if rig is not None and not isinstance(rig, Rig):
+        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.rig.Rig or None, got {rig!r}")
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
     model = muscle_set("C") if model is None else model
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
     control_substeps(rate, PlantConfig().timestep_s)  # a whole number of physics steps per period
-    setup = TUNING_SETUPS[kind]
     budget = setup.max_evaluations if max_evaluations is None else max_evaluations
     if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:
         raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
@@ -374,7 +443,7 @@ def run_tuning(
         check_stop()
 
     if out is not None:
-        config = tuning_config(kind, model_name, model, rate, budget)
+        config = tuning_config(kind, model_name, model, rate, budget, rig)
         memo = TuningCheckpoint(out, config, max_evaluations=budget, resume=resume)
 
     def recall(what, key, compute):
@@ -386,7 +455,7 @@ def run_tuning(
 
     try:
         result = tune(
-            controller_factory(kind, model, rate),
+            controller_factory(kind, model, rate, rig),
             setup.start_for(model),
             fixed=setup.fixed,
             max_evaluations=budget,
@@ -397,6 +466,8 @@ def run_tuning(
             progress=on_period,
             log=log,
             workers=workers,
+            radius_limits=setup.radius_limits,
+            rig=rig,
         )
     finally:
         bar.close()
@@ -404,10 +475,17 @@ def run_tuning(
 
 
 def gains_json(
-    result: TuningResult, kind: str, *, model_name: str, model: MuscleParams, control_rate_hz: float
+    result: TuningResult,
+    kind: str,
+    *,
+    model_name: str,
+    model: MuscleParams,
+    control_rate_hz: float,
+    rig: Rig | None = None,
 ) -> dict:
     """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.gains_file.gains_document`)."""
-    setup = TUNING_SETUPS[kind]
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
     return gains_document(
         kind,
         result.gains,
@@ -430,6 +508,7 @@ def gains_json(
                 "procedure": "pm_mujoco.tuning (docs/design.md, section 10)",
             },
         },
+        rig=rig,
     )
 
 
@@ -438,22 +517,33 @@ def _mm(value: float) -> str:
 
 
 def report_markdown(
-    result: TuningResult, kind: str, *, model_name: str, control_rate_hz: float, max_evaluations: int
+    result: TuningResult,
+    kind: str,
+    *,
+    model_name: str,
+    control_rate_hz: float,
+    max_evaluations: int,
+    rig: Rig | None = None,
 ) -> str:
     """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
-    units = GAIN_UNITS[kind]
-    label = CONTROLLER_LABELS[kind]
-    fixed = TUNING_SETUPS[kind].fixed
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
+    units = gain_units(kind, on_rig=rig is not None)
+    label = CONTROLLER_LABELS[kind] + (" (rig variant)" if rig is not None else "")
+    fixed = setup.fixed
+    where = (
+        ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]
+    )
     lines = [
         f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
-        "",
+        *where,
         "Procedure: `pm_mujoco.tuning` (docs/design.md, section 10): spectral radius below the radius limit "
         "on all 64 corners of the +-10 % box of the model's coefficients (at 2, 15 and 30 mm), then the "
         "lowest worst sine RMS over the model and the model x0.9 and x1.1 (Nelder-Mead on log-gains, "
         f"at most {max_evaluations} evaluations per limit), then rollouts with friction on all 64 corners, "
         f"sine and 15 mm step: no safety stop and, per reference, worst corner RMS <= {CORNER_SPREAD_LIMIT:g} x "
         f"median + {CORNER_RMS_FLOOR_MM:g} mm. Radius limits tried in turn: "
-        + ", ".join(f"{v:.2f}" for v in RADIUS_LIMITS)
+        + ", ".join(f"{v:.2f}" for v in setup.radius_limits)
         + ".",
         "",
         "| | |",

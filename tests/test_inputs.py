@@ -694,6 +694,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["tune", "--controller", "pid", "--rate", "-1", "--out", "t"],
             ["tune", "--controller", "pid", "--rate", "300", "--out", "t"],
             ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
+            ["tune", "--rig", "--controller", "pid-plain", "--out", "t"],
         ],
     ),
     "cli-tune-workers": (

@@ -189,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
         task_kwargs["rig"] = rig
     if args.gains is not None:
-        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains")
+        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains", rig=rig)
     prepare_out(out)
 
     t0 = time.perf_counter()

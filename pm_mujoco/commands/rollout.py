@@ -269,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
     file_gains, name = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
-        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model)
+        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig)
         file_gains = gains_file.gains
         name = f"{traj_label(args.controller)} ({args.gains.name})"
     gains = {**_gains(args.controller, preset, args.gain), **file_gains, **dict(args.gain)}

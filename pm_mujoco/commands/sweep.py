@@ -203,7 +203,7 @@ def _report_interrupt(exc: Interrupted, args: argparse.Namespace) -> int:
     return exc.exit_code
 
 
-def _file_gains(args: argparse.Namespace, settings: dict) -> dict | None:
+def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | None:
     """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
     and no ``--gains``, those of the interrupted sweep."""
     from controllers import CONTROLLER_KINDS
@@ -222,7 +222,9 @@ def _file_gains(args: argparse.Namespace, settings: dict) -> dict | None:
         if not served:
             raise ValueError(f"--gains {str(f.path)!r}: holds {f.controller} gains, and no such controller is swept")
         for kind in served:
-            check_gains_match(f, kind=kind, control_rate_hz=settings["control_rate_hz"], model=args.model.muscle)
+            check_gains_match(
+                f, kind=kind, control_rate_hz=settings["control_rate_hz"], model=args.model.muscle, rig=rig
+            )
             gains[kind] = gains_for_kind(files, kind)
     return gains
 
@@ -239,7 +241,7 @@ def run(args: argparse.Namespace) -> int:
         rig=None if rig.is_ideal else rig,
         base_plant=plant.plant_config(),
         model=None if model.label == "C" else model.muscle,
-        gains=_file_gains(args, settings),
+        gains=_file_gains(args, settings, rig),
         # A local Dask cluster has one single-threaded process per worker.
         nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
     )

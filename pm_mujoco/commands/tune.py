@@ -50,6 +50,7 @@ _SETTINGS = (
     ("model", "--model", "model", "C"),
     ("rate", "--rate", "control_rate_hz", 100.0),
     ("max_evaluations", "--max-evaluations", "max_evaluations", None),
+    ("rig", "--rig", "rig", False),
 )
 
 
@@ -104,6 +105,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is quicker)",
+    )
+    p.add_argument(
+        "--rig",
+        action="store_true",
+        default=None,
+        help=(
+            "tune the controller's rig variant (behind the rig estimator) with every step on the rig profile "
+            "(delay, valve lag, encoder, noise; ndobc or pid), from its rig preset, radius limits 1.00, 0.98, 0.96"
+        ),
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
     p.add_argument(
@@ -164,13 +174,19 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco tune``; returns the exit code."""
     from ..gains_file import write_gains
     from ..params import PlantConfig, check_range
+    from ..rig import RIG
     from ..rollout import control_substeps
-    from ..tuning_job import TUNING_SETUPS, gains_json, report_markdown, run_tuning, verification_figure
+    from ..tuning_job import TUNING_SETUPS, gains_json, report_markdown, run_tuning, setup_for, verification_figure
 
     settings = _settings(args)
     kind = settings["controller"]
     if kind not in TUNING_SETUPS:
         raise ValueError(f"--controller: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    rig = RIG if settings["rig"] else None
+    try:
+        setup = setup_for(kind, rig)
+    except ValueError as exc:
+        raise ValueError(f"--rig: {str(exc).removeprefix('Parameter `controller`: ')}") from None
     model_name, model = model_from_arg(settings["model"])
     try:
         rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
@@ -178,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ValueError(str(exc).replace("Parameter `control_rate_hz`", "--rate")) from None
     budget = settings["max_evaluations"]
-    budget = TUNING_SETUPS[kind].max_evaluations if budget is None else budget
+    budget = setup.max_evaluations if budget is None else budget
     if not 1 <= budget <= 10_000:
         raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
     workers = args.workers
@@ -207,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
                 log=log,
                 progress=progress,
                 workers=workers,
+                rig=rig,
             )
         except Interrupted as exc:
             return _report_interrupt(exc, out)
@@ -217,11 +234,11 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"pm-mujoco tune: {exc}\n")
             return 1
     wall = time.perf_counter() - t0
-    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate)
+    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig)
     files = [write_gains(out / "gains.json", doc)]
-    report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget)
+    report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig)
     files.append(atomic_write_bytes(out / "report.md", report.encode()))
-    files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png"))
+    files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png", rig=rig))
     sys.stdout.write(result.summary() + "\n")
     sys.stdout.write(f"tuned in {wall:.1f} s; wrote " + ", ".join(str(f) for f in files) + "\n")
     return 0

@@ -1,0 +1,129 @@
+"""``pm-mujoco tune --rig`` and gains files of rig variants (issue "Your own muscle", item 4).
+
+The rig tune runs the project's procedure with every step on :data:`pm_mujoco.rig.RIG` from the
+shipped ``rig`` presets, under the radius limits 1.00, 0.98, 0.96. docs/design.md (section 18)
+records that no candidate of this family passes on set C's corners (best worst-corner radius
+about 1.02); the checks here are that the rig path computes what the rig analysis computes
+independently, that its files are tied to the profile, and the refusals.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from controllers import make_controller
+from controllers.presets import RIG_PRESETS
+from pm_mujoco.checkpoint import read_manifest
+from pm_mujoco.cli import main
+from pm_mujoco.gains_file import gains_document, load_gains, write_gains
+from pm_mujoco.params import muscle_set
+from pm_mujoco.rig import RIG
+from pm_mujoco.tuning import corner_radii, tune
+from pm_mujoco.tuning_job import RIG_RADIUS_LIMITS, controller_factory, setup_for
+
+
+def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsys):
+    out = tmp_path / "tune"
+    argv = ["tune", "--rig", "--controller", "ndobc", "--max-evaluations", "1", "--workers", "1"]
+    code = main([*argv, "--no-progress", "--out", str(out)])
+    err = capsys.readouterr().err
+    # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit
+    assert code == 1 and "no candidate passed the verification under radius limits (1.0, 0.98, 0.96)" in err, err
+    config = read_manifest(out)["config"]["tune"]
+    assert config["rig"] is True and config["rig_profile"]["delay_samples"] == RIG.delay_samples
+    assert config["radius_limits"] == list(RIG_RADIUS_LIMITS) and config["fixed"] == {"start_blend_s": 0.5}
+    (chunk,) = sorted((out / "chunks").glob("*.npz"))
+    stored = float(np.load(chunk)["radius"])
+    # independently: the rig analysis of the shipped preset (sensor memory, valve, estimator)
+    radii = corner_radii(lambda: make_controller("ndobc", preset="rig", rig=RIG), rig=RIG)
+    # (the search's gains are 10**log10 of the preset's, rounded to 12 digits: equal to ~1e-8)
+    assert stored == pytest.approx(max(radii), rel=1e-6) and 1.0 < stored < 1.2, stored  # docs: worst 1.116
+
+
+def test_the_rig_search_is_the_same_with_the_process_pool():
+    payloads = {1: [], 2: []}
+    setup = setup_for("pid", RIG)
+    for workers, seen in payloads.items():
+
+        def memo(what, key, compute, seen=seen):
+            payload = compute()
+            seen.append((what, key, payload.get("radius", payload.get("cost"))))
+            return payload
+
+        with pytest.raises(RuntimeError, match="no candidate"):
+            tune(
+                controller_factory("pid", muscle_set("C"), 100.0, RIG),
+                setup.start,
+                fixed=setup.fixed,
+                max_evaluations=1,
+                radius_limits=setup.radius_limits,
+                rig=RIG,
+                memo=memo,
+                workers=workers,
+            )
+    assert payloads[1] == payloads[2] and payloads[1][0][0] == "radius" and payloads[1][0][2] > 1.0
+
+
+def test_tune_rig_refuses_the_plain_pid(tmp_path, capsys):
+    assert main(["tune", "--rig", "--controller", "pid-plain", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--rig: pid-plain has no rig variant" in err, err
+
+
+def _rig_gains_file(path, rig=RIG, **changes):
+    doc = gains_document(
+        "ndobc", RIG_PRESETS["ndobc"], control_rate_hz=100.0, model_name="C", model=muscle_set("C"), rig=rig
+    )
+    doc.update(changes)
+    return write_gains(path, doc)
+
+
+def _rollout(capsys, *argv):
+    capsys.readouterr()
+    code = main(["rollout", "--duration", "2", "--json", *argv])
+    captured = capsys.readouterr()
+    return code, (json.loads(captured.out) if code == 0 else captured.err)
+
+
+def test_a_rig_gains_file_builds_the_rig_variant_and_only_on_its_profile(tmp_path, capsys):
+    path = _rig_gains_file(tmp_path / "rig.json")
+    loaded = load_gains(path)
+    assert loaded.rig == RIG and loaded.gains == RIG_PRESETS["ndobc"]
+    assert json.loads(path.read_text())["units"]["bandwidth_rad_s"] == "rad/s"
+    code, by_file = _rollout(capsys, "--rig", "--gains", str(path))
+    code_preset, by_preset = _rollout(capsys, "--rig")
+    assert code == code_preset == 0
+    assert by_file["rms_mm"] == by_preset["rms_mm"] > 0.0  # the same controller, to the bit
+    code, err = _rollout(capsys, "--gains", str(path))  # the ideal loop
+    assert code == 2 and "tuned on the rig profile" in err and "the run is on the ideal loop" in err, err
+    code, err = _rollout(capsys, "--rig", "--delay", "2", "--gains", str(path))  # another profile
+    assert code == 2 and "tuned on the rig profile" in err, err
+    ideal = tmp_path / "ideal.json"
+    write_gains(
+        ideal,
+        gains_document(
+            "ndobc",
+            {"Kp": 760.0, "K": 110.0, "c1": 10.0, "c2": 75.0},
+            control_rate_hz=100.0,
+            model_name="C",
+            model=muscle_set("C"),
+        ),
+    )
+    code, err = _rollout(capsys, "--rig", "--gains", str(ideal))
+    assert code == 2 and "tuned on the ideal loop" in err, err
+
+
+@pytest.mark.parametrize(
+    ("rig", "message"),
+    [({"delay_samples": 99}, "key `rig`: Parameter `delay_samples`"), ({"lag": 1}, "key `rig`: unknown field 'lag'")],
+)
+def test_a_bad_rig_section_exits_2_naming_the_key(tmp_path, capsys, rig, message):
+    path = _rig_gains_file(tmp_path / "bad.json")
+    doc = json.loads(path.read_text())
+    doc["rig"] = rig
+    path.write_text(json.dumps(doc))
+    code, err = _rollout(capsys, "--rig", "--gains", str(path))
+    assert code == 2 and message in err, err
