@@ -12,7 +12,9 @@ regenerated from ``run_scenarios(10.0)`` (the session fixture ``scenario_runs`` 
 tests/conftest.py, run once for every test here) and compared text for text.
 
 Not pinned (measurements of one machine and day, stated as such): the benchmark's wall
-times (only their arithmetic and targets are checked here), "about 12 s on 2 cores", and the
+times (only their arithmetic and targets are checked here), "about 12 s on 2 cores", the
+tune times and the 80-evaluation rig search ("in one measured run", re-run by
+``pm-mujoco tune --rig --controller ndobc``), and the
 history of the tuning run ("36 distinct candidates", re-derived by ``scripts/design_100hz_preset.py``
 in 5-15 minutes).
 """
@@ -143,6 +145,9 @@ CLAIMS: dict[str, str] = {
         "test_excite_rig.py::test_identify_excite_rig_logs_with_the_known_delay_meet_the_tolerances"
     ),
     "more than 10 % off": "test_excite_rig.py::test_identify_an_excite_rig_log_without_the_delay_is_far_off",
+    "radius 1.116, and in one measured run": (
+        "test_tune_rig.py::test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset"
+    ),
 }
 
 

@@ -40,7 +40,8 @@ def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsy
     # independently: the rig analysis of the shipped preset (sensor memory, valve, estimator)
     radii = corner_radii(lambda: make_controller("ndobc", preset="rig", rig=RIG), rig=RIG)
     # (the search's gains are 10**log10 of the preset's, rounded to 12 digits: equal to ~1e-8)
-    assert stored == pytest.approx(max(radii), rel=1e-6) and 1.0 < stored < 1.2, stored  # docs: worst 1.116
+    assert stored == pytest.approx(max(radii), rel=1e-6)
+    assert round(stored, 3) == 1.116, stored  # the README's and docs/design.md's worst corner
 
 
 def test_the_rig_search_is_the_same_with_the_process_pool():
