@@ -84,7 +84,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="design a controller's gains by the project's tuning procedure (gains.json, report.md, verification.png)",
         description=(
             "Tune NDOBC or the PID by pm_mujoco.tuning's procedure from its documented start: stable with a "
-            "margin on the 64 corners of the +-10 %% box about the model, best worst-case sine RMS over the "
+            "margin on the 64 corners of the +-10 % box about the model, best worst-case sine RMS over the "
             "model and its x0.9/x1.1 sets, verified by rollouts on all corners. Writes --out/gains.json (for "
             "rollout/compare/sweep --gains), --out/report.md and --out/verification.png. Each computation is "
             "saved in --out at once; "
