@@ -12,7 +12,9 @@ A known delay of the logged position behind the pressure (a position sensor read
 ``excite --rig``) is taken out first: with ``position_delay_s = D`` the position logged at
 ``t + D`` is taken as the position at ``t`` (linear interpolation in the log; exact on a
 uniform log when ``D`` is a whole number of samples), and the last ``D`` of the log, which
-has no position, is dropped.
+has no position, is dropped. With ``position_delay_s = "auto"`` the delay is estimated
+first, on the log's sample grid up to ``max_position_delay_s``, by the training part's
+output-error residual (:mod:`pm_mujoco.identify_delay`).
 
 Method, in three steps (:func:`identify`):
 
@@ -49,7 +51,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -136,6 +138,10 @@ class IdentifyResult:
         ``"hold"`` or ``"linear"``.
     position_delay_s : float
         The position delay taken out before the fit [s] (0: none).
+    position_delay_estimated : bool
+        The delay was estimated (``position_delay_s="auto"``).
+    delay_scan : DelayScan or None
+        How it was estimated (:class:`pm_mujoco.identify_delay.DelayScan`); None if given.
     iterations : int
         Function evaluations of the output-error fit.
     runtime_s : float
@@ -162,6 +168,8 @@ class IdentifyResult:
     windows: int = 0
     pressure_mode: str = "hold"
     position_delay_s: float = 0.0
+    position_delay_estimated: bool = False
+    delay_scan: object = field(default=None, repr=False)
     iterations: int = 0
     runtime_s: float = math.nan
 
@@ -413,7 +421,8 @@ def identify(
     pressure: str = "hold",
     train_fraction: float = 0.7,
     window_s: float = 1.0,
-    position_delay_s: float = 0.0,
+    position_delay_s: float | str = 0.0,
+    max_position_delay_s: float | None = None,
 ) -> IdentifyResult:
     """Fit the six coefficients and the Coulomb level to a rig log (see the module docstring).
 
@@ -435,10 +444,16 @@ def identify(
         rest is held out for validation.
     window_s : float
         Length of the output-error windows [s], in [0.1, 10].
-    position_delay_s : float
+    position_delay_s : float or "auto"
         Known delay of the logged position behind the logged pressure [s], in [0, 1]; it is
         taken out before the fit (:func:`advance_position`), and the result's log, split and
-        validation are those of the shifted log.
+        validation are those of the shifted log. ``"auto"``: estimate it on the log's sample
+        grid in ``[0, max_position_delay_s]`` (:mod:`pm_mujoco.identify_delay`; a few full
+        fits), then fit with it; the result is that of the chosen known delay, with
+        ``position_delay_estimated`` and ``delay_scan`` set.
+    max_position_delay_s : float, optional
+        Upper bound of the ``"auto"`` search [s], in (0, 1] and at least one sample period
+        (default 0.03 s); only with ``position_delay_s="auto"``.
 
     Raises
     ------
@@ -453,9 +468,21 @@ def identify(
         raise ValueError(f"Parameter `pressure`: must be one of {', '.join(PRESSURE_MODES)}, got {pressure!r}")
     frac = check_range("train_fraction", train_fraction, 0.3, 0.95)
     window = check_range("window_s", window_s, 0.1, 10.0, unit="s")
-    delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
     if not isinstance(log, RigLog):
         raise ValueError(f"Parameter `log`: must be a RigLog, got {type(log).__name__}")
+    if isinstance(position_delay_s, str):
+        if position_delay_s != "auto":
+            raise ValueError(
+                f"Parameter `position_delay_s`: must be a delay in [0, {MAX_POSITION_DELAY_S:g}] s or 'auto', "
+                f"got {position_delay_s!r}"
+            )
+        return _identify_auto(log, max_position_delay_s, mass, gravity, pressure, frac, window, t_wall)
+    if max_position_delay_s is not None:
+        raise ValueError(
+            "Parameter `max_position_delay_s`: only with position_delay_s='auto', "
+            f"got {max_position_delay_s!r} with position_delay_s={position_delay_s!r}"
+        )
+    delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
     log = advance_position(check_log(log), delay)
     if log.duration_s < _MIN_DURATION_S:
         raise ValueError(f"log: too short: {log.duration_s:.3g} s, need at least {_MIN_DURATION_S:g} s")
@@ -552,6 +579,29 @@ def identify(
         iterations=int(fit.nfev),
         runtime_s=time.perf_counter() - t_wall,
     )
+
+
+def _identify_auto(log, max_delay_s, mass, gravity, pressure, frac, window, t_wall) -> IdentifyResult:
+    from .identify_delay import DEFAULT_MAX_POSITION_DELAY_S, check_max_delay, search_delay
+
+    bound = check_max_delay(DEFAULT_MAX_POSITION_DELAY_S if max_delay_s is None else max_delay_s)
+    log = check_log(log)
+    if log.duration_s < _MIN_DURATION_S:
+        raise ValueError(f"log: too short: {log.duration_s:.3g} s, need at least {_MIN_DURATION_S:g} s")
+
+    def fit_at(delay_s: float) -> IdentifyResult:
+        return identify(
+            log,
+            mass_kg=mass,
+            gravity_m_per_s2=gravity,
+            pressure=pressure,
+            train_fraction=frac,
+            window_s=window,
+            position_delay_s=delay_s,
+        )
+
+    result, scan = search_delay(log, bound, fit_at, mass_kg=mass, gravity_m_per_s2=gravity, train_fraction=frac)
+    return replace(result, position_delay_estimated=True, delay_scan=scan, runtime_s=time.perf_counter() - t_wall)
 
 
 def simulate_log(
