@@ -4,7 +4,9 @@
 coefficients, the mass used, the fitted Coulomb level and ``viscous_ns_per_m = 0`` (the rig's
 viscous friction is inside ``B0``). ``DIR/report.md`` lists the coefficients with their
 uncertainty, the curves at both ends of the pressure range and the held-out validation;
-``DIR/fit.png`` is :func:`pm_mujoco.plotting.plot_identification`.
+``DIR/fit.png`` is :func:`pm_mujoco.plotting.plot_identification`. With an estimated position
+delay (``--position-delay auto``) the report has the scan, the JSON ``position_delay_estimated``
+and ``position_delay_scan``, and ``DIR/delay.png`` is :func:`pm_mujoco.plotting.plot_delay_scan`.
 """
 
 from __future__ import annotations
@@ -29,11 +31,19 @@ def result_summary(result: IdentifyResult) -> dict:
         "curve_std": {k: list(v) for k, v in result.curve_std.items()},
         "split_time_s": result.split_time_s,
         "position_delay_s": result.position_delay_s,
+        "position_delay_estimated": result.position_delay_estimated,
+        **({"position_delay_scan": result.delay_scan.to_dict()} if result.delay_scan is not None else {}),
         "runtime_s": result.runtime_s,
     }
 
 
-def _delay_text(delay_s: float) -> str:
+def _delay_text(delay_s: float, estimated: bool = False) -> str:
+    if estimated:
+        return (
+            f"Position delay estimated (`--position-delay auto`, see below): {delay_s * 1e3:.4g} ms taken out "
+            f"(the position logged at t + {delay_s * 1e3:.4g} ms is used at t; the samples counted here are those "
+            "left). "
+        )
     if delay_s == 0.0:
         return "No position delay taken out. "
     return (
@@ -42,15 +52,64 @@ def _delay_text(delay_s: float) -> str:
     )
 
 
+_ALL_ROWS = 31  # a scan of at most this many delays is listed in full
+
+
+def _scan_lines(result: IdentifyResult) -> list[str]:
+    scan = result.delay_scan
+    if scan is None:
+        return []
+    ms = 1e3
+    lines = [
+        "## Position delay (estimated)",
+        "",
+        f"**Chosen delay: {scan.chosen_s * ms:.4g} ms**, searched on the log's sample grid (step "
+        f"{scan.step_s * ms:.4g} ms, the median sample period) in [0, {scan.max_delay_s * ms:.4g}] ms; "
+        f"search time {scan.runtime_s:.3g} s.",
+        "",
+        f"1. Equation-error pre-scan over every delay of the grid (residual RMS of step 1 on the training part): "
+        f"lowest at {scan.ee_choice_s * ms:.4g} ms.",
+        "2. Output-error fits from there, moving to the better neighbour until a delay beats both of its "
+        "neighbours. The criterion is the **training** part's residual RMS; the held-out part is not used for "
+        "the choice (its RMS is shown for information), so the validation above stays honest.",
+        "",
+    ]
+    if scan.at_bound:
+        lines += [
+            f"**Warning:** the chosen delay is the search bound {scan.max_delay_s * ms:.4g} ms; the true delay may "
+            "be larger: run again with a larger `--max-position-delay`.",
+            "",
+        ]
+    fitted = dict(zip(scan.delays_s, zip(scan.train_rms_mm, scan.validation_rms_mm, strict=True), strict=True))
+    i_ee = scan.ee_delays_s.index(scan.ee_choice_s)
+    show = len(scan.ee_delays_s) <= _ALL_ROWS
+    lines += [
+        "| delay [ms] | equation-error RMS [N] (pre-scan) | training RMS [mm] (criterion) | "
+        "held-out RMS [mm] (not used) | |",
+        "|---|---|---|---|---|",
+    ]
+    for i, (d, ee) in enumerate(zip(scan.ee_delays_s, scan.ee_rms_n, strict=True)):
+        if not (show or d in fitted or abs(i - i_ee) <= 3):
+            continue
+        tr, va = (f"{v:.4g}" for v in fitted[d]) if d in fitted else ("", "")
+        mark = "**chosen**" if d == scan.chosen_s else ("pre-scan minimum" if i == i_ee else "")
+        lines.append(f"| {d * ms:.4g} | {ee:.4g} | {tr} | {va} | {mark} |")
+    if not show:
+        lines += ["", "(Rows shown: the fitted delays and 3 either side of the pre-scan's minimum; the JSON has all.)"]
+    lines.append("")
+    return lines
+
+
 def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
     p_lo, p_hi = result.pressure_range_pa
+    delay_text = _delay_text(result.position_delay_s, result.position_delay_estimated)
     params = result.parameters()
     lines = [
         "# Identified muscle",
         "",
         f"Log: `{source}`, {result.log_t_s.size} samples over {result.log_t_s[-1] - result.log_t_s[0]:.4g} s "
         f"(mean rate {result.rate_hz:.5g} Hz). Mass {result.muscle.mass_kg:g} kg (given, not fitted). "
-        f"Pressure between samples: `{result.pressure_mode}`. {_delay_text(result.position_delay_s)}"
+        f"Pressure between samples: `{result.pressure_mode}`. {delay_text}"
         f"Fit on t < {result.split_time_s:.4g} s "
         f"({result.windows} windows, RK4 step {result.step_s * 1e3:.4g} ms, {result.iterations} evaluations, "
         f"{result.runtime_s:.3g} s); the rest is held out.",
@@ -94,6 +153,7 @@ def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
         f"the RMS is {result.train_rms_mm:.4g} mm. Both include the position sensor's noise and quantisation and "
         "the motion that the pressure sensor's noise drives in the simulation.",
         "",
+        *_scan_lines(result),
         "## Method",
         "",
         "1. Equation error: least squares of `M*(xdd + g)` on `[1, P, -x, -P*x, -xd, -P*xd, -sgn(xd)]` over the "
@@ -118,11 +178,13 @@ def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
 
 
 def write_identification(result: IdentifyResult, out: str | Path, source: str = "log") -> dict[str, str]:
-    """Write ``muscle.json``, ``report.md`` and ``fit.png`` into ``out``; returns their paths."""
-    from .plotting import plot_identification  # matplotlib only when writing
+    """Write ``muscle.json``, ``report.md``, ``fit.png`` (and ``delay.png``) into ``out``; returns their paths."""
+    from .plotting import plot_delay_scan, plot_identification  # matplotlib only when writing
 
     out = Path(out)
     files = {"muscle": str(out / "muscle.json"), "report": str(out / "report.md"), "figure": str(out / "fit.png")}
+    if result.delay_scan is not None:
+        files["delay_figure"] = str(out / "delay.png")
     save_muscle(
         files["muscle"],
         result.muscle,
@@ -132,4 +194,6 @@ def write_identification(result: IdentifyResult, out: str | Path, source: str = 
     )
     Path(files["report"]).write_text(_report(result, source, files))
     plot_identification(result, files["figure"])
+    if result.delay_scan is not None:
+        plot_delay_scan(result.delay_scan, files["delay_figure"])
     return files

@@ -60,6 +60,7 @@ __all__ = [
     "new_figure",
     "plot_compare_episodes",
     "plot_comparison",
+    "plot_delay_scan",
     "plot_identification",
     "plot_reference",
     "plot_sweep_distributions",
@@ -662,4 +663,49 @@ def plot_identification(result, path: str | Path) -> Path:
         ax_p.plot(result.log_t_s, kpa(result.log_p_pa), color=PALETTE[2], linewidth=0.7, label="logged pressure")
         ax_p.set_ylabel(LABELS["pressure"])
         _legends((ax_x, ax_e, ax_p))
+    return save_figure(fig, path)
+
+
+def plot_delay_scan(scan, path: str | Path) -> Path:
+    """The position-delay search of ``identify --position-delay auto``: residual RMS vs. delay.
+
+    Training output-error RMS [mm] (the criterion) and held-out RMS [mm] (not used) at each
+    fitted delay [ms], a marker at the choice; on a second axis the equation-error pre-scan's
+    residual RMS [N]. ``scan`` is a :class:`pm_mujoco.identify_delay.DelayScan`. Saved with
+    :func:`save_figure`.
+    """
+    d_ms = 1e3 * np.asarray(scan.delays_s)
+    with style():
+        fig, axes = new_figure(height_in=4.0, title="Position delay: residual RMS vs. delay")
+        ax = axes[0, 0]
+        ax_ee = ax.twinx()
+        ax_ee.plot(
+            1e3 * np.asarray(scan.ee_delays_s),
+            scan.ee_rms_n,
+            color="0.6",
+            linewidth=0.9,
+            marker=".",
+            label="equation-error pre-scan (right axis)",
+        )
+        ax_ee.set_ylabel("equation-error residual RMS [N]")
+        ax_ee.tick_params(labelsize=STYLE["xtick.labelsize"])
+        ax_ee.grid(False)
+        ax.plot(d_ms, scan.train_rms_mm, color=PALETTE[0], marker="o", label="training RMS (criterion)")
+        ax.plot(d_ms, scan.validation_rms_mm, color=PALETTE[1], marker="s", linestyle="--", label="held-out RMS")
+        i = scan.delays_s.index(scan.chosen_s)
+        ax.plot(
+            [d_ms[i]],
+            [scan.train_rms_mm[i]],
+            linestyle="none",
+            marker="*",
+            markersize=14,
+            color=PALETTE[3],
+            label=f"chosen {d_ms[i]:.4g} ms",
+        )
+        ax.set_zorder(ax_ee.get_zorder() + 1)
+        ax.patch.set_visible(False)
+        ax.set_xlabel("position delay taken out [ms]")
+        ax.set_ylabel("output-error residual RMS [mm]")
+        handles = ax.get_legend_handles_labels()[0] + ax_ee.get_legend_handles_labels()[0]
+        figure_legend(fig, handles, ncol=2)
     return save_figure(fig, path)

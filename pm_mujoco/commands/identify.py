@@ -6,10 +6,12 @@ Examples
 
     pm-mujoco identify rig.csv --out results/my_muscle
     pm-mujoco identify rig.csv --out fit --columns t=time,x=pos,p=pressure --mass 0.5 --json
+    pm-mujoco identify rig.csv --out fit --pressure linear --position-delay auto
 
 Reads a CSV with the columns ``t_s,x_m,p_pa`` (others through ``--columns``), fits eq. 1-5
 with Coulomb friction (:mod:`pm_mujoco.identify`) and writes ``DIR/muscle.json``,
-``DIR/report.md`` and ``DIR/fit.png``. Exit codes: 0 success, 2 a bad argument or a log that
+``DIR/report.md`` and ``DIR/fit.png`` (and ``DIR/delay.png`` with ``--position-delay auto``).
+Exit codes: 0 success, 2 a bad argument or a log that
 cannot be identified (one line on stderr naming the problem).
 """
 
@@ -61,13 +63,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--position-delay",
-        type=float,
-        default=0.0,
-        metavar="S",
+        default="0",
+        metavar="S|auto",
         help=(
-            "known delay of the logged position behind the pressure [s], in [0, 1], taken out before the fit "
-            "(excite --rig: 0.01); default 0"
+            "delay of the logged position behind the pressure [s], in [0, 1], taken out before the fit "
+            "(excite --rig: 0.01), or 'auto': estimate it on the log's sample grid (a few full fits, see "
+            "DIR/report.md and DIR/delay.png); default 0"
         ),
+    )
+    p.add_argument(
+        "--max-position-delay",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --position-delay auto: largest delay searched [s], in (0, 1] (default 0.03)",
     )
     p.add_argument("--json", action="store_true", help='print {"muscle": {...}, "validation_rms_mm": ...}')
     p.set_defaults(run=run)
@@ -85,17 +94,18 @@ def run(args: argparse.Namespace) -> int:
         mass = check_range("mass_kg", args.mass, 0.0, 100.0, low_open=True, unit="kg")
     except ValueError as exc:
         raise ValueError(str(exc).replace("Parameter `mass_kg`", "--mass")) from None
-    try:
-        delay = check_range("position_delay_s", args.position_delay, 0.0, MAX_POSITION_DELAY_S, unit="s")
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("Parameter `position_delay_s`", "--position-delay")) from None
+    delay, max_delay = _delay_args(args.position_delay, args.max_position_delay, MAX_POSITION_DELAY_S)
     columns = parse_columns(args.columns)
     log = read_log(args.log, columns)
     out = prepare_out(args.out)
     try:
-        result = identify(log, mass_kg=mass, pressure=args.pressure, position_delay_s=delay)
+        result = identify(
+            log, mass_kg=mass, pressure=args.pressure, position_delay_s=delay, max_position_delay_s=max_delay
+        )
     except ValueError as exc:
-        raise ValueError(f"log {str(args.log)!r}: {exc}") from None
+        raise ValueError(
+            f"log {str(args.log)!r}: {str(exc).replace('Parameter `max_position_delay_s`', '--max-position-delay')}"
+        ) from None
     files = write_identification(result, out, source=str(args.log))
     if args.json:
         sys.stdout.write(json.dumps(result_summary(result), allow_nan=False) + "\n")
@@ -103,7 +113,43 @@ def run(args: argparse.Namespace) -> int:
         params = result.parameters()
         text = ", ".join(f"{k} {v:.5g}" for k, v in params.items())
         sys.stdout.write(
-            f"identified {text}\n  held-out validation RMS {result.validation_rms_mm:.4g} mm; "
-            f"wrote {files['muscle']}, {files['report']}, {files['figure']}\n"
+            f"identified {text}\n  {_delay_line(result)}held-out validation RMS {result.validation_rms_mm:.4g} mm; "
+            f"wrote {', '.join(files.values())}\n"
         )
     return 0
+
+
+def _delay_args(text: str, max_delay, bound: float):
+    """``--position-delay`` (seconds or ``auto``) and ``--max-position-delay``, validated."""
+    from ..identify_delay import check_max_delay
+    from ..params import check_range
+
+    value = str(text).strip()
+    if value.lower() == "auto":
+        if max_delay is None:
+            return "auto", None
+        try:
+            return "auto", check_max_delay(max_delay)
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("Parameter `max_position_delay_s`", "--max-position-delay")) from None
+    try:
+        seconds = float(value)
+    except ValueError:
+        raise ValueError(f"--position-delay: must be a delay in [0, {bound:g}] s or 'auto', got {value!r}") from None
+    try:
+        delay = check_range("position_delay_s", seconds, 0.0, bound, unit="s")
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("Parameter `position_delay_s`", "--position-delay")) from None
+    if max_delay is not None:
+        raise ValueError(f"--max-position-delay: only with --position-delay auto, got --position-delay {value}")
+    return delay, None
+
+
+def _delay_line(result) -> str:
+    if not result.position_delay_estimated:
+        return ""
+    scan = result.delay_scan
+    return (
+        f"position delay estimated: {result.position_delay_s * 1e3:.4g} ms (training RMS over "
+        f"{len(scan.delays_s)} fitted delays{', AT THE BOUND' if scan.at_bound else ''}); "
+    )
