@@ -12,6 +12,10 @@ What the rig profile means for an open-loop log (docs/design.md decision 25):
   issue 12's limits on set C and two scaled muscles: F(P) and K(P) within 2 % at both ends of
   the pressure range, B(P) within 10 %, Coulomb within 20 %; without ``--position-delay`` the
   fit is far off (measured 14-39 % on F(P) and K(P));
+* ``identify --position-delay auto`` (the delay estimated on the log's sample grid by the
+  training part's output-error RMS) picks the true 10 ms on an ``excite --rig`` log, within one
+  log sample, and its fit is the known-delay fit (bit-identical), meeting the same limits; on
+  an ideal ``excite`` log (no delay) it picks 0;
 * bad flags exit 2 with one line naming the flag.
 """
 
@@ -137,6 +141,39 @@ def test_identify_an_excite_rig_log_without_the_delay_is_far_off(rig_cases):
     assert min(errors["F"] + errors["K"]) > 0.10  # measured 30-37 %: the delay must be given
 
 
+# -- --position-delay auto -----------------------------------------------------------------------
+def test_identify_auto_finds_the_rig_delay_and_fits_within_the_limits(rig_cases, tmp_path, capsys):
+    capsys.readouterr()
+    muscle, log_file = rig_cases[0]
+    out = tmp_path / "auto"
+    argv = ["identify", str(log_file), "--out", str(out), "--pressure", "linear", "--position-delay", "auto"]
+    assert main([*argv, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["position_delay_estimated"] is True
+    assert abs(data["position_delay_s"] - 0.010) <= 0.001 + 1e-12  # one log sample; measured exactly 10 ms
+    scan = data["position_delay_scan"]
+    assert scan["delays_s"][scan["train_rms_mm"].index(min(scan["train_rms_mm"]))] == data["position_delay_s"]
+    assert scan["step_s"] == 0.001 and scan["max_delay_s"] == 0.03 and not scan["at_bound"]
+    assert len(scan["ee_delays_s"]) == 31 and len(scan["delays_s"]) <= 5  # affordable: measured 3 fits
+    # the fit is the known-delay fit at the chosen delay, and meets the limits
+    result = identify(read_log(log_file), pressure="linear", position_delay_s=data["position_delay_s"])
+    assert data["muscle"]["K1"] == result.muscle.K1 and data["validation_rms_mm"] == result.validation_rms_mm
+    _assert_within_tolerance(result, muscle)  # measured: F, K <= 0.27 %, B <= 5.3 %, Coulomb <= 2.7 %
+    report = (out / "report.md").read_text()
+    chosen_ms = f"{data['position_delay_s'] * 1e3:.4g}"
+    assert f"**Chosen delay: {chosen_ms} ms**" in report
+    assert any(row.startswith(f"| {chosen_ms} |") and "**chosen**" in row for row in report.splitlines())
+    assert (out / "delay.png").stat().st_size > 10_000
+
+
+def test_identify_auto_picks_no_delay_on_an_ideal_excite_log(tmp_path):
+    log_file = tmp_path / "ideal.csv"
+    assert main(["excite", "--out", str(log_file), "--duration", "12", "--seed", "3"]) == 0
+    result = identify(read_log(log_file), position_delay_s="auto", max_position_delay_s=0.01)
+    assert result.position_delay_estimated and result.delay_scan.ee_choice_s <= 0.001
+    assert result.position_delay_s <= 0.001  # one log sample; measured 0
+
+
 # -- bad flags ------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("argv", "expected"),
@@ -150,6 +187,12 @@ def test_identify_an_excite_rig_log_without_the_delay_is_far_off(rig_cases):
         (["excite", "--rig", "--position-delay", "-1"], "--position-delay: must be in [0, 0.01] s"),
         (["identify", "LOG", "--position-delay", "-0.1"], "--position-delay: must be in [0, 1] s, got -0.1"),
         (["identify", "LOG", "--position-delay", "inf"], "--position-delay"),
+        (["identify", "LOG", "--position-delay", "automatic"], "--position-delay: must be a delay in [0, 1] s or"),
+        (["identify", "LOG", "--position-delay", "auto", "--max-position-delay", "0"], "--max-position-delay: must"),
+        (["identify", "LOG", "--position-delay", "auto", "--max-position-delay", "2"], "--max-position-delay: must"),
+        (["identify", "LOG", "--position-delay", "auto", "--max-position-delay", "nan"], "--max-position-delay"),
+        (["identify", "LOG", "--position-delay", "0.01", "--max-position-delay", "0.02"], "--max-position-delay: only"),
+        (["identify", "LOG", "--max-position-delay", "0.02"], "--max-position-delay: only with --position-delay auto"),
     ],
 )
 def test_rig_flags_are_validated(argv, expected, tmp_path, capsys):
