@@ -393,7 +393,18 @@ API_ROWS: dict[str, tuple[str, list]] = {
         "position_delay_s",
         [(lambda: _excite(position_delay_s=0.0015), "0.0015"), (lambda: _excite(position_delay_s=0.011), "0.011")],
     ),
-    "identify-position-delay": ("position_delay_s", [(lambda: _identify(position_delay_s=1.5), "1.5")]),
+    "identify-position-delay": (
+        "position_delay_s",
+        [(lambda: _identify(position_delay_s=1.5), "1.5"), (lambda: _identify(position_delay_s="later"), "'later'")],
+    ),
+    "identify-max-position-delay": (
+        "max_position_delay_s",
+        [
+            (lambda: _identify(position_delay_s="auto", max_position_delay_s=1.5), "1.5"),
+            (lambda: _identify(position_delay_s="auto", max_position_delay_s=0.0005), "0.0005"),
+            (lambda: _identify(position_delay_s=0.01, max_position_delay_s=0.02), "0.02"),
+        ],
+    ),
     "playback": ("pressures_pa", [(lambda: _playback([2e5, 2e5, math.nan]), "nan")]),
     "sweep-seed": (
         "seed",
@@ -583,6 +594,11 @@ _NONFINITE_TARGETS: list[tuple[str, str, object]] = [
     ("run_excitation.valve_time_constant_s", "valve_time_constant_s", lambda v: _excite(valve_time_constant_s=v)),
     ("run_excitation.position_delay_s", "position_delay_s", lambda v: _excite(position_delay_s=v)),
     ("identify.position_delay_s", "position_delay_s", lambda v: _identify(position_delay_s=v)),
+    (
+        "identify.max_position_delay_s",
+        "max_position_delay_s",
+        lambda v: _identify(position_delay_s="auto", max_position_delay_s=v),
+    ),
     *(
         (
             f"{kind}.compute.{name}",
@@ -725,6 +741,15 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["excite", "--out", "a.csv", "--position-delay", "0.0025"],
             ["identify", "x.csv", "--out", "fit", "--position-delay", "-0.1"],
             ["identify", "x.csv", "--out", "fit", "--position-delay", "nan"],
+            ["identify", "x.csv", "--out", "fit", "--position-delay", "soon"],
+        ],
+    ),
+    "cli-max-position-delay": (
+        "--max-position-delay",
+        [
+            ["identify", "x.csv", "--out", "fit", "--position-delay", "auto", "--max-position-delay", "0"],
+            ["identify", "x.csv", "--out", "fit", "--position-delay", "auto", "--max-position-delay", "-inf"],
+            ["identify", "x.csv", "--out", "fit", "--position-delay", "0.01", "--max-position-delay", "0.02"],
         ],
     ),
     "cli-excite": (
