@@ -57,7 +57,8 @@ class DelayScan:
         training part [N].
     delays_s, train_rms_mm, validation_rms_mm : tuple of float
         The delays fitted by output error [s] (ascending), the training residual RMS there
-        [mm] (the criterion) and the held-out RMS [mm] (reported only, not used).
+        [mm] (the criterion) and the held-out RMS [mm] (reported only, not used); ``inf``
+        where the fit failed (an invalid muscle at a wrong delay).
     chosen_s : float
         The chosen delay [s].
     ee_choice_s : float
@@ -81,17 +82,21 @@ class DelayScan:
     runtime_s: float
 
     def to_dict(self) -> dict:
-        """The scan as plain JSON values."""
+        """The scan as plain JSON values (a failed fit's RMS is None)."""
+
+        def finite(values):
+            return [v if math.isfinite(v) else None for v in values]
+
         return {
             "step_s": self.step_s,
             "max_delay_s": self.max_delay_s,
             "criterion": "training output-error RMS",
             "delays_s": list(self.delays_s),
-            "train_rms_mm": list(self.train_rms_mm),
-            "validation_rms_mm": list(self.validation_rms_mm),
+            "train_rms_mm": finite(self.train_rms_mm),
+            "validation_rms_mm": finite(self.validation_rms_mm),
             "ee_choice_s": self.ee_choice_s,
             "ee_delays_s": list(self.ee_delays_s),
-            "ee_rms_n": list(self.ee_rms_n),
+            "ee_rms_n": finite(self.ee_rms_n),
             "at_bound": self.at_bound,
             "runtime_s": self.runtime_s,
         }
@@ -158,29 +163,33 @@ def search_delay(log: RigLog, max_delay_s: float, fit_at, *, mass_kg, gravity_m_
         log, grid, mass_kg=mass_kg, gravity_m_per_s2=gravity_m_per_s2, train_fraction=train_fraction
     )
     k_ee = int(np.argmin(ee))
-    fits: dict[int, object] = {}
+    fits: dict[int, object] = {k_ee: fit_at(float(grid[k_ee]))}  # an unfit log raises here
 
-    def fit(k: int):
+    def rms(k: int) -> float:
         if k not in fits:
-            fits[k] = fit_at(float(grid[k]))
-        return fits[k]
+            try:
+                fits[k] = fit_at(float(grid[k]))
+            except ValueError:  # the fit at a wrong delay gave an invalid muscle
+                fits[k] = None
+        return math.inf if fits[k] is None else fits[k].train_rms_mm
 
     k = k_ee
     while True:
         candidates = [j for j in (k - 1, k, k + 1) if 0 <= j < grid.size]
-        best = min(candidates, key=lambda j: (fit(j).train_rms_mm, j))
+        best = min(candidates, key=lambda j: (rms(j), j))
         if best == k:
             break
         k = best
     ks = sorted(fits)
+    inf = math.inf
     scan = DelayScan(
         step_s=float(grid[1]),
         max_delay_s=float(max_delay_s),
         ee_delays_s=tuple(float(d) for d in grid),
         ee_rms_n=tuple(float(v) for v in ee),
         delays_s=tuple(float(grid[j]) for j in ks),
-        train_rms_mm=tuple(fits[j].train_rms_mm for j in ks),
-        validation_rms_mm=tuple(fits[j].validation_rms_mm for j in ks),
+        train_rms_mm=tuple(inf if fits[j] is None else fits[j].train_rms_mm for j in ks),
+        validation_rms_mm=tuple(inf if fits[j] is None else fits[j].validation_rms_mm for j in ks),
         chosen_s=float(grid[k]),
         ee_choice_s=float(grid[k_ee]),
         at_bound=k == grid.size - 1,

@@ -11,6 +11,7 @@ and ``position_delay_scan``, and ``DIR/delay.png`` is :func:`pm_mujoco.plotting.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from .identify import PARAMETER_NAMES, PARAMETER_UNITS, IdentifyResult
@@ -55,6 +56,10 @@ def _delay_text(delay_s: float, estimated: bool = False) -> str:
 _ALL_ROWS = 31  # a scan of at most this many delays is listed in full
 
 
+def _rms_text(value: float) -> str:
+    return f"{value:.4g}" if math.isfinite(value) else "fit failed"
+
+
 def _scan_lines(result: IdentifyResult) -> list[str]:
     scan = result.delay_scan
     if scan is None:
@@ -70,8 +75,9 @@ def _scan_lines(result: IdentifyResult) -> list[str]:
         f"1. Equation-error pre-scan over every delay of the grid (residual RMS of step 1 on the training part): "
         f"lowest at {scan.ee_choice_s * ms:.4g} ms.",
         "2. Output-error fits from there, moving to the better neighbour until a delay beats both of its "
-        "neighbours. The criterion is the **training** part's residual RMS; the held-out part is not used for "
-        "the choice (its RMS is shown for information), so the validation above stays honest.",
+        "neighbours (its one neighbour at a bound). The criterion is the **training** part's residual RMS; "
+        "the held-out part is not used for the choice (its RMS is shown for information), so the validation "
+        "above stays honest.",
         "",
     ]
     if scan.at_bound:
@@ -91,7 +97,7 @@ def _scan_lines(result: IdentifyResult) -> list[str]:
     for i, (d, ee) in enumerate(zip(scan.ee_delays_s, scan.ee_rms_n, strict=True)):
         if not (show or d in fitted or abs(i - i_ee) <= 3):
             continue
-        tr, va = (f"{v:.4g}" for v in fitted[d]) if d in fitted else ("", "")
+        tr, va = (_rms_text(v) for v in fitted[d]) if d in fitted else ("", "")
         mark = "**chosen**" if d == scan.chosen_s else ("pre-scan minimum" if i == i_ee else "")
         lines.append(f"| {d * ms:.4g} | {ee:.4g} | {tr} | {va} | {mark} |")
     if not show:

@@ -675,13 +675,18 @@ def plot_delay_scan(scan, path: str | Path) -> Path:
     :func:`save_figure`.
     """
     d_ms = 1e3 * np.asarray(scan.delays_s)
+
+    def finite(values):  # a failed fit (inf) is left out
+        v = np.asarray(values, dtype=float)
+        return np.where(np.isfinite(v), v, np.nan)
+
     with style():
         fig, axes = new_figure(height_in=4.0, title="Position delay: residual RMS vs. delay")
         ax = axes[0, 0]
         ax_ee = ax.twinx()
         ax_ee.plot(
             1e3 * np.asarray(scan.ee_delays_s),
-            scan.ee_rms_n,
+            finite(scan.ee_rms_n),
             color="0.6",
             linewidth=0.9,
             marker=".",
@@ -690,8 +695,10 @@ def plot_delay_scan(scan, path: str | Path) -> Path:
         ax_ee.set_ylabel("equation-error residual RMS [N]")
         ax_ee.tick_params(labelsize=STYLE["xtick.labelsize"])
         ax_ee.grid(False)
-        ax.plot(d_ms, scan.train_rms_mm, color=PALETTE[0], marker="o", label="training RMS (criterion)")
-        ax.plot(d_ms, scan.validation_rms_mm, color=PALETTE[1], marker="s", linestyle="--", label="held-out RMS")
+        ax.plot(d_ms, finite(scan.train_rms_mm), color=PALETTE[0], marker="o", label="training RMS (criterion)")
+        ax.plot(
+            d_ms, finite(scan.validation_rms_mm), color=PALETTE[1], marker="s", linestyle="--", label="held-out RMS"
+        )
         i = scan.delays_s.index(scan.chosen_s)
         ax.plot(
             [d_ms[i]],

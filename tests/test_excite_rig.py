@@ -32,6 +32,7 @@ from pm_mujoco.cli import main
 from pm_mujoco.excite import RIG_POSITION_DELAY_S, excitation_path, excitation_pressures, run_excitation
 from pm_mujoco.force_law import muscle_gain_bias
 from pm_mujoco.identify import advance_position, identify
+from pm_mujoco.identify_report import write_identification
 from pm_mujoco.muscle_files import save_muscle
 from pm_mujoco.params import PlantConfig, muscle_set
 from pm_mujoco.rig import RIG
@@ -164,6 +165,16 @@ def test_identify_auto_finds_the_rig_delay_and_fits_within_the_limits(rig_cases,
     assert f"**Chosen delay: {chosen_ms} ms**" in report
     assert any(row.startswith(f"| {chosen_ms} |") and "**chosen**" in row for row in report.splitlines())
     assert (out / "delay.png").stat().st_size > 10_000
+
+
+def test_identify_auto_with_a_bound_below_the_delay_stops_at_the_bound_and_says_so(rig_cases, tmp_path):
+    _, log_file = rig_cases[0]
+    result = identify(read_log(log_file), pressure="linear", position_delay_s="auto", max_position_delay_s=0.004)
+    scan = result.delay_scan
+    assert result.position_delay_s == 0.004 and scan.at_bound  # the true 10 ms is outside [0, 4] ms
+    assert scan.train_rms_mm[-1] < scan.train_rms_mm[-2]  # still falling at the bound
+    write_identification(result, tmp_path)
+    assert "the chosen delay is the search bound 4 ms" in (tmp_path / "report.md").read_text()
 
 
 def test_identify_auto_picks_no_delay_on_an_ideal_excite_log(tmp_path):
