@@ -697,7 +697,12 @@ def plot_delay_scan(scan, path: str | Path) -> Path:
         ax_ee.grid(False)
         ax.plot(d_ms, finite(scan.train_rms_mm), color=PALETTE[0], marker="o", label="training RMS (criterion)")
         ax.plot(
-            d_ms, finite(scan.validation_rms_mm), color=PALETTE[1], marker="s", linestyle="--", label="held-out RMS"
+            d_ms,
+            finite(scan.validation_rms_mm),
+            color=PALETTE[1],
+            marker="s",
+            linestyle="--",
+            label="held-out RMS (not used)",
         )
         i = scan.delays_s.index(scan.chosen_s)
         ax.plot(
