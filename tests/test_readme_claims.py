@@ -145,6 +145,9 @@ CLAIMS: dict[str, str] = {
         "test_excite_rig.py::test_identify_excite_rig_logs_with_the_known_delay_meet_the_tolerances"
     ),
     "more than 10 % off": "test_excite_rig.py::test_identify_an_excite_rig_log_without_the_delay_is_far_off",
+    "it finds the 10 ms within one log sample": (
+        "test_excite_rig.py::test_identify_auto_finds_the_rig_delay_and_fits_within_the_limits"
+    ),
     "radius 1.116, and in one measured run": (
         "test_tune_rig.py::test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset"
     ),
