@@ -9,6 +9,7 @@ independently, that its files are tied to the profile, and the refusals.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -33,7 +34,7 @@ def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsy
     # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit
     assert code == 1 and "no candidate passed the verification under radius limits (1.0, 0.98, 0.96)" in err, err
     config = read_manifest(out)["config"]["tune"]
-    assert config["rig"] is True and config["rig_profile"]["delay_samples"] == RIG.delay_samples
+    assert config["rig_profile"] == dataclasses.asdict(RIG)
     assert config["radius_limits"] == list(RIG_RADIUS_LIMITS) and config["fixed"] == {"start_blend_s": 0.5}
     (chunk,) = sorted((out / "chunks").glob("*.npz"))
     stored = float(np.load(chunk)["radius"])
@@ -128,3 +129,16 @@ def test_a_bad_rig_section_exits_2_naming_the_key(tmp_path, capsys, rig, message
     path.write_text(json.dumps(doc))
     code, err = _rollout(capsys, "--rig", "--gains", str(path))
     assert code == 2 and message in err, err
+
+
+def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
+    out = tmp_path / "tune"
+    argv = ["tune", "--controller", "pid", "--delay", "2", "--valve-lag", "0.02", "--max-evaluations", "1"]
+    assert main([*argv, "--workers", "1", "--no-progress", "--out", str(out)]) == 1  # no candidate, as on RIG
+    profile = read_manifest(out)["config"]["tune"]["rig_profile"]
+    # a knob alone on the ideal base: position only, with that delay and lag (as rollout's flags)
+    assert profile["delay_samples"] == 2 and profile["valve_time_constant_s"] == 0.02 and profile["position_only"]
+    capsys.readouterr()
+    assert main(["tune", "--out", str(out), "--resume", "--delay", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "rig_profile.delay_samples` (2 there, 1 now)" in err, err

@@ -40,6 +40,7 @@ from pathlib import Path
 
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
 from ..params import MuscleParams
+from ..rig import add_rig_arguments, rig_from_args
 from . import prepare_out, resume_mismatch
 
 __all__ = ["add_parser", "model_from_arg", "run"]
@@ -50,7 +51,7 @@ _SETTINGS = (
     ("model", "--model", "model", "C"),
     ("rate", "--rate", "control_rate_hz", 100.0),
     ("max_evaluations", "--max-evaluations", "max_evaluations", None),
-    ("rig", "--rig", "rig", False),
+    ("rig_profile", "--rig", "rig_profile", None),
 )
 
 
@@ -106,15 +107,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="N",
         help="Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is quicker)",
     )
-    p.add_argument(
-        "--rig",
-        action="store_true",
-        default=None,
-        help=(
-            "tune the controller's rig variant (behind the rig estimator) with every step on the rig profile "
-            "(delay, valve lag, encoder, noise; ndobc or pid), from its rig preset, radius limits 1.00, 0.98, 0.96"
-        ),
-    )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
     p.add_argument(
         "--resume",
@@ -138,12 +130,28 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     progress = p.add_mutually_exclusive_group()
     progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress counter")
     progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress counter")
+    add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
 
 
+_RIG_DESTS = ("rig", "noise", "encoder", "delay", "valve_lag", "sensor_seed")
+
+
+def _rig_profile_arg(args: argparse.Namespace):
+    """The rig flags as the ``rig_profile`` setting: ``None`` if none is given (the setting is
+    then the default or the checkpoint's), else the profile's fields (``{}`` for the ideal loop)."""
+    import dataclasses
+
+    if not any(getattr(args, dest, None) not in (None, False) for dest in _RIG_DESTS):
+        return None
+    rig = rig_from_args(args)
+    return {} if rig.is_ideal else dataclasses.asdict(rig)
+
+
 def _settings(args: argparse.Namespace) -> dict:
     """The tuning's settings from the flags; with ``--resume`` those left out come from ``--out``."""
+    args.rig_profile = _rig_profile_arg(args)
     given = {key: getattr(args, dest) for dest, _, key, _ in _SETTINGS if getattr(args, dest) is not None}
     if not args.resume:
         if "controller" not in given:
@@ -174,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco tune``; returns the exit code."""
     from ..gains_file import write_gains
     from ..params import PlantConfig, check_range
-    from ..rig import RIG
+    from ..rig import Rig
     from ..rollout import control_substeps
     from ..tuning_job import TUNING_SETUPS, gains_json, report_markdown, run_tuning, setup_for, verification_figure
 
@@ -182,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
     kind = settings["controller"]
     if kind not in TUNING_SETUPS:
         raise ValueError(f"--controller: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
-    rig = RIG if settings["rig"] else None
+    rig = Rig(**settings["rig_profile"]) if settings["rig_profile"] else None
     try:
         setup = setup_for(kind, rig)
     except ValueError as exc:
