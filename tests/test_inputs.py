@@ -636,6 +636,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["rollout", "--rig", "--valve-lag", "0.5"],
             ["sweep", "--noise", "-1e-6", "--monte-carlo", "0"],
             ["compare", "--encoder", "0.002", "--duration", "0.5"],
+            ["tune", "--controller", "ndobc", "--delay", "11", "--out", "t"],
         ],
     ),
     "cli-margins": ("--controller/--preset", [["margins", "--controller", "pid-plain", "--preset", "rig"]]),
