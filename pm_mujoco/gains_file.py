@@ -133,6 +133,7 @@ def gains_document(
     """
     if controller not in GAIN_UNITS:
         raise ValueError(f"Parameter `controller`: must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
+    rig = None if rig is None or rig.is_ideal else rig  # the ideal loop: no `rig` section
     units = gain_units(controller, rig is not None)
     return {
         "format": GAINS_FORMAT,
@@ -275,9 +276,12 @@ def _rig_of(head: str, value):
     if unknown:
         raise ValueError(f"{head}: unknown field {unknown[0]!r}; expected {', '.join(sorted(fields))}")
     try:
-        return Rig(**value)
+        rig = Rig(**value)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{head}: {exc}") from None
+    if rig.is_ideal:
+        raise ValueError(f"{head}: describes the ideal loop; a file for the ideal loop has no `rig` key")
+    return rig
 
 
 def gains_for_kind(files, kind: str, flag: str = "--gains") -> dict[str, float] | None:

@@ -668,7 +668,7 @@ def plot_identification(result, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-#: Smallest RMS drawn by :func:`plot_tuning_verification` [mm]; smaller values (a mass held
+#: Smallest RMS drawn by :func:`tuning_verification_figure` [mm]; smaller values (a mass held
 #: still to rounding) are drawn at it.
 VERIFICATION_FLOOR_MM = 1e-12
 

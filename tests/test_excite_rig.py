@@ -196,6 +196,7 @@ def test_identify_auto_picks_no_delay_on_an_ideal_excite_log(tmp_path):
         (["excite", "--position-delay", "0.0015"], "--position-delay: must be a whole number of log periods"),
         (["excite", "--position-delay", "0.02"], "--position-delay: must be in [0, 0.01] s, got 0.02"),
         (["excite", "--rig", "--position-delay", "-1"], "--position-delay: must be in [0, 0.01] s"),
+        (["excite", "--rig", "--rate", "125"], "--rig (its 10 ms position delay): must be a whole number of log"),
         (["identify", "LOG", "--position-delay", "-0.1"], "--position-delay: must be in [0, 1] s, got -0.1"),
         (["identify", "LOG", "--position-delay", "inf"], "--position-delay"),
         (["identify", "LOG", "--position-delay", "automatic"], "--position-delay: must be a delay in [0, 1] s or"),

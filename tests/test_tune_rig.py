@@ -141,4 +141,49 @@ def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
     capsys.readouterr()
     assert main(["tune", "--out", str(out), "--resume", "--delay", "1"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "rig_profile.delay_samples` (2 there, 1 now)" in err, err
+    assert err.count("\n") == 1 and err.count("delay_samples=2") == 1 and "the flags give the rig profile" in err, err
+    assert "delay_samples=1" in err and "--rig: the tuning in" in err, err
+
+
+def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tmp_path, capsys):
+    """``--delay 0`` is a position-only rig on tune as on rollout (0 is a value, not "not given")."""
+    from pm_mujoco.cli import build_parser
+    from pm_mujoco.commands.tune import _rig_profile_arg
+    from pm_mujoco.rig import rig_from_args
+
+    parser = build_parser()
+    args = parser.parse_args(["tune", "--controller", "ndobc", "--delay", "0", "--out", "t"])
+    assert _rig_profile_arg(args) == dataclasses.asdict(rig_from_args(args)) and rig_from_args(args).position_only
+    capsys.readouterr()
+    assert main(["tune", "--controller", "pid-plain", "--delay", "0", "--out", str(tmp_path / "p")]) == 2
+    assert "--rig: pid-plain has no rig variant" in capsys.readouterr().err
+    # a resume of an ideal-loop tuning with rig flags is refused, naming --rig and both loops
+    out = tmp_path / "ideal"
+    assert main(["tune", "--controller", "pid", "--max-evaluations", "1", "--no-progress", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["tune", "--out", str(out), "--resume", "--rig"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--rig: the tuning in" in err and "was run on the ideal loop" in err, err
+
+
+def test_a_gains_file_and_a_preset_of_the_other_variant_are_refused_naming_the_preset(tmp_path, capsys):
+    path = _rig_gains_file(tmp_path / "rig.json")
+    code, err = _rollout(capsys, "--rig", "--preset", "100hz", "--gains", str(path))
+    assert code == 2 and "--preset 100hz: the gains file" in err and "rig variant" in err, err
+    with pytest.raises(ValueError, match="describes the ideal loop"):
+        bad = tmp_path / "ideal_rig.json"
+        doc = json.loads(path.read_text())
+        doc["rig"] = {}
+        bad.write_text(json.dumps(doc))
+        load_gains(bad)
+    from pm_mujoco.rig import IDEAL
+
+    doc = gains_document(
+        "pid",
+        {"kp": 1.0, "ki": 1.0, "kd": 1.0},
+        control_rate_hz=100.0,
+        model_name="C",
+        model=muscle_set("C"),
+        rig=IDEAL,
+    )
+    assert "rig" not in doc and set(doc["gains"]) == {"kp", "ki", "kd"}  # the ideal loop has no rig section

@@ -148,6 +148,8 @@ def run(args: argparse.Namespace) -> int:
             lambda m: (_FLAGS[m.group(1)] + (m.group(2) or "")) if m.group(1) in _FLAGS else m.group(0),
             str(exc),
         )
+        if args.position_delay is None and message.startswith("--position-delay"):  # the delay came from --rig
+            message = "--rig (its 10 ms position delay)" + message.removeprefix("--position-delay")
         raise ValueError(message) from None
     try:
         path = write_log(args.out, ex.log)

@@ -143,7 +143,8 @@ def _rig_profile_arg(args: argparse.Namespace):
     then the default or the checkpoint's), else the profile's fields (``{}`` for the ideal loop)."""
     import dataclasses
 
-    if not any(getattr(args, dest, None) not in (None, False) for dest in _RIG_DESTS):
+    knobs = (getattr(args, dest, None) is not None for dest in _RIG_DESTS[1:])  # 0 is a given value
+    if not getattr(args, "rig", False) and not any(knobs):
         return None
     rig = rig_from_args(args)
     return {} if rig.is_ideal else dataclasses.asdict(rig)
@@ -162,9 +163,28 @@ def _settings(args: argparse.Namespace) -> dict:
     except CheckpointError as exc:
         raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
     stored = manifest.get("config", {}).get("tune") if manifest.get("kind") == "tune" else None
-    if not isinstance(stored, dict) or any(key not in stored for _, _, key, _ in _SETTINGS):
+    if not isinstance(stored, dict):
         raise ValueError(f"--resume: {str(args.out)!r} holds no tuning checkpoint (kind {manifest.get('kind')!r})")
+    missing = [key for _, _, key, _ in _SETTINGS if key not in stored]
+    if missing:
+        raise ValueError(
+            f"--resume: the tuning in {str(args.out)!r} was written by an older pm-mujoco (no `{missing[0]}` in "
+            "its settings); drop --resume to start over, or choose another --out"
+        )
+    if "rig_profile" in given and given["rig_profile"] != stored["rig_profile"]:
+        there, now = (_profile_text(p) for p in (stored["rig_profile"], given["rig_profile"]))
+        raise ValueError(
+            f"--rig: the tuning in {str(args.out)!r} was run on {there}, the flags give {now}; leave the rig "
+            "flags out to resume it, or drop --resume to start over"
+        )
     return {key: stored[key] for _, _, key, _ in _SETTINGS} | given
+
+
+def _profile_text(profile: dict) -> str:
+    """A ``rig_profile`` setting in words (``{}``: the ideal loop)."""
+    if not profile:
+        return "the ideal loop"
+    return "the rig profile " + ", ".join(f"{k}={v}" for k, v in sorted(profile.items()))
 
 
 def _report_interrupt(exc: Interrupted, out: Path) -> int:
