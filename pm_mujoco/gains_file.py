@@ -144,7 +144,7 @@ def gains_document(
         "control_rate_hz": float(control_rate_hz),
         "model": {"name": model_name, "muscle": dataclasses.asdict(model)},
         **(extra or {}),
-        **({"rig": dataclasses.asdict(rig)} if rig is not None else {}),
+        **({"rig": rig.as_dict()} if rig is not None else {}),
     }
 
 
@@ -307,12 +307,14 @@ def check_gains_match(
     flag: str = "--gains",
     rate_flag: str = "--rate",
     rig=None,
+    preset: str | None = None,
 ) -> None:
     """Refuse a gains file made for another controller, control rate, model or rig profile.
 
     ``rig`` is the run's profile (``None`` or an ideal one: the ideal loop); a file tuned on
     a rig serves only a run on that profile (the sensor's seed aside), an ideal-loop file
-    only an ideal run.
+    only an ideal run. With ``preset`` (the run's ``--preset``), a rig file needs ``"rig"``
+    and an ideal-loop file another preset: the file's variant is the controller built.
 
     Raises
     ------
@@ -338,6 +340,11 @@ def check_gains_match(
         tuned = "the ideal loop" if file_rig is None else f"the rig profile {file_rig}"
         here = "the ideal loop" if run_rig is None else f"the rig profile {run_rig}"
         raise ValueError(f"{head}: the gains were tuned on {tuned}, the run is on {here}")
+    if preset is not None and (gains_file.rig is not None) != (preset == "rig"):
+        variant = "rig variant (--preset rig)" if gains_file.rig is not None else "ideal-loop controller"
+        raise ValueError(
+            f"--preset {preset}: the gains file {str(gains_file.path)!r} is for the {variant}; leave --preset out"
+        )
 
 
 def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[GainsFile, ...]:

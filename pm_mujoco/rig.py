@@ -44,6 +44,7 @@ __all__ = [
     "add_rig_arguments",
     "check_rig",
     "equilibrium_position_m",
+    "rig_flags_given",
     "rig_from_args",
     "task_rig",
 ]
@@ -246,6 +247,11 @@ def add_rig_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--delay", type=int, metavar="N", help="position delay [control samples] (rig 1)")
     group.add_argument("--valve-lag", type=float, metavar="S", help="chamber-pressure time constant [s] (rig 0.010)")
     group.add_argument("--sensor-seed", type=int, metavar="N", help="seed of the position noise (default 0)")
+
+
+def rig_flags_given(args: argparse.Namespace) -> bool:
+    """True if any flag of :func:`add_rig_arguments` was given (a knob set to 0 counts)."""
+    return bool(getattr(args, "rig", False)) or any(getattr(args, dest, None) is not None for dest in _FLAGS)
 
 
 def rig_from_args(args: argparse.Namespace) -> Rig:

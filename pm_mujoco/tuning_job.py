@@ -243,7 +243,7 @@ def tuning_config(
             "start": setup.start_for(model),
             "fixed": dict(setup.fixed),
             "radius_limits": list(setup.radius_limits),
-            "rig_profile": {} if rig is None else dataclasses.asdict(rig),
+            "rig_profile": {} if rig is None else rig.as_dict(),
             "operating_points_m": list(OPERATING_POINTS_M),
             "cost_scales": list(COST_SCALES),
             "corner_spread_limit": CORNER_SPREAD_LIMIT,

@@ -269,12 +269,7 @@ def run(args: argparse.Namespace) -> int:
     file_gains, name = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
-        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig)
-        if (gains_file.rig is not None) != (preset == "rig"):
-            variant = "rig variant (--preset rig)" if gains_file.rig is not None else "ideal-loop controller"
-            raise ValueError(
-                f"--preset {preset}: the gains file {str(args.gains)!r} is for the {variant}; leave --preset out"
-            )
+        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig, preset=preset)
         file_gains = gains_file.gains
         name = f"{traj_label(args.controller)} ({args.gains.name})"
     gains = {**_gains(args.controller, preset, args.gain), **file_gains, **dict(args.gain)}

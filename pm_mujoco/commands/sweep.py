@@ -223,14 +223,13 @@ def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | No
             raise ValueError(f"--gains {str(f.path)!r}: holds {f.controller} gains, and no such controller is swept")
         for kind in served:
             check_gains_match(
-                f, kind=kind, control_rate_hz=settings["control_rate_hz"], model=args.model.muscle, rig=rig
+                f,
+                kind=kind,
+                control_rate_hz=settings["control_rate_hz"],
+                model=args.model.muscle,
+                rig=rig,
+                preset=settings.get("preset"),
             )
-            if (f.rig is not None) != (settings.get("preset") == "rig"):
-                variant = "rig variant (--preset rig)" if f.rig is not None else "ideal-loop controller"
-                raise ValueError(
-                    f"--preset {settings.get('preset')}: the gains file {str(f.path)!r} is for the {variant}; "
-                    "leave --preset out"
-                )
             gains[kind] = gains_for_kind(files, kind)
     return gains
 

@@ -40,7 +40,7 @@ from pathlib import Path
 
 from ..checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
 from ..params import MuscleParams
-from ..rig import add_rig_arguments, rig_from_args
+from ..rig import add_rig_arguments, rig_flags_given, rig_from_args
 from . import prepare_out, resume_mismatch
 
 __all__ = ["add_parser", "model_from_arg", "run"]
@@ -135,19 +135,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-_RIG_DESTS = ("rig", "noise", "encoder", "delay", "valve_lag", "sensor_seed")
-
-
 def _rig_profile_arg(args: argparse.Namespace):
     """The rig flags as the ``rig_profile`` setting: ``None`` if none is given (the setting is
     then the default or the checkpoint's), else the profile's fields (``{}`` for the ideal loop)."""
-    import dataclasses
-
-    knobs = (getattr(args, dest, None) is not None for dest in _RIG_DESTS[1:])  # 0 is a given value
-    if not getattr(args, "rig", False) and not any(knobs):
+    if not rig_flags_given(args):
         return None
     rig = rig_from_args(args)
-    return {} if rig.is_ideal else dataclasses.asdict(rig)
+    return {} if rig.is_ideal else rig.as_dict()
 
 
 def _settings(args: argparse.Namespace) -> dict:
