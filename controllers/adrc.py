@@ -40,14 +40,14 @@ import math
 import threading
 from typing import NamedTuple
 
-from pm_mujoco.params import MuscleParams, check_finite, check_range, muscle_set
+from pm_mujoco.core.params import MuscleParams, check_finite, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 
 __all__ = ["ADRC", "ADRC_GAINS", "ADRCParams", "ADRCState", "adrc_law", "pyadrc_available"]
 
 #: Bandwidths and input gain tuned for 100 Hz by ``scripts/tune_adrc.py`` (the procedure of
-#: :mod:`pm_mujoco.tuning`): w_cl [rad/s], k_eso [1], b0 [(m/s^2)/Pa].
+#: :mod:`pm_mujoco.design.tuning`): w_cl [rad/s], k_eso [1], b0 [(m/s^2)/Pa].
 ADRC_GAINS: dict[str, float] = {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3}
 
 
@@ -120,7 +120,7 @@ def adrc_law(g: ADRCParams, s: ADRCState, x, xd, xr, xrd, xrdd, p_applied):
     """pyadrc's second-order discrete ADRC for one sample; one lane (floats) or N (arrays).
 
     Uses only ``x`` and ``xr`` (``xd``, ``xrd``, ``xrdd`` are ignored: position only). On
-    arrays (the state's fields are arrays in :class:`controllers.lanes.ControllerLanes`) the
+    arrays (the state's fields are arrays in :class:`controllers.vectorized.ControllerLanes`) the
     scalar step runs lane by lane.
 
     Returns

@@ -25,8 +25,8 @@ A controller's law is a plain function (its class attribute :attr:`Controller.la
 the named tuple of the controller's memory, ``p_applied`` the pressure applied during the
 previous sample [Pa] (NaN before the first), ``pressure`` the *unclamped* command [Pa] and
 ``events`` a tuple of bools, one per name of :attr:`Controller.EVENTS`. The function uses
-only arithmetic and :func:`pm_mujoco.lanes.where`, so it runs unchanged on Python floats
-(this class, one lane) and on numpy arrays (:class:`controllers.lanes.ControllerLanes`,
+only arithmetic and :func:`pm_mujoco.core.arrays.where`, so it runs unchanged on Python floats
+(this class, one lane) and on numpy arrays (:class:`controllers.vectorized.ControllerLanes`,
 ``N`` lanes, bit-identical lane by lane). The command is then clamped by
 :func:`clamp_command`, also shared by both.
 """
@@ -36,8 +36,8 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar, NamedTuple
 
-from pm_mujoco.lanes import where
-from pm_mujoco.params import check_finite, check_range
+from pm_mujoco.core.arrays import where
+from pm_mujoco.core.params import check_finite, check_range
 
 __all__ = [
     "DEFAULT_PRESSURE_LIMITS_PA",
@@ -167,7 +167,7 @@ class Controller:
     def settle_memory(self, memory: dict) -> dict:
         """``memory`` (a :meth:`get_state` dict, floats or lane arrays) as it is long after the start.
 
-        The period map of :mod:`pm_mujoco.stability` linearises the loop in steady state; memory
+        The period map of :mod:`pm_mujoco.design.stability` linearises the loop in steady state; memory
         that only describes the start (a soft start's clock) is set to its final value here.
         The default returns ``memory`` unchanged.
         """
@@ -186,9 +186,9 @@ class Controller:
     def lanes(self, n: int):
         """``n`` independent lanes of this controller on numpy arrays (same law, same parameters).
 
-        See :class:`controllers.lanes.ControllerLanes`.
+        See :class:`controllers.vectorized.ControllerLanes`.
         """
-        from .lanes import ControllerLanes
+        from .vectorized import ControllerLanes
 
         return ControllerLanes(self, n)
 
@@ -228,7 +228,7 @@ class Controller:
 
         The law's state fields, then ``applied_pa`` and ``last_command_pa``. Together with
         the plant's state it fully determines the next sample; used by
-        :mod:`pm_mujoco.stability` to linearise the sampled-data loop.
+        :mod:`pm_mujoco.design.stability` to linearise the sampled-data loop.
         """
         return {
             **self._state._asdict(),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from pm_mujoco.params import MuscleParams, check_finite, muscle_set
+from pm_mujoco.core.params import MuscleParams, check_finite, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 

@@ -37,9 +37,9 @@ import math
 from functools import cache
 from typing import NamedTuple
 
-from pm_mujoco.force_law import inverse_model_pressure
-from pm_mujoco.lanes import clip, where
-from pm_mujoco.params import MuscleParams, check_range
+from pm_mujoco.core.arrays import clip, where
+from pm_mujoco.core.force_law import inverse_model_pressure
+from pm_mujoco.core.params import MuscleParams, check_range
 
 from .base import Controller
 from .estimator import EstimatorParams, estimator_params, estimator_state_type, estimator_step, initial_estimator_state
@@ -98,7 +98,7 @@ def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applie
     p_start = inverse_model_pressure(g.model, y, 0.0, 0.0)
     x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start)
     # the soft start's clock stops at Tb and its offset is dropped there: after the start the
-    # law has no memory of it (and the period map of pm_mujoco.stability a fixed point)
+    # law has no memory of it (and the period map of pm_mujoco.design.stability a fixed point)
     later = time_prev + g.dt_s
     t = where(started, where(later < g.blend_s, later, g.blend_s), 0.0)
     offset = where(started, where(time_prev >= g.blend_s, 0.0, offset_prev), x - xr)

@@ -38,9 +38,9 @@ import math
 from functools import cache
 from typing import NamedTuple
 
-from pm_mujoco.lanes import where
-from pm_mujoco.params import MuscleParams, check_range
-from pm_mujoco.sensing import MAX_DELAY_SAMPLES
+from pm_mujoco.core.arrays import where
+from pm_mujoco.core.params import MuscleParams, check_range
+from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES
 
 from .estimator_design import estimator_gain
 

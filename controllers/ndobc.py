@@ -43,8 +43,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from pm_mujoco.lanes import where
-from pm_mujoco.params import MuscleParams, check_range, muscle_set
+from pm_mujoco.core.arrays import where
+from pm_mujoco.core.params import MuscleParams, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 

@@ -27,7 +27,7 @@ more pressure. Per sample::
 
   - ``feedforward="model"``: the inverse model along the reference,
     ``P_ff = (M*xrdd + B0*xrd + K0*xr + M*g - F0)/(F1 - B1*xrd - K1*xr)``
-    (:func:`pm_mujoco.force_law.inverse_model_pressure` on the controller's model), the same
+    (:func:`pm_mujoco.core.force_law.inverse_model_pressure` on the controller's model), the same
     feedforward the NDOBC's eq. 24 contains. The PID is feedback around it.
   - ``feedforward="constant"`` (the plain PID): a constant bias, by default the pressure that
     holds the model's mass at ``x = 0`` without friction (``model.holding_pressure_pa(0.0)``,
@@ -40,9 +40,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from pm_mujoco.force_law import inverse_model_pressure
-from pm_mujoco.lanes import clip, where
-from pm_mujoco.params import MuscleParams, check_finite, check_range, muscle_set
+from pm_mujoco.core.arrays import clip, where
+from pm_mujoco.core.force_law import inverse_model_pressure
+from pm_mujoco.core.params import MuscleParams, check_finite, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 
@@ -54,7 +54,7 @@ FEEDFORWARD_MODES = ("model", "constant")
 
 #: How far the applied pressure must lie below (above) the command before the plant counts as
 #: holding it [Pa]: far above rounding (normalised actions) and the finite-difference steps of
-#: :mod:`pm_mujoco.stability` (about 0.3 Pa), far below a real supply limit (kPa).
+#: :mod:`pm_mujoco.design.stability` (about 0.3 Pa), far below a real supply limit (kPa).
 APPLIED_TOLERANCE_PA = 10.0
 
 

@@ -1,7 +1,7 @@
 """An open-loop controller that plays a prepared pressure signal, one value per sample.
 
-Used by :mod:`pm_mujoco.excite` to drive the simulated rig with an identification signal
-through the project's one closed loop (:func:`pm_mujoco.rollout.run_closed_loop`). Plain
+Used by :mod:`pm_mujoco.design.excite` to drive the simulated rig with an identification signal
+through the project's one closed loop (:func:`pm_mujoco.sim.rollout.run_closed_loop`). Plain
 floats, like every scalar controller: one lane only (the law indexes a tuple).
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from pm_mujoco.params import check_finite
+from pm_mujoco.core.params import check_finite
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 

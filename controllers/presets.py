@@ -4,10 +4,10 @@
     The seed's gains ``K = 700 N*s/m``, ``Kp = 500 N/m``. The seed gives no observer gains;
     we use ``c1 = 10 N/m``, ``c2 = 60 N*s/m`` (observer time constant ``M/c2`` = 13.8 ms). These
     gains are unstable under a 100 Hz zero-order hold (their continuous closed-loop poles are
-    -21 and -886 rad/s) and stable at 1 kHz: see :mod:`pm_mujoco.stability`.
+    -21 and -886 rad/s) and stable at 1 kHz: see :mod:`pm_mujoco.design.stability`.
 ``100hz``
     Gains designed for a 100 Hz zero-order hold by ``scripts/design_100hz_preset.py`` with the
-    procedure of :mod:`pm_mujoco.tuning` (stable on all 64 corners with a margin, then the
+    procedure of :mod:`pm_mujoco.design.tuning` (stable on all 64 corners with a margin, then the
     best worst-case sine RMS over C/C1/C2, then verified by rollouts with friction on all 64
     corners, sine and step, with the safety stop checked at every physics step). Found under
     the radius limit 0.80 (worst corner radius 0.7999). The gains before that safety stop
@@ -19,7 +19,7 @@
     ``pid`` puts them around the inverse-model feedforward NDOBC has (the fair comparison);
     ``pid-plain`` around a constant holding-pressure bias (the first version's PID).
 ``rig``
-    Gains for the rig profile (:data:`pm_mujoco.rig.RIG`): each controller behind the
+    Gains for the rig profile (:data:`pm_mujoco.core.rig_profile.RIG`): each controller behind the
     estimator of :mod:`controllers.estimator` (:class:`controllers.estimated.Estimated`), with
     the rig's delay and valve lag known to it. NDOBC evaluates eq. 24's ``H1`` on the
     reference and takes the estimator's disturbance estimate; the PIDs take the estimator's
@@ -36,7 +36,7 @@
 
 from __future__ import annotations
 
-from pm_mujoco.params import MuscleParams, check_finite, check_range
+from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
 from .constant import ConstantPressure
@@ -119,9 +119,9 @@ def make_controller(
         Overrides: NDOBC ``Kp``, ``K``, ``c1``, ``c2``; PID ``kp``, ``ki``, ``kd``; ADRC
         ``w_cl``, ``k_eso``, ``b0``; with the
         ``rig`` preset also the estimator's keys of :data:`RIG_PRESETS`.
-    rig : pm_mujoco.rig.Rig, optional
+    rig : pm_mujoco.core.rig_profile.Rig, optional
         The rig the ``rig`` preset is built for: its delay and valve lag are known to the
-        estimator. Default :data:`pm_mujoco.rig.RIG`. Ignored by the other presets.
+        estimator. Default :data:`pm_mujoco.core.rig_profile.RIG`. Ignored by the other presets.
     name : str, optional
         The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
 
@@ -171,11 +171,11 @@ def make_controller(
 
 def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated:
     """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
-    from pm_mujoco.rig import RIG, Rig
+    from pm_mujoco.core.rig_profile import RIG, Rig
 
     rig = RIG if rig is None else rig
     if not isinstance(rig, Rig):
-        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.rig.Rig or None, got {rig!r}")
+        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     family = "ndobc" if kind.startswith("ndobc") else "pid"
     values = _merge(RIG_PRESETS[family], gains, f"rig {family.upper()}")
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}

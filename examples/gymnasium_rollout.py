@@ -2,8 +2,8 @@
 
 The controller acts through the Gymnasium environment ``pm_mujoco/Sine-v0`` exactly as an agent
 would: it reads the observation dict, returns a normalised action in [-1, 1] and receives the
-reward. :class:`pm_mujoco.policy.ControllerPolicy` turns the controller into that policy (the
-closed loop's own sample, :func:`pm_mujoco.engine.control_sample`), so the return equals the
+reward. :class:`pm_mujoco.envs.policy.ControllerPolicy` turns the controller into that policy (the
+closed loop's own sample, :func:`pm_mujoco.sim.engine.control_sample`), so the return equals the
 one ``pm-mujoco compare`` reports for NDOBC on the sine, plant C (``tests/test_gymnasium_env.py``
 pins it).
 
@@ -22,7 +22,7 @@ import gymnasium
 
 import pm_mujoco  # noqa: F401  (registers the pm_mujoco/... ids)
 from controllers import CONTROLLER_KINDS, make_controller
-from pm_mujoco.policy import ControllerPolicy
+from pm_mujoco.envs.policy import ControllerPolicy
 
 
 def gymnasium_return(controller: str = "ndobc", env_id: str = "pm_mujoco/Sine-v0", seed: int = 0, **task_kwargs):

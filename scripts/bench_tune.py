@@ -5,18 +5,18 @@
 Per part (wall time, best of ``--repeat`` rounds; the rounds interleave the one-process and
 the pool measurements, so that a change of load hits both alike):
 
-* ``radius``: :func:`pm_mujoco.tuning.corner_radii` (192 linearisations) of 4 candidates in
+* ``radius``: :func:`pm_mujoco.design.tuning.corner_radii` (192 linearisations) of 4 candidates in
   a row around the controller's documented start, each borrowing the previous one's
   Jacobians, as the search does; the time per candidate.
-* ``cost``: :func:`pm_mujoco.tuning.scenario_cost` (3 rollouts of 10 s) of the start.
-* ``verify-start``: :func:`pm_mujoco.tuning.corner_rollouts` (128 rollouts of 10 s, stopping at
+* ``cost``: :func:`pm_mujoco.design.tuning.scenario_cost` (3 rollouts of 10 s) of the start.
+* ``verify-start``: :func:`pm_mujoco.design.tuning.corner_rollouts` (128 rollouts of 10 s, stopping at
   the first failure) of the documented start (the model-feedforward PID's start diverges early,
   the others run their 10 s).
 * ``verify-pass``: the same of the shipped gains (``NDOBC_PRESETS['100hz']``, ``PID_GAINS``:
   every rollout runs its 10 s).
 
 One process is ``workers=1`` (today's path: one batch on ``default_nthread()`` MuJoCo
-threads); the pool is :class:`pm_mujoco.lane_pool.LanePool` with ``--workers`` processes,
+threads); the pool is :class:`pm_mujoco.design.lane_pool.LanePool` with ``--workers`` processes,
 one thread each. Every pool result is checked equal to the one-process result, to the bit.
 The load average is printed (the machine may be shared); ratios > 1 mean the pool is faster.
 """
@@ -30,10 +30,10 @@ import time
 import numpy as np
 
 from controllers.presets import NDOBC_PRESETS, PID_GAINS
-from pm_mujoco.lane_pool import LanePool, available_workers, check_workers
-from pm_mujoco.params import muscle_set
-from pm_mujoco.tuning import _VERIFY, POOL_OPS, corner_radii, corner_rollouts, scenario_cost
-from pm_mujoco.tuning_job import TUNING_SETUPS, controller_factory
+from pm_mujoco.core.params import muscle_set
+from pm_mujoco.design.lane_pool import LanePool, available_workers, check_workers
+from pm_mujoco.design.tuning import _VERIFY, POOL_OPS, corner_radii, corner_rollouts, scenario_cost
+from pm_mujoco.jobs.tune import TUNING_SETUPS, controller_factory
 
 
 def _parts(kind: str) -> dict:

@@ -1,7 +1,7 @@
-"""Derive the ``rig`` presets (controllers/presets.py, ``RIG_PRESETS``) by pm_mujoco.tuning's procedure.
+"""Derive the ``rig`` presets (controllers/presets.py, ``RIG_PRESETS``) by pm_mujoco.design.tuning's procedure.
 
 Usage: ``python scripts/design_rig_presets.py [--robust] [ndobc|pid]`` (both by default). Every step of the
-procedure runs on the rig profile (:data:`pm_mujoco.rig.RIG`): the sampled-data radius includes
+procedure runs on the rig profile (:data:`pm_mujoco.core.rig_profile.RIG`): the sampled-data radius includes
 the sensor's delay and differencing, the valve and the estimator; the cost and the 64-corner
 verification are rollouts on the rig. The tuned values are the inner law's gains, the
 estimator's two bandwidths and the share of the valve-lag lead; the soft start (0.5 s; the search ran with 0.3 s) is
@@ -28,10 +28,10 @@ from __future__ import annotations
 import sys
 
 from controllers import make_controller
-from pm_mujoco.params import PlantConfig
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rig import RIG
-from pm_mujoco.tuning import corner_rollouts, tune
+from pm_mujoco.core.params import PlantConfig
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.rig_profile import RIG
+from pm_mujoco.design.tuning import corner_rollouts, tune
 
 #: Radius limits of the rig procedure (see the module docstring).
 RIG_RADIUS_LIMITS = (1.0, 0.98, 0.96)

@@ -3,7 +3,7 @@
 
 Usage: ``python scripts/make_docs_figures.py [--duration S] [--docs DIR] [--readme FILE]`` (default
 10 s, ``docs/`` and ``README.md`` of this script's repository; about 10 s on 2 cores). Runs
-:func:`pm_mujoco.reproduce.reproduce` into a temporary folder (PNG only) and copies
+:func:`pm_mujoco.jobs.reproduce.reproduce` into a temporary folder (PNG only) and copies
 
 * ``figures/fig08_sine_comparison.png``  -> ``docs/sine_with_without_observer.png``
 * ``figures/fig15_100hz_finding.png``    -> ``docs/100hz_finding.png``
@@ -26,8 +26,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pm_mujoco.reproduce import headline_markdown, reproduce
-from pm_mujoco.reproduce.tables import ratios_text
+from pm_mujoco.jobs.reproduce import headline_markdown, reproduce
+from pm_mujoco.jobs.reproduce.tables import ratios_text
 
 #: Figure of the job -> file name under docs/.
 DOCS_FIGURES = {
@@ -112,7 +112,7 @@ def results_table_text(rows: list[dict], settings: dict) -> str:
     """The text of ``docs/results_table.md``: a short header and :func:`headline_markdown` of ``rows``.
 
     ``settings`` needs ``duration_s``, ``coulomb_friction_n``, ``viscous_friction_ns_per_m`` and
-    ``versions["mujoco"]`` (as in :attr:`pm_mujoco.reproduce.ReproduceSummary.settings`).
+    ``versions["mujoco"]`` (as in :attr:`pm_mujoco.jobs.reproduce.ReproduceSummary.settings`).
     ``tests/test_readme_claims.py`` compares the committed file with this text.
     """
     s = settings
@@ -121,7 +121,7 @@ def results_table_text(rows: list[dict], settings: dict) -> str:
         f"Results of `pm-mujoco reproduce` ({s['duration_s']:g} s runs, friction Coulomb "
         f"{s['coulomb_friction_n']:g} N + viscous {s['viscous_friction_ns_per_m']:g} N*s/m, "
         f"MuJoCo {s['versions']['mujoco']}). RMS, max and settling in the sense of "
-        "`pm_mujoco/metrics.py`; the spectral radius is that of the sampled-data loop at a 15 mm hold "
+        "`pm_mujoco/core/metrics.py`; the spectral radius is that of the sampled-data loop at a 15 mm hold "
         "(< 1 stable).\n\n" + headline_markdown(rows) + "\n"
     )
 

@@ -1,7 +1,7 @@
 """Make the README's pictures of the rig: ``docs/rig.png`` (a still) and ``docs/rig.gif`` (a short loop).
 
 Both show NDOBC (the ``100hz`` preset) tracking the seed's sine on plant C, rendered headless
-by :func:`pm_mujoco.rig_video.render_trajectory` (the same code as ``pm-mujoco render``): the
+by :func:`pm_mujoco.views.video.render_trajectory` (the same code as ``pm-mujoco render``): the
 muscle widening with the pressure, the reference as a green ghost, the end stops in red, and
 the panel of x, xr and P. Usage: ``python scripts/make_rig_media.py`` (MUJOCO_GL as for
 ``pm-mujoco render``; about 30 s on 2 cores).
@@ -14,10 +14,10 @@ from pathlib import Path
 
 from controllers import make_controller
 from pm_mujoco import PlantConfig
-from pm_mujoco.gl_backend import select_backend
-from pm_mujoco.references import Sine
-from pm_mujoco.rig_video import render_trajectory
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.references import Sine
+from pm_mujoco.sim.rollout import run_closed_loop
+from pm_mujoco.views.gl_backend import select_backend
+from pm_mujoco.views.video import render_trajectory
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 

@@ -3,7 +3,7 @@
 Every controller of the comparison (``make_controller("ndobc")``, ``"ndobc-no-observer"``,
 ``"pid"``; 100 Hz, controller model set C) tracks the seed's sine ``0.015*sin(3t) + 0.015`` m
 on plant C (Coulomb 2 N, viscous 5 N*s/m) for 10 s, once per sensing condition of
-:mod:`pm_mujoco.sensing`: exact state, position noise (std 5 um), a 10 um encoder, a
+:mod:`pm_mujoco.core.sensing`: exact state, position noise (std 5 um), a 10 um encoder, a
 one-sample measurement delay, all three together, and (to separate the causes) the exact
 position with the velocity differenced from it, and noise or the encoder with the exact
 velocity. With noise or the encoder the velocity is the
@@ -21,10 +21,10 @@ import argparse
 import sys
 
 from controllers.presets import make_controller
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.references import Sine
-from pm_mujoco.rollout import run_closed_loop
-from pm_mujoco.sensing import Sensor
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import Sine
+from pm_mujoco.core.sensing import Sensor
+from pm_mujoco.sim.rollout import run_closed_loop
 
 CONTROLLERS = ("ndobc", "ndobc-no-observer", "pid")
 

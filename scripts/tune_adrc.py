@@ -1,4 +1,4 @@
-"""Derive the ADRC bandwidths (controllers/adrc.py ``ADRC_GAINS``) by pm_mujoco.tuning's procedure.
+"""Derive the ADRC bandwidths (controllers/adrc.py ``ADRC_GAINS``) by pm_mujoco.design.tuning's procedure.
 
 The same procedure as the NDOBC preset and the PID: stable (spectral radius below the limit,
 first 0.95) on all 64 corners of the +-10 % coefficient box at 2, 15 and 30 mm, then the
@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 
 from controllers import ADRC
-from pm_mujoco.tuning import tune
+from pm_mujoco.design.tuning import tune
 
 
 def main() -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pm_mujoco.reproduce.running import run_scenarios
+from pm_mujoco.jobs.reproduce.running import run_scenarios
 
 
 @pytest.fixture(scope="session")

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pm_mujoco import force_law
-from pm_mujoco.params import SLIDER_RANGE_M, MuscleParams, PlantConfig
-from pm_mujoco.plant import Plant
+from pm_mujoco.core import force_law
+from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig
+from pm_mujoco.sim.plant import Plant
 
 HOLD_S = 0.01
 DT = 1e-3

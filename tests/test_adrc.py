@@ -10,11 +10,11 @@ import pytest
 
 from controllers import ADRC, ADRC_GAINS, make_controller
 from pm_mujoco import PlantConfig, cli, muscle_set
-from pm_mujoco.batch import run_closed_loop_batch
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rollout import run_closed_loop
-from pm_mujoco.stability import sampled_data_stability
-from pm_mujoco.tuning import corner_radii
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.design.stability import sampled_data_stability
+from pm_mujoco.design.tuning import corner_radii
+from pm_mujoco.sim.batch import run_closed_loop_batch
+from pm_mujoco.sim.rollout import run_closed_loop
 
 SETS = ("C", "C1", "C2")
 

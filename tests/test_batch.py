@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from controllers import NDOBC, PID, ConstantPressure, make_controller
-from controllers.lanes import ControllerLanes
-from pm_mujoco.batch import BatchResult, default_nthread, run_closed_loop_batch
-from pm_mujoco.params import PlantConfig, corner_params, muscle_set
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rollout import run_closed_loop
+from controllers.vectorized import ControllerLanes
+from pm_mujoco.core.params import PlantConfig, corner_params, muscle_set
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.sim.batch import BatchResult, default_nthread, run_closed_loop_batch
+from pm_mujoco.sim.rollout import run_closed_loop
 
 DURATION_S = 1.5
 CHANNELS = (

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm_mujoco.checkpoint import (
+from pm_mujoco.cli import main
+from pm_mujoco.jobs.checkpoint import (
     CHECKPOINT_VERSION,
     Checkpoint,
     CheckpointError,
@@ -33,8 +34,7 @@ from pm_mujoco.checkpoint import (
     read_manifest,
     run_chunks,
 )
-from pm_mujoco.cli import main
-from pm_mujoco.sweep import SweepConfig, run_sweep
+from pm_mujoco.jobs.sweep import SweepConfig, run_sweep
 
 SETTINGS = {
     "--controllers": "ndobc,pid",
@@ -157,7 +157,7 @@ def test_sigterm_exits_143_and_resumes_exactly(tmp_path, uninterrupted):
 
 
 def test_dask_sigint_then_resume_with_a_worker_killed(tmp_path, uninterrupted):
-    from pm_mujoco.distributed import dask_client
+    from pm_mujoco.jobs.distributed import dask_client
 
     out = tmp_path / "sweep"
     # A Ctrl-C in a terminal: SIGINT to the whole process group (the CLI and its Dask cluster).

@@ -1,4 +1,4 @@
-"""Tests of ``pm-mujoco rollout`` (pm_mujoco.commands.rollout).
+"""Tests of ``pm-mujoco rollout`` (pm_mujoco.cli.rollout).
 
 Runs are short (1.5-2 s at 100 Hz) and call ``main(argv)`` in-process, except a few that go
 through ``python -m pm_mujoco.cli`` to check the real exit codes and streams.
@@ -18,10 +18,10 @@ import pytest
 
 from controllers.presets import NDOBC_PRESETS, PID_GAINS, make_controller
 from pm_mujoco.cli import main
-from pm_mujoco.metrics import TrackingMetrics
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.references import make_reference
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.metrics import TrackingMetrics
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import make_reference
+from pm_mujoco.sim.rollout import run_closed_loop
 
 SHORT = ("--duration", "2")
 METRICS = tuple(TrackingMetrics.__dataclass_fields__)

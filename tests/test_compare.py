@@ -1,4 +1,4 @@
-"""The controller comparison (pm_mujoco.compare), the policy adapter and ``pm-mujoco compare``."""
+"""The controller comparison (pm_mujoco.jobs.compare), the policy adapter and ``pm-mujoco compare``."""
 
 from __future__ import annotations
 
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from controllers import CONTROLLER_KINDS, make_controller
-from pm_mujoco import suite
 from pm_mujoco.cli import main
-from pm_mujoco.compare import (
+from pm_mujoco.envs import suite
+from pm_mujoco.envs.policy import ControllerPolicy
+from pm_mujoco.jobs.compare import (
     VERIFY_TOLERANCE_M,
     format_table,
     plot_episodes,
@@ -24,7 +25,6 @@ from pm_mujoco.compare import (
     write_csv,
     write_markdown,
 )
-from pm_mujoco.policy import ControllerPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 2.0

@@ -10,7 +10,7 @@ import pytest
 
 import controllers
 from controllers import NDOBC, PID, ConstantPressure, Controller
-from pm_mujoco.params import muscle_set
+from pm_mujoco.core.params import muscle_set
 
 
 def test_public_api():

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers import NDOBC, eq25_zdot
-from pm_mujoco.params import MuscleParams, muscle_set
+from pm_mujoco.core.params import MuscleParams, muscle_set
 
 C = muscle_set("C")
 M = C.mass_kg

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers import PID
-from pm_mujoco.params import muscle_set
+from pm_mujoco.core.params import muscle_set
 
 C = muscle_set("C")
 

@@ -17,11 +17,11 @@ import pytest
 
 from controllers.constant import ConstantPressure
 from controllers.presets import CONTROLLER_KINDS, make_controller
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.plant import Plant
-from pm_mujoco.references import MultiStep, Sine, Step
-from pm_mujoco.rollout import _FIELDS, run_closed_loop
-from pm_mujoco.sensing import Sensor
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import MultiStep, Sine, Step
+from pm_mujoco.core.sensing import Sensor
+from pm_mujoco.sim.plant import Plant
+from pm_mujoco.sim.rollout import _FIELDS, run_closed_loop
 
 CHANNELS = tuple(name for name, _ in _FIELDS)
 
@@ -71,10 +71,10 @@ _CHILD = """
 import hashlib, numpy as np
 from controllers.constant import ConstantPressure
 from controllers.presets import make_controller
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.references import Sine
-from pm_mujoco.rollout import _FIELDS, run_closed_loop
-from pm_mujoco.sensing import Sensor
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import Sine
+from pm_mujoco.sim.rollout import _FIELDS, run_closed_loop
+from pm_mujoco.core.sensing import Sensor
 sensor = Sensor(position_noise_std_m=5e-6, encoder_resolution_m=1e-5, velocity="exact", seed=11)
 t = run_closed_loop(make_controller("ndobc"), Sine(), PlantConfig(muscle=muscle_set("C2")), duration_s=2.0,
                     sensor=sensor)
@@ -97,7 +97,7 @@ def test_bit_identical_across_processes():
 @pytest.mark.parametrize("reference", [Step(), Sine()], ids=["step", "sine"])
 def test_hook_and_native_closed_loops_are_bit_identical(kind, reference):
     """With one damping set both force paths evaluate the same affine law in the same order
-    (pm_mujoco.force_law.muscle_gain_bias), so even the closed loop, where every difference
+    (pm_mujoco.core.force_law.muscle_gain_bias), so even the closed loop, where every difference
     would be fed back, agrees to the last bit (measured: identical; not merely <= 1e-12)."""
     native = _run(kind, reference, backend="native", record_true_disturbance=True)
     hook = _run(kind, reference, backend="hook", record_true_disturbance=True)

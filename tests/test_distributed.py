@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pm_mujoco.distributed import dask_available, dask_client
-from pm_mujoco.sweep import SweepConfig, run_sweep
+from pm_mujoco.jobs.distributed import dask_available, dask_client
+from pm_mujoco.jobs.sweep import SweepConfig, run_sweep
 
 CONFIG = SweepConfig(
     controllers=("ndobc", "pid"),
@@ -56,7 +56,7 @@ def test_task_errors_reach_the_caller(client, monkeypatch):
     def boom(task, progress=None):  # shipped to a worker (cloudpickle), raises there
         raise RuntimeError(f"task at case {task['case_indices'][0]} failed")
 
-    monkeypatch.setattr("pm_mujoco.sweep.run_task", boom)
+    monkeypatch.setattr("pm_mujoco.jobs.sweep.run_task", boom)
     # every task fails; the first to finish on the cluster (any of them) reaches the caller
     with pytest.raises(RuntimeError, match=r"task at case \d+ failed"):
         run_sweep(SweepConfig(controllers=("pid",), references=("step",)), executor=client.get_executor())

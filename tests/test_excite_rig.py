@@ -29,14 +29,14 @@ from scipy.signal import StateSpace, lsim
 from test_identify import COULOMB_N, VISCOUS_NS_PER_M, _assert_within_tolerance, _relative_errors, _scaled_muscles
 
 from pm_mujoco.cli import main
-from pm_mujoco.excite import RIG_POSITION_DELAY_S, excitation_path, excitation_pressures, run_excitation
-from pm_mujoco.force_law import muscle_gain_bias
-from pm_mujoco.identify import advance_position, identify
-from pm_mujoco.identify_report import write_identification
-from pm_mujoco.muscle_files import save_muscle
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.rig import RIG
-from pm_mujoco.rig_log import read_log
+from pm_mujoco.core.force_law import muscle_gain_bias
+from pm_mujoco.core.muscle_files import save_muscle
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.rig_profile import RIG
+from pm_mujoco.design.excite import RIG_POSITION_DELAY_S, excitation_path, excitation_pressures, run_excitation
+from pm_mujoco.design.identify import advance_position, identify
+from pm_mujoco.design.identify_report import write_identification
+from pm_mujoco.design.logs import read_log
 
 TAU_S = RIG.valve_time_constant_s
 

@@ -19,10 +19,10 @@ import pytest
 
 from controllers.presets import PID_GAINS
 from pm_mujoco.cli import main
-from pm_mujoco.commands.tune import model_from_arg
-from pm_mujoco.muscle_files import resolve_muscle
-from pm_mujoco.params import muscle_set
-from pm_mujoco.tuning_job import TUNING_SETUPS, input_gain_ratio
+from pm_mujoco.cli.tune import model_from_arg
+from pm_mujoco.core.muscle_files import resolve_muscle
+from pm_mujoco.core.params import muscle_set
+from pm_mujoco.jobs.tune import TUNING_SETUPS, input_gain_ratio
 
 FIXTURES = Path(__file__).parent / "fixtures"
 MUSCLE = FIXTURES / "far_muscle.json"
@@ -41,7 +41,7 @@ def test_the_tuned_gains_file_is_the_tunes_on_this_muscle():
     doc = json.loads(NDOBC_GAINS.read_text())
     assert doc["controller"] == "ndobc" and doc["model"]["name"] == "far"
     assert doc["model"]["muscle"]["F1"] == json.loads(MUSCLE.read_text())["F1"]
-    assert doc["tuning"]["procedure"].startswith("pm_mujoco.tuning") and doc["radius_limit"] == 0.95
+    assert doc["tuning"]["procedure"].startswith("pm_mujoco.design.tuning") and doc["radius_limit"] == 0.95
 
 
 def _sine_on_far_muscle(kind: str, gains: Path, capsys) -> dict:

@@ -2,7 +2,7 @@
 
 tests/test_plant.py covers the plant alone (MuJoCo's silent reset, repeated divergences, the
 hook's scoping and an exception inside it under ``Plant.step``). Here the same faults are
-raised *inside* :func:`pm_mujoco.rollout.run_closed_loop` (also with
+raised *inside* :func:`pm_mujoco.sim.rollout.run_closed_loop` (also with
 ``on_divergence="return"``, which must truncate cleanly and never swallow other exceptions),
 and the hook is exercised from several threads. (That the batched, threaded loop refuses
 the hook backend is tests/test_batch.py::test_refuses_hook_backend.)
@@ -19,12 +19,12 @@ import pytest
 
 from controllers import Controller
 from controllers.presets import make_controller
-from pm_mujoco.errors import DivergenceError
-from pm_mujoco.model import build_model
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.plant import Plant
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.errors import DivergenceError
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.sim.model import build_model
+from pm_mujoco.sim.plant import Plant
+from pm_mujoco.sim.rollout import run_closed_loop
 
 
 @pytest.fixture(autouse=True)
@@ -189,7 +189,7 @@ def test_hook_plants_in_two_threads_equal_sequential_runs():
     assert mujoco.get_mjcb_control() is None
 
 
-_LOCK_FIX = "hold pm_mujoco.hook.hook_lock around it, as Plant.step and build_model do"
+_LOCK_FIX = "hold pm_mujoco.sim.hook.hook_lock around it, as Plant.step and build_model do"
 
 
 def test_native_plant_in_a_thread_is_unaffected_by_a_hook_plant_in_another():
@@ -219,7 +219,7 @@ def _env_episode(env, steps: int = 100) -> np.ndarray:
 
 
 def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another():
-    from pm_mujoco import suite
+    from pm_mujoco.envs import suite
 
     expected = _env_episode(suite.load("sine", {"random": 0}))
     env = suite.load("sine", {"random": 0})
@@ -230,7 +230,7 @@ def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another
 
 
 def test_batched_loop_in_a_thread_while_a_hook_plant_runs_in_another():
-    from pm_mujoco import batch
+    from pm_mujoco.sim import batch
 
     def go():
         return batch.run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, duration_s=2.0)

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pm_mujoco import force_law
-from pm_mujoco.params import MuscleParams, PlantConfig
-from pm_mujoco.plant import Plant
+from pm_mujoco.core import force_law
+from pm_mujoco.core.params import MuscleParams, PlantConfig
+from pm_mujoco.sim.plant import Plant
 
 FC = 2.0  # Coulomb level [N], the default
 MP = MuscleParams()

@@ -16,11 +16,11 @@ from dm_env import test_utils
 from gymnasium.utils.env_checker import check_env
 
 import pm_mujoco  # noqa: F401  (registers the ids)
-from pm_mujoco import suite
-from pm_mujoco.compare import run_comparison
-from pm_mujoco.gl_backend import NoBackendError, select_backend
-from pm_mujoco.gymnasium_env import END_STOP_GIVE_M, GYMNASIUM_IDS, PneumaticMuscleEnv, velocity_bound_m_per_s
-from pm_mujoco.params import SLIDER_RANGE_M
+from pm_mujoco.core.params import SLIDER_RANGE_M
+from pm_mujoco.envs import suite
+from pm_mujoco.envs.gymnasium_env import END_STOP_GIVE_M, GYMNASIUM_IDS, PneumaticMuscleEnv, velocity_bound_m_per_s
+from pm_mujoco.jobs.compare import run_comparison
+from pm_mujoco.views.gl_backend import NoBackendError, select_backend
 
 IDS = tuple(GYMNASIUM_IDS)
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "gymnasium_rollout.py"

@@ -24,12 +24,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pm_mujoco.cli import main
-from pm_mujoco.excite import ExcitationPath, run_excitation
-from pm_mujoco.identify import curves_at, identify
-from pm_mujoco.identify_report import write_identification
-from pm_mujoco.muscle_files import save_muscle
-from pm_mujoco.params import COEFFICIENT_NAMES, PlantConfig, muscle_set
-from pm_mujoco.rig_log import RigLog, read_log
+from pm_mujoco.core.muscle_files import save_muscle
+from pm_mujoco.core.params import COEFFICIENT_NAMES, PlantConfig, muscle_set
+from pm_mujoco.design.excite import ExcitationPath, run_excitation
+from pm_mujoco.design.identify import curves_at, identify
+from pm_mujoco.design.identify_report import write_identification
+from pm_mujoco.design.logs import RigLog, read_log
 
 COULOMB_N, VISCOUS_NS_PER_M = 2.0, 5.0
 #: The acceptance tolerances (relative).

@@ -34,14 +34,14 @@ from hypothesis import strategies as st
 
 from controllers import NDOBC, PID, ConstantPressure
 from controllers.presets import make_controller
-from pm_mujoco import suite
 from pm_mujoco.cli import main
-from pm_mujoco.force_law import DEFLATING, INFLATING, muscle_force
-from pm_mujoco.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, corner_params, muscle_set
-from pm_mujoco.plant import Plant
-from pm_mujoco.references import REFERENCE_BAND_M, Chirp, MultiStep, Sine, Square, Step
-from pm_mujoco.rollout import control_substeps, run_closed_loop
-from pm_mujoco.sensing import Sensor
+from pm_mujoco.core.force_law import DEFLATING, INFLATING, muscle_force
+from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, corner_params, muscle_set
+from pm_mujoco.core.references import REFERENCE_BAND_M, Chirp, MultiStep, Sine, Square, Step
+from pm_mujoco.core.sensing import Sensor
+from pm_mujoco.envs import suite
+from pm_mujoco.sim.plant import Plant
+from pm_mujoco.sim.rollout import control_substeps, run_closed_loop
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "INPUTS.md"
 M = MuscleParams().mass_kg
@@ -62,32 +62,32 @@ def _run(**kw):
 
 
 def _sweep_config(**kw):
-    from pm_mujoco.sweep import SweepConfig
+    from pm_mujoco.jobs.sweep import SweepConfig
 
     return SweepConfig(**kw)
 
 
 def _sweep_resume(**kw):
-    from pm_mujoco.sweep import run_sweep
+    from pm_mujoco.jobs.sweep import run_sweep
 
     args = {"checkpoint": "/nonexistent/pm-mujoco-checkpoint", "resume": True} | kw
     return run_sweep(_sweep_config(controllers=("constant",), n_monte_carlo=0, duration_s=0.1, t_start_s=0.0), **args)
 
 
 def _compare(**kw):
-    from pm_mujoco.compare import run_comparison
+    from pm_mujoco.jobs.compare import run_comparison
 
     return run_comparison(**({"controllers": ("constant",), "tasks": ("random_steps",), "plants": ("C",)} | kw))
 
 
 def _batch(**kw):
-    from pm_mujoco.batch import run_closed_loop_batch
+    from pm_mujoco.sim.batch import run_closed_loop_batch
 
     return run_closed_loop_batch(**({"controller": make_controller("ndobc"), "reference": Sine(), "n": 2} | kw))
 
 
 def _stability(**kw):
-    from pm_mujoco.stability import sampled_data_stability
+    from pm_mujoco.design.stability import sampled_data_stability
 
     return sampled_data_stability(make_controller("ndobc"), **kw)
 
@@ -99,20 +99,20 @@ def _adrc(**kw):
 
 
 def _gym(**kw):
-    from pm_mujoco.gymnasium_env import PneumaticMuscleEnv
+    from pm_mujoco.envs.gymnasium_env import PneumaticMuscleEnv
 
     return PneumaticMuscleEnv(**({"time_limit": 0.1} | kw))
 
 
 def _rig_view(**kw):
-    from pm_mujoco.model import build_model
-    from pm_mujoco.rig_view import RigView
+    from pm_mujoco.sim.model import build_model
+    from pm_mujoco.views.scene import RigView
 
     return RigView(build_model(), **kw)
 
 
 def _render(**kw):
-    from pm_mujoco.rig_video import render_trajectory
+    from pm_mujoco.views.video import render_trajectory
 
     return render_trajectory(_run(), PlantConfig(), **kw)
 
@@ -121,7 +121,7 @@ def _muscle_file(extra: dict):
     import json
     import tempfile
 
-    from pm_mujoco.muscle_files import load_muscle
+    from pm_mujoco.core.muscle_files import load_muscle
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "m.json"
@@ -130,21 +130,21 @@ def _muscle_file(extra: dict):
 
 
 def _rig_log(t_s):
-    from pm_mujoco.rig_log import RigLog, check_log
+    from pm_mujoco.design.logs import RigLog, check_log
 
     return check_log(RigLog(t_s, np.zeros_like(t_s), np.zeros_like(t_s)))
 
 
 def _identify(**kw):
-    from pm_mujoco.identify import identify
-    from pm_mujoco.rig_log import RigLog
+    from pm_mujoco.design.identify import identify
+    from pm_mujoco.design.logs import RigLog
 
     t = np.arange(3000) * 1e-3
     return identify(RigLog(t, 0.02 + 0.01 * np.sin(5 * t), 2e5 + 2e4 * np.sin(5 * t)), **kw)
 
 
 def _excite(**kw):
-    from pm_mujoco.excite import run_excitation
+    from pm_mujoco.design.excite import run_excitation
 
     return run_excitation(**({"duration_s": 2.0} | kw))
 
@@ -471,45 +471,45 @@ API_ROWS: dict[str, tuple[str, list]] = {
 
 
 def _load_gains(path):
-    from pm_mujoco.gains_file import load_gains
+    from pm_mujoco.design.gains_file import load_gains
 
     return load_gains(path)
 
 
 def _suite_gains(path):
-    from pm_mujoco import suite
+    from pm_mujoco.envs import suite
 
     return suite.load("sine", task_kwargs={"gains_file": path})
 
 
 def _rig(**kw):
-    from pm_mujoco.rig import Rig
+    from pm_mujoco.core.rig_profile import Rig
 
     return Rig(**kw)
 
 
 def _rig_profile():
-    from pm_mujoco.rig import RIG
+    from pm_mujoco.core.rig_profile import RIG
 
     return RIG
 
 
 def _sensor():
-    from pm_mujoco.sensing import Sensor
+    from pm_mujoco.core.sensing import Sensor
 
     return Sensor(delay_samples=1)
 
 
 def _rollout_rig(**kw):
     from controllers import make_controller
-    from pm_mujoco.references import Sine
-    from pm_mujoco.rollout import run_closed_loop
+    from pm_mujoco.core.references import Sine
+    from pm_mujoco.sim.rollout import run_closed_loop
 
     return run_closed_loop(make_controller("pid"), Sine(), duration_s=0.05, **kw)
 
 
 def _suite_rig(value):
-    from pm_mujoco import suite
+    from pm_mujoco.envs import suite
 
     return suite.load("sine", task_kwargs={"rig": value})
 
@@ -541,13 +541,13 @@ def _ndobc_h1(value):
 
 
 def _run_tuning(kind, **kwargs):
-    from pm_mujoco.tuning_job import run_tuning
+    from pm_mujoco.jobs.tune import run_tuning
 
     return run_tuning(kind, **kwargs)
 
 
 def _run_scenarios(**kwargs):
-    from pm_mujoco.reproduce.running import run_scenarios
+    from pm_mujoco.jobs.reproduce.running import run_scenarios
 
     return run_scenarios(1.1, **kwargs)
 

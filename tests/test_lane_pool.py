@@ -1,4 +1,4 @@
-"""The tuning's process pool (:mod:`pm_mujoco.lane_pool`) gives the one-process numbers to the bit.
+"""The tuning's process pool (:mod:`pm_mujoco.design.lane_pool`) gives the one-process numbers to the bit.
 
 Every part of a tuning computed with a pool of 2 processes (the lanes shared out) is compared
 with the same part computed in one process (``workers=1``, today's path): the radii and the
@@ -19,10 +19,10 @@ import pytest
 
 from controllers import PID
 from pm_mujoco.cli import main
-from pm_mujoco.lane_pool import LanePool, check_workers, lane_shares
-from pm_mujoco.params import muscle_set
-from pm_mujoco.tuning import _VERIFY, POOL_OPS, corner_radii, corner_rollouts, scenario_cost, tune
-from pm_mujoco.tuning_job import TUNING_SETUPS
+from pm_mujoco.core.params import muscle_set
+from pm_mujoco.design.lane_pool import LanePool, check_workers, lane_shares
+from pm_mujoco.design.tuning import _VERIFY, POOL_OPS, corner_radii, corner_rollouts, scenario_cost, tune
+from pm_mujoco.jobs.tune import TUNING_SETUPS
 
 C = muscle_set("C")
 START = TUNING_SETUPS["pid-plain"].start  # a slow PID: its 15 mm step diverges on some corners

@@ -1,4 +1,4 @@
-"""Tests of pm_mujoco.metrics on hand-computed arrays."""
+"""Tests of pm_mujoco.core.metrics on hand-computed arrays."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from pm_mujoco.metrics import TrackingMetrics, step_spec, tracking_metrics
-from pm_mujoco.references import Chirp, Sine, Step
+from pm_mujoco.core.metrics import TrackingMetrics, step_spec, tracking_metrics
+from pm_mujoco.core.references import Chirp, Sine, Step
 
 DT = 0.01
 

@@ -1,4 +1,4 @@
-"""The MJCF file and build_model (pm_mujoco.model): pinned to the parameter objects."""
+"""The MJCF file and build_model (pm_mujoco.sim.model): pinned to the parameter objects."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import pm_mujoco
-from pm_mujoco import params
-from pm_mujoco.model import MODEL_FILENAME, build_model, model_path
-from pm_mujoco.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.core import params
+from pm_mujoco.core.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.sim.model import MODEL_FILENAME, build_model, model_path
 
 OBJ = mujoco.mjtObj
 

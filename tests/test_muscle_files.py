@@ -1,4 +1,4 @@
-"""Muscle files (pm_mujoco.muscle_files) and --plant/--model FILE.json on the command line."""
+"""Muscle files (pm_mujoco.core.muscle_files) and --plant/--model FILE.json on the command line."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import pytest
 
 from pm_mujoco.cli import main
-from pm_mujoco.muscle_files import load_muscle, resolve_muscle, save_muscle
-from pm_mujoco.params import COEFFICIENT_NAMES, MuscleParams, muscle_set
+from pm_mujoco.core.muscle_files import load_muscle, resolve_muscle, save_muscle
+from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, muscle_set
 
 
 def _write(path, data):
@@ -99,7 +99,7 @@ def test_cli_bad_muscle_file_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_suite_task_takes_a_muscle_file(tmp_path):
-    from pm_mujoco.suite.pneumatic_muscle import make_plant_config
+    from pm_mujoco.envs.suite.pneumatic_muscle import make_plant_config
 
     path = save_muscle(tmp_path / "m.json", muscle_set("C1"), coulomb_n=1.0)
     config = make_plant_config(str(path))

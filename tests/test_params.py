@@ -1,4 +1,4 @@
-"""Table 1 coefficients, derived values, scaling, corners and validation (pm_mujoco.params)."""
+"""Table 1 coefficients, derived values, scaling, corners and validation (pm_mujoco.core.params)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from decimal import Decimal
 
 import pytest
 
-from pm_mujoco import force_law
-from pm_mujoco.params import (
+from pm_mujoco.core import force_law
+from pm_mujoco.core.params import (
     COEFFICIENT_NAMES,
     GRAVITY_M_PER_S2,
     MASS_KG,

@@ -1,4 +1,4 @@
-"""The simulated rig (pm_mujoco.plant, pm_mujoco.hook): force paths, scoping, limits, divergence."""
+"""The simulated rig (pm_mujoco.sim.plant, pm_mujoco.sim.hook): force paths, scoping, limits, divergence."""
 
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import pm_mujoco
-from pm_mujoco import force_law
-from pm_mujoco.errors import DivergenceError
-from pm_mujoco.force_law import DEFLATING, INFLATING
-from pm_mujoco.model import build_model
-from pm_mujoco.params import MuscleParams, PlantConfig, muscle_set
-from pm_mujoco.plant import Plant
+from pm_mujoco.core import force_law
+from pm_mujoco.core.errors import DivergenceError
+from pm_mujoco.core.force_law import DEFLATING, INFLATING
+from pm_mujoco.core.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.sim.model import build_model
+from pm_mujoco.sim.plant import Plant
 
 HOLD_STEPS = 10  # pressure updated every 10 ms, physics at 1 ms
 

@@ -1,4 +1,4 @@
-"""Tests of pm_mujoco.plotting on short real runs."""
+"""Tests of pm_mujoco.views.plotting on short real runs."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 
 from controllers.presets import make_controller
-from pm_mujoco.plotting import DPI, plot_comparison, plot_trajectory, save_figure
-from pm_mujoco.references import make_reference
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.references import make_reference
+from pm_mujoco.sim.rollout import run_closed_loop
+from pm_mujoco.views.plotting import DPI, plot_comparison, plot_trajectory, save_figure
 
 
 def _run(kind="ndobc", preset="100hz", reference="sine", duration_s=1.5):
@@ -204,7 +204,7 @@ def test_error_panel_not_zoomed_without_a_large_transient(stable):
 
 
 def _tuning_result(runs):
-    from pm_mujoco.tuning import TuningResult
+    from pm_mujoco.design.tuning import TuningResult
 
     return TuningResult(
         gains={"kp": 1.0},
@@ -224,7 +224,7 @@ def _tuning_result(runs):
 def test_tuning_verification_figure_draws_every_corner_its_median_and_the_spread_bound():
     import numpy as np
 
-    from pm_mujoco.plotting import VERIFICATION_FLOOR_MM, tuning_verification_figure
+    from pm_mujoco.views.plotting import VERIFICATION_FLOOR_MM, tuning_verification_figure
 
     sine = [0.04, 0.05, 0.06, 0.30]
     step = [1e-3, 2e-3, 0.0, float("nan")]  # a run held to rounding, and a safety stop

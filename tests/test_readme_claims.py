@@ -33,14 +33,14 @@ import numpy as np
 import pytest
 
 from controllers import NDOBC_PRESETS
-from pm_mujoco import tuning
-from pm_mujoco.bench import TARGETS
-from pm_mujoco.model import build_model
-from pm_mujoco.params import SLIDER_RANGE_M, PlantConfig, corner_params, muscle_set
-from pm_mujoco.reproduce import FIGURES, headline_markdown
-from pm_mujoco.reproduce.running import find_row
-from pm_mujoco.reproduce.tables import ratio_range
-from pm_mujoco.rollout import Trajectory, run_closed_loop
+from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig, corner_params, muscle_set
+from pm_mujoco.design import tuning
+from pm_mujoco.jobs.reproduce import FIGURES, headline_markdown
+from pm_mujoco.jobs.reproduce.running import find_row
+from pm_mujoco.jobs.reproduce.tables import ratio_range
+from pm_mujoco.sim.bench import TARGETS
+from pm_mujoco.sim.model import build_model
+from pm_mujoco.sim.rollout import Trajectory, run_closed_loop
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
@@ -253,7 +253,7 @@ def test_observer_and_pid_ratios(scenario_runs):
 
 def test_margins_table_in_the_readme_is_the_regenerated_one():
     """The README's margins table equals ``format_table(margins())`` now (about a minute)."""
-    from pm_mujoco.margins import format_table, margins
+    from pm_mujoco.design.margins import format_table, margins
 
     table = format_table(margins())
     assert _tables(_section(README, "Robustness margins")) == [table], (
@@ -383,7 +383,7 @@ def test_benchmark_table_is_consistent():
     """The benchmark figures are one day's measurement and are not re-measured here; what is
     checked: the steps/s follow from the wall times (10 s at 1 ms; N = 1000 for (d), (e); 4 runs
     for (f1), (f2)), the
-    ratios from the rows, the targets are those of pm_mujoco.bench, and each stated ratio meets
+    ratios from the rows, the targets are those of pm_mujoco.sim.bench, and each stated ratio meets
     its target."""
     section = _section(README, "Scale: batches, sweeps, benchmark")
     rows = {}

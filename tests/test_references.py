@@ -1,4 +1,4 @@
-"""Tests of pm_mujoco.references against independently computed values.
+"""Tests of pm_mujoco.core.references against independently computed values.
 
 Derivative checks use central finite differences with step ``H = 1e-6 s``: ``xrd`` is
 compared to the difference quotient of ``xr`` and ``xrdd`` to that of ``xrd``, with an
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from pm_mujoco.references import (
+from pm_mujoco.core.references import (
     REFERENCE_BAND_M,
     REFERENCES,
     Chirp,

@@ -38,7 +38,7 @@ STORED_100HZ = {"Kp": 775.410, "K": 110.454, "c1": 10.0, "c2": 75.5571}
 def now():
     """The 26 trajectories of ``run_scenarios(10.0)`` with the presets of the stored run."""
     from controllers import presets
-    from pm_mujoco.reproduce.running import run_scenarios
+    from pm_mujoco.jobs.reproduce.running import run_scenarios
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)

@@ -1,4 +1,4 @@
-"""End-to-end tests of ``pm-mujoco reproduce`` (pm_mujoco.reproduce), on short runs."""
+"""End-to-end tests of ``pm-mujoco reproduce`` (pm_mujoco.jobs.reproduce), on short runs."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from pm_mujoco import cli
-from pm_mujoco.metrics import TrackingMetrics
-from pm_mujoco.reproduce import (
+from pm_mujoco.core.metrics import TrackingMetrics
+from pm_mujoco.jobs.reproduce import (
     FIGURES,
     METRIC_FIELDS,
     ROW_FIELDS,

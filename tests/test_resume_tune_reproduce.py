@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 
 import pm_mujoco
-from pm_mujoco.checkpoint import read_manifest
 from pm_mujoco.cli import main
+from pm_mujoco.jobs.checkpoint import read_manifest
 
 STOP_LATENCY_S = 2.0  # the bound: stop within a second or two
 TUNE_ARGS = ["tune", "--controller", "pid", "--max-evaluations", "4", "--no-progress"]
@@ -147,8 +147,8 @@ def test_reproduce_interrupted_by_sigint_then_resumed_equals_the_uninterrupted_r
 
 # -- gains files -----------------------------------------------------------------------------------------
 def _gains_file(path: Path, kind: str, values: dict, changes: dict | None = None) -> Path:
-    from pm_mujoco.gains_file import gains_document, write_gains
-    from pm_mujoco.params import muscle_set
+    from pm_mujoco.core.params import muscle_set
+    from pm_mujoco.design.gains_file import gains_document, write_gains
 
     doc = gains_document(kind, values, control_rate_hz=100.0, model_name="C", model=muscle_set("C"))
     doc.update(changes or {})
@@ -203,7 +203,7 @@ def test_a_bad_gains_file_exits_2_naming_the_key(tmp_path, capsys, changes, mess
 
 
 def test_gains_files_are_checked_against_their_use(tmp_path, capsys):
-    from pm_mujoco.gains_file import load_gains
+    from pm_mujoco.design.gains_file import load_gains
 
     path = _gains_file(tmp_path / "g.json", "ndobc", {"Kp": 700.0, "K": 110.0, "c1": 10.0, "c2": 75.0})
     for argv, message in (
@@ -219,7 +219,7 @@ def test_gains_files_are_checked_against_their_use(tmp_path, capsys):
     with pytest.raises(ValueError, match="no such file"):
         load_gains(missing)
     # The suite task validates its gains_file keyword when it is built and carries the gains.
-    from pm_mujoco import suite
+    from pm_mujoco.envs import suite
 
     env = suite.load("sine", task_kwargs={"gains_file": str(path), "time_limit": 0.1})
     assert env.task.controller_gains("ndobc") == {"Kp": 700.0, "K": 110.0, "c1": 10.0, "c2": 75.0}

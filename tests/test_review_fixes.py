@@ -9,10 +9,10 @@ import pytest
 
 from controllers import NDOBC, PID, make_controller
 from pm_mujoco import PlantConfig, muscle_set
-from pm_mujoco.params import MuscleParams, check_seed
-from pm_mujoco.plant import Plant
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.params import MuscleParams, check_seed
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.sim.plant import Plant
+from pm_mujoco.sim.rollout import run_closed_loop
 
 
 def test_pid_anti_windup_sees_a_tighter_plant_supply():
@@ -41,7 +41,7 @@ def test_pid_anti_windup_unchanged_when_the_plant_applies_the_command():
 
 
 def test_generator_seed_is_refused_clearly():
-    from pm_mujoco import suite
+    from pm_mujoco.envs import suite
 
     with pytest.raises(ValueError, match=r"Parameter `random`: a numpy.random.Generator is not accepted"):
         suite.load("sine", task_kwargs={"random": np.random.default_rng(0)})
@@ -114,7 +114,7 @@ def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
     rejected; under 0.90 two of them are ranked again (the code before counted 8) before a
     new one passes.
     """
-    from pm_mujoco import tuning
+    from pm_mujoco.design import tuning
 
     class Fake:
         def __init__(self, a):

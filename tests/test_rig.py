@@ -14,13 +14,13 @@ from controllers.estimated import Estimated
 from controllers.estimator import estimator_params, predict_hold
 from controllers.estimator_design import POLE_SPREAD, _one_step_jacobian
 from pm_mujoco import PlantConfig, muscle_set
-from pm_mujoco.batch import run_closed_loop_batch
-from pm_mujoco.metrics import transient_metrics
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rig import IDEAL, RIG, Rig, add_rig_arguments, equilibrium_position_m, rig_from_args
-from pm_mujoco.rollout import run_closed_loop
-from pm_mujoco.sensing import Sensor
-from pm_mujoco.stability import lane_spectral_radii
+from pm_mujoco.core.metrics import transient_metrics
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.rig_profile import IDEAL, RIG, Rig, add_rig_arguments, equilibrium_position_m, rig_from_args
+from pm_mujoco.core.sensing import Sensor
+from pm_mujoco.design.stability import lane_spectral_radii
+from pm_mujoco.sim.batch import run_closed_loop_batch
+from pm_mujoco.sim.rollout import run_closed_loop
 
 SETS = ("C", "C1", "C2")
 

@@ -1,6 +1,6 @@
 """Acceptance of the rig presets (issue "A real rig"): no safety stop, accuracy, transient, CLI.
 
-The rig presets run behind the estimator on :data:`pm_mujoco.rig.RIG` (position only, 10 um
+The rig presets run behind the estimator on :data:`pm_mujoco.core.rig_profile.RIG` (position only, 10 um
 encoder, 5 um noise, one-sample delay, 10 ms valve lag, equilibrium start).
 """
 
@@ -12,11 +12,11 @@ import pytest
 
 from controllers import make_controller
 from pm_mujoco import PlantConfig, muscle_set
-from pm_mujoco.batch import run_closed_loop_batch
 from pm_mujoco.cli import main
-from pm_mujoco.params import corner_params
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rig import IDEAL, RIG
+from pm_mujoco.core.params import corner_params
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.rig_profile import IDEAL, RIG
+from pm_mujoco.sim.batch import run_closed_loop_batch
 
 SETS = ("C", "C1", "C2")
 CORNERS = [params for _label, params in corner_params()]

@@ -7,10 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from pm_mujoco import cli, gl_backend
-from pm_mujoco.model import build_model, model_path
-from pm_mujoco.rig_video import frame_indices
-from pm_mujoco.rig_view import MUSCLE_RADIUS_M, VISUAL_ONLY, RigView
+from pm_mujoco import cli
+from pm_mujoco.sim.model import build_model, model_path
+from pm_mujoco.views import gl_backend
+from pm_mujoco.views.scene import MUSCLE_RADIUS_M, VISUAL_ONLY, RigView
+from pm_mujoco.views.video import frame_indices
 
 OBJ = mujoco.mjtObj
 

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from controllers import ConstantPressure, Controller, make_controller
-from pm_mujoco.engine import END_STOP_MARGIN_M, BatchLanes
-from pm_mujoco.errors import DIVERGENCE_KINDS, DivergenceError
-from pm_mujoco.params import SLIDER_RANGE_M, PlantConfig
-from pm_mujoco.plant import Plant
-from pm_mujoco.references import Sine, Step
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.errors import DIVERGENCE_KINDS, DivergenceError
+from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.sim.engine import END_STOP_MARGIN_M, BatchLanes
+from pm_mujoco.sim.plant import Plant
+from pm_mujoco.sim.rollout import run_closed_loop
 
 LOW, HIGH = SLIDER_RANGE_M[0] + END_STOP_MARGIN_M, SLIDER_RANGE_M[1] - END_STOP_MARGIN_M
 X0_M, KICK_M_PER_S, STEPS = 0.030, 2.0, 100
@@ -141,7 +141,7 @@ def test_kinds_of_divergence():
 
 
 def test_each_failing_lane_of_a_batch_carries_its_own_message():
-    from pm_mujoco.batch import run_closed_loop_batch
+    from pm_mujoco.sim.batch import run_closed_loop_batch
 
     result = run_closed_loop_batch(
         make_controller("ndobc", preset="paper"),
@@ -160,7 +160,7 @@ def test_each_failing_lane_of_a_batch_carries_its_own_message():
 def test_observers_are_told_the_mean_chamber_pressure_of_the_hold():
     """hold_mean_pressure against the valve MuJoCo simulates: the mean of act over the hold's
     substeps (Simpson's rule at 0.1 ms) for a 10 ms lag, from 100 kPa towards 300 kPa."""
-    from pm_mujoco.engine import hold_mean_factor, hold_mean_pressure
+    from pm_mujoco.sim.engine import hold_mean_factor, hold_mean_pressure
 
     config = PlantConfig(valve_time_constant_s=0.010, timestep_s=1e-4)
     plant = Plant(config)
@@ -181,7 +181,7 @@ def test_observers_are_told_the_mean_chamber_pressure_of_the_hold():
 
 
 def test_the_single_call_is_replayed_only_near_the_band():
-    from pm_mujoco.plant import HOLD_GUARD_M, _clear_of_band
+    from pm_mujoco.sim.plant import HOLD_GUARD_M, _clear_of_band
 
     band = (LOW, HIGH)
     assert _clear_of_band(0.015, 0.0, 0.015, 0.0, 0.01, *band)  # a hold at 15 mm: one call

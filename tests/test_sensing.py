@@ -1,4 +1,4 @@
-"""Realistic sensing (pm_mujoco.sensing) and its use in run_closed_loop(sensor=...).
+"""Realistic sensing (pm_mujoco.core.sensing) and its use in run_closed_loop(sensor=...).
 
 The stream tests are pure Python; the closed-loop ones are 1-3 s runs at 100 Hz.
 """
@@ -14,9 +14,9 @@ import pytest
 
 from controllers.constant import ConstantPressure
 from controllers.presets import make_controller
-from pm_mujoco.references import Sine
-from pm_mujoco.rollout import run_closed_loop
-from pm_mujoco.sensing import NOISE_BLOCK, Sensor
+from pm_mujoco.core.references import Sine
+from pm_mujoco.core.sensing import NOISE_BLOCK, Sensor
+from pm_mujoco.sim.rollout import run_closed_loop
 
 T = 0.01  # control period [s]
 

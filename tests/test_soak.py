@@ -32,10 +32,10 @@ import numpy as np
 import pytest
 
 from controllers.presets import make_controller
-from pm_mujoco.force_law import muscle_force
-from pm_mujoco.params import PlantConfig, muscle_set
-from pm_mujoco.references import MultiStep
-from pm_mujoco.rollout import run_closed_loop
+from pm_mujoco.core.force_law import muscle_force
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import MultiStep
+from pm_mujoco.sim.rollout import run_closed_loop
 
 DURATION_S = 3600.0
 DWELL_S = 5.0

@@ -17,12 +17,12 @@ from dm_control.utils import rewards
 from dm_env import test_utils
 
 from controllers import make_controller
-from pm_mujoco import suite
-from pm_mujoco.force_law import muscle_force
-from pm_mujoco.params import MuscleParams, PlantConfig, muscle_set
-from pm_mujoco.policy import ControllerPolicy
-from pm_mujoco.rollout import run_closed_loop
-from pm_mujoco.suite import pneumatic_muscle as pm
+from pm_mujoco.core.force_law import muscle_force
+from pm_mujoco.core.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.envs import suite
+from pm_mujoco.envs.policy import ControllerPolicy
+from pm_mujoco.envs.suite import pneumatic_muscle as pm
+from pm_mujoco.sim.rollout import run_closed_loop
 
 TASKS = suite.TASK_NAMES
 SHORT = 0.3  # s: 30 control steps, enough for every conformance check

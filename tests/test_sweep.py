@@ -12,10 +12,9 @@ import pytest
 
 from controllers import make_controller
 from pm_mujoco.cli import main
-from pm_mujoco.params import COEFFICIENT_NAMES, PlantConfig
-from pm_mujoco.references import Sine
-from pm_mujoco.rollout import run_closed_loop
-from pm_mujoco.sweep import (
+from pm_mujoco.core.params import COEFFICIENT_NAMES, PlantConfig
+from pm_mujoco.core.references import Sine
+from pm_mujoco.jobs.sweep import (
     SweepConfig,
     _percentile,
     _worst_index,
@@ -26,6 +25,7 @@ from pm_mujoco.sweep import (
     run_sweep,
     run_task,
 )
+from pm_mujoco.sim.rollout import run_closed_loop
 
 SMALL = {
     "references": ("sine",),
@@ -161,7 +161,7 @@ def test_any_executor_gives_the_same_numbers_in_any_completion_order(monkeypatch
         released[i].set()
         return out
 
-    monkeypatch.setattr("pm_mujoco.sweep.run_task", last_first)
+    monkeypatch.setattr("pm_mujoco.jobs.sweep.run_task", last_first)
     with ThreadPoolExecutor(max_workers=n) as pool:
         result = run_sweep(cfg, executor=pool)
     assert n == 6 and finished == list(range(n))[::-1]
@@ -177,7 +177,7 @@ def test_task_errors_reach_the_caller(monkeypatch):
     def boom(task, progress=None):
         raise RuntimeError("task failed")
 
-    monkeypatch.setattr("pm_mujoco.sweep.run_task", boom)
+    monkeypatch.setattr("pm_mujoco.jobs.sweep.run_task", boom)
     cfg = SweepConfig(controllers=("pid",), **SMALL)
     with pytest.raises(RuntimeError, match="task failed"):
         run_sweep(cfg)

@@ -1,6 +1,6 @@
 """``pm-mujoco tune --rig`` and gains files of rig variants (issue "Your own muscle", item 4).
 
-The rig tune runs the project's procedure with every step on :data:`pm_mujoco.rig.RIG` from the
+The rig tune runs the project's procedure with every step on :data:`pm_mujoco.core.rig_profile.RIG` from the
 shipped ``rig`` presets, under the radius limits 1.00, 0.98, 0.96. docs/design.md (section 18)
 records that no candidate of this family passes on set C's corners (best worst-corner radius
 about 1.02); the checks here are that the rig path computes what the rig analysis computes
@@ -17,13 +17,13 @@ import pytest
 
 from controllers import make_controller
 from controllers.presets import RIG_PRESETS
-from pm_mujoco.checkpoint import read_manifest
 from pm_mujoco.cli import main
-from pm_mujoco.gains_file import gains_document, load_gains, write_gains
-from pm_mujoco.params import muscle_set
-from pm_mujoco.rig import RIG
-from pm_mujoco.tuning import corner_radii, tune
-from pm_mujoco.tuning_job import RIG_RADIUS_LIMITS, controller_factory, setup_for
+from pm_mujoco.core.params import muscle_set
+from pm_mujoco.core.rig_profile import RIG
+from pm_mujoco.design.gains_file import gains_document, load_gains, write_gains
+from pm_mujoco.design.tuning import corner_radii, tune
+from pm_mujoco.jobs.checkpoint import read_manifest
+from pm_mujoco.jobs.tune import RIG_RADIUS_LIMITS, controller_factory, setup_for
 
 
 def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsys):
@@ -148,8 +148,8 @@ def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
 def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tmp_path, capsys):
     """``--delay 0`` is a position-only rig on tune as on rollout (0 is a value, not "not given")."""
     from pm_mujoco.cli import build_parser
-    from pm_mujoco.commands.tune import _rig_profile_arg
-    from pm_mujoco.rig import rig_from_args
+    from pm_mujoco.cli.tune import _rig_profile_arg
+    from pm_mujoco.core.rig_profile import rig_from_args
 
     parser = build_parser()
     args = parser.parse_args(["tune", "--controller", "ndobc", "--delay", "0", "--out", "t"])
@@ -176,7 +176,7 @@ def test_a_gains_file_and_a_preset_of_the_other_variant_are_refused_naming_the_p
         doc["rig"] = {}
         bad.write_text(json.dumps(doc))
         load_gains(bad)
-    from pm_mujoco.rig import IDEAL
+    from pm_mujoco.core.rig_profile import IDEAL
 
     doc = gains_document(
         "pid",

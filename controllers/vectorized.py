@@ -1,0 +1,239 @@
+"""``N`` independent lanes of one controller on numpy arrays: the same law, the same parameters.
+
+:meth:`controllers.Controller.lanes` builds a :class:`ControllerLanes` from a configured
+controller. It runs the controller's own law function (:attr:`Controller.law`) on float64
+arrays of shape ``(n,)``; numpy's element-wise arithmetic rounds exactly as Python's floats
+do, so lane ``i`` gives bit for bit the pressures of the scalar controller fed lane ``i``'s
+inputs. There is no second copy of any law.
+
+Differences from the scalar protocol
+------------------------------------
+* ``compute(..., active=mask)`` advances only the lanes where ``mask`` is True: the others
+  keep their state, counters and last command, and their inputs are not checked (the
+  batched loop passes the trajectories that have not failed).
+* :attr:`ControllerLanes.flags` holds one counter per lane (int64 arrays).
+* A non-finite input raises ``ValueError`` naming the input and the first bad lane.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import INPUT_NAMES, Controller, clamp_command
+
+__all__ = ["ControllerLanes"]
+
+
+def _check_n(n: int) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"Parameter `n`: must be an integer >= 1 (number of trajectories), got {n!r}")
+    return int(n)
+
+
+class ControllerLanes:
+    """``n`` lanes of one configured controller; see the module docstring.
+
+    Parameters
+    ----------
+    controller : Controller
+        A configured controller; its parameters (not its state) are used.
+    n : int
+        Number of lanes (trajectories), >= 1.
+
+    Attributes
+    ----------
+    n : int
+        Number of lanes.
+    controller : Controller
+        The scalar controller whose law and parameters the lanes run.
+    name : str
+        Its label.
+    flags : dict of str to numpy.ndarray
+        Per-lane event counters (int64, shape ``(n,)``), the scalar controller's keys.
+    """
+
+    def __init__(self, controller: Controller, n: int) -> None:
+        if not isinstance(controller, Controller):
+            raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
+        self.n = _check_n(n)
+        self.controller = controller
+        self.name = controller.name
+        self._law = controller.law
+        self._params = controller.params
+        self._events = controller.EVENTS
+        self._p_min, self._p_max = controller.pressure_limits_pa
+        self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
+        #: Raise ``ValueError`` when the law gives NaN on a lane, or NaN is notified as applied (the
+        #: protocol); the period map of
+        #: :mod:`pm_mujoco.design.stability` turns it off and lets such a lane's linearisation fail alone.
+        self.raise_on_nan = True
+        self.reset()
+
+    # -- configuration -------------------------------------------------------------------
+    dt_s = property(lambda self: self.controller.dt_s, doc="Control period [s].")
+    pressure_limits_pa = property(
+        lambda self: self.controller.pressure_limits_pa, doc="(min, max) commanded gauge pressure [Pa]."
+    )
+
+    @property
+    def scalar_repr(self) -> str:
+        """``repr()`` of the scalar controller (for run metadata)."""
+        return repr(self.controller)
+
+    @property
+    def last_command_pa(self) -> np.ndarray:
+        """The last clamped output per lane [Pa] (``nan`` before the first); a copy."""
+        return self._last_command_pa.copy()
+
+    @property
+    def last_applied_pa(self) -> np.ndarray:
+        """The pressure assumed applied during the latest sample, per lane [Pa]; a copy."""
+        return self._applied_pa.copy()
+
+    @property
+    def disturbance_estimate_n(self) -> np.ndarray:
+        """Per-lane disturbance estimate [N]; ``nan`` for controllers without one."""
+        return np.broadcast_to(self.controller.estimate_of(self._params, self._state), (self.n,)).astype(float)
+
+    @property
+    def state(self) -> tuple:
+        """The law's memory, one array per field (the scalar controller's named tuple)."""
+        return self._state
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Every lane's memory, as :meth:`controllers.Controller.get_state` (one array per key)."""
+        return {
+            **{k: np.broadcast_to(v, (self.n,)).copy() for k, v in self._state._asdict().items()},
+            "applied_pa": self._applied_pa.copy(),
+            "last_command_pa": self._last_command_pa.copy(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore memory in the form of :meth:`get_state` (keys must match exactly)."""
+        expected = set(self.get_state())
+        if set(state) != expected:
+            raise ValueError(f"Parameter `state`: expected keys {sorted(expected)}, got {sorted(state)}")
+        fields = self._state._fields
+        self._state = type(self._state)(*(np.broadcast_to(state[k], (self.n,)).copy() for k in fields))
+        self._applied_pa = np.broadcast_to(state["applied_pa"], (self.n,)).astype(float)
+        self._last_command_pa = np.broadcast_to(state["last_command_pa"], (self.n,)).astype(float)
+
+    def lane_flags(self, i: int) -> dict[str, int]:
+        """The counters of lane ``i`` as the scalar controller's ``flags`` dict."""
+        return {key: int(value[i]) for key, value in self.flags.items()}
+
+    # -- protocol ------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Clear every lane's state and zero the counters."""
+        for value in self.flags.values():
+            value[:] = 0
+        initial = self.controller.initial_state()
+        self._state = type(initial)(
+            *(np.full(self.n, v, dtype=bool if isinstance(v, bool) else float) for v in initial)
+        )
+        self._last_command_pa = np.full(self.n, math.nan)
+        self._applied_pa = np.full(self.n, math.nan)
+
+    def compute(self, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, active=None) -> np.ndarray:
+        """Commanded pressure per lane [Pa], clamped; see :meth:`controllers.Controller.compute`.
+
+        Parameters
+        ----------
+        t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2 : float or array_like
+            The scalar inputs, each a scalar or shape ``(n,)``.
+        active : array_like of bool, optional
+            Lanes to advance, shape ``(n,)``; default all.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(n,)``: the new command on active lanes, the previous one elsewhere.
+        """
+        mask = self._mask(active)
+        _t, x, xd, xr, xrd, xrdd = self._inputs((t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2), mask)
+        with np.errstate(all="ignore"):  # inactive lanes may hold anything
+            p, state, events = self._law(self._params, self._state, x, xd, xr, xrd, xrdd, self._applied_pa)
+            p, saturated = clamp_command(np.broadcast_to(p, (self.n,)), self._p_min, self._p_max)
+        bad = p != p
+        if mask is not None:
+            bad &= mask
+        if bad.any() and self.raise_on_nan:
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"Parameter `inputs`: {self.name}'s pressure law gave NaN at lane {i} "
+                "(inputs too large for float arithmetic)"
+            )
+        self._state = type(state)(*(self._keep(new, old, mask) for new, old in zip(state, self._state, strict=True)))
+        for key, hit in zip(self._events, events, strict=True):
+            self._count(key, hit, mask)
+        self._count("saturated", saturated, mask)
+        out = self._keep(p, self._last_command_pa, mask)
+        self._last_command_pa = out
+        self._applied_pa = self._keep(out, self._applied_pa, mask)
+        return out.copy()
+
+    def notify_applied(self, pressure_pa, active=None) -> None:
+        """The pressure each lane's plant applied this sample [Pa] (see the scalar method)."""
+        mask = self._mask(active)
+        p = self._lanes("pressure_pa", pressure_pa)
+        if self.raise_on_nan:
+            self._check_finite("pressure_pa", p, mask)
+        self._applied_pa = p.copy() if mask is None else np.where(mask, p, self._applied_pa)
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _mask(self, active) -> np.ndarray | None:
+        if active is None:
+            return None
+        mask = np.asarray(active)
+        if mask.dtype != bool or mask.shape != (self.n,):
+            raise ValueError(f"Parameter `active`: must be a bool array of shape ({self.n},), got {mask!r}")
+        return None if mask.all() else mask
+
+    def _lanes(self, name: str, value) -> np.ndarray:
+        if type(value) is np.ndarray and value.shape == (self.n,) and value.dtype == np.float64:
+            return value  # the hot path: the batched loop passes float64 lanes
+        try:
+            arr = np.asarray(value, dtype=float)
+            return np.broadcast_to(arr, (self.n,))
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"Parameter `{name}`: must be a real number or an array of shape ({self.n},), got {value!r}"
+            ) from None
+
+    def _check_finite(self, name: str, arr: np.ndarray, mask: np.ndarray | None) -> None:
+        ok = np.isfinite(arr)
+        if mask is not None:
+            ok |= ~mask
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            raise ValueError(f"Parameter `{name}`: must be finite, got {float(arr[i])!r} at lane {i}")
+
+    def _inputs(self, values, mask) -> list:
+        out: list = []
+        for name, value in zip(INPUT_NAMES, values, strict=True):
+            if isinstance(value, (float, int)) and not isinstance(value, bool):
+                # a scalar common to every lane (e.g. the time): numpy broadcasts it as is
+                v = float(value)
+                if not math.isfinite(v):
+                    raise ValueError(f"Parameter `{name}`: must be finite, got {v!r}")
+                out.append(v)
+                continue
+            arr = self._lanes(name, value)
+            self._check_finite(name, arr, mask)
+            out.append(arr)
+        return out
+
+    def _count(self, key: str, event, mask: np.ndarray | None) -> None:
+        if mask is not None:
+            event = event & mask
+        self.flags[key] += event
+
+    @staticmethod
+    def _keep(new, old, mask: np.ndarray | None):
+        """``new`` on active lanes, ``old`` elsewhere."""
+        return new if mask is None else np.where(mask, new, old)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n={self.n}, {self.controller!r})"

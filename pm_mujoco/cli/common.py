@@ -1,0 +1,87 @@
+"""Subcommands of the ``pm-mujoco`` CLI, one module each (see :mod:`pm_mujoco.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out", "resume_mismatch"]
+
+
+def muscle_arg(text: str):
+    """argparse type of ``--plant``/``--model``: ``C``, ``C1``, ``C2`` or a muscle JSON file.
+
+    Returns a :class:`pm_mujoco.core.muscle_files.MuscleSpec`; a bad value is one argparse error
+    line (exit 2) naming the flag and, for a file, the key.
+    """
+    from pm_mujoco.core.muscle_files import resolve_muscle
+
+    try:
+        return resolve_muscle(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_muscle_arguments(parser: argparse.ArgumentParser, *, plant: bool = True, model: bool = True) -> None:
+    """Add ``--plant`` (the simulated muscle) and ``--model`` (the controller's), both default C."""
+    if plant:
+        parser.add_argument(
+            "--plant",
+            type=muscle_arg,
+            default="C",
+            metavar="{C,C1,C2,FILE.json}",
+            help="plant muscle: a seed set or a muscle JSON file (default C)",
+        )
+    if model:
+        parser.add_argument(
+            "--model",
+            type=muscle_arg,
+            default="C",
+            metavar="{C,C1,C2,FILE.json}",
+            help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
+        )
+
+
+def resume_mismatch(exc, out: Path, job: str, flags: dict[str, str]) -> str:
+    """The one-line error for a ``--resume`` whose settings differ from the checkpoint's.
+
+    Parameters
+    ----------
+    exc : pm_mujoco.jobs.checkpoint.CheckpointError
+        The mismatch (``setting``, ``stored``, ``current``).
+    out : Path
+        The checkpoint folder.
+    job : str
+        What ran there, e.g. ``"sweep"`` or ``"comparison"``.
+    flags : dict of str to str
+        The CLI flag of each setting, by its key in the checkpoint (e.g. ``"sweep.seed"``).
+    """
+    old, new = json.dumps(exc.stored), json.dumps(exc.current)
+    setting = exc.setting or ""
+    flag = flags.get(setting.split("[")[0])
+    if flag and setting in flags:
+        what = f"with {flag} {old}, not {new}"
+    elif flag:  # one element of a list
+        what = f"with a different {flag} (`{setting}` is {old} there, {new} now)"
+    else:
+        what = f"with a different `{setting}` ({old} there, {new} now)"
+    return f"--resume: the {job} in {str(out)!r} was run {what}; drop --resume to start over, or choose another --out"
+
+
+def prepare_out(out: Path, flag: str = "--out") -> Path:
+    """Create the output folder up front, so a bad path fails before any work is done.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag`` and the path when the folder cannot be created or written.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".pm-mujoco-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(f"{flag} {str(out)!r}: cannot create or write the directory ({exc.strerror or exc})") from None
+    return out

@@ -1,0 +1,233 @@
+"""``pm-mujoco compare``: every controller on every suite task and plant set, via dm_control.
+
+Runs NDOBC, NDOBC without observer, PID and the constant gravity-holding pressure (all built
+on set C with :func:`controllers.make_controller`'s defaults) through each task of
+:mod:`pm_mujoco.envs.suite` on plants C, C1 and C2; prints a table (return, RMS and max error in
+mm) and writes ``compare.png``, ``compare.csv`` and ``compare.md`` to ``--out``. See
+:mod:`pm_mujoco.jobs.compare` for the definitions.
+
+Each finished episode is saved to ``--out`` at once (``manifest.json``, ``chunks/``,
+:mod:`pm_mujoco.jobs.checkpoint`). Ctrl-C (SIGINT) or SIGTERM stops within an environment step,
+keeps the finished episodes and prints how to resume; ``--resume`` continues in the same
+``--out`` (settings left out are those of the interrupted comparison, settings given must
+match them) and writes the same ``compare.csv`` and ``compare.md`` as an uninterrupted run.
+
+Exit codes: 0 success, 1 ``--verify`` found a deviation, 2 bad arguments (or a ``--resume``
+that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
+from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+
+__all__ = ["add_parser", "run"]
+
+#: The settings of a comparison: argparse dest, flag, run_comparison argument. Their flags
+#: default to None, so that ``--resume`` can tell a setting given from one left out.
+_SETTINGS = (
+    ("controllers", "--controllers", "controllers"),
+    ("tasks", "--tasks", "tasks"),
+    ("plants", "--plants", "plants"),
+    ("duration", "--duration", "duration_s"),
+    ("seed", "--seed", "seed"),
+    ("backend", "--backend", "backend"),
+    ("verify", "--verify", "verify"),
+    ("model", "--model", "model"),
+)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``compare`` and its options (cheap: dm_control is only imported by :func:`run`)."""
+    from controllers import CONTROLLER_KINDS
+    from pm_mujoco.sim.model import BACKENDS
+
+    parser = subparsers.add_parser(
+        "compare",
+        help="compare the controllers on every suite task and plant (dm_control environment)",
+        description=(
+            "Run NDOBC, NDOBC without observer, PID, a constant gravity-holding pressure and pyadrc's ADRC (all built "
+            "on set C with their default gains) through every pm_mujoco.envs.suite task on plants C, C1 and "
+            "C2; print a table (return, RMS and max error in mm over t >= 1 s) and write compare.png, "
+            "compare.csv and compare.md to --out."
+        ),
+    )
+    parser.add_argument(
+        "--controllers",
+        nargs="+",
+        choices=CONTROLLER_KINDS,
+        default=None,
+        metavar="KIND",
+        help=f"controller kinds (default: all of {', '.join(CONTROLLER_KINDS)})",
+    )
+    parser.add_argument(
+        "--tasks",
+        nargs="+",
+        default=None,
+        metavar="TASK",
+        help="suite tasks (default: all registered: step, sine, random_steps, chirp)",
+    )
+    parser.add_argument(
+        "--plants",
+        nargs="+",
+        default=None,
+        metavar="SET",
+        help="plant coefficient sets, of C, C1, C2, or muscle JSON files (default: C C1 C2)",
+    )
+    parser.add_argument(
+        "--model",
+        default=None,
+        metavar="{C,C1,C2,FILE.json}",
+        help="the controllers' model of the muscle: a seed set or a muscle JSON file (default C)",
+    )
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="episode length [s] (default 10)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the random_steps targets (default 0)")
+    parser.add_argument("--backend", choices=BACKENDS, default=None, help="force path (default native)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/compare"),
+        metavar="DIR",
+        help="output directory for compare.png/.csv/.md (default results/compare)",
+    )
+    parser.add_argument(
+        "--gains",
+        nargs="+",
+        default=None,
+        metavar="FILE.json",
+        help="gains files of `pm-mujoco tune`, one per controller, instead of its default gains "
+        "(passed to the suite tasks as task_kwargs gains_file)",
+    )
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    parser.add_argument(
+        "--verify",
+        action="store_true",
+        default=None,
+        help="also run the direct closed loop and report max |x_env - x_direct| (exit 1 if > 1e-9 m)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="print only the table")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help=(
+            "continue the interrupted comparison in --out: finished episodes are loaded, the others run; "
+            "settings left out are taken from it, settings given must match it"
+        ),
+    )
+    add_rig_arguments(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
+def _settings(args: argparse.Namespace, defaults: dict) -> dict:
+    """run_comparison's settings from the flags; with ``--resume`` those left out come from ``--out``."""
+    given = {name: getattr(args, dest) for dest, _, name in _SETTINGS if getattr(args, dest) is not None}
+    if not args.resume:
+        return defaults | given
+    try:
+        manifest = read_manifest(args.out)
+    except CheckpointError as exc:
+        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
+    stored = manifest.get("config", {}).get("compare") if manifest.get("kind") == "compare" else None
+    if not isinstance(stored, dict) or any(name not in stored for _, _, name in _SETTINGS):
+        raise ValueError(f"--resume: {str(args.out)!r} holds no comparison checkpoint (kind {manifest.get('kind')!r})")
+    return {name: stored[name] for _, _, name in _SETTINGS} | given
+
+
+def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
+    return resume_mismatch(exc, out, "comparison", {f"compare.{name}": flag for _, flag, name in _SETTINGS})
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``compare``; returns the exit code."""
+    with warnings.catch_warnings():
+        # dm_control probes GLFW at import; headless, that only warns (nothing here renders).
+        warnings.filterwarnings("ignore", message=".*DISPLAY environment variable is missing")
+        from pm_mujoco.jobs.compare import (
+            PLANTS,
+            TASKS,
+            VERIFY_TOLERANCE_M,
+            checked_gains_files,
+            format_table,
+            plot_episodes,
+            run_comparison,
+            write_csv,
+            write_markdown,
+        )
+    from controllers import CONTROLLER_KINDS
+
+    defaults = {
+        "controllers": list(CONTROLLER_KINDS),
+        "tasks": list(TASKS),
+        "plants": list(PLANTS),
+        "duration_s": 10.0,
+        "seed": 0,
+        "backend": "native",
+        "verify": False,
+        "model": "C",
+    }
+    settings = _settings(args, defaults)
+    duration = settings["duration_s"]
+    if not (math.isfinite(duration) and 0.0 < duration <= 1000.0):
+        raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {duration!r}")
+    out: Path = args.out
+    gains_files = args.gains
+    if gains_files is None and args.resume:  # those of the interrupted comparison
+        gains_files = read_manifest(out).get("config", {}).get("compare", {}).get("task_kwargs", {}).get("gains_file")
+    task_kwargs = {} if gains_files is None else {"gains_file": [str(p) for p in gains_files]}
+    rig = rig_from_args(args)
+    if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
+        task_kwargs["rig"] = rig
+    if args.gains is not None:
+        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains", rig=rig)
+    prepare_out(out)
+
+    t0 = time.perf_counter()
+    with StopOnSignals() as stop:
+        try:
+            episodes = run_comparison(
+                settings["controllers"],
+                settings["tasks"],
+                settings["plants"],
+                duration_s=duration,
+                seed=settings["seed"],
+                backend=settings["backend"],
+                verify=settings["verify"],
+                task_kwargs=task_kwargs,
+                progress=not args.quiet,
+                checkpoint=out,
+                resume=args.resume,
+                stop=stop,
+                model=settings["model"],
+            )
+            wall = time.perf_counter() - t0
+            print(format_table(episodes))
+            files = [write_csv(episodes, out / "compare.csv")]
+            title = "Controller comparison (pm_mujoco.envs.suite)"
+            files.append(write_markdown(episodes, out / "compare.md", title=title))
+            if not args.no_plot:  # a signal after the last episode: the tables are written, the plot skipped
+                stop.check(kept=len(episodes), total=len(episodes), directory=out)
+                files.append(plot_episodes(episodes, out / "compare.png"))
+        except Interrupted as exc:
+            command = shlex.join(["pm-mujoco", "compare", "--out", str(out), "--resume"])
+            sys.stderr.write(f"pm-mujoco compare: {exc}; resume with: {command}\n")
+            return exc.exit_code
+        except CheckpointError as exc:
+            raise ValueError(_resume_mismatch(exc, out)) from None
+    if not args.quiet:
+        print(f"\n{len(episodes)} episodes of {duration:g} s in {wall:.1f} s; wrote " + ", ".join(map(str, files)))
+    if settings["verify"]:
+        worst = max(ep.direct_max_dx_m for ep in episodes)
+        print(f"env vs direct rollout: max |dx| = {worst:.3g} m (tolerance {VERIFY_TOLERANCE_M:g} m)")
+        if not worst <= VERIFY_TOLERANCE_M:
+            return 1
+    return 0

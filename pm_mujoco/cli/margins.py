@@ -1,0 +1,62 @@
+"""``pm-mujoco margins``: how much delay, valve lag and position noise each shipped preset tolerates.
+
+Examples
+--------
+::
+
+    pm-mujoco margins                 # the table on stdout (about 1-2 minutes on 2 cores)
+    pm-mujoco margins --json          # one JSON object
+    pm-mujoco margins --controller ndobc --preset rig --plant C
+
+Definitions: :mod:`pm_mujoco.design.margins`. Exit codes: 0 ok, 2 bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from pm_mujoco.design.margins import SHIPPED, format_table, margins
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``margins`` subcommand."""
+    p = subparsers.add_parser(
+        "margins",
+        help="robustness margins of the shipped presets: delay, valve lag, position noise",
+        description=(
+            "For every shipped preset on C, C1 and C2: the largest position delay [samples] and valve lag "
+            "[ms] at which the sampled-data loop is still stable, and the largest position noise [um] at "
+            "which the sine runs without a safety stop (pm_mujoco/design/margins.py). Each knob is changed alone, "
+            "from the preset's own profile (ideal for paper/100hz, the rig for rig)."
+        ),
+    )
+    kinds = sorted({k for k, _ in SHIPPED})
+    presets = sorted({p for _, p in SHIPPED})
+    p.add_argument("--controller", choices=kinds, action="append", help="only these kinds (repeatable)")
+    p.add_argument("--preset", choices=presets, action="append", help="only these presets (repeatable)")
+    p.add_argument("--plant", choices=("C", "C1", "C2"), action="append", help="only these plants (repeatable)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``pm-mujoco margins``; returns the exit code."""
+    chosen = [
+        (k, p)
+        for k, p in SHIPPED
+        if (not args.controller or k in args.controller) and (not args.preset or p in args.preset)
+    ]
+    if not chosen:
+        raise ValueError("--controller/--preset: no shipped preset matches this selection")
+    plants = tuple(args.plant) if args.plant else ("C", "C1", "C2")
+    rows = margins(chosen, plants, progress=lambda line: sys.stderr.write(f"margins: {line}\n"))
+    if args.json:
+        sys.stdout.write(json.dumps({"margins": [m.to_dict() for m in rows]}, allow_nan=False) + "\n")
+    else:
+        sys.stdout.write(format_table(rows) + "\n")
+    return 0

@@ -1,0 +1,301 @@
+"""``pm-mujoco sweep``: every controller over the +-10 % corners, a Monte Carlo sample and a friction grid.
+
+Examples
+--------
+::
+
+    pm-mujoco sweep                                    # everything, 10 s runs, results/sweep/
+    pm-mujoco sweep --controllers ndobc,pid --monte-carlo 500 --seed 3
+    pm-mujoco sweep --dask-workers 4                   # a local Dask cluster (extra `distributed`)
+    pm-mujoco sweep --scheduler tcp://host:8786        # an existing Dask cluster
+
+Writes ``summary.json`` (configuration, summary, every run), ``runs.csv``,
+``distributions.png`` and ``worst_trajectories.png`` to ``--out``, and prints the summary
+table (mm): per controller and reference the worst case, median and 95th percentile of the
+RMS and max error, and the worst corner. Definitions: :mod:`pm_mujoco.jobs.sweep`.
+
+Each finished task is saved to ``--out`` as it arrives (``manifest.json`` and
+``chunks/<task>.npz``, :mod:`pm_mujoco.jobs.checkpoint`). Ctrl-C (SIGINT) or SIGTERM stops the
+sweep within a control period of the task in progress, keeps the finished tasks and prints
+how to resume; ``--resume`` continues in the same ``--out`` and gives exactly the result of
+an uninterrupted run. With ``--resume`` the settings default to those of the interrupted
+sweep; a setting given that differs from them is refused.
+
+Exit codes: 0 success (failed runs are results, not errors), 2 bad arguments (or a
+``--resume`` that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+from pathlib import Path
+
+from pm_mujoco.cli.common import add_muscle_arguments, prepare_out, resume_mismatch
+from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
+from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from pm_mujoco.jobs.sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
+
+__all__ = ["add_parser", "run"]
+
+#: The settings of the sweep: argparse dest, flag, SweepConfig field, default. Their flags
+#: default to None, so that ``--resume`` can tell a setting given from one left out.
+_SETTINGS = (
+    ("controllers", "--controllers", "controllers", None),
+    ("preset", "--preset", "preset", "100hz"),
+    ("references", "--references", "references", ("step", "sine")),
+    ("spread", "--spread", "spread", 0.1),
+    ("monte_carlo", "--monte-carlo", "n_monte_carlo", 100),
+    ("seed", "--seed", "seed", 0),
+    ("coulomb", "--coulomb", "coulomb_grid_n", (0.0, 1.0, 2.0, 5.0, 10.0)),
+    ("viscous", "--viscous", "viscous_grid_ns_per_m", (0.0, 5.0, 20.0)),
+    ("duration", "--duration", "duration_s", 10.0),
+    ("rate", "--rate", "control_rate_hz", 100.0),
+    ("t_start", "--t-start", "t_start_s", 1.0),
+    ("chunk_size", "--chunk-size", "chunk_size", 64),
+)
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated numbers, got {text!r}") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"must be comma-separated finite numbers, got {text!r}")
+    return values
+
+
+def _names(text: str) -> tuple[str, ...]:
+    values = tuple(v.strip() for v in text.split(",") if v.strip())
+    if not values:
+        raise argparse.ArgumentTypeError(f"must be comma-separated names, got {text!r}")
+    return values
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``sweep`` subcommand."""
+    from controllers.presets import CONTROLLER_KINDS, PRESETS
+
+    p = subparsers.add_parser(
+        "sweep",
+        help="robustness sweep: corners, Monte Carlo and friction grid for every controller",
+        description=(
+            "Run every controller against the 64 corners of the +-SPREAD box of the six Table 1 "
+            "coefficients, a seeded Monte Carlo sample of that box and a Coulomb x viscous friction "
+            "grid, on each reference, in the batched closed loop. Prints per controller and reference "
+            "the worst case, median and 95th percentile of RMS and max error and the worst corner; "
+            "writes JSON, CSV and plots to --out. Each finished task is saved in --out at once; Ctrl-C or "
+            "SIGTERM stops the sweep (exit 130 or 143) and --resume continues it, with the same result as "
+            "an uninterrupted run."
+        ),
+    )
+    p.add_argument(
+        "--controllers",
+        type=_names,
+        default=None,
+        metavar="K1,K2",
+        help=f"controller kinds (default all: {','.join(CONTROLLER_KINDS)})",
+    )
+    p.add_argument(
+        "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
+    )
+    p.add_argument("--references", type=_names, default=None, metavar="R1,R2", help="default step,sine")
+    p.add_argument("--spread", type=float, default=None, help="half-width of the coefficient box (default 0.1)")
+    p.add_argument("--monte-carlo", type=int, default=None, metavar="N", help="Monte Carlo samples (default 100)")
+    p.add_argument("--seed", type=int, default=None, help="Monte Carlo seed (default 0)")
+    p.add_argument(
+        "--coulomb",
+        type=_floats,
+        default=None,
+        metavar="N,..",
+        help="friction grid [N] (default 0,1,2,5,10)",
+    )
+    p.add_argument(
+        "--viscous", type=_floats, default=None, metavar="NS/M,..", help="friction grid [N*s/m] (default 0,5,20)"
+    )
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="run length [s] (default 10)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
+    p.add_argument("--t-start", type=float, default=None, metavar="S", help="metrics window start [s] (default 1)")
+    p.add_argument(
+        "--chunk-size", type=int, default=None, metavar="N", help="plants per task and checkpoint chunk (default 64)"
+    )
+    p.add_argument(
+        "--nthread",
+        type=int,
+        default=None,
+        help="threads per batched loop (default min(2, CPUs); 1 with --dask-workers)",
+    )
+    p.add_argument(
+        "--gains",
+        type=Path,
+        action="append",
+        default=None,
+        metavar="FILE.json",
+        help="gains of one controller from a gains.json of `pm-mujoco tune` instead of its preset (repeatable)",
+    )
+    p.add_argument("--out", type=Path, default=Path("results/sweep"), metavar="DIR", help="default results/sweep")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG files")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help=(
+            "continue the interrupted sweep in --out: finished tasks are loaded, the others run; "
+            "settings left out are taken from it, settings given must match it"
+        ),
+    )
+    progress = p.add_mutually_exclusive_group()
+    progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress bar")
+    progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    dask = p.add_mutually_exclusive_group()
+    dask.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
+    dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
+    add_muscle_arguments(p)
+    add_rig_arguments(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def _settings(args: argparse.Namespace) -> dict:
+    """The SweepConfig fields from the flags; with ``--resume`` those left out come from ``--out``."""
+    given = {field: getattr(args, dest) for dest, _, field, _ in _SETTINGS if getattr(args, dest) is not None}
+    if not args.resume:
+        return {field: default for _, _, field, default in _SETTINGS} | given
+    try:
+        manifest = read_manifest(args.out)
+    except CheckpointError as exc:
+        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
+    stored = manifest.get("config", {}).get("sweep") if manifest.get("kind") == "sweep" else None
+    if not isinstance(stored, dict) or any(field not in stored for _, _, field, _ in _SETTINGS):
+        raise ValueError(f"--resume: {str(args.out)!r} holds no sweep checkpoint (kind {manifest.get('kind')!r})")
+    return {field: stored[field] for _, _, field, _ in _SETTINGS} | given
+
+
+def _note_discarded(out: Path) -> None:
+    """Say so on stderr when a run without ``--resume`` starts over on an unfinished sweep."""
+    try:
+        manifest = read_manifest(out)
+    except CheckpointError:
+        return
+    kept = len(list((out / "chunks").glob("*.npz")))
+    total = manifest.get("n_chunks")
+    if manifest.get("kind") == "sweep" and isinstance(total, int) and 0 < kept < total:
+        sys.stderr.write(
+            f"pm-mujoco sweep: starting over in {out}: discarding the {kept} of {total} chunks of an "
+            "unfinished sweep there (continue it with --resume instead)\n"
+        )
+
+
+def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
+    return resume_mismatch(exc, out, "sweep", {f"sweep.{field}": flag for _, flag, field, _ in _SETTINGS})
+
+
+def _report_interrupt(exc: Interrupted, args: argparse.Namespace) -> int:
+    command = ["pm-mujoco", "sweep", "--out", str(args.out), "--resume"]
+    if args.scheduler is not None:
+        command += ["--scheduler", args.scheduler]
+    elif args.dask_workers is not None:
+        command += ["--dask-workers", str(args.dask_workers)]
+    sys.stderr.write(f"pm-mujoco sweep: {exc}; resume with: {shlex.join(command)}\n")
+    sys.stderr.flush()
+    return exc.exit_code
+
+
+def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | None:
+    """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
+    and no ``--gains``, those of the interrupted sweep."""
+    from controllers import CONTROLLER_KINDS
+    from pm_mujoco.design.gains_file import check_gains_match, gains_for_kind, load_gains
+
+    if not args.gains:
+        if args.resume:
+            return read_manifest(args.out).get("config", {}).get("sweep", {}).get("gains")
+        return None
+    files = [load_gains(path, flag="--gains") for path in args.gains]
+    kinds = settings["controllers"] or CONTROLLER_KINDS
+    gains = {}
+    for f in files:
+        served = [kind for kind in kinds if kind in f.kinds()]
+        if not served:
+            raise ValueError(f"--gains {str(f.path)!r}: holds {f.controller} gains, and no such controller is swept")
+        for kind in served:
+            check_gains_match(
+                f,
+                kind=kind,
+                control_rate_hz=settings["control_rate_hz"],
+                model=args.model.muscle,
+                rig=rig,
+                preset=settings.get("preset"),
+            )
+            gains[kind] = gains_for_kind(files, kind)
+    return gains
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``pm-mujoco sweep``; returns the exit code."""
+    settings = _settings(args)
+    rig = rig_from_args(args)
+    if not rig.is_ideal and args.preset is None:
+        settings["preset"] = "rig"
+    plant, model = args.plant, args.model
+    config = SweepConfig(
+        **settings,
+        rig=None if rig.is_ideal else rig,
+        base_plant=plant.plant_config(),
+        model=None if model.label == "C" else model.muscle,
+        gains=_file_gains(args, settings, rig),
+        # A local Dask cluster has one single-threaded process per worker.
+        nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
+    )
+    if config.t_start_s + 1.0 / config.control_rate_hz > config.duration_s + 1e-12:
+        raise ValueError(f"--duration {config.duration_s:g} s leaves fewer than 2 samples at t >= --t-start")
+    if args.dask_workers is not None and args.dask_workers < 1:
+        raise ValueError(f"--dask-workers: must be >= 1, got {args.dask_workers}")
+    prepare_out(args.out)
+    if not args.resume:
+        _note_discarded(args.out)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    options = {"progress": progress, "checkpoint": args.out, "resume": args.resume}
+
+    with StopOnSignals() as stop:
+        try:
+            if args.scheduler is None and args.dask_workers is None:
+                result = run_sweep(config, stop=stop, **options)
+            else:
+                from pm_mujoco.jobs.distributed import dask_client
+
+                try:
+                    client = dask_client(args.scheduler) if args.scheduler else dask_client(n_workers=args.dask_workers)
+                except ImportError as exc:
+                    raise ValueError(str(exc)) from None
+                with client:
+                    try:
+                        executor = client.get_executor()
+                        result = run_sweep(config, executor=executor, stop=stop, broadcast=client.run, **options)
+                    except Interrupted as exc:  # report before the cluster takes its time to close
+                        return _report_interrupt(exc, args)
+        except Interrupted as exc:
+            return _report_interrupt(exc, args)
+        except CheckpointError as exc:
+            raise ValueError(_resume_mismatch(exc, args.out)) from None
+
+        files = [result.to_json(args.out / "summary.json"), result.to_csv(args.out / "runs.csv")]
+        if not args.no_plots:
+            n_chunks = len(list((args.out / "chunks").glob("*.npz")))
+            try:  # a signal after the last task: the results are written, the plots skipped
+                stop.check(kept=n_chunks, total=n_chunks, directory=args.out)
+            except Interrupted as exc:
+                return _report_interrupt(exc, args)
+            files.append(plot_distributions(result, args.out / "distributions.png"))
+            files.append(plot_worst_trajectories(result, args.out / "worst_trajectories.png"))
+    n_runs = result.rms_mm.size
+    sys.stdout.write(
+        f"sweep: {len(result.cases)} plants x {len(result.controller_names)} controllers x "
+        f"{len(result.references)} references = {n_runs} runs of {config.duration_s:g} s "
+        f"({config.control_rate_hz:g} Hz, metrics over t >= {config.t_start_s:g} s; errors in mm)\n"
+    )
+    sys.stdout.write(result.format_table() + "\n")
+    sys.stdout.write("wrote " + ", ".join(str(f) for f in files) + "\n")
+    return 0

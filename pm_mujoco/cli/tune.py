@@ -1,0 +1,273 @@
+"""``pm-mujoco tune``: design a controller's gains by the project's tuning procedure.
+
+Examples
+--------
+::
+
+    pm-mujoco tune --controller ndobc --out results/tune_ndobc        # the shipped 100hz preset
+    pm-mujoco tune --controller pid --model C1 --out results/tune_pid_c1
+    pm-mujoco rollout --gains results/tune_ndobc/gains.json           # use the result
+
+Runs :func:`pm_mujoco.design.tuning.tune` (batched engine) from the controller's documented start
+(:data:`pm_mujoco.jobs.tune.TUNING_SETUPS`) for the controller's model ``--model`` at
+``--rate``, and writes ``gains.json`` (:mod:`pm_mujoco.design.gains_file`: the gains with units, the
+model, the rate, the radius limit used) and ``report.md`` (radius limit, distinct rejected
+candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
+the same verification as a figure, ``verification.png``.
+
+``--workers N`` (default: the available cores) shares out the lanes of every radius, cost and
+verification among ``N`` processes (:mod:`pm_mujoco.design.lane_pool`); the files are the same for
+any ``N``, and a tuning may be resumed with another.
+
+Every radius, cost and verification is saved to ``--out`` as soon as it is computed
+(``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
+stops within a control period, keeps what was computed and prints how to resume;
+``--resume`` continues in the same ``--out`` and writes the same ``gains.json`` and
+``report.md`` as an uninterrupted run. With ``--resume`` the settings default to those of
+the interrupted tuning; a setting given that differs is refused.
+
+Exit codes: 0 success, 1 no candidate passed the verification, 2 bad arguments (or a
+``--resume`` that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.core.params import MuscleParams
+from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
+from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
+
+__all__ = ["add_parser", "model_from_arg", "run"]
+
+#: The settings of a tuning: argparse dest, flag, key in the checkpoint's ``tune`` config, default.
+_SETTINGS = (
+    ("controller", "--controller", "controller", None),
+    ("model", "--model", "model", "C"),
+    ("rate", "--rate", "control_rate_hz", 100.0),
+    ("max_evaluations", "--max-evaluations", "max_evaluations", None),
+    ("rig_profile", "--rig", "rig_profile", None),
+)
+
+
+def model_from_arg(text: str, flag: str = "--model") -> tuple[str, MuscleParams]:
+    """The controller's model named on the command line: ``(name, MuscleParams)``.
+
+    The one place where ``--model`` is resolved: the seed's sets ``C``, ``C1``, ``C2`` or a
+    muscle file (:func:`pm_mujoco.core.muscle_files.resolve_muscle`; its friction keys do not
+    enter the tuning, which uses the default friction).
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag``.
+    """
+    from pm_mujoco.core.muscle_files import resolve_muscle
+
+    try:
+        spec = resolve_muscle(text)
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None
+    return spec.label, spec.muscle
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``tune`` subcommand."""
+    from pm_mujoco.jobs.tune import TUNING_SETUPS
+
+    p = subparsers.add_parser(
+        "tune",
+        help="design a controller's gains by the project's tuning procedure (gains.json, report.md, verification.png)",
+        description=(
+            "Tune NDOBC or the PID by pm_mujoco.design.tuning's procedure from its documented start: stable with a "
+            "margin on the 64 corners of the +-10 % box about the model, best worst-case sine RMS over the "
+            "model and its x0.9/x1.1 sets, verified by rollouts on all corners. Writes --out/gains.json (for "
+            "rollout/compare/sweep --gains), --out/report.md and --out/verification.png. Each computation is "
+            "saved in --out at once; "
+            "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result."
+        ),
+    )
+    p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="SET",
+        help="the controller's model: C, C1, C2 or a muscle JSON file (default C)",
+    )
+    p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
+    p.add_argument(
+        "--max-evaluations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is quicker)",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help=(
+            "continue the interrupted tuning in --out: computed steps are loaded, the others run; "
+            "settings left out are taken from it, settings given must match it"
+        ),
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help=(
+            "processes sharing out each batch's lanes, 1-64 (default: the available cores; 1: one process); "
+            "the result is the same for any N"
+        ),
+    )
+    p.add_argument("--verbose", action="store_true", help="one line per evaluation and verification on stderr")
+    progress = p.add_mutually_exclusive_group()
+    progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress counter")
+    progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress counter")
+    add_rig_arguments(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def _rig_profile_arg(args: argparse.Namespace):
+    """The rig flags as the ``rig_profile`` setting: ``None`` if none is given (the setting is
+    then the default or the checkpoint's), else the profile's fields (``{}`` for the ideal loop)."""
+    if not rig_flags_given(args):
+        return None
+    rig = rig_from_args(args)
+    return {} if rig.is_ideal else rig.as_dict()
+
+
+def _settings(args: argparse.Namespace) -> dict:
+    """The tuning's settings from the flags; with ``--resume`` those left out come from ``--out``."""
+    args.rig_profile = _rig_profile_arg(args)
+    given = {key: getattr(args, dest) for dest, _, key, _ in _SETTINGS if getattr(args, dest) is not None}
+    if not args.resume:
+        if "controller" not in given:
+            raise ValueError("--controller: required (ndobc or pid), unless --resume")
+        return {key: default for _, _, key, default in _SETTINGS} | given
+    try:
+        manifest = read_manifest(args.out)
+    except CheckpointError as exc:
+        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
+    stored = manifest.get("config", {}).get("tune") if manifest.get("kind") == "tune" else None
+    if not isinstance(stored, dict):
+        raise ValueError(f"--resume: {str(args.out)!r} holds no tuning checkpoint (kind {manifest.get('kind')!r})")
+    missing = [key for _, _, key, _ in _SETTINGS if key not in stored]
+    if missing:
+        raise ValueError(
+            f"--resume: the tuning in {str(args.out)!r} was written by an older pm-mujoco (no `{missing[0]}` in "
+            "its settings); drop --resume to start over, or choose another --out"
+        )
+    if "rig_profile" in given and given["rig_profile"] != stored["rig_profile"]:
+        there, now = (_profile_text(p) for p in (stored["rig_profile"], given["rig_profile"]))
+        raise ValueError(
+            f"--rig: the tuning in {str(args.out)!r} was run on {there}, the flags give {now}; leave the rig "
+            "flags out to resume it, or drop --resume to start over"
+        )
+    return {key: stored[key] for _, _, key, _ in _SETTINGS} | given
+
+
+def _profile_text(profile: dict) -> str:
+    """A ``rig_profile`` setting in words (``{}``: the ideal loop)."""
+    if not profile:
+        return "the ideal loop"
+    return "the rig profile " + ", ".join(f"{k}={v}" for k, v in sorted(profile.items()))
+
+
+def _report_interrupt(exc: Interrupted, out: Path) -> int:
+    kept = getattr(exc, "detail", "")
+    command = shlex.join(["pm-mujoco", "tune", "--out", str(out), "--resume"])
+    sys.stderr.write(
+        f"pm-mujoco tune: interrupted by {exc.signal_name}: kept {exc.kept} computed steps ({kept}) in {out}; "
+        f"resume with: {command}\n"
+    )
+    sys.stderr.flush()
+    return exc.exit_code
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``pm-mujoco tune``; returns the exit code."""
+    from pm_mujoco.core.params import PlantConfig, check_range
+    from pm_mujoco.core.rig_profile import Rig
+    from pm_mujoco.design.gains_file import write_gains
+    from pm_mujoco.jobs.tune import (
+        TUNING_SETUPS,
+        gains_json,
+        report_markdown,
+        run_tuning,
+        setup_for,
+        verification_figure,
+    )
+    from pm_mujoco.sim.rollout import control_substeps
+
+    settings = _settings(args)
+    kind = settings["controller"]
+    if kind not in TUNING_SETUPS:
+        raise ValueError(f"--controller: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    rig = Rig(**settings["rig_profile"]) if settings["rig_profile"] else None
+    try:
+        setup = setup_for(kind, rig)
+    except ValueError as exc:
+        raise ValueError(f"--rig: {str(exc).removeprefix('Parameter `controller`: ')}") from None
+    model_name, model = model_from_arg(settings["model"])
+    try:
+        rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
+        control_substeps(rate, PlantConfig().timestep_s)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("Parameter `control_rate_hz`", "--rate")) from None
+    budget = settings["max_evaluations"]
+    budget = setup.max_evaluations if budget is None else budget
+    if not 1 <= budget <= 10_000:
+        raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
+    workers = args.workers
+    if workers is not None and not 1 <= workers <= 64:
+        raise ValueError(f"--workers: must be an integer in [1, 64] (processes), got {workers}")
+    out: Path = args.out
+    prepare_out(out)
+    if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
+        for name in ("gains.json", "report.md", "verification.png"):
+            (out / name).unlink(missing_ok=True)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    log = (lambda line: sys.stderr.write(line + "\n")) if args.verbose else None
+
+    t0 = time.perf_counter()
+    with StopOnSignals() as stop:
+        try:
+            result, _memo = run_tuning(
+                kind,
+                model_name=model_name,
+                model=model,
+                control_rate_hz=rate,
+                max_evaluations=budget,
+                out=out,
+                resume=args.resume,
+                stop=stop,
+                log=log,
+                progress=progress,
+                workers=workers,
+                rig=rig,
+            )
+        except Interrupted as exc:
+            return _report_interrupt(exc, out)
+        except CheckpointError as exc:
+            flags = {f"tune.{key}": flag for _, flag, key, _ in _SETTINGS}
+            raise ValueError(resume_mismatch(exc, out, "tuning", flags)) from None
+        except RuntimeError as exc:
+            sys.stderr.write(f"pm-mujoco tune: {exc}\n")
+            return 1
+    wall = time.perf_counter() - t0
+    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig)
+    files = [write_gains(out / "gains.json", doc)]
+    report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig)
+    files.append(atomic_write_bytes(out / "report.md", report.encode()))
+    files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png", rig=rig))
+    sys.stdout.write(result.summary() + "\n")
+    sys.stdout.write(f"tuned in {wall:.1f} s; wrote " + ", ".join(str(f) for f in files) + "\n")
+    return 0

@@ -1,0 +1,1 @@
+"""Design tools: excitation, identification, stability, margins and gain tuning."""

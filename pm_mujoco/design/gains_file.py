@@ -1,0 +1,364 @@
+"""Gains files: the ``gains.json`` that ``pm-mujoco tune`` writes and ``--gains FILE`` reads.
+
+A gains file is one JSON object::
+
+    {
+      "format": "pm-mujoco gains",
+      "version": 1,
+      "controller": "ndobc",                       # or "pid", "pid-plain"
+      "gains": {"Kp": 760.2, "K": 110.5, "c1": 10.0, "c2": 75.6},
+      "units": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
+      "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
+      "model": {"name": "C", "muscle": {"F0": ..., "F1": ..., ...}},   # the controller's model
+      "radius_limit": 0.8,                         # what the tuning found (informative)
+      "tuning": {...},
+      "rig": {...}                                 # only for gains tuned on a rig profile
+    }
+
+The keys read are ``format``, ``version``, ``controller``, ``gains`` (exactly the gain
+names of that controller, each a finite number > 0), ``control_rate_hz`` (> 0) and
+``model`` (``name`` and ``muscle``, the fields of :class:`~pm_mujoco.core.params.MuscleParams`);
+``units`` must match the controller's units when present. Gains tuned on a rig profile
+(``pm-mujoco tune --rig``) carry ``rig`` (the fields of :class:`~pm_mujoco.core.rig_profile.Rig`) and
+the estimator's keys :data:`RIG_GAIN_UNITS` next to the law's gains: they build the
+controller's ``rig`` variant, and are refused for a run on another profile, as an ideal-loop
+file is refused on a rig (:func:`check_gains_match`). Every problem raises a
+``ValueError`` naming the file and the key (the CLI exits 2 with that line). A file of
+controller ``ndobc`` serves the kinds ``ndobc`` and ``ndobc-no-observer``; ``pid`` serves
+``pid``.
+
+Gains numbers are written with Python's shortest round-trip repr, so a file read back
+gives the tuned floats to the bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from pm_mujoco.core.params import MuscleParams
+
+__all__ = [
+    "GAINS_FORMAT",
+    "GAINS_VERSION",
+    "GAIN_UNITS",
+    "RIG_GAIN_UNITS",
+    "GainsFile",
+    "check_gains_match",
+    "gain_units",
+    "gains_document",
+    "gains_for_kind",
+    "load_gains",
+    "load_gains_files",
+    "write_gains",
+]
+
+GAINS_FORMAT = "pm-mujoco gains"
+GAINS_VERSION = 1
+
+#: The gains of each tunable controller and their units (the keys of ``NDOBC_PRESETS`` / ``PID_GAINS``).
+GAIN_UNITS: dict[str, dict[str, str]] = {
+    "ndobc": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
+    "pid": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
+    "pid-plain": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
+}
+
+#: The estimator's keys of a rig variant (``controllers.presets.RIG_PRESETS``) and their units.
+RIG_GAIN_UNITS: dict[str, str] = {
+    "bandwidth_rad_s": "rad/s",
+    "disturbance_bandwidth_rad_s": "rad/s",
+    "valve_compensation": "1",
+    "start_blend_s": "s",
+}
+
+#: The law's gains of each rig variant (the NDOBC's observer gains c1, c2 are the estimator's
+#: there): with :data:`RIG_GAIN_UNITS`, the keys of ``controllers.presets.RIG_PRESETS``.
+_RIG_LAW_GAINS = {"ndobc": ("Kp", "K"), "pid": ("kp", "ki", "kd")}
+
+#: make_controller kinds served by a file of each controller.
+_KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",)}
+
+
+@dataclass(frozen=True)
+class GainsFile:
+    """A validated gains file.
+
+    Attributes
+    ----------
+    path : Path
+    controller : str
+        ``"ndobc"``, ``"pid"`` or ``"pid-plain"``.
+    gains : dict of str to float
+        In the units of :data:`GAIN_UNITS`.
+    control_rate_hz : float
+        The control rate the gains were tuned for [Hz].
+    model_name : str
+        The model's name (``"C"``, ``"C1"``, ``"C2"`` or a muscle file).
+    model : MuscleParams
+        The controller's model the gains were tuned with.
+    rig : pm_mujoco.core.rig_profile.Rig or None
+        The rig profile the gains were tuned on (``None``: the ideal loop).
+    """
+
+    path: Path
+    controller: str
+    gains: dict[str, float]
+    control_rate_hz: float
+    model_name: str
+    model: MuscleParams
+    rig: object = None
+
+    def kinds(self) -> tuple[str, ...]:
+        """The make_controller kinds these gains serve."""
+        return _KINDS[self.controller]
+
+
+def gains_document(
+    controller: str,
+    gains: dict[str, float],
+    *,
+    control_rate_hz: float,
+    model_name: str,
+    model: MuscleParams,
+    extra: dict | None = None,
+    rig=None,
+) -> dict:
+    """The JSON object of a gains file (see the module docstring); ``extra`` keys are appended.
+
+    With ``rig`` (a :class:`~pm_mujoco.core.rig_profile.Rig`) the gains also hold :data:`RIG_GAIN_UNITS`
+    and the document the profile.
+    """
+    if controller not in GAIN_UNITS:
+        raise ValueError(f"Parameter `controller`: must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
+    rig = None if rig is None or rig.is_ideal else rig  # the ideal loop: no `rig` section
+    units = gain_units(controller, rig is not None)
+    return {
+        "format": GAINS_FORMAT,
+        "version": GAINS_VERSION,
+        "controller": controller,
+        "gains": {name: float(gains[name]) for name in units},
+        "units": dict(units),
+        "control_rate_hz": float(control_rate_hz),
+        "model": {"name": model_name, "muscle": dataclasses.asdict(model)},
+        **(extra or {}),
+        **({"rig": rig.as_dict()} if rig is not None else {}),
+    }
+
+
+def gain_units(controller: str, on_rig: bool = False) -> dict[str, str]:
+    """The gain names and units of ``controller``'s file, with the estimator's keys on a rig."""
+    if on_rig and controller == "pid-plain":
+        raise ValueError("Parameter `controller`: pid-plain has no rig variant (use pid)")
+    if not on_rig:
+        return dict(GAIN_UNITS[controller])
+    law = {name: unit for name, unit in GAIN_UNITS[controller].items() if name in _RIG_LAW_GAINS[controller]}
+    return {**law, **RIG_GAIN_UNITS}
+
+
+def write_gains(path: str | Path, document: dict) -> Path:
+    """Write ``document`` as indented JSON (atomically: temporary file, then rename)."""
+    from pm_mujoco.jobs.checkpoint import atomic_write_bytes
+
+    text = json.dumps(document, indent=2, allow_nan=False) + "\n"
+    return atomic_write_bytes(path, text.encode())
+
+
+def _number(where: str, value, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}: must be a finite number, got {json.dumps(value)}")
+    if positive and not value > 0:
+        raise ValueError(f"{where}: must be > 0, got {json.dumps(value)}")
+    return float(value)
+
+
+def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsFile:
+    """Read and validate a gains file.
+
+    Parameters
+    ----------
+    path : str or Path
+    flag : str
+        How the file is named in errors (the CLI passes ``"--gains"``).
+
+    Raises
+    ------
+    ValueError
+        One line: ``"<flag> FILE: key `gains.Kp`: must be > 0, got -1"`` (missing file, not
+        JSON, another format, a missing, unknown or bad key).
+    """
+    path = Path(path)
+    head = f"{flag} {str(path)!r}"
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{head}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{head}: cannot read ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{head}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{head}: must hold a JSON object, got {type(doc).__name__}")
+
+    def key(name: str) -> str:
+        return f"{head}: key `{name}`"
+
+    for name in ("format", "version", "controller", "gains", "control_rate_hz", "model"):
+        if name not in doc:
+            raise ValueError(f"{key(name)}: missing (a gains file is written by `pm-mujoco tune`)")
+    if doc["format"] != GAINS_FORMAT:
+        raise ValueError(f"{key('format')}: must be {GAINS_FORMAT!r}, got {json.dumps(doc['format'])}")
+    if doc["version"] != GAINS_VERSION:
+        raise ValueError(
+            f"{key('version')}: this pm-mujoco reads version {GAINS_VERSION}, got {json.dumps(doc['version'])}"
+        )
+    controller = doc["controller"]
+    if controller not in GAIN_UNITS:
+        raise ValueError(f"{key('controller')}: must be one of {', '.join(GAIN_UNITS)}, got {json.dumps(controller)}")
+    rig = _rig_of(key("rig"), doc["rig"]) if "rig" in doc else None
+    try:
+        units = gain_units(controller, rig is not None)
+    except ValueError:
+        raise ValueError(f"{key('rig')}: a pid-plain file cannot be for a rig profile (no rig variant)") from None
+    gains = doc["gains"]
+    if not isinstance(gains, dict):
+        raise ValueError(f"{key('gains')}: must be an object of {', '.join(units)}, got {json.dumps(gains)}")
+    for name in gains:
+        if name not in units:
+            raise ValueError(f"{key('gains.' + name)}: not a {controller} gain; expected {', '.join(units)}")
+    values = {}
+    for name in units:
+        if name not in gains:
+            raise ValueError(f"{key('gains.' + name)}: missing")
+        values[name] = _number(key(f"gains.{name}"), gains[name], positive=True)
+    if "units" in doc:
+        given = doc["units"]
+        if not isinstance(given, dict):
+            raise ValueError(f"{key('units')}: must be an object, got {json.dumps(given)}")
+        for name, unit in given.items():
+            if units.get(name) != unit:
+                raise ValueError(
+                    f"{key('units.' + name)}: must be {json.dumps(units.get(name))}, got {json.dumps(unit)}"
+                )
+    rate = _number(key("control_rate_hz"), doc["control_rate_hz"], positive=True)
+    model = doc["model"]
+    if (
+        not isinstance(model, dict)
+        or not isinstance(model.get("name"), str)
+        or not isinstance(model.get("muscle"), dict)
+    ):
+        raise ValueError(f"{key('model')}: must be an object with a string `name` and an object `muscle`")
+    fields = {f.name for f in dataclasses.fields(MuscleParams)}
+    for name, value in model["muscle"].items():
+        if name not in fields:
+            raise ValueError(
+                f"{key('model.muscle.' + name)}: not a muscle coefficient; expected {', '.join(sorted(fields))}"
+            )
+        if value is not None:
+            _number(key(f"model.muscle.{name}"), value, positive=False)
+    try:
+        params = MuscleParams(**model["muscle"])
+    except ValueError as exc:
+        raise ValueError(f"{key('model.muscle')}: {exc}") from None
+    return GainsFile(path, controller, values, rate, model["name"], params, rig)
+
+
+def _rig_of(head: str, value):
+    """The :class:`~pm_mujoco.core.rig_profile.Rig` of a file's ``rig`` object (errors name ``head``)."""
+    from pm_mujoco.core.rig_profile import Rig
+
+    fields = {f.name for f in dataclasses.fields(Rig)}
+    if not isinstance(value, dict):
+        raise ValueError(f"{head}: must be an object with the fields of a rig profile, got {json.dumps(value)}")
+    unknown = sorted(set(value) - fields)
+    if unknown:
+        raise ValueError(f"{head}: unknown field {unknown[0]!r}; expected {', '.join(sorted(fields))}")
+    try:
+        rig = Rig(**value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{head}: {exc}") from None
+    if rig.is_ideal:
+        raise ValueError(f"{head}: describes the ideal loop; a file for the ideal loop has no `rig` key")
+    return rig
+
+
+def gains_for_kind(files, kind: str, flag: str = "--gains") -> dict[str, float] | None:
+    """The gains of ``kind`` from the loaded gains files ``files`` (``None`` if none serves it).
+
+    Raises
+    ------
+    ValueError
+        If two files serve the same kind.
+    """
+    found = [f for f in files if kind in f.kinds()]
+    if len(found) > 1:
+        raise ValueError(f"{flag}: {str(found[0].path)!r} and {str(found[1].path)!r} both give {kind} gains")
+    return dict(found[0].gains) if found else None
+
+
+def check_gains_match(
+    gains_file: GainsFile,
+    *,
+    kind: str,
+    control_rate_hz: float,
+    model: MuscleParams,
+    flag: str = "--gains",
+    rate_flag: str = "--rate",
+    rig=None,
+    preset: str | None = None,
+) -> None:
+    """Refuse a gains file made for another controller, control rate, model or rig profile.
+
+    ``rig`` is the run's profile (``None`` or an ideal one: the ideal loop); a file tuned on
+    a rig serves only a run on that profile (the sensor's seed aside), an ideal-loop file
+    only an ideal run. With ``preset`` (the run's ``--preset``), a rig file needs ``"rig"``
+    and an ideal-loop file another preset: the file's variant is the controller built.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag``, the file and what differs.
+    """
+    head = f"{flag} {str(gains_file.path)!r}"
+    if kind not in gains_file.kinds():
+        raise ValueError(f"{head}: holds {gains_file.controller} gains, not gains for the controller {kind!r}")
+    if float(control_rate_hz) != gains_file.control_rate_hz:
+        raise ValueError(
+            f"{head}: the gains were tuned for {gains_file.control_rate_hz:g} Hz, the control rate is "
+            f"{float(control_rate_hz):g} Hz (use {rate_flag} {gains_file.control_rate_hz:g})"
+        )
+    if model != gains_file.model:
+        raise ValueError(
+            f"{head}: the gains were tuned with the model {gains_file.model_name!r}, which is not the "
+            "controller's model here"
+        )
+    run_rig = None if rig is None or rig.is_ideal else rig.replace(sensor_seed=0)
+    file_rig = None if gains_file.rig is None else gains_file.rig.replace(sensor_seed=0)
+    if run_rig != file_rig:
+        tuned = "the ideal loop" if file_rig is None else f"the rig profile {file_rig}"
+        here = "the ideal loop" if run_rig is None else f"the rig profile {run_rig}"
+        raise ValueError(f"{head}: the gains were tuned on {tuned}, the run is on {here}")
+    if preset is not None and (gains_file.rig is not None) != (preset == "rig"):
+        variant = "rig variant (--preset rig)" if gains_file.rig is not None else "ideal-loop controller"
+        raise ValueError(
+            f"--preset {preset}: the gains file {str(gains_file.path)!r} is for the {variant}; leave --preset out"
+        )
+
+
+def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[GainsFile, ...]:
+    """Gains files from ``None``, one path or a sequence of paths, each validated (:func:`load_gains`).
+
+    Raises
+    ------
+    ValueError
+        A bad file, or two files for the same controller.
+    """
+    if value is None:
+        return ()
+    paths = [value] if isinstance(value, (str, Path)) else list(value)
+    files = tuple(load_gains(p, flag=flag) for p in paths)
+    for kind in ("ndobc", "ndobc-no-observer", "pid", "pid-plain"):
+        gains_for_kind(files, kind, flag=flag)  # refuses two files for one controller
+    return files

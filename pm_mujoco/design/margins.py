@@ -1,0 +1,303 @@
+"""Robustness margins of the shipped presets: how much delay, valve lag and noise each tolerates.
+
+For every shipped preset (:data:`SHIPPED`) and plant set C, C1, C2, starting from the
+preset's own profile (the ideal loop for ``paper``/``100hz``, :data:`pm_mujoco.core.rig_profile.RIG` for
+``rig``) and changing one knob at a time while the controller keeps its design:
+
+``delay_samples``
+    The largest position delay [control samples] at which the loop is still stable: the
+    sampled-data spectral radius (:func:`pm_mujoco.design.stability.lane_spectral_radii`, which
+    includes the sensor's delay, the valve and the controller's states) is below 1 at every
+    operating point of :data:`pm_mujoco.design.tuning.OPERATING_POINTS_M`. Delays are tried from
+    the profile's own upward, to :data:`pm_mujoco.core.sensing.MAX_DELAY_SAMPLES`.
+``valve_lag_ms``
+    The largest first-order chamber-pressure time constant [ms] up to which the radius stays
+    below 1: lags of :data:`LAG_GRID_S` above the profile's own are scanned upward, and the
+    step from the last stable to the first unstable one is bisected (to
+    :data:`LAG_TOLERANCE_S`). A much slower valve can be stable again; the first loss counts.
+``noise_um``
+    The largest white position-noise standard deviation [um] at which the seed's sine (10 s,
+    default friction) runs without a safety stop, by bisection on its logarithm (to a factor
+    :data:`NOISE_FACTOR`) between the profile's noise and 1 mm. Noise is not in a
+    linearisation, so this one is measured by rollouts; the velocity the controller gets is
+    its profile's (exact for the ideal presets, so the noise alone is measured; estimated on
+    the rig).
+
+A margin reads ``None`` when the loop is already unstable at the profile's own value, and the
+upper end of the search when it is stable there too (reported with ``>=``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from controllers import make_controller
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import Sine
+from pm_mujoco.core.rig_profile import IDEAL, RIG, Rig
+from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES, Sensor
+from pm_mujoco.design.stability import lane_spectral_radii
+from pm_mujoco.design.tuning import OPERATING_POINTS_M
+from pm_mujoco.sim.rollout import run_closed_loop
+
+__all__ = [
+    "LAG_TOLERANCE_S",
+    "MAX_LAG_S",
+    "NOISE_FACTOR",
+    "SHIPPED",
+    "Margin",
+    "format_table",
+    "margins",
+    "preset_profile",
+]
+
+#: Every shipped (controller kind, preset) pair.
+SHIPPED: tuple[tuple[str, str], ...] = (
+    ("ndobc", "paper"),
+    ("ndobc", "100hz"),
+    ("ndobc-no-observer", "100hz"),
+    ("pid", "100hz"),
+    ("pid-plain", "100hz"),
+    ("ndobc", "rig"),
+    ("pid", "rig"),
+)
+#: Upper end of the valve-lag search [s].
+MAX_LAG_S = 0.2
+#: Resolution of the valve-lag bisection [s].
+LAG_TOLERANCE_S = 2.5e-4
+#: Valve lags scanned before the bisection [s].
+LAG_GRID_S = (
+    0.5e-3,
+    1e-3,
+    1.5e-3,
+    2e-3,
+    3e-3,
+    4e-3,
+    5e-3,
+    6e-3,
+    8e-3,
+    0.010,
+    0.012,
+    0.015,
+    0.020,
+    0.025,
+    0.030,
+    0.040,
+    0.050,
+    0.070,
+    0.100,
+    0.150,
+    0.200,
+)
+#: Upper end of the noise search [m].
+MAX_NOISE_M = 1.0e-3
+#: Resolution of the noise bisection (ratio of the bracket's ends).
+NOISE_FACTOR = 1.1
+_SETS = ("C", "C1", "C2")
+
+
+@dataclass(frozen=True)
+class Margin:
+    """The margins of one preset on one plant set (see the module docstring).
+
+    Attributes
+    ----------
+    controller, preset, plant : str
+    nominal_radius : float
+        Worst spectral radius over the operating points in the preset's own profile.
+    delay_samples : int or None
+    delay_at_limit : bool
+        The delay search reached its upper end still stable.
+    valve_lag_ms : float or None
+    valve_lag_at_limit : bool
+    noise_um : float or None
+    noise_at_limit : bool
+    """
+
+    controller: str
+    preset: str
+    plant: str
+    nominal_radius: float
+    delay_samples: int | None
+    delay_at_limit: bool
+    valve_lag_ms: float | None
+    valve_lag_at_limit: bool
+    noise_um: float | None
+    noise_at_limit: bool
+
+    def to_dict(self) -> dict:
+        """JSON-safe fields."""
+        out = asdict(self)
+        out["nominal_radius"] = self.nominal_radius if math.isfinite(self.nominal_radius) else None
+        return out
+
+
+def preset_profile(preset: str) -> Rig:
+    """The profile a preset is designed for: :data:`RIG` for ``rig``, else :data:`IDEAL`."""
+    return RIG if preset == "rig" else IDEAL
+
+
+def _sensor(profile: Rig, delay: int, noise_m: float | None = None) -> Sensor | None:
+    if profile.is_ideal:
+        if delay == 0 and not noise_m:
+            return None
+        return Sensor(delay_samples=delay, position_noise_std_m=noise_m or 0.0, velocity="exact")
+    changes = {"delay_samples": delay}
+    if noise_m is not None:
+        changes["position_noise_std_m"] = noise_m
+    return profile.replace(**changes).sensor()
+
+
+def _worst_radius(controller, configs: Sequence[PlantConfig], sensor) -> np.ndarray:
+    """Worst radius over the operating points, per config."""
+    points = OPERATING_POINTS_M
+    radii = lane_spectral_radii(
+        controller, [c for c in configs for _ in points], [x for _ in configs for x in points], sensor=sensor
+    )
+    return radii.reshape(len(configs), len(points)).max(axis=1)
+
+
+def margins(
+    shipped: Sequence[tuple[str, str]] = SHIPPED,
+    plants: Sequence[str] = _SETS,
+    *,
+    progress: Callable[[str], object] | None = None,
+) -> list[Margin]:
+    """The margins of each ``(controller, preset)`` on each plant set.
+
+    Parameters
+    ----------
+    shipped : sequence of (str, str)
+        Controller kinds and presets (default :data:`SHIPPED`).
+    plants : sequence of {"C", "C1", "C2"}
+    progress : callable, optional
+        Receives one line per preset when it is done.
+    """
+    out: list[Margin] = []
+    for kind, preset in shipped:
+        profile = preset_profile(preset)
+        controller = make_controller(kind, preset=preset, rig=profile)
+        base = [profile.plant_config(PlantConfig(muscle=muscle_set(p))) for p in plants]
+        nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples))
+        stable0 = nominal < 1.0
+        delay, delay_top = _delay_margin(controller, profile, base, stable0)
+        lag, lag_top = _lag_margin(controller, profile, base, stable0)
+        noise, noise_top = _noise_margin(controller, profile, base, stable0)
+        for i, plant in enumerate(plants):
+            out.append(
+                Margin(
+                    controller=kind,
+                    preset=preset,
+                    plant=plant,
+                    nominal_radius=float(nominal[i]),
+                    delay_samples=None if delay[i] < 0 else int(delay[i]),
+                    delay_at_limit=bool(delay_top[i]),
+                    valve_lag_ms=None if not math.isfinite(lag[i]) else float(lag[i]) * 1e3,
+                    valve_lag_at_limit=bool(lag_top[i]),
+                    noise_um=None if not math.isfinite(noise[i]) else float(noise[i]) * 1e6,
+                    noise_at_limit=bool(noise_top[i]),
+                )
+            )
+        if progress is not None:
+            progress(f"{kind} ({preset}) done")
+    return out
+
+
+def _delay_margin(controller, profile: Rig, base, stable0):
+    best = np.where(stable0, profile.delay_samples, -1)
+    live = stable0.copy()
+    for d in range(profile.delay_samples + 1, MAX_DELAY_SAMPLES + 1):
+        if not live.any():
+            break
+        radius = _worst_radius(controller, base, _sensor(profile, d))
+        ok = live & (radius < 1.0)
+        best = np.where(ok, d, best)
+        live = ok
+    return best, live & (best == MAX_DELAY_SAMPLES)
+
+
+def _lag_margin(controller, profile: Rig, base, stable0):
+    """Scan :data:`LAG_GRID_S` upward from the profile's lag; bisect between the last stable and
+    the first unstable value (a slow enough valve can be stable again: the first loss counts)."""
+    n = len(base)
+    sensor = _sensor(profile, profile.delay_samples)
+    grid = [t for t in LAG_GRID_S if t > profile.valve_time_constant_s]
+    configs = [c.replace(valve_time_constant_s=t) for t in grid for c in base]
+    stable = (_worst_radius(controller, configs, sensor) < 1.0).reshape(len(grid), n)
+    lo = np.full(n, profile.valve_time_constant_s if profile.valve_time_constant_s > 0.0 else 0.0)
+    hi = np.full(n, math.nan)
+    for i in range(n):
+        for j, t in enumerate(grid):
+            if not stable[j, i]:
+                hi[i] = t
+                break
+            lo[i] = t
+    todo = np.isfinite(hi)
+    while np.any(todo & (hi - lo > LAG_TOLERANCE_S)):
+        mid = np.where(todo, 0.5 * (lo + hi), MAX_LAG_S)
+        probe = np.maximum(mid, 0.5e-3)  # RK4 needs a lag of at least half a physics step
+        radius = _worst_radius(
+            controller, [c.replace(valve_time_constant_s=float(t)) for c, t in zip(base, probe, strict=True)], sensor
+        )
+        ok = radius < 1.0
+        lo = np.where(todo & ok, mid, lo)
+        hi = np.where(todo & ~ok, mid, hi)
+    at_top = stable0 & ~todo
+    return np.where(stable0, lo, math.nan), at_top
+
+
+def _survives(controller, profile: Rig, config: PlantConfig, noise_m: float) -> bool:
+    sensor = _sensor(profile, profile.delay_samples, noise_m)
+    rig = None if profile.is_ideal else profile.replace(position_noise_std_m=noise_m)
+    traj = run_closed_loop(
+        controller, Sine(), config, sensor=sensor if rig is None else None, rig=rig, on_divergence="return"
+    )
+    return not traj.diverged
+
+
+def _noise_margin(controller, profile: Rig, base, stable0):
+    out, top = np.full(len(base), math.nan), np.zeros(len(base), dtype=bool)
+    for i, config in enumerate(base):
+        if not stable0[i]:
+            continue
+        lo = max(profile.position_noise_std_m, 1e-8)
+        if not _survives(controller, profile, config, lo):
+            continue
+        if _survives(controller, profile, config, MAX_NOISE_M):
+            out[i], top[i] = MAX_NOISE_M, True
+            continue
+        hi = MAX_NOISE_M
+        while hi / lo > NOISE_FACTOR:
+            mid = math.sqrt(lo * hi)
+            if _survives(controller, profile, config, mid):
+                lo = mid
+            else:
+                hi = mid
+        out[i] = lo
+    return out, top
+
+
+def _cell(value, at_limit: bool, fmt: str) -> str:
+    if value is None:
+        return "unstable"
+    text = format(value, fmt)
+    return f">= {text}" if at_limit else text
+
+
+def format_table(rows: list[Margin]) -> str:
+    """The margins as a Markdown table (one row per preset and plant)."""
+    lines = [
+        "| controller | preset | plant | radius (own profile) | delay [samples] | valve lag [ms] | noise [um] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m in rows:
+        lines.append(
+            f"| {m.controller} | {m.preset} | {m.plant} | {m.nominal_radius:.3f} | "
+            f"{_cell(m.delay_samples, m.delay_at_limit, 'd')} | {_cell(m.valve_lag_ms, m.valve_lag_at_limit, '.1f')} | "
+            f"{_cell(m.noise_um, m.noise_at_limit, '.3g')} |"
+        )
+    return "\n".join(lines)

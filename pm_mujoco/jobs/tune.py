@@ -1,0 +1,582 @@
+"""The tuning job of ``pm-mujoco tune`` (and of ``scripts/design_100hz_preset.py``, ``scripts/tune_pid.py``).
+
+:func:`run_tuning` runs :func:`pm_mujoco.design.tuning.tune` for one controller from its documented
+start (:data:`TUNING_SETUPS`, docs/design.md section 10) on a given model and control rate.
+With ``out`` it is resumable: every radius, cost and verification the search computes is a
+chunk of a :class:`~pm_mujoco.jobs.checkpoint.Checkpoint` in ``out`` (kind ``"tune"``), written
+atomically as soon as it is known. The search is deterministic, so a resumed run replays it:
+the chunk with sequence number ``i`` answers the ``i``-th computation (checked: the same kind
+and the same candidate), and the computations after the last chunk are run. Each radius
+chunk also holds the batched Jacobians its fixed-point search ended with, which start the
+next candidate's search (:func:`pm_mujoco.design.tuning.corner_radii`); restoring them makes the
+resumed radii equal to the uninterrupted ones to the bit. Only the newest Jacobians can be
+needed, so the chunk that held the previous ones is rewritten without them (about 100 kB
+each); a stop between the two writes leaves both, which is harmless.
+
+:func:`gains_json` and :func:`report_markdown` turn the result into ``gains.json``
+(:mod:`pm_mujoco.design.gains_file`) and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controllers.presets import PID_GAINS
+from pm_mujoco.core.params import MuscleParams
+from pm_mujoco.core.rig_profile import Rig
+from pm_mujoco.design.gains_file import gain_units, gains_document
+from pm_mujoco.design.lane_pool import check_workers
+from pm_mujoco.design.tuning import (
+    CORNER_RMS_FLOOR_MM,
+    CORNER_SPREAD_LIMIT,
+    COST_SCALES,
+    OPERATING_POINTS_M,
+    RADIUS_LIMITS,
+    TuningResult,
+    tune,
+)
+from pm_mujoco.jobs.checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
+
+__all__ = [
+    "CONTROLLER_LABELS",
+    "RIG_RADIUS_LIMITS",
+    "RIG_TUNING_SETUPS",
+    "TUNING_SETUPS",
+    "TuningCheckpoint",
+    "TuningSetup",
+    "controller_factory",
+    "gains_json",
+    "input_gain_ratio",
+    "report_markdown",
+    "run_tuning",
+    "setup_for",
+    "tuning_config",
+    "verification_figure",
+]
+
+
+@dataclass(frozen=True)
+class TuningSetup:
+    """The documented start of one controller's tuning.
+
+    Attributes
+    ----------
+    start : dict
+        Starting gains of the search (their order is the search's coordinate order).
+    fixed : dict
+        Gains held constant.
+    max_evaluations : int
+        Nelder-Mead budget per radius limit used for the shipped gains.
+    max_verifications : int
+        Candidates verified per radius limit.
+    scale_to_model : bool
+        Multiply the start by :func:`input_gain_ratio` of the tuned model (gains in pressure
+        units, whose loop gain scales with the muscle's pressure-to-force gain).
+    radius_limits : tuple of float
+        The radius limits tried in turn (:data:`~pm_mujoco.design.tuning.RADIUS_LIMITS` in the ideal loop).
+    """
+
+    start: dict[str, float]
+    fixed: dict[str, float]
+    max_evaluations: int = 100
+    max_verifications: int = 10
+    scale_to_model: bool = False
+    radius_limits: tuple[float, ...] = RADIUS_LIMITS
+
+    def start_for(self, model: MuscleParams) -> dict[str, float]:
+        """The search's start for ``model``: :attr:`start`, scaled if :attr:`scale_to_model`."""
+        if not self.scale_to_model:
+            return dict(self.start)
+        ratio = input_gain_ratio(model)
+        return {name: value * ratio for name, value in self.start.items()}
+
+
+def input_gain_ratio(model: MuscleParams) -> float:
+    """Set C's pressure-to-force gain over ``model``'s, averaged over ``OPERATING_POINTS_M``.
+
+    The gain is ``dF/dP = F1 - K1*x`` at rest [N/Pa] (:func:`~pm_mujoco.core.force_law.muscle_gain_bias`).
+    A PID's gains are in pressure units, so the same loop on ``model`` needs them multiplied by
+    about this ratio (1 for set C; 1.25 for a muscle whose F1 and K1 are set C's x0.8).
+
+    Raises
+    ------
+    ValueError
+        If ``model``'s gain is not positive at an operating point (no pressure moves it there).
+    """
+    from pm_mujoco.core.force_law import muscle_gain_bias
+    from pm_mujoco.core.params import muscle_set
+
+    reference = muscle_set("C")
+    ratios = []
+    for x in OPERATING_POINTS_M:
+        gain = muscle_gain_bias(model, x, 0.0)[0]
+        if not gain > 0.0:
+            raise ValueError(
+                f"Parameter `model`: its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
+            )
+        ratios.append(muscle_gain_bias(reference, x, 0.0)[0] / gain)
+    return float(np.mean(ratios))
+
+
+#: The starts of docs/design.md section 10. NDOBC: an earlier 100 Hz hand design, ``c1`` held
+#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). ``pid-plain`` (the
+#: constant bias): a slow, stable PID; the shipped ``PID_GAINS`` come from it. ``pid`` (around
+#: the model's inverse-model feedforward): ``PID_GAINS`` scaled by :func:`input_gain_ratio`. The
+#: feedforward depends on the reference only, so the fair PID's linearised loop is the plain
+#: one's and ``PID_GAINS`` are a stable start of its search (they are the fair PID's shipped gains).
+TUNING_SETUPS: dict[str, TuningSetup] = {
+    "ndobc": TuningSetup(start={"K": 100.0, "Kp": 500.0, "c2": 60.0}, fixed={"c1": 10.0}),
+    "pid": TuningSetup(start=dict(PID_GAINS), fixed={}, scale_to_model=True),
+    "pid-plain": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
+}
+
+
+#: How reports and figures name each tuned controller.
+CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}
+
+
+def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
+    """``verification.png``: the 64-corner verification of the result, per reference."""
+    from pm_mujoco.views.plotting import save_figure, tuning_verification_figure
+
+    fig = tuning_verification_figure(
+        result,
+        title=f"{CONTROLLER_LABELS[kind]}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
+        f"model {model_name}: 64 corners, with friction",
+        spread_limit=CORNER_SPREAD_LIMIT,
+        floor_mm=CORNER_RMS_FLOOR_MM,
+    )
+    return save_figure(fig, path)
+
+
+#: Radius limits on a rig profile: from 1.0 (stable on every corner, no margin); no design of
+#: the rig family reached 0.95 on all 64 corners with RIG's delay and lag (docs/design.md, section 18).
+RIG_RADIUS_LIMITS = (1.0, 0.98, 0.96)
+
+
+def _rig_setup(kind: str) -> TuningSetup:
+    """A rig variant's documented start: its ``RIG_PRESETS`` entry, the soft start held fixed."""
+    from controllers.presets import RIG_PRESETS
+
+    gains = dict(RIG_PRESETS[kind])
+    blend = gains.pop("start_blend_s")
+    return TuningSetup(start=gains, fixed={"start_blend_s": blend}, max_evaluations=80, radius_limits=RIG_RADIUS_LIMITS)
+
+
+#: The starts on a rig profile (``tune --rig``): the shipped ``rig`` presets; ``pid-plain`` has
+#: no rig variant.
+RIG_TUNING_SETUPS: dict[str, TuningSetup] = {kind: _rig_setup(kind) for kind in ("ndobc", "pid")}
+
+
+def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
+    """The documented setup of ``kind`` in the ideal loop (``rig`` None or ideal) or on a rig profile.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
+    """
+    if kind not in TUNING_SETUPS:
+        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    if rig is None or rig.is_ideal:
+        return TUNING_SETUPS[kind]
+    if kind not in RIG_TUNING_SETUPS:
+        raise ValueError(f"Parameter `controller`: {kind} has no rig variant; on a rig tune one of ndobc, pid")
+    return RIG_TUNING_SETUPS[kind]
+
+
+def controller_factory(
+    kind: str, model: MuscleParams, control_rate_hz: float, rig: Rig | None = None
+) -> Callable[[dict], object]:
+    """``factory(gains) -> Controller`` for :func:`~pm_mujoco.design.tuning.tune`: ``kind`` on ``model`` at the rate.
+
+    On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
+    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``).
+    """
+    from controllers import NDOBC, PID, make_controller
+
+    dt = 1.0 / control_rate_hz
+    if rig is not None and not rig.is_ideal:
+        setup_for(kind, rig)  # refuses pid-plain
+        return lambda gains: make_controller(
+            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz
+        )
+    if kind == "ndobc":
+        return lambda gains: NDOBC(model, dt_s=dt, **gains)
+    if kind in ("pid", "pid-plain"):
+        feedforward = "model" if kind == "pid" else "constant"
+        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, **gains)
+    raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+
+
+def tuning_config(
+    kind: str,
+    model_name: str,
+    model: MuscleParams,
+    control_rate_hz: float,
+    max_evaluations: int,
+    rig: Rig | None = None,
+) -> dict:
+    """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume."""
+    import mujoco
+    import scipy
+
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
+    return {
+        "tune": {
+            "controller": kind,
+            "model": model_name,
+            "muscle": dataclasses.asdict(model),
+            "control_rate_hz": float(control_rate_hz),
+            "max_evaluations": int(max_evaluations),
+            "max_verifications": setup.max_verifications,
+            "start": setup.start_for(model),
+            "fixed": dict(setup.fixed),
+            "radius_limits": list(setup.radius_limits),
+            "rig_profile": {} if rig is None else rig.as_dict(),
+            "operating_points_m": list(OPERATING_POINTS_M),
+            "cost_scales": list(COST_SCALES),
+            "corner_spread_limit": CORNER_SPREAD_LIMIT,
+            "corner_rms_floor_mm": CORNER_RMS_FLOOR_MM,
+        },
+        "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
+    }
+
+
+class TuningCheckpoint:
+    """The ``memo`` of :func:`~pm_mujoco.design.tuning.tune` backed by a checkpoint folder.
+
+    Computation ``i`` of the search (a radius, a cost or a verification) is chunk ``i``. On
+    a resume the stored chunks answer the computations in order; the first one missing is
+    computed and saved, and so on.
+
+    Parameters
+    ----------
+    directory : str or Path
+    config : dict
+        :func:`tuning_config`.
+    max_evaluations : int
+        Bounds the number of chunks: at most one radius and one cost per distinct candidate
+        and ``max_verifications`` verifications per radius limit.
+    resume : bool
+        Keep the chunks in ``directory`` (of the same ``config``) instead of starting over.
+
+    Attributes
+    ----------
+    done : int
+        Computations answered so far (loaded or computed, all on disk).
+    loaded, computed : collections.Counter
+        By kind (``"radius"``, ``"cost"``, ``"verify"``): answered from disk, computed now.
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        config: dict,
+        *,
+        max_evaluations: int,
+        resume: bool = False,
+    ) -> None:
+        tune_cfg = config["tune"]
+        limits = len(tune_cfg["radius_limits"])
+        n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * limits
+        self.checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
+        self._stored = self.checkpoint.load_finished() if resume else {}
+        # The chunk holding the newest Jacobians (the others are dropped as newer ones arrive).
+        with_jacobian = [i for i, payload in self._stored.items() if "jacobian" in payload]
+        self._chord_index = max(with_jacobian, default=None)
+        self.done = 0
+        self.loaded: Counter = Counter()
+        self.computed: Counter = Counter()
+
+    @property
+    def directory(self) -> Path:
+        return self.checkpoint.directory
+
+    def __call__(self, what: str, key: tuple[float, ...], compute: Callable[[], dict]) -> dict:
+        index = self.done
+        stored = self._stored.pop(index, None)
+        if stored is not None:
+            same = stored.get("what") == what and np.atleast_1d(stored.get("key")).tolist() == [float(k) for k in key]
+            if not same:
+                raise CheckpointError(
+                    f"Parameter `resume`: chunk {index} in {str(self.directory)!r} holds the {stored.get('what')} "
+                    f"of another candidate than the search asks for now (the checkpoint is of another run)",
+                    self.directory,
+                )
+            self.done += 1
+            self.loaded[what] += 1
+            return stored
+        payload = compute()
+        self.checkpoint.save(index, {"what": what, "key": np.asarray(key, dtype=float), **payload})
+        if "jacobian" in payload:
+            self._drop_older_jacobian(index)
+        self.done += 1
+        self.computed[what] += 1
+        return payload
+
+    def _drop_older_jacobian(self, index: int) -> None:
+        """Only the newest Jacobians can start a search: rewrite the chunk that held the previous ones without."""
+        previous, self._chord_index = self._chord_index, index
+        if previous is None:
+            return
+        payload = self.checkpoint.load(previous)
+        if payload is not None and "jacobian" in payload:
+            del payload["jacobian"]
+            self.checkpoint.save(previous, payload)
+
+    def describe(self) -> str:
+        """``"12 radii, 11 costs, 1 verification"`` of everything on disk."""
+        total = self.loaded + self.computed
+        words = (("radius", "radius", "radii"), ("cost", "cost", "costs"), ("verify", "verification", "verifications"))
+        return ", ".join(f"{total[k]} {one if total[k] == 1 else many}" for k, one, many in words)
+
+
+def run_tuning(
+    kind: str,
+    *,
+    model_name: str = "C",
+    model: MuscleParams | None = None,
+    control_rate_hz: float = 100.0,
+    max_evaluations: int | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+    log: Callable[[str], None] | None = None,
+    progress: bool = False,
+    workers: int | None = None,
+    rig: Rig | None = None,
+) -> tuple[TuningResult, TuningCheckpoint | None]:
+    """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
+
+    Parameters
+    ----------
+    kind : {"ndobc", "pid", "pid-plain"}
+    model_name : str
+        The model's name, for the files (``"C"``, ``"C1"``, ``"C2"``).
+    model : MuscleParams, optional
+        The controller's model and the centre of the corners (default set C).
+    control_rate_hz : float
+        Control rate [Hz] (> 0).
+    max_evaluations : int, optional
+        Nelder-Mead budget per radius limit (default that of :data:`TUNING_SETUPS`, 100).
+    out : str or Path, optional
+        Checkpoint folder (see the module docstring); ``None``: nothing is saved.
+    resume : bool
+        Continue the tuning checkpointed in ``out``.
+    stop : StopOnSignals, optional
+        Polled between computations and after every control period of a rollout; once set,
+        :class:`~pm_mujoco.jobs.checkpoint.Interrupted` is raised (``kept``: the chunks on disk).
+    log : callable, optional
+        One line per evaluation and verification (:func:`~pm_mujoco.design.tuning.tune`'s ``log``).
+    progress : bool
+        A tqdm counter of the computations on stderr.
+    rig : Rig, optional
+        Tune ``kind``'s rig variant on this profile (``ndobc`` or ``pid``; its documented start
+        is the ``rig`` preset, the radius limits :data:`RIG_RADIUS_LIMITS`); ``None`` or an
+        ideal profile: the ideal loop.
+    workers : int, optional
+        Processes sharing out every batch's lanes (:mod:`pm_mujoco.design.lane_pool`), in [1, 64];
+        default the cores this process may use; 1 computes everything in this process. The
+        result and the checkpoint's chunks are the same to the bit for any value (it is not
+        part of the checkpoint's configuration: a tuning may be resumed with another).
+
+    Returns
+    -------
+    result : TuningResult
+    checkpoint : TuningCheckpoint or None
+        What was loaded and computed (``None`` without ``out``).
+
+    Raises
+    ------
+    ValueError
+        Unknown controller, bad rate, budget or workers.
+    CheckpointError
+        ``resume`` without a checkpoint in ``out`` or with one of another configuration.
+    Interrupted
+        On a stop request; its ``kept`` is the number of computations on disk and its
+        ``detail`` says which (``"12 radii, 11 costs, 1 verification"``).
+    RuntimeError
+        No candidate passed the verification.
+    """
+    from tqdm import tqdm
+
+    from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
+    from pm_mujoco.sim.rollout import control_substeps
+
+    if rig is not None and not isinstance(rig, Rig):
+        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
+    model = muscle_set("C") if model is None else model
+    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    control_substeps(rate, PlantConfig().timestep_s)  # a whole number of physics steps per period
+    budget = setup.max_evaluations if max_evaluations is None else max_evaluations
+    if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:
+        raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
+    if resume and out is None:
+        raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
+    workers = check_workers(workers)
+
+    bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
+    memo: TuningCheckpoint | None = None
+
+    def check_stop() -> None:
+        if stop is not None and stop.requested:
+            kept = 0 if memo is None else memo.done
+            exc = Interrupted(stop.signum, kept=kept, total=kept, directory=None if memo is None else memo.directory)
+            exc.detail = "nothing saved" if memo is None else memo.describe()
+            raise exc
+
+    def on_period(amount: int = 1) -> None:
+        check_stop()
+
+    if out is not None:
+        config = tuning_config(kind, model_name, model, rate, budget, rig)
+        memo = TuningCheckpoint(out, config, max_evaluations=budget, resume=resume)
+
+    def recall(what, key, compute):
+        check_stop()
+        payload = compute() if memo is None else memo(what, key, compute)
+        bar.set_postfix_str(f"{what}", refresh=False)
+        bar.update(1)
+        return payload
+
+    try:
+        result = tune(
+            controller_factory(kind, model, rate, rig),
+            setup.start_for(model),
+            fixed=setup.fixed,
+            max_evaluations=budget,
+            max_verifications=setup.max_verifications,
+            model=model,
+            control_rate_hz=rate,
+            memo=recall,
+            progress=on_period,
+            log=log,
+            workers=workers,
+            radius_limits=setup.radius_limits,
+            rig=rig,
+        )
+    finally:
+        bar.close()
+    return result, memo
+
+
+def gains_json(
+    result: TuningResult,
+    kind: str,
+    *,
+    model_name: str,
+    model: MuscleParams,
+    control_rate_hz: float,
+    rig: Rig | None = None,
+) -> dict:
+    """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`)."""
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
+    return gains_document(
+        kind,
+        result.gains,
+        control_rate_hz=control_rate_hz,
+        model_name=model_name,
+        model=model,
+        extra={
+            "radius_limit": result.radius_limit,
+            "tuning": {
+                "worst_corner_radius": result.worst_radius,
+                "worst_cost_rms_mm": result.cost_mm,
+                "evaluations": result.evaluations,
+                "rejected_candidates": result.rejected,
+                "sine_corner_median_rms_mm": result.corner_median_rms_mm,
+                "sine_corner_worst_rms_mm": result.corner_worst_rms_mm,
+                "step_corner_median_rms_mm": result.step_corner_median_rms_mm,
+                "step_corner_worst_rms_mm": result.step_corner_worst_rms_mm,
+                "start": setup.start_for(model),
+                "fixed": dict(setup.fixed),
+                "procedure": "pm_mujoco.design.tuning (docs/design.md, section 10)",
+            },
+        },
+        rig=rig,
+    )
+
+
+def _mm(value: float) -> str:
+    return "diverged" if not math.isfinite(value) else f"{value:.4g}"
+
+
+def report_markdown(
+    result: TuningResult,
+    kind: str,
+    *,
+    model_name: str,
+    control_rate_hz: float,
+    max_evaluations: int,
+    rig: Rig | None = None,
+) -> str:
+    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
+    rig = None if rig is None or rig.is_ideal else rig
+    setup = setup_for(kind, rig)
+    units = gain_units(kind, on_rig=rig is not None)
+    label = CONTROLLER_LABELS[kind] + (" (rig variant)" if rig is not None else "")
+    fixed = setup.fixed
+    where = (
+        ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]
+    )
+    lines = [
+        f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
+        *where,
+        "Procedure: `pm_mujoco.design.tuning` (docs/design.md, section 10): spectral radius below the radius limit "
+        "on all 64 corners of the +-10 % box of the model's coefficients (at 2, 15 and 30 mm), then the "
+        "lowest worst sine RMS over the model and the model x0.9 and x1.1 (Nelder-Mead on log-gains, "
+        f"at most {max_evaluations} evaluations per limit), then rollouts with friction on all 64 corners, "
+        f"sine and 15 mm step: no safety stop and, per reference, worst corner RMS <= {CORNER_SPREAD_LIMIT:g} x "
+        f"median + {CORNER_RMS_FLOOR_MM:g} mm. Radius limits tried in turn: "
+        + ", ".join(f"{v:.2f}" for v in setup.radius_limits)
+        + ".",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| radius limit used | {result.radius_limit:.2f} |",
+        f"| worst corner spectral radius | {result.worst_radius:.4f} |",
+        f"| worst sine RMS over the cost's 3 plants | {result.cost_mm:.5f} mm |",
+        f"| distinct candidates evaluated | {result.evaluations} |",
+        f"| distinct candidates rejected by the verification | {result.rejected} |",
+        "",
+        "## Gains",
+        "",
+        "| gain | value | unit |",
+        "|---|---|---|",
+    ]
+    for name, unit in units.items():
+        note = " (held fixed)" if name in fixed else ""
+        lines.append(f"| `{name}` | {result.gains[name]:.6g}{note} | {unit} |")
+    sine = {r[1]: r[3] for r in result.runs if r[0] == "sine"}
+    step = {r[1]: r[3] for r in result.runs if r[0] == "step"}
+    lines += [
+        "",
+        "## Verification: 64 corners, with friction",
+        "",
+        "RMS tracking error over t >= 1 s [mm], 10 s runs; corner labels give the sign of each coefficient's "
+        "10 % change.",
+        "",
+        "| corner | sine RMS [mm] | step RMS [mm] |",
+        "|---|---|---|",
+    ]
+    for corner in sine:
+        lines.append(f"| {corner} | {_mm(sine[corner])} | {_mm(step.get(corner, math.nan))} |")
+    lines += [
+        f"| **median** | {_mm(result.corner_median_rms_mm)} | {_mm(result.step_corner_median_rms_mm)} |",
+        f"| **worst** | {_mm(result.corner_worst_rms_mm)} | {_mm(result.step_corner_worst_rms_mm)} |",
+        "",
+    ]
+    return "\n".join(lines)

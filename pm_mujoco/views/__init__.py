@@ -1,0 +1,1 @@
+"""Views: the plot style, figures and offscreen rendering."""
