@@ -39,6 +39,7 @@ from __future__ import annotations
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
+from .names import CONTROLLER_KINDS
 from .constant import ConstantPressure
 from .estimated import Estimated
 from .ndobc import NDOBC
@@ -78,7 +79,6 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
 }
 
 #: Controller kinds known to :func:`make_controller`.
-CONTROLLER_KINDS = ("ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc")
 
 #: Preset names (``rig`` applies to NDOBC and the PIDs; ``adrc`` measures the position only and keeps its gains).
 PRESETS = ("paper", "100hz", "rig")
