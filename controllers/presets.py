@@ -39,9 +39,9 @@ from __future__ import annotations
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
-from .names import CONTROLLER_KINDS
 from .constant import ConstantPressure
 from .estimated import Estimated
+from .names import CONTROLLER_KINDS
 from .ndobc import NDOBC
 from .pid import PID
 
@@ -77,8 +77,6 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
         "start_blend_s": 0.3,
     },
 }
-
-#: Controller kinds known to :func:`make_controller`.
 
 #: Preset names (``rig`` applies to NDOBC and the PIDs; ``adrc`` measures the position only and keeps its gains).
 PRESETS = ("paper", "100hz", "rig")
