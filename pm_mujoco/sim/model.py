@@ -49,7 +49,7 @@ def model_path() -> Path:
             return Path(str(resource))
     except ModuleNotFoundError:
         pass
-    checkout = Path(__file__).resolve().parent.parent / "models" / MODEL_FILENAME
+    checkout = Path(__file__).resolve().parents[2] / "models" / MODEL_FILENAME
     if checkout.is_file():
         return checkout
     raise FileNotFoundError(f"{MODEL_FILENAME} is neither installed package data nor in a checkout")
