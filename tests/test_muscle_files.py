@@ -8,7 +8,7 @@ import pytest
 
 from pm_mujoco.cli import main
 from pm_mujoco.core.muscle_files import load_muscle, resolve_muscle, save_muscle
-from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, muscle_set
+from pm_mujoco.core.params import COEFFICIENT_NAMES, muscle_set
 
 
 def _write(path, data):
@@ -18,8 +18,7 @@ def _write(path, data):
 
 def test_round_trip_is_bit_exact(tmp_path):
     muscle = muscle_set("C").scaled(F0=1.0123456789, K1=0.87654321, B1=1.2)
-    path = muscle.to_json(tmp_path / "m.json", coulomb_n=1.5, viscous_ns_per_m=3.25)
-    assert MuscleParams.from_json(path) == muscle
+    path = save_muscle(tmp_path / "m.json", muscle, coulomb_n=1.5, viscous_ns_per_m=3.25)
     spec = load_muscle(path)
     assert spec.muscle == muscle and spec.coulomb_n == 1.5 and spec.viscous_ns_per_m == 3.25
     config = spec.plant_config()

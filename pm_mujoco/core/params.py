@@ -21,6 +21,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from pm_mujoco.core.force_law import holding_pressure
+
 __all__ = [
     "COEFFICIENT_NAMES",
     "GRAVITY_M_PER_S2",
@@ -222,13 +224,13 @@ class MuscleParams:
     def holding_pressure_pa(self, x_m: float) -> float:
         """Static pressure that holds the mass at contraction ``x_m`` [Pa] (no friction).
 
-        Solves ``F(P) - K(P)*x = M*g`` for ``P``.
+        Solves ``F(P) - K(P)*x = M*g`` for ``P`` (:func:`pm_mujoco.core.force_law.holding_pressure`).
         """
         x = check_finite("x_m", x_m)
-        denom = self.F1 - self.K1 * x
-        if denom <= 0.0:
+        p = holding_pressure(self, x)
+        if math.isnan(p):
             raise ValueError(f"Parameter `x_m`: no holding pressure exists at {x!r} m")
-        return (self.weight_n - self.F0 + self.K0 * x) / denom
+        return p
 
     def coefficients(self) -> dict[str, float]:
         """The six Table 1 coefficients as a dict (inflation damping)."""
@@ -268,23 +270,6 @@ class MuscleParams:
         if self.B1d is not None:
             changes["B1d"] = self.B1d * factors["B1"]
         return dataclasses.replace(self, **changes)
-
-    # -- muscle files (pm_mujoco.core.muscle_files) -----------------------------------------
-    @classmethod
-    def from_json(cls, path) -> MuscleParams:
-        """Read a muscle file (:mod:`pm_mujoco.core.muscle_files`); friction keys are checked but not kept.
-
-        Use :func:`pm_mujoco.core.muscle_files.load_muscle` to get the friction too.
-        """
-        from pm_mujoco.core.muscle_files import load_muscle
-
-        return load_muscle(path).muscle
-
-    def to_json(self, path, *, coulomb_n: float | None = None, viscous_ns_per_m: float | None = None):
-        """Write this muscle as a muscle file (:mod:`pm_mujoco.core.muscle_files`); returns the path."""
-        from pm_mujoco.core.muscle_files import save_muscle
-
-        return save_muscle(path, self, coulomb_n=coulomb_n, viscous_ns_per_m=viscous_ns_per_m)
 
 
 def muscle_set(name: str = "C") -> MuscleParams:

@@ -33,6 +33,7 @@ import argparse
 import math
 from dataclasses import dataclass, replace
 
+from pm_mujoco.core.force_law import equilibrium_position, muscle_curves
 from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
 from pm_mujoco.core.sensing import Sensor
 
@@ -201,12 +202,12 @@ def equilibrium_position_m(muscle: MuscleParams, pressure_pa: float) -> float:
     ValueError
         If ``K(P) <= 0`` (no stable equilibrium) or the position is outside the slider range.
     """
-    stiffness = muscle.K0 + muscle.K1 * pressure_pa
-    if not stiffness > 0.0:
+    x = equilibrium_position(muscle, pressure_pa)
+    if math.isnan(x):
+        stiffness = muscle_curves(muscle, pressure_pa)[1]
         raise ValueError(
             f"Parameter `pressure_pa`: K(P) = {stiffness:g} N/m <= 0 at {pressure_pa:g} Pa, no static equilibrium"
         )
-    x = (muscle.F0 + muscle.F1 * pressure_pa - muscle.weight_n) / stiffness
     lo, hi = SLIDER_RANGE_M
     if not lo < x < hi or not math.isfinite(x):
         raise ValueError(

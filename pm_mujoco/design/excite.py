@@ -49,6 +49,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from controllers.playback import PlaybackPressure
+from pm_mujoco.core.force_law import holding_pressure, muscle_curves
 from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig, check_range, check_seed
 from pm_mujoco.core.references import Step
 from pm_mujoco.core.rig_profile import RIG, Rig
@@ -194,11 +195,10 @@ def excitation_pressures(config: PlantConfig, path_m: np.ndarray) -> np.ndarray:
     """
     m = config.muscle
     x = np.asarray(path_m, dtype=float)
-    denom = m.F1 - m.K1 * x
-    if np.any(denom <= 0.0):
+    p = holding_pressure(m, x)
+    if np.any(np.isnan(p)):
         raise ValueError("Parameter `band_m`: the muscle has no holding pressure at some point of the band")
-    p = (m.weight_n - m.F0 + m.K0 * x) / denom
-    stiffness = m.K0 + m.K1 * p
+    stiffness = muscle_curves(m, p)[1]
     worst = int(np.argmin(stiffness))
     if stiffness[worst] <= 0.0:
         raise ValueError(

@@ -74,6 +74,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from pm_mujoco.core.force_law import Coefficients, muscle_curves, muscle_force
 from pm_mujoco.core.params import SLIDER_RANGE_M
 from pm_mujoco.core.references import REFERENCE_BAND_M
 from pm_mujoco.envs import suite
@@ -104,20 +105,20 @@ def velocity_bound_m_per_s(physics) -> float:
     """
     mass = float(physics.named.model.body_mass["load"])
     g = abs(float(physics.model.opt.gravity[2]))
-    gain = physics.named.model.actuator_gainprm["muscle"]
-    bias = physics.named.model.actuator_biasprm["muscle"]
     if physics.config is not None:  # the hook path zeroes the actuator's gain and bias
-        mp = physics.config.muscle
-        gain = (mp.F1, -mp.K1, -mp.B1)
-        bias = (mp.F0, -mp.K0, -mp.B0)
+        muscle = physics.config.muscle
+    else:
+        muscle = Coefficients.from_affine(
+            physics.named.model.actuator_gainprm["muscle"], physics.named.model.actuator_biasprm["muscle"]
+        )
     lo, hi = physics.pressure_range()
     x_lo, x_hi = SLIDER_RANGE_M[0] - END_STOP_GIVE_M, SLIDER_RANGE_M[1] + END_STOP_GIVE_M
     coulomb = float(physics.model.dof_frictionloss[0])
     viscous = float(physics.model.dof_damping[0])
-    force = max(abs((gain[0] + gain[1] * x) * p + bias[0] + bias[1] * x) for x in (x_lo, x_hi) for p in (lo, hi))
+    force = max(abs(muscle_force(muscle, p, x, 0.0)) for x in (x_lo, x_hi) for p in (lo, hi))
     force += mass * g + coulomb
-    # -B(P) - viscous, with B(P) = B0 + B1*P = -(bias[2] + gain[2]*P): linear in P, extreme at a limit
-    neg = max(0.0, *(bias[2] + gain[2] * p - viscous for p in (lo, hi)))
+    # -B(P) - viscous: linear in P, extreme at a limit
+    neg = max(0.0, *(-muscle_curves(muscle, p)[2] - viscous for p in (lo, hi)))
     span = x_hi - x_lo
     a = neg * span / mass
     return a + math.sqrt(a * a + 2.0 * force * span / mass)

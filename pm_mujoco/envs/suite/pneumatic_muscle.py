@@ -84,6 +84,7 @@ from dm_control.suite import base
 from dm_control.utils import containers, rewards
 from dm_env import specs
 
+from pm_mujoco.core.force_law import Coefficients, muscle_force
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
 from pm_mujoco.core.references import Chirp, Reference, Sine, Step
 from pm_mujoco.sim.hook import MuscleForceHook, callback_free
@@ -348,10 +349,10 @@ class Physics(dm_mujoco.Physics):
         """Muscle force on the mass for the current state and pressure [N], positive up."""
         if self._hook is not None:
             return float(self._hook.force_n())
-        gain = self.named.model.actuator_gainprm["muscle"]
-        bias = self.named.model.actuator_biasprm["muscle"]
-        x, xd = self.position(), self.velocity()
-        f = (gain[0] + gain[1] * x + gain[2] * xd) * self.pressure() + (bias[0] + bias[1] * x + bias[2] * xd)
+        coefficients = Coefficients.from_affine(
+            self.named.model.actuator_gainprm["muscle"], self.named.model.actuator_biasprm["muscle"]
+        )
+        f = muscle_force(coefficients, self.pressure(), self.position(), self.velocity())
         if self.named.model.actuator_forcelimited["muscle"]:
             lo, hi = self.named.model.actuator_forcerange["muscle"]
             f = min(max(f, lo), hi)
