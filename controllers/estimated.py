@@ -75,13 +75,23 @@ class EstimatedParams(NamedTuple):
 
 @cache
 def _state_type(delay: int, inner_state_type: type) -> type:
+    """The flat state: the estimator's fields, the inner law's (``inner_...``), then :data:`_OWN_FIELDS`.
+
+    It pickles by value, as ``(_state, (delay, inner_state_type, values))`` (the inner state
+    type is a module-level class, pickled by reference).
+    """
     est_fields = estimator_state_type(delay)._fields
     inner_fields = tuple(f"inner_{f}" for f in inner_state_type._fields)
     name = f"EstimatedState{delay}_{inner_state_type.__name__}"
     state = NamedTuple(name, [(f, object) for f in (*est_fields, *inner_fields, *_OWN_FIELDS)])
     state.__module__ = __name__
-    globals()[name] = state  # found by name, so a state can be pickled (the tuning's process pool)
+    state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self)))
     return state
+
+
+def _state(delay: int, inner_state_type: type, values) -> tuple:
+    """A state of :func:`_state_type` with field values ``values`` (what unpickling calls)."""
+    return _state_type(delay, inner_state_type)(*values)
 
 
 def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applied):

@@ -39,6 +39,7 @@ from functools import cache
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import where
+from pm_mujoco.core.force_law import curve_force, muscle_curves
 from pm_mujoco.core.params import MuscleParams, check_range
 from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES
 
@@ -48,6 +49,7 @@ __all__ = [
     "DEFAULT_OPERATING_POINT_M",
     "EstimatorParams",
     "estimator_params",
+    "estimator_state",
     "estimator_state_type",
     "estimator_step",
     "predict_hold",
@@ -85,19 +87,24 @@ def estimator_state_type(delay: int) -> type:
 
     Fields: ``started`` (bool), the posterior ``x`` [m], ``xd`` [m/s], ``w`` [N] at the
     latest measured time, and ``p1 .. p<delay>`` [Pa], the mean pressures of the holds since.
+    A state pickles (and copies) by value, as ``(estimator_state, (delay, values))``, so it
+    unpickles in any process, whether or not the type was made there.
     """
     fields = ["started", "x", "xd", "w", *(f"p{i}" for i in range(1, delay + 1))]
-    name = f"EstimatorState{delay}"
-    state = NamedTuple(name, [(f, object) for f in fields])
+    state = NamedTuple(f"EstimatorState{delay}", [(f, object) for f in fields])
     state.__module__ = __name__
-    globals()[name] = state  # found by name, so a state can be pickled (the tuning's process pool)
+    state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self)))
     return state
 
 
-def _derivatives(g: EstimatorParams, x, xd, w, p):
-    """``(xd, xdd)`` of model (1) [m/s, m/s^2]."""
-    force = g.F0 + g.F1 * p - (g.K0 + g.K1 * p) * x - (g.B0 + g.B1 * p) * xd - g.weight + w
-    return xd, force / g.M
+def estimator_state(delay: int, values) -> tuple:
+    """The estimator state of ``delay`` (:func:`estimator_state_type`) with field values ``values``."""
+    return estimator_state_type(delay)(*values)
+
+
+def _derivatives(g: EstimatorParams, curves, x, xd, w):
+    """``(xd, xdd)`` of model (1) [m/s, m/s^2] with the hold's ``curves = muscle_curves(g, P)``."""
+    return xd, (curve_force(curves, x, xd) - g.weight + w) / g.M
 
 
 def predict_hold(g: EstimatorParams, x, xd, w, p):
@@ -107,11 +114,12 @@ def predict_hold(g: EstimatorParams, x, xd, w, p):
     """
     h = g.step_s
     half = 0.5 * h
+    curves = muscle_curves(g, p)  # F(P), K(P), B(P) of the hold (inflation damping)
     for _ in range(g.substeps):
-        v1, a1 = _derivatives(g, x, xd, w, p)
-        v2, a2 = _derivatives(g, x + half * v1, xd + half * a1, w, p)
-        v3, a3 = _derivatives(g, x + half * v2, xd + half * a2, w, p)
-        v4, a4 = _derivatives(g, x + h * v3, xd + h * a3, w, p)
+        v1, a1 = _derivatives(g, curves, x, xd, w)
+        v2, a2 = _derivatives(g, curves, x + half * v1, xd + half * a1, w)
+        v3, a3 = _derivatives(g, curves, x + half * v2, xd + half * a2, w)
+        v4, a4 = _derivatives(g, curves, x + h * v3, xd + h * a3, w)
         x = x + (h / 6.0) * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
         xd = xd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
     return x, xd
@@ -222,5 +230,9 @@ def estimator_params(
         disturbance_bandwidth_rad_s = check_range(
             "disturbance_bandwidth_rad_s", disturbance_bandwidth_rad_s, 0.0, 3.0 / dt, low_open=True, unit="rad/s"
         )
-    l1, l2, l3 = estimator_gain(g, bandwidth, operating_point_m, p_op, disturbance_bandwidth_rad_s)
+
+    def step(x, xd, w):
+        return predict_hold(g, x, xd, w, p_op)
+
+    l1, l2, l3 = estimator_gain(step, g.step_s * g.substeps, bandwidth, operating_point_m, disturbance_bandwidth_rad_s)
     return g._replace(l1=l1, l2=l2, l3=l3)

@@ -106,7 +106,8 @@ def test_prediction_matches_the_exact_solution_of_the_linear_ode():
 def test_estimator_error_has_the_designed_eigenvalues():
     g = estimator_params(muscle_set("C"), dt_s=0.01, bandwidth_rad_s=120.0)
     x_op = 0.015
-    phi = _one_step_jacobian(g, x_op, muscle_set("C").holding_pressure_pa(x_op))
+    p_op = muscle_set("C").holding_pressure_pa(x_op)
+    phi = _one_step_jacobian(lambda x, xd, w: predict_hold(g, x, xd, w, p_op), x_op)
     err = (np.eye(3) - np.outer([g.l1, g.l2, g.l3], [1.0, 0.0, 0.0])) @ phi
     got = np.sort(np.abs(np.linalg.eigvals(err)))
     want = np.sort([math.exp(-120.0 * 0.01 * r) for r in POLE_SPREAD])
