@@ -29,7 +29,7 @@ pyadrc keeps the observer inside its object. :func:`adrc_law` makes it a pure fu
 parameter set), calls it once and reads the state back. The state holds everything the
 object's output depends on: the three ESO states and pyadrc's previous output ``ukm1``
 (its rate limiter computes ``ukm1 + (u - ukm1)``, which rounds). On numpy arrays
-(:meth:`Controller.lanes`) the same scalar step runs lane by lane in Python, so each lane
+(:class:`controllers.vectorized.ControllerLanes`) the same scalar step runs lane by lane in Python, so each lane
 equals the one-lane run bit for bit, at the cost of Python speed (about 20 us per lane and
 sample).
 """

@@ -183,15 +183,6 @@ class Controller:
         """The law's fixed parameters (a named tuple: gains, model, period, limits)."""
         return self._params
 
-    def lanes(self, n: int):
-        """``n`` independent lanes of this controller on numpy arrays (same law, same parameters).
-
-        See :class:`controllers.vectorized.ControllerLanes`.
-        """
-        from .vectorized import ControllerLanes
-
-        return ControllerLanes(self, n)
-
     # -- read-only configuration --------------------------------------------------------
     @property
     def dt_s(self) -> float:

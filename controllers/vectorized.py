@@ -1,6 +1,6 @@
 """``N`` independent lanes of one controller on numpy arrays: the same law, the same parameters.
 
-:meth:`controllers.Controller.lanes` builds a :class:`ControllerLanes` from a configured
+``ControllerLanes(controller, n)`` wraps a configured
 controller. It runs the controller's own law function (:attr:`Controller.law`) on float64
 arrays of shape ``(n,)``; numpy's element-wise arithmetic rounds exactly as Python's floats
 do, so lane ``i`` gives bit for bit the pressures of the scalar controller fed lane ``i``'s

@@ -130,7 +130,7 @@ def test_argument_checks():
     with pytest.raises(ValueError, match="2 references for 3"):
         run_closed_loop_batch(c, [Sine(), Step()], n=3)
     with pytest.raises(ValueError, match="lanes"):
-        run_closed_loop_batch(c.lanes(2), Sine(), n=3)
+        run_closed_loop_batch(ControllerLanes(c, 2), Sine(), n=3)
     with pytest.raises(ValueError, match="x0_m"):
         run_closed_loop_batch(c, Sine(), n=2, x0_m=0.2)
 
@@ -158,13 +158,13 @@ def test_progress_and_threads():
 def test_lanes_run_the_controllers_own_law():
     for kind in ("ndobc", "ndobc-no-observer", "pid", "constant"):
         controller = make_controller(kind)
-        lanes = controller.lanes(3)
+        lanes = ControllerLanes(controller, 3)
         assert isinstance(lanes, ControllerLanes) and lanes.n == 3
         assert lanes._law is type(controller).law and lanes.name == controller.name
     with pytest.raises(ValueError, match="`controller`"):
         ControllerLanes(object(), 2)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="`n`"):
-        make_controller("pid").lanes(0)
+        ControllerLanes(make_controller("pid"), 0)
 
 
 def test_direct_construction_matches_scalar_lane_by_lane():
@@ -172,15 +172,18 @@ def test_direct_construction_matches_scalar_lane_by_lane():
     pairs = [
         (
             lambda: NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=60.0),
-            NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=60.0).lanes(4),
+            ControllerLanes(NDOBC(Kp=500.0, K=100.0, c1=10.0, c2=60.0), 4),
         ),
-        (lambda: PID(kp=1e6, ki=2e7, kd=1e4), PID(kp=1e6, ki=2e7, kd=1e4).lanes(4)),
+        (lambda: PID(kp=1e6, ki=2e7, kd=1e4), ControllerLanes(PID(kp=1e6, ki=2e7, kd=1e4), 4)),
         (
             lambda: PID(kp=1e6, ki=2e7, kd=1e4, derivative="filtered", derivative_filter_s=0.02),
-            PID(kp=1e6, ki=2e7, kd=1e4, derivative="filtered", derivative_filter_s=0.02).lanes(4),
+            ControllerLanes(PID(kp=1e6, ki=2e7, kd=1e4, derivative="filtered", derivative_filter_s=0.02), 4),
         ),
-        (lambda: NDOBC(Kp=500.0, K=100.0, use_observer=False), NDOBC(Kp=500.0, K=100.0, use_observer=False).lanes(4)),
-        (lambda: ConstantPressure(7e5), ConstantPressure(7e5).lanes(4)),
+        (
+            lambda: NDOBC(Kp=500.0, K=100.0, use_observer=False),
+            ControllerLanes(NDOBC(Kp=500.0, K=100.0, use_observer=False), 4),
+        ),
+        (lambda: ConstantPressure(7e5), ControllerLanes(ConstantPressure(7e5), 4)),
     ]
     for factory, vector in pairs:
         lanes = [factory() for _ in range(4)]
@@ -203,7 +206,7 @@ def test_direct_construction_matches_scalar_lane_by_lane():
 
 
 def test_active_mask_freezes_lanes():
-    v = make_controller("ndobc").lanes(3)
+    v = ControllerLanes(make_controller("ndobc"), 3)
     v.compute(0.0, np.zeros(3), np.zeros(3), 0.015, 0.0, 0.0)
     before_z = v.state.z
     before_p = v.last_command_pa

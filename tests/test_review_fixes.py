@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from controllers import NDOBC, PID, make_controller
+from controllers.vectorized import ControllerLanes
 from pm_mujoco import PlantConfig, muscle_set
 from pm_mujoco.core.params import MuscleParams, check_seed
 from pm_mujoco.core.references import Sine, Step
@@ -57,7 +58,7 @@ def test_nan_from_the_law_is_a_value_error(kind):
     with pytest.raises(ValueError, match="pressure law gave NaN"):
         for _ in range(3):
             ctrl.compute(0.0, huge, -huge, -huge, huge, huge)
-    lanes = make_controller(kind).lanes(2)
+    lanes = ControllerLanes(make_controller(kind), 2)
     with pytest.raises(ValueError, match="pressure law gave NaN at lane"):
         for _ in range(3):
             lanes.compute(0.0, np.full(2, huge), np.full(2, -huge), -huge, huge, huge)

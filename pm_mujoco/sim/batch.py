@@ -2,7 +2,7 @@
 
 :func:`run_closed_loop_batch` is the N-lane view of the closed-loop engine
 (:mod:`pm_mujoco.sim.engine`): the same loop as :func:`pm_mujoco.sim.rollout.run_closed_loop`, with
-the controller's lanes (:meth:`controllers.Controller.lanes`, the same law on arrays) and
+the controller's lanes (:class:`controllers.vectorized.ControllerLanes`, the same law on arrays) and
 ``mujoco.batch.Batch`` stepping every live trajectory on a thread pool.
 
 Each trajectory has its own compiled model (``Batch.set_models``), so plants may differ in
@@ -243,7 +243,7 @@ def run_closed_loop_batch(
     Parameters
     ----------
     controller : Controller or ControllerLanes
-        A scalar controller (its lanes are built with :meth:`controllers.Controller.lanes`)
+        A scalar controller (wrapped in :class:`~controllers.vectorized.ControllerLanes`)
         or lanes with ``n == N``. Its ``dt_s`` must equal ``1/control_rate_hz``. It is reset.
     reference : Reference or sequence of Reference
         One reference for all trajectories, or one each.
@@ -315,7 +315,7 @@ def run_closed_loop_batch(
             raise ValueError(f"Parameter `controller`: has {controller.n} lanes for {count} trajectories")
         lanes_ctrl = controller
     elif isinstance(controller, Controller):
-        lanes_ctrl = controller.lanes(count)
+        lanes_ctrl = ControllerLanes(controller, count)
     else:
         raise ValueError(f"Parameter `controller`: must be a controllers.Controller or its lanes, got {controller!r}")
     refs = _as_references(reference, count)
