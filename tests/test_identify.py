@@ -27,9 +27,10 @@ from pm_mujoco.cli import main
 from pm_mujoco.core.muscle_files import save_muscle
 from pm_mujoco.core.params import COEFFICIENT_NAMES, PlantConfig, muscle_set
 from pm_mujoco.design.excite import ExcitationPath, run_excitation
-from pm_mujoco.design.identify import curves_at, identify
+from pm_mujoco.design.identify import curves_at, identify, simulate_log
 from pm_mujoco.design.identify_report import write_identification
 from pm_mujoco.design.logs import RigLog, read_log
+from pm_mujoco.sim.plant import Plant
 
 COULOMB_N, VISCOUS_NS_PER_M = 2.0, 5.0
 #: The acceptance tolerances (relative).
@@ -312,3 +313,37 @@ def test_bad_log_collinear_regressor(tmp_path, capsys, good_rows):
 def test_bad_log_unreadable_file(tmp_path, capsys):
     err = _identify_fails(tmp_path, capsys, tmp_path / "nope.csv")
     assert "cannot read it" in err
+
+
+#: How far identify's simulator may drift from the MuJoCo plant over 2 s [m]. Both integrate
+#: the same friction-free eq. 1-5 with the classic RK4 tableau at the same 1 ms step, so they
+#: differ only by rounding (the plant evaluates the force as ``gain*P + bias``, the simulator
+#: as ``F(P) - K(P)*x - B(P)*xd``): measured 2.0e-16 m. RK4's own truncation error does not
+#: enter; a different model, step or pressure timing would show at the 1e-6 m level and above.
+TIE_TOLERANCE_M = 1e-12
+
+
+def test_simulator_is_the_mujoco_plant_on_the_same_pressure():
+    """identify's RK4 model (no friction) and the MuJoCo plant follow one pressure signal alike."""
+    muscle = muscle_set("C")
+    config = PlantConfig(muscle=muscle, coulomb_friction_n=0.0, viscous_friction_ns_per_m=0.0)
+    h = config.timestep_s
+    n = round(2.0 / h)
+    t = h * np.arange(n + 1)
+    p = (
+        muscle.holding_pressure_pa(0.015)
+        + 1.5e4 * np.sin(2 * np.pi * 1.3 * t)
+        + 0.5e4 * np.sign(np.sin(2 * np.pi * 3.1 * t))
+    )
+    plant = Plant(config)
+    plant.reset(x0_m=0.015, pressure0_pa=p[0])
+    x = np.empty(n + 1)
+    x[0] = plant.x_m
+    for k in range(n):
+        plant.set_pressure(p[k])  # held over [t_k, t_k + h), as the simulator's "hold"
+        plant.step(1)
+        x[k + 1] = plant.x_m
+    assert x.max() - x.min() > 0.02  # the mass travels (20+ mm), clear of the end stops
+    params = {**muscle.coefficients(), "coulomb_n": 0.0}
+    sim = simulate_log(params, RigLog(t, x, p), mass_kg=muscle.mass_kg, x0_m=0.015, v0_m_per_s=0.0)
+    assert np.max(np.abs(sim - x)) <= TIE_TOLERANCE_M

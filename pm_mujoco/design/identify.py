@@ -57,7 +57,14 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
+from pm_mujoco.core.force_law import Coefficients, curve_force, muscle_curves
 from pm_mujoco.core.params import COEFFICIENT_NAMES, GRAVITY_M_PER_S2, MASS_KG, MuscleParams, check_range
+from pm_mujoco.design.identify_delay import (
+    DEFAULT_MAX_POSITION_DELAY_S,
+    MAX_POSITION_DELAY_S,
+    check_max_delay,
+    search_delay,
+)
 from pm_mujoco.design.logs import RigLog, check_log
 
 __all__ = [
@@ -86,8 +93,6 @@ _MIN_POSITION_SPAN_M = 1.0e-3
 _MIN_MOVING_FRACTION = 0.05
 _MAX_CONDITION = 1.0e6
 _MIN_DURATION_S = 2.0
-#: Largest accepted position delay [s].
-MAX_POSITION_DELAY_S = 1.0
 #: Unit of each parameter.
 PARAMETER_UNITS = {
     "F0": "N",
@@ -184,10 +189,9 @@ class IdentifyResult:
 
 def curves_at(params: dict, pressures_pa) -> dict[str, tuple[float, ...]]:
     """``F(P) = F0 + F1*P``, ``K(P)``, ``B(P)`` of a parameter dict at the given pressures."""
-    out = {}
-    for name in ("F", "K", "B"):
-        out[name] = tuple(float(params[f"{name}0"] + params[f"{name}1"] * p) for p in pressures_pa)
-    return out
+    coefficients = Coefficients(*(params[name] for name in COEFFICIENT_NAMES))
+    at = [muscle_curves(coefficients, p) for p in pressures_pa]
+    return {name: tuple(float(c[i]) for c in at) for i, name in enumerate(("F", "K", "B"))}
 
 
 def advance_position(log: RigLog, delay_s: float) -> RigLog:
@@ -329,7 +333,8 @@ def _simulate(theta: np.ndarray, x0, v0, pstages: np.ndarray, h: float, mass_kg:
     ``(n_windows, nsteps, 3)``. Returns ``x``, ``v`` of shape ``(n_sets, n_windows, nsteps + 1)``.
     """
     th = np.asarray(theta, dtype=float)
-    f0, f1, k0, k1, b0, b1, fc = (th[:, i : i + 1] for i in range(7))
+    coefficients = Coefficients(*(th[:, i : i + 1] for i in range(6)))
+    fc = th[:, 6:7]
     inv_m = 1.0 / mass_kg
     w = mass_kg * gravity
     fc = np.abs(fc)
@@ -347,20 +352,18 @@ def _simulate(theta: np.ndarray, x0, v0, pstages: np.ndarray, h: float, mass_kg:
     sixth = h / 6.0
     for i in range(nsteps):
         pa, pb, pc = pstages[:, i, 0], pstages[:, i, 1], pstages[:, i, 2]
-        fa, ka, ba = f0 + f1 * pa, k0 + k1 * pa, b0 + b1 * pa
-        fb, kb, bb = f0 + f1 * pb, k0 + k1 * pb, b0 + b1 * pb
-        fcc, kc, bc = f0 + f1 * pc, k0 + k1 * pc, b0 + b1 * pc
+        ca, cb, cc = muscle_curves(coefficients, pa), muscle_curves(coefficients, pb), muscle_curves(coefficients, pc)
         # force without friction; friction opposes it plus what stops the mass within tau, up to Fc
-        q = fa - ka * x - ba * v - w
+        q = curve_force(ca, x, v) - w
         a1 = (q - clip(q + m_tau * v, -fc, fc)) * inv_m
         x2, v2 = x + half * v, v + half * a1
-        q = fb - kb * x2 - bb * v2 - w
+        q = curve_force(cb, x2, v2) - w
         a2 = (q - clip(q + m_tau * v2, -fc, fc)) * inv_m
         x3, v3 = x + half * v2, v + half * a2
-        q = fb - kb * x3 - bb * v3 - w
+        q = curve_force(cb, x3, v3) - w
         a3 = (q - clip(q + m_tau * v3, -fc, fc)) * inv_m
         x4, v4 = x + h * v3, v + h * a3
-        q = fcc - kc * x4 - bc * v4 - w
+        q = curve_force(cc, x4, v4) - w
         a4 = (q - clip(q + m_tau * v4, -fc, fc)) * inv_m
         x = x + sixth * (v + 2.0 * v2 + 2.0 * v3 + v4)
         v = v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
@@ -581,9 +584,28 @@ def identify(
     )
 
 
-def _identify_auto(log, max_delay_s, mass, gravity, pressure, frac, window, t_wall) -> IdentifyResult:
-    from pm_mujoco.design.identify_delay import DEFAULT_MAX_POSITION_DELAY_S, check_max_delay, search_delay
+def _equation_error_rms(log: RigLog, delay_s: float, mass_kg: float, gravity: float, train_fraction: float) -> float:
+    """Equation-error residual RMS [N] on the training part of ``log`` shifted by ``delay_s`` [s].
 
+    ``inf`` when fewer than 10 training samples move (the delay search's stage 1,
+    :mod:`pm_mujoco.design.identify_delay`).
+    """
+    shifted = advance_position(log, delay_s)
+    grid = _make_grid(shifted)
+    t_split = shifted.t_s[0] + train_fraction * shifted.duration_s
+    use = (np.abs(grid.v) >= _MOVING_M_PER_S) & (grid.t < t_split)
+    if use.sum() < 10:
+        return math.inf
+    A = _regressor(grid.x[use], grid.v[use], grid.p[use])
+    y = mass_kg * (grid.a[use] + gravity)
+    scale = np.sqrt(np.mean(A * A, axis=0))
+    scale[scale == 0] = 1.0
+    theta, *_ = np.linalg.lstsq(A / scale, y, rcond=None)
+    r = y - (A / scale) @ theta
+    return float(np.sqrt(np.mean(r * r)))
+
+
+def _identify_auto(log, max_delay_s, mass, gravity, pressure, frac, window, t_wall) -> IdentifyResult:
     bound = check_max_delay(DEFAULT_MAX_POSITION_DELAY_S if max_delay_s is None else max_delay_s)
     log = check_log(log)
     if log.duration_s < _MIN_DURATION_S:
@@ -600,7 +622,10 @@ def _identify_auto(log, max_delay_s, mass, gravity, pressure, frac, window, t_wa
             position_delay_s=delay_s,
         )
 
-    result, scan = search_delay(log, bound, fit_at, mass_kg=mass, gravity_m_per_s2=gravity, train_fraction=frac)
+    def equation_error_at(delay_s: float) -> float:
+        return _equation_error_rms(log, delay_s, mass, gravity, frac)
+
+    result, scan = search_delay(log, bound, fit_at, equation_error_at)
     return replace(result, position_delay_estimated=True, delay_scan=scan, runtime_s=time.perf_counter() - t_wall)
 
 

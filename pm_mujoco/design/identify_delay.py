@@ -31,13 +31,15 @@ from pm_mujoco.design.logs import RigLog
 
 __all__ = [
     "DEFAULT_MAX_POSITION_DELAY_S",
+    "MAX_POSITION_DELAY_S",
     "DelayScan",
     "check_max_delay",
     "delay_grid",
-    "equation_error_scan",
     "search_delay",
 ]
 
+#: Largest accepted position delay [s].
+MAX_POSITION_DELAY_S = 1.0
 #: Default upper bound of the delay search [s].
 DEFAULT_MAX_POSITION_DELAY_S = 0.03
 
@@ -104,8 +106,6 @@ class DelayScan:
 
 def check_max_delay(value: float) -> float:
     """Validate ``max_position_delay_s``: in (0, 1] s."""
-    from pm_mujoco.design.identify import MAX_POSITION_DELAY_S
-
     return check_range("max_position_delay_s", value, 0.0, MAX_POSITION_DELAY_S, low_open=True, unit="s")
 
 
@@ -128,40 +128,18 @@ def delay_grid(log: RigLog, max_delay_s: float) -> np.ndarray:
     return np.round(dt * np.arange(n + 1), 12)  # 10 * 1 ms is 0.01 s, not 0.010000000000001
 
 
-def equation_error_scan(
-    log: RigLog, delays_s: np.ndarray, *, mass_kg: float, gravity_m_per_s2: float, train_fraction: float
-) -> np.ndarray:
-    """Equation-error residual RMS [N] on the training part of the log shifted by each delay."""
-    from pm_mujoco.design.identify import _MOVING_M_PER_S, _make_grid, _regressor, advance_position
+def search_delay(log: RigLog, max_delay_s: float, fit_at, equation_error_at):
+    """Run both stages. Returns ``(result, DelayScan)``.
 
-    out = np.empty(len(delays_s))
-    for i, d in enumerate(delays_s):
-        shifted = advance_position(log, float(d))
-        grid = _make_grid(shifted)
-        t_split = shifted.t_s[0] + train_fraction * shifted.duration_s
-        use = (np.abs(grid.v) >= _MOVING_M_PER_S) & (grid.t < t_split)
-        if use.sum() < 10:
-            out[i] = math.inf
-            continue
-        A = _regressor(grid.x[use], grid.v[use], grid.p[use])
-        y = mass_kg * (grid.a[use] + gravity_m_per_s2)
-        scale = np.sqrt(np.mean(A * A, axis=0))
-        scale[scale == 0] = 1.0
-        theta, *_ = np.linalg.lstsq(A / scale, y, rcond=None)
-        r = y - (A / scale) @ theta
-        out[i] = float(np.sqrt(np.mean(r * r)))
-    return out
-
-
-def search_delay(log: RigLog, max_delay_s: float, fit_at, *, mass_kg, gravity_m_per_s2, train_fraction):
-    """Run both stages; ``fit_at(delay_s)`` is the known-delay fit. Returns ``(result, DelayScan)``."""
+    ``fit_at(delay_s)`` is the known-delay fit (stage 2); ``equation_error_at(delay_s)`` the
+    equation-error residual RMS [N] on the training part of the log shifted by ``delay_s``
+    (stage 1; ``inf`` when too few samples move).
+    """
     import time
 
     t_wall = time.perf_counter()
     grid = delay_grid(log, max_delay_s)
-    ee = equation_error_scan(
-        log, grid, mass_kg=mass_kg, gravity_m_per_s2=gravity_m_per_s2, train_fraction=train_fraction
-    )
+    ee = np.array([equation_error_at(float(d)) for d in grid])
     k_ee = int(np.argmin(ee))
     fits: dict[int, object] = {k_ee: fit_at(float(grid[k_ee]))}  # an unfit log raises here
 
