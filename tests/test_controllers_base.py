@@ -27,13 +27,13 @@ def test_controller_is_abstract():
 def test_no_mujoco_import_in_controllers():
     """Controllers know nothing of MuJoCo; the scalar ones are plain floats (no numpy).
 
-    Only ``lanes.py``, the N-lane runner of the same laws, imports numpy.
+    Only ``vectorized.py``, the N-lane runner of the same laws, imports numpy.
     """
     for path in pathlib.Path(controllers.__file__).parent.glob("*.py"):
-        # lanes.py runs the laws on arrays; estimator_design.py designs a gain at construction
+        # vectorized.py runs the laws on arrays; estimator_design.py designs a gain at construction
         banned = (
             ("mujoco", "dm_control")
-            if path.name in ("lanes.py", "estimator_design.py")
+            if path.name in ("vectorized.py", "estimator_design.py")
             else ("mujoco", "dm_control", "numpy")
         )
         tree = ast.parse(path.read_text())
