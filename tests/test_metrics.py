@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from pm_mujoco.core.metrics import TrackingMetrics, step_spec, tracking_metrics
+from pm_mujoco.core.metrics import TrackingMetrics, run_percentile, step_spec, tracking_metrics
 from pm_mujoco.core.references import Chirp, Sine, Step
 
 DT = 0.01
@@ -228,3 +228,11 @@ def test_bad_step_raises(step, match):
     t, x, xr, p = _ok()
     with pytest.raises(ValueError, match=match):
         tracking_metrics(t, x, xr, p, step=step)
+
+
+def test_run_percentile_is_one_runs_value_and_counts_failures():
+    values = np.arange(1.0, 21.0)  # 1..20
+    assert run_percentile(values, 50) == 10.0
+    assert run_percentile(values, 95) == 19.0
+    assert run_percentile(np.array([1.0, 2.0, math.inf, math.inf]), 95) == math.inf
+    assert run_percentile(np.array([1.0, 2.0, math.inf, math.inf]), 50) == 2.0

@@ -1,4 +1,4 @@
-"""Tests of pm_mujoco.views.plotting on short real runs."""
+"""Tests of the figures (pm_mujoco.views.style and the per-feature figure modules) on short real runs."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from matplotlib.figure import Figure
 from controllers.presets import make_controller
 from pm_mujoco.core.references import make_reference
 from pm_mujoco.sim.rollout import run_closed_loop
-from pm_mujoco.views.plotting import DPI, plot_comparison, plot_trajectory, save_figure
+from pm_mujoco.views.style import DPI, save_figure
+from pm_mujoco.views.trajectories import plot_comparison, plot_trajectory
 
 
 def _run(kind="ndobc", preset="100hz", reference="sine", duration_s=1.5):
@@ -224,7 +225,7 @@ def _tuning_result(runs):
 def test_tuning_verification_figure_draws_every_corner_its_median_and_the_spread_bound():
     import numpy as np
 
-    from pm_mujoco.views.plotting import VERIFICATION_FLOOR_MM, tuning_verification_figure
+    from pm_mujoco.views.tuning_figures import VERIFICATION_FLOOR_MM, tuning_verification_figure
 
     sine = [0.04, 0.05, 0.06, 0.30]
     step = [1e-3, 2e-3, 0.0, float("nan")]  # a run held to rounding, and a safety stop

@@ -16,7 +16,6 @@ from pm_mujoco.core.params import COEFFICIENT_NAMES, PlantConfig
 from pm_mujoco.core.references import Sine
 from pm_mujoco.jobs.sweep import (
     SweepConfig,
-    _percentile,
     _worst_index,
     build_cases,
     build_tasks,
@@ -74,10 +73,6 @@ def test_statistics_helpers():
     assert _worst_index(rms, np.full(4, np.nan)) == 1
     failed = np.array([1.0, math.inf, 2.0, math.inf])
     assert _worst_index(failed, np.array([np.nan, 0.5, np.nan, 0.2])) == 3  # earliest failure
-    values = np.arange(1.0, 21.0)  # 1..20
-    assert _percentile(values, 50) == 10.0
-    assert _percentile(values, 95) == 19.0
-    assert _percentile(np.array([1.0, 2.0, math.inf, math.inf]), 95) == math.inf
 
 
 def test_small_sweep_worst_case(tmp_path):

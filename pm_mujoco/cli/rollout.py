@@ -199,7 +199,7 @@ def _check_window(duration_s: float, rate_hz: float, t_start_s: float) -> None:
 
 
 def _write_outputs(traj: Trajectory, out: Path, title: str) -> dict[str, str]:
-    from pm_mujoco.views.plotting import plot_trajectory  # matplotlib only when asked for
+    from pm_mujoco.views.trajectories import plot_trajectory  # matplotlib only when asked for
 
     csv_path, png_path = out / "trajectory.csv", out / "trajectory.png"
     try:

@@ -51,6 +51,9 @@ samples with ``t < window_s``, which the window ``W`` above leaves out):
 :meth:`TrackingMetrics.to_dict` gives a JSON-safe dict: NaN and +-inf become ``None``
 (so "not a step" and "never settled" both read ``None`` there; use the dataclass to
 tell them apart).
+
+Over many runs (a sweep), :func:`run_percentile` is the percentile of a metric: the
+smallest run value ``v`` such that at least ``q`` % of the runs are ``<= v``.
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ __all__ = [
     "TRANSIENT_WINDOW_S",
     "TrackingMetrics",
     "TransientMetrics",
+    "run_percentile",
     "step_spec",
     "tracking_metrics",
     "transient_metrics",
@@ -331,3 +335,23 @@ def transient_metrics(
         bang_bang=bool(at_low.any() and at_high.any()),
         window_s=window,
     )
+
+
+def run_percentile(values, q: float) -> float:
+    """The ``q``-th percentile of per-run values: the smallest value ``v`` with at least ``q`` % of them ``<= v``.
+
+    numpy's ``method="inverted_cdf"``: always one run's value, and well defined with failed
+    runs counted as ``+inf``.
+
+    Parameters
+    ----------
+    values : array_like
+        One value per run (e.g. RMS error [mm]); ``+inf`` for a failed run.
+    q : float
+        Percentile, in [0, 100].
+
+    Returns
+    -------
+    float
+    """
+    return float(np.percentile(values, q, method="inverted_cdf"))

@@ -4,9 +4,9 @@
 coefficients, the mass used, the fitted Coulomb level and ``viscous_ns_per_m = 0`` (the rig's
 viscous friction is inside ``B0``). ``DIR/report.md`` lists the coefficients with their
 uncertainty, the curves at both ends of the pressure range and the held-out validation;
-``DIR/fit.png`` is :func:`pm_mujoco.views.plotting.plot_identification`. With an estimated position
+``DIR/fit.png`` is :func:`pm_mujoco.views.identify_figures.plot_identification`. With an estimated position
 delay (``--position-delay auto``) the report has the scan, the JSON ``position_delay_estimated``
-and ``position_delay_scan``, and ``DIR/delay.png`` is :func:`pm_mujoco.views.plotting.plot_delay_scan`.
+and ``position_delay_scan``, and ``DIR/delay.png`` is :func:`pm_mujoco.views.identify_figures.plot_delay_scan`.
 """
 
 from __future__ import annotations
@@ -185,7 +185,7 @@ def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
 
 def write_identification(result: IdentifyResult, out: str | Path, source: str = "log") -> dict[str, str]:
     """Write ``muscle.json``, ``report.md``, ``fit.png`` (and ``delay.png``) into ``out``; returns their paths."""
-    from pm_mujoco.views.plotting import plot_delay_scan, plot_identification  # matplotlib only when writing
+    from pm_mujoco.views.identify_figures import plot_delay_scan, plot_identification  # matplotlib only when writing
 
     out = Path(out)
     files = {"muscle": str(out / "muscle.json"), "report": str(out / "report.md"), "figure": str(out / "fit.png")}

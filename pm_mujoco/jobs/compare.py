@@ -589,7 +589,7 @@ def write_markdown(episodes: Sequence[Episode], path: str | Path, *, title: str 
 
 
 def plot_episodes(episodes: Sequence[Episode], path: str | Path) -> Path:
-    """Tracking error [mm] of every episode (PNG): :func:`pm_mujoco.views.plotting.plot_compare_episodes`."""
-    from pm_mujoco.views.plotting import plot_compare_episodes  # matplotlib only when a figure is asked for
+    """Tracking error [mm] of every episode (PNG): :func:`pm_mujoco.views.compare_figures.plot_compare_episodes`."""
+    from pm_mujoco.views.compare_figures import plot_compare_episodes  # matplotlib only when a figure is asked for
 
     return plot_compare_episodes(episodes, path)

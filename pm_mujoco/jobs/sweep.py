@@ -27,10 +27,10 @@ Per run: RMS and max absolute error [mm] over ``t >= t_start_s``, as defined in
 :mod:`pm_mujoco.core.metrics`. A run that fails (divergence, end stop) counts as ``+inf`` in
 both. Per controller and reference: the worst case (the largest value), the median and the
 95th percentile, where the ``q``-th percentile is the smallest run value ``v`` such that at
-least ``q`` % of the runs are ``<= v`` (numpy's ``method="inverted_cdf"``; always one run's
-value, and well defined with failed runs). The worst case is the run with the largest RMS
-(ties between failed runs: the earliest failure); the worst corner is the same among the
-64 corners.
+least ``q`` % of the runs are ``<= v`` (:func:`pm_mujoco.core.metrics.run_percentile`, numpy's
+``method="inverted_cdf"``; always one run's value, and well defined with failed runs). The
+worst case is the run with the largest RMS (ties between failed runs: the earliest failure);
+the worst corner is the same among the 64 corners.
 
 The sweep is cut into tasks (one controller, one reference, up to ``chunk_size`` plants);
 :func:`run_sweep` runs them in-process or on any :class:`concurrent.futures.Executor`
@@ -65,6 +65,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from pm_mujoco.core.metrics import run_percentile
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, corner_params
 from pm_mujoco.core.references import make_reference
 from pm_mujoco.core.rig_profile import Rig, check_rig
@@ -408,11 +409,11 @@ class SweepResult:
                     "n_runs": int(rms.size),
                     "n_failed": int(self.diverged[ci, ri].sum()),
                     "rms_worst_mm": float(rms[worst]),
-                    "rms_median_mm": _percentile(rms, 50),
-                    "rms_p95_mm": _percentile(rms, 95),
+                    "rms_median_mm": run_percentile(rms, 50),
+                    "rms_p95_mm": run_percentile(rms, 95),
                     "max_worst_mm": float(np.max(mx)),
-                    "max_median_mm": _percentile(mx, 50),
-                    "max_p95_mm": _percentile(mx, 95),
+                    "max_median_mm": run_percentile(mx, 50),
+                    "max_p95_mm": run_percentile(mx, 95),
                     "worst_case": self.cases[worst].label,
                     "worst_family": self.cases[worst].family,
                 }
@@ -521,10 +522,6 @@ class SweepResult:
                             ]
                         )
             return atomic_write_bytes(path, fh.getvalue().encode())
-
-
-def _percentile(values: np.ndarray, q: float) -> float:
-    return float(np.percentile(values, q, method="inverted_cdf"))
 
 
 def _fmt(v: float) -> str:
@@ -700,16 +697,16 @@ def _assemble(config: SweepConfig, cases: list[SweepCase], outputs: Iterable[dic
     return SweepResult(config, list(cases), names, rms, mx, div, t_div, worst)
 
 
-# -- plots (drawn by pm_mujoco.views.plotting; matplotlib is imported only when a figure is asked for) --
+# -- plots (drawn by pm_mujoco.views.sweep_figures; matplotlib is imported only when a figure is asked for) --
 def plot_distributions(result: SweepResult, path: str | Path) -> Path:
-    """Strips of every run's RMS and max error [mm]: :func:`pm_mujoco.views.plotting.plot_sweep_distributions`."""
-    from pm_mujoco.views.plotting import plot_sweep_distributions
+    """Strips of every run's RMS and max error [mm]: :func:`pm_mujoco.views.sweep_figures.plot_sweep_distributions`."""
+    from pm_mujoco.views.sweep_figures import plot_sweep_distributions
 
-    return plot_sweep_distributions(result, path)
+    return plot_sweep_distributions(result, path, families=FAMILIES)
 
 
 def plot_worst_trajectories(result: SweepResult, path: str | Path) -> Path:
-    """The worst run of every controller and reference (:mod:`pm_mujoco.views.plotting`)."""
-    from pm_mujoco.views.plotting import plot_sweep_worst_trajectories
+    """The worst run of every controller and reference (:mod:`pm_mujoco.views.sweep_figures`)."""
+    from pm_mujoco.views.sweep_figures import plot_sweep_worst_trajectories
 
     return plot_sweep_worst_trajectories(result, path)

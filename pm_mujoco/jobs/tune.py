@@ -145,7 +145,8 @@ CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-pl
 
 def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
     """``verification.png``: the 64-corner verification of the result, per reference."""
-    from pm_mujoco.views.plotting import save_figure, tuning_verification_figure
+    from pm_mujoco.views.style import save_figure
+    from pm_mujoco.views.tuning_figures import tuning_verification_figure
 
     fig = tuning_verification_figure(
         result,

@@ -3,7 +3,7 @@
 :func:`render_trajectory` replays a :class:`~pm_mujoco.sim.rollout.Trajectory` (the output of the
 one closed loop, :func:`pm_mujoco.sim.rollout.run_closed_loop`): every frame shows the rig at one
 control sample (:class:`pm_mujoco.views.scene.RigView`), and a side panel (one matplotlib
-figure in the package's style, :mod:`pm_mujoco.views.plotting`) with the position ``x`` and
+figure in the package's style, :mod:`pm_mujoco.views.style`) with the position ``x`` and
 reference ``xr`` [mm] and the pressure ``P`` [kPa] over the run, a cursor at the frame's time
 and the current values as text. The traces are drawn once; each frame only moves the cursor
 and the text (matplotlib blitting), so the panel costs a few milliseconds per frame.
@@ -81,28 +81,28 @@ class _Panel:
     """The side panel: x and xr [mm] above, P [kPa] below, a cursor and a text line per frame."""
 
     def __init__(self, traj: Trajectory, width: int, height: int, title: str) -> None:
-        from pm_mujoco.views import plotting
+        from pm_mujoco.views.style import LABELS, PALETTE, kpa, mm, new_figure, plot_reference, style
 
         self._traj = traj
         # the layout is made for a 480 px high panel and scaled as a whole to ``height``
         dpi = 100.0 * height / 480.0
-        with plotting.style():
-            fig, axes = plotting.new_figure(width / dpi, height / dpi, 2, 1, title=title)
+        with style():
+            fig, axes = new_figure(width / dpi, height / dpi, 2, 1, title=title)
             fig.set_dpi(dpi)
             ax_x, ax_p = axes[:, 0]
             t = traj.t_s
-            ax_x.plot(t, plotting.mm(traj.x_m), color=plotting.PALETTE[0], label="position $x$")
-            plotting.plot_reference(ax_x, t, traj.xr_m)
-            ax_x.set_ylabel(plotting.LABELS["position"])
+            ax_x.plot(t, mm(traj.x_m), color=PALETTE[0], label="position $x$")
+            plot_reference(ax_x, t, traj.xr_m)
+            ax_x.set_ylabel(LABELS["position"])
             ax_x.legend(loc="upper right")
-            ax_p.plot(t, plotting.kpa(traj.pressure_pa), color=plotting.PALETTE[1], label="pressure $P$")
-            ax_p.set_ylabel(plotting.LABELS["pressure"])
-            ax_p.set_xlabel(plotting.LABELS["time"])
+            ax_p.plot(t, kpa(traj.pressure_pa), color=PALETTE[1], label="pressure $P$")
+            ax_p.set_ylabel(LABELS["pressure"])
+            ax_p.set_xlabel(LABELS["time"])
             ax_p.legend(loc="upper right")
             ax_x.set_xlim(t[0], max(t[-1], t[0] + 1e-3))
             self._cursors = [ax.axvline(t[0], color="0.3", linewidth=1.0, animated=True) for ax in (ax_x, ax_p)]
-            self._dot_x = ax_x.plot([], [], "o", color=plotting.PALETTE[0], animated=True)[0]
-            self._dot_p = ax_p.plot([], [], "o", color=plotting.PALETTE[1], animated=True)[0]
+            self._dot_x = ax_x.plot([], [], "o", color=PALETTE[0], animated=True)[0]
+            self._dot_p = ax_p.plot([], [], "o", color=PALETTE[1], animated=True)[0]
             box = {"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.7"}
             self._text_x = ax_x.text(
                 0.02, 0.96, "", transform=ax_x.transAxes, va="top", fontsize=8, bbox=box, animated=True

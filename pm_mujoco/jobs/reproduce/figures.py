@@ -1,7 +1,7 @@
 """The figures of ``pm-mujoco reproduce``: the seed's Figures 2-10 and the extras.
 
-Every figure is drawn in the style of :mod:`pm_mujoco.views.plotting` with its helpers and saved
-by :func:`pm_mujoco.views.plotting.save_figure`. Colours: plants C, C1, C2 in blue, orange, green;
+Every figure is drawn in the style of :mod:`pm_mujoco.views.style` with its helpers and saved
+by :func:`pm_mujoco.views.style.save_figure`. Colours: plants C, C1, C2 in blue, orange, green;
 line style: solid = NDOBC with observer, dash-dot = without, dotted = PID; reference dashed
 black; ``x`` = where a run hit the safety stop. Units: time [s], position and error [mm],
 pressure [kPa], disturbance [N].
@@ -21,7 +21,7 @@ from matplotlib.lines import Line2D
 from pm_mujoco.jobs.reproduce.running import find_row, progress
 from pm_mujoco.jobs.reproduce.scenarios import CONTROLLERS, FAST_RATE_HZ, PLANTS, REFERENCES, SEED_RATE_HZ, T_START_S
 from pm_mujoco.sim.rollout import Trajectory
-from pm_mujoco.views.plotting import (
+from pm_mujoco.views.style import (
     FIGURE_WIDTH_IN,
     LABELS,
     PALETTE,
@@ -44,7 +44,7 @@ __all__ = ["FIGURES", "FIGURE_HEIGHT_IN", "FORMATS", "PLANT_COLORS", "TRANSIENT_
 
 #: Figure output formats accepted.
 FORMATS = ("png", "svg", "pdf")
-#: Default figure height [in] (the width is :data:`pm_mujoco.views.plotting.FIGURE_WIDTH_IN`).
+#: Default figure height [in] (the width is :data:`pm_mujoco.views.style.FIGURE_WIDTH_IN`).
 FIGURE_HEIGHT_IN = 4.5
 #: Colour of each plant.
 PLANT_COLORS = dict(zip(PLANTS, PALETTE, strict=False))
