@@ -1,8 +1,8 @@
 #!/usr/bin/env python
-"""Regenerate the figures and the headline tables committed under ``docs/`` and in ``README.md``.
+"""Regenerate the figures and the generated tables committed under ``docs/``.
 
-Usage: ``python scripts/make_docs_figures.py [--duration S] [--docs DIR] [--readme FILE]`` (default
-10 s, ``docs/`` and ``README.md`` of this script's repository; about 10 s on 2 cores). Runs
+Usage: ``python scripts/make_docs_figures.py [--duration S] [--docs DIR]`` (default
+10 s and ``docs/`` of this script's repository; about 10 s on 2 cores). Runs
 :func:`pm_mujoco.jobs.reproduce.reproduce` into a temporary folder (PNG only) and copies
 
 * ``figures/fig08_sine_comparison.png``  -> ``docs/sine_with_without_observer.png``
@@ -10,11 +10,11 @@ Usage: ``python scripts/make_docs_figures.py [--duration S] [--docs DIR] [--read
 * ``figures/fig18_rig_sine_comparison.png`` -> ``docs/rig_sine_comparison.png``
 * ``figures/fig20_rig_disturbance_sine.png`` -> ``docs/rig_disturbance.png``
 
-writes ``docs/results_table.md`` (the headline tables of ``REPORT.md``), and replaces in the
-README the table and ratios line of the "Headline result" section (the ideal loop), those of the
-"On a rig" section (the rig profile), and the table of "Robustness margins" (``pm-mujoco
-margins``); nothing else of the README changes; ``--readme ''`` leaves it alone. The README shows these files; the
-full output of ``pm-mujoco reproduce`` goes to the git-ignored ``results/``.
+writes ``docs/results_table.md`` (the headline tables of ``REPORT.md``), and replaces the
+generated tables of the pages in :data:`PAGE_TABLES`: the table and ratios line of
+``docs/results.md`` (the ideal loop) and ``docs/rig.md`` (the rig profile), and the table of
+``docs/margins.md`` (``pm-mujoco margins``); nothing else of the pages changes. The full output
+of ``pm-mujoco reproduce`` goes to the git-ignored ``results/``.
 ``tests/test_readme_claims.py`` checks that the committed tables equal regenerated ones.
 """
 
@@ -37,15 +37,19 @@ DOCS_FIGURES = {
     "fig20_rig_disturbance_sine": "rig_disturbance.png",
 }
 
+#: Page under docs/ -> the ``## `` section whose table this script generates.
+PAGE_TABLES = {
+    "results.md": "Headline result",
+    "rig.md": "Results on the rig",
+    "margins.md": "The shipped presets",
+}
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s] (default 10)")
     root = Path(__file__).resolve().parent.parent
     parser.add_argument("--docs", type=Path, default=root / "docs", help="docs folder")
-    parser.add_argument(
-        "--readme", default=str(root / "README.md"), help="README whose headline table to update ('' for none)"
-    )
     args = parser.parse_args(argv)
     args.docs.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="pm-mujoco-docs-") as tmp:
@@ -56,10 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     table = args.docs / "results_table.md"
     table.write_text(results_table_text(summary.table_rows, summary.settings))
     print(table)
-    if args.readme:
-        readme = Path(args.readme)
-        readme.write_text(readme_with_headline(readme.read_text(), summary.table_rows, summary.margins_table))
-        print(readme)
+    for name in PAGE_TABLES:
+        page = args.docs / name
+        page.write_text(page_with_tables(name, page.read_text(), summary.table_rows, summary.margins_table))
+        print(page)
     return 0
 
 
@@ -69,11 +73,11 @@ def _replace_in_section(lines: list[str], title: str, table: str, ratios: str | 
     try:
         start = lines.index(f"## {title}")
     except ValueError:
-        raise ValueError(f"README: no '## {title}' section") from None
+        raise ValueError(f"no '## {title}' section") from None
     end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
     rows = [i for i in range(start + 1, end) if lines[i].startswith("|")]
     if not rows:
-        raise ValueError(f"README: the '{title}' section holds no table")
+        raise ValueError(f"the '{title}' section holds no table")
     first = rows[-1]
     while first - 1 in rows:  # the last run of table lines
         first -= 1
@@ -82,29 +86,33 @@ def _replace_in_section(lines: list[str], title: str, table: str, ratios: str | 
         shift = len(table.split("\n")) - (rows[-1] + 1 - first)
         hits = [i for i in range(start + 1, end + shift) if out[i].startswith("Sine RMS relative to NDOBC")]
         if len(hits) != 1:
-            raise ValueError(f"README: the '{title}' section must hold one 'Sine RMS relative to NDOBC' line")
+            raise ValueError(f"the '{title}' section must hold one 'Sine RMS relative to NDOBC' line")
         out[hits[0]] = ratios
     return out
 
 
-def readme_with_headline(text: str, rows: list[dict], margins_table: str | None = None) -> str:
-    """``text`` (a README) with its generated tables replaced: the ideal-loop table and ratios of
-    ``## Headline result``, the rig table and ratios of ``## On a rig`` (both from
-    :func:`headline_markdown` of ``rows``), and, given ``margins_table``, the table of
-    ``## Robustness margins``.
+def page_with_tables(name: str, text: str, rows: list[dict], margins_table: str | None = None) -> str:
+    """``text`` (the page ``docs/<name>`` of :data:`PAGE_TABLES`) with its generated table replaced:
+    the ideal-loop table and ratios (``results.md``), the rig table and ratios (``rig.md``), both
+    from :func:`headline_markdown` of ``rows``, or ``margins_table`` (``margins.md``; ``None``
+    leaves that page unchanged).
 
     Raises
     ------
     ValueError
-        If a section, its table or its ratios line is missing, or a section holds more than one table.
+        If ``name`` is not a page of :data:`PAGE_TABLES`, or its section, table or ratios line is missing.
     """
-    parts = headline_markdown(rows).split("\n\n")
-    ideal, rig = parts[1], parts[4]
+    if name not in PAGE_TABLES:
+        raise ValueError(f"Parameter `name`: must be one of {', '.join(PAGE_TABLES)}, got {name!r}")
+    title = PAGE_TABLES[name]
     lines = text.split("\n")
-    lines = _replace_in_section(lines, "Headline result", ideal, ratios_text(rows, "seed"))
-    lines = _replace_in_section(lines, "On a rig", rig, ratios_text(rows, "rig"))
-    if margins_table is not None:
-        lines = _replace_in_section(lines, "Robustness margins", margins_table)
+    parts = headline_markdown(rows).split("\n\n")
+    if name == "results.md":
+        lines = _replace_in_section(lines, title, parts[1], ratios_text(rows, "seed"))
+    elif name == "rig.md":
+        lines = _replace_in_section(lines, title, parts[4], ratios_text(rows, "rig"))
+    elif margins_table is not None:
+        lines = _replace_in_section(lines, title, margins_table)
     return "\n".join(lines)
 
 

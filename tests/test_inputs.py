@@ -1,6 +1,6 @@
-"""Bad input, tried and tested: one test per row of docs/INPUTS.md.
+"""Bad input, tried and tested: one test per row of docs/inputs.md.
 
-Every row of the table in docs/INPUTS.md has an ID (first column). ``API_ROWS`` and
+Every row of the table in docs/inputs.md has an ID (first column). ``API_ROWS`` and
 ``CLI_ROWS`` below hold, per ID, inputs just outside the valid range; the tests check the
 contract of the table:
 
@@ -43,7 +43,7 @@ from pm_mujoco.envs import suite
 from pm_mujoco.sim.plant import Plant
 from pm_mujoco.sim.rollout import control_substeps, run_closed_loop
 
-DOC = Path(__file__).resolve().parent.parent / "docs" / "INPUTS.md"
+DOC = Path(__file__).resolve().parent.parent / "docs" / "inputs.md"
 M = MuscleParams().mass_kg
 NAN, INF = math.nan, math.inf
 
@@ -802,7 +802,7 @@ def test_cli_row(row, capsys, tmp_path, monkeypatch):
         assert needle in err, (argv, err)
 
 
-# -- the table in docs/INPUTS.md and the rows above stay in step -------------------------------------
+# -- the table in docs/inputs.md and the rows above stay in step -------------------------------------
 def _doc_ids() -> list[str]:
     ids = []
     for line in DOC.read_text().split("## Known gaps")[0].splitlines():
@@ -814,7 +814,7 @@ def _doc_ids() -> list[str]:
 
 def test_every_documented_row_has_a_test():
     ids = _doc_ids()
-    assert len(ids) == len(set(ids)), "duplicate IDs in docs/INPUTS.md"
+    assert len(ids) == len(set(ids)), "duplicate IDs in docs/inputs.md"
     tested = set(API_ROWS) | set(CLI_ROWS) | {"nan-inf"}
     assert set(ids) == tested, (sorted(set(ids) - tested), sorted(tested - set(ids)))
 
