@@ -162,6 +162,8 @@ class Step(Reference):
     initial_m : float
         Level before the step [m], in ``[-0.008, 0.048]``. Default 0.
 
+    Notes
+    -----
     Both levels must lie in ``[-0.008, 0.048]`` m. Derivatives are 0 everywhere.
     """
 
@@ -217,6 +219,8 @@ class Sine(Reference):
     phase_rad : float
         Phase [rad], in ``[-2 pi, 2 pi]``. Default 0.
 
+    Notes
+    -----
     The defaults are the seed's ``0.015*sin(3t) + 0.015``; ``offset +- amplitude`` must
     lie in ``[-0.008, 0.048]`` m.
     """
