@@ -249,8 +249,8 @@ def _policy(env, kind="ndobc"):
     return ControllerPolicy.for_environment(make_controller(kind), env)
 
 
-def test_reward_is_the_documented_tolerance():
-    env = _load("step")
+def test_legacy_reward_is_the_documented_tolerance():
+    env = _load("step", reward="legacy")
     env.reset()
     ts = env.step([0.0])
     error = abs(ts.observation["position"][0] - 0.015)
@@ -265,6 +265,96 @@ def test_reward_is_the_documented_tolerance():
     assert rewards.tolerance(
         tol, bounds=(0, pm.REWARD_BOUND_M), margin=pm.REWARD_MARGIN_M, value_at_margin=0.1
     ) == pytest.approx(0.1)
+
+
+def _two_scale_by_hand(error_m: float) -> float:
+    """The documented default: 0.3 * long-tail(5 mm) + 0.7 * gaussian(flat to 0.02 mm, 0.1 at +0.03 mm)."""
+    e = abs(error_m)
+    wide = 1.0 / ((e / 5.0e-3) ** 2 * (1.0 / 0.1 - 1.0) + 1.0)
+    d = max(e - 2.0e-5, 0.0) / 3.0e-5
+    narrow = 0.1 ** (d * d)
+    return 0.3 * wide + 0.7 * narrow
+
+
+@pytest.mark.parametrize("error_m", [0.0, 1.0e-5, 2.0e-5, 5.0e-5, 1.0e-4, 5.0e-4, 5.0e-3, 0.015, -0.03])
+def test_default_reward_is_the_documented_two_scale_sum(error_m):
+    assert pm.tracking_reward(error_m) == pytest.approx(_two_scale_by_hand(error_m), rel=1e-12, abs=1e-15)
+
+
+def test_default_reward_pays_for_precision_and_guides_from_far():
+    r = pm.tracking_reward
+    assert r(0.0) == 1.0 and r(pm.REWARD_NARROW_BOUND_M) > 0.9999
+    assert r(pm.REWARD_NARROW_BOUND_M + pm.REWARD_NARROW_MARGIN_M) < 0.4  # the narrow term is down to 0.1 there
+    errors = np.array([3.0e-5, 1.0e-4, 5.0e-4, 1.0e-3, 5.0e-3, 0.015, 0.03, 0.06])
+    values = r(errors)
+    assert np.all(np.diff(values) < 0.0)  # strictly decreasing: never flat, even 60 mm away
+    assert np.all((values > 0.0) & (values <= 1.0))
+    assert r(5.0e-4) < 0.3  # the legacy reward's full-reward band earns less than a third
+    assert r(5.0e-4, "legacy") == 1.0
+
+
+def test_task_reward_is_tracking_reward_of_the_true_error():
+    env = _load("step")
+    env.reset()
+    for action in ([2.0e5], [3.0e5]):
+        ts = env.step(action)
+        assert ts.reward == float(pm.tracking_reward(env.physics.position() - 0.015))
+
+
+def test_pressure_rate_penalty_multiplies_the_reward():
+    plain, penalised = _load("sine"), _load("sine", pressure_rate_weight=0.2)
+    assert penalised.task.pressure_rate_weight == 0.2 and plain.task.pressure_rate_weight == 0.0
+    plain.reset(), penalised.reset()
+    previous = float(plain.physics.named.data.ctrl["muscle"])
+    for action in (2.0e5, 2.0e5, 2.05e5, 1.9e5):
+        a, b = plain.step([action]), penalised.step([action])
+        rate = (action - previous) / 0.01
+        previous = action
+        factor = 1.0 - 0.2 * (1.0 - 0.1 ** ((rate / pm.PRESSURE_RATE_MARGIN_PA_PER_S) ** 2))
+        assert b.reward == pytest.approx(a.reward * factor, rel=1e-12)
+        assert 0.8 * a.reward <= b.reward <= a.reward
+    assert b.reward < a.reward  # a 1.5 MPa/s step is penalised
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [({"reward": "quadratic"}, "reward"), ({"pressure_rate_weight": 1.5}, "pressure_rate_weight")],
+)
+def test_reward_keywords_are_checked(kwargs, name):
+    with pytest.raises(ValueError, match=f"`{name}`"):
+        _load("sine", **kwargs)
+
+
+@pytest.fixture(scope="module")
+def sine_c_episodes():
+    from pm_mujoco.jobs.compare import run_comparison
+
+    return run_comparison(("ndobc", "pid", "pid-plain", "adrc", "constant"), ("sine",), ("C",))
+
+
+def test_returns_rank_the_controllers_as_their_sine_rms(sine_c_episodes):
+    episodes = sine_c_episodes
+    rms = {ep.controller: ep.error_stats_mm()[0] for ep in episodes}
+    full = {ep.controller: ep.episode_return for ep in episodes}
+    window = {ep.controller: float(ep.reward[ep.t_s[1:] >= 1.0].sum()) for ep in episodes}  # the RMS window
+    by_rms = sorted(rms, key=rms.get)
+    assert sorted(full, key=full.get, reverse=True) == by_rms  # the return counts the start transient
+    assert sorted(window, key=window.get, reverse=True) == by_rms
+    n_steps = episodes[0].n_steps
+    # The issue asks for 5 % of the maximum return between NDOBC and the fair PID; no per-step
+    # reward of the error reaches that here (see the next test); the default gets 2 %.
+    assert full["ndobc"] - full["pid"] >= 0.02 * n_steps
+
+
+def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_c_episodes):
+    # A reward f(|e|) in [0, 1], non-increasing, is a mixture of thresholds: sum f(e_pid) - sum f(e_ndobc)
+    # is at most the largest (over thresholds) excess of the PID's steps beyond it over NDOBC's.
+    by = {ep.controller: np.abs(ep.error_m[1:]) for ep in sine_c_episodes}
+    thresholds = np.unique(np.concatenate([by["ndobc"], by["pid"]]))
+    excess = [int(np.sum(by["pid"] > t) - np.sum(by["ndobc"] > t)) for t in thresholds]
+    assert max(excess) < 0.05 * by["pid"].size
+    ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
+    assert ndobc.episode_return - pid.episode_return <= max(excess)
 
 
 def test_random_steps_targets_are_seeded_and_in_range():
