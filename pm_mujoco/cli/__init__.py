@@ -38,7 +38,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every subcommand registered."""
+    from pm_mujoco import __version__
+
     parser = _Parser(prog="pm-mujoco", description="Pneumatic-muscle control testbed on MuJoCo.")
+    parser.add_argument("--version", action="version", version=f"pm-mujoco {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
         importlib.import_module(f"pm_mujoco.cli.{name}").add_parser(sub)
