@@ -1,11 +1,14 @@
 """A Gymnasium rollout of the NDOBC controller: the loop an agent would sit in, training nothing.
 
-The controller acts through the Gymnasium environment ``pm_mujoco/Sine-v0`` exactly as an agent
-would: it reads the observation dict, returns a normalised action in [-1, 1] and receives the
-reward. :class:`pm_mujoco.envs.policy.ControllerPolicy` turns the controller into that policy (the
-closed loop's own sample, :func:`pm_mujoco.sim.engine.control_sample`), so the return equals the
-one ``pm-mujoco compare`` reports for NDOBC on the sine, plant C (``tests/test_gymnasium_env.py``
-pins it).
+The controller acts through the Gymnasium environment ``pm_mujoco/Sine-v0`` as an agent would:
+it reads the observation, returns an action and receives the reward. A controller works in SI
+units, so it reads the unscaled observation ``info["observation_si"]`` and the environment is
+made with ``normalized_action=False`` (actions in pascals; an agent would rather use the default,
+[-1, 1] with 0 at the holding pressure of the reference).
+:class:`pm_mujoco.envs.policy.ControllerPolicy` turns the controller into that policy (the closed
+loop's own sample, :func:`pm_mujoco.sim.engine.control_sample`), so the return equals the one
+``pm-mujoco compare`` reports for NDOBC on the sine, plant C (``tests/test_gymnasium_env.py`` pins
+it).
 
 Usage::
 
@@ -27,19 +30,19 @@ from pm_mujoco.envs.policy import ControllerPolicy
 
 def gymnasium_return(controller: str = "ndobc", env_id: str = "pm_mujoco/Sine-v0", seed: int = 0, **task_kwargs):
     """Run one episode of ``env_id`` with ``controller`` as the policy; (return, steps, terminated)."""
-    env = gymnasium.make(env_id, **task_kwargs)
-    observation, _info = env.reset(seed=seed)
-    # The policy reads the supply range and the action scaling of the (seeded) dm_control task.
+    env = gymnasium.make(env_id, normalized_action=False, **task_kwargs)
+    _observation, info = env.reset(seed=seed)
+    # The policy reads the supply range and the valve of the dm_control task; it answers in pascals.
     policy = ControllerPolicy.for_environment(make_controller(controller), env.unwrapped.dm_env)
-    action = policy.action(observation, first=True)
+    action = policy.action(info["observation_si"], first=True)
     total, steps = 0.0, 0
     while True:
-        observation, reward, terminated, truncated, _info = env.step(action)
+        _observation, reward, terminated, truncated, info = env.step(action)
         total += reward
         steps += 1
         if terminated or truncated:
             break
-        action = policy.action(observation, first=False)
+        action = policy.action(info["observation_si"], first=False)
     env.close()
     return total, steps, terminated
 

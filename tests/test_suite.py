@@ -158,6 +158,39 @@ def test_same_seed_gives_the_same_episode(task):
             np.testing.assert_array_equal(a.observation[key], b.observation[key], err_msg=key)
 
 
+def _same_steps(first, second) -> bool:
+    return len(first) == len(second) and all(
+        a.step_type == b.step_type
+        and a.reward == b.reward
+        and a.discount == b.discount
+        and all(np.array_equal(a.observation[k], b.observation[k]) for k in a.observation)
+        for a, b in zip(first, second, strict=True)
+    )
+
+
+@pytest.mark.parametrize("task", ["random_steps", "sine"])
+def test_reseed_replays_a_task_built_with_that_seed(task):
+    env = _load(task, time_limit=2.0, random=3)
+    _trajectory(env, _uniform_policy(env.action_spec(), 0), episodes=1)  # move the stream on
+    for seed in (5, 5, 6):  # twice the same (the in-place reseed), then another
+        fresh = _load(task, time_limit=2.0, random=seed)
+        expected = _trajectory(fresh, _uniform_policy(fresh.action_spec(), 1))
+        env.task.reseed(seed)
+        assert _same_steps(_trajectory(env, _uniform_policy(env.action_spec(), 1)), expected)
+
+
+def test_reseed_never_reseeds_a_random_state_it_was_given():
+    given = np.random.RandomState(9)
+    env = _load("random_steps", time_limit=1.0)
+    env.task.reseed(given)  # draws the first targets from it
+    assert env.task.random is given
+    state = given.get_state()[1].copy()
+    env.task.reseed(4)
+    assert env.task.random is not given and np.array_equal(given.get_state()[1], state)
+    with pytest.raises(ValueError, match="`random`"):
+        env.task.reseed(-1)
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_observation_arrays_dont_share_memory(task):
     env = _load(task)

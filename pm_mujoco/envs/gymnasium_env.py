@@ -11,20 +11,48 @@ id                           dm_control task
 ``pm_mujoco/Chirp-v0``       ``chirp``
 ============================ ================
 
-:class:`PneumaticMuscleEnv` is a thin ``gymnasium.Env`` around one
-``dm_control.rl.control.Environment`` of the suite: ``step()`` calls the dm_control
-environment's ``step()`` and returns its observation, reward and end of episode unchanged, so
-the two interfaces give the same numbers step by step (``tests/test_gymnasium_env.py``).
+:class:`PneumaticMuscleEnv` is a ``gymnasium.Env`` around one
+``dm_control.rl.control.Environment`` of the suite, made for learning agents: ``step()``
+calls the dm_control environment's ``step()`` with the pressure the action stands for and
+returns its reward and end of episode unchanged; the observation is the dm_control one scaled
+to about unit range (the SI values are in ``info``). ``tests/test_gymnasium_env.py`` checks
+the two interfaces step by step.
 
 Spaces
 ------
-* **Action**, by default normalised: ``a`` in [-1, 1] (float64, shape ``(1,)``) is the
-  pressure ``P = P_min + (a + 1)/2 * (P_max - P_min)`` [Pa], with ``(P_min, P_max)`` the
-  supply (the actuator's ``ctrlrange``, default 0..600 kPa): -1 is 0 kPa, 0 is 300 kPa,
-  +1 is 600 kPa. ``normalized_action=False`` takes pascals instead.
-* **Observation**: a ``Dict`` with the dm_control task's keys and arrays (float64, shape
-  ``(1,)``; use ``gymnasium.wrappers.FlattenObservation`` for a flat vector), each a ``Box``
-  with finite bounds:
+* **Action**, by default normalised: ``a`` in [-1, 1] (float64, shape ``(1,)``), 0 at the
+  *holding pressure of the reference*: ``P_hold`` = the static pressure that holds the plant's
+  mass at the reference position of the current decision (the plant's own coefficients,
+  :func:`pm_mujoco.core.force_law.inverse_model_pressure` at rest, clamped to the supply), so
+  that ``a = 0`` neither lifts nor drops the mass off the reference. Piecewise linear onto
+  the whole supply ``(P_min, P_max)`` (the actuator's ``ctrlrange``, default 0..600 kPa)::
+
+      P = P_hold + a * (P_hold - P_min)   for a <= 0        (-1: P_min)
+      P = P_hold + a * (P_max - P_hold)   for a >  0        (+1: P_max)
+
+  (:meth:`PneumaticMuscleEnv.pressure_for_action`, inverse
+  :meth:`~PneumaticMuscleEnv.action_for_pressure`). ``normalized_action=False`` takes pascals.
+* **Observation**: a ``Dict`` (float64 arrays of shape ``(1,)``; use
+  ``gymnasium.wrappers.FlattenObservation`` for a flat vector) of the dm_control task's keys
+  and ``tracking_error``, each scaled as ``(value - offset) / scale``
+  (:data:`OBSERVATION_SCALES`; ``scale_observations=False`` gives the SI values):
+
+  ========================== ================================ =========== ==========
+  key                        value                            offset      scale
+  ========================== ================================ =========== ==========
+  ``position``               observed ``x`` [m]               0.02 m      0.03 m
+  ``velocity``               observed ``xd`` [m/s]            0           0.1 m/s
+  ``reference_position``     ``xr`` [m]                       0.02 m      0.03 m
+  ``reference_velocity``     ``xrd`` [m/s]                    0           0.1 m/s
+  ``reference_acceleration`` ``xrdd`` [m/s^2]                 0           1 m/s^2
+  ``pressure``               applied pressure [Pa]            mid-supply  half-supply
+  ``tracking_error``         observed ``x - xr`` [m]          0           1 mm
+  ========================== ================================ =========== ==========
+
+  So the slider range (-10, +50) mm and the supply map onto [-1, 1], the seed's sine speeds
+  (at most 45 mm/s) onto [-0.45, 0.45], and the tracking error is in millimetres (the reward's
+  precision is at 0.02-0.05 mm, :mod:`pm_mujoco.envs.suite.pneumatic_muscle`). Each key is a
+  ``Box`` with finite bounds, the scaled image of these SI bounds:
 
   - ``position``: the slider range (-10 mm, +50 mm) widened by :data:`END_STOP_GIVE_M` on
     each side, because the end stops are soft constraints (measured: 8.2 mm past the upper
@@ -35,25 +63,37 @@ Spaces
   - ``reference_velocity``, ``reference_acceleration``: the task reference's largest
     magnitude at the control instants of the time limit (times 1 + 1e-9), or 1 m/s and
     1 m/s^2 for a piecewise-constant reference;
-  - ``pressure``: the supply range.
+  - ``pressure``: the supply range;
+  - ``tracking_error``: the position box less the reference band.
 
   An observation outside its box (only possible when the end stops are hit hard, e.g. with
   ``terminate_at_end_stop=False``) is clipped to it and counted in
-  ``info["observation_clipped"]``; inside, it is the dm_control value bit for bit.
+  ``info["observation_clipped"]``; inside, it is the scaled dm_control value.
+
+``info``
+--------
+``time_s`` (the time of the observation [s]), ``observation_clipped``, ``observation_si``
+(the dm_control observation, SI units, unscaled and unclipped), ``position_m`` (the *true*
+position [m], not the rig sensor's), ``tracking_error_m`` (true ``x - xr`` [m], what the
+reward is computed from), ``pressure_command_pa`` (the pressure commanded for the step just
+taken, after clamping; at reset the initial one) and ``holding_pressure_pa`` (``P_hold`` of the
+next decision: what action 0 now stands for).
 
 Episodes and seeds
 ------------------
-``reset(seed=s)`` rebuilds the dm_control environment with ``random=s``, so a seeded
-Gymnasium episode is the dm_control episode of ``suite.load(task, {"random": s, ...})``;
-``reset()`` without a seed starts the next episode of the same random stream. An episode ends
-with ``terminated=True`` at the safety stop (the mass within 0.5 mm of an end stop; dm_control
-discount 0) and with ``truncated=True`` at the time limit. ``info`` holds ``time_s`` (the time
-of the observation [s]) and ``observation_clipped``.
+``reset(seed=s)`` restarts the dm_control task's random stream with ``random=s``
+(:meth:`pm_mujoco.envs.suite.pneumatic_muscle.Tracking.reseed`) without rebuilding the model, so
+a seeded Gymnasium episode is the dm_control episode of ``suite.load(task, {"random": s, ...})``
+and the same seed gives a bit-identical episode; ``reset()`` without a seed starts the next
+episode of the same random stream. An episode ends with ``terminated=True`` at the safety stop
+(the mass within 0.5 mm of an end stop; dm_control discount 0) and with ``truncated=True`` at
+the time limit.
 
 Task options
 ------------
-Every keyword argument other than ``render_mode``, ``render_size``, ``camera`` and
-``environment_kwargs`` goes to the dm_control task unchanged (``suite.load(task,
+Every keyword argument other than ``render_mode``, ``render_size``, ``camera``,
+``environment_kwargs``, ``normalized_action`` and ``scale_observations`` goes to the
+dm_control task unchanged (``suite.load(task,
 task_kwargs=...)``): ``gymnasium.make("pm_mujoco/Sine-v0", plant="C2", time_limit=5.0)``, and
 any option a task gains later.
 
@@ -74,6 +114,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from pm_mujoco.core.force_law import inverse_model_pressure
 from pm_mujoco.core.params import SLIDER_RANGE_M
 from pm_mujoco.core.references import REFERENCE_BAND_M
 from pm_mujoco.envs import suite
@@ -83,6 +124,8 @@ from pm_mujoco.envs.suite.pneumatic_muscle import DEFAULT_TIME_LIMIT_S, OBSERVAT
 __all__ = [
     "END_STOP_GIVE_M",
     "GYMNASIUM_IDS",
+    "OBSERVATION_KEYS",
+    "OBSERVATION_SCALES",
     "PneumaticMuscleEnv",
     "register_envs",
     "velocity_bound_m_per_s",
@@ -90,6 +133,18 @@ __all__ = [
 
 #: How far the mass may be observed past an end stop [m] (the stops are soft constraints).
 END_STOP_GIVE_M = 0.015
+#: Keys of the observation Dict: the dm_control task's, then ``tracking_error``.
+OBSERVATION_KEYS = (*OBSERVATION_NAMES, "tracking_error")
+#: ``key -> (offset, scale)`` in SI units: the observation is ``(value - offset) / scale``.
+#: ``pressure`` is not listed: it is scaled by the supply, (mid, half-range) of ``ctrlrange``.
+OBSERVATION_SCALES = {
+    "position": (0.02, 0.03),
+    "velocity": (0.0, 0.1),
+    "reference_position": (0.02, 0.03),
+    "reference_velocity": (0.0, 0.1),
+    "reference_acceleration": (0.0, 1.0),
+    "tracking_error": (0.0, 1.0e-3),
+}
 _RELATIVE_SLACK = 1.0e-9
 _HORIZON_S = 3600.0  # reference derivatives are bounded over this long when the time limit is infinite
 
@@ -153,9 +208,13 @@ class PneumaticMuscleEnv(gymnasium.Env):
     environment_kwargs : dict, optional
         Keyword arguments of ``control.Environment`` (``flat_observation`` is refused: the
         observation is the Dict of the task's keys).
+    normalized_action : bool
+        Actions in [-1, 1], 0 at the holding pressure of the reference (default), or pascals.
+    scale_observations : bool
+        Observations scaled by :data:`OBSERVATION_SCALES` (default), or in SI units.
     **task_kwargs
         The dm_control task's keyword arguments (``plant``, ``time_limit``, ``random``,
-        ``normalized_action`` (default True here), ...).
+        ``reward``, ...).
 
     Raises
     ------
@@ -172,6 +231,8 @@ class PneumaticMuscleEnv(gymnasium.Env):
         render_size: tuple[int, int] = (480, 480),
         camera: str = "rig",
         environment_kwargs: dict | None = None,
+        normalized_action: bool = True,
+        scale_observations: bool = True,
         **task_kwargs,
     ) -> None:
         if task not in suite.TASK_NAMES:
@@ -191,8 +252,12 @@ class PneumaticMuscleEnv(gymnasium.Env):
             raise ValueError(
                 f"Parameter `render_size`: must be (width, height), integers in [16, 4096] px, got {render_size!r}"
             )
+        for name, value in (("normalized_action", normalized_action), ("scale_observations", scale_observations)):
+            if not isinstance(value, bool):
+                raise ValueError(f"Parameter `{name}`: must be a bool, got {value!r}")
         self._task_name = task
-        self._task_kwargs = {"normalized_action": True, **task_kwargs}
+        self._normalized = normalized_action
+        self._task_kwargs = {**task_kwargs, "normalized_action": False}  # the task takes pascals
         self._environment_kwargs = environment_kwargs
         self.render_mode = render_mode
         self._render_size = (width, height)
@@ -207,11 +272,11 @@ class PneumaticMuscleEnv(gymnasium.Env):
             raise ValueError(f"Parameter `camera`: must be one of {', '.join(cameras)}, got {camera!r}")
         dt = float(self._env.control_timestep())
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / dt}
-        spec = self._env.action_spec()
-        self.action_space = spaces.Box(
-            low=spec.minimum.astype(np.float64), high=spec.maximum.astype(np.float64), dtype=np.float64
-        )
         lo, hi = physics.pressure_range()
+        self._supply = (float(lo), float(hi))
+        self._muscle = physics.config.muscle
+        a_lo, a_hi = (-1.0, 1.0) if normalized_action else self._supply
+        self.action_space = spaces.Box(low=np.array([a_lo]), high=np.array([a_hi]), dtype=np.float64)
         v = velocity_bound_m_per_s(physics)
         time_limit = float(self._task_kwargs.get("time_limit", DEFAULT_TIME_LIMIT_S))
         rv, ra = _reference_bounds(dm_task, time_limit, dt)
@@ -223,14 +288,21 @@ class PneumaticMuscleEnv(gymnasium.Env):
             "reference_acceleration": (-ra, ra),
             "pressure": (lo, hi),
         }
+        bounds["tracking_error"] = (
+            bounds["position"][0] - REFERENCE_BAND_M[1],
+            bounds["position"][1] - REFERENCE_BAND_M[0],
+        )
+        scales = {**OBSERVATION_SCALES, "pressure": (0.5 * (lo + hi), 0.5 * (hi - lo))}
+        self._scales = scales if scale_observations else {k: (0.0, 1.0) for k in OBSERVATION_KEYS}
+        scaled = {k: tuple(self._scaled(k, b) for b in bounds[k]) for k in OBSERVATION_KEYS}
         self.observation_space = spaces.Dict(
             {
                 key: spaces.Box(low=np.array([b[0]]), high=np.array([b[1]]), dtype=np.float64)
-                for key, b in ((k, bounds[k]) for k in OBSERVATION_NAMES)
+                for key, b in ((k, scaled[k]) for k in OBSERVATION_KEYS)
             }
         )
-        self._low = {k: bounds[k][0] for k in OBSERVATION_NAMES}
-        self._high = {k: bounds[k][1] for k in OBSERVATION_NAMES}
+        self._low = {k: scaled[k][0] for k in OBSERVATION_KEYS}
+        self._high = {k: scaled[k][1] for k in OBSERVATION_KEYS}
 
     # -- the dm_control environment --------------------------------------------------------
     def _load(self, random):
@@ -239,13 +311,24 @@ class PneumaticMuscleEnv(gymnasium.Env):
 
     @property
     def dm_env(self):
-        """The wrapped ``dm_control.rl.control.Environment`` (rebuilt by every seeded reset)."""
+        """The wrapped ``dm_control.rl.control.Environment`` (the same one for the env's lifetime)."""
         return self._env
 
+    @property
+    def normalized_action(self) -> bool:
+        """True if actions are in [-1, 1] about the holding pressure, False for pascals."""
+        return self._normalized
+
+    def _scaled(self, key: str, value):
+        offset, scale = self._scales[key]
+        return (value - offset) / scale
+
     def _observation(self, observation) -> dict:
+        values = {key: np.array(observation[key], dtype=np.float64) for key in OBSERVATION_NAMES}
+        values["tracking_error"] = values["position"] - values["reference_position"]
         out = {}
-        for key in OBSERVATION_NAMES:
-            value = np.array(observation[key], dtype=np.float64)
+        for key in OBSERVATION_KEYS:
+            value = self._scaled(key, values[key])
             lo, hi = self._low[key], self._high[key]
             if not (lo <= value[0] <= hi):
                 value = np.clip(value, lo, hi)
@@ -253,16 +336,67 @@ class PneumaticMuscleEnv(gymnasium.Env):
             out[key] = value
         return out
 
+    def _reference_position_m(self) -> float:
+        return float(self._time_step.observation["reference_position"][0])
+
+    def holding_pressure_pa(self) -> float:
+        """``P_hold`` [Pa]: the pressure that holds the mass at the current decision's reference (clamped)."""
+        lo, hi = self._supply
+        p = float(inverse_model_pressure(self._muscle, self._reference_position_m(), 0.0, 0.0))
+        return min(max(p, lo), hi)
+
+    def pressure_for_action(self, action) -> float:
+        """The pressure [Pa] a normalised ``action`` stands for at the current decision (module docstring).
+
+        Raises
+        ------
+        ValueError
+            Before the first reset, or if ``action`` is not one finite number.
+        """
+        a = self._action_value(action)
+        lo, hi = self._supply
+        hold = self.holding_pressure_pa()
+        a = min(max(a, -1.0), 1.0)
+        return hold + a * ((hold - lo) if a <= 0.0 else (hi - hold))
+
+    def action_for_pressure(self, pressure_pa: float) -> float:
+        """The normalised action in [-1, 1] that stands for ``pressure_pa`` [Pa] (clamped to the supply) now."""
+        p = self._action_value(pressure_pa, name="pressure_pa")
+        lo, hi = self._supply
+        hold = self.holding_pressure_pa()
+        p = min(max(p, lo), hi)
+        if p == hold:
+            return 0.0
+        return (p - hold) / ((hold - lo) if p < hold else (hi - hold))
+
+    def _action_value(self, value, name: str = "action") -> float:
+        if self._time_step is None:
+            raise ValueError(f"Parameter `{name}`: the environment has not been reset; call reset() first")
+        values = np.asarray(value, dtype=np.float64).reshape(-1)
+        if values.size != 1 or not math.isfinite(values[0]):
+            raise ValueError(f"Parameter `{name}`: must be one finite number, got {value!r}")
+        return float(values[0])
+
     def _info(self) -> dict:
-        return {"time_s": float(self._env.task.time_s), "observation_clipped": self._clipped}
+        physics = self._env.physics
+        observation = self._time_step.observation
+        x = float(physics.position())
+        return {
+            "time_s": float(self._env.task.time_s),
+            "observation_clipped": self._clipped,
+            "observation_si": {key: np.array(observation[key], dtype=np.float64) for key in OBSERVATION_NAMES},
+            "position_m": x,
+            "tracking_error_m": x - self._reference_position_m(),
+            "pressure_command_pa": float(physics.data.ctrl[0]),
+            "holding_pressure_pa": self.holding_pressure_pa(),
+        }
 
     # -- gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Start an episode; with ``seed``, the dm_control episode of ``random=seed``."""
+        """Start an episode; with ``seed``, the dm_control episode of ``random=seed`` (the model is kept)."""
         super().reset(seed=seed)
         if seed is not None:
-            self._env = self._load(int(seed))
-            self._close_view()
+            self._env.task.reseed(seed)
         self._clipped = 0
         self._time_step = self._env.reset()
         return self._observation(self._time_step.observation), self._info()
@@ -271,7 +405,8 @@ class PneumaticMuscleEnv(gymnasium.Env):
         """Apply ``action`` for one control step (10 ms by default)."""
         if self._time_step is None or self._time_step.last():
             raise ValueError("Parameter `action`: the episode has ended (or not begun); call reset() first")
-        self._time_step = ts = self._env.step(np.asarray(action, dtype=np.float64))
+        pressure = self.pressure_for_action(action) if self._normalized else self._action_value(action)
+        self._time_step = ts = self._env.step(np.array([pressure]))
         last = ts.last()
         terminated = bool(last and ts.discount == 0.0)
         truncated = bool(last and not terminated)

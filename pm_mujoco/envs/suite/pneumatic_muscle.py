@@ -675,6 +675,7 @@ class Tracking(base.Task):
         if not isinstance(terminate_at_end_stop, bool):
             raise ValueError(f"Parameter `terminate_at_end_stop`: must be a bool, got {terminate_at_end_stop!r}")
         self._reference = reference
+        self._initial_reference = reference
         self._normalized = normalized_action
         self._terminate = terminate_at_end_stop
         self._dt = check_range("control_timestep_s", control_timestep_s, 0.0, 1.0, low_open=True, unit="s")
@@ -695,6 +696,7 @@ class Tracking(base.Task):
     rig = None
     _start: tuple[float, float | None] = (0.0, None)
     _sensor_stream = None
+    _reseeded_random = None  # the RandomState that reseed made (never one the caller passed)
 
     def set_rig(self, rig, config: PlantConfig, control_timestep_s: float) -> None:
         """Use the rig profile ``rig`` (see the module docstring) for the plant ``config``."""
@@ -738,6 +740,31 @@ class Tracking(base.Task):
     def time_s(self) -> float:
         """Time of the current control decision, ``k * control_timestep_s`` [s]."""
         return self._k * self._dt
+
+    def reseed(self, random) -> None:
+        """Restart the task's randomness as if it had been built with ``random``.
+
+        The next episode is then the first episode of a task built with ``random`` (the same
+        reference and draws), without rebuilding the environment (its model and physics).
+
+        Parameters
+        ----------
+        random : int, numpy.random.RandomState or None
+        """
+        random = check_seed("random", random)
+        if isinstance(random, np.random.RandomState):
+            self._random = random
+        elif random is not None and self._random is self._reseeded_random:
+            self._random.seed(random)  # in place: the state of RandomState(random), ~100 times faster to make
+        else:
+            self._random = self._reseeded_random = np.random.RandomState(random)
+        self._episodes = 0
+        self._ref_k = -1
+        self._reference = self._first_reference()
+
+    def _first_reference(self) -> Reference:
+        """The first episode's reference, from :attr:`random` (subclasses may draw it)."""
+        return self._initial_reference
 
     def _new_reference(self) -> Reference:
         """The reference of every episode after the first (subclasses may draw it from :attr:`random`)."""
@@ -848,7 +875,10 @@ class RandomSteps(Tracking):
         super().__init__(None, **kwargs)
         horizon = float(horizon_s)
         self._horizon = horizon if math.isfinite(horizon) else _RANDOM_STEP_HORIZON_S
-        self._reference = self._new_reference()  # the first episode's targets
+        self._reference = self._first_reference()  # the first episode's targets
+
+    def _first_reference(self) -> Reference:
+        return self._new_reference()
 
     def _new_reference(self) -> Reference:
         lo, hi = RANDOM_STEP_RANGE_M
