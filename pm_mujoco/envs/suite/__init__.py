@@ -43,7 +43,8 @@ def load(
     task_kwargs : dict, optional
         Keyword arguments of the task factory: ``time_limit`` [s], ``random``, ``plant``,
         ``scales``, ``coulomb_friction_n``, ``viscous_friction_ns_per_m``, ``backend``,
-        ``normalized_action``, ``terminate_at_end_stop``.
+        ``normalized_action``, ``terminate_at_end_stop``, ``reward``, ``pressure_rate_weight``,
+        ``rig``, ``gains_file``.
     environment_kwargs : dict, optional
         Keyword arguments of ``control.Environment`` (e.g. ``flat_observation``).
 
