@@ -94,12 +94,14 @@ __all__ = [
     "REFERENCE_TEMPERATURE_K",
     "ChamberParams",
     "flow_function",
+    "hermite_path",
     "iso6358_mass_flow",
     "path_mass_flow",
     "pressure_rate_pa_per_s",
     "regulated_step",
     "regulator_opening",
     "step_pressure",
+    "step_pressure_on_path",
     "valve_mass_flow",
     "volume_m3",
     "volume_slope_m3_per_m",
@@ -285,15 +287,21 @@ def valve_mass_flow(params: ChamberParams, opening, pressure_pa):
     the exhaust path's.
     """
     u = clip(opening, -1.0, 1.0)
-    u_in = clip(u, 0.0, 1.0)
-    u_out = clip(-u, 0.0, 1.0)
-    common = {"temperature_k": params.temperature_k, "laminar_ratio": params.laminar_ratio}
-    m_in = path_mass_flow(
-        params.supply_pa, pressure_pa, u_in * params.supply_conductance_m3_per_s_pa, params.critical_ratio, **common
+    filling = u >= 0.0  # one path is open at a time: evaluate only that one
+    p_a = where(filling, params.supply_pa, pressure_pa)
+    p_b = where(filling, pressure_pa, params.atmosphere_pa)
+    conductance = where(
+        filling, u * params.supply_conductance_m3_per_s_pa, (-u) * params.exhaust_conductance_m3_per_s_pa
     )
-    c_out = u_out * params.exhaust_conductance_m3_per_s_pa
-    m_out = path_mass_flow(pressure_pa, params.atmosphere_pa, c_out, params.critical_ratio, **common)
-    return m_in - m_out
+    m = path_mass_flow(
+        p_a,
+        p_b,
+        conductance,
+        params.critical_ratio,
+        temperature_k=params.temperature_k,
+        laminar_ratio=params.laminar_ratio,
+    )
+    return where(filling, m, -m)
 
 
 # -- volume and pressure ------------------------------------------------------------------
@@ -339,13 +347,39 @@ def step_pressure(params: ChamberParams, pressure_pa, opening, x_m, xd_m_per_s, 
     The opening is held over the step and the contraction moves at the constant rate
     ``xd_m_per_s``, ``x(t) = x_m + xd_m_per_s*t`` (a muscle held still when it is 0).
     """
+    xm = x_m + 0.5 * dt_s * xd_m_per_s
+    x1 = x_m + dt_s * xd_m_per_s
+    path = (x_m, xd_m_per_s, xm, xd_m_per_s, x1, xd_m_per_s)
+    return step_pressure_on_path(params, pressure_pa, opening, path, dt_s)
+
+
+def hermite_path(x0_m, xd0_m_per_s, x1_m, xd1_m_per_s, dt_s: float) -> tuple:
+    """The path points an RK4 step needs, from the states at the two ends of a step.
+
+    Returns ``(x0, xd0, x_mid, xd_mid, x1, xd1)``, the middle from the cubic Hermite curve
+    through ``(x0, xd0)`` at 0 and ``(x1, xd1)`` at ``dt_s``: ``x_mid = (x0 + x1)/2 +
+    dt*(xd0 - xd1)/8``, ``xd_mid = 1.5*(x1 - x0)/dt - (xd0 + xd1)/4``.
+    """
+    xm = 0.5 * (x0_m + x1_m) + (0.125 * dt_s) * (xd0_m_per_s - xd1_m_per_s)
+    xdm = (1.5 / dt_s) * (x1_m - x0_m) - 0.25 * (xd0_m_per_s + xd1_m_per_s)
+    return (x0_m, xd0_m_per_s, xm, xdm, x1_m, xd1_m_per_s)
+
+
+def step_pressure_on_path(params: ChamberParams, pressure_pa, opening, path: tuple, dt_s: float):
+    """One RK4 step of the chamber pressure [Pa abs] along a given muscle path.
+
+    Parameters
+    ----------
+    path : tuple
+        ``(x0, xd0, x_mid, xd_mid, x1, xd1)``: contraction [m] and its rate [m/s] at the
+        start, the middle and the end of the step (:func:`hermite_path`).
+    """
+    x0, v0, xm, vm, x1, v1 = path
     h = dt_s
-    xm = x_m + 0.5 * h * xd_m_per_s
-    x1 = x_m + h * xd_m_per_s
-    k1 = pressure_rate_pa_per_s(params, pressure_pa, opening, x_m, xd_m_per_s)
-    k2 = pressure_rate_pa_per_s(params, pressure_pa + (0.5 * h) * k1, opening, xm, xd_m_per_s)
-    k3 = pressure_rate_pa_per_s(params, pressure_pa + (0.5 * h) * k2, opening, xm, xd_m_per_s)
-    k4 = pressure_rate_pa_per_s(params, pressure_pa + h * k3, opening, x1, xd_m_per_s)
+    k1 = pressure_rate_pa_per_s(params, pressure_pa, opening, x0, v0)
+    k2 = pressure_rate_pa_per_s(params, pressure_pa + (0.5 * h) * k1, opening, xm, vm)
+    k3 = pressure_rate_pa_per_s(params, pressure_pa + (0.5 * h) * k2, opening, xm, vm)
+    k4 = pressure_rate_pa_per_s(params, pressure_pa + h * k3, opening, x1, v1)
     return pressure_pa + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
