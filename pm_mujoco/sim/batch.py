@@ -43,6 +43,7 @@ from pm_mujoco.core.metrics import (
     transient_metrics,
 )
 from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
+from pm_mujoco.core.physics import RealisticPhysics, physics_profile
 from pm_mujoco.core.references import Reference
 from pm_mujoco.core.rig_profile import IDEAL, Rig, check_rig
 from pm_mujoco.core.sensing import Sensor
@@ -237,6 +238,7 @@ def run_closed_loop_batch(
     stop_at_first_failure: bool = False,
     rig: Rig | None = None,
     model_cache: dict | None = None,
+    physics: str | RealisticPhysics | None = "seed",
 ) -> BatchResult:
     """Run ``N`` closed loops together; lane ``i`` equals ``run_closed_loop`` on plant ``i``.
 
@@ -281,6 +283,8 @@ def run_closed_loop_batch(
     model_cache : dict, optional
         Compiled models by plant config, shared between calls (filled as needed; a tuning
         reuses its corners' models instead of compiling them for every run).
+    physics : {"seed", "realistic"} or RealisticPhysics
+        The physics profile, as in ``run_closed_loop`` (the same for every lane).
 
     Returns
     -------
@@ -305,10 +309,13 @@ def run_closed_loop_batch(
         raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
     rig = check_rig(rig, sensor)
     configs = _as_configs(plant_configs, n)
+    profile = physics_profile(physics)
     if rig is not None:
         configs = [rig.plant_config(c) for c in configs]
         if not rig.senses_exactly:
             sensor = rig.sensor()
+    if profile is not None:
+        configs = [c.replace(valve_time_constant_s=0.0) for c in configs]  # the chamber replaces the lag
     count = len(configs)
     if isinstance(controller, ControllerLanes):
         if controller.n != count:
@@ -353,7 +360,7 @@ def run_closed_loop_batch(
         p0 = np.array([s[1] for s in starts])
     run = run_engine(
         lanes_ctrl,
-        BatchLanes(configs, nthread, model_cache),
+        BatchLanes(configs, nthread, model_cache, profile),
         refs,
         period_s=period,
         nsub=nsub,
@@ -388,6 +395,8 @@ def run_closed_loop_batch(
         if sensor is not None:
             lane_meta["sensor"] = sensor.describe()
         lane_meta["rig"] = (rig or IDEAL).describe()
+        if profile is not None:
+            lane_meta["physics"] = profile.describe()
         meta.append(lane_meta)
     return BatchResult(
         t_s=np.arange(nsamples) * period,

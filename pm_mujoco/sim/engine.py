@@ -25,6 +25,12 @@ plants stepped by ``mujoco.batch.Batch`` (:class:`BatchLanes`, the native path, 
 for N; both run the same law function. :func:`control_sample` is also the sample of the
 dm_control policy (:mod:`pm_mujoco.envs.policy`) and of the period map of
 :mod:`pm_mujoco.design.stability`: the protocol exists once.
+
+With the realistic physics profile (``physics=`` a :class:`~pm_mujoco.core.physics.RealisticPhysics`)
+the lanes also hold the chamber state (:class:`~pm_mujoco.core.physics.ChamberLanes`, floats
+or arrays) and step it once per physics step beside MuJoCo: the command becomes the pressure
+regulator's set point, the muscle gets the chamber pressure (``ctrl``) and the hysteretic
+force (``xfrc_applied`` of the load) held over each physics step.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ from pm_mujoco.core.arrays import clip
 from pm_mujoco.core.errors import DivergenceError
 from pm_mujoco.core.force_law import muscle_force
 from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
+from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics
 from pm_mujoco.core.references import Reference
 from pm_mujoco.sim.hook import callback_free
 from pm_mujoco.sim.model import build_model
@@ -189,15 +196,19 @@ class PlantLane:
     n = 1
     mask = None
 
-    def __init__(self, plant: Plant) -> None:
+    def __init__(self, plant: Plant, physics: RealisticPhysics | None = None) -> None:
         self.plant = plant
         self.alive = True
         self.failure: DivergenceError | None = None
         self.n_samples = 0
         self._data = plant.data
+        self._chamber = _chamber_lanes(physics, [plant.config])
+        self._load = plant.model.body("load").id
 
     def reset(self, x0_m: float, p0_pa: float | None = None) -> None:
         self.plant.reset(x0_m=x0_m, pressure0_pa=p0_pa)
+        if self._chamber is not None:
+            self._chamber.reset(self.plant.pressure_pa)
 
     def observer_pressure(self, period_s: float):
         """The ``observed`` callable of :func:`control_sample` (``None`` without a valve lag)."""
@@ -211,10 +222,19 @@ class PlantLane:
         return self.plant.x_m, self.plant.xd_m_per_s
 
     def apply(self, p_cmd: float) -> float:
-        return self.plant.set_pressure(p_cmd)
+        if self._chamber is None:
+            return self.plant.set_pressure(p_cmd)
+        if not math.isfinite(p_cmd):
+            raise ValueError(f"Parameter `pressure_pa`: must be finite, got {p_cmd!r}")
+        c = self.plant.config
+        p = min(max(p_cmd, c.pressure_min_pa), c.pressure_max_pa)
+        self._chamber.command_pa = p
+        return p
 
     def muscle_force(self, x: float, xd: float) -> float:
-        return self.plant.muscle_force_n
+        if self._chamber is None:
+            return self.plant.muscle_force_n
+        return self.plant.muscle_force_n + self._chamber.hysteresis_n
 
     def constraint_and_passive(self) -> tuple[float, float]:
         """Friction and end-stop forces at the current state and pressure [N] (one ``mj_forward``)."""
@@ -226,10 +246,28 @@ class PlantLane:
 
     def hold(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
         try:
-            self.plant.hold(nsub, x_low_m, x_high_m)
+            if self._chamber is None:
+                self.plant.hold(nsub, x_low_m, x_high_m)
+            else:
+                self._hold_chamber(nsub, x_low_m, x_high_m)
         except DivergenceError as exc:
             self.failure = exc
             self.alive = False
+
+    def _hold_chamber(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
+        plant, chamber = self.plant, self._chamber
+        xfrc = self._data.xfrc_applied
+        for _ in range(nsub):
+            gauge, h = chamber.before_step()
+            plant.set_pressure(gauge)
+            xfrc[self._load, 2] = h
+            x0, xd0 = plant.x_m, plant.xd_m_per_s
+            plant.step(1)
+            x1 = plant.x_m
+            chamber.after_step(x0, xd0, x1, plant.xd_m_per_s)
+            if not x_low_m < x1 < x_high_m:
+                break
+        plant.set_pressure(chamber.gauge_pa)  # the pressure the muscle has now (what the next step starts with)
 
     def time(self) -> float:
         return self.plant.time_s
@@ -252,6 +290,19 @@ class PlantLane:
     def columns(self) -> np.ndarray:
         """``(nchannels, 1, n_samples)`` records."""
         return self._rows[: self.n_samples].T[:, None, :]
+
+
+def _chamber_lanes(physics: RealisticPhysics | None, configs: Sequence[PlantConfig]) -> ChamberLanes | None:
+    """The chamber state for these plants, or ``None`` on the seed's physics."""
+    if physics is None:
+        return None
+    if not isinstance(physics, RealisticPhysics):
+        raise ValueError(f"Parameter `physics`: must be a RealisticPhysics or None, got {physics!r}")
+    if any(c.valve_time_constant_s > 0.0 for c in configs):
+        raise ValueError(
+            "Parameter `physics`: the realistic chamber replaces the valve lag; valve_time_constant_s must be 0"
+        )
+    return ChamberLanes(physics, configs[0].timestep_s)
 
 
 class _LaneMuscle(NamedTuple):
@@ -280,7 +331,13 @@ class BatchLanes:
         Compiled models by config, shared between batches (filled as needed).
     """
 
-    def __init__(self, configs: Sequence[PlantConfig], nthread: int, model_cache: dict | None = None) -> None:
+    def __init__(
+        self,
+        configs: Sequence[PlantConfig],
+        nthread: int,
+        model_cache: dict | None = None,
+        physics: RealisticPhysics | None = None,
+    ) -> None:
         from mujoco import batch as mj_batch
 
         self._mj_batch = mj_batch
@@ -309,6 +366,8 @@ class BatchLanes:
         self._taus = np.array([c.valve_time_constant_s for c in configs])
         tension_only = np.array([c.tension_only for c in configs])
         self._tension_only = tension_only if tension_only.any() else False
+        self._chamber = _chamber_lanes(physics, configs)
+        self._xfrc = b.bind("xfrc_applied")[:, models[0].body("load").id, :] if self._chamber is not None else None
         self.alive = np.ones(n, dtype=bool)
         self.n_samples = np.zeros(n, dtype=np.int64)
         self.failure_time_s = np.full(n, math.nan)
@@ -343,6 +402,8 @@ class BatchLanes:
         self._ctrl[:] = p0
         if self._act is not None:
             self._act[:] = p0 if chamber_pa is None else chamber_pa
+        if self._chamber is not None:
+            self._chamber.reset(self._ctrl.copy())
         self.alive[:] = True
         with callback_free():
             self.batch.forward()
@@ -353,7 +414,9 @@ class BatchLanes:
     def apply(self, p_cmd: np.ndarray) -> np.ndarray:
         p = clip(p_cmd, self._pmin, self._pmax)
         mask = self.mask
-        if mask is None:
+        if self._chamber is not None:
+            self._chamber.command_pa = p.copy() if mask is None else np.where(mask, p, self._chamber.command_pa)
+        elif mask is None:
             self._ctrl[:] = p
         else:
             self._ctrl[mask] = p[mask]
@@ -363,7 +426,8 @@ class BatchLanes:
         return (self._act if self._act is not None else self._ctrl).copy()
 
     def muscle_force(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        return muscle_force(self._muscle, self.chamber_pressure(), x, xd, tension_only=self._tension_only)
+        f = muscle_force(self._muscle, self.chamber_pressure(), x, xd, tension_only=self._tension_only)
+        return f if self._chamber is None else f + self._chamber.hysteresis_n
 
     def constraint_and_passive(self) -> tuple[np.ndarray, np.ndarray]:
         with callback_free():
@@ -373,7 +437,30 @@ class BatchLanes:
     def hold(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
         """``nsub`` physics steps of every live lane; a lane whose position leaves the band
         ``(x_low_m, x_high_m)`` at any of them (an end stop) fails with that step's time and
-        state. ``Batch.rollout`` records the position after every substep in the same call."""
+        state. ``Batch.rollout`` records the position after every substep in the same call.
+        With a chamber, one physics step at a time with the chamber stepped between."""
+        if self._chamber is None:
+            self._hold_native(nsub, x_low_m, x_high_m)
+            return
+        chamber = self._chamber
+        for _ in range(nsub):
+            if not self.alive.any():
+                break
+            gauge, h = chamber.before_step()
+            live = self.alive
+            self._ctrl[live] = gauge[live]
+            self._xfrc[live, 2] = h[live] if np.ndim(h) else h
+            x0, xd0 = self._qpos.copy(), self._qvel.copy()
+            self._hold_native(1, -_INF, _INF)  # one plain step; the band is checked here
+            x1, xd1 = self._qpos.copy(), self._qvel.copy()
+            chamber.after_step(x0, xd0, x1, xd1)
+            out = self.alive & ~((x_low_m < x1) & (x1 < x_high_m)) & np.isfinite(x1)
+            if out.any():
+                self.fail(out, MSG_END_STOP, self._time.copy(), x1, xd1, "end stop")
+        live = self.alive
+        self._ctrl[live] = chamber.gauge_pa[live]
+
+    def _hold_native(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
         ids = None if self.alive.all() else np.flatnonzero(self.alive).astype(np.int32)
         t0, x0, xd0 = self._time.copy(), self._qpos.copy(), self._qvel.copy()
         watch = x_low_m > -_INF or x_high_m < _INF

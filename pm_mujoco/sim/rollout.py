@@ -25,6 +25,7 @@ from pm_mujoco.core.metrics import (
     transient_metrics,
 )
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range
+from pm_mujoco.core.physics import RealisticPhysics, physics_profile
 from pm_mujoco.core.references import Reference
 from pm_mujoco.core.rig_profile import IDEAL, Rig, check_rig
 from pm_mujoco.core.sensing import Sensor
@@ -157,6 +158,7 @@ def run_closed_loop(
     plant: Plant | None = None,
     sensor: Sensor | None = None,
     rig: Rig | None = None,
+    physics: str | RealisticPhysics | None = "seed",
 ) -> Trajectory:
     """Run ``controller`` against the MuJoCo plant and record the run.
 
@@ -198,6 +200,10 @@ def run_closed_loop(
         lag (on ``plant_config``) and its start (the equilibrium start moves ``x0_m`` to the
         plant's equilibrium under the controller model's holding pressure at ``x0_m``).
         ``None`` or :data:`pm_mujoco.core.rig_profile.IDEAL`: the ideal loop.
+    physics : {"seed", "realistic"} or RealisticPhysics
+        The physics profile (:mod:`pm_mujoco.core.physics`). ``"seed"`` (default): the seed's
+        model. ``"realistic"``: the command drives a pressure regulator, valve and chamber, and
+        the muscle force has hysteresis; it replaces any valve lag (a rig's included).
 
     Returns
     -------
@@ -216,6 +222,7 @@ def run_closed_loop(
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
         raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
     rig = check_rig(rig, sensor)
+    profile = physics_profile(physics)
     if rig is not None:
         if not rig.senses_exactly:
             sensor = rig.sensor()
@@ -223,6 +230,8 @@ def run_closed_loop(
             plant_config = rig.plant_config(plant_config or PlantConfig())
         elif rig.plant_config(plant.config) != plant.config:
             raise ValueError("Parameter `rig`: its valve lag differs from the config of the given `plant`")
+    if profile is not None and plant is None and plant_config is not None:
+        plant_config = plant_config.replace(valve_time_constant_s=0.0)  # the chamber replaces the lag
     if plant is None:
         plant = Plant(plant_config, backend=backend)
     elif not isinstance(plant, Plant):
@@ -249,7 +258,7 @@ def run_closed_loop(
         x0_m, p0 = rig.start(config, model_params, x0_m)
     run = run_engine(
         controller,
-        PlantLane(plant),
+        PlantLane(plant, profile),
         [reference],
         period_s=period,
         nsub=nsub,
@@ -280,6 +289,8 @@ def run_closed_loop(
     if sensor is not None:
         meta["sensor"] = sensor.describe()
     meta["rig"] = (rig or IDEAL).describe()
+    if profile is not None:
+        meta["physics"] = profile.describe()
     failure = lane.failure
     return Trajectory(
         **cols,
