@@ -151,3 +151,16 @@ def test_chamber_lanes_floats_and_arrays_agree():
             s.after_step(float(x0[i]), float(v0[i]), float(x1[i]), float(v1[i]))
             assert s.pressure_pa == vector.pressure_pa[i]
             assert s.hysteresis_n == vector.hysteresis_n[i]
+
+
+def test_hook_path_equals_native():
+    """The Python force hook carries the realistic profile too; with one damping set it equals the native path."""
+    ref = Sine(amplitude_m=0.003, omega_rad_s=2.0, offset_m=0.012)
+    rig = Rig(equilibrium_start=True)
+    runs = [
+        run_closed_loop(PID(kp=2e5, ki=1e6, kd=2e3), ref, duration_s=0.5, backend=b, physics="realistic", rig=rig)
+        for b in ("native", "hook")
+    ]
+    assert np.ptp(runs[0].x_m) > 2e-4  # it moves
+    assert np.array_equal(runs[0].x_m, runs[1].x_m)
+    assert np.array_equal(runs[0].muscle_force_n, runs[1].muscle_force_n)
