@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import quad
 
 from controllers import ConstantPressure, make_controller
+from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine, Step
 from pm_mujoco.sim.engine import (
@@ -119,7 +120,7 @@ def test_one_plant_lane_and_a_batch_of_lanes_give_the_same_run_to_the_bit():
     refs = [Sine(), Step(), Sine()]
     controller = make_controller("ndobc")
     batch = run_engine(
-        controller.lanes(3), BatchLanes(configs, nthread=1), refs, period_s=0.01, nsub=10, nsamples=101, x0_m=0.0
+        ControllerLanes(controller, 3), BatchLanes(configs, nthread=1), refs, period_s=0.01, nsub=10, nsamples=101, x0_m=0.0
     )
     for lane, (config, ref) in enumerate(zip(configs, refs, strict=True)):
         single = _one_lane(make_controller("ndobc"), ref, config)
