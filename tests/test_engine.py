@@ -120,7 +120,13 @@ def test_one_plant_lane_and_a_batch_of_lanes_give_the_same_run_to_the_bit():
     refs = [Sine(), Step(), Sine()]
     controller = make_controller("ndobc")
     batch = run_engine(
-        ControllerLanes(controller, 3), BatchLanes(configs, nthread=1), refs, period_s=0.01, nsub=10, nsamples=101, x0_m=0.0
+        ControllerLanes(controller, 3),
+        BatchLanes(configs, nthread=1),
+        refs,
+        period_s=0.01,
+        nsub=10,
+        nsamples=101,
+        x0_m=0.0,
     )
     for lane, (config, ref) in enumerate(zip(configs, refs, strict=True)):
         single = _one_lane(make_controller("ndobc"), ref, config)
