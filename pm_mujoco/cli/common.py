@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out", "resume_mismatch"]
+__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out"]
 
 
 def muscle_arg(text: str):
@@ -41,32 +40,6 @@ def add_muscle_arguments(parser: argparse.ArgumentParser, *, plant: bool = True,
             metavar="{C,C1,C2,FILE.json}",
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
         )
-
-
-def resume_mismatch(exc, out: Path, job: str, flags: dict[str, str]) -> str:
-    """The one-line error for a ``--resume`` whose settings differ from the checkpoint's.
-
-    Parameters
-    ----------
-    exc : pm_mujoco.jobs.checkpoint.CheckpointError
-        The mismatch (``setting``, ``stored``, ``current``).
-    out : Path
-        The checkpoint folder.
-    job : str
-        What ran there, e.g. ``"sweep"`` or ``"comparison"``.
-    flags : dict of str to str
-        The CLI flag of each setting, by its key in the checkpoint (e.g. ``"sweep.seed"``).
-    """
-    old, new = json.dumps(exc.stored), json.dumps(exc.current)
-    setting = exc.setting or ""
-    flag = flags.get(setting.split("[")[0])
-    if flag and setting in flags:
-        what = f"with {flag} {old}, not {new}"
-    elif flag:  # one element of a list
-        what = f"with a different {flag} (`{setting}` is {old} there, {new} now)"
-    else:
-        what = f"with a different `{setting}` ({old} there, {new} now)"
-    return f"--resume: the {job} in {str(out)!r} was run {what}; drop --resume to start over, or choose another --out"
 
 
 def prepare_out(out: Path, flag: str = "--out") -> Path:

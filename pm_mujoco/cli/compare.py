@@ -20,29 +20,32 @@ from __future__ import annotations
 
 import argparse
 import math
-import shlex
-import sys
 import time
 import warnings
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.cli.common import prepare_out
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
-from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from pm_mujoco.jobs.runner import ResumableJob, Setting
 
 __all__ = ["add_parser", "run"]
 
-#: The settings of a comparison: argparse dest, flag, run_comparison argument. Their flags
-#: default to None, so that ``--resume`` can tell a setting given from one left out.
-_SETTINGS = (
-    ("controllers", "--controllers", "controllers"),
-    ("tasks", "--tasks", "tasks"),
-    ("plants", "--plants", "plants"),
-    ("duration", "--duration", "duration_s"),
-    ("seed", "--seed", "seed"),
-    ("backend", "--backend", "backend"),
-    ("verify", "--verify", "verify"),
-    ("model", "--model", "model"),
+#: The settings of a comparison (argparse dest, flag, run_comparison argument, default; the
+#: lists of controllers, tasks and plants default to all, known in :func:`run`) and its checkpoint.
+JOB = ResumableJob(
+    "compare",
+    kind="compare",
+    noun="comparison",
+    settings=(
+        Setting("controllers", "--controllers", "controllers"),
+        Setting("tasks", "--tasks", "tasks"),
+        Setting("plants", "--plants", "plants"),
+        Setting("duration", "--duration", "duration_s", 10.0),
+        Setting("seed", "--seed", "seed", 0),
+        Setting("backend", "--backend", "backend", "native"),
+        Setting("verify", "--verify", "verify", False),
+        Setting("model", "--model", "model", "C"),
+    ),
 )
 
 
@@ -128,25 +131,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def _settings(args: argparse.Namespace, defaults: dict) -> dict:
-    """run_comparison's settings from the flags; with ``--resume`` those left out come from ``--out``."""
-    given = {name: getattr(args, dest) for dest, _, name in _SETTINGS if getattr(args, dest) is not None}
-    if not args.resume:
-        return defaults | given
-    try:
-        manifest = read_manifest(args.out)
-    except CheckpointError as exc:
-        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
-    stored = manifest.get("config", {}).get("compare") if manifest.get("kind") == "compare" else None
-    if not isinstance(stored, dict) or any(name not in stored for _, _, name in _SETTINGS):
-        raise ValueError(f"--resume: {str(args.out)!r} holds no comparison checkpoint (kind {manifest.get('kind')!r})")
-    return {name: stored[name] for _, _, name in _SETTINGS} | given
-
-
-def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
-    return resume_mismatch(exc, out, "comparison", {f"compare.{name}": flag for _, flag, name in _SETTINGS})
-
-
 def run(args: argparse.Namespace) -> int:
     """Execute ``compare``; returns the exit code."""
     with warnings.catch_warnings():
@@ -165,24 +149,15 @@ def run(args: argparse.Namespace) -> int:
         )
     from controllers import CONTROLLER_KINDS
 
-    defaults = {
-        "controllers": list(CONTROLLER_KINDS),
-        "tasks": list(TASKS),
-        "plants": list(PLANTS),
-        "duration_s": 10.0,
-        "seed": 0,
-        "backend": "native",
-        "verify": False,
-        "model": "C",
-    }
-    settings = _settings(args, defaults)
+    defaults = {"controllers": list(CONTROLLER_KINDS), "tasks": list(TASKS), "plants": list(PLANTS)}
+    settings = JOB.settings(args, args.out, defaults)
     duration = settings["duration_s"]
     if not (math.isfinite(duration) and 0.0 < duration <= 1000.0):
         raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {duration!r}")
     out: Path = args.out
     gains_files = args.gains
     if gains_files is None and args.resume:  # those of the interrupted comparison
-        gains_files = read_manifest(out).get("config", {}).get("compare", {}).get("task_kwargs", {}).get("gains_file")
+        gains_files = JOB.stored(out).get("task_kwargs", {}).get("gains_file")
     task_kwargs = {} if gains_files is None else {"gains_file": [str(p) for p in gains_files]}
     rig = rig_from_args(args)
     if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
@@ -192,37 +167,32 @@ def run(args: argparse.Namespace) -> int:
     prepare_out(out)
 
     t0 = time.perf_counter()
-    with StopOnSignals() as stop:
-        try:
-            episodes = run_comparison(
-                settings["controllers"],
-                settings["tasks"],
-                settings["plants"],
-                duration_s=duration,
-                seed=settings["seed"],
-                backend=settings["backend"],
-                verify=settings["verify"],
-                task_kwargs=task_kwargs,
-                progress=not args.quiet,
-                checkpoint=out,
-                resume=args.resume,
-                stop=stop,
-                model=settings["model"],
-            )
-            wall = time.perf_counter() - t0
-            print(format_table(episodes))
-            files = [write_csv(episodes, out / "compare.csv")]
-            title = "Controller comparison (pm_mujoco.envs.suite)"
-            files.append(write_markdown(episodes, out / "compare.md", title=title))
-            if not args.no_plot:  # a signal after the last episode: the tables are written, the plot skipped
-                stop.check(kept=len(episodes), total=len(episodes), directory=out)
-                files.append(plot_episodes(episodes, out / "compare.png"))
-        except Interrupted as exc:
-            command = shlex.join(["pm-mujoco", "compare", "--out", str(out), "--resume"])
-            sys.stderr.write(f"pm-mujoco compare: {exc}; resume with: {command}\n")
-            return exc.exit_code
-        except CheckpointError as exc:
-            raise ValueError(_resume_mismatch(exc, out)) from None
+    with JOB.session(out, resume=args.resume) as session:
+        episodes = run_comparison(
+            settings["controllers"],
+            settings["tasks"],
+            settings["plants"],
+            duration_s=duration,
+            seed=settings["seed"],
+            backend=settings["backend"],
+            verify=settings["verify"],
+            task_kwargs=task_kwargs,
+            progress=not args.quiet,
+            checkpoint=out,
+            resume=args.resume,
+            stop=session.stop,
+            model=settings["model"],
+        )
+        wall = time.perf_counter() - t0
+        print(format_table(episodes))
+        files = [write_csv(episodes, out / "compare.csv")]
+        title = "Controller comparison (pm_mujoco.envs.suite)"
+        files.append(write_markdown(episodes, out / "compare.md", title=title))
+        if not args.no_plot:  # a signal after the last episode: the tables are written, the plot skipped
+            session.check()
+            files.append(plot_episodes(episodes, out / "compare.png"))
+    if session.exit_code is not None:
+        return session.exit_code
     if not args.quiet:
         print(f"\n{len(episodes)} episodes of {duration:g} s in {wall:.1f} s; wrote " + ", ".join(map(str, files)))
     if settings["verify"]:

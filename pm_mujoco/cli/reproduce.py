@@ -10,14 +10,21 @@ job, except ``timing.json`` (wall-clock times). Exit codes: 0 success, 2 bad arg
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import resume_mismatch
-from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from pm_mujoco.jobs.runner import ResumableJob, Setting
 
 __all__ = ["add_parser", "run"]
+
+#: The setting of a reproduce job (argparse dest, flag, key in the checkpoint's ``reproduce`` config,
+#: default) and its checkpoint.
+JOB = ResumableJob(
+    "reproduce",
+    kind="reproduce",
+    noun="reproduce job",
+    settings=(Setting("duration", "--duration", "duration_s", 10.0),),
+)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -67,46 +74,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def _duration(args: argparse.Namespace) -> float:
-    """``--duration``; with ``--resume`` and no ``--duration``, that of the interrupted job."""
-    if args.duration is not None or not args.resume:
-        return 10.0 if args.duration is None else args.duration
-    from pm_mujoco.jobs.reproduce import CHECKPOINT_DIR
-
-    try:
-        manifest = read_manifest(args.out / CHECKPOINT_DIR)
-    except CheckpointError as exc:
-        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
-    stored = manifest.get("config", {}).get("reproduce", {}) if manifest.get("kind") == "reproduce" else {}
-    if "duration_s" not in stored:
-        raise ValueError(f"--resume: {str(args.out)!r} holds no reproduce checkpoint")
-    return float(stored["duration_s"])
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the job; print the report's path. Bad values raise ValueError (exit 2 in the CLI)."""
     from pm_mujoco.jobs.reproduce import CHECKPOINT_DIR, reproduce
 
-    duration = _duration(args)
-    with StopOnSignals() as stop:
-        try:
-            summary = reproduce(
-                args.out,
-                duration,
-                formats=args.formats,
-                quiet=args.quiet,
-                resume=args.resume,
-                stop=stop,
-                figures=not args.no_figures,
-                margins=not args.no_margins,
-            )
-        except Interrupted as exc:
-            command = shlex.join(["pm-mujoco", "reproduce", "--out", str(args.out), "--resume"])
-            sys.stderr.write(f"pm-mujoco reproduce: {exc}; resume with: {command}\n")
-            sys.stderr.flush()
-            return exc.exit_code
-        except CheckpointError as exc:
-            flags = {"reproduce.duration_s": "--duration"}
-            raise ValueError(resume_mismatch(exc, args.out / CHECKPOINT_DIR, "reproduce job", flags)) from None
+    checkpoint = args.out / CHECKPOINT_DIR
+    duration = float(JOB.settings(args, checkpoint)["duration_s"])
+    with JOB.session(args.out, resume=args.resume, checkpoint=checkpoint) as session:
+        summary = reproduce(
+            args.out,
+            duration,
+            formats=args.formats,
+            quiet=args.quiet,
+            resume=args.resume,
+            stop=session.stop,
+            figures=not args.no_figures,
+            margins=not args.no_margins,
+        )
+    if session.exit_code is not None:
+        return session.exit_code
     sys.stdout.write(f"{summary.report}\n")
     return 0

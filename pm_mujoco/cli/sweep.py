@@ -29,32 +29,36 @@ from __future__ import annotations
 
 import argparse
 import math
-import shlex
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, prepare_out, resume_mismatch
+from pm_mujoco.cli.common import add_muscle_arguments, prepare_out
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
-from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
+from pm_mujoco.jobs.checkpoint import Interrupted
+from pm_mujoco.jobs.runner import ResumableJob, Setting
 from pm_mujoco.jobs.sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
 
 __all__ = ["add_parser", "run"]
 
-#: The settings of the sweep: argparse dest, flag, SweepConfig field, default. Their flags
-#: default to None, so that ``--resume`` can tell a setting given from one left out.
-_SETTINGS = (
-    ("controllers", "--controllers", "controllers", None),
-    ("preset", "--preset", "preset", "100hz"),
-    ("references", "--references", "references", ("step", "sine")),
-    ("spread", "--spread", "spread", 0.1),
-    ("monte_carlo", "--monte-carlo", "n_monte_carlo", 100),
-    ("seed", "--seed", "seed", 0),
-    ("coulomb", "--coulomb", "coulomb_grid_n", (0.0, 1.0, 2.0, 5.0, 10.0)),
-    ("viscous", "--viscous", "viscous_grid_ns_per_m", (0.0, 5.0, 20.0)),
-    ("duration", "--duration", "duration_s", 10.0),
-    ("rate", "--rate", "control_rate_hz", 100.0),
-    ("t_start", "--t-start", "t_start_s", 1.0),
-    ("chunk_size", "--chunk-size", "chunk_size", 64),
+#: The sweep's settings (argparse dest, flag, SweepConfig field, default) and its checkpoint.
+JOB = ResumableJob(
+    "sweep",
+    kind="sweep",
+    noun="sweep",
+    settings=(
+        Setting("controllers", "--controllers", "controllers", None),
+        Setting("preset", "--preset", "preset", "100hz"),
+        Setting("references", "--references", "references", ("step", "sine")),
+        Setting("spread", "--spread", "spread", 0.1),
+        Setting("monte_carlo", "--monte-carlo", "n_monte_carlo", 100),
+        Setting("seed", "--seed", "seed", 0),
+        Setting("coulomb", "--coulomb", "coulomb_grid_n", (0.0, 1.0, 2.0, 5.0, 10.0)),
+        Setting("viscous", "--viscous", "viscous_grid_ns_per_m", (0.0, 5.0, 20.0)),
+        Setting("duration", "--duration", "duration_s", 10.0),
+        Setting("rate", "--rate", "control_rate_hz", 100.0),
+        Setting("t_start", "--t-start", "t_start_s", 1.0),
+        Setting("chunk_size", "--chunk-size", "chunk_size", 64),
+    ),
 )
 
 
@@ -158,51 +162,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _settings(args: argparse.Namespace) -> dict:
-    """The SweepConfig fields from the flags; with ``--resume`` those left out come from ``--out``."""
-    given = {field: getattr(args, dest) for dest, _, field, _ in _SETTINGS if getattr(args, dest) is not None}
-    if not args.resume:
-        return {field: default for _, _, field, default in _SETTINGS} | given
-    try:
-        manifest = read_manifest(args.out)
-    except CheckpointError as exc:
-        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
-    stored = manifest.get("config", {}).get("sweep") if manifest.get("kind") == "sweep" else None
-    if not isinstance(stored, dict) or any(field not in stored for _, _, field, _ in _SETTINGS):
-        raise ValueError(f"--resume: {str(args.out)!r} holds no sweep checkpoint (kind {manifest.get('kind')!r})")
-    return {field: stored[field] for _, _, field, _ in _SETTINGS} | given
-
-
-def _note_discarded(out: Path) -> None:
-    """Say so on stderr when a run without ``--resume`` starts over on an unfinished sweep."""
-    try:
-        manifest = read_manifest(out)
-    except CheckpointError:
-        return
-    kept = len(list((out / "chunks").glob("*.npz")))
-    total = manifest.get("n_chunks")
-    if manifest.get("kind") == "sweep" and isinstance(total, int) and 0 < kept < total:
-        sys.stderr.write(
-            f"pm-mujoco sweep: starting over in {out}: discarding the {kept} of {total} chunks of an "
-            "unfinished sweep there (continue it with --resume instead)\n"
-        )
-
-
-def _resume_mismatch(exc: CheckpointError, out: Path) -> str:
-    return resume_mismatch(exc, out, "sweep", {f"sweep.{field}": flag for _, flag, field, _ in _SETTINGS})
-
-
-def _report_interrupt(exc: Interrupted, args: argparse.Namespace) -> int:
-    command = ["pm-mujoco", "sweep", "--out", str(args.out), "--resume"]
-    if args.scheduler is not None:
-        command += ["--scheduler", args.scheduler]
-    elif args.dask_workers is not None:
-        command += ["--dask-workers", str(args.dask_workers)]
-    sys.stderr.write(f"pm-mujoco sweep: {exc}; resume with: {shlex.join(command)}\n")
-    sys.stderr.flush()
-    return exc.exit_code
-
-
 def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | None:
     """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
     and no ``--gains``, those of the interrupted sweep."""
@@ -211,7 +170,7 @@ def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | No
 
     if not args.gains:
         if args.resume:
-            return read_manifest(args.out).get("config", {}).get("sweep", {}).get("gains")
+            return JOB.stored(args.out).get("gains")
         return None
     files = [load_gains(path, flag="--gains") for path in args.gains]
     kinds = settings["controllers"] or CONTROLLER_KINDS
@@ -235,7 +194,7 @@ def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | No
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco sweep``; returns the exit code."""
-    settings = _settings(args)
+    settings = JOB.settings(args, args.out)
     rig = rig_from_args(args)
     if not rig.is_ideal and args.preset is None:
         settings["preset"] = "rig"
@@ -254,42 +213,41 @@ def run(args: argparse.Namespace) -> int:
     if args.dask_workers is not None and args.dask_workers < 1:
         raise ValueError(f"--dask-workers: must be >= 1, got {args.dask_workers}")
     prepare_out(args.out)
-    if not args.resume:
-        _note_discarded(args.out)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     options = {"progress": progress, "checkpoint": args.out, "resume": args.resume}
 
-    with StopOnSignals() as stop:
-        try:
-            if args.scheduler is None and args.dask_workers is None:
-                result = run_sweep(config, stop=stop, **options)
-            else:
-                from pm_mujoco.jobs.distributed import dask_client
+    if args.scheduler is not None:
+        resume_flags = ["--scheduler", args.scheduler]
+    elif args.dask_workers is not None:
+        resume_flags = ["--dask-workers", str(args.dask_workers)]
+    else:
+        resume_flags = []
 
+    with JOB.session(args.out, resume=args.resume, resume_flags=resume_flags) as session:
+        stop = session.stop
+        if args.scheduler is None and args.dask_workers is None:
+            result = run_sweep(config, stop=stop, **options)
+        else:
+            from pm_mujoco.jobs.distributed import dask_client
+
+            try:
+                client = dask_client(args.scheduler) if args.scheduler else dask_client(n_workers=args.dask_workers)
+            except ImportError as exc:
+                raise ValueError(str(exc)) from None
+            with client:
                 try:
-                    client = dask_client(args.scheduler) if args.scheduler else dask_client(n_workers=args.dask_workers)
-                except ImportError as exc:
-                    raise ValueError(str(exc)) from None
-                with client:
-                    try:
-                        executor = client.get_executor()
-                        result = run_sweep(config, executor=executor, stop=stop, broadcast=client.run, **options)
-                    except Interrupted as exc:  # report before the cluster takes its time to close
-                        return _report_interrupt(exc, args)
-        except Interrupted as exc:
-            return _report_interrupt(exc, args)
-        except CheckpointError as exc:
-            raise ValueError(_resume_mismatch(exc, args.out)) from None
+                    executor = client.get_executor()
+                    result = run_sweep(config, executor=executor, stop=stop, broadcast=client.run, **options)
+                except Interrupted as exc:  # report before the cluster takes its time to close
+                    return session.report(exc)
 
         files = [result.to_json(args.out / "summary.json"), result.to_csv(args.out / "runs.csv")]
         if not args.no_plots:
-            n_chunks = len(list((args.out / "chunks").glob("*.npz")))
-            try:  # a signal after the last task: the results are written, the plots skipped
-                stop.check(kept=n_chunks, total=n_chunks, directory=args.out)
-            except Interrupted as exc:
-                return _report_interrupt(exc, args)
+            session.check()  # a signal after the last task: the results are written, the plots skipped
             files.append(plot_distributions(result, args.out / "distributions.png"))
             files.append(plot_worst_trajectories(result, args.out / "worst_trajectories.png"))
+    if session.exit_code is not None:
+        return session.exit_code
     n_runs = result.rms_mm.size
     sys.stdout.write(
         f"sweep: {len(result.cases)} plants x {len(result.controller_names)} controllers x "

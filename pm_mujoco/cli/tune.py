@@ -33,25 +33,31 @@ Exit codes: 0 success, 1 no candidate passed the verification, 2 bad arguments (
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.cli.common import prepare_out
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
-from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
+from pm_mujoco.jobs.checkpoint import atomic_write_bytes
+from pm_mujoco.jobs.runner import ResumableJob, Setting
 
 __all__ = ["add_parser", "model_from_arg", "run"]
 
-#: The settings of a tuning: argparse dest, flag, key in the checkpoint's ``tune`` config, default.
-_SETTINGS = (
-    ("controller", "--controller", "controller", None),
-    ("model", "--model", "model", "C"),
-    ("rate", "--rate", "control_rate_hz", 100.0),
-    ("max_evaluations", "--max-evaluations", "max_evaluations", None),
-    ("rig_profile", "--rig", "rig_profile", None),
+#: The settings of a tuning (argparse dest, flag, key in the checkpoint's ``tune`` config, default)
+#: and its checkpoint.
+JOB = ResumableJob(
+    "tune",
+    kind="tune",
+    noun="tuning",
+    settings=(
+        Setting("controller", "--controller", "controller", None),
+        Setting("model", "--model", "model", "C"),
+        Setting("rate", "--rate", "control_rate_hz", 100.0),
+        Setting("max_evaluations", "--max-evaluations", "max_evaluations", None),
+        Setting("rig_profile", "--rig", "rig_profile", None),
+    ),
 )
 
 
@@ -147,31 +153,17 @@ def _rig_profile_arg(args: argparse.Namespace):
 def _settings(args: argparse.Namespace) -> dict:
     """The tuning's settings from the flags; with ``--resume`` those left out come from ``--out``."""
     args.rig_profile = _rig_profile_arg(args)
-    given = {key: getattr(args, dest) for dest, _, key, _ in _SETTINGS if getattr(args, dest) is not None}
-    if not args.resume:
-        if "controller" not in given:
-            raise ValueError("--controller: required (ndobc or pid), unless --resume")
-        return {key: default for _, _, key, default in _SETTINGS} | given
-    try:
-        manifest = read_manifest(args.out)
-    except CheckpointError as exc:
-        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
-    stored = manifest.get("config", {}).get("tune") if manifest.get("kind") == "tune" else None
-    if not isinstance(stored, dict):
-        raise ValueError(f"--resume: {str(args.out)!r} holds no tuning checkpoint (kind {manifest.get('kind')!r})")
-    missing = [key for _, _, key, _ in _SETTINGS if key not in stored]
-    if missing:
-        raise ValueError(
-            f"--resume: the tuning in {str(args.out)!r} was written by an older pm-mujoco (no `{missing[0]}` in "
-            "its settings); drop --resume to start over, or choose another --out"
-        )
-    if "rig_profile" in given and given["rig_profile"] != stored["rig_profile"]:
-        there, now = (_profile_text(p) for p in (stored["rig_profile"], given["rig_profile"]))
+    if not args.resume and args.controller is None:
+        raise ValueError("--controller: required (ndobc or pid), unless --resume")
+    settings = JOB.settings(args, args.out)
+    stored = JOB.stored(args.out) if args.resume else settings
+    if args.rig_profile is not None and args.rig_profile != stored["rig_profile"]:
+        there, now = (_profile_text(p) for p in (stored["rig_profile"], args.rig_profile))
         raise ValueError(
             f"--rig: the tuning in {str(args.out)!r} was run on {there}, the flags give {now}; leave the rig "
             "flags out to resume it, or drop --resume to start over"
         )
-    return {key: stored[key] for _, _, key, _ in _SETTINGS} | given
+    return settings
 
 
 def _profile_text(profile: dict) -> str:
@@ -179,17 +171,6 @@ def _profile_text(profile: dict) -> str:
     if not profile:
         return "the ideal loop"
     return "the rig profile " + ", ".join(f"{k}={v}" for k, v in sorted(profile.items()))
-
-
-def _report_interrupt(exc: Interrupted, out: Path) -> int:
-    kept = getattr(exc, "detail", "")
-    command = shlex.join(["pm-mujoco", "tune", "--out", str(out), "--resume"])
-    sys.stderr.write(
-        f"pm-mujoco tune: interrupted by {exc.signal_name}: kept {exc.kept} computed steps ({kept}) in {out}; "
-        f"resume with: {command}\n"
-    )
-    sys.stderr.flush()
-    return exc.exit_code
 
 
 def run(args: argparse.Namespace) -> int:
@@ -238,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
     log = (lambda line: sys.stderr.write(line + "\n")) if args.verbose else None
 
     t0 = time.perf_counter()
-    with StopOnSignals() as stop:
+    with JOB.session(out, resume=args.resume) as session:
         try:
             result, _memo = run_tuning(
                 kind,
@@ -248,20 +229,17 @@ def run(args: argparse.Namespace) -> int:
                 max_evaluations=budget,
                 out=out,
                 resume=args.resume,
-                stop=stop,
+                stop=session.stop,
                 log=log,
                 progress=progress,
                 workers=workers,
                 rig=rig,
             )
-        except Interrupted as exc:
-            return _report_interrupt(exc, out)
-        except CheckpointError as exc:
-            flags = {f"tune.{key}": flag for _, flag, key, _ in _SETTINGS}
-            raise ValueError(resume_mismatch(exc, out, "tuning", flags)) from None
         except RuntimeError as exc:
             sys.stderr.write(f"pm-mujoco tune: {exc}\n")
             return 1
+    if session.exit_code is not None:
+        return session.exit_code
     wall = time.perf_counter() - t0
     doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig)
     files = [write_gains(out / "gains.json", doc)]

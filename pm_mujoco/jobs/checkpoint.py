@@ -18,6 +18,9 @@ order. This module makes such a job restartable:
     M chunks in DIR; resume with: ...") and exit code 128 + signal number (130 for SIGINT,
     143 for SIGTERM). A second signal restores the previous handlers and re-raises it (a
     second Ctrl-C ends the process at once).
+:class:`ChunkSequence`
+    The chunks of a job whose tasks are found as it runs (a search): chunk ``i`` answers the
+    ``i``-th computation, so a deterministic job resumed replays the stored ones.
 :func:`run_chunks`
     Runs the tasks that have no chunk yet, in this process or on any
     :class:`concurrent.futures.Executor` (a process pool, Dask's ``Client.get_executor()``),
@@ -52,6 +55,7 @@ import threading
 import time
 import uuid
 import zipfile
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from pathlib import Path
@@ -63,6 +67,7 @@ __all__ = [
     "CHECKPOINT_VERSION",
     "Checkpoint",
     "CheckpointError",
+    "ChunkSequence",
     "Interrupted",
     "StopOnSignals",
     "atomic_write_bytes",
@@ -112,22 +117,41 @@ class Interrupted(Exception):
     ----------
     signum : int
         The signal received (``signal.SIGINT``, ``signal.SIGTERM``, ...).
-    kept, total : int
-        Chunks finished (on disk, if there is a checkpoint) and chunks of the job.
+    kept : int
+        Chunks finished (on disk, if there is a checkpoint).
+    total : int or None
+        Chunks of the job; ``None`` when it is not known in advance (:class:`ChunkSequence`).
     directory : pathlib.Path or None
         The checkpoint folder (``None`` without one: nothing was kept).
+    unit : str
+        What a chunk is, for the message (default ``"chunks"``).
+    detail : str or None
+        What was kept, in words, e.g. ``"12 radii, 11 costs"`` (in parentheses after the count).
     exit_code : int
         ``128 + signum``, the shell's convention: 130 for SIGINT, 143 for SIGTERM.
     """
 
-    def __init__(self, signum: int, *, kept: int, total: int, directory: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        signum: int,
+        *,
+        kept: int,
+        total: int | None = None,
+        directory: str | Path | None = None,
+        unit: str = "chunks",
+        detail: str | None = None,
+    ) -> None:
         self.signum = int(signum)
         self.kept = int(kept)
-        self.total = int(total)
+        self.total = None if total is None else int(total)
         self.directory = None if directory is None else Path(directory)
+        self.unit = unit
+        self.detail = detail
         self.exit_code = 128 + self.signum
+        count = f"{self.kept}" if self.total is None else f"{self.kept} of {self.total}"
+        what = f"{count} {unit}" + (f" ({detail})" if detail else "")
         where = f"in {self.directory}" if self.directory is not None else "(no checkpoint folder: nothing saved)"
-        super().__init__(f"interrupted by {self.signal_name}: kept {self.kept} of {self.total} chunks {where}")
+        super().__init__(f"interrupted by {self.signal_name}: kept {what} {where}")
 
     @property
     def signal_name(self) -> str:
@@ -658,3 +682,123 @@ def run_chunks(
 def _quietly(call: Callable, *args) -> None:
     with contextlib.suppress(Exception):  # a worker may be gone: there is nothing to stop there
         call(*args)
+
+
+# -- a job whose tasks are found as it runs -------------------------------------------------------------
+class ChunkSequence:
+    """The chunk store of a job whose tasks are not known in advance (a search): chunk ``i`` is computation ``i``.
+
+    Call it as ``sequence(what, key, compute)`` for every computation, in the job's order:
+    on a resume the stored chunks answer the computations in turn (each checked to be of the
+    same ``what`` and ``key``: a deterministic job asks for the same ones again); the first one
+    missing is computed, saved at once, and so on. With a ``stop``, every call (and
+    :meth:`check_stop`, for the job's progress callback) raises :class:`Interrupted` once a stop
+    is requested.
+
+    Parameters
+    ----------
+    checkpoint : Checkpoint or None
+        Where the chunks are (``None``: nothing is saved, every computation runs).
+    stop : StopOnSignals, optional
+    newest_only : sequence of str
+        Payload keys that only the newest chunk holding them needs: when a chunk with one is
+        saved, the previous chunk that had it is rewritten without it (a stop between the two
+        writes leaves both, which is harmless).
+    words : mapping of str to (str, str), optional
+        The singular and plural word of each ``what``, for :meth:`describe` (default ``what``
+        and ``what + "s"``), in the order to list them.
+    unit : str
+        What a computation is, in :class:`Interrupted`'s message (default ``"computed steps"``).
+
+    Attributes
+    ----------
+    done : int
+        Computations answered so far (loaded or computed; all on disk with a checkpoint).
+    loaded, computed : collections.Counter
+        By ``what``: answered from disk, computed now.
+    """
+
+    def __init__(
+        self,
+        checkpoint: Checkpoint | None,
+        *,
+        stop: StopOnSignals | None = None,
+        newest_only: Sequence[str] = (),
+        words: Mapping[str, tuple[str, str]] | None = None,
+        unit: str = "computed steps",
+    ) -> None:
+        self.checkpoint = checkpoint
+        self.stop = stop
+        self.newest_only = tuple(newest_only)
+        self.words = dict(words or {})
+        self.unit = unit
+        self._stored = {} if checkpoint is None else checkpoint.load_finished()
+        self._newest = {
+            key: max((i for i, payload in self._stored.items() if key in payload), default=None)
+            for key in self.newest_only
+        }
+        self.done = 0
+        self.loaded: Counter = Counter()
+        self.computed: Counter = Counter()
+
+    @property
+    def directory(self) -> Path | None:
+        """The checkpoint folder, or ``None``."""
+        return None if self.checkpoint is None else self.checkpoint.directory
+
+    def check_stop(self) -> None:
+        """Raise :class:`Interrupted` (kept: the computations on disk) if a stop was asked for."""
+        if self.stop is not None and self.stop.requested:
+            kept = 0 if self.checkpoint is None else self.done
+            raise Interrupted(
+                self.stop.signum,
+                kept=kept,
+                directory=self.directory,
+                unit=self.unit,
+                detail=None if self.checkpoint is None else self.describe(),
+            )
+
+    def __call__(self, what: str, key: Sequence[float], compute: Callable[[], Mapping]) -> Mapping:
+        """The payload of computation ``what`` at ``key``: the stored chunk, or ``compute()`` (then saved)."""
+        self.check_stop()
+        index = self.done
+        stored = self._stored.pop(index, None)
+        if stored is not None:
+            same = stored.get("what") == what and np.atleast_1d(stored.get("key")).tolist() == [float(k) for k in key]
+            if not same:
+                raise CheckpointError(
+                    f"Parameter `resume`: chunk {index} in {str(self.directory)!r} holds the {stored.get('what')} "
+                    "of another computation than the job asks for now (the checkpoint is of another run)",
+                    self.directory,
+                )
+            self.done += 1
+            self.loaded[what] += 1
+            return stored
+        payload = compute()
+        if self.checkpoint is not None:
+            self.checkpoint.save(index, {"what": what, "key": np.asarray(key, dtype=float), **payload})
+            for name in self.newest_only:
+                if name in payload:
+                    self._drop_older(name, index)
+        self.done += 1
+        self.computed[what] += 1
+        return payload
+
+    def _drop_older(self, name: str, index: int) -> None:
+        previous, self._newest[name] = self._newest[name], index
+        if previous is None or previous == index:
+            return
+        payload = self.checkpoint.load(previous)
+        if payload is not None and name in payload:
+            del payload[name]
+            self.checkpoint.save(previous, payload)
+
+    def describe(self) -> str:
+        """What was answered, in words: ``"12 radii, 11 costs, 1 verification"``."""
+        total = self.loaded + self.computed
+        kinds = list(self.words) + [k for k in total if k not in self.words]
+        parts = []
+        for kind in kinds:
+            one, many = self.words.get(kind, (kind, kind + "s"))
+            parts.append(f"{total[kind]} {one if total[kind] == 1 else many}")
+        return ", ".join(parts)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,14 +42,13 @@ from pm_mujoco.design.tuning import (
     TuningResult,
     tune,
 )
-from pm_mujoco.jobs.checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
+from pm_mujoco.jobs.checkpoint import Checkpoint, ChunkSequence, StopOnSignals
 
 __all__ = [
     "CONTROLLER_LABELS",
     "RIG_RADIUS_LIMITS",
     "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
-    "TuningCheckpoint",
     "TuningSetup",
     "controller_factory",
     "gains_json",
@@ -58,6 +56,7 @@ __all__ = [
     "report_markdown",
     "run_tuning",
     "setup_for",
+    "tuning_checkpoint",
     "tuning_config",
     "verification_figure",
 ]
@@ -253,12 +252,22 @@ def tuning_config(
     }
 
 
-class TuningCheckpoint:
-    """The ``memo`` of :func:`~pm_mujoco.design.tuning.tune` backed by a checkpoint folder.
+#: The computations of the search, as :meth:`~pm_mujoco.jobs.checkpoint.ChunkSequence.describe` lists them.
+_STEP_WORDS = {"radius": ("radius", "radii"), "cost": ("cost", "costs"), "verify": ("verification", "verifications")}
 
-    Computation ``i`` of the search (a radius, a cost or a verification) is chunk ``i``. On
-    a resume the stored chunks answer the computations in order; the first one missing is
-    computed and saved, and so on.
+
+def tuning_checkpoint(
+    directory: str | Path,
+    config: dict,
+    *,
+    max_evaluations: int,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+) -> ChunkSequence:
+    """The search's chunks in ``directory``: a :class:`~pm_mujoco.jobs.checkpoint.ChunkSequence` of kind ``"tune"``.
+
+    Computation ``i`` of the search (a radius, a cost or a verification) is chunk ``i``; the
+    Jacobians are kept in the newest radius chunk only (see the module docstring).
 
     Parameters
     ----------
@@ -270,76 +279,13 @@ class TuningCheckpoint:
         and ``max_verifications`` verifications per radius limit.
     resume : bool
         Keep the chunks in ``directory`` (of the same ``config``) instead of starting over.
-
-    Attributes
-    ----------
-    done : int
-        Computations answered so far (loaded or computed, all on disk).
-    loaded, computed : collections.Counter
-        By kind (``"radius"``, ``"cost"``, ``"verify"``): answered from disk, computed now.
+    stop : StopOnSignals, optional
+        Polled at every computation (and by :meth:`~pm_mujoco.jobs.checkpoint.ChunkSequence.check_stop`).
     """
-
-    def __init__(
-        self,
-        directory: str | Path,
-        config: dict,
-        *,
-        max_evaluations: int,
-        resume: bool = False,
-    ) -> None:
-        tune_cfg = config["tune"]
-        limits = len(tune_cfg["radius_limits"])
-        n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * limits
-        self.checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
-        self._stored = self.checkpoint.load_finished() if resume else {}
-        # The chunk holding the newest Jacobians (the others are dropped as newer ones arrive).
-        with_jacobian = [i for i, payload in self._stored.items() if "jacobian" in payload]
-        self._chord_index = max(with_jacobian, default=None)
-        self.done = 0
-        self.loaded: Counter = Counter()
-        self.computed: Counter = Counter()
-
-    @property
-    def directory(self) -> Path:
-        return self.checkpoint.directory
-
-    def __call__(self, what: str, key: tuple[float, ...], compute: Callable[[], dict]) -> dict:
-        index = self.done
-        stored = self._stored.pop(index, None)
-        if stored is not None:
-            same = stored.get("what") == what and np.atleast_1d(stored.get("key")).tolist() == [float(k) for k in key]
-            if not same:
-                raise CheckpointError(
-                    f"Parameter `resume`: chunk {index} in {str(self.directory)!r} holds the {stored.get('what')} "
-                    f"of another candidate than the search asks for now (the checkpoint is of another run)",
-                    self.directory,
-                )
-            self.done += 1
-            self.loaded[what] += 1
-            return stored
-        payload = compute()
-        self.checkpoint.save(index, {"what": what, "key": np.asarray(key, dtype=float), **payload})
-        if "jacobian" in payload:
-            self._drop_older_jacobian(index)
-        self.done += 1
-        self.computed[what] += 1
-        return payload
-
-    def _drop_older_jacobian(self, index: int) -> None:
-        """Only the newest Jacobians can start a search: rewrite the chunk that held the previous ones without."""
-        previous, self._chord_index = self._chord_index, index
-        if previous is None:
-            return
-        payload = self.checkpoint.load(previous)
-        if payload is not None and "jacobian" in payload:
-            del payload["jacobian"]
-            self.checkpoint.save(previous, payload)
-
-    def describe(self) -> str:
-        """``"12 radii, 11 costs, 1 verification"`` of everything on disk."""
-        total = self.loaded + self.computed
-        words = (("radius", "radius", "radii"), ("cost", "cost", "costs"), ("verify", "verification", "verifications"))
-        return ", ".join(f"{total[k]} {one if total[k] == 1 else many}" for k, one, many in words)
+    tune_cfg = config["tune"]
+    n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * len(tune_cfg["radius_limits"])
+    checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
+    return ChunkSequence(checkpoint, stop=stop, newest_only=("jacobian",), words=_STEP_WORDS)
 
 
 def run_tuning(
@@ -356,7 +302,7 @@ def run_tuning(
     progress: bool = False,
     workers: int | None = None,
     rig: Rig | None = None,
-) -> tuple[TuningResult, TuningCheckpoint | None]:
+) -> tuple[TuningResult, ChunkSequence]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
 
     Parameters
@@ -394,8 +340,8 @@ def run_tuning(
     Returns
     -------
     result : TuningResult
-    checkpoint : TuningCheckpoint or None
-        What was loaded and computed (``None`` without ``out``).
+    steps : ChunkSequence
+        What was loaded and computed (its ``checkpoint`` is ``None`` without ``out``).
 
     Raises
     ------
@@ -428,26 +374,18 @@ def run_tuning(
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
     workers = check_workers(workers)
 
+    if out is None:
+        steps = ChunkSequence(None, stop=stop, words=_STEP_WORDS)
+    else:
+        config = tuning_config(kind, model_name, model, rate, budget, rig)
+        steps = tuning_checkpoint(out, config, max_evaluations=budget, resume=resume, stop=stop)
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
-    memo: TuningCheckpoint | None = None
-
-    def check_stop() -> None:
-        if stop is not None and stop.requested:
-            kept = 0 if memo is None else memo.done
-            exc = Interrupted(stop.signum, kept=kept, total=kept, directory=None if memo is None else memo.directory)
-            exc.detail = "nothing saved" if memo is None else memo.describe()
-            raise exc
 
     def on_period(amount: int = 1) -> None:
-        check_stop()
-
-    if out is not None:
-        config = tuning_config(kind, model_name, model, rate, budget, rig)
-        memo = TuningCheckpoint(out, config, max_evaluations=budget, resume=resume)
+        steps.check_stop()
 
     def recall(what, key, compute):
-        check_stop()
-        payload = compute() if memo is None else memo(what, key, compute)
+        payload = steps(what, key, compute)
         bar.set_postfix_str(f"{what}", refresh=False)
         bar.update(1)
         return payload
@@ -470,7 +408,7 @@ def run_tuning(
         )
     finally:
         bar.close()
-    return result, memo
+    return result, steps
 
 
 def gains_json(
