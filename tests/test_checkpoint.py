@@ -402,3 +402,62 @@ def test_equal_settings_spelled_differently_resume(tmp_path):
     a.save(0, _payload(0))
     b = Checkpoint.open(tmp_path, kind="demo", config={"duration_s": 1.0}, n_chunks=2, resume=True)
     assert sorted(b.load_finished()) == [0]
+
+
+# -- a job found as it runs; the command line's resumable job --------------------------------------------
+def test_a_chunk_sequence_replays_its_chunks_and_refuses_another_run(tmp_path):
+    from pm_mujoco.jobs.checkpoint import ChunkSequence
+
+    calls = []
+
+    def compute(v):
+        return lambda: calls.append(v) or {"y": float(v), "big": np.arange(3.0)}
+
+    ckpt = Checkpoint.open(tmp_path, kind="demo", config={}, n_chunks=4)
+    seq = ChunkSequence(ckpt, newest_only=("big",), words={"step": ("step", "steps")})
+    seq("step", (1.0,), compute(1))
+    seq("step", (2.0,), compute(2))
+    assert "big" not in ckpt.load(0) and "big" in ckpt.load(1)  # only the newest chunk keeps it
+    again = ChunkSequence(Checkpoint.open(tmp_path, kind="demo", config={}, n_chunks=4, resume=True))
+    assert again("step", (1.0,), compute(9))["y"] == 1.0 and calls == [1, 2]  # loaded, not computed
+    with pytest.raises(CheckpointError, match=r"chunk 1 in .* of another computation"):
+        again("step", (3.0,), compute(3))
+    seq.stop = StopOnSignals()
+    seq.stop.request(signal.SIGINT)
+    with pytest.raises(Interrupted) as info:
+        seq("step", (3.0,), compute(3))
+    assert str(info.value) == f"interrupted by SIGINT: kept 2 computed steps (2 steps) in {tmp_path}"
+    assert calls == [1, 2]
+
+
+def test_a_resumable_job_names_the_flag_and_reports_the_stop(tmp_path, capsys):
+    import argparse
+
+    from pm_mujoco.jobs.runner import ResumableJob, Setting
+
+    job = ResumableJob("demo", kind="demo", noun="demo", settings=(Setting("seed", "--seed", "seed", 0),))
+    assert job.settings(argparse.Namespace(resume=False, seed=None), tmp_path) == {"seed": 0}
+    with pytest.raises(ValueError, match=r"^--resume: no checkpoint to resume in"):
+        job.settings(argparse.Namespace(resume=True, seed=None), tmp_path)
+    Checkpoint.open(tmp_path, kind="demo", config={"demo": {"seed": 3}, "grid": [1, 2]}, n_chunks=1)
+    assert job.settings(argparse.Namespace(resume=True, seed=None), tmp_path) == {"seed": 3}
+    for config, words in (
+        ({"demo": {"seed": 1}, "grid": [1, 2]}, "was run with --seed 3, not 1;"),
+        ({"demo": {"seed": 3}, "grid": [1, 5]}, "was run with a different `grid[1]` (2 there, 5 now);"),
+    ):
+        with pytest.raises(CheckpointError) as info:
+            Checkpoint.open(tmp_path, kind="demo", config=config, n_chunks=1, resume=True)
+        assert f"--resume: the demo in {str(tmp_path)!r} {words}" in job.refusal(info.value, tmp_path)
+    with pytest.raises(ValueError, match=r"^--resume: the demo in .* was run with --seed 3, not 1;"):
+        with job.session(tmp_path, resume=True):
+            other = {"demo": {"seed": 1}, "grid": [1, 2]}
+            Checkpoint.open(tmp_path, kind="demo", config=other, n_chunks=1, resume=True)
+    capsys.readouterr()
+    with job.session(tmp_path, resume=True, resume_flags=["--seed", "3"]) as session:
+        session.stop.request(signal.SIGTERM)
+        session.check()
+    assert session.exit_code == 143
+    assert capsys.readouterr().err == (
+        f"pm-mujoco demo: interrupted by SIGTERM: kept 0 of 0 chunks in {tmp_path}; "
+        f"resume with: pm-mujoco demo --out {tmp_path} --resume --seed 3\n"
+    )

@@ -14,10 +14,10 @@ order. This module makes such a job restartable:
 :class:`StopOnSignals`
     A context manager that turns SIGINT (Ctrl-C) and SIGTERM into a request to stop. The
     job checks it between control periods and between tasks, abandons the task in
-    progress and raises :class:`Interrupted`; the CLI turns that into one line ("kept N of
-    M chunks in DIR; resume with: ...") and exit code 128 + signal number (130 for SIGINT,
-    143 for SIGTERM). A second signal restores the previous handlers and re-raises it (a
-    second Ctrl-C ends the process at once).
+    progress and raises :class:`Interrupted`; the CLI (:mod:`pm_mujoco.jobs.runner`) turns
+    that into one line ("kept N of M chunks in DIR; resume with: ...") and exit code 128 +
+    signal number (130 for SIGINT, 143 for SIGTERM). A second signal restores the previous
+    handlers and re-raises it (a second Ctrl-C ends the process at once).
 :class:`ChunkSequence`
     The chunks of a job whose tasks are found as it runs (a search): chunk ``i`` answers the
     ``i``-th computation, so a deterministic job resumed replays the stored ones.
