@@ -39,6 +39,7 @@ from dm_control.rl import control
 from tqdm import tqdm
 
 from controllers import CONTROLLER_KINDS, make_controller
+from controllers.names import display_name
 from pm_mujoco.core.metrics import tracking_metrics
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed
 from pm_mujoco.core.references import Reference
@@ -50,7 +51,6 @@ from pm_mujoco.jobs.checkpoint import Checkpoint, StopOnSignals, atomic_write_by
 from pm_mujoco.sim.rollout import run_closed_loop
 
 __all__ = [
-    "CONTROLLER_LABELS",
     "PLANTS",
     "TASKS",
     "VERIFY_TOLERANCE_M",
@@ -70,14 +70,6 @@ __all__ = [
 TASKS = suite.TASK_NAMES
 #: Plant sets compared by default.
 PLANTS = ("C", "C1", "C2")
-#: Short labels of the controller kinds.
-CONTROLLER_LABELS = {
-    "ndobc": "NDOBC",
-    "ndobc-no-observer": "NDOBC without observer",
-    "pid": "PID",
-    "constant": "constant",
-    "adrc": "ADRC (pyadrc)",
-}
 #: Largest allowed env-vs-direct deviation with ``verify=True`` [m].
 VERIFY_TOLERANCE_M = 1.0e-9
 
@@ -542,7 +534,7 @@ def format_table(episodes: Sequence[Episode], *, markdown: bool = True) -> str:
     }
     cells = [[header[c] for c in columns]]
     for r in rows:
-        cells.append([CONTROLLER_LABELS.get(r[c], r[c]) if c == "controller" else _fmt(c, r[c]) for c in columns])
+        cells.append([display_name(r[c]) if c == "controller" else _fmt(c, r[c]) for c in columns])
     widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
     numeric = {"return", "steps", "rms_mm", "max_mm", "direct_max_dx_m"}
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.names import display_name
 from controllers.presets import PID_GAINS
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import Rig
@@ -46,7 +47,6 @@ from pm_mujoco.design.tuning import (
 from pm_mujoco.jobs.checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
 
 __all__ = [
-    "CONTROLLER_LABELS",
     "RIG_RADIUS_LIMITS",
     "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
@@ -139,17 +139,13 @@ TUNING_SETUPS: dict[str, TuningSetup] = {
 }
 
 
-#: How reports and figures name each tuned controller.
-CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}
-
-
 def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
     """``verification.png``: the 64-corner verification of the result, per reference."""
     from pm_mujoco.views.plotting import save_figure, tuning_verification_figure
 
     fig = tuning_verification_figure(
         result,
-        title=f"{CONTROLLER_LABELS[kind]}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
+        title=f"{display_name(kind)}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
         f"model {model_name}: 64 corners, with friction",
         spread_limit=CORNER_SPREAD_LIMIT,
         floor_mm=CORNER_RMS_FLOOR_MM,
@@ -527,7 +523,7 @@ def report_markdown(
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     units = gain_units(kind, on_rig=rig is not None)
-    label = CONTROLLER_LABELS[kind] + (" (rig variant)" if rig is not None else "")
+    label = display_name(kind) + (" (rig variant)" if rig is not None else "")
     fixed = setup.fixed
     where = (
         ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]

@@ -597,7 +597,7 @@ def plot_compare_episodes(episodes: Sequence[Episode], path: str | Path) -> Path
     The error axis is symmetric-log (linear within +-0.1 mm); an ``x`` marks an episode that
     ended early (end stop or physics error). Saved with :func:`save_figure`.
     """
-    from pm_mujoco.jobs.compare import CONTROLLER_LABELS
+    from controllers.names import display_name
 
     tasks = list(dict.fromkeys(ep.task for ep in episodes))
     plants = list(dict.fromkeys(ep.plant for ep in episodes))
@@ -607,7 +607,7 @@ def plot_compare_episodes(episodes: Sequence[Episode], path: str | Path) -> Path
         for ep in episodes:
             ax = axes[tasks.index(ep.task), plants.index(ep.plant)]
             error_mm = mm(ep.error_m)
-            label = CONTROLLER_LABELS.get(ep.controller, ep.controller)
+            label = display_name(ep.controller)
             ax.plot(ep.t_s, error_mm, color=colors[ep.controller], linewidth=1.0, label=label)
             mark_stop(ax, ep.t_s, error_mm, colors[ep.controller], ep.terminated)
         for (i, j), ax in np.ndenumerate(axes):

@@ -18,6 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from controllers.names import display_name
 from pm_mujoco.jobs.reproduce.running import find_row, progress
 from pm_mujoco.jobs.reproduce.scenarios import CONTROLLERS, FAST_RATE_HZ, PLANTS, REFERENCES, SEED_RATE_HZ, T_START_S
 from pm_mujoco.sim.rollout import Trajectory
@@ -51,7 +52,6 @@ PLANT_COLORS = dict(zip(PLANTS, PALETTE, strict=False))
 #: Length of the transient panel of the error figures and of the step inset [s].
 TRANSIENT_S = 0.5
 
-_LABEL = {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID", "pid-plain": "PID plain"}
 _LINESTYLE = {"ndobc": "-", "ndobc-no-observer": "-.", "pid": ":", "pid-plain": (0, (5, 2, 1, 2))}
 #: The 100 Hz finding's cases: (preset, rate [Hz], colour).
 _FINDING_CASES = (
@@ -98,7 +98,7 @@ def _key_legend(fig: Figure, controllers: Sequence[str], extra=(), reference: bo
     handles = [Line2D([], [], label="reference $x_r$", **REFERENCE_STYLE)] if reference else []
     handles += [Line2D([], [], color=PLANT_COLORS[p], label=f"plant {p}") for p in PLANTS]
     if len(controllers) > 1:
-        handles += [Line2D([], [], color="0.35", linestyle=_LINESTYLE[c], label=_LABEL[c]) for c in controllers]
+        handles += [Line2D([], [], color="0.35", linestyle=_LINESTYLE[c], label=display_name(c)) for c in controllers]
     figure_legend(fig, [*handles, *extra], ncol=4)
 
 
@@ -159,7 +159,7 @@ def _fig_tracking(
             items.append(
                 (
                     _seed_traj(rows, trajs, c, p, reference, group),
-                    f"{_LABEL[c]}, plant {p}",
+                    f"{display_name(c)}, plant {p}",
                     PLANT_COLORS[p],
                     linestyle,
                 )
@@ -182,7 +182,9 @@ def _fig_error(rows: Rows, trajs: Trajectories, duration_s: float, title: str, r
             e = mm(tr.error_m)
             series.append((tr.t_s, e))
             for ax in (top, bottom):
-                ax.plot(tr.t_s, e, color=PLANT_COLORS[p], linestyle=_LINESTYLE[c], label=f"{_LABEL[c]}, plant {p}")
+                ax.plot(
+                    tr.t_s, e, color=PLANT_COLORS[p], linestyle=_LINESTYLE[c], label=f"{display_name(c)}, plant {p}"
+                )
                 mark_stop(ax, tr.t_s, e, PLANT_COLORS[p], tr.diverged)
     t_first = min(TRANSIENT_S, duration_s)
     top.set_title(f"transient, first {t_first:g} s", loc="left", fontsize=9)
@@ -207,7 +209,7 @@ def _fig_pressure(
             tr = _seed_traj(rows, trajs, c, p, reference, group)
             ax.plot(tr.t_s, kpa(tr.pressure_pa), color=PLANT_COLORS[p], drawstyle="steps-post", label=f"plant {p}")
             mark_stop(ax, tr.t_s, kpa(tr.pressure_pa), PLANT_COLORS[p], tr.diverged)
-        ax.set_title(_LABEL[c], loc="left", fontsize=10)
+        ax.set_title(display_name(c), loc="left", fontsize=10)
         ax.set_ylabel(LABELS["pressure"])
     axes[-1, 0].set_xlabel(LABELS["time"])
     axes[0, 0].set_xlim(0.0, duration_s)

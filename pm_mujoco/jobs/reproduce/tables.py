@@ -13,6 +13,7 @@ import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from controllers.names import display_name
 from pm_mujoco.jobs.reproduce.running import ROW_FIELDS, find_row
 from pm_mujoco.jobs.reproduce.scenarios import CONTROLLERS, FAST_RATE_HZ, PLANTS, SEED_RATE_HZ
 
@@ -52,12 +53,6 @@ TABLE_COLUMNS = (
     ("start P peak [kPa]", "start_pressure_peak_kpa"),
     ("start at a limit [s]", "start_time_at_limit_s"),
 )
-_NAMES = {
-    "ndobc": "NDOBC",
-    "ndobc-no-observer": "NDOBC without observer",
-    "pid": "PID (model feedforward)",
-    "pid-plain": "PID plain (constant bias)",
-}
 
 
 def fmt(v, digits: int = 4) -> str:
@@ -131,7 +126,7 @@ def _seed_table(rows: Sequence[dict], group: str = "seed") -> str:
         for p in PLANTS:
             step = find_row(rows, group=group, controller=c, plant=p, reference="step")
             sine = find_row(rows, group=group, controller=c, plant=p, reference="sine")
-            label = _NAMES[c] + (f" (`{step['preset']}`)" if step and step["preset"] else "")
+            label = display_name(c) + (f" (`{step['preset']}`)" if step and step["preset"] else "")
             body.append(
                 [
                     label,
@@ -195,7 +190,7 @@ def _finding_table(rows: Sequence[dict]) -> str:
             some = step or sine
             body.append(
                 [
-                    _NAMES[c],
+                    display_name(c),
                     f"`{preset}`",
                     f"{rate:g}",
                     fmt(some["spectral_radius"]),
