@@ -94,8 +94,9 @@ def make_controller(
     gains: dict[str, float] | None = None,
     rig=None,
     name: str | None = None,
+    gains_source: str | None = None,
 ) -> Controller:
-    """Build a controller by name.
+    """Build a controller by name: the one factory of every controller the package runs.
 
     Parameters
     ----------
@@ -122,12 +123,23 @@ def make_controller(
         estimator. Default :data:`pm_mujoco.core.rig_profile.RIG`. Ignored by the other presets.
     name : str, optional
         The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
+    gains_source : str, optional
+        Where ``gains`` come from (e.g. ``"gains file"``, a file's name). Without ``name``, the
+        default name then gives it in place of the preset: ``"NDOBC (gains file)"``.
 
     Raises
     ------
     ValueError
         Unknown kind, preset or gain name.
     """
+    controller = _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name)
+    if name is None and gains_source is not None:
+        controller.name = f"{controller.name.split(' (')[0]} ({gains_source})"
+    return controller
+
+
+def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name) -> Controller:
+    """:func:`make_controller` but for ``gains_source``."""
     if kind not in CONTROLLER_KINDS:
         raise ValueError(f"Parameter `kind`: must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")

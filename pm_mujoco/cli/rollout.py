@@ -182,11 +182,6 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
     return {**base, **given}
 
 
-def traj_label(kind: str) -> str:
-    """The controller's display name without its preset: ``NDOBC``, ``NDOBC without observer``, ``PID``."""
-    return {"ndobc": "NDOBC", "ndobc-no-observer": "NDOBC without observer", "pid": "PID"}.get(kind, kind)
-
-
 def _check_window(duration_s: float, rate_hz: float, t_start_s: float) -> None:
     period = 1.0 / rate_hz
     t = np.arange(round(duration_s / period) + 1) * period  # as run_closed_loop samples
@@ -265,12 +260,12 @@ def run(args: argparse.Namespace) -> int:
         raise _flagged(exc) from None
     preset = default_preset(args.preset, rig)
     model = args.model.muscle
-    file_gains, name = {}, None
+    file_gains, source = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
         check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig, preset=preset)
         file_gains = gains_file.gains
-        name = f"{traj_label(args.controller)} ({args.gains.name})"
+        source = args.gains.name
     gains = {**_gains(args.controller, preset, args.gain), **file_gains, **dict(args.gain)}
     _check_window(duration, rate, t_start)
     out = prepare_out(args.out) if args.out is not None else None
@@ -285,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
             model=args.model.muscle,
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
             gains={**file_gains, **dict(args.gain)},
-            name=name,
+            gains_source=source,
         )
     except ValueError as exc:  # e.g. a negative gain: name the flag
         message = str(exc)

@@ -207,29 +207,21 @@ def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | No
     """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
     and no ``--gains``, those of the interrupted sweep."""
     from controllers import CONTROLLER_KINDS
-    from pm_mujoco.design.gains_file import check_gains_match, gains_for_kind, load_gains
+    from pm_mujoco.design.gains_file import check_gains_files
 
     if not args.gains:
         if args.resume:
             return read_manifest(args.out).get("config", {}).get("sweep", {}).get("gains")
         return None
-    files = [load_gains(path, flag="--gains") for path in args.gains]
-    kinds = settings["controllers"] or CONTROLLER_KINDS
-    gains = {}
-    for f in files:
-        served = [kind for kind in kinds if kind in f.kinds()]
-        if not served:
-            raise ValueError(f"--gains {str(f.path)!r}: holds {f.controller} gains, and no such controller is swept")
-        for kind in served:
-            check_gains_match(
-                f,
-                kind=kind,
-                control_rate_hz=settings["control_rate_hz"],
-                model=args.model.muscle,
-                rig=rig,
-                preset=settings.get("preset"),
-            )
-            gains[kind] = gains_for_kind(files, kind)
+    _files, gains = check_gains_files(
+        args.gains,
+        settings["controllers"] or CONTROLLER_KINDS,
+        control_rate_hz=settings["control_rate_hz"],
+        model=args.model.muscle,
+        rig=rig,
+        preset=settings.get("preset"),
+        job="swept",
+    )
     return gains
 
 

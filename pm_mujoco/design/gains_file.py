@@ -47,6 +47,7 @@ __all__ = [
     "GAIN_UNITS",
     "RIG_GAIN_UNITS",
     "GainsFile",
+    "check_gains_files",
     "check_gains_match",
     "gain_units",
     "gains_document",
@@ -345,6 +346,66 @@ def check_gains_match(
         raise ValueError(
             f"--preset {preset}: the gains file {str(gains_file.path)!r} is for the {variant}; leave --preset out"
         )
+
+
+def check_gains_files(
+    value,
+    kinds,
+    *,
+    control_rate_hz: float,
+    model: MuscleParams,
+    flag: str = "--gains",
+    rig=None,
+    preset: str | None = None,
+    job: str = "run",
+) -> tuple[tuple[GainsFile, ...], dict[str, dict[str, float]]]:
+    """Load the gains files ``value`` for a job running the controller ``kinds``, and check each.
+
+    The one check of a job's gains files (``sweep --gains``, ``compare --gains``, the suite's
+    ``gains_file``): every file is valid (:func:`load_gains_files`), serves at least one of
+    ``kinds``, and matches each kind it serves in rate, model and rig profile
+    (:func:`check_gains_match`).
+
+    Parameters
+    ----------
+    value : None, str, Path or sequence of them
+        The files.
+    kinds : sequence of str
+        The job's controller kinds (``make_controller`` kinds).
+    control_rate_hz : float
+        The job's control rate [Hz].
+    model : MuscleParams
+        The controllers' model of the muscle.
+    flag : str
+        How the files are named in errors.
+    rig, preset
+        As :func:`check_gains_match`.
+    job : str
+        What the job does to its controllers, for the message (``"swept"``, ``"compared"``).
+
+    Returns
+    -------
+    files : tuple of GainsFile
+    gains : dict
+        The gains of each kind a file serves, by kind.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag`` and the file.
+    """
+    files = load_gains_files(value, flag=flag)
+    gains = {}
+    for f in files:
+        served = [kind for kind in kinds if kind in f.kinds()]
+        if not served:
+            raise ValueError(f"{flag} {str(f.path)!r}: holds {f.controller} gains, and no such controller is {job}")
+        for kind in served:
+            check_gains_match(
+                f, kind=kind, control_rate_hz=control_rate_hz, model=model, flag=flag, rig=rig, preset=preset
+            )
+            gains[kind] = dict(f.gains)
+    return files, gains
 
 
 def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[GainsFile, ...]:

@@ -439,15 +439,11 @@ def checked_gains_files(value, controllers: Sequence[str], flag: str = "task key
         One line naming ``flag``: a bad file, or one that serves no compared controller.
     """
     from pm_mujoco.core.params import muscle_set
-    from pm_mujoco.design.gains_file import check_gains_match, load_gains_files
+    from pm_mujoco.design.gains_file import check_gains_files
 
-    files = load_gains_files(value, flag=flag)
-    for f in files:
-        served = [kind for kind in controllers if kind in f.kinds()]
-        if not served:
-            raise ValueError(f"{flag} {str(f.path)!r}: holds {f.controller} gains, and no such controller is compared")
-        for kind in served:
-            check_gains_match(f, kind=kind, control_rate_hz=100.0, model=muscle_set("C"), flag=flag, rig=rig)
+    files, _gains = check_gains_files(
+        value, controllers, control_rate_hz=100.0, model=muscle_set("C"), flag=flag, rig=rig, job="compared"
+    )
     return files
 
 
@@ -460,10 +456,7 @@ def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | Non
     if rig is not None and not rig.is_ideal:
         options.update(preset="rig", rig=rig)
     gains = gains_for_kind(gains_files, kind)
-    if gains is None:
-        return make_controller(kind, **options)
-    label = make_controller(kind, **options).name.split(" (")[0]
-    return make_controller(kind, gains=gains, name=f"{label} (gains file)", **options)
+    return make_controller(kind, gains=gains, gains_source=None if gains is None else "gains file", **options)
 
 
 def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str, duration: float, rig=None) -> float:

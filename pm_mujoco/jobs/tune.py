@@ -195,22 +195,14 @@ def controller_factory(
     """``factory(gains) -> Controller`` for :func:`~pm_mujoco.design.tuning.tune`: ``kind`` on ``model`` at the rate.
 
     On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
-    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``).
+    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``). The
+    search gives every gain of the law, so the preset's gains are all overridden.
     """
-    from controllers import NDOBC, PID, make_controller
+    from controllers import make_controller
 
-    dt = 1.0 / control_rate_hz
-    if rig is not None and not rig.is_ideal:
-        setup_for(kind, rig)  # refuses pid-plain
-        return lambda gains: make_controller(
-            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz
-        )
-    if kind == "ndobc":
-        return lambda gains: NDOBC(model, dt_s=dt, **gains)
-    if kind in ("pid", "pid-plain"):
-        feedforward = "model" if kind == "pid" else "constant"
-        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, **gains)
-    raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    setup_for(kind, rig)  # refuses a kind that is not tuned, and pid-plain on a rig
+    options = {"preset": "rig", "rig": rig} if rig is not None and not rig.is_ideal else {}
+    return lambda gains: make_controller(kind, gains=gains, model=model, control_rate_hz=control_rate_hz, **options)
 
 
 def tuning_config(
