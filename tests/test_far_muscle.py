@@ -19,7 +19,7 @@ import pytest
 
 from controllers.presets import PID_GAINS
 from pm_mujoco.cli import main
-from pm_mujoco.cli.tune import model_from_arg
+from pm_mujoco.cli.common import muscle_spec
 from pm_mujoco.core.muscle_files import resolve_muscle
 from pm_mujoco.core.params import muscle_set
 from pm_mujoco.jobs.tune import TUNING_SETUPS, input_gain_ratio
@@ -31,10 +31,10 @@ PID_GAINS_FILE = FIXTURES / "far_muscle_pid_gains.json"
 
 
 def test_tune_takes_a_muscle_file_as_its_model():
-    name, muscle = model_from_arg(str(MUSCLE))
-    assert name == "far" and muscle == resolve_muscle(str(MUSCLE)).muscle
+    spec = muscle_spec(str(MUSCLE), "--model")
+    assert spec.label == "far" and spec.muscle == resolve_muscle(str(MUSCLE)).muscle
     with pytest.raises(ValueError, match=r"--model: .*no such file"):
-        model_from_arg("no/such/muscle.json")
+        muscle_spec("no/such/muscle.json", "--model")
 
 
 def test_the_tuned_gains_file_is_the_tunes_on_this_muscle():

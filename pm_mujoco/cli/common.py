@@ -6,15 +6,40 @@ import argparse
 import json
 from pathlib import Path
 
-__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out", "resume_mismatch"]
+__all__ = ["add_muscle_arguments", "muscle_arg", "muscle_spec", "prepare_out", "resume_mismatch"]
+
+#: The metavar of every flag naming a muscle.
+MUSCLE_METAVAR = "{C,C1,C2,FILE.json}"
+
+
+def muscle_spec(value, flag: str = "--model"):
+    """The muscle a ``--plant``/``--model`` value names: the resolver of every subcommand.
+
+    :func:`pm_mujoco.core.muscle_files.resolve_muscle` (``C``, ``C1``, ``C2`` or a muscle JSON
+    file), with its error naming ``flag``. :func:`muscle_arg` is the same as an argparse type;
+    a subcommand whose ``--model`` may come from a checkpoint (``--resume``) calls this once
+    the value is known.
+
+    Returns
+    -------
+    pm_mujoco.core.muscle_files.MuscleSpec
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag`` and, for a file, the key.
+    """
+    from pm_mujoco.core.muscle_files import resolve_muscle
+
+    try:
+        return resolve_muscle(value)
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None
 
 
 def muscle_arg(text: str):
-    """argparse type of ``--plant``/``--model``: ``C``, ``C1``, ``C2`` or a muscle JSON file.
-
-    Returns a :class:`pm_mujoco.core.muscle_files.MuscleSpec`; a bad value is one argparse error
-    line (exit 2) naming the flag and, for a file, the key.
-    """
+    """argparse type of ``--plant``/``--model``: :func:`muscle_spec` (a bad value is one argparse
+    error line, exit 2, naming the flag and, for a file, the key)."""
     from pm_mujoco.core.muscle_files import resolve_muscle
 
     try:
@@ -23,23 +48,29 @@ def muscle_arg(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def add_muscle_arguments(parser: argparse.ArgumentParser, *, plant: bool = True, model: bool = True) -> None:
-    """Add ``--plant`` (the simulated muscle) and ``--model`` (the controller's), both default C."""
+def add_muscle_arguments(
+    parser: argparse.ArgumentParser, *, plant: bool = True, model: bool = True, resolve: bool = True
+) -> None:
+    """Add ``--plant`` (the simulated muscle) and ``--model`` (the controller's), both default C.
+
+    With ``resolve`` (default) the values are :class:`~pm_mujoco.core.muscle_files.MuscleSpec`
+    (:func:`muscle_arg`); without, the text as given or ``None`` when left out (a ``--resume``
+    then takes the checkpoint's), to be resolved by :func:`muscle_spec`.
+    """
+    options = {"type": muscle_arg, "default": "C"} if resolve else {"default": None}
     if plant:
         parser.add_argument(
             "--plant",
-            type=muscle_arg,
-            default="C",
-            metavar="{C,C1,C2,FILE.json}",
+            metavar=MUSCLE_METAVAR,
             help="plant muscle: a seed set or a muscle JSON file (default C)",
+            **options,
         )
     if model:
         parser.add_argument(
             "--model",
-            type=muscle_arg,
-            default="C",
-            metavar="{C,C1,C2,FILE.json}",
+            metavar=MUSCLE_METAVAR,
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
+            **options,
         )
 
 

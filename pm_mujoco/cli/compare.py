@@ -26,7 +26,7 @@ import time
 import warnings
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out, resume_mismatch
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
 
@@ -83,12 +83,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="SET",
         help="plant coefficient sets, of C, C1, C2, or muscle JSON files (default: C C1 C2)",
     )
-    parser.add_argument(
-        "--model",
-        default=None,
-        metavar="{C,C1,C2,FILE.json}",
-        help="the controllers' model of the muscle: a seed set or a muscle JSON file (default C)",
-    )
+    add_muscle_arguments(parser, plant=False, resolve=False)
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="episode length [s] (default 10)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the random_steps targets (default 0)")
     parser.add_argument("--backend", choices=BACKENDS, default=None, help="force path (default native)")
@@ -187,8 +182,11 @@ def run(args: argparse.Namespace) -> int:
     rig = rig_from_args(args)
     if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
         task_kwargs["rig"] = rig
+    model = muscle_spec(settings["model"], "--model").muscle
+    for plant in settings["plants"]:
+        muscle_spec(plant, "--plants")
     if args.gains is not None:
-        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains", rig=rig)
+        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains", rig=rig, model=model)
     prepare_out(out)
 
     t0 = time.perf_counter()

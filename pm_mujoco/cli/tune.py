@@ -38,12 +38,11 @@ import sys
 import time
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
-from pm_mujoco.core.params import MuscleParams
+from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out, resume_mismatch
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
 from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
 
-__all__ = ["add_parser", "model_from_arg", "run"]
+__all__ = ["add_parser", "run"]
 
 #: The settings of a tuning: argparse dest, flag, key in the checkpoint's ``tune`` config, default.
 _SETTINGS = (
@@ -53,27 +52,6 @@ _SETTINGS = (
     ("max_evaluations", "--max-evaluations", "max_evaluations", None),
     ("rig_profile", "--rig", "rig_profile", None),
 )
-
-
-def model_from_arg(text: str, flag: str = "--model") -> tuple[str, MuscleParams]:
-    """The controller's model named on the command line: ``(name, MuscleParams)``.
-
-    The one place where ``--model`` is resolved: the seed's sets ``C``, ``C1``, ``C2`` or a
-    muscle file (:func:`pm_mujoco.core.muscle_files.resolve_muscle`; its friction keys do not
-    enter the tuning, which uses the default friction).
-
-    Raises
-    ------
-    ValueError
-        One line naming ``flag``.
-    """
-    from pm_mujoco.core.muscle_files import resolve_muscle
-
-    try:
-        spec = resolve_muscle(text)
-    except ValueError as exc:
-        raise ValueError(f"{flag}: {exc}") from None
-    return spec.label, spec.muscle
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -93,12 +71,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
-    p.add_argument(
-        "--model",
-        default=None,
-        metavar="SET",
-        help="the controller's model: C, C1, C2 or a muscle JSON file (default C)",
-    )
+    add_muscle_arguments(p, plant=False, resolve=False)
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument(
         "--max-evaluations",
@@ -216,7 +189,8 @@ def run(args: argparse.Namespace) -> int:
         setup = setup_for(kind, rig)
     except ValueError as exc:
         raise ValueError(f"--rig: {str(exc).removeprefix('Parameter `controller`: ')}") from None
-    model_name, model = model_from_arg(settings["model"])
+    spec = muscle_spec(settings["model"], "--model")  # a muscle file's friction does not enter the tuning
+    model_name, model = spec.label, spec.muscle
     try:
         rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
         control_substeps(rate, PlantConfig().timestep_s)

@@ -308,7 +308,7 @@ def run_comparison(
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
     rig = task_rig(extra.get("rig"))
-    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig)
+    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig, model=model_muscle)
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -400,7 +400,7 @@ def checkpoint_config(
 
     built = []
     rig = task_rig(task_kwargs.get("rig"))
-    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig)
+    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig, model=model)
     for kind in controllers:
         c = _controller(kind, gains_files, model, rig)
         built.append(
@@ -428,10 +428,13 @@ def checkpoint_config(
     }
 
 
-def checked_gains_files(value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None) -> tuple:
+def checked_gains_files(
+    value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None, model=None
+) -> tuple:
     """The gains files of the task keyword ``gains_file``, each serving a compared controller
-    at the suite's 100 Hz with the set-C model the comparison builds its controllers on, on
-    the profile ``rig`` (``None``: the ideal loop).
+    at the suite's 100 Hz with the model the comparison builds its controllers on (``model``,
+    default set C), on the profile ``rig`` (``None``: the ideal loop):
+    :func:`pm_mujoco.design.gains_file.check_gains_files`.
 
     Raises
     ------
@@ -442,7 +445,13 @@ def checked_gains_files(value, controllers: Sequence[str], flag: str = "task key
     from pm_mujoco.design.gains_file import check_gains_files
 
     files, _gains = check_gains_files(
-        value, controllers, control_rate_hz=100.0, model=muscle_set("C"), flag=flag, rig=rig, job="compared"
+        value,
+        controllers,
+        control_rate_hz=100.0,
+        model=muscle_set("C") if model is None else model,
+        flag=flag,
+        rig=rig,
+        job="compared",
     )
     return files
 
