@@ -40,6 +40,7 @@ import math
 import threading
 from typing import NamedTuple
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -202,14 +203,14 @@ class ADRC(Controller):
     ) -> None:
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
         if not pyadrc_available():
-            raise ValueError("Parameter `kind`: the adrc controller needs pyadrc (python3 -m pip install pyadrc)")
+            raise ParameterError("kind", "the adrc controller needs pyadrc (python3 -m pip install pyadrc)")
         w_cl = check_range("w_cl", w_cl, 0.0, 1.0e4, low_open=True, unit="rad/s")
         k_eso = check_range("k_eso", k_eso, 0.0, 100.0, low_open=True)
         b0 = check_range("b0", b0, 0.0, 1.0, low_open=True, unit="(m/s^2)/Pa")
         if model is None:
             model = muscle_set("C")
         if not isinstance(model, MuscleParams):
-            raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
+            raise ParameterError("model", f"must be a MuscleParams, got {type(model).__name__}")
         if p_init_pa is None:
             p_init_pa = model.holding_pressure_pa(0.0)
         p_init = check_finite("p_init_pa", p_init_pa)

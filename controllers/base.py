@@ -37,6 +37,7 @@ import math
 from typing import Any, ClassVar, NamedTuple
 
 from pm_mujoco.core.arrays import where
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_finite, check_range
 
 __all__ = [
@@ -66,7 +67,7 @@ def raise_non_finite(*values: float) -> None:
     """
     for name, value in zip(INPUT_NAMES, values, strict=True):
         check_finite(name, value)
-    raise ValueError("Parameter `inputs`: must be finite")  # pragma: no cover - unreachable
+    raise ParameterError("inputs", "must be finite")  # pragma: no cover - unreachable
 
 
 def clamp_command(pressure_pa, p_min_pa: float, p_max_pa: float):
@@ -88,11 +89,11 @@ def _check_limits(limits: tuple[float, float]) -> tuple[float, float]:
     try:
         low, high = limits
     except (TypeError, ValueError):
-        raise ValueError(f"Parameter `pressure_limits_pa`: must be a (min, max) pair in Pa, got {limits!r}") from None
+        raise ParameterError("pressure_limits_pa", f"must be a (min, max) pair in Pa, got {limits!r}") from None
     low = check_range("pressure_limits_pa[0]", low, 0.0, 1.0e7, unit="Pa")
     high = check_range("pressure_limits_pa[1]", high, 0.0, 1.0e7, unit="Pa")
     if not high > low:
-        raise ValueError(f"Parameter `pressure_limits_pa`: max must be > min, got ({low!r}, {high!r}) Pa")
+        raise ParameterError("pressure_limits_pa", f"max must be > min, got ({low!r}, {high!r}) Pa")
     return low, high
 
 
@@ -142,7 +143,7 @@ class Controller:
         self._dt_s = check_range("dt_s", dt_s, 0.0, 1.0, low_open=True, unit="s")
         self._p_min, self._p_max = _check_limits(pressure_limits_pa)
         if not isinstance(name, str):
-            raise ValueError(f"Parameter `name`: must be a str, got {name!r}")
+            raise ParameterError("name", f"must be a str, got {name!r}")
         self.name = name
         self.flags: dict[str, int] = {"saturated": 0, **{key: 0 for key in self.EVENTS}}
         self._params: tuple = ()
@@ -240,7 +241,7 @@ class Controller:
         """Restore memory returned by :meth:`get_state` (keys must match exactly)."""
         expected = set(self.get_state())
         if set(state) != expected:
-            raise ValueError(f"Parameter `state`: expected keys {sorted(expected)}, got {sorted(state)}")
+            raise ParameterError("state", f"expected keys {sorted(expected)}, got {sorted(state)}")
         self._state = type(self._state)(**{k: state[k] for k in self._state._fields})
         self._applied_pa = state["applied_pa"]
         self._last_command_pa = state["last_command_pa"]
@@ -314,8 +315,8 @@ class Controller:
         if saturated:
             self.flags["saturated"] += 1
         elif p != p:
-            raise ValueError(
-                f"Parameter `inputs`: {self.name}'s pressure law gave NaN (inputs too large for float arithmetic)"
+            raise ParameterError(
+                "inputs", f"{self.name}'s pressure law gave NaN (inputs too large for float arithmetic)"
             )
         self._last_command_pa = p
         self._applied_pa = p

@@ -38,6 +38,7 @@ from functools import cache
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import clip, where
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import inverse_model_pressure
 from pm_mujoco.core.params import MuscleParams, check_range
 
@@ -181,18 +182,18 @@ class Estimated(Controller):
         name: str | None = None,
     ) -> None:
         if not isinstance(inner, Controller) or type(inner).law is Controller.law:
-            raise ValueError(f"Parameter `inner`: must be a controller with a law function, got {inner!r}")
+            raise ParameterError("inner", f"must be a controller with a law function, got {inner!r}")
         model = getattr(inner, "model", None)
         if not isinstance(model, MuscleParams):
-            raise ValueError(f"Parameter `inner`: must have a model (NDOBC, PID), got {type(inner).__name__}")
+            raise ParameterError("inner", f"must have a model (NDOBC, PID), got {type(inner).__name__}")
         if use_disturbance is None:
             use_disturbance = isinstance(inner, NDOBC) and not inner.use_observer
         if use_disturbance and isinstance(inner, NDOBC) and inner.use_observer:
-            raise ValueError(
-                "Parameter `use_disturbance`: an NDOBC with its own observer takes no second disturbance estimate"
+            raise ParameterError(
+                "use_disturbance", "an NDOBC with its own observer takes no second disturbance estimate"
             )
         if not isinstance(use_disturbance, bool):
-            raise ValueError(f"Parameter `use_disturbance`: must be a bool, got {use_disturbance!r}")
+            raise ParameterError("use_disturbance", f"must be a bool, got {use_disturbance!r}")
         dt = inner.dt_s
         super().__init__(
             dt_s=dt,

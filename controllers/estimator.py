@@ -39,6 +39,7 @@ from functools import cache
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import where
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, check_range
 from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES
 
@@ -189,7 +190,7 @@ def estimator_params(
         default ``bandwidth_rad_s``.
     """
     if not isinstance(model, MuscleParams):
-        raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
+        raise ParameterError("model", f"must be a MuscleParams, got {type(model).__name__}")
     dt = check_range("dt_s", dt_s, 0.0, 1.0, low_open=True, unit="s")
     bandwidth = check_range("bandwidth_rad_s", bandwidth_rad_s, 0.0, 3.0 / dt, low_open=True, unit="rad/s")
     for name, value, high in (("delay_samples", delay_samples, MAX_DELAY_SAMPLES), ("substeps", substeps, 100)):
@@ -199,7 +200,7 @@ def estimator_params(
             or not (0 if name == "delay_samples" else 1) <= value <= high
         ):
             low = 0 if name == "delay_samples" else 1
-            raise ValueError(f"Parameter `{name}`: must be an integer in [{low}, {high}], got {value!r}")
+            raise ParameterError(name, f"must be an integer in [{low}, {high}], got {value!r}")
     g = EstimatorParams(
         M=model.mass_kg,
         F0=model.F0,

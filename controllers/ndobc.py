@@ -44,6 +44,7 @@ import math
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import where
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -265,11 +266,11 @@ class NDOBC(Controller):
         if model is None:
             model = muscle_set("C")
         if not isinstance(model, MuscleParams):
-            raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
+            raise ParameterError("model", f"must be a MuscleParams, got {type(model).__name__}")
         if not isinstance(use_observer, bool):
-            raise ValueError(f"Parameter `use_observer`: must be a bool, got {use_observer!r}")
+            raise ParameterError("use_observer", f"must be a bool, got {use_observer!r}")
         if not isinstance(h1_at_reference, bool):
-            raise ValueError(f"Parameter `h1_at_reference`: must be a bool, got {h1_at_reference!r}")
+            raise ParameterError("h1_at_reference", f"must be a bool, got {h1_at_reference!r}")
         if name is None:
             name = "NDOBC" if use_observer else "NDOBC without observer"
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
@@ -280,18 +281,19 @@ class NDOBC(Controller):
         c1_v = c2_v = math.nan
         if use_observer or c1 is not None:
             if c1 is None:
-                raise ValueError("Parameter `c1`: required when use_observer=True (N/m, > 0)")
+                raise ParameterError("c1", "required when use_observer=True (N/m, > 0)")
             c1_v = check_range("c1", c1, 0.0, low_open=True, unit="N/m")
         if use_observer or c2 is not None:
             if c2 is None:
-                raise ValueError("Parameter `c2`: required when use_observer=True (N*s/m, > 0)")
+                raise ParameterError("c2", "required when use_observer=True (N*s/m, > 0)")
             c2_v = check_range("c2", c2, 0.0, low_open=True, unit="N*s/m")
             ratio = c2_v * self.dt_s / m
             if not ratio < 2.0:
-                raise ValueError(
-                    f"Parameter `c2`: the forward-Euler observer is stable only for c2*dt_s/M < 2 "
+                raise ParameterError(
+                    "c2",
+                    f"the forward-Euler observer is stable only for c2*dt_s/M < 2 "
                     f"(over-damped below 1), i.e. c2 < {2.0 * m / self.dt_s:g} N*s/m at "
-                    f"dt_s={self.dt_s:g} s, M={m:g} kg; got c2={c2_v!r} (c2*dt_s/M = {ratio:.3g})"
+                    f"dt_s={self.dt_s:g} s, M={m:g} kg; got c2={c2_v!r} (c2*dt_s/M = {ratio:.3g})",
                 )
         if h1_min is None:
             h1_min = H1_MIN_FRACTION_OF_F1 * model.F1

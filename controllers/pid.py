@@ -41,6 +41,7 @@ import math
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import clip, where
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import inverse_model_pressure
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range, muscle_set
 
@@ -183,22 +184,18 @@ class PID(Controller):
         ki = check_range("ki", ki, 0.0, unit="Pa/(m*s)")
         kd = check_range("kd", kd, 0.0, unit="Pa*s/m")
         if derivative not in _DERIVATIVE_MODES:
-            raise ValueError(
-                f"Parameter `derivative`: must be one of {', '.join(_DERIVATIVE_MODES)}, got {derivative!r}"
-            )
+            raise ParameterError("derivative", f"must be one of {', '.join(_DERIVATIVE_MODES)}, got {derivative!r}")
         tf = check_range("derivative_filter_s", derivative_filter_s, 0.0, 10.0, unit="s")
         if derivative == "filtered" and tf <= 0.0:
-            raise ValueError(f"Parameter `derivative_filter_s`: must be > 0 s with derivative='filtered', got {tf!r}")
+            raise ParameterError("derivative_filter_s", f"must be > 0 s with derivative='filtered', got {tf!r}")
         if model is None:
             model = muscle_set("C")
         if not isinstance(model, MuscleParams):
-            raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
+            raise ParameterError("model", f"must be a MuscleParams, got {type(model).__name__}")
         if feedforward not in FEEDFORWARD_MODES:
-            raise ValueError(
-                f"Parameter `feedforward`: must be one of {', '.join(FEEDFORWARD_MODES)}, got {feedforward!r}"
-            )
+            raise ParameterError("feedforward", f"must be one of {', '.join(FEEDFORWARD_MODES)}, got {feedforward!r}")
         if feedforward == "model" and p_offset_pa is not None:
-            raise ValueError("Parameter `p_offset_pa`: only for feedforward='constant' (the model gives the bias)")
+            raise ParameterError("p_offset_pa", "only for feedforward='constant' (the model gives the bias)")
         self._model = model
         self._feedforward = feedforward
         if p_offset_pa is None:

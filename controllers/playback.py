@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_finite
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -63,7 +64,7 @@ class PlaybackPressure(Controller):
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
         signal = tuple(float(p) for p in pressures_pa)
         if not signal:
-            raise ValueError("Parameter `pressures_pa`: must hold at least one pressure, got none")
+            raise ParameterError("pressures_pa", "must hold at least one pressure, got none")
         for i, p in enumerate(signal):
             if not math.isfinite(p):
                 check_finite(f"pressures_pa[{i}]", p)

@@ -36,6 +36,7 @@
 
 from __future__ import annotations
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
@@ -141,18 +142,18 @@ def make_controller(
 def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name) -> Controller:
     """:func:`make_controller` but for ``gains_source``."""
     if kind not in CONTROLLER_KINDS:
-        raise ValueError(f"Parameter `kind`: must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
+        raise ParameterError("kind", f"must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
     dt = 1.0 / rate
     model = model or MuscleParams()
     gains = dict(gains or {})
     if preset not in PRESETS:
-        raise ValueError(f"Parameter `preset`: must be one of {', '.join(PRESETS)}, got {preset!r}")
+        raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
     if preset == "rig" and kind not in ("constant", "adrc"):
         return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
-            raise ValueError(f"Parameter `preset`: must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
+            raise ParameterError("preset", f"must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
         if name is None:
@@ -175,7 +176,7 @@ def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig,
         values = _merge(ADRC_GAINS, gains, "ADRC")
         return ADRC(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name=name or "ADRC", **values)
     if gains:
-        raise ValueError("Parameter `gains`: the constant controller takes no gains")
+        raise ParameterError("gains", "the constant controller takes no gains")
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
 
 
@@ -185,7 +186,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated
 
     rig = RIG if rig is None else rig
     if not isinstance(rig, Rig):
-        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
+        raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     family = "ndobc" if kind.startswith("ndobc") else "pid"
     values = _merge(RIG_PRESETS[family], gains, f"rig {family.upper()}")
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}
@@ -211,5 +212,5 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated
 def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> dict[str, float]:
     unknown = set(overrides) - set(base)
     if unknown:
-        raise ValueError(f"Parameter `gains`: unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}")
+        raise ParameterError("gains", f"unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}")
     return {**base, **{k: check_finite(k, v) for k, v in overrides.items()}}

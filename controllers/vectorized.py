@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
+
 from .base import INPUT_NAMES, Controller, clamp_command
 
 __all__ = ["ControllerLanes"]
@@ -28,7 +30,7 @@ __all__ = ["ControllerLanes"]
 
 def _check_n(n: int) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"Parameter `n`: must be an integer >= 1 (number of trajectories), got {n!r}")
+        raise ParameterError("n", f"must be an integer >= 1 (number of trajectories), got {n!r}")
     return int(n)
 
 
@@ -56,7 +58,7 @@ class ControllerLanes:
 
     def __init__(self, controller: Controller, n: int) -> None:
         if not isinstance(controller, Controller):
-            raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
+            raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
         self.n = _check_n(n)
         self.controller = controller
         self.name = controller.name
@@ -114,7 +116,7 @@ class ControllerLanes:
         """Restore memory in the form of :meth:`get_state` (keys must match exactly)."""
         expected = set(self.get_state())
         if set(state) != expected:
-            raise ValueError(f"Parameter `state`: expected keys {sorted(expected)}, got {sorted(state)}")
+            raise ParameterError("state", f"expected keys {sorted(expected)}, got {sorted(state)}")
         fields = self._state._fields
         self._state = type(self._state)(*(np.broadcast_to(state[k], (self.n,)).copy() for k in fields))
         self._applied_pa = np.broadcast_to(state["applied_pa"], (self.n,)).astype(float)
@@ -161,9 +163,8 @@ class ControllerLanes:
             bad &= mask
         if bad.any() and self.raise_on_nan:
             i = int(np.flatnonzero(bad)[0])
-            raise ValueError(
-                f"Parameter `inputs`: {self.name}'s pressure law gave NaN at lane {i} "
-                "(inputs too large for float arithmetic)"
+            raise ParameterError(
+                "inputs", f"{self.name}'s pressure law gave NaN at lane {i} (inputs too large for float arithmetic)"
             )
         self._state = type(state)(*(self._keep(new, old, mask) for new, old in zip(state, self._state, strict=True)))
         for key, hit in zip(self._events, events, strict=True):
@@ -188,7 +189,7 @@ class ControllerLanes:
             return None
         mask = np.asarray(active)
         if mask.dtype != bool or mask.shape != (self.n,):
-            raise ValueError(f"Parameter `active`: must be a bool array of shape ({self.n},), got {mask!r}")
+            raise ParameterError("active", f"must be a bool array of shape ({self.n},), got {mask!r}")
         return None if mask.all() else mask
 
     def _lanes(self, name: str, value) -> np.ndarray:
@@ -198,8 +199,8 @@ class ControllerLanes:
             arr = np.asarray(value, dtype=float)
             return np.broadcast_to(arr, (self.n,))
         except (TypeError, ValueError):
-            raise ValueError(
-                f"Parameter `{name}`: must be a real number or an array of shape ({self.n},), got {value!r}"
+            raise ParameterError(
+                name, f"must be a real number or an array of shape ({self.n},), got {value!r}"
             ) from None
 
     def _check_finite(self, name: str, arr: np.ndarray, mask: np.ndarray | None) -> None:
@@ -208,7 +209,7 @@ class ControllerLanes:
             ok |= ~mask
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise ValueError(f"Parameter `{name}`: must be finite, got {float(arr[i])!r} at lane {i}")
+            raise ParameterError(name, f"must be finite, got {float(arr[i])!r} at lane {i}")
 
     def _inputs(self, values, mask) -> list:
         out: list = []
@@ -217,7 +218,7 @@ class ControllerLanes:
                 # a scalar common to every lane (e.g. the time): numpy broadcasts it as is
                 v = float(value)
                 if not math.isfinite(v):
-                    raise ValueError(f"Parameter `{name}`: must be finite, got {v!r}")
+                    raise ParameterError(name, f"must be finite, got {v!r}")
                 out.append(v)
                 continue
             arr = self._lanes(name, value)

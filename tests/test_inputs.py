@@ -647,7 +647,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
         [["render", "--size", "8x8", "--out", "x.png"], ["render", "--size", "big", "--out", "x.png"]],
     ),
     "cli-render-duration": (
-        "duration_s",
+        "--duration",
         [["render", "--duration", "0", "--out", "x.png"], ["render", "--duration", "601", "--out", "x.png"]],
     ),
     "cli-rollout-duration": (
@@ -666,7 +666,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-rollout-choices": ("--plant", [["rollout", "--plant", "C9"]]),
     "cli-rollout-out": ("--out", [["rollout", "--duration", "1.5", "--out", "/proc/forbidden"]]),
     "cli-reproduce-duration": (
-        "duration_s",
+        "--duration",
         [
             ["reproduce", "--duration", "nan"],
             ["reproduce", "--duration", "1.0"],
@@ -687,7 +687,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-sweep-monte-carlo": ("monte", [["sweep", "--monte-carlo", "-3"], ["sweep", "--monte-carlo", "2.5"]]),
     "cli-sweep-grids": ("viscous", [["sweep", "--viscous", "0,nan"], ["sweep", "--viscous", "-5"]]),
     "cli-sweep-timing": (
-        "control_rate_hz",
+        "--rate",
         [["sweep", "--rate", "300"], ["sweep", "--rate", "inf"]],
     ),
     "cli-sweep-duration": ("duration", [["sweep", "--duration", "inf"], ["sweep", "--duration", "-1"]]),

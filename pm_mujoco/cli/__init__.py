@@ -51,8 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
-    except ValueError as exc:  # bad input found past argparse: one line, exit 2
-        sys.stderr.write(f"pm-mujoco {args.command}: error: {exc}\n")
+    except ValueError as exc:  # bad input found past argparse: one line naming the flag, exit 2
+        from pm_mujoco.cli.common import flag_message
+
+        sys.stderr.write(f"pm-mujoco {args.command}: error: {flag_message(exc)}\n")
         return 2
     except OSError as exc:  # e.g. an --out folder that cannot be created: one line, exit 2
         sys.stderr.write(f"pm-mujoco {args.command}: error: cannot write output: {exc}\n")

@@ -6,7 +6,43 @@ import argparse
 import json
 from pathlib import Path
 
-__all__ = ["add_muscle_arguments", "muscle_arg", "muscle_spec", "prepare_out", "resume_mismatch"]
+from pm_mujoco.core.errors import ParameterError
+
+__all__ = [
+    "PARAMETER_FLAGS",
+    "add_muscle_arguments",
+    "flag_message",
+    "muscle_arg",
+    "muscle_spec",
+    "prepare_out",
+    "resume_mismatch",
+]
+
+#: The parameter a library check names (:class:`~pm_mujoco.core.errors.ParameterError`) -> the
+#: flag that sets it: the one table with which every subcommand's error names its flag.
+PARAMETER_FLAGS = {
+    "control_rate_hz": "--rate",
+    "rate_hz": "--rate",
+    "duration_s": "--duration",
+    "t_start_s": "--t-start",
+    "seed": "--seed",
+    "spread": "--spread",
+    "n_monte_carlo": "--monte-carlo",
+    "nthread": "--nthread",
+    "chunk_size": "--chunk-size",
+    "formats": "--formats",
+    "fps": "--fps",
+    "coulomb_friction_n": "--coulomb",
+    "viscous_friction_ns_per_m": "--viscous",
+    "mass_kg": "--mass",
+    "band_m": "--band",
+    "position_noise_std_m": "--noise",
+    "encoder_resolution_m": "--encoder",
+    "pressure_noise_std_pa": "--pressure-noise",
+    "valve_time_constant_s": "--valve-lag",
+    "position_delay_s": "--position-delay",
+    "max_position_delay_s": "--max-position-delay",
+}
 
 #: The metavar of every flag naming a muscle.
 MUSCLE_METAVAR = "{C,C1,C2,FILE.json}"
@@ -72,6 +108,28 @@ def add_muscle_arguments(
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
             **options,
         )
+
+
+def flag_message(exc: Exception, flags: dict[str, str] | None = None) -> str:
+    """The message of ``exc`` as the command line prints it: a
+    :class:`~pm_mujoco.core.errors.ParameterError` whose parameter a flag sets names the flag
+    (``"--rate: must be in (0, 10000] Hz, got -1.0"``), any other error is its message.
+
+    Parameters
+    ----------
+    exc : Exception
+    flags : dict of str to str, optional
+        More parameter names and their flags, before :data:`PARAMETER_FLAGS` (e.g. a
+        subcommand's ``{"Kp": "--gain Kp"}``). An element ``name[i]`` is named ``flag[i]``.
+    """
+    if not isinstance(exc, ParameterError):
+        return str(exc)
+    table = {**PARAMETER_FLAGS, **(flags or {})}
+    base, bracket, index = exc.name.partition("[")
+    flag = table.get(exc.name) or table.get(base)
+    if flag is None:
+        return str(exc)
+    return exc.renamed(flag if exc.name in table else f"{flag}{bracket}{index}")
 
 
 def resume_mismatch(exc, out: Path, job: str, flags: dict[str, str]) -> str:

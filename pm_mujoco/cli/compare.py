@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     settings = _settings(args, defaults)
     duration = settings["duration_s"]
     if not (math.isfinite(duration) and 0.0 < duration <= 1000.0):
-        raise ValueError(f"Parameter `--duration`: must be in (0, 1000] s, got {duration!r}")
+        raise ValueError(f"--duration: must be in (0, 1000] s, got {duration!r}")
     out: Path = args.out
     gains_files = args.gains
     if gains_files is None and args.resume:  # those of the interrupted comparison

@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments
+from pm_mujoco.cli.common import add_muscle_arguments, flag_message
 
 __all__ = ["add_parser", "run"]
 
@@ -98,22 +97,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-_FLAGS = {
-    "coulomb_friction_n": "--coulomb",
-    "viscous_friction_ns_per_m": "--viscous",
-    "duration_s": "--duration",
-    "rate_hz": "--rate",
-    "control_rate_hz": "--rate",
-    "seed": "--seed",
-    "band_m": "--band",
-    "position_noise_std_m": "--noise",
-    "encoder_resolution_m": "--encoder",
-    "pressure_noise_std_pa": "--pressure-noise",
-    "valve_time_constant_s": "--valve-lag",
-    "position_delay_s": "--position-delay",
-}
-
-
 def _knob(value: float | None, rig: bool, rig_value: float) -> float:
     """A rig knob's value: the flag's if given, else the rig profile's with ``--rig``, else 0."""
     if value is not None:
@@ -143,14 +126,8 @@ def run(args: argparse.Namespace) -> int:
             backend=backend,
         )
     except ValueError as exc:
-        message = re.sub(
-            r"Parameter `(\w+)(\[\d\])?`",
-            lambda m: (_FLAGS[m.group(1)] + (m.group(2) or "")) if m.group(1) in _FLAGS else m.group(0),
-            str(exc),
-        )
-        if args.position_delay is None and message.startswith("--position-delay"):  # the delay came from --rig
-            message = "--rig (its 10 ms position delay)" + message.removeprefix("--position-delay")
-        raise ValueError(message) from None
+        from_rig = {"position_delay_s": "--rig (its 10 ms position delay)"} if args.position_delay is None else {}
+        raise ValueError(flag_message(exc, from_rig)) from None
     try:
         path = write_log(args.out, ex.log)
     except OSError as exc:

@@ -22,7 +22,7 @@ import json
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out
+from pm_mujoco.cli.common import flag_message, prepare_out
 
 __all__ = ["add_parser", "run"]
 
@@ -90,10 +90,7 @@ def run(args: argparse.Namespace) -> int:
     from pm_mujoco.design.identify_report import result_summary, write_identification
     from pm_mujoco.design.logs import parse_columns, read_log
 
-    try:
-        mass = check_range("mass_kg", args.mass, 0.0, 100.0, low_open=True, unit="kg")
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("Parameter `mass_kg`", "--mass")) from None
+    mass = check_range("mass_kg", args.mass, 0.0, 100.0, low_open=True, unit="kg")
     delay, max_delay = _delay_args(args.position_delay, args.max_position_delay, MAX_POSITION_DELAY_S)
     columns = parse_columns(args.columns)
     log = read_log(args.log, columns)
@@ -103,9 +100,7 @@ def run(args: argparse.Namespace) -> int:
             log, mass_kg=mass, pressure=args.pressure, position_delay_s=delay, max_position_delay_s=max_delay
         )
     except ValueError as exc:
-        raise ValueError(
-            f"log {str(args.log)!r}: {str(exc).replace('Parameter `max_position_delay_s`', '--max-position-delay')}"
-        ) from None
+        raise ValueError(f"log {str(args.log)!r}: {flag_message(exc)}") from None
     files = write_identification(result, out, source=str(args.log))
     if args.json:
         sys.stdout.write(json.dumps(result_summary(result), allow_nan=False) + "\n")
@@ -128,18 +123,12 @@ def _delay_args(text: str, max_delay, bound: float):
     if value.lower() == "auto":
         if max_delay is None:
             return "auto", None
-        try:
-            return "auto", check_max_delay(max_delay)
-        except ValueError as exc:
-            raise ValueError(str(exc).replace("Parameter `max_position_delay_s`", "--max-position-delay")) from None
+        return "auto", check_max_delay(max_delay)
     try:
         seconds = float(value)
     except ValueError:
         raise ValueError(f"--position-delay: must be a delay in [0, {bound:g}] s or 'auto', got {value!r}") from None
-    try:
-        delay = check_range("position_delay_s", seconds, 0.0, bound, unit="s")
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("Parameter `position_delay_s`", "--position-delay")) from None
+    delay = check_range("position_delay_s", seconds, 0.0, bound, unit="s")
     if max_delay is not None:
         raise ValueError(f"--max-position-delay: only with --position-delay auto, got --position-delay {value}")
     return delay, None

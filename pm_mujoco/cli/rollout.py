@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
-from pm_mujoco.cli.common import add_muscle_arguments, prepare_out
+from pm_mujoco.cli.common import add_muscle_arguments, flag_message, prepare_out
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import check_range
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -40,15 +40,6 @@ PROG = "pm-mujoco rollout"
 
 #: The TrackingMetrics fields reported (all ``None`` in the JSON of a diverged run).
 METRIC_FIELDS = tuple(TrackingMetrics.__dataclass_fields__)
-
-#: Python parameter names in library error messages -> the CLI flag that sets them.
-_FLAG_NAMES = {
-    "coulomb_friction_n": "--coulomb",
-    "viscous_friction_ns_per_m": "--viscous",
-    "control_rate_hz": "--rate",
-    "duration_s": "--duration",
-    "t_start_s": "--t-start",
-}
 
 
 # -- argument types (raise ArgumentTypeError -> argparse prints one line, exit 2) --------
@@ -153,14 +144,6 @@ def default_preset(preset: str | None, rig: Rig) -> str:
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _flagged(exc: ValueError) -> ValueError:
-    """Rewrite "Parameter `coulomb_friction_n`: ..." as "--coulomb: ..."."""
-    message = str(exc)
-    for name, flag in _FLAG_NAMES.items():
-        message = message.replace(f"Parameter `{name}`", flag)
-    return ValueError(message)
-
-
 def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[str, float]:
     """The effective gains (preset merged with ``--gain``), checking the names."""
     given = dict(overrides)
@@ -249,15 +232,12 @@ def _summary(result: dict, traj: Trajectory, outputs: dict[str, str] | None) -> 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco rollout``; returns the exit code (0 ok, 1 diverged)."""
     # Validate everything before building anything: one clear line per problem.
-    try:
-        duration = check_range("duration_s", args.duration, 0.0, 1.0e5, low_open=True, unit="s")
-        rate = check_range("control_rate_hz", args.rate, 0.0, low_open=True, unit="Hz")
-        t_start = check_range("t_start_s", args.t_start, 0.0, unit="s")
-        config = args.plant.plant_config(args.coulomb, args.viscous)
-        control_substeps(rate, config.timestep_s)
-        rig = rig_from_args(args)
-    except ValueError as exc:
-        raise _flagged(exc) from None
+    duration = check_range("duration_s", args.duration, 0.0, 1.0e5, low_open=True, unit="s")
+    rate = check_range("control_rate_hz", args.rate, 0.0, low_open=True, unit="Hz")
+    t_start = check_range("t_start_s", args.t_start, 0.0, unit="s")
+    config = args.plant.plant_config(args.coulomb, args.viscous)
+    control_substeps(rate, config.timestep_s)
+    rig = rig_from_args(args)
     preset = default_preset(args.preset, rig)
     model = args.model.muscle
     file_gains, source = {}, None
@@ -283,10 +263,7 @@ def run(args: argparse.Namespace) -> int:
             gains_source=source,
         )
     except ValueError as exc:  # e.g. a negative gain: name the flag
-        message = str(exc)
-        for name in gains:
-            message = message.replace(f"Parameter `{name}`", f"--gain {name}")
-        raise ValueError(message) from None
+        raise ValueError(flag_message(exc, {name: f"--gain {name}" for name in gains})) from None
     reference = make_reference(args.reference)
     traj = run_closed_loop(
         controller,

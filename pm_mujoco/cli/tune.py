@@ -39,6 +39,7 @@ import time
 from pathlib import Path
 
 from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out, resume_mismatch
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
 from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
 
@@ -187,15 +188,12 @@ def run(args: argparse.Namespace) -> int:
     rig = Rig(**settings["rig_profile"]) if settings["rig_profile"] else None
     try:
         setup = setup_for(kind, rig)
-    except ValueError as exc:
-        raise ValueError(f"--rig: {str(exc).removeprefix('Parameter `controller`: ')}") from None
+    except ParameterError as exc:
+        raise ValueError(exc.renamed("--rig")) from None
     spec = muscle_spec(settings["model"], "--model")  # a muscle file's friction does not enter the tuning
     model_name, model = spec.label, spec.muscle
-    try:
-        rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
-        control_substeps(rate, PlantConfig().timestep_s)
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("Parameter `control_rate_hz`", "--rate")) from None
+    rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
+    control_substeps(rate, PlantConfig().timestep_s)
     budget = settings["max_evaluations"]
     budget = setup.max_evaluations if budget is None else budget
     if not 1 <= budget <= 10_000:

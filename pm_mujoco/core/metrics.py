@@ -61,6 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_finite
 from pm_mujoco.core.references import Reference, Step
 
@@ -125,12 +126,12 @@ def _as_1d(name: str, values) -> np.ndarray:
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"Parameter `{name}`: must be a 1-D array of real numbers") from None
+        raise ParameterError(name, "must be a 1-D array of real numbers") from None
     if arr.ndim != 1:
-        raise ValueError(f"Parameter `{name}`: must be 1-D, got shape {arr.shape}")
+        raise ParameterError(name, f"must be 1-D, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ValueError(f"Parameter `{name}`: must be finite, got {arr[bad]!r} at index {bad}")
+        raise ParameterError(name, f"must be finite, got {arr[bad]!r} at index {bad}")
     return arr
 
 
@@ -138,12 +139,12 @@ def _check_step(step) -> tuple[float, float, float]:
     try:
         t_step, x0, x1 = step
     except (TypeError, ValueError):
-        raise ValueError(f"Parameter `step`: must be a (t_step_s, initial_m, final_m) tuple, got {step!r}") from None
+        raise ParameterError("step", f"must be a (t_step_s, initial_m, final_m) tuple, got {step!r}") from None
     t_step = check_finite("step[0] (t_step_s)", t_step)
     x0 = check_finite("step[1] (initial_m)", x0)
     x1 = check_finite("step[2] (final_m)", x1)
     if x1 == x0:
-        raise ValueError(f"Parameter `step`: final_m must differ from initial_m, both are {x0!r}")
+        raise ParameterError("step", f"final_m must differ from initial_m, both are {x0!r}")
     return t_step, x0, x1
 
 
@@ -155,7 +156,7 @@ def _step_response(t: np.ndarray, x: np.ndarray, step) -> tuple[float, float]:
     t_step, x0, x1 = _check_step(step)
     after = t >= t_step
     if not np.any(after):
-        raise ValueError(f"Parameter `step`: no sample at or after t_step_s={t_step!r} (last t={t[-1]!r})")
+        raise ParameterError("step", f"no sample at or after t_step_s={t_step!r} (last t={t[-1]!r})")
     idx = np.flatnonzero(after)
     xs = x[idx]
     size = abs(x1 - x0)
@@ -207,17 +208,17 @@ def tracking_metrics(
     p = _as_1d("pressure_pa", pressure_pa)
     for name, arr in (("x_m", x), ("xr_m", xr), ("pressure_pa", p)):
         if arr.size != t.size:
-            raise ValueError(f"Parameter `{name}`: length {arr.size} differs from len(t_s) = {t.size}")
+            raise ParameterError(name, f"length {arr.size} differs from len(t_s) = {t.size}")
     if t.size >= 2 and not np.all(np.diff(t) > 0.0):
         bad = int(np.flatnonzero(np.diff(t) <= 0.0)[0])
-        raise ValueError(
-            f"Parameter `t_s`: must be strictly increasing, got t[{bad}]={t[bad]!r} >= t[{bad + 1}]={t[bad + 1]!r}"
+        raise ParameterError(
+            "t_s", f"must be strictly increasing, got t[{bad}]={t[bad]!r} >= t[{bad + 1}]={t[bad + 1]!r}"
         )
     t_start = check_finite("t_start_s", t_start_s)
     window = t >= t_start
     n_window = int(np.count_nonzero(window))
     if n_window < 2:
-        raise ValueError(f"Parameter `t_start_s`: at least 2 samples must have t >= {t_start!r} s, got {n_window}")
+        raise ParameterError("t_start_s", f"at least 2 samples must have t >= {t_start!r} s, got {n_window}")
 
     e = (x - xr)[window]
     tw, pw = t[window], p[window]
@@ -307,14 +308,14 @@ def transient_metrics(
     t = _as_1d("t_s", t_s)
     x, xr, p = (_as_1d(name, v) for name, v in (("x_m", x_m), ("xr_m", xr_m), ("pressure_pa", pressure_pa)))
     if not (len(x) == len(xr) == len(p) == len(t)):
-        raise ValueError("Parameter `x_m`: t_s, x_m, xr_m and pressure_pa must have the same length")
+        raise ParameterError("x_m", "t_s, x_m, xr_m and pressure_pa must have the same length")
     window = float(check_finite("window_s", window_s))
     if not window > 0.0:
-        raise ValueError(f"Parameter `window_s`: must be > 0 s, got {window_s!r}")
+        raise ParameterError("window_s", f"must be > 0 s, got {window_s!r}")
     low, high = (float(check_finite("supply_pa", v)) for v in supply_pa)
     w = t < window
     if w.sum() < 2:
-        raise ValueError(f"Parameter `t_s`: at least 2 samples must have t < {window!r} s, got {int(w.sum())}")
+        raise ParameterError("t_s", f"at least 2 samples must have t < {window!r} s, got {int(w.sum())}")
     jump = xr[0] - x[0]
     if abs(jump) < 1e-6:
         overshoot = math.nan

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, muscle_set
 
 __all__ = [
@@ -146,9 +147,8 @@ def muscle_from_dict(data: dict, source: str = "muscle") -> MuscleSpec:
             check_range("coulomb_n", coulomb, 0.0, 100.0, unit="N")
         if viscous is not None:
             check_range("viscous_ns_per_m", viscous, 0.0, 1000.0, unit="N*s/m")
-    except ValueError as exc:
-        message = str(exc).replace("Parameter `", "key `", 1)
-        raise ValueError(f"{source}: {message}") from None
+    except ParameterError as exc:
+        raise ValueError(f"{source}: {exc.renamed(f'key `{exc.name}`')}") from None
     name = data.get("name")
     if name is not None and not isinstance(name, str):
         raise ValueError(f"{source}: key `name` must be a string, got {name!r}")

@@ -21,6 +21,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from pm_mujoco.core.errors import ParameterError
+
 __all__ = [
     "COEFFICIENT_NAMES",
     "GRAVITY_M_PER_S2",
@@ -66,9 +68,9 @@ def check_finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"Parameter `{name}`: must be a real number, got {value!r}") from None
+        raise ParameterError(name, f"must be a real number, got {value!r}") from None
     if not math.isfinite(v):
-        raise ValueError(f"Parameter `{name}`: must be finite, got {v!r}")
+        raise ParameterError(name, f"must be finite, got {v!r}")
     return v
 
 
@@ -114,7 +116,7 @@ def check_range(
         lb = "(" if low_open else "["
         hb = ")" if high_open else "]"
         u = f" {unit}" if unit else ""
-        raise ValueError(f"Parameter `{name}`: must be in {lb}{low:g}, {high:g}{hb}{u}, got {v!r}")
+        raise ParameterError(name, f"must be in {lb}{low:g}, {high:g}{hb}{u}, got {v!r}")
     return v
 
 
@@ -133,14 +135,15 @@ def check_seed(name: str, value, *, allow_none: bool = True, allow_generator: bo
     if allow_generator and isinstance(value, np.random.RandomState):
         return value
     if isinstance(value, np.random.Generator):
-        raise ValueError(
-            f"Parameter `{name}`: a numpy.random.Generator is not accepted (dm_control draws from a "
-            f"numpy.random.RandomState); pass an int in [0, 2**32 - 1]"
+        raise ParameterError(
+            name,
+            "a numpy.random.Generator is not accepted (dm_control draws from a "
+            "numpy.random.RandomState); pass an int in [0, 2**32 - 1]"
             + (" or a RandomState" if allow_generator else "")
-            + f", got {value!r}"
+            + f", got {value!r}",
         )
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= int(value) <= 2**32 - 1:
-        raise ValueError(f"Parameter `{name}`: must be an int in [0, 2**32 - 1], got {value!r}")
+        raise ParameterError(name, f"must be an int in [0, 2**32 - 1], got {value!r}")
     return int(value)
 
 
@@ -227,7 +230,7 @@ class MuscleParams:
         x = check_finite("x_m", x_m)
         denom = self.F1 - self.K1 * x
         if denom <= 0.0:
-            raise ValueError(f"Parameter `x_m`: no holding pressure exists at {x!r} m")
+            raise ParameterError("x_m", f"no holding pressure exists at {x!r} m")
         return (self.weight_n - self.F0 + self.K0 * x) / denom
 
     def coefficients(self) -> dict[str, float]:
@@ -261,7 +264,7 @@ class MuscleParams:
                 factors[key] *= v
             else:
                 allowed = ", ".join((*COEFFICIENT_NAMES, *groups))
-                raise ValueError(f"Parameter `{key}`: unknown coefficient; expected one of {allowed}")
+                raise ParameterError(key, f"unknown coefficient; expected one of {allowed}")
         changes = {name: getattr(self, name) * factors[name] for name in COEFFICIENT_NAMES}
         if self.B0d is not None:
             changes["B0d"] = self.B0d * factors["B0"]
@@ -290,7 +293,7 @@ class MuscleParams:
 def muscle_set(name: str = "C") -> MuscleParams:
     """Return one of the seed's Table 1 sets: ``"C"``, ``"C1"`` (0.9*C) or ``"C2"`` (1.1*C)."""
     if name not in _SET_SCALES:
-        raise ValueError(f"Parameter `name`: must be one of C, C1, C2, got {name!r}")
+        raise ParameterError("name", f"must be one of C, C1, C2, got {name!r}")
     s = _SET_SCALES[name]
     return MuscleParams().scaled(**{c: s for c in COEFFICIENT_NAMES})
 
@@ -354,7 +357,7 @@ class PlantConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.muscle, MuscleParams):
-            raise ValueError(f"Parameter `muscle`: must be a MuscleParams, got {type(self.muscle).__name__}")
+            raise ParameterError("muscle", f"must be a MuscleParams, got {type(self.muscle).__name__}")
         object.__setattr__(
             self,
             "coulomb_friction_n",
@@ -368,7 +371,7 @@ class PlantConfig:
         pmin = check_range("pressure_min_pa", self.pressure_min_pa, 0.0, 1.0e7, unit="Pa")
         pmax = check_range("pressure_max_pa", self.pressure_max_pa, 0.0, 1.0e7, unit="Pa")
         if pmax <= pmin:
-            raise ValueError(f"Parameter `pressure_max_pa`: must be > pressure_min_pa ({pmin:g} Pa), got {pmax!r}")
+            raise ParameterError("pressure_max_pa", f"must be > pressure_min_pa ({pmin:g} Pa), got {pmax!r}")
         object.__setattr__(self, "pressure_min_pa", pmin)
         object.__setattr__(self, "pressure_max_pa", pmax)
         object.__setattr__(
@@ -380,18 +383,19 @@ class PlantConfig:
             self, "timestep_s", check_range("timestep_s", self.timestep_s, 0.0, 0.01, low_open=True, unit="s")
         )
         if self.integrator not in ("RK4", "Euler", "implicit", "implicitfast"):
-            raise ValueError(
-                f"Parameter `integrator`: must be one of RK4, Euler, implicit, implicitfast, got {self.integrator!r}"
+            raise ParameterError(
+                "integrator", f"must be one of RK4, Euler, implicit, implicitfast, got {self.integrator!r}"
             )
         if not isinstance(self.tension_only, bool):
-            raise ValueError(f"Parameter `tension_only`: must be a bool, got {self.tension_only!r}")
+            raise ParameterError("tension_only", f"must be a bool, got {self.tension_only!r}")
         tau = self.valve_time_constant_s
         if self.integrator == "RK4" and 0.0 < tau < 0.5 * self.timestep_s:
             # RK4 integrates the lag act' = (ctrl - act)/tau; it is unstable for timestep/tau > 2.785
             # (the mass is thrown off at once), so require timestep/tau <= 2.
-            raise ValueError(
-                f"Parameter `valve_time_constant_s`: with integrator RK4 must be 0 (no lag) or >= "
-                f"timestep_s/2 = {0.5 * self.timestep_s:g} s (faster lags make RK4 unstable), got {tau!r}"
+            raise ParameterError(
+                "valve_time_constant_s",
+                f"with integrator RK4 must be 0 (no lag) or >= "
+                f"timestep_s/2 = {0.5 * self.timestep_s:g} s (faster lags make RK4 unstable), got {tau!r}",
             )
 
     def replace(self, **changes) -> PlantConfig:

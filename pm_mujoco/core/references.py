@@ -30,6 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import SLIDER_RANGE_M, check_finite, check_range
 
 __all__ = [
@@ -90,7 +91,7 @@ class Reference(ABC):
         """
         t = float(t_s)
         if not math.isfinite(t):
-            raise ValueError(f"Parameter `t_s`: must be finite, got {t!r}")
+            raise ParameterError("t_s", f"must be finite, got {t!r}")
         return self._at(t)
 
     def sample(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -107,7 +108,7 @@ class Reference(ABC):
         """
         t = np.asarray(t_s, dtype=float)
         if not np.all(np.isfinite(t)):
-            raise ValueError("Parameter `t_s`: all times must be finite")
+            raise ParameterError("t_s", "all times must be finite")
         return self._sample(t)
 
     @abstractmethod
@@ -332,9 +333,9 @@ class MultiStep(Reference):
     def __post_init__(self) -> None:
         levels = self.levels_m
         if isinstance(levels, (str, bytes)) or not hasattr(levels, "__len__"):
-            raise ValueError(f"Parameter `levels_m`: must be a sequence of levels in m, got {levels!r}")
+            raise ParameterError("levels_m", f"must be a sequence of levels in m, got {levels!r}")
         if not 1 <= len(levels) <= 1000:
-            raise ValueError(f"Parameter `levels_m`: must have 1 to 1000 levels, got {len(levels)}")
+            raise ParameterError("levels_m", f"must have 1 to 1000 levels, got {len(levels)}")
         checked = tuple(check_range(f"levels_m[{i}]", v, _BAND_LO, _BAND_HI, unit="m") for i, v in enumerate(levels))
         _set(self, "levels_m", checked)
         _set(self, "dwell_s", check_range("dwell_s", self.dwell_s, 0.0, _MAX_TIME_S, low_open=True, unit="s"))
@@ -485,11 +486,9 @@ def make_reference(name: str, **kwargs) -> Reference:
     """
     cls = REFERENCES.get(name) if isinstance(name, str) else None
     if cls is None:
-        raise ValueError(f"Parameter `name`: unknown reference {name!r}; valid names: {', '.join(REFERENCES)}")
+        raise ParameterError("name", f"unknown reference {name!r}; valid names: {', '.join(REFERENCES)}")
     accepted = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
     unknown = sorted(set(kwargs) - set(accepted))
     if unknown:
-        raise ValueError(
-            f"Parameter `{unknown[0]}`: not accepted by reference {name!r}; accepted: {', '.join(accepted)}"
-        )
+        raise ParameterError(unknown[0], f"not accepted by reference {name!r}; accepted: {', '.join(accepted)}")
     return cls(**kwargs)

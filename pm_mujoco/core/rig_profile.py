@@ -33,6 +33,7 @@ import argparse
 import math
 from dataclasses import dataclass, replace
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
 from pm_mujoco.core.sensing import Sensor
 
@@ -87,7 +88,7 @@ class Rig:
     def __post_init__(self) -> None:
         for name in ("position_only", "equilibrium_start"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"Parameter `{name}`: must be a bool, got {getattr(self, name)!r}")
+                raise ParameterError(name, f"must be a bool, got {getattr(self, name)!r}")
         # the sensor's fields are checked (and normalised to floats) by the Sensor they make up
         sensor = Sensor(
             position_noise_std_m=self.position_noise_std_m,
@@ -102,7 +103,7 @@ class Rig:
             check_range("valve_time_constant_s", self.valve_time_constant_s, 0.0, MAX_VALVE_LAG_S, unit="s"),
         )
         if isinstance(self.sensor_seed, bool) or not isinstance(self.sensor_seed, int) or self.sensor_seed < 0:
-            raise ValueError(f"Parameter `sensor_seed`: must be an integer >= 0, got {self.sensor_seed!r}")
+            raise ParameterError("sensor_seed", f"must be an integer >= 0, got {self.sensor_seed!r}")
 
     # -- derived -------------------------------------------------------------------------
     @property
@@ -203,15 +204,15 @@ def equilibrium_position_m(muscle: MuscleParams, pressure_pa: float) -> float:
     """
     stiffness = muscle.K0 + muscle.K1 * pressure_pa
     if not stiffness > 0.0:
-        raise ValueError(
-            f"Parameter `pressure_pa`: K(P) = {stiffness:g} N/m <= 0 at {pressure_pa:g} Pa, no static equilibrium"
+        raise ParameterError(
+            "pressure_pa", f"K(P) = {stiffness:g} N/m <= 0 at {pressure_pa:g} Pa, no static equilibrium"
         )
     x = (muscle.F0 + muscle.F1 * pressure_pa - muscle.weight_n) / stiffness
     lo, hi = SLIDER_RANGE_M
     if not lo < x < hi or not math.isfinite(x):
-        raise ValueError(
-            f"Parameter `pressure_pa`: the equilibrium at {pressure_pa:g} Pa is x = {x:g} m, outside the slider "
-            f"range [{lo:g}, {hi:g}] m"
+        raise ParameterError(
+            "pressure_pa",
+            f"the equilibrium at {pressure_pa:g} Pa is x = {x:g} m, outside the slider range [{lo:g}, {hi:g}] m",
         )
     return x
 
@@ -227,9 +228,9 @@ def check_rig(rig, sensor=None) -> Rig | None:
     if rig is None:
         return None
     if not isinstance(rig, Rig):
-        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
+        raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     if sensor is not None and not rig.senses_exactly:
-        raise ValueError("Parameter `sensor`: the rig profile already describes the sensing; give one of them")
+        raise ParameterError("sensor", "the rig profile already describes the sensing; give one of them")
     return rig
 
 
@@ -302,4 +303,4 @@ def task_rig(value) -> Rig:
         return RIG
     if isinstance(value, Rig):
         return value
-    raise ValueError(f"Parameter `rig`: must be a Rig, 'rig', 'ideal' or None, got {value!r}")
+    raise ParameterError("rig", f"must be a Rig, 'rig', 'ideal' or None, got {value!r}")

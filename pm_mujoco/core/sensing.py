@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_range
 
 __all__ = [
@@ -70,11 +71,11 @@ VELOCITY_SOURCES = ("auto", "exact", "difference")
 def _check_int(name: str, value, low: int, high: int | None = None) -> int:
     """``value`` as an int in ``[low, high]``; bools, floats and strings are refused."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"Parameter `{name}`: must be an integer, got {value!r}")
+        raise ParameterError(name, f"must be an integer, got {value!r}")
     v = int(value)
     if v < low or (high is not None and v > high):
         upper = "inf)" if high is None else f"{high}]"
-        raise ValueError(f"Parameter `{name}`: must be in [{low}, {upper}, got {v!r}")
+        raise ParameterError(name, f"must be in [{low}, {upper}, got {v!r}")
     return v
 
 
@@ -124,19 +125,18 @@ class Sensor:
         )
         _set(self, "delay_samples", _check_int("delay_samples", self.delay_samples, 0, MAX_DELAY_SAMPLES))
         if self.velocity not in VELOCITY_SOURCES:
-            raise ValueError(
-                f"Parameter `velocity`: must be one of {', '.join(VELOCITY_SOURCES)}, got {self.velocity!r}"
-            )
+            raise ParameterError("velocity", f"must be one of {', '.join(VELOCITY_SOURCES)}, got {self.velocity!r}")
         _set(
             self,
             "velocity_filter_s",
             check_range("velocity_filter_s", self.velocity_filter_s, 0.0, MAX_VELOCITY_FILTER_S, unit="s"),
         )
         if self.velocity_filter_s > 0.0 and not self.differentiates:
-            raise ValueError(
-                f"Parameter `velocity_filter_s`: filters the differenced velocity, but this sensor passes "
+            raise ParameterError(
+                "velocity_filter_s",
+                f"filters the differenced velocity, but this sensor passes "
                 f"the exact velocity through (no noise, no quantisation, velocity={self.velocity!r}); "
-                f"got {self.velocity_filter_s!r} s, use 0 or velocity='difference'"
+                f"got {self.velocity_filter_s!r} s, use 0 or velocity='difference'",
             )
         _set(self, "seed", _check_int("seed", self.seed, 0))
 
@@ -191,7 +191,7 @@ class SensorStream:
 
     def __init__(self, sensor: Sensor, period_s: float) -> None:
         if not isinstance(sensor, Sensor):
-            raise ValueError(f"Parameter `sensor`: must be a pm_mujoco.core.sensing.Sensor, got {sensor!r}")
+            raise ParameterError("sensor", f"must be a pm_mujoco.core.sensing.Sensor, got {sensor!r}")
         self.sensor = sensor
         self.period_s = check_range("period_s", period_s, 0.0, 1.0, low_open=True, unit="s")
         self._std = sensor.position_noise_std_m

@@ -49,6 +49,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from controllers.playback import PlaybackPressure
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig, check_range, check_seed
 from pm_mujoco.core.references import Step
 from pm_mujoco.core.rig_profile import RIG, Rig
@@ -174,12 +175,12 @@ def _check_band(band_m) -> tuple[float, float]:
     try:
         lo, hi = band_m
     except (TypeError, ValueError):
-        raise ValueError(f"Parameter `band_m`: must be a (low, high) pair in m, got {band_m!r}") from None
+        raise ParameterError("band_m", f"must be a (low, high) pair in m, got {band_m!r}") from None
     low_stop, high_stop = SLIDER_RANGE_M
     lo = check_range("band_m[0]", lo, low_stop + 0.005, high_stop - 0.005, unit="m")
     hi = check_range("band_m[1]", hi, low_stop + 0.005, high_stop - 0.005, unit="m")
     if hi - lo < 0.002:
-        raise ValueError(f"Parameter `band_m`: high must exceed low by at least 0.002 m, got ({lo!r}, {hi!r}) m")
+        raise ParameterError("band_m", f"high must exceed low by at least 0.002 m, got ({lo!r}, {hi!r}) m")
     return lo, hi
 
 
@@ -196,21 +197,23 @@ def excitation_pressures(config: PlantConfig, path_m: np.ndarray) -> np.ndarray:
     x = np.asarray(path_m, dtype=float)
     denom = m.F1 - m.K1 * x
     if np.any(denom <= 0.0):
-        raise ValueError("Parameter `band_m`: the muscle has no holding pressure at some point of the band")
+        raise ParameterError("band_m", "the muscle has no holding pressure at some point of the band")
     p = (m.weight_n - m.F0 + m.K0 * x) / denom
     stiffness = m.K0 + m.K1 * p
     worst = int(np.argmin(stiffness))
     if stiffness[worst] <= 0.0:
-        raise ValueError(
-            f"Parameter `band_m`: the muscle's stiffness K(P) = {stiffness[worst]:.4g} N/m <= 0 at the holding "
+        raise ParameterError(
+            "band_m",
+            f"the muscle's stiffness K(P) = {stiffness[worst]:.4g} N/m <= 0 at the holding "
             f"pressure {p[worst]:.6g} Pa of x = {x[worst]:.4g} m: an open-loop excitation would run away; "
-            "narrow the band"
+            "narrow the band",
         )
     lo, hi = config.pressure_min_pa, config.pressure_max_pa
     if p.min() < lo or p.max() > hi:
-        raise ValueError(
-            f"Parameter `band_m`: the holding pressures {p.min():.6g}..{p.max():.6g} Pa leave the supply "
-            f"limits {lo:g}..{hi:g} Pa; narrow the band"
+        raise ParameterError(
+            "band_m",
+            f"the holding pressures {p.min():.6g}..{p.max():.6g} Pa leave the supply "
+            f"limits {lo:g}..{hi:g} Pa; narrow the band",
         )
     return p
 
@@ -247,9 +250,8 @@ def _delay_samples(position_delay_s: float, period_s: float) -> int:
     delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_DELAY_SAMPLES * period_s, unit="s")
     d = round(delay / period_s)
     if abs(delay - d * period_s) > 1e-9 * period_s:
-        raise ValueError(
-            f"Parameter `position_delay_s`: must be a whole number of log periods (1/rate_hz = {period_s:g} s), "
-            f"got {delay!r} s"
+        raise ParameterError(
+            "position_delay_s", f"must be a whole number of log periods (1/rate_hz = {period_s:g} s), got {delay!r} s"
         )
     return d
 
@@ -307,7 +309,7 @@ def run_excitation(
     """
     config = config or PlantConfig()
     if not isinstance(config, PlantConfig):
-        raise ValueError(f"Parameter `config`: must be a PlantConfig, got {config!r}")
+        raise ParameterError("config", f"must be a PlantConfig, got {config!r}")
     duration = check_range("duration_s", duration_s, 2.0, 3600.0, unit="s")
     rate = check_range("rate_hz", rate_hz, 100.0, 1.0e4, unit="Hz")
     control_substeps(rate, config.timestep_s)

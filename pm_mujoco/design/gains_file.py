@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams
 
 __all__ = [
@@ -133,7 +134,7 @@ def gains_document(
     and the document the profile.
     """
     if controller not in GAIN_UNITS:
-        raise ValueError(f"Parameter `controller`: must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
+        raise ParameterError("controller", f"must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
     rig = None if rig is None or rig.is_ideal else rig  # the ideal loop: no `rig` section
     units = gain_units(controller, rig is not None)
     return {
@@ -152,7 +153,7 @@ def gains_document(
 def gain_units(controller: str, on_rig: bool = False) -> dict[str, str]:
     """The gain names and units of ``controller``'s file, with the estimator's keys on a rig."""
     if on_rig and controller == "pid-plain":
-        raise ValueError("Parameter `controller`: pid-plain has no rig variant (use pid)")
+        raise ParameterError("controller", "pid-plain has no rig variant (use pid)")
     if not on_rig:
         return dict(GAIN_UNITS[controller])
     law = {name: unit for name, unit in GAIN_UNITS[controller].items() if name in _RIG_LAW_GAINS[controller]}

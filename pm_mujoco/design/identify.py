@@ -57,6 +57,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import COEFFICIENT_NAMES, GRAVITY_M_PER_S2, MASS_KG, MuscleParams, check_range
 from pm_mujoco.design.logs import RigLog, check_log
 
@@ -465,22 +466,23 @@ def identify(
     mass = check_range("mass_kg", mass_kg, 0.0, 100.0, low_open=True, unit="kg")
     gravity = check_range("gravity_m_per_s2", gravity_m_per_s2, 0.0, 100.0, unit="m/s^2")
     if pressure not in PRESSURE_MODES:
-        raise ValueError(f"Parameter `pressure`: must be one of {', '.join(PRESSURE_MODES)}, got {pressure!r}")
+        raise ParameterError("pressure", f"must be one of {', '.join(PRESSURE_MODES)}, got {pressure!r}")
     frac = check_range("train_fraction", train_fraction, 0.3, 0.95)
     window = check_range("window_s", window_s, 0.1, 10.0, unit="s")
     if not isinstance(log, RigLog):
-        raise ValueError(f"Parameter `log`: must be a RigLog, got {type(log).__name__}")
+        raise ParameterError("log", f"must be a RigLog, got {type(log).__name__}")
     if isinstance(position_delay_s, str):
         if position_delay_s != "auto":
-            raise ValueError(
-                f"Parameter `position_delay_s`: must be a delay in [0, {MAX_POSITION_DELAY_S:g}] s or 'auto', "
-                f"got {position_delay_s!r}"
+            raise ParameterError(
+                "position_delay_s",
+                f"must be a delay in [0, {MAX_POSITION_DELAY_S:g}] s or 'auto', got {position_delay_s!r}",
             )
         return _identify_auto(log, max_position_delay_s, mass, gravity, pressure, frac, window, t_wall)
     if max_position_delay_s is not None:
-        raise ValueError(
-            "Parameter `max_position_delay_s`: only with position_delay_s='auto', "
-            f"got {max_position_delay_s!r} with position_delay_s={position_delay_s!r}"
+        raise ParameterError(
+            "max_position_delay_s",
+            "only with position_delay_s='auto', "
+            f"got {max_position_delay_s!r} with position_delay_s={position_delay_s!r}",
         )
     delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_POSITION_DELAY_S, unit="s")
     log = advance_position(check_log(log), delay)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_range
 from pm_mujoco.design.logs import RigLog
 
@@ -121,9 +122,9 @@ def delay_grid(log: RigLog, max_delay_s: float) -> np.ndarray:
     dt = float(f"{dt:.10g}")  # the period the log was written with, not its rounding in the CSV
     n = math.floor(max_delay_s / dt + 1e-9)
     if n < 1:
-        raise ValueError(
-            f"Parameter `max_position_delay_s`: must be at least the log's sample period "
-            f"({dt:.4g} s) for a delay search, got {max_delay_s:g} s"
+        raise ParameterError(
+            "max_position_delay_s",
+            f"must be at least the log's sample period ({dt:.4g} s) for a delay search, got {max_delay_s:g} s",
         )
     return np.round(dt * np.arange(n + 1), 12)  # 10 * 1 ms is 0.01 s, not 0.010000000000001
 

@@ -30,6 +30,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
+
 __all__ = ["LanePool", "available_workers", "check_workers", "first_failure", "lane_shares"]
 
 _POLL_S = 0.02
@@ -57,9 +59,9 @@ def check_workers(workers) -> int:
     if workers is None:
         return available_workers()
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= 64:
-        raise ValueError(f"Parameter `workers`: must be an integer in [1, 64] (processes), got {workers!r}")
+        raise ParameterError("workers", f"must be an integer in [1, 64] (processes), got {workers!r}")
     if workers > 1 and "fork" not in multiprocessing.get_all_start_methods():  # pragma: no cover - Windows
-        raise ValueError(f"Parameter `workers`: more than 1 needs processes started by fork (not here), got {workers}")
+        raise ParameterError("workers", f"more than 1 needs processes started by fork (not here), got {workers}")
     return int(workers)
 
 
@@ -167,7 +169,7 @@ class LanePool:
             A helper failed (its traceback in the message), or the pool was ended before.
         """
         if len(shares) > self.workers:
-            raise ValueError(f"Parameter `shares`: at most {self.workers} (the pool's processes), got {len(shares)}")
+            raise ParameterError("shares", f"at most {self.workers} (the pool's processes), got {len(shares)}")
         if self._broken:
             raise RuntimeError("LanePool: the pool was ended by an earlier error or stop")
         self.reset_board()

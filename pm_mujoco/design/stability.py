@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from controllers import Controller
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, check_range
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
@@ -308,7 +309,7 @@ def sensor_memory(sensor) -> tuple[int, bool]:
     if sensor is None:
         return 0, False
     if sensor.velocity_filter_s > 0.0:
-        raise ValueError("Parameter `sensor`: a filtered velocity is not supported by the period map")
+        raise ParameterError("sensor", "a filtered velocity is not supported by the period map")
     return sensor.delay_samples, sensor.differentiates
 
 

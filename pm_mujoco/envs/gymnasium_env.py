@@ -74,6 +74,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import SLIDER_RANGE_M
 from pm_mujoco.core.references import REFERENCE_BAND_M
 from pm_mujoco.envs import suite
@@ -175,21 +176,19 @@ class PneumaticMuscleEnv(gymnasium.Env):
         **task_kwargs,
     ) -> None:
         if task not in suite.TASK_NAMES:
-            raise ValueError(f"Parameter `task`: must be one of {', '.join(suite.TASK_NAMES)}, got {task!r}")
+            raise ParameterError("task", f"must be one of {', '.join(suite.TASK_NAMES)}, got {task!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"Parameter `render_mode`: must be None or 'rgb_array', got {render_mode!r}")
+            raise ParameterError("render_mode", f"must be None or 'rgb_array', got {render_mode!r}")
         environment_kwargs = dict(environment_kwargs or {})
         if environment_kwargs.get("flat_observation"):
-            raise ValueError(
-                "Parameter `environment_kwargs`: flat_observation is not supported (use FlattenObservation)"
-            )
+            raise ParameterError("environment_kwargs", "flat_observation is not supported (use FlattenObservation)")
         try:
             width, height = render_size
         except (TypeError, ValueError):
             width = height = None
         if not all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 4096 for v in (width, height)):
-            raise ValueError(
-                f"Parameter `render_size`: must be (width, height), integers in [16, 4096] px, got {render_size!r}"
+            raise ParameterError(
+                "render_size", f"must be (width, height), integers in [16, 4096] px, got {render_size!r}"
             )
         self._task_name = task
         self._task_kwargs = {"normalized_action": True, **task_kwargs}
@@ -204,7 +203,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
         physics, dm_task = self._env.physics, self._env.task
         cameras = [physics.model.id2name(i, "camera") for i in range(physics.model.ncam)]
         if camera not in cameras:
-            raise ValueError(f"Parameter `camera`: must be one of {', '.join(cameras)}, got {camera!r}")
+            raise ParameterError("camera", f"must be one of {', '.join(cameras)}, got {camera!r}")
         dt = float(self._env.control_timestep())
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / dt}
         spec = self._env.action_spec()
@@ -270,7 +269,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
     def step(self, action):
         """Apply ``action`` for one control step (10 ms by default)."""
         if self._time_step is None or self._time_step.last():
-            raise ValueError("Parameter `action`: the episode has ended (or not begun); call reset() first")
+            raise ParameterError("action", "the episode has ended (or not begun); call reset() first")
         self._time_step = ts = self._env.step(np.asarray(action, dtype=np.float64))
         last = ts.last()
         terminated = bool(last and ts.discount == 0.0)

@@ -29,6 +29,7 @@ import numpy as np
 
 from controllers import Controller
 from pm_mujoco.core.arrays import clip
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_finite
 from pm_mujoco.envs.suite.pneumatic_muscle import action_from_pressure, pressure_from_action
 from pm_mujoco.sim.engine import control_sample, hold_mean_factor, hold_mean_pressure
@@ -82,24 +83,23 @@ class ControllerPolicy:
         valve_time_constant_s: float = 0.0,
     ) -> None:
         if not isinstance(controller, Controller):
-            raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
+            raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
         try:
             lo, hi = pressure_range_pa
         except (TypeError, ValueError):
-            raise ValueError(
-                f"Parameter `pressure_range_pa`: must be a (min, max) pair in Pa, got {pressure_range_pa!r}"
+            raise ParameterError(
+                "pressure_range_pa", f"must be a (min, max) pair in Pa, got {pressure_range_pa!r}"
             ) from None
         lo = check_finite("pressure_range_pa[0]", lo)
         hi = check_finite("pressure_range_pa[1]", hi)
         if not hi > lo:
-            raise ValueError(f"Parameter `pressure_range_pa`: max must be > min, got ({lo!r}, {hi!r}) Pa")
+            raise ParameterError("pressure_range_pa", f"max must be > min, got ({lo!r}, {hi!r}) Pa")
         if not isinstance(normalized_action, bool):
-            raise ValueError(f"Parameter `normalized_action`: must be a bool, got {normalized_action!r}")
+            raise ParameterError("normalized_action", f"must be a bool, got {normalized_action!r}")
         tau = check_finite("valve_time_constant_s", valve_time_constant_s)
         if tau < 0.0 or (tau > 0.0 and chamber_pressure is None):
-            raise ValueError(
-                "Parameter `valve_time_constant_s`: must be >= 0 s, and a valve lag needs `chamber_pressure`, "
-                f"got {tau!r}"
+            raise ParameterError(
+                "valve_time_constant_s", f"must be >= 0 s, and a valve lag needs `chamber_pressure`, got {tau!r}"
             )
         self._observed = None
         if tau > 0.0:
@@ -124,9 +124,9 @@ class ControllerPolicy:
         """
         dt_env = float(environment.control_timestep())
         if abs(controller.dt_s - dt_env) > 1e-9 * dt_env:
-            raise ValueError(
-                f"Parameter `controller`: its dt_s ({controller.dt_s:g} s) must equal the environment's "
-                f"control step ({dt_env:g} s)"
+            raise ParameterError(
+                "controller",
+                f"its dt_s ({controller.dt_s:g} s) must equal the environment's control step ({dt_env:g} s)",
             )
         physics = environment.physics
         lagged = physics.model.na > 0
@@ -180,14 +180,15 @@ class ControllerPolicy:
         if first:
             self.reset()
         elif self._k is None:
-            raise ValueError("Parameter `time_step`: the first time step given to a policy must be a FIRST one")
+            raise ParameterError("time_step", "the first time step given to a policy must be a FIRST one")
         obs = observation
         try:
             x, xd, xr, xrd, xrdd = (float(obs[key][0]) for key in OBSERVATION_KEYS)
         except (KeyError, TypeError, IndexError):
-            raise ValueError(
-                f"Parameter `time_step`: the observation must hold {', '.join(OBSERVATION_KEYS)} "
-                "(a pm_mujoco.envs.suite environment without flat_observation)"
+            raise ParameterError(
+                "time_step",
+                f"the observation must hold {', '.join(OBSERVATION_KEYS)} "
+                "(a pm_mujoco.envs.suite environment without flat_observation)",
             ) from None
         controller = self.controller
         t = self._k * controller.dt_s

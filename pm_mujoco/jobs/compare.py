@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from controllers import CONTROLLER_KINDS, make_controller
 from controllers.names import display_name
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import tracking_metrics
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed
 from pm_mujoco.core.references import Reference
@@ -202,17 +203,17 @@ def _resolve(name: str, spec):
     try:
         return resolve_muscle(spec)
     except ValueError as exc:
-        raise ValueError(f"Parameter `{name}`: {exc}") from None
+        raise ParameterError(name, f"{exc}") from None
 
 
 def _check_plants(values: Sequence[str]) -> tuple[str, ...]:
     """Plant names of :data:`PLANTS` or muscle file paths (each checked now)."""
     values = (values,) if isinstance(values, str) else tuple(values)
     if not values:
-        raise ValueError(f"Parameter `plants`: must name at least one of {', '.join(PLANTS)} or a muscle file")
+        raise ParameterError("plants", f"must name at least one of {', '.join(PLANTS)} or a muscle file")
     for v in values:
         if not isinstance(v, str):
-            raise ValueError(f"Parameter `plants`: each must be one of {', '.join(PLANTS)} or a file path, got {v!r}")
+            raise ParameterError("plants", f"each must be one of {', '.join(PLANTS)} or a file path, got {v!r}")
         _resolve("plants", v)
     return values
 
@@ -222,10 +223,10 @@ def _check_names(name: str, values: Sequence[str], allowed: Sequence[str]) -> tu
         values = (values,)
     values = tuple(values)
     if not values:
-        raise ValueError(f"Parameter `{name}`: must name at least one of {', '.join(allowed)}")
+        raise ParameterError(name, f"must name at least one of {', '.join(allowed)}")
     for v in values:
         if v not in allowed:
-            raise ValueError(f"Parameter `{name}`: unknown {v!r}; valid: {', '.join(allowed)}")
+            raise ParameterError(name, f"unknown {v!r}; valid: {', '.join(allowed)}")
     return values
 
 
@@ -299,9 +300,9 @@ def run_comparison(
     model_muscle = _resolve("model", model).muscle
     duration = float(duration_s)
     if not 0.0 < duration <= 1000.0:
-        raise ValueError(f"Parameter `duration_s`: must be in (0, 1000] s, got {duration_s!r}")
+        raise ParameterError("duration_s", f"must be in (0, 1000] s, got {duration_s!r}")
     if not isinstance(verify, bool):
-        raise ValueError(f"Parameter `verify`: must be a bool, got {verify!r}")
+        raise ParameterError("verify", f"must be a bool, got {verify!r}")
     if not isinstance(resume, bool):
         raise ValueError(f"Parameter `resume`: must be a bool, got {resume!r}")
     if resume and checkpoint is None:

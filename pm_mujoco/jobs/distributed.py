@@ -27,6 +27,8 @@ Example::
 
 from __future__ import annotations
 
+from pm_mujoco.core.errors import ParameterError
+
 __all__ = ["dask_available", "dask_client"]
 
 _MISSING = "the Dask backend needs the optional extra: pip install 'pm-mujoco[distributed]' (dask[distributed])"
@@ -83,5 +85,5 @@ def dask_client(address: str | None = None, *, n_workers: int = 2, threads_per_w
             preload=[_IGNORE_SIGINT],
         )
     if not isinstance(address, str):
-        raise ValueError(f"Parameter `address`: must be a scheduler address (str), got {address!r}")
+        raise ParameterError("address", f"must be a scheduler address (str), got {address!r}")
     return distributed.Client(address)

@@ -65,6 +65,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, corner_params
 from pm_mujoco.core.references import make_reference
 from pm_mujoco.core.rig_profile import Rig, check_rig
@@ -163,31 +164,28 @@ class SweepConfig:
 
         check_rig(self.rig)
         if self.model is not None and not isinstance(self.model, MuscleParams):
-            raise ValueError(f"Parameter `model`: must be a MuscleParams or None, got {self.model!r}")
+            raise ParameterError("model", f"must be a MuscleParams or None, got {self.model!r}")
         if self.gains is not None:
             if not isinstance(self.gains, dict):
-                raise ValueError(f"Parameter `gains`: must be a dict of controller kind to gains, got {self.gains!r}")
+                raise ParameterError("gains", f"must be a dict of controller kind to gains, got {self.gains!r}")
             for kind, values in self.gains.items():
                 if kind not in CONTROLLER_KINDS or kind == "constant" or not isinstance(values, dict):
-                    raise ValueError(
-                        f"Parameter `gains`: must map ndobc, ndobc-no-observer or pid to a dict, got {kind!r}"
-                    )
+                    raise ParameterError("gains", f"must map ndobc, ndobc-no-observer or pid to a dict, got {kind!r}")
             object.__setattr__(self, "gains", {k: {n: float(v) for n, v in g.items()} for k, g in self.gains.items()})
 
         if self.controllers is not None:
             kinds = tuple(self.controllers)
             if not kinds:
-                raise ValueError("Parameter `controllers`: must not be empty")
+                raise ParameterError("controllers", "must not be empty")
             for kind in kinds:
                 if kind not in CONTROLLER_KINDS:
-                    raise ValueError(
-                        f"Parameter `controllers`: unknown kind {kind!r}; expected some of "
-                        f"{', '.join(CONTROLLER_KINDS)}"
+                    raise ParameterError(
+                        "controllers", f"unknown kind {kind!r}; expected some of {', '.join(CONTROLLER_KINDS)}"
                     )
             object.__setattr__(self, "controllers", kinds)
         refs = tuple(self.references)
         if not refs:
-            raise ValueError("Parameter `references`: must not be empty")
+            raise ParameterError("references", "must not be empty")
         for name in refs:
             make_reference(name)  # raises naming the valid ones
         object.__setattr__(self, "references", refs)
@@ -196,12 +194,12 @@ class SweepConfig:
             value = getattr(self, name)
             low = 1 if name == "chunk_size" else 0
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise ValueError(f"Parameter `{name}`: must be an integer >= {low}, got {value!r}")
+                raise ParameterError(name, f"must be an integer >= {low}, got {value!r}")
         for name, high in (("coulomb_grid_n", 100.0), ("viscous_grid_ns_per_m", 1000.0)):
             values = tuple(float(check_range(name, v, 0.0, high)) for v in getattr(self, name))
             object.__setattr__(self, name, values)
         if not isinstance(self.base_plant, PlantConfig):
-            raise ValueError(f"Parameter `base_plant`: must be a PlantConfig, got {self.base_plant!r}")
+            raise ParameterError("base_plant", f"must be a PlantConfig, got {self.base_plant!r}")
         check_range("duration_s", self.duration_s, 0.0, 1.0e5, low_open=True, unit="s")
         check_range("control_rate_hz", self.control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
         check_range("t_start_s", self.t_start_s, 0.0, self.duration_s, unit="s")

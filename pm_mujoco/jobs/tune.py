@@ -31,6 +31,7 @@ import numpy as np
 
 from controllers.names import display_name
 from controllers.presets import PID_GAINS
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import Rig
 from pm_mujoco.design.gains_file import gain_units, gains_document
@@ -119,8 +120,8 @@ def input_gain_ratio(model: MuscleParams) -> float:
     for x in OPERATING_POINTS_M:
         gain = muscle_gain_bias(model, x, 0.0)[0]
         if not gain > 0.0:
-            raise ValueError(
-                f"Parameter `model`: its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
+            raise ParameterError(
+                "model", f"its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
             )
         ratios.append(muscle_gain_bias(reference, x, 0.0)[0] / gain)
     return float(np.mean(ratios))
@@ -181,11 +182,11 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
         Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
     """
     if kind not in TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+        raise ParameterError("controller", f"must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
     if rig is None or rig.is_ideal:
         return TUNING_SETUPS[kind]
     if kind not in RIG_TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: {kind} has no rig variant; on a rig tune one of ndobc, pid")
+        raise ParameterError("controller", f"{kind} has no rig variant; on a rig tune one of ndobc, pid")
     return RIG_TUNING_SETUPS[kind]
 
 
@@ -402,7 +403,7 @@ def run_tuning(
     from pm_mujoco.sim.rollout import control_substeps
 
     if rig is not None and not isinstance(rig, Rig):
-        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
+        raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     model = muscle_set("C") if model is None else model
@@ -410,7 +411,7 @@ def run_tuning(
     control_substeps(rate, PlantConfig().timestep_s)  # a whole number of physics steps per period
     budget = setup.max_evaluations if max_evaluations is None else max_evaluations
     if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:
-        raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
+        raise ParameterError("max_evaluations", f"must be an integer in [1, 10000], got {budget!r}")
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
     workers = check_workers(workers)

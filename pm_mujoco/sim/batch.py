@@ -34,6 +34,7 @@ import numpy as np
 
 from controllers import Controller
 from controllers.vectorized import ControllerLanes
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import (
     TRANSIENT_WINDOW_S,
     TrackingMetrics,
@@ -129,7 +130,7 @@ muscle_force_n, disturbance_estimate_n, disturbance_true_n : numpy.ndarray
     def trajectory(self, i: int) -> Trajectory:
         """Trajectory ``i`` as the scalar loop's :class:`~pm_mujoco.sim.rollout.Trajectory`."""
         if not -self.n <= i < self.n:
-            raise ValueError(f"Parameter `i`: must be in [0, {self.n}), got {i!r}")
+            raise ParameterError("i", f"must be in [0, {self.n}), got {i!r}")
         i = i % self.n
         k = int(self.n_samples[i])
         cols = {"t_s": self.t_s[:k].copy()}
@@ -175,30 +176,32 @@ def _as_configs(plant_configs, n) -> list[PlantConfig]:
     if plant_configs is None or isinstance(plant_configs, PlantConfig):
         config = plant_configs or PlantConfig()
         if n is None:
-            raise ValueError("Parameter `n`: required when `plant_configs` is a single PlantConfig or None")
+            raise ParameterError("n", "required when `plant_configs` is a single PlantConfig or None")
         count = int(check_range("n", n, 1, 1e7))
         if count != n:
-            raise ValueError(f"Parameter `n`: must be an integer >= 1, got {n!r}")
+            raise ParameterError("n", f"must be an integer >= 1, got {n!r}")
         return [config] * count
     configs = list(plant_configs)
     if not configs:
-        raise ValueError("Parameter `plant_configs`: must not be empty")
+        raise ParameterError("plant_configs", "must not be empty")
     for i, c in enumerate(configs):
         if not isinstance(c, PlantConfig):
-            raise ValueError(f"Parameter `plant_configs`: item {i} must be a PlantConfig, got {type(c).__name__}")
+            raise ParameterError("plant_configs", f"item {i} must be a PlantConfig, got {type(c).__name__}")
     if n is not None and n != len(configs):
-        raise ValueError(f"Parameter `n`: {n!r} differs from len(plant_configs) = {len(configs)}")
+        raise ParameterError("n", f"{n!r} differs from len(plant_configs) = {len(configs)}")
     first = configs[0]
     for i, c in enumerate(configs):
         if c.timestep_s != first.timestep_s:
-            raise ValueError(
-                f"Parameter `plant_configs`: all plants must share timestep_s (one control period for all); "
-                f"item {i} has {c.timestep_s!r} s, item 0 {first.timestep_s!r} s"
+            raise ParameterError(
+                "plant_configs",
+                f"all plants must share timestep_s (one control period for all); "
+                f"item {i} has {c.timestep_s!r} s, item 0 {first.timestep_s!r} s",
             )
         if (c.valve_time_constant_s > 0.0) != (first.valve_time_constant_s > 0.0):
-            raise ValueError(
-                "Parameter `plant_configs`: either every plant has a valve lag or none (it changes the "
-                f"model's layout); item {i} differs from item 0"
+            raise ParameterError(
+                "plant_configs",
+                "either every plant has a valve lag or none (it changes the "
+                f"model's layout); item {i} differs from item 0",
             )
     return configs
 
@@ -207,15 +210,13 @@ def _as_references(reference, n: int) -> list[Reference]:
     if isinstance(reference, Reference):
         return [reference] * n
     if isinstance(reference, (str, bytes)) or not isinstance(reference, Sequence):
-        raise ValueError(
-            f"Parameter `reference`: must be a references.Reference or a sequence of {n}, got {reference!r}"
-        )
+        raise ParameterError("reference", f"must be a references.Reference or a sequence of {n}, got {reference!r}")
     refs = list(reference)
     if len(refs) != n:
-        raise ValueError(f"Parameter `reference`: {len(refs)} references for {n} trajectories")
+        raise ParameterError("reference", f"{len(refs)} references for {n} trajectories")
     for i, r in enumerate(refs):
         if not isinstance(r, Reference):
-            raise ValueError(f"Parameter `reference`: item {i} must be a references.Reference, got {r!r}")
+            raise ParameterError("reference", f"item {i} must be a references.Reference, got {r!r}")
     return refs
 
 
@@ -292,17 +293,18 @@ def run_closed_loop_batch(
         Bad arguments, the hook backend, plants that cannot share a batch.
     """
     if backend != "native":
-        raise ValueError(
-            f"Parameter `backend`: the batched loop runs on the native force path only, got {backend!r} "
+        raise ParameterError(
+            "backend",
+            f"the batched loop runs on the native force path only, got {backend!r} "
             "(the hook path computes the force in a process-global Python callback, which is not "
-            "thread-safe and which mujoco.batch refuses; use run_closed_loop for it)"
+            "thread-safe and which mujoco.batch refuses; use run_closed_loop for it)",
         )
     if sensor is not None and not isinstance(sensor, Sensor):
-        raise ValueError(f"Parameter `sensor`: must be a pm_mujoco.core.sensing.Sensor or None, got {sensor!r}")
+        raise ParameterError("sensor", f"must be a pm_mujoco.core.sensing.Sensor or None, got {sensor!r}")
     if not isinstance(record_true_disturbance, bool):
-        raise ValueError(f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}")
+        raise ParameterError("record_true_disturbance", f"must be a bool, got {record_true_disturbance!r}")
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
-        raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
+        raise ParameterError("controller_model", f"must be a MuscleParams or None, got {controller_model!r}")
     rig = check_rig(rig, sensor)
     configs = _as_configs(plant_configs, n)
     if rig is not None:
@@ -312,20 +314,20 @@ def run_closed_loop_batch(
     count = len(configs)
     if isinstance(controller, ControllerLanes):
         if controller.n != count:
-            raise ValueError(f"Parameter `controller`: has {controller.n} lanes for {count} trajectories")
+            raise ParameterError("controller", f"has {controller.n} lanes for {count} trajectories")
         lanes_ctrl = controller
     elif isinstance(controller, Controller):
         lanes_ctrl = controller.lanes(count)
     else:
-        raise ValueError(f"Parameter `controller`: must be a controllers.Controller or its lanes, got {controller!r}")
+        raise ParameterError("controller", f"must be a controllers.Controller or its lanes, got {controller!r}")
     refs = _as_references(reference, count)
     dt = configs[0].timestep_s
     nsub = control_substeps(control_rate_hz, dt)
     period = 1.0 / control_rate_hz
     if abs(lanes_ctrl.dt_s - period) > 1e-12 * period:
-        raise ValueError(
-            f"Parameter `controller`: its dt_s ({lanes_ctrl.dt_s:g} s) must equal the control period "
-            f"1/control_rate_hz ({period:g} s)"
+        raise ParameterError(
+            "controller",
+            f"its dt_s ({lanes_ctrl.dt_s:g} s) must equal the control period 1/control_rate_hz ({period:g} s)",
         )
     duration = check_range("duration_s", duration_s, 0.0, 1.0e5, low_open=True, unit="s")
     nsamples = round(duration / period) + 1

@@ -401,11 +401,11 @@ def run_from_args(args: argparse.Namespace) -> int:
     """
     for name in ("n", "repeat", "batch_repeat"):
         if getattr(args, name) < 1:
-            raise ValueError(f"Parameter `--{name.replace('_', '-')}`: must be >= 1, got {getattr(args, name)}")
+            raise ValueError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
     if not (math.isfinite(args.duration) and 0.01 <= args.duration <= 1000.0):
-        raise ValueError(f"Parameter `--duration`: must be in [0.01, 1000] s, got {args.duration}")
+        raise ValueError(f"--duration: must be in [0.01, 1000] s, got {args.duration}")
     if args.nthread is not None and args.nthread < 1:
-        raise ValueError(f"Parameter `--nthread`: must be >= 1, got {args.nthread}")
+        raise ValueError(f"--nthread: must be >= 1, got {args.nthread}")
     if args.json is not None:  # fail now, not after minutes of benchmarking
         try:
             args.json.parent.mkdir(parents=True, exist_ok=True)

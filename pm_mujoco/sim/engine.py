@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from pm_mujoco.core.arrays import clip
-from pm_mujoco.core.errors import DivergenceError
+from pm_mujoco.core.errors import DivergenceError, ParameterError
 from pm_mujoco.core.force_law import muscle_force
 from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
 from pm_mujoco.core.references import Reference
@@ -94,9 +94,10 @@ def control_substeps(control_rate_hz: float, timestep_s: float) -> int:
     ratio = 1.0 / (rate * dt)
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * ratio:
-        raise ValueError(
-            f"Parameter `control_rate_hz`: the control period 1/{rate:g} s must be a whole number of "
-            f"physics steps of {dt:g} s (got {ratio:.6g} steps)"
+        raise ParameterError(
+            "control_rate_hz",
+            f"the control period 1/{rate:g} s must be a whole number of "
+            f"physics steps of {dt:g} s (got {ratio:.6g} steps)",
         )
     return n
 

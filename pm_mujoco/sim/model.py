@@ -20,6 +20,7 @@ from pathlib import Path
 
 import mujoco
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig
 from pm_mujoco.sim.hook import callback_free
 
@@ -81,12 +82,11 @@ def build_model(config: PlantConfig | None = None, backend: str = "native") -> m
     """
     config = PlantConfig() if config is None else config
     if backend not in BACKENDS:
-        raise ValueError(f"Parameter `backend`: must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}")
     mp = config.muscle
     if backend == "native" and not mp.symmetric_damping:
-        raise ValueError(
-            "Parameter `backend`: the native path has one damping set; separate inflation/deflation "
-            "damping needs backend='hook'"
+        raise ParameterError(
+            "backend", "the native path has one damping set; separate inflation/deflation damping needs backend='hook'"
         )
     spec = mujoco.MjSpec.from_file(str(model_path()))
     spec.option.timestep = config.timestep_s

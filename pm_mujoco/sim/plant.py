@@ -12,7 +12,7 @@ import math
 import mujoco
 import numpy as np
 
-from pm_mujoco.core.errors import DivergenceError
+from pm_mujoco.core.errors import DivergenceError, ParameterError
 from pm_mujoco.core.force_law import muscle_force
 from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig, check_range
 from pm_mujoco.sim.hook import MuscleForceHook, callback_free
@@ -144,7 +144,7 @@ class Plant:
         pressure follows it with the configured time constant).
         """
         if not math.isfinite(pressure_pa):
-            raise ValueError(f"Parameter `pressure_pa`: must be finite, got {pressure_pa!r}")
+            raise ParameterError("pressure_pa", f"must be finite, got {pressure_pa!r}")
         p = min(max(pressure_pa, self._pmin), self._pmax)
         self._ctrl[0] = p
         if self._hook is not None:

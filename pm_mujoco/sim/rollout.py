@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import Controller
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import (
     TRANSIENT_WINDOW_S,
     TrackingMetrics,
@@ -204,17 +205,17 @@ def run_closed_loop(
     Trajectory
     """
     if not isinstance(controller, Controller):
-        raise ValueError(f"Parameter `controller`: must be a controllers.Controller, got {controller!r}")
+        raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
     if not isinstance(reference, Reference):
-        raise ValueError(f"Parameter `reference`: must be a references.Reference, got {reference!r}")
+        raise ParameterError("reference", f"must be a references.Reference, got {reference!r}")
     if sensor is not None and not isinstance(sensor, Sensor):
-        raise ValueError(f"Parameter `sensor`: must be a pm_mujoco.core.sensing.Sensor or None, got {sensor!r}")
+        raise ParameterError("sensor", f"must be a pm_mujoco.core.sensing.Sensor or None, got {sensor!r}")
     if on_divergence not in ("raise", "return"):
-        raise ValueError(f"Parameter `on_divergence`: must be 'raise' or 'return', got {on_divergence!r}")
+        raise ParameterError("on_divergence", f"must be 'raise' or 'return', got {on_divergence!r}")
     if not isinstance(record_true_disturbance, bool):
-        raise ValueError(f"Parameter `record_true_disturbance`: must be a bool, got {record_true_disturbance!r}")
+        raise ParameterError("record_true_disturbance", f"must be a bool, got {record_true_disturbance!r}")
     if controller_model is not None and not isinstance(controller_model, MuscleParams):
-        raise ValueError(f"Parameter `controller_model`: must be a MuscleParams or None, got {controller_model!r}")
+        raise ParameterError("controller_model", f"must be a MuscleParams or None, got {controller_model!r}")
     rig = check_rig(rig, sensor)
     if rig is not None:
         if not rig.senses_exactly:
@@ -222,20 +223,20 @@ def run_closed_loop(
         if plant is None:
             plant_config = rig.plant_config(plant_config or PlantConfig())
         elif rig.plant_config(plant.config) != plant.config:
-            raise ValueError("Parameter `rig`: its valve lag differs from the config of the given `plant`")
+            raise ParameterError("rig", "its valve lag differs from the config of the given `plant`")
     if plant is None:
         plant = Plant(plant_config, backend=backend)
     elif not isinstance(plant, Plant):
-        raise ValueError(f"Parameter `plant`: must be a pm_mujoco.sim.plant.Plant or None, got {plant!r}")
+        raise ParameterError("plant", f"must be a pm_mujoco.sim.plant.Plant or None, got {plant!r}")
     elif plant_config is not None and plant_config != plant.config:
-        raise ValueError("Parameter `plant_config`: differs from the config of the given `plant`")
+        raise ParameterError("plant_config", "differs from the config of the given `plant`")
     config = plant.config
     nsub = control_substeps(control_rate_hz, config.timestep_s)
     period = 1.0 / control_rate_hz
     if abs(controller.dt_s - period) > 1e-12 * period:
-        raise ValueError(
-            f"Parameter `controller`: its dt_s ({controller.dt_s:g} s) must equal the control period "
-            f"1/control_rate_hz ({period:g} s)"
+        raise ParameterError(
+            "controller",
+            f"its dt_s ({controller.dt_s:g} s) must equal the control period 1/control_rate_hz ({period:g} s)",
         )
     duration = check_range("duration_s", duration_s, 0.0, 1.0e5, low_open=True, unit="s")
     nsamples = round(duration / period) + 1

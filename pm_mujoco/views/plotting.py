@@ -37,6 +37,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.sim.rollout import Trajectory
 
 if TYPE_CHECKING:
@@ -188,7 +189,7 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     fmt = _FORMATS.get(path.suffix.lower())
     if fmt is None:
-        raise ValueError(f"Parameter `path`: must end with .png, .svg or .pdf, got {str(path)!r}")
+        raise ParameterError("path", f"must end with .png, .svg or .pdf, got {str(path)!r}")
     with style():
         fig.savefig(path, format=fmt, dpi=DPI, metadata=_NO_DATE.get(fmt))
     return path
@@ -349,7 +350,7 @@ def plot_trajectory(
     matplotlib.figure.Figure
     """
     if not isinstance(traj, Trajectory):
-        raise ValueError(f"Parameter `traj`: must be a Trajectory, got {type(traj).__name__}")
+        raise ParameterError("traj", f"must be a Trajectory, got {type(traj).__name__}")
     if title is None:
         parts = [traj.meta.get("controller"), traj.meta.get("reference")]
         title = ", ".join(str(p) for p in parts if p) or None
@@ -397,21 +398,19 @@ def _zoom_to_window(ax, t: np.ndarray, e_mm: np.ndarray, t_start_s: float) -> No
 
 def _check_comparison(trajectories: Mapping[str, Trajectory], what: Sequence[str] | str) -> tuple[str, ...]:
     if not isinstance(trajectories, Mapping) or not trajectories:
-        raise ValueError("Parameter `trajectories`: must be a non-empty mapping of label -> Trajectory")
+        raise ParameterError("trajectories", "must be a non-empty mapping of label -> Trajectory")
     bad = [(label, traj) for label, traj in trajectories.items() if not isinstance(traj, Trajectory)]
     if bad:
         label, traj = bad[0]
-        raise ValueError(f"Parameter `trajectories`: entry {label!r} must be a Trajectory, got {type(traj).__name__}")
+        raise ParameterError("trajectories", f"entry {label!r} must be a Trajectory, got {type(traj).__name__}")
     panels = (what,) if isinstance(what, str) else tuple(what)
     if not panels:
-        raise ValueError("Parameter `what`: must name at least one panel")
+        raise ParameterError("what", "must name at least one panel")
     unknown = [name for name in panels if name not in COMPARISON_PANELS]
     if unknown:
-        raise ValueError(
-            f"Parameter `what`: unknown panel {unknown[0]!r}; expected any of {', '.join(COMPARISON_PANELS)}"
-        )
+        raise ParameterError("what", f"unknown panel {unknown[0]!r}; expected any of {', '.join(COMPARISON_PANELS)}")
     if len(set(panels)) != len(panels):
-        raise ValueError(f"Parameter `what`: panels must not repeat, got {list(panels)}")
+        raise ParameterError("what", f"panels must not repeat, got {list(panels)}")
     return panels
 
 

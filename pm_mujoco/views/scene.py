@@ -22,6 +22,7 @@ import copy
 import mujoco
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.sim.hook import callback_free
 from pm_mujoco.views.gl_backend import Backend, gl_context, select_backend
 
@@ -74,7 +75,7 @@ class RigView:
     ) -> None:
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 4096:
-                raise ValueError(f"Parameter `{name}`: must be an integer in [16, 4096] pixels, got {value!r}")
+                raise ParameterError(name, f"must be an integer in [16, 4096] pixels, got {value!r}")
         self._model = copy.deepcopy(model)
         m = self._model
         m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), int(width))
@@ -82,7 +83,7 @@ class RigView:
         self._cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if self._cam_id < 0:
             names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(m.ncam)]
-            raise ValueError(f"Parameter `camera`: must be one of {', '.join(names)}, got {camera!r}")
+            raise ParameterError("camera", f"must be one of {', '.join(names)}, got {camera!r}")
         self._data = mujoco.MjData(m)
         self._tendon = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, "muscle_path")
         ghost = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "reference_ghost")

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig
 from pm_mujoco.sim.model import build_model
 from pm_mujoco.sim.rollout import Trajectory
@@ -67,10 +68,10 @@ def frame_indices(t_s: np.ndarray, fps: float) -> np.ndarray:
     """
     fps = float(fps)
     if not (math.isfinite(fps) and fps > 0.0):
-        raise ValueError(f"Parameter `fps`: must be > 0 1/s, got {fps!r}")
+        raise ParameterError("fps", f"must be > 0 1/s, got {fps!r}")
     t = np.asarray(t_s, dtype=float)
     if t.size == 0:
-        raise ValueError("Parameter `trajectory`: has no samples to render")
+        raise ParameterError("trajectory", "has no samples to render")
     dt = float(t[1] - t[0]) if t.size > 1 else 1.0
     n = math.floor(t[-1] * fps + 1e-9) + 1
     idx = np.round(np.arange(n) / fps / dt).astype(int)
@@ -196,11 +197,11 @@ def render_trajectory(
     path = Path(out)
     ext = path.suffix.lower()
     if ext not in FORMATS:
-        raise ValueError(f"Parameter `out`: must end in {', '.join(FORMATS)}, got {str(path)!r}")
+        raise ParameterError("out", f"must end in {', '.join(FORMATS)}, got {str(path)!r}")
     imageio = _writer(path)
     width, height = view_size
     if ext == ".mp4" and (width % _MACRO_BLOCK or height % _MACRO_BLOCK):
-        raise ValueError(f"Parameter `view_size`: must be multiples of {_MACRO_BLOCK} px for .mp4, got {view_size!r}")
+        raise ParameterError("view_size", f"must be multiples of {_MACRO_BLOCK} px for .mp4, got {view_size!r}")
     indices = frame_indices(traj.t_s, fps) if ext != ".png" else np.array([traj.t_s.size - 1])
     panel_px = round(panel_width * height / 480.0)
     side = _Panel(traj, panel_px, height, title) if panel and panel_px > 0 else None

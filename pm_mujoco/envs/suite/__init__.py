@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dm_control.rl import control
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.envs.suite import pneumatic_muscle
 
 __all__ = ["ALL_TASKS", "DOMAIN_NAME", "SUITE", "TASK_NAMES", "load", "pneumatic_muscle"]
@@ -60,7 +61,7 @@ def load(
     if isinstance(name, str) and name.startswith(DOMAIN_NAME + "/"):
         name = name[len(DOMAIN_NAME) + 1 :]
     if name not in SUITE:
-        raise ValueError(f"Parameter `task_name`: unknown task {task_name!r}; valid tasks: {', '.join(TASK_NAMES)}")
+        raise ParameterError("task_name", f"unknown task {task_name!r}; valid tasks: {', '.join(TASK_NAMES)}")
     kwargs = dict(task_kwargs or {})
     if environment_kwargs is not None:
         kwargs["environment_kwargs"] = environment_kwargs

@@ -84,6 +84,7 @@ from dm_control.suite import base
 from dm_control.utils import containers, rewards
 from dm_env import specs
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
 from pm_mujoco.core.references import Chirp, Reference, Sine, Step
 from pm_mujoco.sim.hook import MuscleForceHook, callback_free
@@ -180,13 +181,13 @@ def make_plant_config(
         try:
             config = resolve_muscle(plant).plant_config()
         except ValueError as exc:
-            raise ValueError(f"Parameter `plant`: {exc}") from None
+            raise ParameterError("plant", f"{exc}") from None
     else:
-        raise ValueError(f"Parameter `plant`: must be 'C', 'C1', 'C2', a MuscleParams or a PlantConfig, got {plant!r}")
+        raise ParameterError("plant", f"must be 'C', 'C1', 'C2', a MuscleParams or a PlantConfig, got {plant!r}")
     changes: dict = {}
     if scales:
         if not isinstance(scales, dict):
-            raise ValueError(f"Parameter `scales`: must be a dict of coefficient factors, got {scales!r}")
+            raise ParameterError("scales", f"must be a dict of coefficient factors, got {scales!r}")
         changes["muscle"] = config.muscle.scaled(**scales)
     if coulomb_friction_n is not None:
         changes["coulomb_friction_n"] = coulomb_friction_n
@@ -224,9 +225,9 @@ class Physics(dm_mujoco.Physics):
         """
         config = PlantConfig() if config is None else config
         if not isinstance(config, PlantConfig):
-            raise ValueError(f"Parameter `config`: must be a PlantConfig, got {type(config).__name__}")
+            raise ParameterError("config", f"must be a PlantConfig, got {type(config).__name__}")
         if backend not in BACKENDS:
-            raise ValueError(f"Parameter `backend`: must be one of {', '.join(BACKENDS)}, got {backend!r}")
+            raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}")
         physics = cls.from_model(wrapper.MjModel(build_model(config, backend)))
         physics._attach(config, backend)
         return physics
@@ -318,7 +319,7 @@ class Physics(dm_mujoco.Physics):
         """Command a gauge pressure [Pa], clamped to :meth:`pressure_range`; returns it clamped."""
         p = float(pressure_pa)
         if not math.isfinite(p):
-            raise ValueError(f"Parameter `pressure_pa`: must be finite, got {p!r}")
+            raise ParameterError("pressure_pa", f"must be finite, got {p!r}")
         lo, hi = self.pressure_range()
         p = min(max(p, lo), hi)
         self.named.data.ctrl["muscle"] = p
@@ -400,12 +401,11 @@ class PiecewiseConstant(Reference):
         times = tuple(check_range(f"switch_times_s[{i}]", t, 0.0) for i, t in enumerate(self.switch_times_s))
         levels = tuple(check_range(f"levels_m[{i}]", v) for i, v in enumerate(self.levels_m))
         if not times or len(times) != len(levels):
-            raise ValueError(
-                f"Parameter `levels_m`: need one level per switch time (>= 1), got {len(levels)} levels "
-                f"for {len(times)} times"
+            raise ParameterError(
+                "levels_m", f"need one level per switch time (>= 1), got {len(levels)} levels for {len(times)} times"
             )
         if any(b <= a for a, b in itertools.pairwise(times)):
-            raise ValueError("Parameter `switch_times_s`: must be strictly increasing")
+            raise ParameterError("switch_times_s", "must be strictly increasing")
         object.__setattr__(self, "switch_times_s", times)
         object.__setattr__(self, "levels_m", levels)
         object.__setattr__(self, "_times", np.array(times))
@@ -452,7 +452,7 @@ def _make_environment(
     gains_files = load_gains_files(gains_file)
     rig = task_rig(rig)
     if not float(time_limit) > 0.0:
-        raise ValueError(f"Parameter `time_limit`: must be > 0 s (inf allowed), got {time_limit!r}")
+        raise ParameterError("time_limit", f"must be > 0 s (inf allowed), got {time_limit!r}")
     config = rig.plant_config(make_plant_config(plant, scales, coulomb_friction_n, viscous_friction_ns_per_m))
     physics = Physics.from_config(config, backend)
     environment_kwargs = dict(environment_kwargs or {})
@@ -558,11 +558,11 @@ class Tracking(base.Task):
     ) -> None:
         super().__init__(random=check_seed("random", random))
         if reference is not None and not isinstance(reference, Reference):
-            raise ValueError(f"Parameter `reference`: must be a references.Reference, got {reference!r}")
+            raise ParameterError("reference", f"must be a references.Reference, got {reference!r}")
         if not isinstance(normalized_action, bool):
-            raise ValueError(f"Parameter `normalized_action`: must be a bool, got {normalized_action!r}")
+            raise ParameterError("normalized_action", f"must be a bool, got {normalized_action!r}")
         if not isinstance(terminate_at_end_stop, bool):
-            raise ValueError(f"Parameter `terminate_at_end_stop`: must be a bool, got {terminate_at_end_stop!r}")
+            raise ParameterError("terminate_at_end_stop", f"must be a bool, got {terminate_at_end_stop!r}")
         self._reference = reference
         self._normalized = normalized_action
         self._terminate = terminate_at_end_stop
@@ -657,10 +657,10 @@ class Tracking(base.Task):
         action = getattr(action, "continuous_actions", action)
         values = np.asarray(action, dtype=float).reshape(-1)
         if values.size != 1:
-            raise ValueError(f"Parameter `action`: must hold one pressure, got shape {np.shape(action)}")
+            raise ParameterError("action", f"must hold one pressure, got shape {np.shape(action)}")
         a = float(values[0])
         if not math.isfinite(a):
-            raise ValueError(f"Parameter `action`: must be finite, got {a!r}")
+            raise ParameterError("action", f"must be finite, got {a!r}")
         lo, hi = physics.pressure_range()
         p = pressure_from_action(a, (lo, hi)) if self._normalized else a
         return min(max(p, lo), hi)

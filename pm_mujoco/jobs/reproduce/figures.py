@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from controllers.names import display_name
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.jobs.reproduce.running import find_row, progress
 from pm_mujoco.jobs.reproduce.scenarios import CONTROLLERS, FAST_RATE_HZ, PLANTS, REFERENCES, SEED_RATE_HZ, T_START_S
 from pm_mujoco.sim.rollout import Trajectory
@@ -78,11 +79,11 @@ def check_formats(formats: Iterable[str] | str) -> tuple[str, ...]:
     for f in formats:
         f = str(f).strip().lower().lstrip(".")
         if f not in FORMATS:
-            raise ValueError(f"Parameter `formats`: each must be one of {', '.join(FORMATS)}, got {f!r}")
+            raise ParameterError("formats", f"each must be one of {', '.join(FORMATS)}, got {f!r}")
         if f not in out:
             out.append(f)
     if not out:
-        raise ValueError("Parameter `formats`: give at least one of " + ", ".join(FORMATS))
+        raise ParameterError("formats", "give at least one of " + ", ".join(FORMATS))
     return tuple(out)
 
 

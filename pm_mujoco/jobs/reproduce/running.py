@@ -57,6 +57,7 @@ from typing import TextIO
 
 import numpy as np
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
 from pm_mujoco.core.rig_profile import RIG
@@ -161,7 +162,7 @@ def check_base_config(base_config: PlantConfig | None) -> PlantConfig:
     """``base_config``, default ``PlantConfig()``; ValueError naming it if it is no PlantConfig."""
     base = PlantConfig() if base_config is None else base_config
     if not isinstance(base, PlantConfig):
-        raise ValueError(f"Parameter `base_config`: must be a PlantConfig, got {type(base).__name__}")
+        raise ParameterError("base_config", f"must be a PlantConfig, got {type(base).__name__}")
     return base
 
 
