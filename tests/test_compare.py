@@ -193,3 +193,17 @@ def test_script_twin_runs():
     )
     assert result.returncode == 0
     assert "--duration" in result.stdout and "--out" in result.stdout
+
+
+def test_the_table_shows_display_names_not_kinds():
+    from controllers.names import CONTROLLER_KINDS, DISPLAY_NAMES
+    from pm_mujoco.jobs.compare import Episode, format_table
+
+    t = np.arange(3) * 0.01
+    episodes = [
+        Episode(kind, "step", "C", t, t * 0, t * 0, t * 0, t * 0, np.zeros(2), False, "ok") for kind in CONTROLLER_KINDS
+    ]
+    rows = format_table(episodes).splitlines()[2:]
+    shown = [row.split("|")[1].strip() for row in rows]
+    assert shown == [DISPLAY_NAMES[kind] for kind in CONTROLLER_KINDS]
+    assert not {"pid-plain", "constant", "ndobc-no-observer"} & set(shown)

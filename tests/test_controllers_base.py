@@ -90,3 +90,12 @@ def test_common_protocol(ctrl):
         ctrl.notify_applied(math.inf)
     ctrl.reset()
     assert ctrl.compute(0.0, 0.001, 0.0, 0.015, 0.0, 0.0) == p
+
+
+def test_make_controller_names_a_gains_files_controller_by_its_source():
+    from controllers import make_controller
+
+    assert make_controller("ndobc", gains={"Kp": 700.0}, gains_source="gains file").name == "NDOBC (gains file)"
+    assert make_controller("pid-plain", gains_source="g.json").name == "PID plain (g.json)"
+    assert make_controller("ndobc", preset="rig", gains_source="g.json").name == "NDOBC (g.json)"
+    assert make_controller("pid", name="mine", gains_source="g.json").name == "mine"

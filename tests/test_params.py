@@ -291,3 +291,34 @@ def test_dataclasses_are_frozen():
     assert mp.F1 == SI_TABLE1_C["F1"] and c.timestep_s == 1e-3
     # Hashable, so parameter sets can key caches and dicts.
     assert len({MuscleParams(), MuscleParams(), muscle_set("C1")}) == 2
+
+
+def test_checks_raise_a_parameter_error_that_names_the_parameter_and_pickles():
+    import pickle
+
+    from pm_mujoco.core.errors import ParameterError
+    from pm_mujoco.core.params import check_finite, check_range
+
+    with pytest.raises(ParameterError) as info:
+        check_range("control_rate_hz", -1.0, 0.0, 1.0e4, low_open=True, unit="Hz")
+    exc = info.value
+    assert isinstance(exc, ValueError)
+    assert (exc.name, exc.detail) == ("control_rate_hz", "must be in (0, 10000] Hz, got -1.0")
+    assert str(exc) == "Parameter `control_rate_hz`: must be in (0, 10000] Hz, got -1.0"
+    again = pickle.loads(pickle.dumps(exc))
+    assert (type(again), again.name, str(again)) == (ParameterError, exc.name, str(exc))
+    with pytest.raises(ParameterError, match="must be finite") as info:
+        check_finite("K", float("nan"))
+    assert info.value.name == "K"
+
+
+def test_the_cli_names_a_parameter_by_its_flag_from_one_table():
+    from pm_mujoco.cli.common import PARAMETER_FLAGS, flag_message
+    from pm_mujoco.core.errors import ParameterError
+
+    assert PARAMETER_FLAGS["control_rate_hz"] == "--rate"
+    assert flag_message(ParameterError("control_rate_hz", "must be > 0 Hz")) == "--rate: must be > 0 Hz"
+    assert flag_message(ParameterError("band_m[1]", "must be > 0 m")) == "--band[1]: must be > 0 m"
+    assert flag_message(ParameterError("Kp", "bad"), {"Kp": "--gain Kp"}) == "--gain Kp: bad"
+    assert flag_message(ParameterError("spread_x", "bad")) == "Parameter `spread_x`: bad"
+    assert flag_message(ValueError("plain")) == "plain"
