@@ -163,6 +163,8 @@ class Step(Reference):
     initial_m : float
         Level before the step [m], in ``[-0.008, 0.048]``. Default 0.
 
+    Notes
+    -----
     Both levels must lie in ``[-0.008, 0.048]`` m. Derivatives are 0 everywhere.
     """
 
@@ -218,6 +220,8 @@ class Sine(Reference):
     phase_rad : float
         Phase [rad], in ``[-2 pi, 2 pi]``. Default 0.
 
+    Notes
+    -----
     The defaults are the seed's ``0.015*sin(3t) + 0.015``; ``offset +- amplitude`` must
     lie in ``[-0.008, 0.048]`` m.
     """
