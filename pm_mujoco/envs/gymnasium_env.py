@@ -114,6 +114,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import Coefficients, inverse_model_pressure, muscle_curves, muscle_force
 from pm_mujoco.core.params import SLIDER_RANGE_M
 from pm_mujoco.core.references import REFERENCE_BAND_M
@@ -236,25 +237,23 @@ class PneumaticMuscleEnv(gymnasium.Env):
         **task_kwargs,
     ) -> None:
         if task not in suite.TASK_NAMES:
-            raise ValueError(f"Parameter `task`: must be one of {', '.join(suite.TASK_NAMES)}, got {task!r}")
+            raise ParameterError("task", f"must be one of {', '.join(suite.TASK_NAMES)}, got {task!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"Parameter `render_mode`: must be None or 'rgb_array', got {render_mode!r}")
+            raise ParameterError("render_mode", f"must be None or 'rgb_array', got {render_mode!r}")
         environment_kwargs = dict(environment_kwargs or {})
         if environment_kwargs.get("flat_observation"):
-            raise ValueError(
-                "Parameter `environment_kwargs`: flat_observation is not supported (use FlattenObservation)"
-            )
+            raise ParameterError("environment_kwargs", "flat_observation is not supported (use FlattenObservation)")
         try:
             width, height = render_size
         except (TypeError, ValueError):
             width = height = None
         if not all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 4096 for v in (width, height)):
-            raise ValueError(
-                f"Parameter `render_size`: must be (width, height), integers in [16, 4096] px, got {render_size!r}"
+            raise ParameterError(
+                "render_size", f"must be (width, height), integers in [16, 4096] px, got {render_size!r}"
             )
         for name, value in (("normalized_action", normalized_action), ("scale_observations", scale_observations)):
             if not isinstance(value, bool):
-                raise ValueError(f"Parameter `{name}`: must be a bool, got {value!r}")
+                raise ParameterError(name, f"must be a bool, got {value!r}")
         self._task_name = task
         self._normalized = normalized_action
         self._task_kwargs = {**task_kwargs, "normalized_action": False}  # the task takes pascals
@@ -269,7 +268,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
         physics, dm_task = self._env.physics, self._env.task
         cameras = [physics.model.id2name(i, "camera") for i in range(physics.model.ncam)]
         if camera not in cameras:
-            raise ValueError(f"Parameter `camera`: must be one of {', '.join(cameras)}, got {camera!r}")
+            raise ParameterError("camera", f"must be one of {', '.join(cameras)}, got {camera!r}")
         dt = float(self._env.control_timestep())
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / dt}
         lo, hi = physics.pressure_range()
@@ -371,10 +370,10 @@ class PneumaticMuscleEnv(gymnasium.Env):
 
     def _action_value(self, value, name: str = "action") -> float:
         if self._time_step is None:
-            raise ValueError(f"Parameter `{name}`: the environment has not been reset; call reset() first")
+            raise ParameterError(name, "the environment has not been reset; call reset() first")
         values = np.asarray(value, dtype=np.float64).reshape(-1)
         if values.size != 1 or not math.isfinite(values[0]):
-            raise ValueError(f"Parameter `{name}`: must be one finite number, got {value!r}")
+            raise ParameterError(name, f"must be one finite number, got {value!r}")
         return float(values[0])
 
     def _info(self) -> dict:
@@ -404,7 +403,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
     def step(self, action):
         """Apply ``action`` for one control step (10 ms by default)."""
         if self._time_step is None or self._time_step.last():
-            raise ValueError("Parameter `action`: the episode has ended (or not begun); call reset() first")
+            raise ParameterError("action", "the episode has ended (or not begun); call reset() first")
         pressure = self.pressure_for_action(action) if self._normalized else self._action_value(action)
         self._time_step = ts = self._env.step(np.array([pressure]))
         last = ts.last()

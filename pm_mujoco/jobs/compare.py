@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from controllers import CONTROLLER_KINDS, make_controller
 from controllers.names import display_name
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import tracking_metrics
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed
 from pm_mujoco.core.references import Reference
@@ -51,7 +52,6 @@ from pm_mujoco.jobs.checkpoint import Checkpoint, StopOnSignals, atomic_write_by
 from pm_mujoco.sim.rollout import run_closed_loop
 
 __all__ = [
-    "CONTROLLER_LABELS",
     "PLANTS",
     "TASKS",
     "VERIFY_TOLERANCE_M",
@@ -71,14 +71,6 @@ __all__ = [
 TASKS = suite.TASK_NAMES
 #: Plant sets compared by default.
 PLANTS = ("C", "C1", "C2")
-#: Short labels of the controller kinds.
-CONTROLLER_LABELS = {
-    "ndobc": "NDOBC",
-    "ndobc-no-observer": "NDOBC without observer",
-    "pid": "PID",
-    "constant": "constant",
-    "adrc": "ADRC (pyadrc)",
-}
 #: Largest allowed env-vs-direct deviation with ``verify=True`` [m].
 VERIFY_TOLERANCE_M = 1.0e-9
 
@@ -211,17 +203,17 @@ def _resolve(name: str, spec):
     try:
         return resolve_muscle(spec)
     except ValueError as exc:
-        raise ValueError(f"Parameter `{name}`: {exc}") from None
+        raise ParameterError(name, f"{exc}") from None
 
 
 def _check_plants(values: Sequence[str]) -> tuple[str, ...]:
     """Plant names of :data:`PLANTS` or muscle file paths (each checked now)."""
     values = (values,) if isinstance(values, str) else tuple(values)
     if not values:
-        raise ValueError(f"Parameter `plants`: must name at least one of {', '.join(PLANTS)} or a muscle file")
+        raise ParameterError("plants", f"must name at least one of {', '.join(PLANTS)} or a muscle file")
     for v in values:
         if not isinstance(v, str):
-            raise ValueError(f"Parameter `plants`: each must be one of {', '.join(PLANTS)} or a file path, got {v!r}")
+            raise ParameterError("plants", f"each must be one of {', '.join(PLANTS)} or a file path, got {v!r}")
         _resolve("plants", v)
     return values
 
@@ -231,10 +223,10 @@ def _check_names(name: str, values: Sequence[str], allowed: Sequence[str]) -> tu
         values = (values,)
     values = tuple(values)
     if not values:
-        raise ValueError(f"Parameter `{name}`: must name at least one of {', '.join(allowed)}")
+        raise ParameterError(name, f"must name at least one of {', '.join(allowed)}")
     for v in values:
         if v not in allowed:
-            raise ValueError(f"Parameter `{name}`: unknown {v!r}; valid: {', '.join(allowed)}")
+            raise ParameterError(name, f"unknown {v!r}; valid: {', '.join(allowed)}")
     return values
 
 
@@ -308,16 +300,16 @@ def run_comparison(
     model_muscle = _resolve("model", model).muscle
     duration = float(duration_s)
     if not 0.0 < duration <= 1000.0:
-        raise ValueError(f"Parameter `duration_s`: must be in (0, 1000] s, got {duration_s!r}")
+        raise ParameterError("duration_s", f"must be in (0, 1000] s, got {duration_s!r}")
     if not isinstance(verify, bool):
-        raise ValueError(f"Parameter `verify`: must be a bool, got {verify!r}")
+        raise ParameterError("verify", f"must be a bool, got {verify!r}")
     if not isinstance(resume, bool):
         raise ValueError(f"Parameter `resume`: must be a bool, got {resume!r}")
     if resume and checkpoint is None:
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
     rig = task_rig(extra.get("rig"))
-    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig)
+    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig, model=model_muscle)
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -409,7 +401,7 @@ def checkpoint_config(
 
     built = []
     rig = task_rig(task_kwargs.get("rig"))
-    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig)
+    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig, model=model)
     for kind in controllers:
         c = _controller(kind, gains_files, model, rig)
         built.append(
@@ -437,10 +429,13 @@ def checkpoint_config(
     }
 
 
-def checked_gains_files(value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None) -> tuple:
+def checked_gains_files(
+    value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None, model=None
+) -> tuple:
     """The gains files of the task keyword ``gains_file``, each serving a compared controller
-    at the suite's 100 Hz with the set-C model the comparison builds its controllers on, on
-    the profile ``rig`` (``None``: the ideal loop).
+    at the suite's 100 Hz with the model the comparison builds its controllers on (``model``,
+    default set C), on the profile ``rig`` (``None``: the ideal loop):
+    :func:`pm_mujoco.design.gains_file.check_gains_files`.
 
     Raises
     ------
@@ -448,15 +443,17 @@ def checked_gains_files(value, controllers: Sequence[str], flag: str = "task key
         One line naming ``flag``: a bad file, or one that serves no compared controller.
     """
     from pm_mujoco.core.params import muscle_set
-    from pm_mujoco.design.gains_file import check_gains_match, load_gains_files
+    from pm_mujoco.design.gains_file import check_gains_files
 
-    files = load_gains_files(value, flag=flag)
-    for f in files:
-        served = [kind for kind in controllers if kind in f.kinds()]
-        if not served:
-            raise ValueError(f"{flag} {str(f.path)!r}: holds {f.controller} gains, and no such controller is compared")
-        for kind in served:
-            check_gains_match(f, kind=kind, control_rate_hz=100.0, model=muscle_set("C"), flag=flag, rig=rig)
+    files, _gains = check_gains_files(
+        value,
+        controllers,
+        control_rate_hz=100.0,
+        model=muscle_set("C") if model is None else model,
+        flag=flag,
+        rig=rig,
+        job="compared",
+    )
     return files
 
 
@@ -469,10 +466,7 @@ def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | Non
     if rig is not None and not rig.is_ideal:
         options.update(preset="rig", rig=rig)
     gains = gains_for_kind(gains_files, kind)
-    if gains is None:
-        return make_controller(kind, **options)
-    label = make_controller(kind, **options).name.split(" (")[0]
-    return make_controller(kind, gains=gains, name=f"{label} (gains file)", **options)
+    return make_controller(kind, gains=gains, gains_source=None if gains is None else "gains file", **options)
 
 
 def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str, duration: float, rig=None) -> float:

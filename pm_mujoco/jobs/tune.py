@@ -28,7 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.names import display_name
 from controllers.presets import PID_GAINS
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import Rig
 from pm_mujoco.design.gains_file import gain_units, gains_document
@@ -45,7 +47,6 @@ from pm_mujoco.design.tuning import (
 from pm_mujoco.jobs.checkpoint import Checkpoint, ChunkSequence, StopOnSignals
 
 __all__ = [
-    "CONTROLLER_LABELS",
     "RIG_RADIUS_LIMITS",
     "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
@@ -118,8 +119,8 @@ def input_gain_ratio(model: MuscleParams) -> float:
     for x in OPERATING_POINTS_M:
         gain = muscle_gain_bias(model, x, 0.0)[0]
         if not gain > 0.0:
-            raise ValueError(
-                f"Parameter `model`: its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
+            raise ParameterError(
+                "model", f"its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
             )
         ratios.append(muscle_gain_bias(reference, x, 0.0)[0] / gain)
     return float(np.mean(ratios))
@@ -138,10 +139,6 @@ TUNING_SETUPS: dict[str, TuningSetup] = {
 }
 
 
-#: How reports and figures name each tuned controller.
-CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}
-
-
 def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
     """``verification.png``: the 64-corner verification of the result, per reference."""
     from pm_mujoco.views.style import save_figure
@@ -149,7 +146,7 @@ def verification_figure(result: TuningResult, kind: str, *, model_name: str, pat
 
     fig = tuning_verification_figure(
         result,
-        title=f"{CONTROLLER_LABELS[kind]}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
+        title=f"{display_name(kind)}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
         f"model {model_name}: 64 corners, with friction",
         spread_limit=CORNER_SPREAD_LIMIT,
         floor_mm=CORNER_RMS_FLOOR_MM,
@@ -185,11 +182,11 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
         Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
     """
     if kind not in TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+        raise ParameterError("controller", f"must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
     if rig is None or rig.is_ideal:
         return TUNING_SETUPS[kind]
     if kind not in RIG_TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: {kind} has no rig variant; on a rig tune one of ndobc, pid")
+        raise ParameterError("controller", f"{kind} has no rig variant; on a rig tune one of ndobc, pid")
     return RIG_TUNING_SETUPS[kind]
 
 
@@ -199,22 +196,14 @@ def controller_factory(
     """``factory(gains) -> Controller`` for :func:`~pm_mujoco.design.tuning.tune`: ``kind`` on ``model`` at the rate.
 
     On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
-    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``).
+    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``). The
+    search gives every gain of the law, so the preset's gains are all overridden.
     """
-    from controllers import NDOBC, PID, make_controller
+    from controllers import make_controller
 
-    dt = 1.0 / control_rate_hz
-    if rig is not None and not rig.is_ideal:
-        setup_for(kind, rig)  # refuses pid-plain
-        return lambda gains: make_controller(
-            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz
-        )
-    if kind == "ndobc":
-        return lambda gains: NDOBC(model, dt_s=dt, **gains)
-    if kind in ("pid", "pid-plain"):
-        feedforward = "model" if kind == "pid" else "constant"
-        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, **gains)
-    raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    setup_for(kind, rig)  # refuses a kind that is not tuned, and pid-plain on a rig
+    options = {"preset": "rig", "rig": rig} if rig is not None and not rig.is_ideal else {}
+    return lambda gains: make_controller(kind, gains=gains, model=model, control_rate_hz=control_rate_hz, **options)
 
 
 def tuning_config(
@@ -361,7 +350,7 @@ def run_tuning(
     from pm_mujoco.sim.rollout import control_substeps
 
     if rig is not None and not isinstance(rig, Rig):
-        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
+        raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     model = muscle_set("C") if model is None else model
@@ -369,7 +358,7 @@ def run_tuning(
     control_substeps(rate, PlantConfig().timestep_s)  # a whole number of physics steps per period
     budget = setup.max_evaluations if max_evaluations is None else max_evaluations
     if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:
-        raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
+        raise ParameterError("max_evaluations", f"must be an integer in [1, 10000], got {budget!r}")
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
     workers = check_workers(workers)
@@ -466,7 +455,7 @@ def report_markdown(
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     units = gain_units(kind, on_rig=rig is not None)
-    label = CONTROLLER_LABELS[kind] + (" (rig variant)" if rig is not None else "")
+    label = display_name(kind) + (" (rig variant)" if rig is not None else "")
     fixed = setup.fixed
     where = (
         ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]

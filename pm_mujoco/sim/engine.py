@@ -43,7 +43,7 @@ import mujoco
 import numpy as np
 
 from pm_mujoco.core.arrays import clip
-from pm_mujoco.core.errors import DivergenceError
+from pm_mujoco.core.errors import DivergenceError, ParameterError
 from pm_mujoco.core.force_law import muscle_force
 from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, check_range
 from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics
@@ -101,9 +101,10 @@ def control_substeps(control_rate_hz: float, timestep_s: float) -> int:
     ratio = 1.0 / (rate * dt)
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * ratio:
-        raise ValueError(
-            f"Parameter `control_rate_hz`: the control period 1/{rate:g} s must be a whole number of "
-            f"physics steps of {dt:g} s (got {ratio:.6g} steps)"
+        raise ParameterError(
+            "control_rate_hz",
+            f"the control period 1/{rate:g} s must be a whole number of "
+            f"physics steps of {dt:g} s (got {ratio:.6g} steps)",
         )
     return n
 
@@ -225,7 +226,7 @@ class PlantLane:
         if self._chamber is None:
             return self.plant.set_pressure(p_cmd)
         if not math.isfinite(p_cmd):
-            raise ValueError(f"Parameter `pressure_pa`: must be finite, got {p_cmd!r}")
+            raise ParameterError("pressure_pa", f"must be finite, got {p_cmd!r}")
         c = self.plant.config
         p = min(max(p_cmd, c.pressure_min_pa), c.pressure_max_pa)
         self._chamber.command_pa = p
@@ -297,11 +298,9 @@ def _chamber_lanes(physics: RealisticPhysics | None, configs: Sequence[PlantConf
     if physics is None:
         return None
     if not isinstance(physics, RealisticPhysics):
-        raise ValueError(f"Parameter `physics`: must be a RealisticPhysics or None, got {physics!r}")
+        raise ParameterError("physics", f"must be a RealisticPhysics or None, got {physics!r}")
     if any(c.valve_time_constant_s > 0.0 for c in configs):
-        raise ValueError(
-            "Parameter `physics`: the realistic chamber replaces the valve lag; valve_time_constant_s must be 0"
-        )
+        raise ParameterError("physics", "the realistic chamber replaces the valve lag; valve_time_constant_s must be 0")
     return ChamberLanes(physics, configs[0].timestep_s)
 
 
