@@ -4,12 +4,14 @@ tests/test_plant.py covers the plant alone (MuJoCo's silent reset, repeated dive
 hook's scoping and an exception inside it under ``Plant.step``). Here the same faults are
 raised *inside* :func:`pm_mujoco.sim.rollout.run_closed_loop` (also with
 ``on_divergence="return"``, which must truncate cleanly and never swallow other exceptions),
-and the hook is exercised from several threads. (That the batched, threaded loop refuses
+and threads: native plants run side by side, while a hook plant steps other MuJoCo work in
+another thread is refused (the hook path is single-threaded). (That the batched, threaded loop refuses
 the hook backend is tests/test_batch.py::test_refuses_hook_backend.)
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 
@@ -171,14 +173,12 @@ def _run_on(plant: Plant, duration_s: float = 2.0):
 
 
 def _plants(*specs: tuple[str, str]) -> list[Plant]:
-    """Plants built here, in the main thread (see the compile test below for why)."""
+    """Plants built here, in the main thread."""
     return [Plant(PlantConfig(muscle=muscle_set(s)), backend) for backend, s in specs]
 
 
-def test_hook_plants_in_two_threads_equal_sequential_runs():
-    """The hook's lock serialises the process-global callback: each thread's plant only ever
-    gets its own muscle force, so threaded runs equal sequential ones bit for bit."""
-    specs = (("hook", "C1"), ("hook", "C2"))
+def test_native_plants_in_two_threads_equal_sequential_runs():
+    specs = (("native", "C1"), ("native", "C2"))
     seq = [_run_on(p) for p in _plants(*specs)]
     assert not np.array_equal(seq[0].x_m, seq[1].x_m)
     a, b = _plants(*specs)
@@ -186,57 +186,86 @@ def test_hook_plants_in_two_threads_equal_sequential_runs():
     for result, expected in zip(got, seq, strict=True):
         assert not isinstance(result, Exception), repr(result)
         assert _same(result, expected)
+
+
+@contextlib.contextmanager
+def _hook_run_paused_in_a_thread():
+    """A hook plant's closed loop in another thread, paused inside its hook (mid ``mj_step``) for the block.
+
+    On leaving, the run resumes; it must equal the same run alone, bit for bit.
+    """
+    plant = Plant(PlantConfig(), "hook")
+    expected = _run_on(Plant(PlantConfig(), "hook"))
+    force = plant._hook._force
+    inside, resume = threading.Event(), threading.Event()
+    calls = {"n": 0}
+
+    def paused(mode):
+        calls["n"] += 1
+        if calls["n"] == 1000:
+            inside.set()
+            resume.wait(60)
+        return force(mode)
+
+    plant._hook._force = paused
+    out: list = [None]
+
+    def work():
+        try:
+            out[0] = _run_on(plant)
+        except Exception as exc:  # reported below
+            out[0] = exc
+
+    thread = threading.Thread(target=work)
+    thread.start()
+    try:
+        assert inside.wait(60), "the hook run never reached its pause"
+        assert mujoco.get_mjcb_control() is plant._hook
+        yield
+    finally:
+        resume.set()
+        thread.join(120)
+    assert not isinstance(out[0], Exception), repr(out[0])
+    assert _same(out[0], expected)
     assert mujoco.get_mjcb_control() is None
 
 
-_LOCK_FIX = "hold pm_mujoco.sim.hook.hook_lock around it, as Plant.step and build_model do"
-
-
-def test_native_plant_in_a_thread_is_unaffected_by_a_hook_plant_in_another():
-    """Plant.step on the native path takes the hook's lock: while another thread's hook is installed
-    (process-global), a native mj_step would run that hook ('Python exception raised')."""
-    specs = (("hook", "C2"), ("native", "C"))
-    seq = [_run_on(p) for p in _plants(*specs)]
-    a, b = _plants(*specs)
-    got = _in_threads(lambda: _run_on(a), lambda: _run_on(b))
-    for result, expected in zip(got, seq, strict=True):
-        assert not isinstance(result, Exception), repr(result)
-        assert _same(result, expected)
-
-
-def test_models_compile_in_a_thread_while_a_hook_plant_runs_in_another():
-    """MuJoCo refuses to compile while a Python callback is installed: build_model takes the lock."""
-    (hook_plant,) = _plants(("hook", "C"))
-    expected = _run_on(Plant(PlantConfig(), "hook"))
-    got = _in_threads(lambda: _run_on(hook_plant), lambda: [build_model(PlantConfig()).nu for _ in range(30)])
-    assert not isinstance(got[1], Exception), repr(got[1])
-    assert got[1] == [1] * 30 and _same(got[0], expected)
-
-
-def _env_episode(env, steps: int = 100) -> np.ndarray:
-    env.reset()
-    return np.array([env.step([2.0e5]).observation["position"].copy() for _ in range(steps)])
-
-
-def test_native_suite_environment_in_a_thread_while_a_hook_plant_runs_in_another():
+def _second_thread_work():
+    """``name -> (prepare, work)``: MuJoCo work tried while a hook plant steps in another thread."""
     from pm_mujoco.envs import suite
+    from pm_mujoco.sim.batch import run_closed_loop_batch
 
-    expected = _env_episode(suite.load("sine", {"random": 0}))
-    env = suite.load("sine", {"random": 0})
-    (hook_plant,) = _plants(("hook", "C"))
-    got = _in_threads(lambda: _run_on(hook_plant), lambda: _env_episode(env))
-    assert not isinstance(got[1], Exception), repr(got[1])
-    assert np.array_equal(got[1], expected)
+    def env_step():
+        env = suite.load("sine", {"random": 0})
+        env.reset()
+        return lambda: env.step([2.0e5])
+
+    def plant_step(backend):
+        plant = Plant(PlantConfig(), backend)
+        return lambda: plant.step(1)
+
+    return {
+        "hook plant": (lambda: plant_step("hook"), "a hook plant cannot step"),
+        "native plant": (lambda: plant_step("native"), "needs no control callback"),
+        "compile": (lambda: lambda: build_model(PlantConfig()), "needs no control callback"),
+        "batched loop": (
+            lambda: lambda: run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, duration_s=0.1),
+            "needs no control callback",
+        ),
+        "native suite environment": (env_step, "needs no control callback"),
+    }
 
 
-def test_batched_loop_in_a_thread_while_a_hook_plant_runs_in_another():
-    from pm_mujoco.sim import batch
+@pytest.mark.parametrize("name", list(_second_thread_work()))
+def test_work_in_a_second_thread_is_refused_while_a_hook_plant_steps(name):
+    """The hook path is single-threaded: while a hook plant steps (its callback is the process's), other
+    MuJoCo work in another thread is refused with an error naming the native path, and the hook run
+    is unharmed; once the hook plant is done the same work runs."""
+    from pm_mujoco.sim.hook import HookThreadError
 
-    def go():
-        return batch.run_closed_loop_batch(make_controller("ndobc"), Sine(), n=2, duration_s=2.0)
-
-    expected = go()
-    (hook_plant,) = _plants(("hook", "C"))
-    got = _in_threads(lambda: _run_on(hook_plant), go)
-    assert not isinstance(got[1], Exception), repr(got[1])
-    assert np.array_equal(got[1].x_m, expected.x_m) and not got[1].diverged.any()
+    prepare, message = _second_thread_work()[name]
+    work = prepare()
+    with _hook_run_paused_in_a_thread(), pytest.raises(HookThreadError, match=f"{message}.*backend='native'"):
+        work()
+    prepare()()  # after the hook run: no error
+    assert mujoco.get_mjcb_control() is None

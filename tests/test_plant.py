@@ -301,18 +301,18 @@ def test_native_after_hook_is_unaffected():
     assert d.qfrc_applied[0] == 0.0
 
 
-def test_foreign_data_gets_no_hook_force():
-    """While a hook is installed, a foreign model stepped meanwhile is untouched by it."""
+def test_foreign_data_stepped_under_a_hook_is_refused():
+    """The hook is installed for its own model only: another model stepped meanwhile is refused, untouched."""
+    from pm_mujoco.sim.hook import HookThreadError
+
     hook_plant = Plant(PlantConfig(muscle=muscle_set("C2")), "hook")
-    fresh, other = Plant(PlantConfig(), "native"), Plant(PlantConfig(), "native")
-    fresh.set_pressure(2e5)
+    other = Plant(PlantConfig(), "native")
     other.set_pressure(2e5)
-    fresh.step(50)
     with hook_plant._hook.installed():
-        mujoco.mj_step(other.model, other.data, 50)
-        assert mujoco.get_mjcb_control() is not None
+        assert mujoco.get_mjcb_control() is hook_plant._hook
+        with pytest.raises(HookThreadError, match=r"does not own.*backend='native'"):
+            mujoco.mj_step(other.model, other.data)
     assert other.data.qfrc_applied[0] == 0.0
-    assert other.x_m == fresh.x_m and other.xd_m_per_s == fresh.xd_m_per_s
     assert mujoco.get_mjcb_control() is None
     with pytest.raises(RuntimeError, match="does not own"):
         hook_plant._hook(other.model, other.data)  # called directly for foreign data, it refuses

@@ -445,9 +445,15 @@ def test_two_environments_interleaved_equal_each_alone():
     np.testing.assert_allclose(alone[1], alone[2], atol=1e-12)  # hook == native on the same plant
 
 
+def _native_envs():
+    return [_load("sine", time_limit=1.0, plant=name, backend="native") for name in ("C1", "C2")]
+
+
 def test_two_environments_in_threads_equal_each_alone():
-    alone = [_positions(env, _policy(env)) for env in _isolation_envs()[:2]]
-    envs = _isolation_envs()[:2]
+    """Native environments run side by side (the hook path steps in one thread at a time)."""
+    alone = [_positions(env, _policy(env)) for env in _native_envs()]
+    assert not np.array_equal(alone[0], alone[1])  # the plants differ
+    envs = _native_envs()
     results: list = [None, None]
     errors: list = []
 

@@ -20,8 +20,8 @@ the law runs the same arithmetic on arrays); ``tests/test_batch.py`` checks it.
 
 Only the native path is supported: the hook path computes the force in a process-global
 Python callback, which ``mujoco.batch`` refuses. Batch calls run inside
-:func:`pm_mujoco.sim.hook.callback_free`, so they wait while a hook plant in another thread is
-stepping, and never wait for each other.
+:func:`pm_mujoco.sim.hook.callback_free`: they are refused while a hook plant steps in another
+thread, and never wait for each other.
 """
 
 from __future__ import annotations

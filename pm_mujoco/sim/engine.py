@@ -281,7 +281,8 @@ class BatchLanes:
     """
 
     def __init__(self, configs: Sequence[PlantConfig], nthread: int, model_cache: dict | None = None) -> None:
-        from mujoco import batch as mj_batch
+        with callback_free():  # importing mujoco.batch compiles a model
+            from mujoco import batch as mj_batch
 
         self._mj_batch = mj_batch
         self.n = n = len(configs)

@@ -1,19 +1,18 @@
-"""The Python muscle-force hook, scoped so that no other model ever sees it.
+"""The Python muscle-force hook, installed only while its own model steps.
 
 MuJoCo's ``mjcb_control`` is process-global: one callback fires for every model stepped in
-the process. A model cannot be compiled while a Python callback is installed ("Python
-exception raised"), ``mujoco.batch.Batch`` refuses to run under one, and inside threaded
-``mujoco.rollout`` every call takes the GIL. So:
+the process. :meth:`MuscleForceHook.installed` therefore installs the hook for the block (one
+hold, one step, one ``mj_forward``) and puts back whatever was installed before, so models
+stepped or compiled between hook steps never see it.
 
-* While at least one hook run is stepping (:meth:`MuscleForceHook.installed`), a single
-  *dispatcher* is installed. It hands each call to the hook registered for that ``MjData``
-  and returns at once for any other data, so two hook plants can step in two threads.
-* Compiles, batches, native rollouts and native steps need no callback installed. They run
-  inside :func:`callback_free`, hook steps inside :func:`hook_window`. The two kinds of work
-  never overlap (a native ``mj_step`` that began under the dispatcher would fail once it is
-  uninstalled: "py_mjcb_control is null"), but work of one kind never waits for more work of
-  the same kind: two threads of native closed loops run side by side, and they take turns
-  with hook steps only while a hook plant is running. Only hook runs pay for the hook.
+The hook path steps in one thread at a time. While a hook plant steps, its callback is the
+process's, so nothing else may step or compile a MuJoCo model in another thread meanwhile (a
+model cannot be compiled under a Python callback, ``mujoco.batch.Batch`` refuses to run under
+one, and any other data stepped would reach this hook). Both are refused with
+:class:`HookThreadError` instead of left to fail obscurely: a second thread entering
+:meth:`MuscleForceHook.installed`, and callback-free work (:func:`callback_free`: native steps,
+compiles, batches) while a hook plant steps. For threads, use the native force path
+(``backend="native"``), which installs no callback.
 
 At every integrator stage (RK4 calls it four times a step) the callback evaluates
 :func:`pm_mujoco.core.force_law.muscle_force` from the stage's ``qpos``/``qvel`` and the applied
@@ -31,98 +30,51 @@ import mujoco
 from pm_mujoco.core.force_law import INFLATING, damping_mode, muscle_force
 from pm_mujoco.core.params import PlantConfig
 
-__all__ = ["MuscleForceHook", "callback_free", "hook_window"]
+__all__ = ["HookThreadError", "MuscleForceHook", "callback_free"]
 
-_HOOK, _FREE = 0, 1
-
-
-class _TwoSidedRoom:
-    """Either hook work or callback-free work inside, never both; each kind runs concurrently.
-
-    When the other kind is waiting, new entrants of the kind inside wait for their turn, so
-    neither kind starves the other. Re-entry by a thread already inside never blocks (while a
-    kind is inside, the turn is its own).
-    """
-
-    def __init__(self) -> None:
-        self._cond = threading.Condition(threading.Lock())
-        self._inside = [0, 0]
-        self._waiting = [0, 0]
-        self._turn = _FREE
-        self._previous = None
-
-    def enter(self, side: int) -> None:
-        other = 1 - side
-        with self._cond:
-            if self._inside[other] > 0 or (self._waiting[other] > 0 and self._turn == other):
-                self._waiting[side] += 1
-                while self._inside[other] > 0 or (self._waiting[other] > 0 and self._turn == other):
-                    self._cond.wait()
-                self._waiting[side] -= 1
-            self._inside[side] += 1
-            if self._inside[side] == 1:
-                self._turn = side
-                if side == _HOOK:
-                    self._previous = mujoco.get_mjcb_control()
-                    mujoco.set_mjcb_control(_dispatch)
-
-    def leave(self, side: int) -> None:
-        with self._cond:
-            self._inside[side] -= 1
-            if self._inside[side] == 0:
-                if side == _HOOK:
-                    mujoco.set_mjcb_control(self._previous)
-                    self._previous = None
-                if self._waiting[1 - side] > 0:
-                    self._turn = 1 - side
-                    self._cond.notify_all()
+_USE_NATIVE = "the hook path steps in one thread at a time: use backend='native' for threads"
 
 
-class _Side:
-    """A context manager that enters one side of the room (cheap: no generator)."""
+class HookThreadError(RuntimeError):
+    """MuJoCo work in a second thread while a hook plant steps (the hook path is single-threaded)."""
 
-    __slots__ = ("_room", "_side")
 
-    def __init__(self, room: _TwoSidedRoom, side: int) -> None:
-        self._room, self._side = room, side
+#: Taken (never waited for) by the thread whose hook is installed.
+_CLAIM = threading.Lock()
+#: ``threading.get_ident()`` of that thread, or None.
+_owner: int | None = None
+
+
+def _refuse(what: str) -> HookThreadError:
+    return HookThreadError(f"{what} while a hook plant steps in thread {_owner}; {_USE_NATIVE}")
+
+
+class _CallbackFree:
+    """The context manager of :func:`callback_free` (cheap: one check on entry, no lock)."""
+
+    __slots__ = ()
 
     def __enter__(self) -> None:
-        self._room.enter(self._side)
+        if _owner is not None:
+            raise _refuse("MuJoCo work that needs no control callback (a native step, a compile, a batch)")
 
     def __exit__(self, *exc) -> None:
-        self._room.leave(self._side)
+        return None
 
 
-_ROOM = _TwoSidedRoom()
-#: The hook registered for each MjData being stepped, by ``id(data)``.
-_HOOKS: dict[int, MuscleForceHook] = {}
+_CALLBACK_FREE = _CallbackFree()
 
 
-def _dispatch(m: mujoco.MjModel, d: mujoco.MjData) -> None:
-    hook = _HOOKS.get(id(d))
-    if hook is not None:
-        hook(m, d)
-    else:
-        previous = _ROOM._previous
-        if previous is not None:  # a callback the user had installed keeps seeing the others
-            previous(m, d)
+def callback_free() -> _CallbackFree:
+    """Context manager for work that must run with no hook installed (native steps, compiles, batches).
 
-
-_FREE_SIDE = _Side(_ROOM, _FREE)
-_HOOK_SIDE = _Side(_ROOM, _HOOK)
-
-
-def callback_free() -> _Side:
-    """Context manager: no Python control callback is installed inside (compiles, batches).
-
-    Waits while hook runs are stepping; does not wait for other callback-free work.
+    Raises
+    ------
+    HookThreadError
+        On entry, while a hook plant is stepping (in another thread: in this one no such
+        work runs inside a hook step).
     """
-    return _FREE_SIDE
-
-
-def hook_window() -> _Side:
-    """Context manager: the dispatcher is installed inside; waits while callback-free work runs."""
-    return _HOOK_SIDE
+    return _CALLBACK_FREE
 
 
 class MuscleForceHook:
@@ -196,7 +148,10 @@ class MuscleForceHook:
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if d is not self.data:
-            raise RuntimeError("MuscleForceHook called for a model/data it does not own")
+            raise HookThreadError(
+                f"MuscleForceHook called for a model/data it does not own (stepped while a hook plant steps); "
+                f"{_USE_NATIVE}"
+            )
         mode = self._mode_now()
         if self._has_lag and not self._symmetric:
             self.mode = mode  # each integrator stage follows the chamber pressure
@@ -206,10 +161,28 @@ class MuscleForceHook:
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[None]:
-        """Route this hook's data to it for the block (inside :func:`hook_window`)."""
-        with hook_window():
-            _HOOKS[id(self.data)] = self
+        """Install this hook as MuJoCo's control callback for the block, then put back the previous one.
+
+        Raises
+        ------
+        HookThreadError
+            If a hook plant is stepping in another thread (nesting in one thread is allowed).
+        """
+        global _owner
+        me = threading.get_ident()
+        outer = _owner != me
+        if outer:
+            if not _CLAIM.acquire(blocking=False):
+                raise _refuse("a hook plant cannot step")
+            _owner = me
+        try:
+            previous = mujoco.get_mjcb_control()
+            mujoco.set_mjcb_control(self)
             try:
                 yield
             finally:
-                del _HOOKS[id(self.data)]
+                mujoco.set_mjcb_control(previous)
+        finally:
+            if outer:
+                _owner = None
+                _CLAIM.release()

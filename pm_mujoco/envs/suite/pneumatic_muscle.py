@@ -256,7 +256,7 @@ class Physics(dm_mujoco.Physics):
         """Advance ``nstep`` physics steps holding the current ``ctrl`` (the pressure [Pa])."""
         hook = self._hook
         if hook is None:
-            with callback_free():  # shared: waits only while another thread's hook steps
+            with callback_free():  # refused while a hook plant steps in another thread
                 super().step(nstep)
             return
         hook.set_command(float(self.data.ctrl[0]))
