@@ -180,15 +180,8 @@ def test_observers_are_told_the_mean_chamber_pressure_of_the_hold():
     assert lanes[0] == predicted and lanes[1] == 3e5
 
 
-def test_the_single_call_is_replayed_only_near_the_band():
-    from pm_mujoco.sim.plant import HOLD_GUARD_M, _clear_of_band
-
-    band = (LOW, HIGH)
-    assert _clear_of_band(0.015, 0.0, 0.015, 0.0, 0.01, *band)  # a hold at 15 mm: one call
-    assert not _clear_of_band(0.030, 2.0, 0.0259, -0.5, 0.1, *band)  # the kick: ends inside, bulges out
-    assert not _clear_of_band(HIGH - 0.5 * HOLD_GUARD_M, 0.0, 0.03, 0.0, 0.01, *band)  # an end near the stop
-    assert not _clear_of_band(0.03, math.nan, 0.03, 0.0, 0.01, *band)
-    # the replay gives the single call's state bit for bit when nothing is hit
+def test_a_hold_inside_the_band_equals_a_plain_step():
+    """Stepping singly (to see the band) gives ``mj_step(nstep)``'s state bit for bit when nothing is hit."""
     a, b = Plant(PlantConfig()), Plant(PlantConfig())
     for p in (a, b):
         p.reset(x0_m=0.015)

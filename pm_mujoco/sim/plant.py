@@ -26,37 +26,6 @@ _NONFINITE = ("non-finite state", "the state became NaN or infinite")
 _UNSTABLE = ("MuJoCo instability", "bad qacc/qpos/qvel: |qpos| or |qvel| beyond 1e10")
 
 
-#: Distance inside the safety band below which a hold's path is checked step by step [m].
-HOLD_GUARD_M = 1.0e-3
-_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
-
-
-def _clear_of_band(x0: float, v0: float, x1: float, v1: float, period_s: float, low: float, high: float) -> bool:
-    """True if the cubic Hermite path from ``(x0, v0)`` to ``(x1, v1)`` over ``period_s`` stays
-    at least :data:`HOLD_GUARD_M` inside ``(low, high)`` (False for non-finite values)."""
-    lo, hi = low + HOLD_GUARD_M, high - HOLD_GUARD_M
-    if not (lo < x0 < hi and lo < x1 < hi and abs(v0) < math.inf and abs(v1) < math.inf):
-        return False
-    # x(s) = a s^3 + b s^2 + c s + x0 on s in [0, 1]; its extremes are at the ends or where x'(s) = 0
-    c, dx = v0 * period_s, x1 - x0
-    a = c + v1 * period_s - 2.0 * dx
-    b = 3.0 * dx - 2.0 * c - v1 * period_s
-    roots = []
-    if abs(a) > 1e-300:
-        disc = b * b - 3.0 * a * c
-        if disc >= 0.0:
-            r = math.sqrt(disc)
-            roots = [(-b - r) / (3.0 * a), (-b + r) / (3.0 * a)]
-    elif abs(b) > 1e-300:
-        roots = [-c / (2.0 * b)]
-    for s in roots:
-        if 0.0 < s < 1.0:
-            x = ((a * s + b) * s + c) * s + x0
-            if not lo < x < hi:
-                return False
-    return True
-
-
 def bad_state(x_m, xd_m_per_s):
     """``(non_finite, beyond)``: where the state is NaN/infinite, and where it is finite but
     beyond MuJoCo's ``1e10`` (what MuJoCo flags as a bad qpos/qvel); one lane or N.
@@ -78,7 +47,8 @@ class Plant:
         Coefficients, friction, limits, valve lag, physics step (default ``PlantConfig()``).
     backend : {"native", "hook"}
         Force path (see :mod:`pm_mujoco.sim.model`). ``"native"`` (default) is fast and
-        thread-safe; ``"hook"`` is the Python reference with inflation/deflation damping.
+        thread-safe; ``"hook"`` is the Python reference with inflation/deflation damping, which
+        steps in one thread at a time (:mod:`pm_mujoco.sim.hook`).
 
     Attributes
     ----------
@@ -99,7 +69,6 @@ class Plant:
         self._ctrl = self.data.ctrl
         self._act = self.data.act
         self._has_lag = self.model.na > 0
-        self._saved = np.empty(mujoco.mj_stateSize(self.model, _FULL))
         self._pmin = self.config.pressure_min_pa
         self._pmax = self.config.pressure_max_pa
         self.reset()
@@ -154,13 +123,8 @@ class Plant:
     def hold(self, nstep: int, x_low_m: float, x_high_m: float) -> bool:
         """Advance up to ``nstep`` physics steps, stopping after the first that leaves the band.
 
-        Used by the closed loop to see an end stop reached inside a held period. On the
-        native path the hold is one ``mj_step(nstep)`` call (so that threads run side by
-        side: single steps hand the GIL back and forth ten times a period); if the cubic
-        Hermite curve through the start and end states (position and velocity) comes within
-        :data:`HOLD_GUARD_M` of the band, or leaves it, the hold is replayed from the saved
-        state one ``mj_step`` at a time and stopped at the first step past the band
-        (bit-identical to the single call up to there). The hook path always steps singly.
+        Used by the closed loop to see an end stop reached inside a held period: the hold
+        steps one ``mj_step`` at a time and checks the position after each.
 
         Parameters
         ----------
@@ -180,21 +144,9 @@ class Plant:
         DivergenceError
             As :meth:`step`.
         """
-        m, d, q = self.model, self.data, self._qpos
-        step = mujoco.mj_step
-        t0, x0, xd0 = d.time, q[0], self._qvel[0]
-        left = False
-        if self._hook is None:
-            mujoco.mj_getState(m, d, self._saved, _FULL)
-            with callback_free():
-                step(m, d, nstep)
-            if not _clear_of_band(x0, xd0, q[0], self._qvel[0], nstep * m.opt.timestep, x_low_m, x_high_m):
-                mujoco.mj_setState(m, d, self._saved, _FULL)
-                with callback_free():
-                    left = self._step_singly(nstep, x_low_m, x_high_m)
-        else:
-            with self._hook.installed():
-                left = self._step_singly(nstep, x_low_m, x_high_m)
+        t0, x0, xd0 = self.data.time, self._qpos[0], self._qvel[0]
+        with callback_free() if self._hook is None else self._hook.installed():
+            left = self._step_singly(nstep, x_low_m, x_high_m)
         self._check_state(t0, x0, xd0)
         return left
 
@@ -226,7 +178,7 @@ class Plant:
         """
         t0, x0, xd0 = self.data.time, self._qpos[0], self._qvel[0]
         if self._hook is None:
-            with callback_free():  # shared: waits only for another thread's hook step, never for native work
+            with callback_free():  # refused while a hook plant steps in another thread
                 mujoco.mj_step(self.model, self.data, nstep)
         else:
             with self._hook.installed():
