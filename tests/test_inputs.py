@@ -444,10 +444,6 @@ API_ROWS: dict[str, tuple[str, list]] = {
             (lambda: _run_tuning("pid", max_evaluations=2.5), "2.5"),
         ],
     ),
-    "tune-workers": (
-        "workers",
-        [(lambda: _run_tuning("pid", workers=0), "0"), (lambda: _run_tuning("pid", workers=2.5), "2.5")],
-    ),
     "reproduce-resume": ("resume", [(lambda: _run_scenarios(resume=True), "None")]),
     # ADRC, Gymnasium, rendering (issue 13)
     "gains-ADRC": (
@@ -713,10 +709,6 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
             ["tune", "--rig", "--controller", "pid-plain", "--out", "t"],
         ],
-    ),
-    "cli-tune-workers": (
-        "--workers",
-        [["tune", "--controller", "pid", "--workers", "0", "--out", "t"], ["tune", "--workers", "x", "--out", "t"]],
     ),
     "cli-tune-resume": ("--resume", [["tune", "--resume", "--out", "no-tune-here"]]),
     "cli-muscle-file": ("--model", [["rollout", "--model", "no-such-muscle.json"]]),

@@ -21,14 +21,14 @@ from pm_mujoco.cli import main
 from pm_mujoco.core.params import muscle_set
 from pm_mujoco.core.rig_profile import RIG
 from pm_mujoco.design.gains_file import gains_document, load_gains, write_gains
-from pm_mujoco.design.tuning import corner_radii, tune
+from pm_mujoco.design.tuning import corner_radii
 from pm_mujoco.jobs.checkpoint import read_manifest
-from pm_mujoco.jobs.tune import RIG_RADIUS_LIMITS, controller_factory, setup_for
+from pm_mujoco.jobs.tune import RIG_RADIUS_LIMITS
 
 
 def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsys):
     out = tmp_path / "tune"
-    argv = ["tune", "--rig", "--controller", "ndobc", "--max-evaluations", "1", "--workers", "1"]
+    argv = ["tune", "--rig", "--controller", "ndobc", "--max-evaluations", "1"]
     code = main([*argv, "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
     # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit
@@ -43,30 +43,6 @@ def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsy
     # (the search's gains are 10**log10 of the preset's, rounded to 12 digits: equal to ~1e-8)
     assert stored == pytest.approx(max(radii), rel=1e-6)
     assert round(stored, 3) == 1.116, stored  # the README's and docs/design.md's worst corner
-
-
-def test_the_rig_search_is_the_same_with_the_process_pool():
-    payloads = {1: [], 2: []}
-    setup = setup_for("pid", RIG)
-    for workers, seen in payloads.items():
-
-        def memo(what, key, compute, seen=seen):
-            payload = compute()
-            seen.append((what, key, payload.get("radius", payload.get("cost"))))
-            return payload
-
-        with pytest.raises(RuntimeError, match="no candidate"):
-            tune(
-                controller_factory("pid", muscle_set("C"), 100.0, RIG),
-                setup.start,
-                fixed=setup.fixed,
-                max_evaluations=1,
-                radius_limits=setup.radius_limits,
-                rig=RIG,
-                memo=memo,
-                workers=workers,
-            )
-    assert payloads[1] == payloads[2] and payloads[1][0][0] == "radius" and payloads[1][0][2] > 1.0
 
 
 def test_tune_rig_refuses_the_plain_pid(tmp_path, capsys):
@@ -134,7 +110,7 @@ def test_a_bad_rig_section_exits_2_naming_the_key(tmp_path, capsys, rig, message
 def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
     out = tmp_path / "tune"
     argv = ["tune", "--controller", "pid", "--delay", "2", "--valve-lag", "0.02", "--max-evaluations", "1"]
-    assert main([*argv, "--workers", "1", "--no-progress", "--out", str(out)]) == 1  # no candidate, as on RIG
+    assert main([*argv, "--no-progress", "--out", str(out)]) == 1  # no candidate, as on RIG
     profile = read_manifest(out)["config"]["tune"]["rig_profile"]
     # a knob alone on the ideal base: position only, with that delay and lag (as rollout's flags)
     assert profile["delay_samples"] == 2 and profile["valve_time_constant_s"] == 0.02 and profile["position_only"]

@@ -15,10 +15,6 @@ model, the rate, the radius limit used) and ``report.md`` (radius limit, distinc
 candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
 the same verification as a figure, ``verification.png``.
 
-``--workers N`` (default: the available cores) shares out the lanes of every radius, cost and
-verification among ``N`` processes (:mod:`pm_mujoco.design.lane_pool`); the files are the same for
-any ``N``, and a tuning may be resumed with another.
-
 Every radius, cost and verification is saved to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
 stops within a control period, keeps what was computed and prints how to resume;
@@ -114,16 +110,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help=(
             "continue the interrupted tuning in --out: computed steps are loaded, the others run; "
             "settings left out are taken from it, settings given must match it"
-        ),
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        metavar="N",
-        help=(
-            "processes sharing out each batch's lanes, 1-64 (default: the available cores; 1: one process); "
-            "the result is the same for any N"
         ),
     )
     p.add_argument("--verbose", action="store_true", help="one line per evaluation and verification on stderr")
@@ -226,9 +212,6 @@ def run(args: argparse.Namespace) -> int:
     budget = setup.max_evaluations if budget is None else budget
     if not 1 <= budget <= 10_000:
         raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
-    workers = args.workers
-    if workers is not None and not 1 <= workers <= 64:
-        raise ValueError(f"--workers: must be an integer in [1, 64] (processes), got {workers}")
     out: Path = args.out
     prepare_out(out)
     if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
@@ -251,7 +234,6 @@ def run(args: argparse.Namespace) -> int:
                 stop=stop,
                 log=log,
                 progress=progress,
-                workers=workers,
                 rig=rig,
             )
         except Interrupted as exc:

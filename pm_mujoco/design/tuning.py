@@ -41,7 +41,6 @@ from controllers import Controller
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, corner_params, muscle_set
 from pm_mujoco.core.references import Reference, Sine, Step
 from pm_mujoco.core.rig_profile import Rig
-from pm_mujoco.design.lane_pool import LanePool, check_workers, first_failure, lane_shares
 from pm_mujoco.design.stability import lane_spectral_radii
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
@@ -137,8 +136,6 @@ def corner_radii(
     chord: dict | None = None,
     model: MuscleParams | None = None,
     rig: Rig | None = None,
-    *,
-    pool: LanePool | None = None,
 ) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
@@ -150,9 +147,7 @@ def corner_radii(
     last call's Jacobians to start the next call's fixed-point search (it saves one batched
     Jacobian per call; the radii come from fresh Jacobians either way). With a ``rig``, the
     linearisation includes its valve lag and its sensor's delay and differencing
-    (:mod:`pm_mujoco.design.stability`). With a ``pool`` (:class:`~pm_mujoco.design.lane_pool.LanePool`)
-    the corners are shared out among its processes; the radii and Jacobians are the same to
-    the bit.
+    (:mod:`pm_mujoco.design.stability`).
     """
     base = config or PlantConfig()
     if rig is not None:
@@ -163,41 +158,20 @@ def corner_radii(
     pair_refs = [xr for _ in plants for xr in OPERATING_POINTS_M]
     sensor = None if rig is None or rig.senses_exactly else rig.sensor()
     start = None if chord is None else chord.get("jacobian")
-    controller = make()
-    if pool is None or pool.workers == 1:
-        radii, jac = _radius_share(controller, pair_plants, pair_refs, start, sensor, nthread=None)
-    else:
-        # one batch uses the borrowed Jacobians for all pairs or for none: decide it here, for every share
-        if start is not None and not (start.shape[:1] == (len(pair_plants),) and np.isfinite(start).all()):
-            start = None
-        shares = [(a * points, b * points) for a, b in lane_shares(len(plants), pool.workers)]
-        parts = pool.map(
-            "radius",
-            [
-                (controller, pair_plants[a:b], pair_refs[a:b], None if start is None else start[a:b], sensor)
-                for a, b in shares
-            ],
-        )
-        radii = np.concatenate([r for r, _ in parts])
-        jac = np.concatenate([j for _, j in parts])
-    if chord is not None:
-        chord["jacobian"] = jac
-    return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
-
-
-def _radius_share(controller, plants, refs, start, sensor, *, slot: int = 0, board=None, nthread: int | None = 1):
-    """Radii and Jacobians of some (plant, reference) pairs: one share of :func:`corner_radii`."""
-    return lane_spectral_radii(
-        controller,
-        plants,
-        refs,
-        nthread=nthread,
+    radii, jac = lane_spectral_radii(
+        make(),
+        pair_plants,
+        pair_refs,
+        nthread=None,
         model_cache=_MODELS,
         lane_cache=_LANES,
         chord_jacobian=start,
         return_jacobians=True,
         sensor=sensor,
     )
+    if chord is not None:
+        chord["jacobian"] = jac
+    return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
 
 
 def cost_plants(model: MuscleParams | None = None) -> list[MuscleParams]:
@@ -217,39 +191,25 @@ def scenario_cost(
     control_rate_hz: float = 100.0,
     progress: Callable[[int], object] | None = None,
     rig: Rig | None = None,
-    pool: LanePool | None = None,
 ) -> float:
     """Worst sine RMS [mm] over the :func:`cost_plants` of ``model`` (default C, C1, C2; inf if a
     run diverges); one batch, on ``rig`` (default the ideal loop). ``progress`` is called after
-    every control period (with a ``pool``, of this process's share, and with 0 while it waits
-    for the other shares). With a ``pool`` the plants are shared out among its processes."""
+    every control period."""
     plants = [PlantConfig(muscle=params) for params in cost_plants(model)]
-    controller = make()
-    loop = {"duration_s": duration_s, "control_rate_hz": control_rate_hz, "rig": rig}
-    if pool is None or pool.workers == 1:
-        parts = [_cost_share(controller, plants, loop, progress, nthread=None)]
-    else:
-        shares = lane_shares(len(plants), pool.workers)
-        args = [(controller, plants[a:b], loop, progress if i == 0 else None) for i, (a, b) in enumerate(shares)]
-        parts = pool.map("cost", args, poll=_poll(progress))
-    if any(diverged for diverged, _ in parts):
-        return math.inf
-    return max(rms for _, values in parts for rms in values)
-
-
-def _cost_share(controller, plants, loop, progress, *, slot: int = 0, board=None, nthread: int | None = 1):
-    """(any diverged, sine RMS [mm] per plant) of some of the cost's plants: one share of :func:`scenario_cost`."""
     result = run_closed_loop_batch(
-        controller, Sine(), plants, progress=progress, model_cache=_MODELS, nthread=nthread, **loop
+        make(),
+        Sine(),
+        plants,
+        progress=progress,
+        model_cache=_MODELS,
+        nthread=None,
+        duration_s=duration_s,
+        control_rate_hz=control_rate_hz,
+        rig=rig,
     )
     if result.diverged.any():
-        return True, []
-    return False, [result.metrics(i).rms_mm for i in range(result.n)]
-
-
-def _poll(progress):
-    """The pool's wait callback: ``progress(0)`` (a stop check), or nothing."""
-    return None if progress is None else (lambda: progress(0))
+        return math.inf
+    return max(result.metrics(i).rms_mm for i in range(result.n))
 
 
 def corner_rollouts(
@@ -263,7 +223,6 @@ def corner_rollouts(
     progress: Callable[[int], object] | None = None,
     rig: Rig | None = None,
     config: PlantConfig | None = None,
-    pool: LanePool | None = None,
 ) -> list[tuple[str, str, bool, float]]:
     """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
@@ -272,85 +231,30 @@ def corner_rollouts(
     as a run fails, and the list holds only the failed run(s). ``progress`` is called after
     every control period. The runs are on ``rig`` (default the ideal loop), with ``config``'s
     friction and supply (default ``PlantConfig()``).
-
-    With a ``pool`` the lanes are shared out among its processes (``progress`` as in
-    :func:`scenario_cost`). With ``stop_at_divergence`` each share stops at its first failed
-    run and posts that period on the pool's board; a share that gets past a period another
-    share failed in stops too (none of its runs can be among the first failures). The list
-    is the one-batch list: the failures of the shares that failed first, in lane order.
     """
     corners = list(corner_params(model))
     refs = [r for r in references for _ in corners]
     base = config or PlantConfig()
     plants = [base.replace(muscle=params) for _ in references for _label, params in corners]
     runs = [(r.name, label) for r in references for label, _params in corners]
-    controller = make()
-    loop = {"duration_s": duration_s, "control_rate_hz": control_rate_hz, "rig": rig}
-    if pool is None or pool.workers == 1:
-        parts = [_rollout_share(controller, refs, plants, runs, stop_at_divergence, loop, progress, nthread=None)]
-    else:
-        args = [
-            (controller, refs[a:b], plants[a:b], runs[a:b], stop_at_divergence, loop, progress if i == 0 else None)
-            for i, (a, b) in enumerate(lane_shares(len(plants), pool.workers))
-        ]
-        parts = pool.map("rollouts", args, poll=_poll(progress))
-    first = min(stop for stop, _ in parts)
-    return [run for stop, part in parts if stop == first for run in part]
-
-
-def _rollout_share(
-    controller, refs, plants, runs, stop_at_divergence, loop, progress, *, slot: int = 0, board=None, nthread=1
-):
-    """``(stop, runs)`` of some lanes of :func:`corner_rollouts`: one share.
-
-    ``stop`` is the number of samples of the share's first failed runs when it stopped at
-    them (``runs`` holds only those), else ``inf``; with a ``board`` the share gives up (and
-    returns ``(inf, [])``) once it is past a period another share failed in (only with
-    ``stop_at_divergence``).
-    """
-    board = board if stop_at_divergence else None
-    passed = [0]
-
-    def on_period(amount: int = 1) -> None:
-        if progress is not None:
-            progress(amount)
-        # Before this call the share had passed ``passed[0]`` periods without a failure (the
-        # engine's last call, after a share's own failure, counts the remaining periods at once).
-        if passed[0] > first_failure(board, slot):
-            raise _Overtaken
-        passed[0] += amount
-
-    try:
-        result = run_closed_loop_batch(
-            controller,
-            refs,
-            plants,
-            stop_at_first_failure=stop_at_divergence,
-            progress=on_period if board is not None else progress,
-            model_cache=_MODELS,
-            nthread=nthread,
-            **loop,
-        )
-    except _Overtaken:
-        return math.inf, []
+    result = run_closed_loop_batch(
+        make(),
+        refs,
+        plants,
+        stop_at_first_failure=stop_at_divergence,
+        progress=progress,
+        model_cache=_MODELS,
+        nthread=None,
+        duration_s=duration_s,
+        control_rate_hz=control_rate_hz,
+        rig=rig,
+    )
     if stop_at_divergence and result.diverged.any():
-        failed = np.flatnonzero(result.diverged)
-        stop = int(result.n_samples[failed].min())
-        if board is not None:
-            board[slot] = stop
-        return stop, [(*runs[i], True, math.nan) for i in failed]
-    return math.inf, [
+        return [(*runs[i], True, math.nan) for i in np.flatnonzero(result.diverged)]
+    return [
         (name, label, bool(result.diverged[i]), math.nan if result.diverged[i] else result.metrics(i).rms_mm)
         for i, (name, label) in enumerate(runs)
     ]
-
-
-class _Overtaken(Exception):
-    """A share of :func:`corner_rollouts` passed a period in which another share failed."""
-
-
-#: The operations of a tuning's :class:`~pm_mujoco.design.lane_pool.LanePool`.
-POOL_OPS = {"radius": _radius_share, "cost": _cost_share, "rollouts": _rollout_share}
 
 
 _VERIFY = (Sine(), Step())
@@ -383,7 +287,6 @@ def tune(
     memo: Callable[[str, tuple[float, ...], Callable[[], dict]], dict] | None = None,
     progress: Callable[[int], object] | None = None,
     rig: Rig | None = None,
-    workers: int | None = 1,
 ) -> TuningResult:
     """Tune the gains ``names`` (default all of ``start``) by the module's procedure.
 
@@ -423,64 +326,12 @@ def tune(
         abandon the search, e.g. on a stop request).
     rig : Rig, optional
         Tune for this rig profile: every step (radii, cost, verification) runs on it.
-    workers : int or None
-        Processes that share out the lanes of every radius, cost and verification
-        (:mod:`pm_mujoco.design.lane_pool`): 1 (default) computes everything in this process,
-        ``None`` uses the available cores. The result is the same to the bit for any value.
 
     Raises
     ------
     RuntimeError
         If no candidate passes the verification under any radius limit.
     """
-    workers = check_workers(workers)
-    if workers > 1:
-        # Build one controller first: its construction may define types on first use (the rig
-        # estimator's state types), which the forked helpers must inherit to unpickle states.
-        try:
-            factory({**dict(fixed or {}), **start})
-        except ValueError:
-            pass  # an invalid start is the search's to report (an infinite radius)
-    pool = LanePool(workers, POOL_OPS) if workers > 1 else None
-    try:
-        return _search(
-            factory,
-            start,
-            max_evaluations,
-            log,
-            fixed,
-            names,
-            max_verifications,
-            radius_limits,
-            model,
-            control_rate_hz,
-            memo,
-            progress,
-            rig,
-            pool,
-        )
-    finally:
-        if pool is not None:
-            pool.close()
-
-
-def _search(
-    factory,
-    start,
-    max_evaluations,
-    log,
-    fixed,
-    names,
-    max_verifications,
-    radius_limits,
-    model,
-    control_rate_hz,
-    memo,
-    progress,
-    rig,
-    pool,
-) -> TuningResult:
-    """The body of :func:`tune` (with its pool, if any)."""
     names = list(names or start)
     fixed = dict(fixed or {})
     radii: dict[tuple[float, ...], float] = {}
@@ -488,8 +339,6 @@ def _search(
     verified: dict[tuple[float, ...], tuple[bool, list]] = {}
     recall = memo or (lambda what, key, compute: compute())
     where = {"model": model, "control_rate_hz": control_rate_hz, "progress": progress, "rig": rig}
-    if pool is not None:  # with workers=1 every part is called as before the pool existed
-        where["pool"] = pool
 
     def gains_of(key) -> dict[str, float]:
         return {**fixed, **{n: float(10.0**v) for n, v in zip(names, key, strict=True)}}
@@ -498,8 +347,7 @@ def _search(
 
     def radius_payload(key) -> dict:
         try:
-            shared = {} if pool is None else {"pool": pool}
-            radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model, rig=rig, **shared))
+            radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model, rig=rig))
         except ValueError:  # gain outside the controller's valid range
             return {"radius": math.inf}
         return {"radius": radius, **({"jacobian": chord["jacobian"]} if "jacobian" in chord else {})}

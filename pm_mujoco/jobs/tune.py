@@ -33,7 +33,6 @@ from controllers.presets import PID_GAINS
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import Rig
 from pm_mujoco.design.gains_file import gain_units, gains_document
-from pm_mujoco.design.lane_pool import check_workers
 from pm_mujoco.design.tuning import (
     CORNER_RMS_FLOOR_MM,
     CORNER_SPREAD_LIMIT,
@@ -353,7 +352,6 @@ def run_tuning(
     stop: StopOnSignals | None = None,
     log: Callable[[str], None] | None = None,
     progress: bool = False,
-    workers: int | None = None,
     rig: Rig | None = None,
 ) -> tuple[TuningResult, TuningCheckpoint | None]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
@@ -384,11 +382,6 @@ def run_tuning(
         Tune ``kind``'s rig variant on this profile (``ndobc`` or ``pid``; its documented start
         is the ``rig`` preset, the radius limits :data:`RIG_RADIUS_LIMITS`); ``None`` or an
         ideal profile: the ideal loop.
-    workers : int, optional
-        Processes sharing out every batch's lanes (:mod:`pm_mujoco.design.lane_pool`), in [1, 64];
-        default the cores this process may use; 1 computes everything in this process. The
-        result and the checkpoint's chunks are the same to the bit for any value (it is not
-        part of the checkpoint's configuration: a tuning may be resumed with another).
 
     Returns
     -------
@@ -399,7 +392,7 @@ def run_tuning(
     Raises
     ------
     ValueError
-        Unknown controller, bad rate, budget or workers.
+        Unknown controller, bad rate or budget.
     CheckpointError
         ``resume`` without a checkpoint in ``out`` or with one of another configuration.
     Interrupted
@@ -425,7 +418,6 @@ def run_tuning(
         raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
-    workers = check_workers(workers)
 
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
     memo: TuningCheckpoint | None = None
@@ -463,7 +455,6 @@ def run_tuning(
             memo=recall,
             progress=on_period,
             log=log,
-            workers=workers,
             radius_limits=setup.radius_limits,
             rig=rig,
         )
