@@ -11,8 +11,10 @@ model cannot be compiled under a Python callback, ``mujoco.batch.Batch`` refuses
 one, and any other data stepped would reach this hook). Both are refused with
 :class:`HookThreadError` instead of left to fail obscurely: a second thread entering
 :meth:`MuscleForceHook.installed`, and callback-free work (:func:`callback_free`: native steps,
-compiles, batches) while a hook plant steps. For threads, use the native force path
-(``backend="native"``), which installs no callback.
+compiles, batches) while a hook plant steps. The check is made on entry: work already running
+when another thread's hook plant starts stepping reaches the hook, which refuses it with the
+same error (a compile fails with MuJoCo's "Python exception raised"). For threads, use the
+native force path (``backend="native"``), which installs no callback.
 
 At every integrator stage (RK4 calls it four times a step) the callback evaluates
 :func:`pm_mujoco.core.force_law.muscle_force` from the stage's ``qpos``/``qvel`` and the applied
