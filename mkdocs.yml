@@ -16,6 +16,9 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: [.]
+      check_paths: true
 
 plugins:
   - search
@@ -45,6 +48,7 @@ nav:
       - Performance: performance.md
       - Your own muscle: identify.md
       - Environments: envs.md
+      - Write your own controller: plugins.md
       - Inputs: inputs.md
   - Reference:
       - Design: design.md

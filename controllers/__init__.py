@@ -12,7 +12,7 @@ from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 from .constant import ConstantPressure
 from .ndobc import NDOBC, eq25_zdot
 from .pid import PID
-from .presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, make_controller
+from .presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, check_controller, make_controller
 
 __all__ = [
     "ADRC",
@@ -25,6 +25,7 @@ __all__ = [
     "PID_GAINS",
     "ConstantPressure",
     "Controller",
+    "check_controller",
     "eq25_zdot",
     "make_controller",
 ]

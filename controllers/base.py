@@ -45,6 +45,7 @@ __all__ = [
     "INPUT_NAMES",
     "Controller",
     "clamp_command",
+    "has_law",
     "raise_non_finite",
 ]
 
@@ -331,3 +332,12 @@ class Controller:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, dt_s={self._dt_s!r})"
+
+
+def has_law(controller: Controller) -> bool:
+    """True if the controller's class defines a law function, so it runs on N lanes at once.
+
+    A controller that only overrides :meth:`Controller.compute` runs one lane at a time
+    (:class:`controllers.vectorized.SerialLanes`).
+    """
+    return type(controller).law is not Controller.law

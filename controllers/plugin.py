@@ -8,8 +8,14 @@ command that takes ``--controller`` accepts such a spec beside the built-in kind
 
 The factory is called with the keywords it accepts among :data:`FACTORY_KEYWORDS`:
 ``dt_s`` (the control period [s]), ``model`` (the controller's
-:class:`~pm_mujoco.core.params.MuscleParams`) and ``pressure_limits_pa`` ((min, max) [Pa]);
-a factory with ``**kwargs`` gets all three, one without parameters none. A controller
+:class:`~pm_mujoco.core.params.MuscleParams`), ``pressure_limits_pa`` ((min, max) [Pa]) and
+``rig`` (the :class:`~pm_mujoco.core.rig_profile.Rig` the loop runs on, ``None`` for the
+ideal loop); a factory with ``**kwargs`` gets them all, one without parameters none.
+
+Tunable gains: a factory may carry an attribute ``TUNABLE_GAINS``, a dict of gain name to
+``(low, high)`` bounds; it is then also called with gains by name (``factory(kp=..., ...)``),
+and ``pm-mujoco tune`` can search them. Gains given to a factory without that attribute, or
+of a name it does not list, are refused. A controller
 whose class defines a law function (:attr:`controllers.Controller.law`) runs in batches,
 sweeps and the stability map like the built-ins; one that only overrides ``compute()``
 runs one lane at a time (:func:`has_law` tells which).
@@ -30,12 +36,20 @@ from pathlib import Path
 
 from pm_mujoco.core.errors import ParameterError
 
-from .base import Controller
+from .base import Controller, has_law
 
-__all__ = ["FACTORY_KEYWORDS", "PluginError", "has_law", "is_plugin_spec", "load_factory", "make_plugin"]
+__all__ = [
+    "FACTORY_KEYWORDS",
+    "PluginError",
+    "has_law",
+    "is_plugin_spec",
+    "load_factory",
+    "make_plugin",
+    "tunable_gains",
+]
 
 #: Keywords a factory may accept; it is given those it names.
-FACTORY_KEYWORDS = ("dt_s", "model", "pressure_limits_pa")
+FACTORY_KEYWORDS = ("dt_s", "model", "pressure_limits_pa", "rig")
 
 
 class PluginError(ValueError):
@@ -136,16 +150,49 @@ def _accepted(factory: Callable, offered: dict) -> dict:
     return {k: v for k, v in offered.items() if k in names}
 
 
-def make_plugin(spec: str, **offered) -> Controller:
+def tunable_gains(spec: str) -> dict[str, tuple[float, float]]:
+    """The ``TUNABLE_GAINS`` a plug-in's factory declares (gain name -> (low, high)); empty if none.
+
+    Raises
+    ------
+    PluginError
+        As :func:`load_factory`, or when ``TUNABLE_GAINS`` is not a dict of name to a
+        ``(low, high)`` pair with ``0 < low < high`` (finite).
+    """
+    declared = getattr(load_factory(spec), "TUNABLE_GAINS", None)
+    if declared is None:
+        return {}
+    ok = isinstance(declared, dict) and declared
+    out: dict[str, tuple[float, float]] = {}
+    for key, bounds in declared.items() if ok else ():
+        try:
+            low, high = (float(b) for b in bounds)
+        except (TypeError, ValueError):
+            ok = False
+            break
+        if not (isinstance(key, str) and 0.0 < low < high < float("inf")):
+            ok = False
+            break
+        out[key] = (low, high)
+    if not ok:
+        raise PluginError(
+            f"controller {spec!r}: TUNABLE_GAINS must be a dict of gain name to (low, high), 0 < low < high"
+        )
+    return out
+
+
+def make_plugin(spec: str, gains: dict[str, float] | None = None, **offered) -> Controller:
     """Build the controller of a plug-in spec.
 
     Parameters
     ----------
     spec : str
         See :func:`load_factory`.
+    gains : dict of str to float, optional
+        Gains by name, among the factory's ``TUNABLE_GAINS``.
     **offered
         Values of :data:`FACTORY_KEYWORDS` (``dt_s`` [s], ``model``, ``pressure_limits_pa``
-        [Pa]); the factory is given those its signature names.
+        [Pa], ``rig``); the factory is given those its signature names.
 
     Raises
     ------
@@ -157,8 +204,17 @@ def make_plugin(spec: str, **offered) -> Controller:
     if unknown:
         raise ParameterError("offered", f"unknown factory keywords {unknown}; known: {list(FACTORY_KEYWORDS)}")
     factory = load_factory(spec)
+    keywords = _accepted(factory, offered)
+    if gains:
+        declared = tunable_gains(spec)
+        unknown = sorted(set(gains) - set(declared))
+        if not declared:
+            raise PluginError(f"controller {spec!r}: its factory declares no TUNABLE_GAINS, so it takes no gains")
+        if unknown:
+            raise PluginError(f"controller {spec!r}: unknown gains {unknown}; it declares {sorted(declared)}")
+        keywords.update(gains)
     try:
-        controller = factory(**_accepted(factory, offered))
+        controller = factory(**keywords)
     except Exception as exc:
         raise PluginError(f"controller {spec!r}: the factory raised {_short(exc)}") from None
     if not isinstance(controller, Controller):
@@ -166,8 +222,3 @@ def make_plugin(spec: str, **offered) -> Controller:
             f"controller {spec!r}: the factory returned a {type(controller).__name__}, not a controllers.Controller"
         )
     return controller
-
-
-def has_law(controller: Controller) -> bool:
-    """True if the controller's class defines a law function (it runs on N lanes); False if only ``compute()``."""
-    return type(controller).law is not Controller.law

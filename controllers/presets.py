@@ -45,8 +45,17 @@ from .estimated import Estimated
 from .names import CONTROLLER_KINDS
 from .ndobc import NDOBC
 from .pid import PID
+from .plugin import is_plugin_spec, load_factory, make_plugin
 
-__all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "PRESETS", "RIG_PRESETS", "make_controller"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "NDOBC_PRESETS",
+    "PID_GAINS",
+    "PRESETS",
+    "RIG_PRESETS",
+    "check_controller",
+    "make_controller",
+]
 
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
@@ -101,8 +110,11 @@ def make_controller(
 
     Parameters
     ----------
-    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc"}
-        ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias.
+    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc"} or str
+        ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias. A spec
+        ``FILE.py:FACTORY`` or ``package.module:FACTORY`` builds a plug-in
+        (:mod:`controllers.plugin`; ``preset`` does not apply, ``gains`` are its
+        ``TUNABLE_GAINS``).
         ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``;
         ``adrc`` is pyadrc's discrete ADRC (:mod:`controllers.adrc`, gains ``ADRC_GAINS``).
     preset : {"paper", "100hz", "rig"}
@@ -141,8 +153,16 @@ def make_controller(
 
 def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name) -> Controller:
     """:func:`make_controller` but for ``gains_source``."""
+    if is_plugin_spec(kind):
+        rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+        controller = make_plugin(
+            kind, gains, dt_s=1.0 / rate, model=model or MuscleParams(), pressure_limits_pa=pressure_limits_pa, rig=rig
+        )
+        if name is not None:
+            controller.name = name
+        return controller
     if kind not in CONTROLLER_KINDS:
-        raise ParameterError("kind", f"must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
+        raise ParameterError("kind", f"must be one of {', '.join(CONTROLLER_KINDS)} or FILE.py:FACTORY, got {kind!r}")
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
     dt = 1.0 / rate
     model = model or MuscleParams()
@@ -214,3 +234,23 @@ def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> d
     if unknown:
         raise ParameterError("gains", f"unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}")
     return {**base, **{k: check_finite(k, v) for k, v in overrides.items()}}
+
+
+def check_controller(kind: str, name: str = "controller") -> str:
+    """``kind`` if it is a built-in kind or a loadable plug-in spec; else one line naming ``name``.
+
+    A plug-in's file or module is imported and its factory looked up (not called), so a bad
+    spec fails before any work is done.
+
+    Raises
+    ------
+    ValueError
+        :class:`~controllers.plugin.PluginError` for a bad plug-in spec, a
+        :class:`~pm_mujoco.core.errors.ParameterError` for an unknown kind.
+    """
+    if is_plugin_spec(kind):
+        load_factory(kind)
+        return kind
+    if kind not in CONTROLLER_KINDS:
+        raise ParameterError(name, f"must be one of {', '.join(CONTROLLER_KINDS)} or FILE.py:FACTORY, got {kind!r}")
+    return kind

@@ -13,19 +13,24 @@ Differences from the scalar protocol
   batched loop passes the trajectories that have not failed).
 * :attr:`ControllerLanes.flags` holds one counter per lane (int64 arrays).
 * A non-finite input raises ``ValueError`` naming the input and the first bad lane.
+
+A controller without a law function (one that only overrides ``compute()``, e.g. a
+plug-in) runs in :class:`SerialLanes` instead: ``n`` copies of it, one lane after the other,
+with the same interface. :func:`controller_lanes` picks the right one.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 
 from pm_mujoco.core.errors import ParameterError
 
-from .base import INPUT_NAMES, Controller, clamp_command
+from .base import INPUT_NAMES, Controller, clamp_command, has_law
 
-__all__ = ["ControllerLanes"]
+__all__ = ["ControllerLanes", "SerialLanes", "controller_lanes"]
 
 
 def _check_n(n: int) -> int:
@@ -238,3 +243,108 @@ class ControllerLanes:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(n={self.n}, {self.controller!r})"
+
+
+class SerialLanes:
+    """``n`` lanes of a controller without a law function: ``n`` copies, stepped one by one.
+
+    The interface of :class:`ControllerLanes`; lane ``i`` is the scalar protocol of copy
+    ``i``, so it equals a one-lane run to the bit. It is slower: Python steps every lane.
+
+    Parameters
+    ----------
+    controller : Controller
+        A configured controller; it is copied ``n`` times (its state is reset).
+    n : int
+        Number of lanes, >= 1.
+    """
+
+    def __init__(self, controller: Controller, n: int) -> None:
+        if not isinstance(controller, Controller):
+            raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
+        self.n = _check_n(n)
+        self.controller = controller
+        self.name = controller.name
+        self.copies = [copy.deepcopy(controller) for _ in range(self.n)]
+        self.raise_on_nan = True
+        self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
+        self.reset()
+
+    dt_s = property(lambda self: self.controller.dt_s, doc="Control period [s].")
+    pressure_limits_pa = property(
+        lambda self: self.controller.pressure_limits_pa, doc="(min, max) commanded gauge pressure [Pa]."
+    )
+    scalar_repr = property(lambda self: repr(self.controller), doc="``repr()`` of the scalar controller.")
+
+    @property
+    def last_command_pa(self) -> np.ndarray:
+        """The last clamped output per lane [Pa]."""
+        return np.array([c.last_command_pa for c in self.copies])
+
+    @property
+    def last_applied_pa(self) -> np.ndarray:
+        """The pressure assumed applied during the latest sample, per lane [Pa]."""
+        return np.array([c.last_applied_pa for c in self.copies])
+
+    @property
+    def disturbance_estimate_n(self) -> np.ndarray:
+        """Per-lane disturbance estimate [N]; ``nan`` for controllers without one."""
+        return np.array([c.disturbance_estimate_n for c in self.copies], dtype=float)
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Every lane's memory (one array per key of the scalar ``get_state``)."""
+        states = [c.get_state() for c in self.copies]
+        return {k: np.array([s[k] for s in states]) for k in states[0]}
+
+    def set_state(self, state: dict) -> None:
+        """Restore memory in the form of :meth:`get_state`."""
+        for i, c in enumerate(self.copies):
+            c.set_state({k: np.broadcast_to(v, (self.n,))[i].item() for k, v in state.items()})
+
+    def lane_flags(self, i: int) -> dict[str, int]:
+        """The counters of lane ``i``."""
+        return dict(self.copies[i].flags)
+
+    def _sync_flags(self, i: int) -> None:
+        for key, value in self.copies[i].flags.items():
+            self.flags[key][i] = value
+
+    def reset(self) -> None:
+        """Reset every copy and zero the counters."""
+        for c in self.copies:
+            c.reset()
+        for value in self.flags.values():
+            value[:] = 0
+
+    def _lanes_of(self, name: str, value) -> np.ndarray:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (self.n,))
+        if self.raise_on_nan and not np.isfinite(arr).all():
+            i = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise ParameterError(name, f"must be finite, got {float(arr[i])!r} at lane {i}")
+        return arr
+
+    def compute(self, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, active=None) -> np.ndarray:
+        """Commanded pressure per lane [Pa]; inactive lanes keep their last command."""
+        mask = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        values = (t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
+        inputs = [np.broadcast_to(np.asarray(v, dtype=float), (self.n,)) for v in values]
+        out = self.last_command_pa
+        for i in np.flatnonzero(mask):
+            out[i] = self.copies[i].compute(*(float(v[i]) for v in inputs))
+            self._sync_flags(i)
+        return out
+
+    def notify_applied(self, pressure_pa, active=None) -> None:
+        """The pressure each lane's plant applied this sample [Pa]."""
+        mask = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        p = np.broadcast_to(np.asarray(pressure_pa, dtype=float), (self.n,))
+        for i in np.flatnonzero(mask):
+            self.copies[i].notify_applied(float(p[i]))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n={self.n}, {self.controller!r})"
+
+
+def controller_lanes(controller: Controller, n: int) -> ControllerLanes | SerialLanes:
+    """``n`` lanes of ``controller``: :class:`ControllerLanes` if it has a law function, else :class:`SerialLanes`."""
+    return ControllerLanes(controller, n) if has_law(controller) else SerialLanes(controller, n)

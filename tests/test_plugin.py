@@ -39,6 +39,21 @@ def kwargs_factory(**kw):
     return Hold(dt_s=kw["dt_s"])
 
 
+class SerialPD(Controller):
+    """A PD about the model's feedforward, by compute() alone."""
+
+    def compute(self, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2):
+        from pm_mujoco.core.force_law import inverse_model_pressure
+        from pm_mujoco.core.params import MuscleParams
+
+        ff = inverse_model_pressure(MuscleParams(), xr_m, xrd_m_per_s, xrdd_m_per_s2)
+        return self._finish(ff - 5e6 * (x_m - xr_m) - 5e4 * (xd_m_per_s - xrd_m_per_s))
+
+
+def serial():
+    return SerialPD(name="serial PD")
+
+
 NOT_A_FACTORY = 3
 
 
@@ -111,7 +126,7 @@ def test_bad_specs_raise_one_line_naming_what_is_wrong(plugin_dir, spec, message
 
 def test_unknown_factory_keywords_are_refused_naming_the_known_ones():
     with pytest.raises(ValueError, match="unknown factory keywords"):
-        make_plugin(f"{EXAMPLE}:make", gains=1)
+        make_plugin(f"{EXAMPLE}:make", speed=1)
 
 
 def test_the_law_plugin_in_a_batch_equals_its_one_lane_runs_to_the_bit():
@@ -127,3 +142,112 @@ def test_the_law_plugin_in_a_batch_equals_its_one_lane_runs_to_the_bit():
 def test_the_example_tracks_the_sine_below_half_a_millimetre_on_c():
     rms_mm = run_closed_loop(make_plugin(f"{EXAMPLE}:make"), Sine(), PlantConfig()).metrics().rms_mm
     assert rms_mm < 0.5
+
+
+# -- the commands ------------------------------------------------------------------------------
+@pytest.fixture
+def outside_file(tmp_path):
+    """A controller file written outside the repository, in a temporary folder."""
+    path = tmp_path / "elsewhere" / "mine.py"
+    path.parent.mkdir()
+    path.write_text(EXAMPLE.read_text())
+    return path
+
+
+def _cli(argv, capsys):
+    from pm_mujoco.cli import main
+
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_rollout_runs_a_plugin_file_and_its_metrics_equal_the_python_run(outside_file, capsys):
+    import json
+
+    code, out, _ = _cli(["rollout", "--controller", f"{outside_file}:make", "--json", "--duration", "3"], capsys)
+    assert code == 0
+    result = json.loads(out)
+    direct = run_closed_loop(make_plugin(f"{outside_file}:make"), Sine(), PlantConfig(), duration_s=3.0)
+    assert result["rms_mm"] == direct.metrics().rms_mm
+    assert result["controller"] == f"{outside_file}:make"
+
+
+def test_compare_sweep_and_margins_run_a_plugin_file(outside_file, tmp_path, capsys):
+    spec = f"{outside_file}:make"
+    code, out, _ = _cli(
+        ["compare", "--controller", spec, "--tasks", "sine", "--plants", "C", "--duration", "3",
+         "--out", tmp_path / "cmp", "--no-plot"],
+        capsys,
+    )  # fmt: skip
+    assert code == 0
+    assert spec in out
+    code, out, _ = _cli(
+        ["sweep", "--controller", spec, "--references", "sine", "--monte-carlo", "2", "--coulomb", "2",
+         "--viscous", "5", "--duration", "2", "--out", tmp_path / "sw", "--no-plots", "--no-progress"],
+        capsys,
+    )  # fmt: skip
+    assert code == 0
+    assert "model PD" in out
+    code, out, _ = _cli(["margins", "--controller", spec, "--plant", "C"], capsys)
+    assert code == 0
+    assert f"| {spec} | 100hz | C |" in out
+
+
+def test_render_runs_a_plugin_file(outside_file, tmp_path, capsys):
+    from pm_mujoco.views.gl_backend import NoBackendError, select_backend
+
+    try:
+        select_backend()
+    except NoBackendError as exc:
+        pytest.skip(f"rendering skipped: no OpenGL backend works here ({exc})")
+    code, _, _ = _cli(["render", "--controller", f"{outside_file}:make", "--out", tmp_path / "still.png"], capsys)
+    assert code == 0
+    assert (tmp_path / "still.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("{dir}/missing.py:make", "controller file '{dir}/missing.py' does not exist"),
+        ("{dir}/hold.py:nope", "has no attribute 'nope'"),
+        ("{dir}/hold.py:not_a_controller", "the factory returned a int, not a controllers.Controller"),
+    ],
+)
+@pytest.mark.parametrize("command", ["rollout", "compare", "sweep", "margins", "render"])
+def test_bad_plugin_specs_exit_2_with_one_line(plugin_dir, command, spec, message, capsys):
+    from pm_mujoco.cli import main
+
+    argv = [command, "--controller", spec.format(dir=plugin_dir)]
+    argv += ["--out", str(plugin_dir / ("o.png" if command == "render" else "out"))] if command != "margins" else []
+    try:
+        code = main(argv)  # found after argparse: one line, exit 2
+    except SystemExit as exc:  # found by argparse
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1
+    assert message.format(dir=plugin_dir) in err
+
+
+def test_tune_refuses_a_plugin_in_one_line(outside_file, capsys):
+    from pm_mujoco.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["tune", "--controller", f"{outside_file}:make"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2
+    assert "is a plug-in: tune designs the built-in kinds" in err
+
+
+def test_a_compute_only_plugin_runs_lane_by_lane_in_a_batch_equal_to_its_one_lane_runs(plugin_dir):
+    from controllers.vectorized import SerialLanes, controller_lanes
+
+    spec = f"{plugin_dir / 'hold.py'}:serial"
+    assert isinstance(controller_lanes(make_plugin(spec), 3), SerialLanes)
+    plants = [PlantConfig(muscle=muscle_set(name)) for name in ("C", "C1", "C2")]
+    batch = run_closed_loop_batch(make_plugin(spec), Sine(), plants, duration_s=2.0, nthread=1)
+    for lane, plant in enumerate(plants):
+        single = run_closed_loop(make_plugin(spec), Sine(), plant, duration_s=2.0)
+        assert np.array_equal(batch.x_m[lane], single.x_m)
+        assert np.array_equal(batch.pressure_cmd_pa[lane], single.pressure_cmd_pa)

@@ -8,11 +8,14 @@ from pathlib import Path
 from pm_mujoco.core.errors import ParameterError
 
 __all__ = [
+    "CONTROLLER_METAVAR",
     "PARAMETER_FLAGS",
     "add_muscle_arguments",
+    "controller_arg",
     "flag_message",
     "muscle_arg",
     "muscle_spec",
+    "note_one_lane_plugins",
     "prepare_out",
 ]
 
@@ -69,6 +72,37 @@ def muscle_spec(value, flag: str = "--model"):
         return resolve_muscle(value)
     except ValueError as exc:
         raise ValueError(f"{flag}: {exc}") from None
+
+
+#: The metavar of every flag naming a controller: a built-in kind or a plug-in.
+CONTROLLER_METAVAR = "{ndobc,ndobc-no-observer,pid,pid-plain,constant,adrc,FILE.py:FACTORY}"
+
+
+def controller_arg(text: str) -> str:
+    """argparse type of ``--controller``: a built-in kind or a plug-in spec (``FILE.py:FACTORY``,
+    ``package.module:FACTORY``; :mod:`controllers.plugin`). A plug-in's file is imported here,
+    so a bad spec is one argparse error line (exit 2) before any work is done."""
+    from controllers.presets import check_controller
+
+    try:
+        return check_controller(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("Parameter `controller`: ")) from None
+
+
+def note_one_lane_plugins(kinds, command: str) -> None:
+    """Say on stderr which plug-ins have no law function, so run one lane at a time (slower)."""
+    import sys
+
+    from controllers import make_controller
+    from controllers.plugin import has_law, is_plugin_spec
+
+    for kind in kinds or ():
+        if is_plugin_spec(kind) and not has_law(make_controller(kind)):
+            sys.stderr.write(
+                f"pm-mujoco {command}: note: {kind} overrides compute() and has no law function, "
+                "so it runs one lane at a time (slower than the batched built-ins)\n"
+            )
 
 
 def muscle_arg(text: str):

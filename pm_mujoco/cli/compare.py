@@ -24,7 +24,7 @@ import time
 import warnings
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out
+from pm_mujoco.cli.common import add_muscle_arguments, controller_arg, muscle_spec, prepare_out
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.runner import ResumableJob, Setting
 
@@ -66,11 +66,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--controllers",
+        "--controller",
         nargs="+",
-        choices=CONTROLLER_KINDS,
+        type=controller_arg,
         default=None,
         metavar="KIND",
-        help=f"controller kinds (default: all of {', '.join(CONTROLLER_KINDS)})",
+        help=f"controller kinds or plug-ins FILE.py:FACTORY (default: all of {', '.join(CONTROLLER_KINDS)})",
     )
     parser.add_argument(
         "--tasks",

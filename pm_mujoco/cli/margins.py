@@ -17,6 +17,8 @@ import argparse
 import json
 import sys
 
+from controllers.plugin import is_plugin_spec
+from pm_mujoco.cli.common import controller_arg, note_one_lane_plugins
 from pm_mujoco.design.margins import SHIPPED, format_table, margins
 
 __all__ = ["add_parser", "run"]
@@ -36,7 +38,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     kinds = sorted({k for k, _ in SHIPPED})
     presets = sorted({p for _, p in SHIPPED})
-    p.add_argument("--controller", choices=kinds, action="append", help="only these kinds (repeatable)")
+    p.add_argument(
+        "--controller",
+        type=controller_arg,
+        action="append",
+        metavar="{" + ",".join(kinds) + ",FILE.py:FACTORY}",
+        help="only these kinds, or a plug-in with --preset choosing its profile (repeatable)",
+    )
     p.add_argument("--preset", choices=presets, action="append", help="only these presets (repeatable)")
     p.add_argument("--plant", choices=("C", "C1", "C2"), action="append", help="only these plants (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -46,11 +54,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco margins``; returns the exit code."""
-    chosen = [
-        (k, p)
-        for k, p in SHIPPED
-        if (not args.controller or k in args.controller) and (not args.preset or p in args.preset)
-    ]
+    wanted = args.controller or []
+    plugins = [k for k in wanted if is_plugin_spec(k)]
+    note_one_lane_plugins(plugins, "margins")
+    chosen = [(k, p) for k, p in SHIPPED if (not wanted or k in wanted) and (not args.preset or p in args.preset)]
+    for spec in plugins:  # a plug-in on the profile of each --preset (default the ideal loop)
+        chosen += [(spec, p) for p in (args.preset or ["100hz"])]
     if not chosen:
         raise ValueError("--controller/--preset: no shipped preset matches this selection")
     plants = tuple(args.plant) if args.plant else ("C", "C1", "C2")

@@ -21,7 +21,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from controllers.presets import CONTROLLER_KINDS, PRESETS, make_controller
+from controllers.presets import PRESETS, make_controller
+from pm_mujoco.cli.common import CONTROLLER_METAVAR, controller_arg
 from pm_mujoco.cli.rollout import _finite_float
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -57,7 +58,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "arguments, 3 no OpenGL backend."
         ),
     )
-    p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
+    p.add_argument(
+        "--controller",
+        type=controller_arg,
+        default="ndobc",
+        metavar=CONTROLLER_METAVAR,
+        help="controller: a built-in kind or a plug-in FILE.py:FACTORY (default ndobc)",
+    )
     p.add_argument(
         "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
     )

@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
-from pm_mujoco.cli.common import add_muscle_arguments, flag_message, prepare_out
+from controllers.plugin import is_plugin_spec, tunable_gains
+from controllers.presets import NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
+from pm_mujoco.cli.common import CONTROLLER_METAVAR, add_muscle_arguments, controller_arg, flag_message, prepare_out
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import check_range
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -78,7 +79,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Exit codes: 0 ok, 1 diverged, 2 bad arguments."
         ),
     )
-    p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
+    p.add_argument(
+        "--controller",
+        type=controller_arg,
+        default="ndobc",
+        metavar=CONTROLLER_METAVAR,
+        help="controller: a built-in kind or a plug-in FILE.py:FACTORY (default ndobc)",
+    )
     p.add_argument(
         "--preset",
         choices=PRESETS,
@@ -147,6 +154,12 @@ def default_preset(preset: str | None, rig: Rig) -> str:
 def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[str, float]:
     """The effective gains (preset merged with ``--gain``), checking the names."""
     given = dict(overrides)
+    if is_plugin_spec(kind):
+        declared = tunable_gains(kind)
+        unknown = [name for name in given if name not in declared]
+        if unknown:
+            raise ValueError(f"--gain: unknown gain {unknown[0]!r} of {kind}; it declares {sorted(declared) or 'none'}")
+        return given
     if kind in ("ndobc", "ndobc-no-observer"):
         base, label = (RIG_PRESETS["ndobc"], "rig NDOBC") if preset == "rig" else (NDOBC_PRESETS[preset], "NDOBC")
     elif kind in ("pid", "pid-plain"):
@@ -250,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
     _check_window(duration, rate, t_start)
     out = prepare_out(args.out) if args.out is not None else None
 
-    uses_preset = args.controller != "constant" and args.gains is None
+    uses_preset = args.controller != "constant" and not is_plugin_spec(args.controller) and args.gains is None
     try:
         controller = make_controller(
             args.controller,

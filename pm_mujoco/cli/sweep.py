@@ -32,7 +32,7 @@ import math
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, prepare_out
+from pm_mujoco.cli.common import add_muscle_arguments, note_one_lane_plugins, prepare_out
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.checkpoint import Interrupted
 from pm_mujoco.jobs.runner import ResumableJob, Setting
@@ -98,10 +98,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--controllers",
+        "--controller",
         type=_names,
         default=None,
         metavar="K1,K2",
-        help=f"controller kinds (default all: {','.join(CONTROLLER_KINDS)})",
+        help=f"controller kinds or plug-ins FILE.py:FACTORY (default all: {','.join(CONTROLLER_KINDS)})",
     )
     p.add_argument(
         "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
@@ -191,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
     if not rig.is_ideal and args.preset is None:
         settings["preset"] = "rig"
     plant, model = args.plant, args.model
+    note_one_lane_plugins(settings.get("controllers"), "sweep")
     config = SweepConfig(
         **settings,
         rig=None if rig.is_ideal else rig,

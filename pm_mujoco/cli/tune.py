@@ -57,6 +57,17 @@ JOB = ResumableJob(
 )
 
 
+def _tunable(text: str) -> str:
+    """argparse type of tune's ``--controller``: a tuned kind; a plug-in is refused in one line."""
+    from pm_mujoco.jobs.tune import setup_for
+
+    try:
+        setup_for(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("Parameter `controller`: ")) from None
+    return text
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``tune`` subcommand."""
     from pm_mujoco.jobs.tune import TUNING_SETUPS
@@ -73,7 +84,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result."
         ),
     )
-    p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
+    p.add_argument(
+        "--controller",
+        type=_tunable,
+        default=None,
+        metavar="{" + ",".join(TUNING_SETUPS) + "}",
+        help="controller to tune (required)",
+    )
     add_muscle_arguments(p, plant=False, resolve=False)
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument(

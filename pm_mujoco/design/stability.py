@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from controllers import Controller
-from controllers.vectorized import ControllerLanes
+from controllers.vectorized import controller_lanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, check_range
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
@@ -246,7 +246,7 @@ class _LaneMap:
         lanes=None,
     ) -> None:
         self.lanes = BatchLanes(configs, nthread, model_cache) if lanes is None else lanes
-        self.ctrl = ControllerLanes(controller, len(configs))
+        self.ctrl = controller_lanes(controller, len(configs))
         self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
         self.period_s = 1.0 / rate_hz
@@ -414,7 +414,7 @@ def lane_spectral_radii(
     )
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
-    template_ctrl = ControllerLanes(controller, m)
+    template_ctrl = controller_lanes(controller, m)
     template_ctrl.reset()
     template_ctrl.compute(0.0, refs, np.zeros(m), refs, 0.0, 0.0)
     template_ctrl.notify_applied(template_ctrl.last_command_pa)

@@ -38,7 +38,7 @@ import numpy as np
 from dm_control.rl import control
 from tqdm import tqdm
 
-from controllers import CONTROLLER_KINDS, make_controller
+from controllers import CONTROLLER_KINDS, check_controller, make_controller
 from controllers.names import display_name
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import tracking_metrics
@@ -294,7 +294,11 @@ def run_comparison(
         On a stop request; the finished episodes are on disk.
     """
     seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
-    controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
+    controllers = tuple(
+        check_controller(c, "controllers") for c in ((controllers,) if isinstance(controllers, str) else controllers)
+    )
+    if not controllers:
+        raise ParameterError("controllers", f"must name at least one of {', '.join(CONTROLLER_KINDS)}")
     tasks = _check_names("tasks", tasks, suite.TASK_NAMES)
     plants = _check_plants(plants)
     model_muscle = _resolve("model", model).muscle

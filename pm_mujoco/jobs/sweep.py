@@ -161,7 +161,7 @@ class SweepConfig:
     model: MuscleParams | None = None
 
     def __post_init__(self) -> None:
-        from controllers import CONTROLLER_KINDS
+        from controllers import CONTROLLER_KINDS, check_controller
 
         check_rig(self.rig)
         if self.model is not None and not isinstance(self.model, MuscleParams):
@@ -179,10 +179,7 @@ class SweepConfig:
             if not kinds:
                 raise ParameterError("controllers", "must not be empty")
             for kind in kinds:
-                if kind not in CONTROLLER_KINDS:
-                    raise ParameterError(
-                        "controllers", f"unknown kind {kind!r}; expected some of {', '.join(CONTROLLER_KINDS)}"
-                    )
+                check_controller(kind, "controllers")  # a built-in kind or a loadable plug-in
             object.__setattr__(self, "controllers", kinds)
         refs = tuple(self.references)
         if not refs:
@@ -574,7 +571,8 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
             {
                 "type": type(c).__name__,
                 "name": c.name,
-                "params": dict(c.params._asdict()),
+                # a plug-in without a law function has no named-tuple params: its repr stands for them
+                "params": dict(c.params._asdict()) if hasattr(c.params, "_asdict") else {"repr": repr(c)},
                 "pressure_limits_pa": list(c.pressure_limits_pa),
             },
         )

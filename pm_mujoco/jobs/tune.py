@@ -180,6 +180,14 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
     ValueError
         Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
     """
+    from controllers.plugin import is_plugin_spec
+
+    if is_plugin_spec(kind):
+        raise ParameterError(
+            "controller",
+            f"{kind} is a plug-in: tune designs the built-in kinds ({', '.join(TUNING_SETUPS)}); "
+            "a plug-in's factory sets its own gains",
+        )
     if kind not in TUNING_SETUPS:
         raise ParameterError("controller", f"must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
     if rig is None or rig.is_ideal:

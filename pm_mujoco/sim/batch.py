@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers import Controller
-from controllers.vectorized import ControllerLanes
+from controllers.vectorized import ControllerLanes, SerialLanes, controller_lanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import (
     TRANSIENT_WINDOW_S,
@@ -319,12 +319,12 @@ def run_closed_loop_batch(
     if profile is not None:
         configs = [c.replace(valve_time_constant_s=0.0) for c in configs]  # the chamber replaces the lag
     count = len(configs)
-    if isinstance(controller, ControllerLanes):
+    if isinstance(controller, (ControllerLanes, SerialLanes)):
         if controller.n != count:
             raise ParameterError("controller", f"has {controller.n} lanes for {count} trajectories")
         lanes_ctrl = controller
     elif isinstance(controller, Controller):
-        lanes_ctrl = ControllerLanes(controller, count)
+        lanes_ctrl = controller_lanes(controller, count)
     else:
         raise ParameterError("controller", f"must be a controllers.Controller or its lanes, got {controller!r}")
     refs = _as_references(reference, count)
