@@ -18,10 +18,14 @@ drives the force directly)::
     b = [0, 0, 1/tau]   (g = dF/dP - dK/dP*x0 = F1 - K1*x0)
 
 and discretised over the period ``T`` with the input held: the exponential of the augmented
-matrix ``[[A, b], [0, 0]]*T`` (:func:`scipy.linalg.expm`; ``integrator="rk4"`` instead composes
-the physics steps of the simulator's classical RK4, the Taylor polynomial of degree 4 of each
-step's matrix, which is what MuJoCo integrates). Around the equilibrium the plant's own flow is
-constant, so its variational equation is this linear system and the plant part is exact.
+matrix ``[[A, b], [0, 0]]*T`` (``integrator="exact"``, :func:`scipy.linalg.expm`), or the
+composition of the simulator's physics steps (``integrator="rk4"``, the default: one classical
+RK4 step of a linear system is the Taylor polynomial of degree 4 of the step's matrix, which is
+what MuJoCo integrates). Around the equilibrium the plant's own flow is constant, so its
+variational equation is this linear system and the plant part is exact (for ``"rk4"``: exactly
+the simulated plant's). The two differ by the simulator's RK4 error at 1 ms: up to about 1e-5 in
+the radius on the shipped presets, where ``"rk4"`` agrees with the simulator's radius to about
+2e-6 (the rest is the simulator's finite differences).
 
 **The controller at a sample.** The controller's own law on the measured position and velocity
 (the sensor's delay and differenced velocity as in the simulator's map), the command clamped by
@@ -40,6 +44,7 @@ answers: an ``inf`` radius where the fixed point is not found or the command is 
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -50,10 +55,41 @@ from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.force_law import holding_pressure, muscle_curves
 from pm_mujoco.core.params import PlantConfig, check_range
 
-__all__ = ["INTEGRATORS", "fast_spectral_radii", "plant_period_map"]
+__all__ = ["INTEGRATORS", "fast_spectral_radii", "phi_template", "plant_period_map", "sensor_memory", "split_memory"]
 
 #: How the plant's linearisation is discretised over a period: exactly, or as the simulator's RK4.
 INTEGRATORS = ("exact", "rk4")
+
+
+def sensor_memory(sensor) -> tuple[int, bool]:
+    """``(delay_samples, differenced)`` of a sensor for the period map (``(0, False)`` for none).
+
+    Raises
+    ------
+    ValueError
+        For a filtered differenced velocity (its filter state is not part of the map).
+    """
+    if sensor is None:
+        return 0, False
+    if sensor.velocity_filter_s > 0.0:
+        raise ValueError("Parameter `sensor`: a filtered velocity is not supported by the period map")
+    return sensor.delay_samples, sensor.differentiates
+
+
+def split_memory(memory: dict) -> tuple[dict, list[str]]:
+    """A controller's ``get_state()`` split into its fixed flags (bools, e.g. ``started``) and
+    the names of its float entries, which are the period map's controller state."""
+    fixed = {k: v for k, v in memory.items() if isinstance(v, bool)}
+    return fixed, [k for k in memory if k not in fixed]
+
+
+def phi_template(controller: Controller) -> dict:
+    """The controller's memory after one sample at rest at 15 mm (which entries are state)."""
+    c = copy.deepcopy(controller)
+    c.reset()
+    c.compute(0.0, 0.015, 0.0, 0.015, 0.0, 0.0)
+    c.notify_applied(c.last_command_pa)
+    return c.settle_memory(c.get_state())
 
 
 def _hold_mean_factor(tau_s: np.ndarray, period_s: float) -> np.ndarray:
@@ -158,8 +194,6 @@ class _ControllerPart:
     """The controller's half of the period map for ``L`` lanes: ``s -> (command, new memory)``."""
 
     def __init__(self, controller: Controller, references_m, period_s: float, coef: dict, lag: bool, sensor) -> None:
-        from pm_mujoco.design.stability import phi_template, sensor_memory, split_memory
-
         self.controller = controller
         self.xr = np.asarray(references_m, dtype=float)
         self.period_s = period_s

@@ -6,8 +6,9 @@ preset's own profile (the ideal loop for ``paper``/``100hz``, :data:`pm_mujoco.c
 
 ``delay_samples``
     The largest position delay [control samples] at which the loop is still stable: the
-    sampled-data spectral radius (:func:`pm_mujoco.design.stability.lane_spectral_radii`, which
-    includes the sensor's delay, the valve and the controller's states) is below 1 at every
+    sampled-data spectral radius (:func:`pm_mujoco.design.linear_loop.fast_spectral_radii`, or
+    with ``radius="simulator"`` :func:`pm_mujoco.design.stability.lane_spectral_radii`; both
+    include the sensor's delay, the valve and the controller's states) is below 1 at every
     operating point of :data:`pm_mujoco.design.tuning.OPERATING_POINTS_M`. Delays are tried from
     the profile's own upward, to :data:`pm_mujoco.core.sensing.MAX_DELAY_SAMPLES`.
 ``valve_lag_ms``
@@ -40,8 +41,9 @@ from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import IDEAL, RIG, Rig
 from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES, Sensor
+from pm_mujoco.design.linear_loop import fast_spectral_radii
 from pm_mujoco.design.stability import lane_spectral_radii
-from pm_mujoco.design.tuning import OPERATING_POINTS_M
+from pm_mujoco.design.tuning import OPERATING_POINTS_M, RADIUS_METHODS
 from pm_mujoco.sim.rollout import run_closed_loop
 
 __all__ = [
@@ -152,12 +154,12 @@ def _sensor(profile: Rig, delay: int, noise_m: float | None = None) -> Sensor | 
     return profile.replace(**changes).sensor()
 
 
-def _worst_radius(controller, configs: Sequence[PlantConfig], sensor) -> np.ndarray:
-    """Worst radius over the operating points, per config."""
+def _worst_radius(controller, configs: Sequence[PlantConfig], sensor, method: str = "fast") -> np.ndarray:
+    """Worst radius over the operating points, per config (``method`` as :func:`margins`'s ``radius``)."""
     points = OPERATING_POINTS_M
-    radii = lane_spectral_radii(
-        controller, [c for c in configs for _ in points], [x for _ in configs for x in points], sensor=sensor
-    )
+    radius = fast_spectral_radii if method == "fast" else lane_spectral_radii
+    plants, refs = [c for c in configs for _ in points], [x for _ in configs for x in points]
+    radii = radius(controller, plants, refs, sensor=sensor)
     return radii.reshape(len(configs), len(points)).max(axis=1)
 
 
@@ -166,6 +168,7 @@ def margins(
     plants: Sequence[str] = _SETS,
     *,
     progress: Callable[[str], object] | None = None,
+    radius: str = "fast",
 ) -> list[Margin]:
     """The margins of each ``(controller, preset)`` on each plant set.
 
@@ -176,16 +179,23 @@ def margins(
     plants : sequence of {"C", "C1", "C2"}
     progress : callable, optional
         Receives one line per preset when it is done.
+    radius : {"fast", "simulator"}
+        How the spectral radii are computed: without the simulator
+        (:func:`pm_mujoco.design.linear_loop.fast_spectral_radii`, default) or by linearising
+        through it (:func:`pm_mujoco.design.stability.lane_spectral_radii`); the two agree to
+        about 2e-6.
     """
+    if radius not in RADIUS_METHODS:
+        raise ValueError(f"Parameter `radius`: must be one of {', '.join(RADIUS_METHODS)}, got {radius!r}")
     out: list[Margin] = []
     for kind, preset in shipped:
         profile = preset_profile(preset)
         controller = make_controller(kind, preset=preset, rig=profile)
         base = [profile.plant_config(PlantConfig(muscle=muscle_set(p))) for p in plants]
-        nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples))
+        nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples), radius)
         stable0 = nominal < 1.0
-        delay, delay_top = _delay_margin(controller, profile, base, stable0)
-        lag, lag_top = _lag_margin(controller, profile, base, stable0)
+        delay, delay_top = _delay_margin(controller, profile, base, stable0, radius)
+        lag, lag_top = _lag_margin(controller, profile, base, stable0, radius)
         noise, noise_top = _noise_margin(controller, profile, base, stable0)
         for i, plant in enumerate(plants):
             out.append(
@@ -207,27 +217,27 @@ def margins(
     return out
 
 
-def _delay_margin(controller, profile: Rig, base, stable0):
+def _delay_margin(controller, profile: Rig, base, stable0, method: str):
     best = np.where(stable0, profile.delay_samples, -1)
     live = stable0.copy()
     for d in range(profile.delay_samples + 1, MAX_DELAY_SAMPLES + 1):
         if not live.any():
             break
-        radius = _worst_radius(controller, base, _sensor(profile, d))
+        radius = _worst_radius(controller, base, _sensor(profile, d), method)
         ok = live & (radius < 1.0)
         best = np.where(ok, d, best)
         live = ok
     return best, live & (best == MAX_DELAY_SAMPLES)
 
 
-def _lag_margin(controller, profile: Rig, base, stable0):
+def _lag_margin(controller, profile: Rig, base, stable0, method: str):
     """Scan :data:`LAG_GRID_S` upward from the profile's lag; bisect between the last stable and
     the first unstable value (a slow enough valve can be stable again: the first loss counts)."""
     n = len(base)
     sensor = _sensor(profile, profile.delay_samples)
     grid = [t for t in LAG_GRID_S if t > profile.valve_time_constant_s]
     configs = [c.replace(valve_time_constant_s=t) for t in grid for c in base]
-    stable = (_worst_radius(controller, configs, sensor) < 1.0).reshape(len(grid), n)
+    stable = (_worst_radius(controller, configs, sensor, method) < 1.0).reshape(len(grid), n)
     lo = np.full(n, profile.valve_time_constant_s if profile.valve_time_constant_s > 0.0 else 0.0)
     hi = np.full(n, math.nan)
     for i in range(n):
@@ -241,7 +251,10 @@ def _lag_margin(controller, profile: Rig, base, stable0):
         mid = np.where(todo, 0.5 * (lo + hi), MAX_LAG_S)
         probe = np.maximum(mid, 0.5e-3)  # RK4 needs a lag of at least half a physics step
         radius = _worst_radius(
-            controller, [c.replace(valve_time_constant_s=float(t)) for c, t in zip(base, probe, strict=True)], sensor
+            controller,
+            [c.replace(valve_time_constant_s=float(t)) for c, t in zip(base, probe, strict=True)],
+            sensor,
+            method,
         )
         ok = radius < 1.0
         lo = np.where(todo & ok, mid, lo)

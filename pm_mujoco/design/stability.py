@@ -32,6 +32,7 @@ import numpy as np
 from controllers import Controller
 from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.params import PlantConfig, check_range
+from pm_mujoco.design.linear_loop import phi_template, sensor_memory, split_memory
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
 
@@ -296,37 +297,6 @@ class _LaneMap:
         cols += [S[:, 1]] + [S[:, base + nx + i] for i in range(nv - 1)] if nv else []
         mem = c.get_state()
         return np.column_stack(cols + [mem[k] for k in self.float_keys])
-
-
-def sensor_memory(sensor) -> tuple[int, bool]:
-    """``(delay_samples, differenced)`` of a sensor for the period map (``(0, False)`` for none).
-
-    Raises
-    ------
-    ValueError
-        For a filtered differenced velocity (its filter state is not part of the map).
-    """
-    if sensor is None:
-        return 0, False
-    if sensor.velocity_filter_s > 0.0:
-        raise ValueError("Parameter `sensor`: a filtered velocity is not supported by the period map")
-    return sensor.delay_samples, sensor.differentiates
-
-
-def split_memory(memory: dict) -> tuple[dict, list[str]]:
-    """A controller's ``get_state()`` split into its fixed flags (bools, e.g. ``started``) and
-    the names of its float entries, which are the period map's controller state."""
-    fixed = {k: v for k, v in memory.items() if isinstance(v, bool)}
-    return fixed, [k for k in memory if k not in fixed]
-
-
-def phi_template(controller: Controller) -> dict:
-    """The controller's memory after one sample at rest at 15 mm (which entries are state)."""
-    c = copy.deepcopy(controller)
-    c.reset()
-    c.compute(0.0, 0.015, 0.0, 0.015, 0.0, 0.0)
-    c.notify_applied(c.last_command_pa)
-    return c.settle_memory(c.get_state())
 
 
 def lane_spectral_radii(

@@ -5,7 +5,9 @@ Procedure (run by ``pm-mujoco tune``, :mod:`pm_mujoco.jobs.tune`, and through it
 the model of the shipped gains, as written below, for another model about that model):
 
 1. **Stable on every corner first.** A candidate's sampled-data spectral radius
-   (:func:`pm_mujoco.design.stability.sampled_data_stability`) is computed on all 64 corners of the
+   (:func:`pm_mujoco.design.stability.sampled_data_stability`'s, computed without the simulator by
+   :func:`pm_mujoco.design.linear_loop.fast_spectral_radii` unless :data:`RADIUS_METHOD` says
+   ``"simulator"``) is computed on all 64 corners of the
    box where each Table 1 coefficient is independently +-10 %, at the operating points
    ``OPERATING_POINTS_M`` (2, 15 and 30 mm: the sine's range, where K(P) and B(P) differ); a
    candidate whose worst radius exceeds the radius limit (first 0.95, a margin below 1) is
@@ -42,6 +44,7 @@ from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, 
 from pm_mujoco.core.references import Reference, Sine, Step
 from pm_mujoco.core.rig_profile import Rig
 from pm_mujoco.design.lane_pool import LanePool, check_workers, first_failure, lane_shares
+from pm_mujoco.design.linear_loop import fast_spectral_radii
 from pm_mujoco.design.stability import lane_spectral_radii
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
@@ -52,6 +55,8 @@ __all__ = [
     "OPERATING_POINTS_M",
     "RADIUS_LIMIT",
     "RADIUS_LIMITS",
+    "RADIUS_METHOD",
+    "RADIUS_METHODS",
     "TuningResult",
     "corner_radii",
     "corner_rollouts",
@@ -72,6 +77,10 @@ CORNER_RMS_FLOOR_MM = 0.01
 OPERATING_POINTS_M = (0.002, 0.015, 0.030)
 #: Factors on every coefficient of the model giving the cost's plants (set C -> C, C1, C2).
 COST_SCALES = (1.0, 0.9, 1.1)
+#: How :func:`corner_radii` linearises: without the simulator (``"fast"``) or through it.
+RADIUS_METHODS = ("fast", "simulator")
+#: :func:`corner_radii`'s default method.
+RADIUS_METHOD = "fast"
 
 
 @dataclass(frozen=True)
@@ -139,6 +148,7 @@ def corner_radii(
     rig: Rig | None = None,
     *,
     pool: LanePool | None = None,
+    method: str | None = None,
 ) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
@@ -153,7 +163,15 @@ def corner_radii(
     (:mod:`pm_mujoco.design.stability`). With a ``pool`` (:class:`~pm_mujoco.design.lane_pool.LanePool`)
     the corners are shared out among its processes; the radii and Jacobians are the same to
     the bit.
+
+    ``method`` (default :data:`RADIUS_METHOD`) is ``"fast"``, the period map without the
+    simulator (:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii`: about a hundred times
+    faster, the same radii to ~2e-6; ``pool`` is then not used), or ``"simulator"``, the map
+    linearised through MuJoCo. Either way ``chord`` receives the Jacobians.
     """
+    method = RADIUS_METHOD if method is None else method
+    if method not in RADIUS_METHODS:
+        raise ValueError(f"Parameter `method`: must be one of {', '.join(RADIUS_METHODS)}, got {method!r}")
     base = config or PlantConfig()
     if rig is not None:
         base = rig.plant_config(base)
@@ -163,6 +181,11 @@ def corner_radii(
     pair_refs = [xr for _ in plants for xr in OPERATING_POINTS_M]
     sensor = None if rig is None or rig.senses_exactly else rig.sensor()
     start = None if chord is None else chord.get("jacobian")
+    if method == "fast":
+        radii, jac = fast_spectral_radii(make(), pair_plants, pair_refs, sensor=sensor, return_jacobians=True)
+        if chord is not None:
+            chord["jacobian"] = jac
+        return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
     controller = make()
     if pool is None or pool.workers == 1:
         radii, jac = _radius_share(controller, pair_plants, pair_refs, start, sensor, nthread=None)
