@@ -36,8 +36,9 @@ simulator's map), vectorised over lanes with :class:`controllers.vectorized.Cont
 
 **Composed,** the Jacobian is the plant's ``Ad`` plus ``bd`` times the command's gradient in the
 plant rows, the sensor memory's shift, and the memory's gradient. The fixed point comes from
-Newton's method on the map with the plant linearised at the current iterate's position (at the
-fixed point the linearisation is exact, so the fixed point is the simulator's). The state and
+Newton's method (a chord method: the Jacobian refreshed every fourth step) on the map with the
+plant linearised at the current iterate's position (at the fixed point the linearisation is
+exact, so the fixed point is the simulator's); the radius from a fresh Jacobian there. The state and
 its order are those of :func:`~pm_mujoco.design.stability.lane_spectral_radii`, and so are the
 answers: an ``inf`` radius where the fixed point is not found or the command is saturated there.
 """
@@ -369,9 +370,12 @@ def fast_spectral_radii(
 
     eye = np.eye(n)
     with np.errstate(all="ignore"):
-        for _ in range(newton_iterations):
+        jac = None
+        for it in range(newton_iterations):
             ad, bd, p0 = plant_at(S)
-            f, _p, jac = _evaluate(part, S, ad, bd, p0, scales)
+            fresh = it % 4 == 0  # a chord method: the Jacobian of the start, refreshed every fourth step
+            f, _p, jac_now = _evaluate(part, S, ad, bd, p0, scales, with_jacobian=fresh)
+            jac = jac_now if fresh else jac
             f = f - S
             residual = np.max(np.abs(f) / scales, axis=1)
             todo = residual >= 1e-12
