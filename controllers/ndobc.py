@@ -4,6 +4,7 @@ Errors ``e = x - xr`` [m], ``ed = xd - xrd`` [m/s]; gains ``Kp`` [N/m], ``K`` [N
 ``beta = K0 + Kp`` [N/m]. All coefficients are the *controller's* model (default set C)::
 
     H0 = M*xrdd + B0*xrd + K0*xr + (M*g - F0) - Kp*e        [N]
+         (+ f_fric(xrd) with a friction model, see below)
     H1 = F1 - B1*xd - K1*x                                  [N/Pa]
     P  = (H0 - K*ed - w_hat) / H1                           [Pa]   (eq. 24)
 
@@ -17,6 +18,15 @@ For the plant ``M*xdd + B(P)*xd + K(P)*x = F(P) - M*g + w`` (``w`` [N] positive 
 error plus friction) it gives ``d(w_hat)/dt = (c2/M)*(w - w_hat)``. Substituting eq. 24 for
 ``P_applied`` yields the seed's eq. 25 (:func:`eq25_zdot`); that closed form is wrong once the
 pressure saturates, so the controller always runs the general form with the applied pressure.
+
+Friction in the model
+---------------------
+With ``friction`` (a :class:`pm_mujoco.core.friction.FrictionModel`; off by default, the seed's
+law) the model's force along the reference includes the friction it takes,
+``f_fric(xrd) = Fc*tanh(xrd/v_s) + c*xrd`` (:func:`pm_mujoco.core.friction.friction_force`), added
+to ``H0``. ``H0`` enters both the law and the observer's ``a2``, so the observer estimates
+``w + f_fric(xrd)``: only the part of the disturbance the model leaves out (for the plant's own
+friction, the difference between its true friction and the model's).
 
 Discrete time (forward Euler at the control period ``dt_s``)
 -------------------------------------------------------------
@@ -44,6 +54,7 @@ import math
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import where
+from pm_mujoco.core.friction import FrictionModel, friction_force
 from pm_mujoco.core.params import MuscleParams, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -73,6 +84,7 @@ class NDOBCParams(NamedTuple):
     dt_s: float  #: control period [s]
     use_observer: bool
     h1_at_reference: bool = False  #: H1 from the reference (xr, xrd) instead of the measured state
+    friction: FrictionModel | None = None  #: the model's friction along the reference (None: none)
 
 
 class NDOBCState(NamedTuple):
@@ -97,9 +109,12 @@ _STARTED_WITHOUT_OBSERVER = NoObserverState(True)
 def h0_h1(g: NDOBCParams, x, xd, xr, xrd, xrdd):
     """The law's ``H0`` [N] and ``H1`` [N/Pa] (eq. 24's numerator terms and denominator).
 
-    ``H1 = F1 - B1*xd - K1*x``, or ``F1 - B1*xrd - K1*xr`` with ``h1_at_reference``.
+    ``H1 = F1 - B1*xd - K1*x``, or ``F1 - B1*xrd - K1*xr`` with ``h1_at_reference``. With
+    ``g.friction``, ``H0`` includes the model's friction ``f_fric(xrd)``.
     """
     h0 = g.M * xrdd + g.B0 * xrd + g.K0 * xr + g.mg_minus_f0 - g.Kp * (x - xr)
+    if g.friction is not None:
+        h0 = h0 + friction_force(g.friction, xrd)
     if g.h1_at_reference:
         return h0, g.F1 - g.B1 * xrd - g.K1 * xr
     return h0, g.F1 - g.B1 * xd - g.K1 * x
@@ -233,6 +248,9 @@ class NDOBC(Controller):
         Clamping at a quarter of ``F1`` caps the law's gain at 4x its nominal ``1/F1`` and
         only acts outside the model's range (below about ``x = -9.5 mm`` at rest).
         Each clamped sample increments ``flags["h1_clamped"]``.
+    friction : FrictionModel, optional
+        The model's friction (:mod:`pm_mujoco.core.friction`), added to ``H0`` along the
+        reference; default None (none, the seed's law).
     name : str, optional
         Default ``"NDOBC"``, or ``"NDOBC without observer"``.
 
@@ -260,6 +278,7 @@ class NDOBC(Controller):
         pressure_limits_pa: tuple[float, float] = DEFAULT_PRESSURE_LIMITS_PA,
         h1_min: float | None = None,
         h1_at_reference: bool = False,
+        friction: FrictionModel | None = None,
         name: str | None = None,
     ) -> None:
         if model is None:
@@ -270,6 +289,8 @@ class NDOBC(Controller):
             raise ValueError(f"Parameter `use_observer`: must be a bool, got {use_observer!r}")
         if not isinstance(h1_at_reference, bool):
             raise ValueError(f"Parameter `h1_at_reference`: must be a bool, got {h1_at_reference!r}")
+        if friction is not None and not isinstance(friction, FrictionModel):
+            raise ValueError(f"Parameter `friction`: must be a FrictionModel or None, got {friction!r}")
         if name is None:
             name = "NDOBC" if use_observer else "NDOBC without observer"
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
@@ -313,6 +334,7 @@ class NDOBC(Controller):
             dt_s=self.dt_s,
             use_observer=use_observer,
             h1_at_reference=h1_at_reference,
+            friction=friction,
         )
         self.reset()
 
@@ -335,6 +357,11 @@ class NDOBC(Controller):
     def model(self) -> MuscleParams:
         """The controller's PM model."""
         return self._model
+
+    @property
+    def friction(self) -> FrictionModel | None:
+        """The model's friction (None: none)."""
+        return self._params.friction
 
     @property
     def use_observer(self) -> bool:

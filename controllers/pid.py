@@ -42,6 +42,7 @@ from typing import NamedTuple
 
 from pm_mujoco.core.arrays import clip, where
 from pm_mujoco.core.force_law import inverse_model_pressure
+from pm_mujoco.core.friction import FrictionModel, friction_force
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range, muscle_set
 
 from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
@@ -72,6 +73,7 @@ class PIDParams(NamedTuple):
     p_max_pa: float
     applied_tolerance_pa: float  #: applied below/above the command by more than this: held by the plant
     feedforward_model: MuscleParams | None = None  #: inverse-model feedforward on this model (else p_offset_pa)
+    friction: FrictionModel | None = None  #: the feedforward model's friction along the reference (None: none)
 
 
 class PIDState(NamedTuple):
@@ -104,9 +106,12 @@ def pid_law(g: PIDParams, s: PIDState, x, xd, xr, xrd, xrdd, p_applied):
             d = where(s.started, (tf * s.d + dt * d) / (tf + dt), d)
     else:
         d = where(s.started, (tf * s.d + (e - s.e_prev)) / (tf + dt), 0.0)
-    feedforward = (
-        g.p_offset_pa if g.feedforward_model is None else inverse_model_pressure(g.feedforward_model, xr, xrd, xrdd)
-    )
+    if g.feedforward_model is None:
+        feedforward = g.p_offset_pa
+    elif g.friction is None:
+        feedforward = inverse_model_pressure(g.feedforward_model, xr, xrd, xrdd)
+    else:
+        feedforward = inverse_model_pressure(g.feedforward_model, xr, xrd, xrdd, friction_force(g.friction, xrd))
     base = feedforward + g.kp * e + g.kd * d
     # Conditional integration: hold the integral if the output with the integral as it
     # stands is already at or past a limit and the error pushes further out.
@@ -141,6 +146,10 @@ class PID(Controller):
         ``"model"``: the inverse-model feedforward along the reference on ``model`` (the
         fair comparison with NDOBC); ``"constant"`` (default here; ``make_controller("pid-plain")``):
         the constant bias ``p_offset_pa``.
+    friction : FrictionModel, optional
+        The model's friction (:mod:`pm_mujoco.core.friction`) in the inverse-model feedforward;
+        only with ``feedforward="model"`` (the constant bias has no model along the reference).
+        Default None (none).
     pressure_limits_pa : (float, float)
         (min, max) commanded pressure [Pa]; default (0, 6e5). Also the anti-windup limits.
     derivative : {"measured", "filtered"}
@@ -176,6 +185,7 @@ class PID(Controller):
         derivative_filter_s: float = 0.0,
         model: MuscleParams | None = None,
         feedforward: str = "constant",
+        friction: FrictionModel | None = None,
         name: str = "PID",
     ) -> None:
         super().__init__(dt_s=dt_s, pressure_limits_pa=pressure_limits_pa, name=name)
@@ -199,6 +209,13 @@ class PID(Controller):
             )
         if feedforward == "model" and p_offset_pa is not None:
             raise ValueError("Parameter `p_offset_pa`: only for feedforward='constant' (the model gives the bias)")
+        if friction is not None:
+            if not isinstance(friction, FrictionModel):
+                raise ValueError(f"Parameter `friction`: must be a FrictionModel or None, got {friction!r}")
+            if feedforward != "model":
+                raise ValueError(
+                    "Parameter `friction`: only for feedforward='model' (a constant bias has no model of the reference)"
+                )
         self._model = model
         self._feedforward = feedforward
         if p_offset_pa is None:
@@ -217,6 +234,7 @@ class PID(Controller):
             p_max_pa=p_max,
             applied_tolerance_pa=APPLIED_TOLERANCE_PA,
             feedforward_model=model if feedforward == "model" else None,
+            friction=friction,
         )
         self.reset()
 
@@ -255,6 +273,11 @@ class PID(Controller):
     def feedforward(self) -> str:
         """``"model"`` (inverse model along the reference) or ``"constant"`` (``p_offset_pa``)."""
         return self._feedforward
+
+    @property
+    def friction(self) -> FrictionModel | None:
+        """The feedforward model's friction (None: none)."""
+        return self._params.friction
 
     @property
     def derivative(self) -> str:

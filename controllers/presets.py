@@ -36,6 +36,7 @@
 
 from __future__ import annotations
 
+from pm_mujoco.core.friction import FrictionModel
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
@@ -45,7 +46,15 @@ from .names import CONTROLLER_KINDS
 from .ndobc import NDOBC
 from .pid import PID
 
-__all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "PRESETS", "RIG_PRESETS", "make_controller"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "FRICTION_KINDS",
+    "NDOBC_PRESETS",
+    "PID_GAINS",
+    "PRESETS",
+    "RIG_PRESETS",
+    "make_controller",
+]
 
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
@@ -81,6 +90,10 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
 #: Preset names (``rig`` applies to NDOBC and the PIDs; ``adrc`` measures the position only and keeps its gains).
 PRESETS = ("paper", "100hz", "rig")
 
+#: The kinds whose model takes a friction model (``friction`` of :func:`make_controller`); the others
+#: (``pid-plain``: a constant bias; ``constant``; ``adrc``: no muscle model) have no model along the reference.
+FRICTION_KINDS = ("ndobc", "ndobc-no-observer", "pid")
+
 _ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
 
 
@@ -93,6 +106,7 @@ def make_controller(
     pressure_limits_pa: tuple[float, float] = (0.0, 6.0e5),
     gains: dict[str, float] | None = None,
     rig=None,
+    friction: FrictionModel | bool | None = None,
     name: str | None = None,
 ) -> Controller:
     """Build a controller by name.
@@ -120,16 +134,22 @@ def make_controller(
     rig : pm_mujoco.core.rig_profile.Rig, optional
         The rig the ``rig`` preset is built for: its delay and valve lag are known to the
         estimator. Default :data:`pm_mujoco.core.rig_profile.RIG`. Ignored by the other presets.
+    friction : FrictionModel or bool, optional
+        Friction in the controller's model (:mod:`pm_mujoco.core.friction`): ``Fc*tanh(xrd/v_s) +
+        c*xrd`` along the reference, in NDOBC's ``H0`` and the fair PID's feedforward. ``True``
+        takes set C's plant friction (2 N, 5 N*s/m) with ``v_s`` = 1 mm/s; ``None``/``False``
+        (default): none, the paper's controllers. Only for :data:`FRICTION_KINDS`.
     name : str, optional
         The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
 
     Raises
     ------
     ValueError
-        Unknown kind, preset or gain name.
+        Unknown kind, preset or gain name; a friction model for a kind without a model.
     """
     if kind not in CONTROLLER_KINDS:
         raise ValueError(f"Parameter `kind`: must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
+    friction = _friction(friction, kind)
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
     dt = 1.0 / rate
     model = model or MuscleParams()
@@ -137,7 +157,7 @@ def make_controller(
     if preset not in PRESETS:
         raise ValueError(f"Parameter `preset`: must be one of {', '.join(PRESETS)}, got {preset!r}")
     if preset == "rig" and kind not in ("constant", "adrc"):
-        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name)
+        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name, friction)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
             raise ValueError(f"Parameter `preset`: must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
@@ -145,7 +165,15 @@ def make_controller(
         observer = kind == "ndobc"
         if name is None:
             name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
-        return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
+        return NDOBC(
+            model,
+            dt_s=dt,
+            use_observer=observer,
+            pressure_limits_pa=pressure_limits_pa,
+            friction=friction,
+            name=name,
+            **values,
+        )
     if kind in ("pid", "pid-plain"):
         values = _merge(PID_GAINS, gains, "PID")
         feedforward, default = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
@@ -154,6 +182,7 @@ def make_controller(
             pressure_limits_pa=pressure_limits_pa,
             model=model,
             feedforward=feedforward,
+            friction=friction,
             name=name or default,
             **values,
         )
@@ -167,7 +196,23 @@ def make_controller(
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
 
 
-def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated:
+def _friction(friction, kind: str) -> FrictionModel | None:
+    """``make_controller``'s ``friction`` as a :class:`FrictionModel` or None (checked against ``kind``)."""
+    if friction is None or friction is False:
+        return None
+    if friction is True:
+        friction = FrictionModel()
+    if not isinstance(friction, FrictionModel):
+        raise ValueError(f"Parameter `friction`: must be a FrictionModel, a bool or None, got {friction!r}")
+    if kind not in FRICTION_KINDS:
+        raise ValueError(
+            f"Parameter `friction`: only for {', '.join(FRICTION_KINDS)} (controllers with a model along the "
+            f"reference), not {kind!r}"
+        )
+    return friction
+
+
+def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None) -> Estimated:
     """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
     from pm_mujoco.core.rig_profile import RIG, Rig
 

@@ -229,12 +229,12 @@ def equilibrium_position(params, pressure_pa):
     return where(ok, (f - params.weight_n) / where(ok, k, 1.0), math.nan)
 
 
-def inverse_model_pressure(params, xr_m, xrd_m_per_s, xrdd_m_per_s2):
-    """The pressure that makes ``params``' mass follow a reference without friction [Pa].
+def inverse_model_pressure(params, xr_m, xrd_m_per_s, xrdd_m_per_s2, extra_force_n=None):
+    """The pressure that makes ``params``' mass follow a reference [Pa], without friction by default.
 
     Eq. 1-5 solved for ``P`` along ``xr(t)`` (inflation damping)::
 
-        P = (M*xrdd + B0*xrd + K0*xr + M*g - F0) / (F1 - B1*xrd - K1*xr)
+        P = (M*xrdd + B0*xrd + K0*xr + M*g - F0 [+ f_extra]) / (F1 - B1*xrd - K1*xr)
 
     It is eq. 24 with zero tracking error and no disturbance estimate; at rest it is
     :meth:`MuscleParams.holding_pressure_pa`. Floats or arrays of N lanes.
@@ -245,8 +245,13 @@ def inverse_model_pressure(params, xr_m, xrd_m_per_s, xrdd_m_per_s2):
         The model (a controller's model: set C by default); it needs ``mass_kg`` and ``weight_n``.
     xr_m, xrd_m_per_s, xrdd_m_per_s2 : float or ndarray
         Reference position [m], velocity [m/s] and acceleration [m/s^2].
+    extra_force_n : float or ndarray, optional
+        A further force the muscle must supply along the reference [N], added to the numerator:
+        the model's friction, :func:`pm_mujoco.core.friction.friction_force`. Default None (none).
     """
     numerator = (
         params.mass_kg * xrdd_m_per_s2 + params.B0 * xrd_m_per_s + params.K0 * xr_m + params.weight_n - params.F0
     )
+    if extra_force_n is not None:
+        numerator = numerator + extra_force_n
     return numerator / (params.F1 - params.B1 * xrd_m_per_s - params.K1 * xr_m)
