@@ -26,6 +26,13 @@ sample ``k`` its law (:func:`estimated_law`)
    (1: full, 0: none). ``P_ch``, the chamber pressure at ``k``, follows from the last hold's
    mean and the valve model.
 
+Friction in the model: when the wrapped controller has one (its ``friction``,
+:mod:`pm_mujoco.core.friction`), its law adds the model's friction along the reference it is given
+(``xrd`` advanced, step 3) and the estimator's model (1) has the same force during that hold
+(:mod:`controllers.estimator`, a known input like the hold's pressure): the friction is in the
+model on both sides, so the estimator's ``w`` carries only what the model leaves out and nothing is
+cancelled twice. The force of the latest hold is memory (``est_friction_n``).
+
 The wrapped law sees, as the pressure applied during the last sample, its own clamped output
 moved by what the supply took off the total command: anti-windup from the applied pressure
 works through the wrapper.
@@ -39,6 +46,7 @@ from typing import NamedTuple
 
 from pm_mujoco.core.arrays import clip, where
 from pm_mujoco.core.force_law import inverse_model_pressure
+from pm_mujoco.core.friction import FrictionModel, friction_force
 from pm_mujoco.core.params import MuscleParams, check_range
 
 from .base import Controller
@@ -48,6 +56,8 @@ from .ndobc import NDOBC
 __all__ = ["Estimated", "EstimatedParams", "estimated_law"]
 
 _OWN_FIELDS = ("est_offset_m", "est_time_s", "est_chamber_pa", "est_total_command_pa", "est_law_command_pa")
+#: The own field added with a friction model: the model's friction force of the latest hold [N].
+_FRICTION_FIELD = "est_friction_n"
 
 
 class EstimatedParams(NamedTuple):
@@ -71,27 +81,33 @@ class EstimatedParams(NamedTuple):
     lead: float  #: valve_compensation * f/(1 - f)
     p_min_pa: float
     p_max_pa: float
+    friction: FrictionModel | None = None  #: the wrapped law's friction model (also in the estimator's)
 
 
 @cache
-def _state_type(delay: int, inner_state_type: type) -> type:
+def _state_type(delay: int, inner_state_type: type, friction: bool = False) -> type:
     """The flat state: the estimator's fields, the inner law's (``inner_...``), then :data:`_OWN_FIELDS`.
 
-    It pickles by value, as ``(_state, (delay, inner_state_type, values))`` (the inner state
-    type is a module-level class, pickled by reference).
+    With ``friction`` the estimator's friction fields and, last, ``est_friction_n``. It pickles
+    by value, as ``(_state, (delay, inner_state_type, values))`` (with friction, ``True`` after
+    them; the inner state type is a module-level class, pickled by reference).
     """
-    est_fields = estimator_state_type(delay)._fields
+    est_fields = estimator_state_type(delay, friction)._fields
     inner_fields = tuple(f"inner_{f}" for f in inner_state_type._fields)
-    name = f"EstimatedState{delay}_{inner_state_type.__name__}"
-    state = NamedTuple(name, [(f, object) for f in (*est_fields, *inner_fields, *_OWN_FIELDS)])
+    own = (*_OWN_FIELDS, _FRICTION_FIELD) if friction else _OWN_FIELDS
+    name = f"EstimatedState{delay}_{inner_state_type.__name__}" + ("_friction" if friction else "")
+    state = NamedTuple(name, [(f, object) for f in (*est_fields, *inner_fields, *own)])
     state.__module__ = __name__
-    state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self)))
+    if friction:
+        state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self), True))
+    else:
+        state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self)))
     return state
 
 
-def _state(delay: int, inner_state_type: type, values) -> tuple:
+def _state(delay: int, inner_state_type: type, values, friction: bool = False) -> tuple:
     """A state of :func:`_state_type` with field values ``values`` (what unpickling calls)."""
-    return _state_type(delay, inner_state_type)(*values)
+    return _state_type(delay, inner_state_type, friction)(*values)
 
 
 def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applied):
@@ -101,12 +117,17 @@ def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applie
     chamber pressure of the last hold [Pa].
     """
     ne = g.n_est
-    est_state = estimator_state_type(g.est.delay)(*s[:ne])
-    inner_state = g.inner_state_type(*s[ne:-5])
-    offset_prev, time_prev, chamber_prev, command_prev, inner_prev = s[-5:]
+    friction = g.friction is not None
+    end = -6 if friction else -5
+    est_state = estimator_state_type(g.est.delay, friction)(*s[:ne])
+    inner_state = g.inner_state_type(*s[ne:end])
+    offset_prev, time_prev, chamber_prev, command_prev, inner_prev = s[-6:-1] if friction else s[-5:]
     started = est_state.started
     p_start = inverse_model_pressure(g.model, y, 0.0, 0.0)
-    x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start)
+    if friction:
+        x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start, s[-1])
+    else:
+        x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start)
     # the soft start's clock stops at Tb and its offset is dropped there: after the start the
     # law has no memory of it (and the period map of pm_mujoco.design.stability a fixed point)
     later = time_prev + g.dt_s
@@ -133,16 +154,10 @@ def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applie
     inner_applied = where(started, inner_prev + (supplied - command_prev), p_applied)
     p_des, inner_state, events = g.inner_law(g.inner, inner_state, x, xd, xr_a, xrd_a, xrdd_a, inner_applied)
     u = p_des + g.lead * (p_des - chamber) if g.lag else p_des
-    state = g.state_type(
-        *est_state,
-        *inner_state,
-        offset,
-        t,
-        chamber,
-        clip(u, g.p_min_pa, g.p_max_pa),
-        clip(p_des, g.p_min_pa, g.p_max_pa),
-    )
-    return u, state, events
+    own = (offset, t, chamber, clip(u, g.p_min_pa, g.p_max_pa), clip(p_des, g.p_min_pa, g.p_max_pa))
+    if friction:  # the force the wrapped law's model puts on the next hold (the estimator's next input)
+        own = (*own, friction_force(g.friction, xrd_a))
+    return u, g.state_type(*est_state, *inner_state, *own), events
 
 
 class Estimated(Controller):
@@ -203,6 +218,9 @@ class Estimated(Controller):
             )
         if not isinstance(use_disturbance, bool):
             raise ValueError(f"Parameter `use_disturbance`: must be a bool, got {use_disturbance!r}")
+        friction = getattr(inner, "friction", None)
+        if friction is not None and not isinstance(friction, FrictionModel):
+            raise ValueError(f"Parameter `inner`: its friction must be a FrictionModel or None, got {friction!r}")
         dt = inner.dt_s
         super().__init__(
             dt_s=dt,
@@ -219,6 +237,7 @@ class Estimated(Controller):
             delay_samples=delay_samples,
             substeps=substeps,
             disturbance_bandwidth_rad_s=disturbance_bandwidth_rad_s,
+            friction=friction is not None,
         )
         tau = check_range("valve_time_constant_s", valve_time_constant_s, 0.0, 0.2, unit="s")
         comp = check_range("valve_compensation", valve_compensation, 0.0, 1.0)
@@ -232,8 +251,8 @@ class Estimated(Controller):
             inner_law=type(inner).law,
             inner=inner.params,
             inner_state_type=inner_state_type,
-            state_type=_state_type(delay_samples, inner_state_type),
-            n_est=len(estimator_state_type(delay_samples)._fields),
+            state_type=_state_type(delay_samples, inner_state_type, friction is not None),
+            n_est=len(estimator_state_type(delay_samples, friction is not None)._fields),
             model=model,
             M=model.mass_kg,
             use_disturbance=use_disturbance,
@@ -246,6 +265,7 @@ class Estimated(Controller):
             lead=comp * f / (1.0 - f) if tau > 0.0 else 0.0,
             p_min_pa=p_min,
             p_max_pa=p_max,
+            friction=friction,
         )
         self._valve_time_constant_s = tau
         self._valve_compensation = comp
@@ -257,7 +277,9 @@ class Estimated(Controller):
         """Estimator not started, the inner controller's initial state, no chamber estimate."""
         g = self._params
         inner = self._inner.initial_state()
-        return g.state_type(*initial_estimator_state(g.est.delay), *inner, 0.0, 0.0, math.nan, math.nan, math.nan)
+        friction = g.friction is not None
+        own = (0.0, 0.0, math.nan, math.nan, math.nan, *((0.0,) if friction else ()))
+        return g.state_type(*initial_estimator_state(g.est.delay, friction), *inner, *own)
 
     def settle_memory(self, memory: dict) -> dict:
         """The soft start over: its clock at ``start_blend_s`` and its offset dropped."""
@@ -281,6 +303,11 @@ class Estimated(Controller):
     def model(self) -> MuscleParams:
         """The controller's model (the wrapped controller's)."""
         return self._params.model
+
+    @property
+    def friction(self) -> FrictionModel | None:
+        """The friction model of the wrapped law and the estimator (None: none)."""
+        return self._params.friction
 
     @property
     def bandwidth_rad_s(self) -> float:

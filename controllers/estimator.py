@@ -17,6 +17,15 @@ One sample ``k`` of the estimator (period ``T``, ZOH):
 3. **predict over the delay**: ``d`` more holds at ``P_{k-d}, ..., P_{k-1}`` give the
    estimate at ``k``, which the control law uses.
 
+**Friction in the model.** With ``friction`` the model (1) has the friction the controller's model
+expects during each hold, ``- f_j`` on the right-hand side, where ``f_j`` [N] is
+:func:`pm_mujoco.core.friction.friction_force` of the *reference* velocity the law used for hold
+``j`` (given with the hold, like its pressure). ``f_j`` is a known input, not a function of the
+estimated state: the Jacobian ``Phi``, and so the gain ``L``, are the same as without it, and a
+smooth sign of the estimated velocity (which made the estimate diverge, issue 20) never enters.
+``w`` then estimates only what the model leaves out. The holds' forces ``f1 .. fd`` are memory
+beside their pressures.
+
 The estimator thus runs in the measurement's (delayed) time and a model-based prediction
 bridges the delay, so no term of the law acts on a stale position. The pressures of the last
 ``d`` holds are its memory besides the posterior.
@@ -79,27 +88,36 @@ class EstimatorParams(NamedTuple):
     l2: float  #: on xd [1/s]
     l3: float  #: on w [N/m]
     bandwidth_rad_s: float  #: the design bandwidth (for reports)
+    friction: bool = False  #: model (1) has each hold's friction force f_j (a known input)
 
 
 @cache
-def estimator_state_type(delay: int) -> type:
+def estimator_state_type(delay: int, friction: bool = False) -> type:
     """The named tuple of the estimator's memory for a delay of ``delay`` samples.
 
     Fields: ``started`` (bool), the posterior ``x`` [m], ``xd`` [m/s], ``w`` [N] at the
-    latest measured time, and ``p1 .. p<delay>`` [Pa], the mean pressures of the holds since.
-    A state pickles (and copies) by value, as ``(estimator_state, (delay, values))``, so it
-    unpickles in any process, whether or not the type was made there.
+    latest measured time, and ``p1 .. p<delay>`` [Pa], the mean pressures of the holds since;
+    with ``friction`` then ``f1 .. f<delay>`` [N], those holds' model friction forces.
+    A state pickles (and copies) by value, as ``(estimator_state, (delay, values))`` (with
+    friction ``(delay, values, True)``), so it unpickles in any process, whether or not the type
+    was made there.
     """
     fields = ["started", "x", "xd", "w", *(f"p{i}" for i in range(1, delay + 1))]
-    state = NamedTuple(f"EstimatorState{delay}", [(f, object) for f in fields])
+    if friction:
+        fields += [f"f{i}" for i in range(1, delay + 1)]
+    name = f"EstimatorState{delay}" + ("Friction" if friction else "")
+    state = NamedTuple(name, [(f, object) for f in fields])
     state.__module__ = __name__
-    state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self)))
+    if friction:
+        state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self), True))
+    else:
+        state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self)))
     return state
 
 
-def estimator_state(delay: int, values) -> tuple:
+def estimator_state(delay: int, values, friction: bool = False) -> tuple:
     """The estimator state of ``delay`` (:func:`estimator_state_type`) with field values ``values``."""
-    return estimator_state_type(delay)(*values)
+    return estimator_state_type(delay, friction)(*values)
 
 
 def _derivatives(g: EstimatorParams, curves, x, xd, w):
@@ -125,7 +143,7 @@ def predict_hold(g: EstimatorParams, x, xd, w, p):
     return x, xd
 
 
-def estimator_step(g: EstimatorParams, s, y, p_applied, p_start):
+def estimator_step(g: EstimatorParams, s, y, p_applied, p_start, f_applied=0.0):
     """One sample of the estimator (module docstring); one lane (floats) or N (arrays).
 
     Parameters
@@ -139,6 +157,9 @@ def estimator_step(g: EstimatorParams, s, y, p_applied, p_start):
         The mean chamber pressure of the latest hold [Pa] (NaN before the first).
     p_start : float or ndarray
         The pressure assumed for the holds before the first sample [Pa].
+    f_applied : float or ndarray
+        The model's friction force during the latest hold [N] (used with ``g.friction``; the
+        holds before the first sample have none).
 
     Returns
     -------
@@ -147,23 +168,34 @@ def estimator_step(g: EstimatorParams, s, y, p_applied, p_start):
     state : estimator_state_type(g.delay)
     """
     started = s.started
-    holds = (*s[4:], p_applied)  # P_{k-d-1} .. P_{k-1}: d + 1 holds since the posterior
+    d = g.delay
+    holds = (*s[4 : 4 + d], p_applied)  # P_{k-d-1} .. P_{k-1}: d + 1 holds since the posterior
     first = where(started, holds[0], p_start)
-    x, xd = predict_hold(g, s.x, s.xd, s.w, first)
+    if g.friction:  # each hold's model friction is a known force, -f_j in model (1)
+        forces = (*s[4 + d :], f_applied)
+        x, xd = predict_hold(g, s.x, s.xd, s.w - where(started, forces[0], 0.0), first)
+    else:
+        x, xd = predict_hold(g, s.x, s.xd, s.w, first)
     innovation = y - x
     x = where(started, x + g.l1 * innovation, y)
     xd = where(started, xd + g.l2 * innovation, 0.0)
     w = where(started, s.w + g.l3 * innovation, 0.0)
     later = tuple(where(started, p, p_start) for p in holds[1:])
-    state = estimator_state_type(g.delay)(True, x, xd, w, *later)
+    if g.friction:
+        later_f = tuple(where(started, f, 0.0) for f in forces[1:])
+        state = estimator_state_type(d, True)(True, x, xd, w, *later, *later_f)
+        for p, f in zip(later, later_f, strict=True):
+            x, xd = predict_hold(g, x, xd, w - f, p)
+        return x, xd, w, state
+    state = estimator_state_type(d)(True, x, xd, w, *later)
     for p in later:
         x, xd = predict_hold(g, x, xd, w, p)
     return x, xd, w, state
 
 
-def initial_estimator_state(delay: int):
+def initial_estimator_state(delay: int, friction: bool = False):
     """The memory after a reset: not started (the first sample sets it)."""
-    return estimator_state_type(delay)(False, 0.0, 0.0, 0.0, *([math.nan] * delay))
+    return estimator_state_type(delay, friction)(False, 0.0, 0.0, 0.0, *([math.nan] * (delay * (2 if friction else 1))))
 
 
 def estimator_params(
@@ -175,6 +207,7 @@ def estimator_params(
     substeps: int = DEFAULT_SUBSTEPS,
     operating_point_m: float = DEFAULT_OPERATING_POINT_M,
     disturbance_bandwidth_rad_s: float | None = None,
+    friction: bool = False,
 ) -> EstimatorParams:
     """Validated :class:`EstimatorParams` with the gain designed for this period and bandwidth.
 
@@ -195,6 +228,9 @@ def estimator_params(
     disturbance_bandwidth_rad_s : float, optional
         A separate bandwidth [rad/s] for the third eigenvalue (the disturbance estimate's);
         default ``bandwidth_rad_s``.
+    friction : bool
+        Model (1) has each hold's friction force, given to :func:`estimator_step` with the hold
+        (see the module docstring). The gain is the same either way: the force is an input.
     """
     if not isinstance(model, MuscleParams):
         raise ValueError(f"Parameter `model`: must be a MuscleParams, got {type(model).__name__}")
@@ -225,6 +261,8 @@ def estimator_params(
         l3=0.0,
         bandwidth_rad_s=bandwidth,
     )
+    if not isinstance(friction, bool):
+        raise ValueError(f"Parameter `friction`: must be a bool, got {friction!r}")
     p_op = model.holding_pressure_pa(operating_point_m)
     if disturbance_bandwidth_rad_s is not None:
         disturbance_bandwidth_rad_s = check_range(
@@ -235,4 +273,4 @@ def estimator_params(
         return predict_hold(g, x, xd, w, p_op)
 
     l1, l2, l3 = estimator_gain(step, g.step_s * g.substeps, bandwidth, operating_point_m, disturbance_bandwidth_rad_s)
-    return g._replace(l1=l1, l2=l2, l3=l3)
+    return g._replace(l1=l1, l2=l2, l3=l3, friction=friction)

@@ -224,11 +224,21 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}
     if family == "ndobc":
         observer = kind == "ndobc"
-        inner = NDOBC(model, dt_s=dt, use_observer=False, h1_at_reference=True, pressure_limits_pa=limits, **values)
+        inner = NDOBC(
+            model,
+            dt_s=dt,
+            use_observer=False,
+            h1_at_reference=True,
+            pressure_limits_pa=limits,
+            friction=friction,
+            **values,
+        )
         default = "NDOBC (rig)" if observer else "NDOBC without observer (rig)"
     else:
         feedforward = "model" if kind == "pid" else "constant"
-        inner = PID(dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, **values)
+        inner = PID(
+            dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, friction=friction, **values
+        )
         default = "PID (rig)" if kind == "pid" else "PID plain (rig)"
         observer = False
     return Estimated(
