@@ -138,7 +138,8 @@ def make_controller(
         Friction in the controller's model (:mod:`pm_mujoco.core.friction`): ``Fc*tanh(xrd/v_s) +
         c*xrd`` along the reference, in NDOBC's ``H0`` and the fair PID's feedforward. ``True``
         takes set C's plant friction (2 N, 5 N*s/m) with ``v_s`` = 1 mm/s; ``None``/``False``
-        (default): none, the paper's controllers. Only for :data:`FRICTION_KINDS`.
+        (default): none, the paper's controllers. Only for :data:`FRICTION_KINDS`. The default
+        name then ends in ``" + friction model"``.
     name : str, optional
         The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
 
@@ -164,7 +165,7 @@ def make_controller(
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
         if name is None:
-            name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
+            name = (f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})") + _suffix(friction)
         return NDOBC(
             model,
             dt_s=dt,
@@ -176,7 +177,7 @@ def make_controller(
         )
     if kind in ("pid", "pid-plain"):
         values = _merge(PID_GAINS, gains, "PID")
-        feedforward, default = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
+        feedforward, default = ("model", "PID" + _suffix(friction)) if kind == "pid" else ("constant", "PID plain")
         return PID(
             dt_s=dt,
             pressure_limits_pa=pressure_limits_pa,
@@ -194,6 +195,11 @@ def make_controller(
     if gains:
         raise ValueError("Parameter `gains`: the constant controller takes no gains")
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
+
+
+def _suffix(friction: FrictionModel | None) -> str:
+    """What a default controller name gets with a friction model."""
+    return "" if friction is None else " + friction model"
 
 
 def _friction(friction, kind: str) -> FrictionModel | None:
@@ -246,7 +252,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
         delay_samples=rig.delay_samples,
         valve_time_constant_s=rig.valve_time_constant_s,
         use_disturbance=observer,
-        name=name or default,
+        name=name or default + _suffix(friction),
         **estimator,
     )
 

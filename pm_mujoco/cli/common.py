@@ -6,7 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
-__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out", "resume_mismatch"]
+__all__ = [
+    "add_friction_argument",
+    "add_muscle_arguments",
+    "friction_from_args",
+    "muscle_arg",
+    "prepare_out",
+    "resume_mismatch",
+]
 
 
 def muscle_arg(text: str):
@@ -41,6 +48,33 @@ def add_muscle_arguments(parser: argparse.ArgumentParser, *, plant: bool = True,
             metavar="{C,C1,C2,FILE.json}",
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
         )
+
+
+def add_friction_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--friction-comp``: friction in the controller's model (off by default)."""
+    parser.add_argument(
+        "--friction-comp",
+        action="store_true",
+        help="put friction in the controller's model: Coulomb with a smooth sign of the reference velocity "
+        "(width 1 mm/s) plus viscous, from the --model file's coulomb_n and viscous_ns_per_m, else set C's "
+        "2 N and 5 N*s/m (NDOBC, the fair PID and the rig estimator; default off, the paper's controllers)",
+    )
+
+
+def friction_from_args(args: argparse.Namespace, kind: str | None = None):
+    """The friction model ``--friction-comp`` asks for, from ``--model``; ``None`` without the flag.
+
+    With ``kind`` (a controller kind without a model along the reference: ``pid-plain``,
+    ``constant``, ``adrc``) it is ``None`` too, so a run of several kinds gives it to those that
+    have one (:data:`controllers.presets.FRICTION_KINDS`).
+    """
+    from controllers.presets import FRICTION_KINDS
+    from pm_mujoco.core.friction import FrictionModel
+
+    if not getattr(args, "friction_comp", False) or (kind is not None and kind not in FRICTION_KINDS):
+        return None
+    model = getattr(args, "model", None)
+    return FrictionModel() if model is None else FrictionModel.from_spec(model)
 
 
 def resume_mismatch(exc, out: Path, job: str, flags: dict[str, str]) -> str:

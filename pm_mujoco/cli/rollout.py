@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
-from pm_mujoco.cli.common import add_muscle_arguments, prepare_out
+from pm_mujoco.cli.common import add_friction_argument, add_muscle_arguments, friction_from_args, prepare_out
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import check_range
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -48,6 +48,7 @@ _FLAG_NAMES = {
     "control_rate_hz": "--rate",
     "duration_s": "--duration",
     "t_start_s": "--t-start",
+    "friction": "--friction-comp",
 }
 
 
@@ -140,6 +141,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", type=Path, metavar="DIR", help="write DIR/trajectory.csv and DIR/trajectory.png")
+    add_friction_argument(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -265,10 +267,19 @@ def run(args: argparse.Namespace) -> int:
         raise _flagged(exc) from None
     preset = default_preset(args.preset, rig)
     model = args.model.muscle
+    friction = friction_from_args(args)
     file_gains, name = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
-        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig, preset=preset)
+        check_gains_match(
+            gains_file,
+            kind=args.controller,
+            control_rate_hz=rate,
+            model=model,
+            rig=rig,
+            preset=preset,
+            friction=friction,
+        )
         file_gains = gains_file.gains
         name = f"{traj_label(args.controller)} ({args.gains.name})"
     gains = {**_gains(args.controller, preset, args.gain), **file_gains, **dict(args.gain)}
@@ -285,10 +296,11 @@ def run(args: argparse.Namespace) -> int:
             model=args.model.muscle,
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
             gains={**file_gains, **dict(args.gain)},
+            friction=friction,
             name=name,
         )
     except ValueError as exc:  # e.g. a negative gain: name the flag
-        message = str(exc)
+        message = str(_flagged(exc))
         for name in gains:
             message = message.replace(f"Parameter `{name}`", f"--gain {name}")
         raise ValueError(message) from None
@@ -333,6 +345,7 @@ def run(args: argparse.Namespace) -> int:
         "backend": args.backend,
         "coulomb_n": config.coulomb_friction_n,
         "viscous_ns_per_m": config.viscous_friction_ns_per_m,
+        "friction_comp": None if friction is None else friction.to_dict(),
         "samples": int(traj.t_s.size),
         "rig": rig.as_dict(),
         "rig_description": rig.describe(),

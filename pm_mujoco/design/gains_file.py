@@ -12,7 +12,9 @@ A gains file is one JSON object::
       "model": {"name": "C", "muscle": {"F0": ..., "F1": ..., ...}},   # the controller's model
       "radius_limit": 0.8,                         # what the tuning found (informative)
       "tuning": {...},
-      "rig": {...}                                 # only for gains tuned on a rig profile
+      "rig": {...},                                # only for gains tuned on a rig profile
+      "friction": {"coulomb_n": 2.0, "viscous_ns_per_m": 5.0, "width_m_per_s": 0.001}
+                                                   # only for gains tuned with friction in the model
     }
 
 The keys read are ``format``, ``version``, ``controller``, ``gains`` (exactly the gain
@@ -27,6 +29,12 @@ file is refused on a rig (:func:`check_gains_match`). Every problem raises a
 controller ``ndobc`` serves the kinds ``ndobc`` and ``ndobc-no-observer``; ``pid`` serves
 ``pid``.
 
+Gains tuned with friction in the controller's model (``--friction-comp``,
+:mod:`pm_mujoco.core.friction`) carry ``friction``, the fields of
+:class:`~pm_mujoco.core.friction.FrictionModel`; a file without the key was tuned without it.
+Either way the run must use the same (:func:`check_gains_match`): the friction is part of the
+model the gains were designed for.
+
 Gains numbers are written with Python's shortest round-trip repr, so a file read back
 gives the tuned floats to the bit.
 """
@@ -39,6 +47,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from pm_mujoco.core.friction import FrictionModel, friction_model
 from pm_mujoco.core.params import MuscleParams
 
 __all__ = [
@@ -101,6 +110,8 @@ class GainsFile:
         The controller's model the gains were tuned with.
     rig : pm_mujoco.core.rig_profile.Rig or None
         The rig profile the gains were tuned on (``None``: the ideal loop).
+    friction : FrictionModel or None
+        The friction in the controller's model the gains were tuned with (``None``: none).
     """
 
     path: Path
@@ -110,6 +121,7 @@ class GainsFile:
     model_name: str
     model: MuscleParams
     rig: object = None
+    friction: FrictionModel | None = None
 
     def kinds(self) -> tuple[str, ...]:
         """The make_controller kinds these gains serve."""
@@ -125,11 +137,12 @@ def gains_document(
     model: MuscleParams,
     extra: dict | None = None,
     rig=None,
+    friction: FrictionModel | None = None,
 ) -> dict:
     """The JSON object of a gains file (see the module docstring); ``extra`` keys are appended.
 
     With ``rig`` (a :class:`~pm_mujoco.core.rig_profile.Rig`) the gains also hold :data:`RIG_GAIN_UNITS`
-    and the document the profile.
+    and the document the profile; with ``friction`` (the model's friction) the document holds it.
     """
     if controller not in GAIN_UNITS:
         raise ValueError(f"Parameter `controller`: must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
@@ -145,6 +158,7 @@ def gains_document(
         "model": {"name": model_name, "muscle": dataclasses.asdict(model)},
         **(extra or {}),
         **({"rig": rig.as_dict()} if rig is not None else {}),
+        **({"friction": friction.to_dict()} if friction is not None else {}),
     }
 
 
@@ -262,7 +276,20 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
         params = MuscleParams(**model["muscle"])
     except ValueError as exc:
         raise ValueError(f"{key('model.muscle')}: {exc}") from None
-    return GainsFile(path, controller, values, rate, model["name"], params, rig)
+    friction = _friction_of(key("friction"), doc["friction"]) if "friction" in doc else None
+    return GainsFile(path, controller, values, rate, model["name"], params, rig, friction)
+
+
+def _friction_of(head: str, value) -> FrictionModel:
+    """The :class:`~pm_mujoco.core.friction.FrictionModel` of a file's ``friction`` object."""
+    fields = FrictionModel._fields
+    if not isinstance(value, dict) or set(value) != set(fields):
+        raise ValueError(f"{head}: must be an object with exactly {', '.join(fields)}, got {json.dumps(value)}")
+    numbers = [_number(f"{head[:-1]}.{name}`", value[name], positive=False) for name in fields]
+    try:
+        return friction_model(*numbers)
+    except ValueError as exc:
+        raise ValueError(f"{head}: {exc}") from None
 
 
 def _rig_of(head: str, value):
@@ -308,13 +335,16 @@ def check_gains_match(
     rate_flag: str = "--rate",
     rig=None,
     preset: str | None = None,
+    friction: FrictionModel | None = None,
+    friction_flag: str = "--friction-comp",
 ) -> None:
-    """Refuse a gains file made for another controller, control rate, model or rig profile.
+    """Refuse a gains file made for another controller, control rate, model, friction or rig profile.
 
     ``rig`` is the run's profile (``None`` or an ideal one: the ideal loop); a file tuned on
     a rig serves only a run on that profile (the sensor's seed aside), an ideal-loop file
     only an ideal run. With ``preset`` (the run's ``--preset``), a rig file needs ``"rig"``
     and an ideal-loop file another preset: the file's variant is the controller built.
+    ``friction`` is the run's friction model (``None``: none); it must be the file's.
 
     Raises
     ------
@@ -333,6 +363,15 @@ def check_gains_match(
         raise ValueError(
             f"{head}: the gains were tuned with the model {gains_file.model_name!r}, which is not the "
             "controller's model here"
+        )
+    if friction != gains_file.friction:
+        if gains_file.friction is None:
+            raise ValueError(f"{head}: the gains were tuned without friction in the model; drop {friction_flag}")
+        if friction is None:
+            raise ValueError(f"{head}: the gains were tuned with friction in the model; add {friction_flag}")
+        raise ValueError(
+            f"{head}: the gains were tuned with the friction model {gains_file.friction.to_dict()}, the run's is "
+            f"{friction.to_dict()} (the --model file's coulomb_n, viscous_ns_per_m)"
         )
     run_rig = None if rig is None or rig.is_ideal else rig.replace(sensor_seed=0)
     file_rig = None if gains_file.rig is None else gains_file.rig.replace(sensor_seed=0)
