@@ -36,7 +36,7 @@
 
 from __future__ import annotations
 
-from pm_mujoco.core.friction import FrictionModel
+from pm_mujoco.core.friction import FrictionModel, as_friction_model
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
@@ -204,12 +204,11 @@ def _suffix(friction: FrictionModel | None) -> str:
 
 def _friction(friction, kind: str) -> FrictionModel | None:
     """``make_controller``'s ``friction`` as a :class:`FrictionModel` or None (checked against ``kind``)."""
-    if friction is None or friction is False:
-        return None
-    if friction is True:
-        friction = FrictionModel()
-    if not isinstance(friction, FrictionModel):
+    if not isinstance(friction, (bool, FrictionModel)) and friction is not None:
         raise ValueError(f"Parameter `friction`: must be a FrictionModel, a bool or None, got {friction!r}")
+    friction = as_friction_model(friction)
+    if friction is None:
+        return None
     if kind not in FRICTION_KINDS:
         raise ValueError(
             f"Parameter `friction`: only for {', '.join(FRICTION_KINDS)} (controllers with a model along the "

@@ -26,7 +26,7 @@ import time
 import warnings
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.cli.common import add_friction_argument, prepare_out, resume_mismatch
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
 
@@ -123,6 +123,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "settings left out are taken from it, settings given must match it"
         ),
     )
+    add_friction_argument(parser)
     add_rig_arguments(parser)
     parser.set_defaults(run=run)
     return parser
@@ -187,8 +188,24 @@ def run(args: argparse.Namespace) -> int:
     rig = rig_from_args(args)
     if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
         task_kwargs["rig"] = rig
+    friction = None
+    if args.friction_comp:  # the friction of the controllers' model (its file's, else set C's)
+        from pm_mujoco.core.friction import FrictionModel
+        from pm_mujoco.core.muscle_files import resolve_muscle
+
+        friction = FrictionModel.from_spec(resolve_muscle(settings["model"]))
+    elif args.resume:  # that of the interrupted comparison
+        stored = read_manifest(out).get("config", {}).get("compare", {}).get("task_kwargs", {}).get("friction_comp")
+        if stored is not None:
+            from pm_mujoco.core.friction import as_friction_model
+
+            friction = as_friction_model(stored, "--friction-comp")
+    if friction is not None:
+        task_kwargs["friction_comp"] = friction
     if args.gains is not None:
-        checked_gains_files(task_kwargs["gains_file"], settings["controllers"], flag="--gains", rig=rig)
+        checked_gains_files(
+            task_kwargs["gains_file"], settings["controllers"], flag="--gains", rig=rig, friction=friction
+        )
     prepare_out(out)
 
     t0 = time.perf_counter()

@@ -33,7 +33,13 @@ import shlex
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, prepare_out, resume_mismatch
+from pm_mujoco.cli.common import (
+    add_friction_argument,
+    add_muscle_arguments,
+    friction_from_args,
+    prepare_out,
+    resume_mismatch,
+)
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, read_manifest
 from pm_mujoco.jobs.sweep import SweepConfig, plot_distributions, plot_worst_trajectories, run_sweep
@@ -153,6 +159,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     dask.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
     dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
     add_muscle_arguments(p)
+    add_friction_argument(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -203,10 +210,23 @@ def _report_interrupt(exc: Interrupted, args: argparse.Namespace) -> int:
     return exc.exit_code
 
 
-def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | None:
+def _friction(args: argparse.Namespace):
+    """``--friction-comp``'s friction model; with ``--resume`` and no flag, the interrupted sweep's."""
+    friction = friction_from_args(args)
+    if friction is None and args.resume:
+        stored = read_manifest(args.out).get("config", {}).get("sweep", {}).get("friction")
+        if stored is not None:
+            from pm_mujoco.core.friction import friction_model
+
+            friction = friction_model(**stored)
+    return friction
+
+
+def _file_gains(args: argparse.Namespace, settings: dict, rig=None, friction=None) -> dict | None:
     """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
     and no ``--gains``, those of the interrupted sweep."""
     from controllers import CONTROLLER_KINDS
+    from controllers.presets import FRICTION_KINDS
     from pm_mujoco.design.gains_file import check_gains_match, gains_for_kind, load_gains
 
     if not args.gains:
@@ -228,6 +248,7 @@ def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | No
                 model=args.model.muscle,
                 rig=rig,
                 preset=settings.get("preset"),
+                friction=friction if kind in FRICTION_KINDS else None,
             )
             gains[kind] = gains_for_kind(files, kind)
     return gains
@@ -240,12 +261,14 @@ def run(args: argparse.Namespace) -> int:
     if not rig.is_ideal and args.preset is None:
         settings["preset"] = "rig"
     plant, model = args.plant, args.model
+    friction = _friction(args)
     config = SweepConfig(
         **settings,
         rig=None if rig.is_ideal else rig,
         base_plant=plant.plant_config(),
         model=None if model.label == "C" else model.muscle,
-        gains=_file_gains(args, settings, rig),
+        gains=_file_gains(args, settings, rig, friction),
+        friction=friction,
         # A local Dask cluster has one single-threaded process per worker.
         nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
     )

@@ -51,6 +51,7 @@ __all__ = [
     "DEFAULT_VISCOUS_NS_PER_M",
     "DEFAULT_WIDTH_M_PER_S",
     "FrictionModel",
+    "as_friction_model",
     "friction_force",
     "friction_model",
 ]
@@ -118,6 +119,40 @@ def friction_model(
         check_range("coulomb_n", coulomb_n, 0.0, 100.0, unit="N"),
         check_range("viscous_ns_per_m", viscous_ns_per_m, 0.0, 1000.0, unit="N*s/m"),
         check_range("width_m_per_s", width_m_per_s, 0.0, 1.0, low_open=True, unit="m/s"),
+    )
+
+
+def as_friction_model(value, name: str = "friction") -> FrictionModel | None:
+    """A switch or a model as a :class:`FrictionModel` or ``None`` (off).
+
+    Parameters
+    ----------
+    value : None, bool, FrictionModel or a sequence of three numbers
+        ``None``/``False``: off; ``True``: set C's plant friction (:class:`FrictionModel` defaults);
+        a :class:`FrictionModel` as it is; ``(coulomb_n, viscous_ns_per_m, width_m_per_s)`` (e.g.
+        read back from JSON) checked by :func:`friction_model`.
+    name : str
+        The parameter's name in errors.
+
+    Raises
+    ------
+    ValueError
+        Any other value (the message names ``name``).
+    """
+    if value is None or value is False:
+        return None
+    if value is True:
+        return FrictionModel()
+    if isinstance(value, FrictionModel):
+        return value
+    if isinstance(value, (list, tuple)) and len(value) == 3:
+        try:
+            return friction_model(*value)
+        except ValueError as exc:
+            raise ValueError(f"Parameter `{name}`: {exc}") from None
+    raise ValueError(
+        f"Parameter `{name}`: must be a bool, a FrictionModel or None (friction in the controller's model), "
+        f"got {value!r}"
     )
 
 

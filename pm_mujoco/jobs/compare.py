@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from controllers import CONTROLLER_KINDS, make_controller
 from controllers.names import display_name
+from pm_mujoco.core.friction import as_friction_model
 from pm_mujoco.core.metrics import tracking_metrics
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed
 from pm_mujoco.core.references import Reference
@@ -317,7 +318,8 @@ def run_comparison(
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
     rig = task_rig(extra.get("rig"))
-    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig)
+    friction = as_friction_model(extra.get("friction_comp"), "friction_comp")
+    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig, friction=friction)
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -336,7 +338,8 @@ def run_comparison(
             kind, task_name, plant = run
             bar.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
             env = suite.load(task_name, env_kwargs(plant))
-            policy = ControllerPolicy.for_environment(_controller(kind, env.task.gains_files, model_muscle, rig), env)
+            controller = _controller(kind, env.task.gains_files, model_muscle, rig, env.task.controller_friction(kind))
+            policy = ControllerPolicy.for_environment(controller, env)
             t0 = time.perf_counter()
             rec = run_episode(env, policy, report)
             wall = time.perf_counter() - t0
@@ -357,7 +360,7 @@ def run_comparison(
                     extra.get("viscous_friction_ns_per_m"),
                 )
                 ep.direct_max_dx_m = _direct_deviation(
-                    ep, _controller(kind, gains_files, model_muscle, rig), config, backend, duration, rig
+                    ep, _controller(kind, gains_files, model_muscle, rig, friction), config, backend, duration, rig
                 )
             references[run] = ep.reference
             bar.update(1)
@@ -409,9 +412,10 @@ def checkpoint_config(
 
     built = []
     rig = task_rig(task_kwargs.get("rig"))
-    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig)
+    friction = as_friction_model(task_kwargs.get("friction_comp"), "friction_comp")
+    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig, friction=friction)
     for kind in controllers:
-        c = _controller(kind, gains_files, model, rig)
+        c = _controller(kind, gains_files, model, rig, friction)
         built.append(
             {
                 "type": type(c).__name__,
@@ -437,16 +441,20 @@ def checkpoint_config(
     }
 
 
-def checked_gains_files(value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None) -> tuple:
+def checked_gains_files(
+    value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None, friction=None
+) -> tuple:
     """The gains files of the task keyword ``gains_file``, each serving a compared controller
     at the suite's 100 Hz with the set-C model the comparison builds its controllers on, on
-    the profile ``rig`` (``None``: the ideal loop).
+    the profile ``rig`` (``None``: the ideal loop), with the friction model ``friction`` (task
+    keyword ``friction_comp``; ``None``: none).
 
     Raises
     ------
     ValueError
         One line naming ``flag``: a bad file, or one that serves no compared controller.
     """
+    from controllers.presets import FRICTION_KINDS
     from pm_mujoco.core.params import muscle_set
     from pm_mujoco.design.gains_file import check_gains_match, load_gains_files
 
@@ -456,16 +464,27 @@ def checked_gains_files(value, controllers: Sequence[str], flag: str = "task key
         if not served:
             raise ValueError(f"{flag} {str(f.path)!r}: holds {f.controller} gains, and no such controller is compared")
         for kind in served:
-            check_gains_match(f, kind=kind, control_rate_hz=100.0, model=muscle_set("C"), flag=flag, rig=rig)
+            check_gains_match(
+                f,
+                kind=kind,
+                control_rate_hz=100.0,
+                model=muscle_set("C"),
+                flag=flag,
+                rig=rig,
+                friction=friction if kind in FRICTION_KINDS else None,
+                friction_flag="--friction-comp (task keyword `friction_comp`)",
+            )
     return files
 
 
-def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | None = None, rig=None):
+def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | None = None, rig=None, friction=None):
     """``make_controller(kind)`` on ``model`` with the gains of the gains file serving ``kind``, if
-    any; on a rig profile (not the ideal loop) its ``rig`` preset."""
+    any; on a rig profile (not the ideal loop) its ``rig`` preset; with ``friction`` (a
+    :class:`~pm_mujoco.core.friction.FrictionModel`) in the model of the kinds that have one."""
+    from controllers.presets import FRICTION_KINDS
     from pm_mujoco.design.gains_file import gains_for_kind
 
-    options = {"model": model}
+    options = {"model": model, "friction": friction if kind in FRICTION_KINDS else None}
     if rig is not None and not rig.is_ideal:
         options.update(preset="rig", rig=rig)
     gains = gains_for_kind(gains_files, kind)

@@ -65,6 +65,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from pm_mujoco.core.friction import FrictionModel
 from pm_mujoco.core.metrics import run_percentile
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, corner_params
 from pm_mujoco.core.references import make_reference
@@ -139,6 +140,10 @@ class SweepConfig:
     model : MuscleParams, optional
         The controllers' model of the muscle; ``None``: set C. The plants are varied about
         ``base_plant.muscle`` (e.g. a muscle file's), whatever the model.
+    friction : FrictionModel, optional
+        Friction in the controllers' model (:mod:`pm_mujoco.core.friction`), for the kinds that
+        have a model along the reference (``controllers.presets.FRICTION_KINDS``); ``None``
+        (default): none. The plants' friction is unchanged.
     """
 
     controllers: tuple[str, ...] | None = None
@@ -158,11 +163,14 @@ class SweepConfig:
     gains: dict[str, dict[str, float]] | None = None
     rig: Rig | None = None
     model: MuscleParams | None = None
+    friction: FrictionModel | None = None
 
     def __post_init__(self) -> None:
         from controllers import CONTROLLER_KINDS
 
         check_rig(self.rig)
+        if self.friction is not None and not isinstance(self.friction, FrictionModel):
+            raise ValueError(f"Parameter `friction`: must be a FrictionModel or None, got {self.friction!r}")
         if self.model is not None and not isinstance(self.model, MuscleParams):
             raise ValueError(f"Parameter `model`: must be a MuscleParams or None, got {self.model!r}")
         if self.gains is not None:
@@ -261,6 +269,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
     as objects: a remote worker runs exactly the controller the caller configured.
     """
     from controllers import make_controller
+    from controllers.presets import FRICTION_KINDS
 
     cases = build_cases(config) if cases is None else list(cases)
     tasks = []
@@ -272,6 +281,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
             gains=(config.gains or {}).get(kind),
             rig=config.rig,
             model=config.model,
+            friction=config.friction if kind in FRICTION_KINDS else None,
         )
         for ri, ref_name in enumerate(config.references):
             reference = make_reference(ref_name)
@@ -483,6 +493,7 @@ class SweepResult:
                 "control_rate_hz": cfg.control_rate_hz,
                 "t_start_s": cfg.t_start_s,
                 **({} if cfg.gains is None else {"gains": cfg.gains}),
+                **({} if cfg.friction is None else {"friction": cfg.friction.to_dict()}),
             },
             "summary": [{k: _json_float(v) for k, v in row.items()} for row in self.summary()],
             "runs": runs,
@@ -565,6 +576,10 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
         del fields["model"]
     else:
         fields["model"] = dataclasses.asdict(config.model)
+    if fields["friction"] is None:  # and without friction in the model
+        del fields["friction"]
+    else:
+        fields["friction"] = config.friction.to_dict()
     fields["controllers"] = list(config.controller_kinds)
     fields["base_plant"] = dataclasses.asdict(config.base_plant)
     controllers: dict[int, dict] = {}

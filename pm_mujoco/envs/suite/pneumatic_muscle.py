@@ -63,6 +63,12 @@ Task keyword arguments (all tasks)
     is built; ``env.task.controller_gains(kind)`` gives a controller kind's gains from them
     (``None`` for a kind no file serves), for the agent to build its controller with, as
     ``pm-mujoco compare --gains`` does.
+``friction_comp`` : bool or :class:`pm_mujoco.core.friction.FrictionModel`, default False
+    Friction in the controller's model (:mod:`pm_mujoco.core.friction`; ``True``: set C's plant
+    friction, 2 N and 5 N*s/m). The plant does not change; ``env.task.controller_friction(kind)``
+    gives the friction model for controller ``kind`` (``None`` when off or for a kind without a
+    model along the reference), for the agent to build its controller with, as
+    ``pm-mujoco compare --friction-comp`` does.
 
 Reward
 ------
@@ -549,11 +555,14 @@ def _make_environment(
     rig=None,
     reward: str = "two_scale",
     pressure_rate_weight: float = 0.0,
+    friction_comp=False,
 ) -> control.Environment:
+    from pm_mujoco.core.friction import as_friction_model
     from pm_mujoco.core.rig_profile import task_rig
     from pm_mujoco.design.gains_file import load_gains_files
 
     gains_files = load_gains_files(gains_file)
+    friction = as_friction_model(friction_comp, "friction_comp")
     rig = task_rig(rig)
     if not float(time_limit) > 0.0:
         raise ValueError(f"Parameter `time_limit`: must be > 0 s (inf allowed), got {time_limit!r}")
@@ -576,6 +585,7 @@ def _make_environment(
     }
     task = task_cls(time_limit, **kwargs) if reference is None else task_cls(reference, **kwargs)
     task.gains_files = gains_files
+    task.friction_model = friction
     task.set_rig(rig, config, control_timestep)
     return control.Environment(physics, task, time_limit=time_limit, **environment_kwargs)
 
@@ -693,6 +703,8 @@ class Tracking(base.Task):
 
     #: Gains files given as the task keyword ``gains_file`` (validated), or ``()``.
     gains_files: tuple = ()
+    #: The friction in the controller's model (task keyword ``friction_comp``), or ``None``.
+    friction_model = None
     #: The rig profile (task keyword ``rig``); the ideal loop by default.
     rig = None
     _start: tuple[float, float | None] = (0.0, None)
@@ -710,6 +722,16 @@ class Tracking(base.Task):
         from pm_mujoco.design.gains_file import gains_for_kind
 
         return gains_for_kind(self.gains_files, kind, flag="task keyword `gains_file`")
+
+    def controller_friction(self, kind: str):
+        """The friction model for controller ``kind`` (task keyword ``friction_comp``), or ``None``.
+
+        ``None`` when the keyword is off, and for the kinds without a model along the reference
+        (not in :data:`controllers.presets.FRICTION_KINDS`).
+        """
+        from controllers.presets import FRICTION_KINDS
+
+        return self.friction_model if kind in FRICTION_KINDS else None
 
     # -- properties ----------------------------------------------------------------------
     @property
