@@ -56,22 +56,31 @@ def add_friction_argument(parser: argparse.ArgumentParser) -> None:
         "--friction-comp",
         action="store_true",
         help="put friction in the controller's model: Coulomb with a smooth sign of the reference velocity "
-        "(width 1 mm/s) plus viscous, from the --model file's coulomb_n and viscous_ns_per_m, else set C's "
-        "2 N and 5 N*s/m (NDOBC, the fair PID and the rig estimator; default off, the paper's controllers)",
+        "(width 1 mm/s) plus viscous, from the controller's model (a --model file's coulomb_n and "
+        "viscous_ns_per_m where given, else set C's 2 N and 5 N*s/m); NDOBC, the fair PID and the rig "
+        "estimator (default off: the paper's controllers)",
     )
 
 
-def friction_from_args(args: argparse.Namespace, kind: str | None = None):
+def friction_from_args(args: argparse.Namespace, kind: str | None = None, *, strict: bool = False):
     """The friction model ``--friction-comp`` asks for, from ``--model``; ``None`` without the flag.
 
     With ``kind`` (a controller kind without a model along the reference: ``pid-plain``,
     ``constant``, ``adrc``) it is ``None`` too, so a run of several kinds gives it to those that
-    have one (:data:`controllers.presets.FRICTION_KINDS`).
+    have one (:data:`controllers.presets.FRICTION_KINDS`); with ``strict`` such a kind is an
+    error naming the flag instead.
     """
     from controllers.presets import FRICTION_KINDS
     from pm_mujoco.core.friction import FrictionModel
 
-    if not getattr(args, "friction_comp", False) or (kind is not None and kind not in FRICTION_KINDS):
+    if not getattr(args, "friction_comp", False):
+        return None
+    if kind is not None and kind not in FRICTION_KINDS:
+        if strict:
+            raise ValueError(
+                f"--friction-comp: only for {', '.join(FRICTION_KINDS)} (controllers with a model along the "
+                f"reference), not {kind!r}"
+            )
         return None
     model = getattr(args, "model", None)
     return FrictionModel() if model is None else FrictionModel.from_spec(model)

@@ -17,6 +17,7 @@ import argparse
 import json
 import sys
 
+from pm_mujoco.cli.common import add_friction_argument, friction_from_args
 from pm_mujoco.design.margins import SHIPPED, format_table, margins
 
 __all__ = ["add_parser", "run"]
@@ -40,6 +41,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=presets, action="append", help="only these presets (repeatable)")
     p.add_argument("--plant", choices=("C", "C1", "C2"), action="append", help="only these plants (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_friction_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -54,9 +56,13 @@ def run(args: argparse.Namespace) -> int:
     if not chosen:
         raise ValueError("--controller/--preset: no shipped preset matches this selection")
     plants = tuple(args.plant) if args.plant else ("C", "C1", "C2")
-    rows = margins(chosen, plants, progress=lambda line: sys.stderr.write(f"margins: {line}\n"))
+    friction = friction_from_args(args)  # margins has no --model: set C's friction
+    rows = margins(chosen, plants, progress=lambda line: sys.stderr.write(f"margins: {line}\n"), friction=friction)
     if args.json:
-        sys.stdout.write(json.dumps({"margins": [m.to_dict() for m in rows]}, allow_nan=False) + "\n")
+        doc = {"margins": [m.to_dict() for m in rows]}
+        if friction is not None:
+            doc["friction_comp"] = friction.to_dict()
+        sys.stdout.write(json.dumps(doc, allow_nan=False) + "\n")
     else:
         sys.stdout.write(format_table(rows) + "\n")
     return 0

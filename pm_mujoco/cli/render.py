@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from controllers.presets import CONTROLLER_KINDS, PRESETS, make_controller
+from pm_mujoco.cli.common import add_friction_argument, friction_from_args
 from pm_mujoco.cli.rollout import _finite_float
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -69,6 +70,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--camera", choices=("rig", "close", "front"), default="rig", help="MJCF camera (default rig)")
     p.add_argument("--no-panel", action="store_true", help="the rig only, without the x/xr/P panel")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="output: FILE.mp4, FILE.gif or FILE.png")
+    add_friction_argument(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -84,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix.lower() not in FORMATS:
         raise ValueError(f"--out {str(args.out)!r}: must end in {', '.join(FORMATS)}")
     rig = rig_from_args(args)
+    friction = friction_from_args(args, args.controller, strict=True)  # render has no --model: set C's
     preset = args.preset or ("100hz" if rig.is_ideal else "rig")
     config = rig.plant_config(PlantConfig(muscle=muscle_set(args.plant)))
     rate = 100.0
@@ -101,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         control_rate_hz=rate,
         model=muscle_set("C"),
         pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
+        friction=friction,
     )
     traj = run_closed_loop(
         controller, make_reference(args.reference), config, duration_s=duration, on_divergence="return", rig=rig

@@ -38,7 +38,7 @@ import sys
 import time
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
+from pm_mujoco.cli.common import add_friction_argument, prepare_out, resume_mismatch
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
 from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
@@ -130,9 +130,28 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     progress = p.add_mutually_exclusive_group()
     progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress counter")
     progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress counter")
+    add_friction_argument(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
+
+
+def _friction(args: argparse.Namespace, model_text: str, kind: str):
+    """``--friction-comp``'s friction model from ``--model`` (its file's friction, else set C's); with
+    ``--resume`` and no flag, the interrupted tuning's; ``None`` without."""
+    from controllers.presets import FRICTION_KINDS
+    from pm_mujoco.core.friction import FrictionModel, friction_model
+    from pm_mujoco.core.muscle_files import resolve_muscle
+
+    if args.friction_comp:
+        if kind not in FRICTION_KINDS:
+            raise ValueError(f"--friction-comp: {kind} has no model along the reference (ndobc, pid only)")
+        return FrictionModel.from_spec(resolve_muscle(model_text))
+    if args.resume:
+        stored = read_manifest(args.out).get("config", {}).get("tune", {}).get("friction")
+        if stored is not None:
+            return friction_model(**stored)
+    return None
 
 
 def _rig_profile_arg(args: argparse.Namespace):
@@ -217,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ValueError(f"--rig: {str(exc).removeprefix('Parameter `controller`: ')}") from None
     model_name, model = model_from_arg(settings["model"])
+    friction = _friction(args, settings["model"], kind)
     try:
         rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
         control_substeps(rate, PlantConfig().timestep_s)
@@ -253,6 +273,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=progress,
                 workers=workers,
                 rig=rig,
+                friction=friction,
             )
         except Interrupted as exc:
             return _report_interrupt(exc, out)
@@ -263,7 +284,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"pm-mujoco tune: {exc}\n")
             return 1
     wall = time.perf_counter() - t0
-    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig)
+    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig, friction=friction)
     files = [write_gains(out / "gains.json", doc)]
     report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig)
     files.append(atomic_write_bytes(out / "report.md", report.encode()))

@@ -166,6 +166,7 @@ def margins(
     plants: Sequence[str] = _SETS,
     *,
     progress: Callable[[str], object] | None = None,
+    friction=None,
 ) -> list[Margin]:
     """The margins of each ``(controller, preset)`` on each plant set.
 
@@ -176,11 +177,18 @@ def margins(
     plants : sequence of {"C", "C1", "C2"}
     progress : callable, optional
         Receives one line per preset when it is done.
+    friction : pm_mujoco.core.friction.FrictionModel, optional
+        Friction in the controllers' model (for the kinds with a model along the reference,
+        ``controllers.presets.FRICTION_KINDS``); default None: none. It is a function of the
+        reference only, so it leaves the radii at a hold unchanged and moves the noise margin.
     """
+    from controllers.presets import FRICTION_KINDS
+
     out: list[Margin] = []
     for kind, preset in shipped:
         profile = preset_profile(preset)
-        controller = make_controller(kind, preset=preset, rig=profile)
+        own = friction if kind in FRICTION_KINDS else None
+        controller = make_controller(kind, preset=preset, rig=profile, friction=own)
         base = [profile.plant_config(PlantConfig(muscle=muscle_set(p))) for p in plants]
         nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples))
         stable0 = nominal < 1.0

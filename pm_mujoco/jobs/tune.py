@@ -195,12 +195,14 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
 
 
 def controller_factory(
-    kind: str, model: MuscleParams, control_rate_hz: float, rig: Rig | None = None
+    kind: str, model: MuscleParams, control_rate_hz: float, rig: Rig | None = None, friction=None
 ) -> Callable[[dict], object]:
     """``factory(gains) -> Controller`` for :func:`~pm_mujoco.design.tuning.tune`: ``kind`` on ``model`` at the rate.
 
     On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
     behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``).
+    ``friction`` (a :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the
+    controller's model (``None``: none; ``ndobc`` and ``pid`` only).
     """
     from controllers import NDOBC, PID, make_controller
 
@@ -208,13 +210,13 @@ def controller_factory(
     if rig is not None and not rig.is_ideal:
         setup_for(kind, rig)  # refuses pid-plain
         return lambda gains: make_controller(
-            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz
+            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz, friction=friction
         )
     if kind == "ndobc":
-        return lambda gains: NDOBC(model, dt_s=dt, **gains)
+        return lambda gains: NDOBC(model, dt_s=dt, friction=friction, **gains)
     if kind in ("pid", "pid-plain"):
         feedforward = "model" if kind == "pid" else "constant"
-        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, **gains)
+        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, friction=friction, **gains)
     raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
 
 
@@ -225,8 +227,12 @@ def tuning_config(
     control_rate_hz: float,
     max_evaluations: int,
     rig: Rig | None = None,
+    friction=None,
 ) -> dict:
-    """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume."""
+    """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume.
+
+    With ``friction`` (the model's friction) ``tune`` also holds ``friction``; without, the
+    configuration is as it was before friction models existed."""
     import mujoco
     import scipy
 
@@ -248,6 +254,7 @@ def tuning_config(
             "cost_scales": list(COST_SCALES),
             "corner_spread_limit": CORNER_SPREAD_LIMIT,
             "corner_rms_floor_mm": CORNER_RMS_FLOOR_MM,
+            **({} if friction is None else {"friction": friction.to_dict()}),
         },
         "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
     }
@@ -356,6 +363,7 @@ def run_tuning(
     progress: bool = False,
     workers: int | None = None,
     rig: Rig | None = None,
+    friction=None,
 ) -> tuple[TuningResult, TuningCheckpoint | None]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
 
@@ -390,6 +398,9 @@ def run_tuning(
         default the cores this process may use; 1 computes everything in this process. The
         result and the checkpoint's chunks are the same to the bit for any value (it is not
         part of the checkpoint's configuration: a tuning may be resumed with another).
+    friction : FrictionModel, optional
+        Friction in the controller's model (:mod:`pm_mujoco.core.friction`; ``ndobc`` and
+        ``pid`` only); ``None`` (default): none.
 
     Returns
     -------
@@ -427,6 +438,14 @@ def run_tuning(
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
     workers = check_workers(workers)
+    if friction is not None:
+        from controllers.presets import FRICTION_KINDS
+        from pm_mujoco.core.friction import FrictionModel
+
+        if not isinstance(friction, FrictionModel):
+            raise ValueError(f"Parameter `friction`: must be a FrictionModel or None, got {friction!r}")
+        if kind not in FRICTION_KINDS:
+            raise ValueError(f"Parameter `friction`: {kind} has no model along the reference (ndobc, pid only)")
 
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
     memo: TuningCheckpoint | None = None
@@ -442,7 +461,7 @@ def run_tuning(
         check_stop()
 
     if out is not None:
-        config = tuning_config(kind, model_name, model, rate, budget, rig)
+        config = tuning_config(kind, model_name, model, rate, budget, rig, friction)
         memo = TuningCheckpoint(out, config, max_evaluations=budget, resume=resume)
 
     def recall(what, key, compute):
@@ -454,7 +473,7 @@ def run_tuning(
 
     try:
         result = tune(
-            controller_factory(kind, model, rate, rig),
+            controller_factory(kind, model, rate, rig, friction),
             setup.start_for(model),
             fixed=setup.fixed,
             max_evaluations=budget,
@@ -481,8 +500,11 @@ def gains_json(
     model: MuscleParams,
     control_rate_hz: float,
     rig: Rig | None = None,
+    friction=None,
 ) -> dict:
-    """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`)."""
+    """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`).
+
+    ``friction``: the friction in the model the gains were tuned with (recorded in the file)."""
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     return gains_document(
@@ -508,6 +530,7 @@ def gains_json(
             },
         },
         rig=rig,
+        friction=friction,
     )
 
 
