@@ -262,3 +262,65 @@ def test_module_entry_point_diverged_and_bad_argument():
     proc = _subprocess("--rate", "300")
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+# -- --friction-comp ------------------------------------------------------------------------
+def test_friction_comp_is_off_by_default_and_recorded(capsys):
+    from pm_mujoco.core.friction import FrictionModel
+
+    code, off, _ = _json(capsys, *SHORT)
+    assert code == 0 and off["friction_comp"] is None and off["controller_name"] == "NDOBC (100hz)"
+    code, on, _ = _json(capsys, *SHORT, "--friction-comp")
+    assert code == 0
+    assert on["friction_comp"] == FrictionModel().to_dict()
+    assert on["controller_name"] == "NDOBC (100hz) + friction model"
+    direct = run_closed_loop(make_controller("ndobc", friction=FrictionModel()), make_reference("sine"), duration_s=2.0)
+    assert on["rms_mm"] == direct.metrics().rms_mm
+    assert on["rms_mm"] < off["rms_mm"]
+
+
+def test_friction_comp_takes_the_model_files_friction(capsys, tmp_path):
+    from pm_mujoco.core.muscle_files import save_muscle
+
+    path = tmp_path / "muscle.json"
+    save_muscle(path, muscle_set("C"), coulomb_n=1.25, viscous_ns_per_m=3.5)
+    code, res, _ = _json(capsys, *SHORT, "--friction-comp", "--model", str(path))
+    assert code == 0
+    assert res["friction_comp"]["coulomb_n"] == 1.25 and res["friction_comp"]["viscous_ns_per_m"] == 3.5
+
+
+@pytest.mark.parametrize("kind", ["pid-plain", "constant", "adrc"])
+def test_friction_comp_refused_for_kinds_without_a_model(capsys, kind):
+    code, out, err = _run(capsys, *SHORT, "--controller", kind, "--friction-comp")
+    assert code == 2 and out == ""
+    assert err.strip().endswith(
+        f"--friction-comp: only for ndobc, ndobc-no-observer, pid (controllers with a model "
+        f"along the reference), not {kind!r}"
+    )
+
+
+def test_friction_comp_must_match_the_gains_file(capsys, tmp_path):
+    from pm_mujoco.core.friction import FrictionModel
+    from pm_mujoco.design.gains_file import gains_document, write_gains
+
+    plain = write_gains(
+        tmp_path / "plain.json",
+        gains_document("ndobc", NDOBC_PRESETS["100hz"], control_rate_hz=100.0, model_name="C", model=muscle_set("C")),
+    )
+    with_f = write_gains(
+        tmp_path / "friction.json",
+        gains_document(
+            "ndobc",
+            NDOBC_PRESETS["100hz"],
+            control_rate_hz=100.0,
+            model_name="C",
+            model=muscle_set("C"),
+            friction=FrictionModel(),
+        ),
+    )
+    assert _run(capsys, *SHORT, "--gains", str(plain))[0] == 0
+    assert _run(capsys, *SHORT, "--gains", str(with_f), "--friction-comp")[0] == 0
+    code, _, err = _run(capsys, *SHORT, "--gains", str(plain), "--friction-comp")
+    assert code == 2 and "tuned without friction in the model; drop --friction-comp" in err
+    code, _, err = _run(capsys, *SHORT, "--gains", str(with_f))
+    assert code == 2 and "tuned with friction in the model; add --friction-comp" in err

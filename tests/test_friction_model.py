@@ -17,7 +17,7 @@ from controllers.estimated import Estimated
 from controllers.estimator import estimator_params
 from controllers.ndobc import NDOBC, h0_h1
 from controllers.pid import PID
-from controllers.presets import FRICTION_KINDS, make_controller
+from controllers.presets import FRICTION_KINDS, NDOBC_PRESETS, PID_GAINS, RIG_PRESETS, make_controller
 from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.force_law import inverse_model_pressure
 from pm_mujoco.core.friction import (
@@ -36,6 +36,9 @@ from pm_mujoco.sim.rollout import run_closed_loop
 
 FRICTION = FrictionModel()
 PLANTS = ("C", "C1", "C2")
+NDOBC_GAINS = NDOBC_PRESETS["100hz"]
+PID_GAINS_ = PID_GAINS
+RIG_PID_GAINS = RIG_PRESETS["pid"]
 
 
 def _sine_rms_mm(controller, plant: str, rig=None) -> float:
@@ -222,3 +225,120 @@ def test_rig_ndobc_with_friction_model_meets_0p10_mm(plant):
     rms = _sine_rms_mm(make_controller("ndobc", preset="rig", friction=FRICTION), plant, rig=RIG)
     print(f"rig NDOBC + friction model on {plant}: {rms:.4f} mm")
     assert rms <= 0.10
+
+
+# -- the switch everywhere: suite, Gymnasium, compare, sweep, tune, margins, render --------------
+def test_suite_keyword_friction_comp():
+    from pm_mujoco.envs import suite
+
+    assert suite.load("sine").task.controller_friction("ndobc") is None
+    task = suite.load("sine", {"friction_comp": True}).task
+    assert task.controller_friction("ndobc") == FRICTION and task.controller_friction("pid") == FRICTION
+    assert task.controller_friction("pid-plain") is None and task.controller_friction("adrc") is None
+    own = friction_model(1.0, 2.0, 0.002)
+    assert suite.load("step", {"friction_comp": own}).task.controller_friction("ndobc") == own
+    with pytest.raises(ValueError, match="`friction_comp`"):
+        suite.load("sine", {"friction_comp": "yes"})
+
+
+def test_gymnasium_keyword_friction_comp():
+    gymnasium = pytest.importorskip("gymnasium")
+    import pm_mujoco  # noqa: F401  (registers the ids)
+
+    env = gymnasium.make("pm_mujoco/Sine-v0", friction_comp=True)
+    try:
+        assert env.unwrapped.dm_env.task.controller_friction("ndobc") == FRICTION
+    finally:
+        env.close()
+
+
+def test_compare_gives_the_friction_to_the_kinds_with_a_model():
+    from pm_mujoco.jobs.compare import checkpoint_config, run_comparison
+
+    kinds = ("ndobc", "pid-plain")
+    config = checkpoint_config(kinds, ("sine",), ("C",), 1.0, 0, "native", False, {"friction_comp": FRICTION})
+    names = [c["name"] for c in config["controllers"]]
+    assert names == ["NDOBC (100hz) + friction model", "PID plain"]
+    without = run_comparison(["ndobc"], ["sine"], ["C"], duration_s=3.0)[0]
+    with_f = run_comparison(["ndobc"], ["sine"], ["C"], duration_s=3.0, task_kwargs={"friction_comp": FRICTION})[0]
+    rms = [episode.error_stats_mm()[0] for episode in (without, with_f)]
+    print(f"compare, NDOBC on the sine task, 3 s: RMS {rms[0]:.4f} -> {rms[1]:.4f} mm")
+    assert rms[1] < 0.7 * rms[0]
+
+
+def test_sweep_builds_its_controllers_with_the_friction():
+    from pm_mujoco.jobs.sweep import SweepConfig, build_tasks, checkpoint_config
+
+    config = SweepConfig(controllers=("ndobc", "pid-plain"), references=("sine",), n_monte_carlo=0, friction=FRICTION)
+    tasks = build_tasks(config)
+    frictions = {t["controller"].name: getattr(t["controller"], "friction", None) for t in tasks}
+    assert frictions == {"NDOBC (100hz) + friction model": FRICTION, "PID plain": None}
+    assert checkpoint_config(config, tasks)["sweep"]["friction"] == FRICTION.to_dict()
+    assert "friction" not in checkpoint_config(SweepConfig(controllers=("ndobc",), n_monte_carlo=0))["sweep"]
+    with pytest.raises(ValueError, match="`friction`"):
+        SweepConfig(friction=True)
+
+
+def test_tune_records_the_friction():
+    from pm_mujoco.jobs.tune import controller_factory, run_tuning, tuning_config
+
+    model = muscle_set("C")
+    assert controller_factory("ndobc", model, 100.0, None, FRICTION)(NDOBC_GAINS).friction == FRICTION
+    assert controller_factory("pid", model, 100.0, RIG, FRICTION)(RIG_PID_GAINS).friction == FRICTION
+    assert tuning_config("ndobc", "C", model, 100.0, 10, None, FRICTION)["tune"]["friction"] == FRICTION.to_dict()
+    assert "friction" not in tuning_config("ndobc", "C", model, 100.0, 10)["tune"]
+    with pytest.raises(ValueError, match="`friction`"):
+        run_tuning("pid-plain", friction=FRICTION)
+
+
+def test_gains_file_records_the_friction(tmp_path):
+    from pm_mujoco.design.gains_file import check_gains_match, gains_document, load_gains, write_gains
+
+    model = muscle_set("C")
+    doc = gains_document("pid", PID_GAINS_, control_rate_hz=100.0, model_name="C", model=model, friction=FRICTION)
+    assert doc["friction"] == FRICTION.to_dict()
+    assert "friction" not in gains_document("pid", PID_GAINS_, control_rate_hz=100.0, model_name="C", model=model)
+    loaded = load_gains(write_gains(tmp_path / "gains.json", doc))
+    assert loaded.friction == FRICTION
+    check_gains_match(loaded, kind="pid", control_rate_hz=100.0, model=model, friction=FRICTION)
+    with pytest.raises(ValueError, match="add --friction-comp"):
+        check_gains_match(loaded, kind="pid", control_rate_hz=100.0, model=model)
+    with pytest.raises(ValueError, match="friction model"):
+        check_gains_match(
+            loaded, kind="pid", control_rate_hz=100.0, model=model, friction=FRICTION._replace(coulomb_n=1.0)
+        )
+    doc["friction"] = {"coulomb_n": -1.0, "viscous_ns_per_m": 5.0, "width_m_per_s": 0.001}
+    with pytest.raises(ValueError, match="key `friction`"):
+        load_gains(write_gains(tmp_path / "bad.json", doc))
+    doc["friction"] = {"coulomb_n": 2.0}
+    with pytest.raises(ValueError, match="key `friction`"):
+        load_gains(write_gains(tmp_path / "bad.json", doc))
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    [
+        ("render", "--friction-comp: only for ndobc, ndobc-no-observer, pid"),
+        ("tune", "--friction-comp: pid-plain has no model along the reference"),
+    ],
+)
+def test_cli_refuses_friction_comp_for_a_kind_without_a_model(command, message, tmp_path, capsys):
+    from pm_mujoco.cli import main
+
+    argv = [command, "--controller", "pid-plain", "--friction-comp", "--out", str(tmp_path / "x.png")]
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_margins_with_friction_keeps_the_radius():
+    from pm_mujoco.core.params import PlantConfig as _PC
+    from pm_mujoco.design.margins import _worst_radius
+
+    configs = [_PC(muscle=muscle_set(p)) for p in PLANTS]
+    plain = _worst_radius(make_controller("ndobc"), configs, None)
+    with_f = _worst_radius(make_controller("ndobc", friction=FRICTION), configs, None)
+    assert np.array_equal(plain, with_f)  # the friction is a function of the reference: not in the period map

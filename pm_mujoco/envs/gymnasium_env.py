@@ -95,7 +95,9 @@ Every keyword argument other than ``render_mode``, ``render_size``, ``camera``,
 ``environment_kwargs``, ``normalized_action`` and ``scale_observations`` goes to the
 dm_control task unchanged (``suite.load(task,
 task_kwargs=...)``): ``gymnasium.make("pm_mujoco/Sine-v0", plant="C2", time_limit=5.0)``, and
-any option a task gains later.
+any option a task gains later. ``friction_comp=True`` asks for friction in the controller's model
+(:mod:`pm_mujoco.core.friction`): ``env.unwrapped.dm_env.task.controller_friction(kind)`` gives the
+friction model to build controller ``kind`` with (``make_controller(kind, friction=...)``).
 
 Rendering
 ---------
@@ -214,7 +216,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
         Observations scaled by :data:`OBSERVATION_SCALES` (default), or in SI units.
     **task_kwargs
         The dm_control task's keyword arguments (``plant``, ``time_limit``, ``random``,
-        ``reward``, ...).
+        ``reward``, ``friction_comp``, ...).
 
     Raises
     ------
