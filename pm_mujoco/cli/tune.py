@@ -13,7 +13,9 @@ Runs :func:`pm_mujoco.design.tuning.tune` (batched engine) from the controller's
 ``--rate``, and writes ``gains.json`` (:mod:`pm_mujoco.design.gains_file`: the gains with units, the
 model, the rate, the radius limit used) and ``report.md`` (radius limit, distinct rejected
 candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
-the same verification as a figure, ``verification.png``.
+the same verification as a figure, ``verification.png``. ``--friction-comp`` tunes the controller
+with friction in its model (:mod:`pm_mujoco.core.friction`, from ``--model``); ``gains.json``
+records it, and a run with the file must use the same (``--friction-comp`` again).
 
 ``--workers N`` (default: the available cores) shares out the lanes of every radius, cost and
 verification among ``N`` processes (:mod:`pm_mujoco.design.lane_pool`); the files are the same for
@@ -60,7 +62,8 @@ def model_from_arg(text: str, flag: str = "--model") -> tuple[str, MuscleParams]
 
     The one place where ``--model`` is resolved: the seed's sets ``C``, ``C1``, ``C2`` or a
     muscle file (:func:`pm_mujoco.core.muscle_files.resolve_muscle`; its friction keys do not
-    enter the tuning, which uses the default friction).
+    change the tuning's plants, which have the default friction; with ``--friction-comp`` they
+    are the friction in the controller's model).
 
     Raises
     ------
