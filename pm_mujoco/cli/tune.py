@@ -289,7 +289,9 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig, friction=friction)
     files = [write_gains(out / "gains.json", doc)]
-    report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig)
+    report = report_markdown(
+        result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig, friction=friction
+    )
     files.append(atomic_write_bytes(out / "report.md", report.encode()))
     files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png", rig=rig))
     sys.stdout.write(result.summary() + "\n")

@@ -546,8 +546,11 @@ def report_markdown(
     control_rate_hz: float,
     max_evaluations: int,
     rig: Rig | None = None,
+    friction=None,
 ) -> str:
-    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
+    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table.
+
+    With ``friction`` (the model's friction) the report says so under the title."""
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     units = gain_units(kind, on_rig=rig is not None)
@@ -556,6 +559,13 @@ def report_markdown(
     where = (
         ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]
     )
+    if friction is not None:
+        where += [
+            f"Friction in the controller's model (`--friction-comp`, pm_mujoco.core.friction): Coulomb "
+            f"{friction.coulomb_n:g} N with a smooth sign of the reference velocity (width "
+            f"{friction.width_m_per_s * 1e3:g} mm/s), viscous {friction.viscous_ns_per_m:g} N*s/m.",
+            "",
+        ]
     lines = [
         f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
         *where,
