@@ -44,6 +44,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from pm_mujoco.core.arrays import tanh
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, check_range
 
 __all__ = [
@@ -149,10 +150,9 @@ def as_friction_model(value, name: str = "friction") -> FrictionModel | None:
         try:
             return friction_model(*value)
         except ValueError as exc:
-            raise ValueError(f"Parameter `{name}`: {exc}") from None
-    raise ValueError(
-        f"Parameter `{name}`: must be a bool, a FrictionModel or None (friction in the controller's model), "
-        f"got {value!r}"
+            raise ParameterError(name, str(exc)) from None
+    raise ParameterError(
+        name, f"must be a bool, a FrictionModel or None (friction in the controller's model), got {value!r}"
     )
 
 

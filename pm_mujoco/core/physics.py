@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pm_mujoco.core import chamber as _chamber
 from pm_mujoco.core import hysteresis as _hysteresis
 from pm_mujoco.core.chamber import ChamberParams
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.hysteresis import HysteresisParams
 
 __all__ = ["PHYSICS_PROFILES", "ChamberLanes", "RealisticPhysics", "physics_profile"]
@@ -58,9 +59,9 @@ class RealisticPhysics:
 
     def __post_init__(self) -> None:
         if not isinstance(self.chamber, ChamberParams):
-            raise ValueError(f"Parameter `chamber`: must be a ChamberParams, got {self.chamber!r}")
+            raise ParameterError("chamber", f"must be a ChamberParams, got {self.chamber!r}")
         if self.hysteresis is not None and not isinstance(self.hysteresis, HysteresisParams):
-            raise ValueError(f"Parameter `hysteresis`: must be a HysteresisParams or None, got {self.hysteresis!r}")
+            raise ParameterError("hysteresis", f"must be a HysteresisParams or None, got {self.hysteresis!r}")
 
     def describe(self) -> dict:
         """The profile as plain data (for run metadata)."""
@@ -87,7 +88,7 @@ def physics_profile(physics) -> RealisticPhysics | None:
     if isinstance(physics, RealisticPhysics):
         return physics
     names = ", ".join(PHYSICS_PROFILES)
-    raise ValueError(f"Parameter `physics`: must be one of {names} or a RealisticPhysics, got {physics!r}")
+    raise ParameterError("physics", f"must be one of {names} or a RealisticPhysics, got {physics!r}")
 
 
 class ChamberLanes:

@@ -31,6 +31,7 @@ import numpy as np
 
 from controllers import Controller
 from controllers.vectorized import ControllerLanes
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, check_range
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
@@ -309,7 +310,7 @@ def sensor_memory(sensor) -> tuple[int, bool]:
     if sensor is None:
         return 0, False
     if sensor.velocity_filter_s > 0.0:
-        raise ValueError("Parameter `sensor`: a filtered velocity is not supported by the period map")
+        raise ParameterError("sensor", "a filtered velocity is not supported by the period map")
     return sensor.delay_samples, sensor.differentiates
 
 

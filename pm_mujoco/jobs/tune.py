@@ -22,18 +22,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from controllers.names import display_name
 from controllers.presets import PID_GAINS
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import Rig
 from pm_mujoco.design.gains_file import gain_units, gains_document
-from pm_mujoco.design.lane_pool import check_workers
 from pm_mujoco.design.tuning import (
     CORNER_RMS_FLOOR_MM,
     CORNER_SPREAD_LIMIT,
@@ -43,14 +43,12 @@ from pm_mujoco.design.tuning import (
     TuningResult,
     tune,
 )
-from pm_mujoco.jobs.checkpoint import Checkpoint, CheckpointError, Interrupted, StopOnSignals
+from pm_mujoco.jobs.checkpoint import Checkpoint, ChunkSequence, StopOnSignals
 
 __all__ = [
-    "CONTROLLER_LABELS",
     "RIG_RADIUS_LIMITS",
     "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
-    "TuningCheckpoint",
     "TuningSetup",
     "controller_factory",
     "gains_json",
@@ -58,6 +56,7 @@ __all__ = [
     "report_markdown",
     "run_tuning",
     "setup_for",
+    "tuning_checkpoint",
     "tuning_config",
     "verification_figure",
 ]
@@ -119,8 +118,8 @@ def input_gain_ratio(model: MuscleParams) -> float:
     for x in OPERATING_POINTS_M:
         gain = muscle_gain_bias(model, x, 0.0)[0]
         if not gain > 0.0:
-            raise ValueError(
-                f"Parameter `model`: its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
+            raise ParameterError(
+                "model", f"its pressure-to-force gain F1 - K1*x must be > 0 N/Pa at x = {x} m, got {gain!r}"
             )
         ratios.append(muscle_gain_bias(reference, x, 0.0)[0] / gain)
     return float(np.mean(ratios))
@@ -139,10 +138,6 @@ TUNING_SETUPS: dict[str, TuningSetup] = {
 }
 
 
-#: How reports and figures name each tuned controller.
-CONTROLLER_LABELS = {"ndobc": "NDOBC", "pid": "PID (model feedforward)", "pid-plain": "PID plain"}
-
-
 def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
     """``verification.png``: the 64-corner verification of the result, per reference."""
     from pm_mujoco.views.style import save_figure
@@ -150,7 +145,7 @@ def verification_figure(result: TuningResult, kind: str, *, model_name: str, pat
 
     fig = tuning_verification_figure(
         result,
-        title=f"{CONTROLLER_LABELS[kind]}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
+        title=f"{display_name(kind)}{' (rig)' if rig is not None and not rig.is_ideal else ''} tuned for "
         f"model {model_name}: 64 corners, with friction",
         spread_limit=CORNER_SPREAD_LIMIT,
         floor_mm=CORNER_RMS_FLOOR_MM,
@@ -186,11 +181,11 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
         Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
     """
     if kind not in TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+        raise ParameterError("controller", f"must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
     if rig is None or rig.is_ideal:
         return TUNING_SETUPS[kind]
     if kind not in RIG_TUNING_SETUPS:
-        raise ValueError(f"Parameter `controller`: {kind} has no rig variant; on a rig tune one of ndobc, pid")
+        raise ParameterError("controller", f"{kind} has no rig variant; on a rig tune one of ndobc, pid")
     return RIG_TUNING_SETUPS[kind]
 
 
@@ -200,24 +195,17 @@ def controller_factory(
     """``factory(gains) -> Controller`` for :func:`~pm_mujoco.design.tuning.tune`: ``kind`` on ``model`` at the rate.
 
     On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
-    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``).
-    ``friction`` (a :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the
-    controller's model (``None``: none; ``ndobc`` and ``pid`` only).
+    behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``). The
+    search gives every gain of the law, so the preset's gains are all overridden. ``friction``
+    (a :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the controller's
+    model (``None``: none; ``ndobc`` and ``pid`` only).
     """
-    from controllers import NDOBC, PID, make_controller
+    from controllers import make_controller
 
-    dt = 1.0 / control_rate_hz
-    if rig is not None and not rig.is_ideal:
-        setup_for(kind, rig)  # refuses pid-plain
-        return lambda gains: make_controller(
-            kind, preset="rig", gains=gains, rig=rig, model=model, control_rate_hz=control_rate_hz, friction=friction
-        )
-    if kind == "ndobc":
-        return lambda gains: NDOBC(model, dt_s=dt, friction=friction, **gains)
-    if kind in ("pid", "pid-plain"):
-        feedforward = "model" if kind == "pid" else "constant"
-        return lambda gains: PID(dt_s=dt, model=model, feedforward=feedforward, friction=friction, **gains)
-    raise ValueError(f"Parameter `controller`: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    setup_for(kind, rig)  # refuses a kind that is not tuned, and pid-plain on a rig
+    options = {"preset": "rig", "rig": rig} if rig is not None and not rig.is_ideal else {}
+    options["friction"] = friction
+    return lambda gains: make_controller(kind, gains=gains, model=model, control_rate_hz=control_rate_hz, **options)
 
 
 def tuning_config(
@@ -260,12 +248,22 @@ def tuning_config(
     }
 
 
-class TuningCheckpoint:
-    """The ``memo`` of :func:`~pm_mujoco.design.tuning.tune` backed by a checkpoint folder.
+#: The computations of the search, as :meth:`~pm_mujoco.jobs.checkpoint.ChunkSequence.describe` lists them.
+_STEP_WORDS = {"radius": ("radius", "radii"), "cost": ("cost", "costs"), "verify": ("verification", "verifications")}
 
-    Computation ``i`` of the search (a radius, a cost or a verification) is chunk ``i``. On
-    a resume the stored chunks answer the computations in order; the first one missing is
-    computed and saved, and so on.
+
+def tuning_checkpoint(
+    directory: str | Path,
+    config: dict,
+    *,
+    max_evaluations: int,
+    resume: bool = False,
+    stop: StopOnSignals | None = None,
+) -> ChunkSequence:
+    """The search's chunks in ``directory``: a :class:`~pm_mujoco.jobs.checkpoint.ChunkSequence` of kind ``"tune"``.
+
+    Computation ``i`` of the search (a radius, a cost or a verification) is chunk ``i``; the
+    Jacobians are kept in the newest radius chunk only (see the module docstring).
 
     Parameters
     ----------
@@ -277,76 +275,13 @@ class TuningCheckpoint:
         and ``max_verifications`` verifications per radius limit.
     resume : bool
         Keep the chunks in ``directory`` (of the same ``config``) instead of starting over.
-
-    Attributes
-    ----------
-    done : int
-        Computations answered so far (loaded or computed, all on disk).
-    loaded, computed : collections.Counter
-        By kind (``"radius"``, ``"cost"``, ``"verify"``): answered from disk, computed now.
+    stop : StopOnSignals, optional
+        Polled at every computation (and by :meth:`~pm_mujoco.jobs.checkpoint.ChunkSequence.check_stop`).
     """
-
-    def __init__(
-        self,
-        directory: str | Path,
-        config: dict,
-        *,
-        max_evaluations: int,
-        resume: bool = False,
-    ) -> None:
-        tune_cfg = config["tune"]
-        limits = len(tune_cfg["radius_limits"])
-        n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * limits
-        self.checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
-        self._stored = self.checkpoint.load_finished() if resume else {}
-        # The chunk holding the newest Jacobians (the others are dropped as newer ones arrive).
-        with_jacobian = [i for i, payload in self._stored.items() if "jacobian" in payload]
-        self._chord_index = max(with_jacobian, default=None)
-        self.done = 0
-        self.loaded: Counter = Counter()
-        self.computed: Counter = Counter()
-
-    @property
-    def directory(self) -> Path:
-        return self.checkpoint.directory
-
-    def __call__(self, what: str, key: tuple[float, ...], compute: Callable[[], dict]) -> dict:
-        index = self.done
-        stored = self._stored.pop(index, None)
-        if stored is not None:
-            same = stored.get("what") == what and np.atleast_1d(stored.get("key")).tolist() == [float(k) for k in key]
-            if not same:
-                raise CheckpointError(
-                    f"Parameter `resume`: chunk {index} in {str(self.directory)!r} holds the {stored.get('what')} "
-                    f"of another candidate than the search asks for now (the checkpoint is of another run)",
-                    self.directory,
-                )
-            self.done += 1
-            self.loaded[what] += 1
-            return stored
-        payload = compute()
-        self.checkpoint.save(index, {"what": what, "key": np.asarray(key, dtype=float), **payload})
-        if "jacobian" in payload:
-            self._drop_older_jacobian(index)
-        self.done += 1
-        self.computed[what] += 1
-        return payload
-
-    def _drop_older_jacobian(self, index: int) -> None:
-        """Only the newest Jacobians can start a search: rewrite the chunk that held the previous ones without."""
-        previous, self._chord_index = self._chord_index, index
-        if previous is None:
-            return
-        payload = self.checkpoint.load(previous)
-        if payload is not None and "jacobian" in payload:
-            del payload["jacobian"]
-            self.checkpoint.save(previous, payload)
-
-    def describe(self) -> str:
-        """``"12 radii, 11 costs, 1 verification"`` of everything on disk."""
-        total = self.loaded + self.computed
-        words = (("radius", "radius", "radii"), ("cost", "cost", "costs"), ("verify", "verification", "verifications"))
-        return ", ".join(f"{total[k]} {one if total[k] == 1 else many}" for k, one, many in words)
+    tune_cfg = config["tune"]
+    n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * len(tune_cfg["radius_limits"])
+    checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
+    return ChunkSequence(checkpoint, stop=stop, newest_only=("jacobian",), words=_STEP_WORDS)
 
 
 def run_tuning(
@@ -361,10 +296,9 @@ def run_tuning(
     stop: StopOnSignals | None = None,
     log: Callable[[str], None] | None = None,
     progress: bool = False,
-    workers: int | None = None,
     rig: Rig | None = None,
     friction=None,
-) -> tuple[TuningResult, TuningCheckpoint | None]:
+) -> tuple[TuningResult, ChunkSequence]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
 
     Parameters
@@ -393,11 +327,6 @@ def run_tuning(
         Tune ``kind``'s rig variant on this profile (``ndobc`` or ``pid``; its documented start
         is the ``rig`` preset, the radius limits :data:`RIG_RADIUS_LIMITS`); ``None`` or an
         ideal profile: the ideal loop.
-    workers : int, optional
-        Processes sharing out every batch's lanes (:mod:`pm_mujoco.design.lane_pool`), in [1, 64];
-        default the cores this process may use; 1 computes everything in this process. The
-        result and the checkpoint's chunks are the same to the bit for any value (it is not
-        part of the checkpoint's configuration: a tuning may be resumed with another).
     friction : FrictionModel, optional
         Friction in the controller's model (:mod:`pm_mujoco.core.friction`; ``ndobc`` and
         ``pid`` only); ``None`` (default): none.
@@ -405,13 +334,13 @@ def run_tuning(
     Returns
     -------
     result : TuningResult
-    checkpoint : TuningCheckpoint or None
-        What was loaded and computed (``None`` without ``out``).
+    steps : ChunkSequence
+        What was loaded and computed (its ``checkpoint`` is ``None`` without ``out``).
 
     Raises
     ------
     ValueError
-        Unknown controller, bad rate, budget or workers.
+        Unknown controller, bad rate or budget.
     CheckpointError
         ``resume`` without a checkpoint in ``out`` or with one of another configuration.
     Interrupted
@@ -426,7 +355,7 @@ def run_tuning(
     from pm_mujoco.sim.rollout import control_substeps
 
     if rig is not None and not isinstance(rig, Rig):
-        raise ValueError(f"Parameter `rig`: must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
+        raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     model = muscle_set("C") if model is None else model
@@ -434,39 +363,30 @@ def run_tuning(
     control_substeps(rate, PlantConfig().timestep_s)  # a whole number of physics steps per period
     budget = setup.max_evaluations if max_evaluations is None else max_evaluations
     if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 10_000:
-        raise ValueError(f"Parameter `max_evaluations`: must be an integer in [1, 10000], got {budget!r}")
+        raise ParameterError("max_evaluations", f"must be an integer in [1, 10000], got {budget!r}")
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
-    workers = check_workers(workers)
     if friction is not None:
         from controllers.presets import FRICTION_KINDS
         from pm_mujoco.core.friction import FrictionModel
 
         if not isinstance(friction, FrictionModel):
-            raise ValueError(f"Parameter `friction`: must be a FrictionModel or None, got {friction!r}")
+            raise ParameterError("friction", f"must be a FrictionModel or None, got {friction!r}")
         if kind not in FRICTION_KINDS:
-            raise ValueError(f"Parameter `friction`: {kind} has no model along the reference (ndobc, pid only)")
+            raise ParameterError("friction", f"{kind} has no model along the reference (ndobc, pid only)")
 
+    if out is None:
+        steps = ChunkSequence(None, stop=stop, words=_STEP_WORDS)
+    else:
+        config = tuning_config(kind, model_name, model, rate, budget, rig, friction)
+        steps = tuning_checkpoint(out, config, max_evaluations=budget, resume=resume, stop=stop)
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
-    memo: TuningCheckpoint | None = None
-
-    def check_stop() -> None:
-        if stop is not None and stop.requested:
-            kept = 0 if memo is None else memo.done
-            exc = Interrupted(stop.signum, kept=kept, total=kept, directory=None if memo is None else memo.directory)
-            exc.detail = "nothing saved" if memo is None else memo.describe()
-            raise exc
 
     def on_period(amount: int = 1) -> None:
-        check_stop()
-
-    if out is not None:
-        config = tuning_config(kind, model_name, model, rate, budget, rig, friction)
-        memo = TuningCheckpoint(out, config, max_evaluations=budget, resume=resume)
+        steps.check_stop()
 
     def recall(what, key, compute):
-        check_stop()
-        payload = compute() if memo is None else memo(what, key, compute)
+        payload = steps(what, key, compute)
         bar.set_postfix_str(f"{what}", refresh=False)
         bar.update(1)
         return payload
@@ -483,13 +403,12 @@ def run_tuning(
             memo=recall,
             progress=on_period,
             log=log,
-            workers=workers,
             radius_limits=setup.radius_limits,
             rig=rig,
         )
     finally:
         bar.close()
-    return result, memo
+    return result, steps
 
 
 def gains_json(
@@ -554,7 +473,7 @@ def report_markdown(
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     units = gain_units(kind, on_rig=rig is not None)
-    label = CONTROLLER_LABELS[kind] + (" (rig variant)" if rig is not None else "")
+    label = display_name(kind) + (" (rig variant)" if rig is not None else "")
     fixed = setup.fixed
     where = (
         ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]
