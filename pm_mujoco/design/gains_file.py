@@ -110,10 +110,10 @@ class GainsFile:
         The model's name (``"C"``, ``"C1"``, ``"C2"`` or a muscle file).
     model : MuscleParams
         The controller's model the gains were tuned with.
-    friction : FrictionModel or None
-        The friction in the controller's model the gains were tuned with (``None``: none).
     rig : pm_mujoco.core.rig_profile.Rig or None
         The rig profile the gains were tuned on (``None``: the ideal loop).
+    friction : FrictionModel or None
+        The friction in the controller's model the gains were tuned with (``None``: none).
     """
 
     path: Path
@@ -121,9 +121,9 @@ class GainsFile:
     gains: dict[str, float]
     control_rate_hz: float
     model_name: str
-    friction: FrictionModel | None = None
     model: MuscleParams
     rig: object = None
+    friction: FrictionModel | None = None
 
     def kinds(self) -> tuple[str, ...]:
         """The make_controller kinds these gains serve."""
