@@ -37,6 +37,7 @@
 from __future__ import annotations
 
 from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.friction import FrictionModel, as_friction_model
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
@@ -49,6 +50,7 @@ from .plugin import is_plugin_spec, load_factory, make_plugin
 
 __all__ = [
     "CONTROLLER_KINDS",
+    "FRICTION_KINDS",
     "NDOBC_PRESETS",
     "PID_GAINS",
     "PRESETS",
@@ -91,6 +93,10 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
 #: Preset names (``rig`` applies to NDOBC and the PIDs; ``adrc`` measures the position only and keeps its gains).
 PRESETS = ("paper", "100hz", "rig")
 
+#: The kinds whose model takes a friction model (``friction`` of :func:`make_controller`); the others
+#: (``pid-plain``: a constant bias; ``constant``; ``adrc``: no muscle model) have no model along the reference.
+FRICTION_KINDS = ("ndobc", "ndobc-no-observer", "pid")
+
 _ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
 
 
@@ -103,6 +109,7 @@ def make_controller(
     pressure_limits_pa: tuple[float, float] = (0.0, 6.0e5),
     gains: dict[str, float] | None = None,
     rig=None,
+    friction: FrictionModel | bool | None = None,
     name: str | None = None,
     gains_source: str | None = None,
 ) -> Controller:
@@ -134,6 +141,12 @@ def make_controller(
     rig : pm_mujoco.core.rig_profile.Rig, optional
         The rig the ``rig`` preset is built for: its delay and valve lag are known to the
         estimator. Default :data:`pm_mujoco.core.rig_profile.RIG`. Ignored by the other presets.
+    friction : FrictionModel or bool, optional
+        Friction in the controller's model (:mod:`pm_mujoco.core.friction`): ``Fc*tanh(xrd/v_s) +
+        c*xrd`` along the reference, in NDOBC's ``H0`` and the fair PID's feedforward. ``True``
+        takes set C's plant friction (2 N, 5 N*s/m) with ``v_s`` = 1 mm/s; ``None``/``False``
+        (default): none, the paper's controllers. Only for :data:`FRICTION_KINDS`. The default
+        name then ends in ``" + friction model"``.
     name : str, optional
         The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
     gains_source : str, optional
@@ -143,16 +156,19 @@ def make_controller(
     Raises
     ------
     ValueError
-        Unknown kind, preset or gain name.
+        Unknown kind, preset or gain name; a friction model for a kind without a model.
     """
-    controller = _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name)
+    controller = _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name, friction)
     if name is None and gains_source is not None:
-        controller.name = f"{controller.name.split(' (')[0]} ({gains_source})"
+        controller.name = f"{controller.name.split(' (')[0]} ({gains_source})" + _suffix(
+            getattr(controller, "friction", None)
+        )
     return controller
 
 
-def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name) -> Controller:
+def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name, friction) -> Controller:
     """:func:`make_controller` but for ``gains_source``."""
+    friction = _friction(friction, kind)
     if is_plugin_spec(kind):
         rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
         controller = make_plugin(
@@ -170,23 +186,32 @@ def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig,
     if preset not in PRESETS:
         raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
     if preset == "rig" and kind not in ("constant", "adrc"):
-        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name)
+        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name, friction)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
             raise ParameterError("preset", f"must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
         if name is None:
-            name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
-        return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
+            name = (f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})") + _suffix(friction)
+        return NDOBC(
+            model,
+            dt_s=dt,
+            use_observer=observer,
+            pressure_limits_pa=pressure_limits_pa,
+            friction=friction,
+            name=name,
+            **values,
+        )
     if kind in ("pid", "pid-plain"):
         values = _merge(PID_GAINS, gains, "PID")
-        feedforward, default = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
+        feedforward, default = ("model", "PID" + _suffix(friction)) if kind == "pid" else ("constant", "PID plain")
         return PID(
             dt_s=dt,
             pressure_limits_pa=pressure_limits_pa,
             model=model,
             feedforward=feedforward,
+            friction=friction,
             name=name or default,
             **values,
         )
@@ -200,7 +225,27 @@ def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig,
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
 
 
-def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated:
+def _suffix(friction: FrictionModel | None) -> str:
+    """What a default controller name gets with a friction model."""
+    return "" if friction is None else " + friction model"
+
+
+def _friction(friction, kind: str) -> FrictionModel | None:
+    """``make_controller``'s ``friction`` as a :class:`FrictionModel` or None (checked against ``kind``)."""
+    if not isinstance(friction, (bool, FrictionModel)) and friction is not None:
+        raise ParameterError("friction", f"must be a FrictionModel, a bool or None, got {friction!r}")
+    friction = as_friction_model(friction)
+    if friction is None:
+        return None
+    if kind not in FRICTION_KINDS:
+        raise ParameterError(
+            "friction",
+            f"only for {', '.join(FRICTION_KINDS)} (controllers with a model along the reference), not {kind!r}",
+        )
+    return friction
+
+
+def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None) -> Estimated:
     """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
     from pm_mujoco.core.rig_profile import RIG, Rig
 
@@ -212,11 +257,21 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}
     if family == "ndobc":
         observer = kind == "ndobc"
-        inner = NDOBC(model, dt_s=dt, use_observer=False, h1_at_reference=True, pressure_limits_pa=limits, **values)
+        inner = NDOBC(
+            model,
+            dt_s=dt,
+            use_observer=False,
+            h1_at_reference=True,
+            pressure_limits_pa=limits,
+            friction=friction,
+            **values,
+        )
         default = "NDOBC (rig)" if observer else "NDOBC without observer (rig)"
     else:
         feedforward = "model" if kind == "pid" else "constant"
-        inner = PID(dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, **values)
+        inner = PID(
+            dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, friction=friction, **values
+        )
         default = "PID (rig)" if kind == "pid" else "PID plain (rig)"
         observer = False
     return Estimated(
@@ -224,7 +279,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated
         delay_samples=rig.delay_samples,
         valve_time_constant_s=rig.valve_time_constant_s,
         use_disturbance=observer,
-        name=name or default,
+        name=name or default + _suffix(friction),
         **estimator,
     )
 

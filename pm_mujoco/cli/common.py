@@ -10,9 +10,11 @@ from pm_mujoco.core.errors import ParameterError
 __all__ = [
     "CONTROLLER_METAVAR",
     "PARAMETER_FLAGS",
+    "add_friction_argument",
     "add_muscle_arguments",
     "controller_arg",
     "flag_message",
+    "friction_from_args",
     "muscle_arg",
     "muscle_spec",
     "note_one_lane_plugins",
@@ -43,6 +45,8 @@ PARAMETER_FLAGS = {
     "valve_time_constant_s": "--valve-lag",
     "position_delay_s": "--position-delay",
     "max_position_delay_s": "--max-position-delay",
+    "friction": "--friction-comp",
+    "friction_comp": "--friction-comp",
 }
 
 #: The metavar of every flag naming a muscle.
@@ -140,6 +144,47 @@ def add_muscle_arguments(
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
             **options,
         )
+
+
+def add_friction_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--friction-comp``: friction in the controller's model (off by default)."""
+    parser.add_argument(
+        "--friction-comp",
+        action="store_true",
+        help="put friction in the controller's model: Coulomb with a smooth sign of the reference velocity "
+        "(width 1 mm/s) plus viscous, from the controller's model (a --model file's coulomb_n and "
+        "viscous_ns_per_m where given, else set C's 2 N and 5 N*s/m); NDOBC, the fair PID and the rig "
+        "estimator (default off: the paper's controllers)",
+    )
+
+
+def friction_from_args(args: argparse.Namespace, kind: str | None = None, *, strict: bool = False, spec=None):
+    """The friction model ``--friction-comp`` asks for; ``None`` without the flag.
+
+    Its values are those of the controller's model (:meth:`pm_mujoco.core.friction.FrictionModel.from_spec`):
+    ``spec`` (a :class:`~pm_mujoco.core.muscle_files.MuscleSpec`), else ``args.model`` (a spec or the
+    text of ``--model``), else set C's. With ``kind`` (a controller kind without a model along
+    the reference: ``pid-plain``, ``constant``, ``adrc``) it is ``None`` too, so a run of several
+    kinds gives it to those that have one (:data:`controllers.presets.FRICTION_KINDS`); with
+    ``strict`` such a kind is an error naming the flag instead.
+    """
+    from controllers.presets import FRICTION_KINDS
+    from pm_mujoco.core.friction import FrictionModel
+
+    if not getattr(args, "friction_comp", False):
+        return None
+    if kind is not None and kind not in FRICTION_KINDS:
+        if strict:
+            raise ValueError(
+                f"--friction-comp: only for {', '.join(FRICTION_KINDS)} (controllers with a model along the "
+                f"reference), not {kind!r}"
+            )
+        return None
+    if spec is None:
+        spec = getattr(args, "model", None)
+        if isinstance(spec, str):
+            spec = muscle_spec(spec, "--model")
+    return FrictionModel() if spec is None else FrictionModel.from_spec(spec)
 
 
 def flag_message(exc: Exception, flags: dict[str, str] | None = None) -> str:

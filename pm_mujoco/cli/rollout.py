@@ -27,7 +27,15 @@ import numpy as np
 
 from controllers.plugin import is_plugin_spec, tunable_gains
 from controllers.presets import NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
-from pm_mujoco.cli.common import CONTROLLER_METAVAR, add_muscle_arguments, controller_arg, flag_message, prepare_out
+from pm_mujoco.cli.common import (
+    CONTROLLER_METAVAR,
+    add_friction_argument,
+    add_muscle_arguments,
+    controller_arg,
+    flag_message,
+    friction_from_args,
+    prepare_out,
+)
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import check_range
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -138,6 +146,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", type=Path, metavar="DIR", help="write DIR/trajectory.csv and DIR/trajectory.png")
+    add_friction_argument(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -253,10 +262,19 @@ def run(args: argparse.Namespace) -> int:
     rig = rig_from_args(args)
     preset = default_preset(args.preset, rig)
     model = args.model.muscle
+    friction = friction_from_args(args)
     file_gains, source = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
-        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig, preset=preset)
+        check_gains_match(
+            gains_file,
+            kind=args.controller,
+            control_rate_hz=rate,
+            model=model,
+            rig=rig,
+            preset=preset,
+            friction=friction,
+        )
         file_gains = gains_file.gains
         source = args.gains.name
     gains = {**_gains(args.controller, preset, args.gain), **file_gains, **dict(args.gain)}
@@ -274,6 +292,7 @@ def run(args: argparse.Namespace) -> int:
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
             gains={**file_gains, **dict(args.gain)},
             gains_source=source,
+            friction=friction,
         )
     except ValueError as exc:  # e.g. a negative gain: name the flag
         raise ValueError(flag_message(exc, {name: f"--gain {name}" for name in gains})) from None
@@ -318,6 +337,7 @@ def run(args: argparse.Namespace) -> int:
         "backend": args.backend,
         "coulomb_n": config.coulomb_friction_n,
         "viscous_ns_per_m": config.viscous_friction_ns_per_m,
+        "friction_comp": None if friction is None else friction.to_dict(),
         "samples": int(traj.t_s.size),
         "rig": rig.as_dict(),
         "rig_description": rig.describe(),

@@ -32,7 +32,13 @@ import math
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, note_one_lane_plugins, prepare_out
+from pm_mujoco.cli.common import (
+    add_friction_argument,
+    add_muscle_arguments,
+    friction_from_args,
+    note_one_lane_plugins,
+    prepare_out,
+)
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.checkpoint import Interrupted
 from pm_mujoco.jobs.runner import ResumableJob, Setting
@@ -158,12 +164,25 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     dask.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
     dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
     add_muscle_arguments(p)
+    add_friction_argument(p)
     add_rig_arguments(p)
     p.set_defaults(run=run)
     return p
 
 
-def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | None:
+def _friction(args: argparse.Namespace):
+    """``--friction-comp``'s friction model; with ``--resume`` and no flag, the interrupted sweep's."""
+    friction = friction_from_args(args)
+    if friction is None and args.resume:
+        stored = JOB.stored(args.out).get("friction")
+        if stored is not None:
+            from pm_mujoco.core.friction import friction_model
+
+            friction = friction_model(**stored)
+    return friction
+
+
+def _file_gains(args: argparse.Namespace, settings: dict, rig=None, friction=None) -> dict | None:
     """Gains by controller kind from ``--gains`` files (checked against the sweep); with ``--resume``
     and no ``--gains``, those of the interrupted sweep."""
     from controllers import CONTROLLER_KINDS
@@ -181,6 +200,7 @@ def _file_gains(args: argparse.Namespace, settings: dict, rig=None) -> dict | No
         rig=rig,
         preset=settings.get("preset"),
         job="swept",
+        friction=friction,
     )
     return gains
 
@@ -193,12 +213,14 @@ def run(args: argparse.Namespace) -> int:
         settings["preset"] = "rig"
     plant, model = args.plant, args.model
     note_one_lane_plugins(settings.get("controllers"), "sweep")
+    friction = _friction(args)
     config = SweepConfig(
         **settings,
         rig=None if rig.is_ideal else rig,
         base_plant=plant.plant_config(),
         model=None if model.label == "C" else model.muscle,
-        gains=_file_gains(args, settings, rig),
+        gains=_file_gains(args, settings, rig, friction),
+        friction=friction,
         # A local Dask cluster has one single-threaded process per worker.
         nthread=1 if args.nthread is None and args.dask_workers is not None else args.nthread,
     )

@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from controllers import make_controller
+from controllers.presets import FRICTION_KINDS
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import IDEAL, RIG, Rig
@@ -169,6 +170,7 @@ def margins(
     *,
     progress: Callable[[str], object] | None = None,
     radius: str = "fast",
+    friction=None,
 ) -> list[Margin]:
     """The margins of each ``(controller, preset)`` on each plant set.
 
@@ -184,13 +186,18 @@ def margins(
         (:func:`pm_mujoco.design.linear_loop.fast_spectral_radii`, default) or by linearising
         through it (:func:`pm_mujoco.design.stability.lane_spectral_radii`); the two agree to
         about 2e-6.
+    friction : pm_mujoco.core.friction.FrictionModel, optional
+        Friction in the controllers' model (for the kinds with a model along the reference,
+        ``controllers.presets.FRICTION_KINDS``); default None: none. It is a function of the
+        reference only, so it leaves the radii at a hold unchanged and moves the noise margin.
     """
     if radius not in RADIUS_METHODS:
         raise ValueError(f"Parameter `radius`: must be one of {', '.join(RADIUS_METHODS)}, got {radius!r}")
     out: list[Margin] = []
     for kind, preset in shipped:
         profile = preset_profile(preset)
-        controller = make_controller(kind, preset=preset, rig=profile)
+        own = friction if kind in FRICTION_KINDS else None
+        controller = make_controller(kind, preset=preset, rig=profile, friction=own)
         base = [profile.plant_config(PlantConfig(muscle=muscle_set(p))) for p in plants]
         nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples), radius)
         stable0 = nominal < 1.0

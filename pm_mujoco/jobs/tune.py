@@ -198,18 +198,21 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
 
 
 def controller_factory(
-    kind: str, model: MuscleParams, control_rate_hz: float, rig: Rig | None = None
+    kind: str, model: MuscleParams, control_rate_hz: float, rig: Rig | None = None, friction=None
 ) -> Callable[[dict], object]:
     """``factory(gains) -> Controller`` for :func:`~pm_mujoco.design.tuning.tune`: ``kind`` on ``model`` at the rate.
 
     On a rig profile (``rig`` not ideal) the controller is ``kind``'s rig variant (the law
     behind the rig estimator, :func:`controllers.make_controller` with ``preset="rig"``). The
-    search gives every gain of the law, so the preset's gains are all overridden.
+    search gives every gain of the law, so the preset's gains are all overridden. ``friction``
+    (a :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the controller's
+    model (``None``: none; ``ndobc`` and ``pid`` only).
     """
     from controllers import make_controller
 
     setup_for(kind, rig)  # refuses a kind that is not tuned, and pid-plain on a rig
     options = {"preset": "rig", "rig": rig} if rig is not None and not rig.is_ideal else {}
+    options["friction"] = friction
     return lambda gains: make_controller(kind, gains=gains, model=model, control_rate_hz=control_rate_hz, **options)
 
 
@@ -220,8 +223,12 @@ def tuning_config(
     control_rate_hz: float,
     max_evaluations: int,
     rig: Rig | None = None,
+    friction=None,
 ) -> dict:
-    """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume."""
+    """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume.
+
+    With ``friction`` (the model's friction) ``tune`` also holds ``friction``; without, the
+    configuration is as it was before friction models existed."""
     import mujoco
     import scipy
 
@@ -243,6 +250,7 @@ def tuning_config(
             "cost_scales": list(COST_SCALES),
             "corner_spread_limit": CORNER_SPREAD_LIMIT,
             "corner_rms_floor_mm": CORNER_RMS_FLOOR_MM,
+            **({} if friction is None else {"friction": friction.to_dict()}),
         },
         "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
     }
@@ -297,6 +305,7 @@ def run_tuning(
     log: Callable[[str], None] | None = None,
     progress: bool = False,
     rig: Rig | None = None,
+    friction=None,
 ) -> tuple[TuningResult, ChunkSequence]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
 
@@ -326,6 +335,9 @@ def run_tuning(
         Tune ``kind``'s rig variant on this profile (``ndobc`` or ``pid``; its documented start
         is the ``rig`` preset, the radius limits :data:`RIG_RADIUS_LIMITS`); ``None`` or an
         ideal profile: the ideal loop.
+    friction : FrictionModel, optional
+        Friction in the controller's model (:mod:`pm_mujoco.core.friction`; ``ndobc`` and
+        ``pid`` only); ``None`` (default): none.
 
     Returns
     -------
@@ -362,11 +374,19 @@ def run_tuning(
         raise ParameterError("max_evaluations", f"must be an integer in [1, 10000], got {budget!r}")
     if resume and out is None:
         raise ValueError("Parameter `resume`: needs an `out` folder to resume from, got out=None")
+    if friction is not None:
+        from controllers.presets import FRICTION_KINDS
+        from pm_mujoco.core.friction import FrictionModel
+
+        if not isinstance(friction, FrictionModel):
+            raise ParameterError("friction", f"must be a FrictionModel or None, got {friction!r}")
+        if kind not in FRICTION_KINDS:
+            raise ParameterError("friction", f"{kind} has no model along the reference (ndobc, pid only)")
 
     if out is None:
         steps = ChunkSequence(None, stop=stop, words=_STEP_WORDS)
     else:
-        config = tuning_config(kind, model_name, model, rate, budget, rig)
+        config = tuning_config(kind, model_name, model, rate, budget, rig, friction)
         steps = tuning_checkpoint(out, config, max_evaluations=budget, resume=resume, stop=stop)
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
 
@@ -381,7 +401,7 @@ def run_tuning(
 
     try:
         result = tune(
-            controller_factory(kind, model, rate, rig),
+            controller_factory(kind, model, rate, rig, friction),
             setup.start_for(model),
             fixed=setup.fixed,
             max_evaluations=budget,
@@ -407,8 +427,11 @@ def gains_json(
     model: MuscleParams,
     control_rate_hz: float,
     rig: Rig | None = None,
+    friction=None,
 ) -> dict:
-    """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`)."""
+    """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`).
+
+    ``friction``: the friction in the model the gains were tuned with (recorded in the file)."""
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     return gains_document(
@@ -434,6 +457,7 @@ def gains_json(
             },
         },
         rig=rig,
+        friction=friction,
     )
 
 
@@ -449,8 +473,11 @@ def report_markdown(
     control_rate_hz: float,
     max_evaluations: int,
     rig: Rig | None = None,
+    friction=None,
 ) -> str:
-    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table."""
+    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table.
+
+    With ``friction`` (the model's friction) the report says so under the title."""
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     units = gain_units(kind, on_rig=rig is not None)
@@ -459,6 +486,13 @@ def report_markdown(
     where = (
         ["", f"Every step ran on the rig profile {rig} (docs/design.md, section 18).", ""] if rig is not None else [""]
     )
+    if friction is not None:
+        where += [
+            f"Friction in the controller's model (`--friction-comp`, pm_mujoco.core.friction): Coulomb "
+            f"{friction.coulomb_n:g} N with a smooth sign of the reference velocity (width "
+            f"{friction.width_m_per_s * 1e3:g} mm/s), viscous {friction.viscous_ns_per_m:g} N*s/m.",
+            "",
+        ]
     lines = [
         f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
         *where,
