@@ -102,6 +102,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="N",
         help="Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is quicker)",
     )
+    p.add_argument(
+        "--method",
+        choices=("search", "design"),
+        default="search",
+        help="search: Nelder-Mead (default); design: pole placement from the model (ideal loop; ndobc, pid)",
+    )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
     p.add_argument(
         "--resume",
@@ -227,6 +233,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=progress,
                 rig=rig,
                 friction=friction,
+                method=args.method,
             )
         except RuntimeError as exc:
             sys.stderr.write(f"pm-mujoco tune: {exc}\n")

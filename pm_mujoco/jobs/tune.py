@@ -306,6 +306,7 @@ def run_tuning(
     progress: bool = False,
     rig: Rig | None = None,
     friction=None,
+    method: str = "search",
 ) -> tuple[TuningResult, ChunkSequence]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
 
@@ -338,6 +339,10 @@ def run_tuning(
     friction : FrictionModel, optional
         Friction in the controller's model (:mod:`pm_mujoco.core.friction`; ``ndobc`` and
         ``pid`` only); ``None`` (default): none.
+    method : {"search", "design"}
+        ``"search"`` (default): the Nelder-Mead procedure above; ``"design"``: the gains from the
+        model by pole placement (:func:`pm_mujoco.design.gain_design.design_tuning_result`; ideal
+        loop, ``ndobc`` and ``pid``), nothing checkpointed.
 
     Returns
     -------
@@ -383,6 +388,15 @@ def run_tuning(
         if kind not in FRICTION_KINDS:
             raise ParameterError("friction", f"{kind} has no model along the reference (ndobc, pid only)")
 
+    if method == "design":
+        from pm_mujoco.design.gain_design import DESIGN_KINDS, design_tuning_result
+
+        if rig is not None or kind not in DESIGN_KINDS:
+            raise ParameterError("method", f"design: the ideal loop of {', '.join(DESIGN_KINDS)} only")
+        result = design_tuning_result(kind, model, control_rate_hz=rate, friction=friction, log=log)
+        return result, ChunkSequence(None, stop=stop, words=_STEP_WORDS)
+    if method != "search":
+        raise ParameterError("method", f"must be 'search' or 'design', got {method!r}")
     if out is None:
         steps = ChunkSequence(None, stop=stop, words=_STEP_WORDS)
     else:

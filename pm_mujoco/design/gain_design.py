@@ -1,0 +1,451 @@
+"""Gains from the model: pole placement on the linearised sampled-data loop, not a search.
+
+:func:`design_gains` derives a controller's gains from its model and one or two bandwidths;
+:func:`design_sweep` picks the bandwidths on a small fixed grid by the tuning procedure's own
+measures (:mod:`pm_mujoco.design.tuning`: the worst spectral radius over the 64 corners x 3
+operating points, then the worst sine RMS over C, C1 and C2). Everything is deterministic and
+takes seconds (:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii` for the radii).
+
+The loop and the mapping
+------------------------
+At rest at the design point ``x0`` (:data:`DESIGN_POINT_M`, 15 mm, the middle of the sine) with
+the holding pressure ``P0``, the plant held over one period ``T`` is the exact ZOH
+discretisation ``z_{k+1} = Ad z_k + bd dP_k`` of its linearisation in ``z = (x, xd)``
+(:func:`~pm_mujoco.design.linear_loop.plant_period_map`; stiffness ``K(P0)``, damping
+``B(P0) + c``, input gain ``g = F1 - K1*x0`` [N/Pa]). Both controllers are, about that point,
+state feedback on the sample plus one more state, so three closed-loop poles carry the loop
+(the other eigenvalues of the period map are structural zeros). They are placed at::
+
+    z_1,2 = exp(s_1,2 T),  s_1,2 = w*(-zeta +- j*sqrt(1 - zeta^2))   (tracking: bandwidth w, damping zeta)
+    z_3   = exp(-w_3 T)                                              (w_3: observer / integral bandwidth)
+
+**NDOBC.** With the model exact, eq. 24 linearised at ``x0`` is
+``g*dP = -(Kp - P0*K1) dx - (K - P0*B1) dxd - dw_hat``: state feedback ``dP = -L z`` with
+``Kp = g*L_0 + P0*K1`` and ``K = g*L_1 + P0*B1`` (continuous-time equivalent: the error dynamics
+``M*e'' + (B0 + K)*e' + (K0 + Kp)*e = w - w_hat``). ``L`` places ``z_1,2`` on ``(Ad, bd)``
+(Ackermann's formula). The observer's estimate error obeys ``w~_k = (1 - c2*T/M) w~_{k-1}``
+(forward Euler), so ``c2 = M*(1 - z_3)/T`` puts it at ``z_3`` (time constant ``M/c2``); ``c1``
+has no effect in continuous time (it cancels in ``d(w_hat)/dt``) and stays at the presets' 10 N/m.
+
+**Fair PID** (measured derivative, inverse-model feedforward). With the integral held in the
+state ``q_k = I_{k-1}``, ``P_k = -(kp + ki*T) x_k - kd xd_k + ki q_k`` and ``q_{k+1} = q_k - T x_k``:
+state feedback on the augmented ``(x, xd, q)``, whose gain ``L`` from Ackermann's formula for
+``z_1,2,3`` gives ``kp = L_0 - ki*T``, ``kd = L_1``, ``ki = -L_2`` (exact: the PID is linear).
+
+**Exact placement.** The first guess ignores how the sampled observer and the model's
+linearisation couple the two parts; :func:`design_gains` then corrects the gains by Newton's
+method so that the three nonzero poles of the loop's own period map (its Jacobian from
+:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii`, nominal plant, design point) are the
+targets: the characteristic polynomial's three leading coefficients matched to those of
+``(z - z_1)(z - z_2)(z - z_3)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers import Controller
+from controllers.presets import make_controller
+from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, muscle_set
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.design.linear_loop import fast_spectral_radii, plant_period_map
+from pm_mujoco.design.tuning import TuningResult, corner_radii, corner_rollouts, scenario_cost
+
+__all__ = [
+    "DEFAULT_DAMPING",
+    "DESIGN_KINDS",
+    "DESIGN_POINT_M",
+    "OBSERVER_C1_N_PER_M",
+    "SWEEP_GRIDS",
+    "SWEEP_RADIUS_LIMITS",
+    "DesignResult",
+    "design_gains",
+    "design_sweep",
+    "design_tuning_result",
+    "loop_poles",
+    "target_poles",
+]
+
+#: The controller kinds :func:`design_gains` designs (the ideal loop).
+DESIGN_KINDS = ("ndobc", "pid")
+#: Contraction of the design point [m] (the middle of the sine ``0.015 sin(3t) + 0.015`` m).
+DESIGN_POINT_M = 0.015
+#: Damping ratio of the tracking pole pair.
+DEFAULT_DAMPING = 0.7
+#: NDOBC's ``c1`` [N/m] (no effect in continuous time; the presets' value).
+OBSERVER_C1_N_PER_M = 10.0
+
+
+def target_poles(bandwidth_rad_s: float, damping: float, third_rad_s: float, period_s: float) -> np.ndarray:
+    """The three discrete poles of the module docstring: ``exp(s T)`` of the tracking pair and ``exp(-w_3 T)``."""
+    w = check_range("bandwidth_rad_s", bandwidth_rad_s, 0.0, low_open=True, unit="rad/s")
+    zeta = check_range("damping", damping, 0.0, 1.0, low_open=True)
+    w3 = check_range("observer_bandwidth_rad_s", third_rad_s, 0.0, low_open=True, unit="rad/s")
+    s = w * complex(-zeta, math.sqrt(max(0.0, 1.0 - zeta * zeta)))
+    return np.array([np.exp(s * period_s), np.exp(np.conj(s) * period_s), math.exp(-w3 * period_s)])
+
+
+def _ackermann(a: np.ndarray, b: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """Single-input state feedback ``L`` with ``eig(a - b L) = poles`` (Ackermann's formula)."""
+    n = a.shape[0]
+    ctrb = np.column_stack([np.linalg.matrix_power(a, i) @ b for i in range(n)])
+    coeffs = np.real(np.poly(poles))  # monic, highest power first
+    phi = sum(c * np.linalg.matrix_power(a, n - i) for i, c in enumerate(coeffs))
+    last = np.zeros(n)
+    last[-1] = 1.0
+    return last @ np.linalg.solve(ctrb, phi)
+
+
+def _first_guess(kind: str, model: MuscleParams, config: PlantConfig, point_m: float, period_s: float, poles):
+    """The analytic gains of the module docstring (before the exact placement)."""
+    ad, bd, p0 = plant_period_map([config.replace(muscle=model)], [point_m], period_s, integrator="rk4")
+    ad, bd, p0 = ad[0], bd[0], float(p0[0])
+    g = model.F1 - model.K1 * point_m
+    if kind == "ndobc":
+        gain = _ackermann(ad, bd, poles[:2])
+        c2 = model.mass_kg * (1.0 - float(np.real(poles[2]))) / period_s
+        return {
+            "Kp": g * gain[0] + p0 * model.K1,
+            "K": g * gain[1] + p0 * model.B1,
+            "c1": OBSERVER_C1_N_PER_M,
+            "c2": c2,
+        }
+    a = np.zeros((3, 3))
+    a[:2, :2] = ad
+    a[2, 0] = -period_s
+    a[2, 2] = 1.0
+    gain = _ackermann(a, np.array([bd[0], bd[1], 0.0]), poles)
+    ki = -gain[2]
+    return {"kp": gain[0] - ki * period_s, "ki": ki, "kd": gain[1]}
+
+
+#: The gains the exact placement adjusts, per kind (NDOBC's ``c1`` stays).
+_PLACED = {"ndobc": ("Kp", "K", "c2"), "pid": ("kp", "ki", "kd")}
+
+
+def loop_poles(controller: Controller, config: PlantConfig, point_m: float = DESIGN_POINT_M) -> np.ndarray:
+    """Eigenvalues of the loop's period map at rest at ``point_m`` on ``config``, largest modulus first."""
+    radius, jac = fast_spectral_radii(controller, [config], [point_m], return_jacobians=True)
+    if not math.isfinite(float(radius[0])):
+        return np.full(jac.shape[-1], np.nan, dtype=complex)
+    ev = np.linalg.eigvals(jac[0])
+    return ev[np.argsort(-np.abs(ev), kind="stable")]
+
+
+def _leading(controller: Controller, config: PlantConfig, point_m: float) -> np.ndarray:
+    """The characteristic polynomial's three leading non-monic coefficients of the loop's period map."""
+    _radius, jac = fast_spectral_radii(controller, [config], [point_m], return_jacobians=True)
+    return np.real(np.poly(jac[0]))[1:4]
+
+
+def design_gains(
+    kind: str,
+    model: MuscleParams | None = None,
+    *,
+    bandwidth_rad_s: float,
+    observer_bandwidth_rad_s: float | None = None,
+    damping: float = DEFAULT_DAMPING,
+    control_rate_hz: float = 100.0,
+    design_point_m: float = DESIGN_POINT_M,
+    config: PlantConfig | None = None,
+    exact: bool = True,
+) -> dict[str, float]:
+    """Gains that put the sampled loop's poles where the module docstring says.
+
+    Parameters
+    ----------
+    kind : {"ndobc", "pid"}
+        NDOBC (gains ``Kp, K, c1, c2``) or the fair PID (``kp, ki, kd``), ideal loop.
+    model : MuscleParams, optional
+        The controller's model, also the design plant (default set C).
+    bandwidth_rad_s : float
+        Tracking bandwidth ``w`` [rad/s], > 0.
+    observer_bandwidth_rad_s : float, optional
+        ``w_3`` [rad/s], > 0: NDOBC's observer, the PID's integral action. Default ``w``.
+    damping : float
+        Damping ratio of the tracking pair, in (0, 1].
+    control_rate_hz : float
+        Control rate [Hz] (the period ``T`` of the ZOH).
+    design_point_m : float
+        Contraction of the design point [m], in [0, 0.045].
+    config : PlantConfig, optional
+        The plant's physics (viscous friction, physics step, supply; default ``PlantConfig()``);
+        its muscle is replaced by ``model``.
+    exact : bool
+        Correct the analytic gains so that the period map's poles are the targets (default);
+        False returns the analytic first guess.
+
+    Returns
+    -------
+    dict
+        The gains, by the names :func:`controllers.presets.make_controller` takes.
+
+    Raises
+    ------
+    ValueError
+        A :class:`~pm_mujoco.core.errors.ParameterError` for a bad argument, or when the
+        poles cannot be placed with positive gains.
+    """
+    if kind not in DESIGN_KINDS:
+        raise ParameterError("kind", f"must be one of {', '.join(DESIGN_KINDS)}, got {kind!r}")
+    model = model or muscle_set("C")
+    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    point = check_range("design_point_m", design_point_m, 0.0, 0.045, unit="m")
+    period = 1.0 / rate
+    third = bandwidth_rad_s if observer_bandwidth_rad_s is None else observer_bandwidth_rad_s
+    poles = target_poles(bandwidth_rad_s, damping, third, period)
+    plant = (config or PlantConfig()).replace(muscle=model)
+    gains = _first_guess(kind, model, plant, point, period, poles)
+    if exact and kind == "ndobc":  # the PID's first guess is exact already (it is linear state feedback)
+        gains = _place_exactly(kind, model, plant, point, rate, gains, np.real(np.poly(poles)[1:]))
+    bad = [name for name, value in gains.items() if not (math.isfinite(value) and value > 0.0)]
+    if bad:
+        raise ParameterError(
+            "bandwidth_rad_s",
+            f"the poles for w={bandwidth_rad_s!r} rad/s, w_3={third!r} rad/s, zeta={damping!r} need "
+            f"non-positive gains {bad} ({gains})",
+        )
+    return {name: float(value) for name, value in gains.items()}
+
+
+def _controller(kind, model, rate, gains) -> Controller:
+    return make_controller(kind, model=model, control_rate_hz=rate, gains=gains)
+
+
+def _place_exactly(kind, model, plant, point, rate, gains, target, iterations: int = 20) -> dict[str, float]:
+    """Newton's method on the placed gains: the period map's leading coefficients equal ``target``.
+
+    The derivatives are forward differences (relative step 1e-4: the period map's own Jacobian
+    comes from central differences, good to about 1e-8); the iteration stops when every
+    coefficient is within 1e-7 of its target (they are of order 1), and fails above 1e-6.
+    """
+    names = _PLACED[kind]
+    x = np.array([gains[n] for n in names], dtype=float)
+
+    def residual(values) -> np.ndarray:
+        try:
+            controller = _controller(kind, model, rate, {**gains, **dict(zip(names, values, strict=True))})
+        except ValueError:
+            return np.full(3, np.nan)
+        return _leading(controller, plant, point) - target
+
+    r = residual(x)
+    for _ in range(iterations):
+        if not np.all(np.isfinite(r)) or np.max(np.abs(r)) < 1e-7:
+            break
+        jac = np.empty((3, 3))
+        for j in range(3):
+            h = np.zeros(3)
+            h[j] = 1e-4 * max(abs(x[j]), 1.0)
+            jac[:, j] = (residual(x + h) - r) / h[j]
+        try:
+            step = np.linalg.solve(jac, r)
+        except np.linalg.LinAlgError:
+            break
+        x = x - step
+        r = residual(x)
+    if not (np.all(np.isfinite(r)) and np.max(np.abs(r)) < 1e-6):
+        raise ParameterError("bandwidth_rad_s", f"the poles could not be placed exactly (residual {r})")
+    return {**gains, **dict(zip(names, x.tolist(), strict=True))}
+
+
+#: The sweep's grid per kind: (dampings, bandwidths [rad/s], observer/integral bandwidths [rad/s]).
+#: NDOBC cancels the model's stiffness K0, so its sampled pair cannot be slower or more damped than
+#: with ``Kp = 0`` (about 225 rad/s at damping 0.4 for set C): its grid lies above that.
+SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
+    "ndobc": ((0.35, 0.4, 0.42, 0.45), (225.0, 250.0), (100.0, 150.0, 200.0, 250.0)),
+    "pid": ((0.3, 0.4), (120.0, 140.0), (40.0, 60.0, 80.0, 100.0)),
+}
+#: The sweep's radius limit per kind: the limit under which the shipped gains were found
+#: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`pm_mujoco.controllers.presets`), so that a design
+#: has at least the margin the shipped gains have.
+SWEEP_RADIUS_LIMITS: dict[str, float] = {"ndobc": 0.80, "pid": 0.95}
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """Outcome of :func:`design_sweep`.
+
+    Attributes
+    ----------
+    kind : str
+    gains : dict
+        The chosen design's gains.
+    damping, bandwidth_rad_s, observer_bandwidth_rad_s : float
+        The chosen design's knobs.
+    worst_radius : float
+        Its worst spectral radius over the 64 corners x 3 operating points.
+    cost_mm : float
+        Its worst sine RMS over C, C1, C2 (:func:`~pm_mujoco.design.tuning.cost_plants` of the model) [mm]
+        (``inf`` if not evaluated).
+    radius_limit : float
+    meets_limit : bool
+        Whether ``worst_radius <= radius_limit``; if no design of the grid does, the result is
+        the one with the smallest radius (best effort).
+    candidates : tuple of (damping, w, w_3, worst radius, cost_mm)
+        Every design of the grid (radius ``inf``: not placeable with positive gains; cost
+        ``inf``: not evaluated, the radius being above the limit).
+    seconds : float
+        Wall time of the sweep [s].
+    """
+
+    kind: str
+    gains: dict[str, float]
+    damping: float
+    bandwidth_rad_s: float
+    observer_bandwidth_rad_s: float
+    worst_radius: float
+    cost_mm: float
+    radius_limit: float
+    meets_limit: bool
+    candidates: tuple[tuple[float, float, float, float, float], ...]
+    seconds: float
+
+    def summary(self) -> str:
+        """One line: the knobs, the gains, the radius and the cost."""
+        gains = ", ".join(f"{k}={v:.6g}" for k, v in self.gains.items())
+        return (
+            f"designed {self.kind}: w={self.bandwidth_rad_s:g} rad/s, w_3={self.observer_bandwidth_rad_s:g} rad/s, "
+            f"zeta={self.damping:g} -> {gains}; worst corner radius {self.worst_radius:.4f} "
+            f"(limit {self.radius_limit:.2f}{'' if self.meets_limit else ', NOT met'}), worst sine RMS "
+            f"{self.cost_mm:.5f} mm; {len(self.candidates)} designs in {self.seconds:.1f} s"
+        )
+
+
+def design_sweep(
+    kind: str,
+    model: MuscleParams | None = None,
+    *,
+    dampings: Sequence[float] | None = None,
+    bandwidths_rad_s: Sequence[float] | None = None,
+    observer_bandwidths_rad_s: Sequence[float] | None = None,
+    radius_limit: float | None = None,
+    control_rate_hz: float = 100.0,
+    friction=None,
+    log: Callable[[str], None] | None = None,
+) -> DesignResult:
+    """Design on the grid (default :data:`SWEEP_GRIDS`) and keep the best design.
+
+    Every design's worst radius over the 64 corners x 3 operating points
+    (:func:`~pm_mujoco.design.tuning.corner_radii`) is computed; those within ``radius_limit``
+    (default :data:`SWEEP_RADIUS_LIMITS`) are rolled out on the sine over the model and its
+    x0.9/x1.1 sets (:func:`~pm_mujoco.design.tuning.scenario_cost`), and the lowest worst RMS wins
+    (ties: the smaller radius, then the grid order). ``friction`` (a
+    :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the controller's model; it
+    does not move the poles (it acts along the reference only) but it changes the cost.
+    Deterministic: the same arguments give the same result.
+    """
+    if kind not in DESIGN_KINDS:
+        raise ParameterError("kind", f"must be one of {', '.join(DESIGN_KINDS)}, got {kind!r}")
+    t0 = time.perf_counter()
+    model = model or muscle_set("C")
+    grid = SWEEP_GRIDS[kind]
+    dampings = tuple(grid[0] if dampings is None else dampings)
+    bandwidths = tuple(grid[1] if bandwidths_rad_s is None else bandwidths_rad_s)
+    thirds = tuple(grid[2] if observer_bandwidths_rad_s is None else observer_bandwidths_rad_s)
+    limit = SWEEP_RADIUS_LIMITS[kind] if radius_limit is None else radius_limit
+    limit = check_range("radius_limit", limit, 0.0, 1.0, low_open=True)
+
+    def make(gains):
+        return lambda: make_controller(
+            kind, model=model, control_rate_hz=control_rate_hz, gains=gains, friction=friction
+        )
+
+    rows = []
+    for zeta in dampings:
+        for w in bandwidths:
+            for w3 in thirds:
+                try:
+                    gains = design_gains(
+                        kind,
+                        model,
+                        bandwidth_rad_s=w,
+                        observer_bandwidth_rad_s=w3,
+                        damping=zeta,
+                        control_rate_hz=control_rate_hz,
+                    )
+                    radius = max(corner_radii(make(gains), model=model))
+                except ValueError:
+                    gains, radius = None, math.inf
+                cost = (
+                    scenario_cost(make(gains), model=model, control_rate_hz=control_rate_hz)
+                    if radius <= limit
+                    else math.inf
+                )
+                rows.append((zeta, w, w3, radius, cost, gains))
+                if log:
+                    log(f"zeta={zeta:g} w={w:g} w_3={w3:g}: worst radius {radius:.4f}, cost {cost:.5g} mm")
+    feasible = [i for i, r in enumerate(rows) if r[3] <= limit and math.isfinite(r[4])]
+    if feasible:
+        best = min(feasible, key=lambda i: (rows[i][4], rows[i][3], i))
+    else:
+        placed = [i for i, r in enumerate(rows) if r[5] is not None]
+        if not placed:
+            raise ParameterError(
+                "bandwidths_rad_s", f"no design of the grid could be placed with positive gains for {kind}"
+            )
+        best = min(placed, key=lambda i: (rows[i][3], i))
+    zeta, w, w3, radius, cost, gains = rows[best]
+    return DesignResult(
+        kind=kind,
+        gains=gains,
+        damping=zeta,
+        bandwidth_rad_s=w,
+        observer_bandwidth_rad_s=w3,
+        worst_radius=radius,
+        cost_mm=cost,
+        radius_limit=limit,
+        meets_limit=radius <= limit,
+        candidates=tuple(r[:5] for r in rows),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def design_tuning_result(
+    kind: str,
+    model: MuscleParams | None = None,
+    *,
+    control_rate_hz: float = 100.0,
+    friction=None,
+    log: Callable[[str], None] | None = None,
+) -> TuningResult:
+    """:func:`design_sweep`, then the tuning procedure's verification, as a :class:`TuningResult`.
+
+    The design's 64-corner rollouts with friction (sine and 15 mm step,
+    :func:`~pm_mujoco.design.tuning.corner_rollouts`) fill the result's verification, so that
+    ``pm-mujoco tune --method design`` writes the same files as the search. ``evaluations`` is
+    the number of designs of the grid; ``rejected`` is 0 (nothing is searched).
+    """
+    model = model or muscle_set("C")
+    design = design_sweep(kind, model, control_rate_hz=control_rate_hz, friction=friction, log=log)
+    if log:
+        log(design.summary())
+    runs = corner_rollouts(
+        lambda: make_controller(
+            kind, model=model, control_rate_hz=control_rate_hz, gains=design.gains, friction=friction
+        ),
+        references=(Sine(), Step()),
+        model=model,
+        control_rate_hz=control_rate_hz,
+    )
+    sine = [r[3] for r in runs if r[0] == "sine"]
+    step = [r[3] for r in runs if r[0] == "step"]
+    return TuningResult(
+        gains=dict(design.gains),
+        cost_mm=design.cost_mm,
+        worst_radius=design.worst_radius,
+        radius_limit=design.radius_limit,
+        evaluations=len(design.candidates),
+        rejected=0,
+        corner_median_rms_mm=float(np.nanmedian(sine)),
+        corner_worst_rms_mm=float(np.nanmax(sine)),
+        step_corner_median_rms_mm=float(np.nanmedian(step)),
+        step_corner_worst_rms_mm=float(np.nanmax(step)),
+        runs=tuple(runs),
+    )
