@@ -259,7 +259,7 @@ def _place_exactly(kind, model, plant, point, rate, gains, target, iterations: i
 #: NDOBC cancels the model's stiffness K0, so its sampled pair cannot be slower or more damped than
 #: with ``Kp = 0`` (about 225 rad/s at damping 0.4 for set C): its grid lies above that.
 SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
-    "ndobc": ((0.35, 0.4, 0.42, 0.45), (225.0, 250.0), (100.0, 150.0, 200.0, 250.0)),
+    "ndobc": ((0.35, 0.4, 0.42), (225.0, 250.0), (100.0, 150.0, 200.0, 250.0)),
     "pid": ((0.3, 0.4), (120.0, 140.0), (40.0, 60.0, 80.0, 100.0)),
 }
 #: The sweep's radius limit per kind: the limit under which the shipped gains were found

@@ -1,0 +1,94 @@
+"""pm_mujoco.design.gain_design: pole placement on the sampled loop, and the bandwidth sweep's acceptance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.presets import make_controller
+from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.design.gain_design import design_gains, design_sweep, loop_poles, target_poles
+from pm_mujoco.design.tuning import corner_radii, scenario_cost
+
+
+def _sorted(poles):
+    poles = np.asarray(poles, dtype=complex)
+    return poles[np.lexsort((poles.imag, poles.real))]
+
+
+@pytest.mark.parametrize(
+    ("kind", "w", "zeta", "w3"),
+    [("ndobc", 225.0, 0.42, 250.0), ("ndobc", 250.0, 0.4, 100.0), ("pid", 140.0, 0.3, 60.0)],
+)
+def test_the_loop_has_the_placed_poles(kind, w, zeta, w3):
+    gains = design_gains(kind, bandwidth_rad_s=w, damping=zeta, observer_bandwidth_rad_s=w3)
+    poles = loop_poles(make_controller(kind, gains=gains), PlantConfig(muscle=muscle_set("C")))
+    placed, rest = poles[:3], poles[3:]
+    assert np.allclose(_sorted(placed), _sorted(target_poles(w, zeta, w3, 0.01)), atol=1e-6)
+    assert np.max(np.abs(rest), initial=0.0) < 1e-6  # the other eigenvalues are structural zeros
+
+
+def test_ndobc_first_guess_is_not_exact_but_the_pid_is():
+    exact = design_gains("ndobc", bandwidth_rad_s=225.0, damping=0.42, observer_bandwidth_rad_s=250.0)
+    guess = design_gains("ndobc", bandwidth_rad_s=225.0, damping=0.42, observer_bandwidth_rad_s=250.0, exact=False)
+    assert abs(exact["Kp"] - guess["Kp"]) > 100.0  # the sampled observer moves the pair
+    pid = design_gains("pid", bandwidth_rad_s=140.0, damping=0.3, observer_bandwidth_rad_s=60.0)
+    assert pid == design_gains("pid", bandwidth_rad_s=140.0, damping=0.3, observer_bandwidth_rad_s=60.0, exact=False)
+
+
+def test_design_is_deterministic():
+    a = design_gains("ndobc", bandwidth_rad_s=240.0, damping=0.4, observer_bandwidth_rad_s=120.0)
+    b = design_gains("ndobc", bandwidth_rad_s=240.0, damping=0.4, observer_bandwidth_rad_s=120.0)
+    assert a == b
+
+
+def test_bad_arguments_name_the_parameter():
+    with pytest.raises(ParameterError, match="kind"):
+        design_gains("adrc", bandwidth_rad_s=100.0)
+    with pytest.raises(ParameterError, match="damping"):
+        design_gains("pid", bandwidth_rad_s=100.0, damping=1.5)
+    # NDOBC cancels K0: a slow, well-damped pair needs Kp < 0
+    with pytest.raises(ParameterError, match="bandwidth_rad_s"):
+        design_gains("ndobc", bandwidth_rad_s=150.0, damping=0.7)
+
+
+def _preset(kind, friction):
+    def make():
+        return make_controller(kind, friction=friction)
+
+    return max(corner_radii(make)), scenario_cost(make)
+
+
+@pytest.fixture(scope="module")
+def ndobc_friction():
+    return design_sweep("ndobc", friction=True)
+
+
+@pytest.fixture(scope="module")
+def pid_friction():
+    return design_sweep("pid", friction=True)
+
+
+def test_designed_ndobc_with_friction_beats_the_100hz_preset(ndobc_friction):
+    radius, cost = _preset("ndobc", True)
+    assert ndobc_friction.meets_limit
+    assert ndobc_friction.worst_radius <= radius
+    assert ndobc_friction.cost_mm <= cost
+    assert ndobc_friction.cost_mm <= 0.012  # the worst of C, C1, C2 (issue 20's acceptance)
+    gains = make_controller("ndobc", gains=ndobc_friction.gains, friction=True)
+    assert max(corner_radii(lambda: gains)) == pytest.approx(ndobc_friction.worst_radius, abs=1e-9)
+
+
+def test_designed_fair_pid_with_friction_meets_the_acceptance(pid_friction):
+    radius, _cost = _preset("pid", True)
+    assert pid_friction.meets_limit
+    assert pid_friction.worst_radius <= radius
+    assert pid_friction.cost_mm <= 0.02
+
+
+def test_designed_ndobc_without_friction_matches_the_100hz_preset():
+    radius, cost = _preset("ndobc", None)
+    design = design_sweep("ndobc", dampings=(0.42,), bandwidths_rad_s=(225.0,), observer_bandwidths_rad_s=(250.0,))
+    assert design.worst_radius <= radius
+    assert design.cost_mm <= cost * 1.001  # the preset is the search's optimum under the same limit: a tie
