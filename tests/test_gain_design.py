@@ -92,3 +92,15 @@ def test_designed_ndobc_without_friction_matches_the_100hz_preset():
     design = design_sweep("ndobc", dampings=(0.42,), bandwidths_rad_s=(225.0,), observer_bandwidths_rad_s=(250.0,))
     assert design.worst_radius <= radius
     assert design.cost_mm <= cost * 1.001  # the preset is the search's optimum under the same limit: a tie
+
+
+def test_tune_method_design_refuses_what_it_does_not_design():
+    from pm_mujoco.core.rig_profile import RIG
+    from pm_mujoco.jobs.tune import run_tuning
+
+    with pytest.raises(ParameterError, match="method"):
+        run_tuning("pid-plain", method="design")
+    with pytest.raises(ParameterError, match="method"):
+        run_tuning("ndobc", method="design", rig=RIG)
+    with pytest.raises(ParameterError, match="method"):
+        run_tuning("ndobc", method="anneal")

@@ -38,6 +38,26 @@ method so that the three nonzero poles of the loop's own period map (its Jacobia
 :func:`~pm_mujoco.design.linear_loop.fast_spectral_radii`, nominal plant, design point) are the
 targets: the characteristic polynomial's three leading coefficients matched to those of
 ``(z - z_1)(z - z_2)(z - z_3)``.
+
+Measured (set C, ideal loop, 100 Hz; tests/test_gain_design.py asserts the comparisons)
+-------------------------------------------------------------------------------------------
+================================  ============  ============  =========================
+design (sweep's choice)           w, w_3, zeta  worst radius  sine RMS C / C1 / C2 [mm]
+================================  ============  ============  =========================
+NDOBC ``100hz`` preset            --            0.7999        0.0189 0.0200 0.0185
+NDOBC designed                    225 250 0.42  0.7993        0.0188 0.0200 0.0183
+NDOBC ``100hz``, friction         --            0.7999        0.0110 0.0102 0.0122
+NDOBC designed, friction          225 100 0.35  0.7915        0.0091 0.0087 0.0101
+fair PID ``PID_GAINS``            --            0.9487        0.0399 0.0441 0.0367
+fair PID designed                 140 60 0.3    0.9136        0.0437 0.0480 0.0402
+fair PID ``PID_GAINS``, friction  --            0.9487        0.0055 0.0097 0.0055
+fair PID designed, friction       140 60 0.3    0.9136        0.0062 0.0108 0.0060
+================================  ============  ============  =========================
+
+The fixed PID design has more margin than ``PID_GAINS`` but a larger RMS: its loop gain is in
+Pa/m, and the muscle's pressure-to-force gain ``F1 - K1*x`` changes about 3x between 2 and 30 mm,
+so the poles that are fast at 30 mm are slow at 2 mm (NDOBC divides by ``H1`` and does not have
+this spread).
 """
 
 from __future__ import annotations
