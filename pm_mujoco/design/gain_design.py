@@ -283,7 +283,7 @@ SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, 
     "pid": ((0.3, 0.4), (120.0, 140.0), (40.0, 60.0, 80.0, 100.0)),
 }
 #: The sweep's radius limit per kind: the limit under which the shipped gains were found
-#: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`pm_mujoco.controllers.presets`), so that a design
+#: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`controllers.presets`), so that a design
 #: has at least the margin the shipped gains have.
 SWEEP_RADIUS_LIMITS: dict[str, float] = {"ndobc": 0.80, "pid": 0.95}
 
