@@ -25,6 +25,7 @@ __all__ = [
 #: flag that sets it: the one table with which every subcommand's error names its flag.
 PARAMETER_FLAGS = {
     "control_rate_hz": "--rate",
+    "method": "--method",
     "rate_hz": "--rate",
     "duration_s": "--duration",
     "t_start_s": "--t-start",

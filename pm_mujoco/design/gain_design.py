@@ -307,10 +307,10 @@ class DesignResult:
     radius_limit : float
     meets_limit : bool
         Whether ``worst_radius <= radius_limit``; if no design of the grid does, the result is
-        the one with the smallest radius (best effort).
+        the one with the smallest radius (best effort), its cost evaluated all the same.
     candidates : tuple of (damping, w, w_3, worst radius, cost_mm)
         Every design of the grid (radius ``inf``: not placeable with positive gains; cost
-        ``inf``: not evaluated, the radius being above the limit).
+        ``inf``: not evaluated, the radius being above the limit, or the run diverged).
     seconds : float
         Wall time of the sweep [s].
     """
@@ -411,6 +411,15 @@ def design_sweep(
                 "bandwidths_rad_s", f"no design of the grid could be placed with positive gains for {kind}"
             )
         best = min(placed, key=lambda i: (rows[i][3], i))
+        zeta, w, w3, radius, _cost, gains = rows[best]
+        rows[best] = (
+            zeta,
+            w,
+            w3,
+            radius,
+            scenario_cost(make(gains), model=model, control_rate_hz=control_rate_hz),
+            gains,
+        )
     zeta, w, w3, radius, cost, gains = rows[best]
     return DesignResult(
         kind=kind,
@@ -441,11 +450,20 @@ def design_tuning_result(
     :func:`~pm_mujoco.design.tuning.corner_rollouts`) fill the result's verification, so that
     ``pm-mujoco tune --method design`` writes the same files as the search. ``evaluations`` is
     the number of designs of the grid; ``rejected`` is 0 (nothing is searched).
+
+    Raises
+    ------
+    RuntimeError
+        If no design of the grid meets the radius limit (the message gives the best effort).
     """
     model = model or muscle_set("C")
     design = design_sweep(kind, model, control_rate_hz=control_rate_hz, friction=friction, log=log)
     if log:
         log(design.summary())
+    if not design.meets_limit:  # tune's contract: exit 1 when nothing meets the margin
+        raise RuntimeError(
+            f"tune --method design: no design of the grid met the radius limit; best effort: {design.summary()}"
+        )
     runs = corner_rollouts(
         lambda: make_controller(
             kind, model=model, control_rate_hz=control_rate_hz, gains=design.gains, friction=friction
