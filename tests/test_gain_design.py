@@ -19,7 +19,7 @@ def _sorted(poles):
 
 @pytest.mark.parametrize(
     ("kind", "w", "zeta", "w3"),
-    [("ndobc", 225.0, 0.42, 250.0), ("ndobc", 250.0, 0.4, 100.0), ("pid", 140.0, 0.3, 60.0)],
+    [("ndobc", 225.0, 0.42, 250.0), ("ndobc", 250.0, 0.4, 100.0), ("pid", 140.0, 0.25, 70.0)],
 )
 def test_the_loop_has_the_placed_poles(kind, w, zeta, w3):
     gains = design_gains(kind, bandwidth_rad_s=w, damping=zeta, observer_bandwidth_rad_s=w3)
@@ -60,38 +60,25 @@ def _preset(kind, friction):
     return max(corner_radii(make)), scenario_cost(make)
 
 
-@pytest.fixture(scope="module")
-def ndobc_friction():
-    return design_sweep("ndobc", friction=True)
+#: Issue 20's acceptance with friction in the model: worst sine RMS over C, C1, C2 [mm].
+_FRICTION_BOUNDS_MM = {"ndobc": 0.012, "pid": 0.02}
 
 
-@pytest.fixture(scope="module")
-def pid_friction():
-    return design_sweep("pid", friction=True)
-
-
-def test_designed_ndobc_with_friction_beats_the_100hz_preset(ndobc_friction):
-    radius, cost = _preset("ndobc", True)
-    assert ndobc_friction.meets_limit
-    assert ndobc_friction.worst_radius <= radius
-    assert ndobc_friction.cost_mm <= cost
-    assert ndobc_friction.cost_mm <= 0.012  # the worst of C, C1, C2 (issue 20's acceptance)
-    gains = make_controller("ndobc", gains=ndobc_friction.gains, friction=True)
-    assert max(corner_radii(lambda: gains)) == pytest.approx(ndobc_friction.worst_radius, abs=1e-9)
-
-
-def test_designed_fair_pid_with_friction_meets_the_acceptance(pid_friction):
-    radius, _cost = _preset("pid", True)
-    assert pid_friction.meets_limit
-    assert pid_friction.worst_radius <= radius
-    assert pid_friction.cost_mm <= 0.02
-
-
-def test_designed_ndobc_without_friction_matches_the_100hz_preset():
-    radius, cost = _preset("ndobc", None)
-    design = design_sweep("ndobc", dampings=(0.42,), bandwidths_rad_s=(225.0,), observer_bandwidths_rad_s=(250.0,))
+@pytest.mark.parametrize("friction", [None, True], ids=["no friction model", "friction model"])
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+def test_designed_gains_are_at_least_as_good_as_the_shipped_ones(kind, friction):
+    """On set C: worst radius over 64 corners x 3 points and worst sine RMS over C/C1/C2 both
+    no worse than ``100hz`` (NDOBC) and ``PID_GAINS`` (fair PID)."""
+    radius, cost = _preset(kind, friction)
+    design = design_sweep(kind, friction=friction)
+    assert design.meets_limit
     assert design.worst_radius <= radius
-    assert design.cost_mm <= cost * 1.001  # the preset is the search's optimum under the same limit: a tie
+    assert design.cost_mm <= cost
+    if friction:
+        assert design.cost_mm <= _FRICTION_BOUNDS_MM[kind]
+    again = make_controller(kind, gains=design.gains, friction=friction)
+    assert max(corner_radii(lambda: again)) == design.worst_radius
+    assert scenario_cost(lambda: again) == design.cost_mm  # the batched cost is the tuning's, to the bit
 
 
 def test_tune_method_design_refuses_what_it_does_not_design():

@@ -40,24 +40,29 @@ targets: the characteristic polynomial's three leading coefficients matched to t
 ``(z - z_1)(z - z_2)(z - z_3)``.
 
 Measured (set C, ideal loop, 100 Hz; tests/test_gain_design.py asserts the comparisons)
--------------------------------------------------------------------------------------------
+---------------------------------------------------------------------------------------
 ================================  ============  ============  =========================
 design (sweep's choice)           w, w_3, zeta  worst radius  sine RMS C / C1 / C2 [mm]
 ================================  ============  ============  =========================
 NDOBC ``100hz`` preset            --            0.7999        0.0189 0.0200 0.0185
 NDOBC designed                    225 250 0.42  0.7993        0.0188 0.0200 0.0183
 NDOBC ``100hz``, friction         --            0.7999        0.0110 0.0102 0.0122
-NDOBC designed, friction          225 100 0.35  0.7915        0.0091 0.0087 0.0101
+NDOBC designed, friction          235 80 0.33   0.7854        0.0089 0.0085 0.0098
 fair PID ``PID_GAINS``            --            0.9487        0.0399 0.0441 0.0367
-fair PID designed                 140 60 0.3    0.9136        0.0437 0.0480 0.0402
+fair PID designed                 140 70 0.25   0.9476        0.0394 0.0436 0.0363
 fair PID ``PID_GAINS``, friction  --            0.9487        0.0055 0.0097 0.0055
-fair PID designed, friction       140 60 0.3    0.9136        0.0062 0.0108 0.0060
+fair PID designed, friction       140 70 0.25   0.9476        0.0055 0.0097 0.0055
 ================================  ============  ============  =========================
 
-The fixed PID design has more margin than ``PID_GAINS`` but a larger RMS: its loop gain is in
-Pa/m, and the muscle's pressure-to-force gain ``F1 - K1*x`` changes about 3x between 2 and 30 mm,
-so the poles that are fast at 30 mm are slow at 2 mm (NDOBC divides by ``H1`` and does not have
-this spread).
+("friction": the controller's model has friction, ``make_controller(..., friction=True)``; the
+worst of the three is the sweep's cost.) A sweep takes about 10-13 s on 2 shared cores, nearly all
+of it the cost's rollouts (one batch of every design within the limit); a design takes about
+0.1 s and its 192 radii about 15 ms. The designs beat or tie the search's gains because they sit
+on the same radius limit with the poles where the search's optimum has them (``100hz``: at 15 mm
+about 225 rad/s, damping 0.43; ``PID_GAINS``: 133 rad/s, damping 0.30, integral pole 85 rad/s).
+A fixed design suffices: the fair PID's loop gain is in Pa/m and the muscle's pressure-to-force
+gain ``F1 - K1*x`` changes about 3x between 2 and 30 mm, so its worst corner sits at an end of
+the range, but the limit is met without scheduling the gains on the reference.
 """
 
 from __future__ import annotations
@@ -71,11 +76,13 @@ import numpy as np
 
 from controllers import Controller
 from controllers.presets import make_controller
+from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import Sine, Step
 from pm_mujoco.design.linear_loop import fast_spectral_radii, plant_period_map
-from pm_mujoco.design.tuning import TuningResult, corner_radii, corner_rollouts, scenario_cost
+from pm_mujoco.design.tuning import TuningResult, corner_radii, corner_rollouts, cost_plants
+from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
     "DEFAULT_DAMPING",
@@ -275,12 +282,56 @@ def _place_exactly(kind, model, plant, point, rate, gains, target, iterations: i
     return {**gains, **dict(zip(names, x.tolist(), strict=True))}
 
 
+class _CandidateLanes(ControllerLanes):
+    """Lanes of several controllers that differ in their gains only, ``repeats`` lanes each.
+
+    The parameters that differ between the controllers become per-lane arrays (the laws run
+    on arrays, :mod:`controllers.vectorized`), so lane ``i*repeats + j`` computes what
+    ``controllers[i]`` does, to the bit.
+    """
+
+    def __init__(self, controllers: Sequence[Controller], repeats: int) -> None:
+        super().__init__(controllers[0], len(controllers) * repeats)
+        first = controllers[0].params
+        fields = []
+        for i, value in enumerate(first):
+            values = [c.params[i] for c in controllers]
+            if isinstance(value, float) and not isinstance(value, bool) and any(v != value for v in values):
+                fields.append(np.repeat(np.array(values, dtype=float), repeats))
+            else:
+                fields.append(value)
+        self._params = type(first)(*fields)
+
+
+def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
+    """:func:`~pm_mujoco.design.tuning.scenario_cost` of each design, all in one batch (the same numbers)."""
+    if not designs:
+        return []
+    plants = [PlantConfig(muscle=params) for params in cost_plants(model)]
+    controllers = [
+        make_controller(kind, model=model, control_rate_hz=rate, gains=g, friction=friction) for g in designs
+    ]
+    result = run_closed_loop_batch(
+        _CandidateLanes(controllers, len(plants)),
+        Sine(),
+        plants * len(designs),
+        control_rate_hz=rate,
+        duration_s=10.0,
+    )
+    out = []
+    for i in range(len(designs)):
+        lanes = range(i * len(plants), (i + 1) * len(plants))
+        diverged = any(bool(result.diverged[j]) for j in lanes)
+        out.append(math.inf if diverged else max(result.metrics(j).rms_mm for j in lanes))
+    return out
+
+
 #: The sweep's grid per kind: (dampings, bandwidths [rad/s], observer/integral bandwidths [rad/s]).
 #: NDOBC cancels the model's stiffness K0, so its sampled pair cannot be slower or more damped than
 #: with ``Kp = 0`` (about 225 rad/s at damping 0.4 for set C): its grid lies above that.
 SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
-    "ndobc": ((0.35, 0.4, 0.42), (225.0, 250.0), (100.0, 150.0, 200.0, 250.0)),
-    "pid": ((0.3, 0.4), (120.0, 140.0), (40.0, 60.0, 80.0, 100.0)),
+    "ndobc": ((0.33, 0.38, 0.42), (225.0, 235.0), (80.0, 150.0, 250.0)),
+    "pid": ((0.2, 0.25, 0.3), (130.0, 140.0, 150.0), (50.0, 60.0, 70.0)),
 }
 #: The sweep's radius limit per kind: the limit under which the shipped gains were found
 #: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`controllers.presets`), so that a design
@@ -393,14 +444,15 @@ def design_sweep(
                     radius = max(corner_radii(make(gains), model=model))
                 except ValueError:
                     gains, radius = None, math.inf
-                cost = (
-                    scenario_cost(make(gains), model=model, control_rate_hz=control_rate_hz)
-                    if radius <= limit
-                    else math.inf
-                )
-                rows.append((zeta, w, w3, radius, cost, gains))
-                if log:
-                    log(f"zeta={zeta:g} w={w:g} w_3={w3:g}: worst radius {radius:.4f}, cost {cost:.5g} mm")
+                rows.append([zeta, w, w3, radius, math.inf, gains])
+    within = [i for i, r in enumerate(rows) if r[3] <= limit]
+    for i, cost in zip(
+        within, _costs(kind, model, control_rate_hz, friction, [rows[i][5] for i in within]), strict=True
+    ):
+        rows[i][4] = cost
+    if log:
+        for zeta, w, w3, radius, cost, _gains in rows:
+            log(f"zeta={zeta:g} w={w:g} w_3={w3:g}: worst radius {radius:.4f}, cost {cost:.5g} mm")
     feasible = [i for i, r in enumerate(rows) if r[3] <= limit and math.isfinite(r[4])]
     if feasible:
         best = min(feasible, key=lambda i: (rows[i][4], rows[i][3], i))
@@ -411,15 +463,7 @@ def design_sweep(
                 "bandwidths_rad_s", f"no design of the grid could be placed with positive gains for {kind}"
             )
         best = min(placed, key=lambda i: (rows[i][3], i))
-        zeta, w, w3, radius, _cost, gains = rows[best]
-        rows[best] = (
-            zeta,
-            w,
-            w3,
-            radius,
-            scenario_cost(make(gains), model=model, control_rate_hz=control_rate_hz),
-            gains,
-        )
+        rows[best][4] = _costs(kind, model, control_rate_hz, friction, [rows[best][5]])[0]
     zeta, w, w3, radius, cost, gains = rows[best]
     return DesignResult(
         kind=kind,
@@ -431,7 +475,7 @@ def design_sweep(
         cost_mm=cost,
         radius_limit=limit,
         meets_limit=radius <= limit,
-        candidates=tuple(r[:5] for r in rows),
+        candidates=tuple(tuple(r[:5]) for r in rows),
         seconds=time.perf_counter() - t0,
     )
 
