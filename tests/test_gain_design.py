@@ -8,7 +8,7 @@ import pytest
 from controllers.presets import make_controller
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, muscle_set
-from pm_mujoco.design.gain_design import design_gains, design_sweep, loop_poles, target_poles
+from pm_mujoco.design.gain_design import SWEEP_GRIDS, design_gains, design_sweep, loop_poles, target_poles
 from pm_mujoco.design.tuning import corner_radii, scenario_cost
 
 
@@ -91,3 +91,15 @@ def test_tune_method_design_refuses_what_it_does_not_design():
         run_tuning("ndobc", method="design", rig=RIG)
     with pytest.raises(ParameterError, match="method"):
         run_tuning("ndobc", method="anneal")
+
+
+def test_a_muscle_off_the_grid_gets_a_design_from_the_fallbacks():
+    """A muscle whose pressure-to-force gain spreads more than set C's: no PID of the grid meets
+    the limit (the worst corner is at 2 mm), a faster pair with a slower integral does."""
+    muscle = muscle_set("C").scaled(F0=0.92, F1=0.83, K0=0.82, K1=1.12, B0=1.13, B1=0.8)
+    design = design_sweep("pid", muscle, friction=True)
+    grid = SWEEP_GRIDS["pid"]
+    assert len(design.candidates) > len(grid[0]) * len(grid[1]) * len(grid[2])
+    assert not any(c[3] <= design.radius_limit for c in design.candidates[: len(grid[0]) * len(grid[1]) * len(grid[2])])
+    assert design.meets_limit
+    assert design.cost_mm <= 0.02

@@ -89,6 +89,7 @@ __all__ = [
     "DESIGN_KINDS",
     "DESIGN_POINT_M",
     "OBSERVER_C1_N_PER_M",
+    "SWEEP_FALLBACKS",
     "SWEEP_GRIDS",
     "SWEEP_RADIUS_LIMITS",
     "DesignResult",
@@ -333,6 +334,19 @@ SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, 
     "ndobc": ((0.33, 0.38, 0.42), (225.0, 235.0), (80.0, 150.0, 250.0)),
     "pid": ((0.2, 0.25, 0.3), (130.0, 140.0, 150.0), (50.0, 60.0, 70.0)),
 }
+#: Factors (on the bandwidths, on the observer/integral bandwidths) of the grid tried in turn
+#: when no design of the grid is within the radius limit (the grid is for set C; a muscle whose
+#: pressure-to-force gain spreads more over the range needs, for the PID, a faster pair and a
+#: slower integral: its worst corner is at 2 mm, where the gain is smallest).
+SWEEP_FALLBACKS: tuple[tuple[float, float], ...] = (
+    (1.15, 1.0),
+    (1.0, 0.5),
+    (1.15, 0.5),
+    (1.15, 0.2),
+    (1.3, 0.2),
+    (0.85, 1.0),
+    (0.85, 0.5),
+)
 #: The sweep's radius limit per kind: the limit under which the shipped gains were found
 #: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`controllers.presets`), so that a design
 #: has at least the margin the shipped gains have.
@@ -407,7 +421,10 @@ def design_sweep(
     (:func:`~pm_mujoco.design.tuning.corner_radii`) is computed; those within ``radius_limit``
     (default :data:`SWEEP_RADIUS_LIMITS`) are rolled out on the sine over the model and its
     x0.9/x1.1 sets (:func:`~pm_mujoco.design.tuning.scenario_cost`), and the lowest worst RMS wins
-    (ties: the smaller radius, then the grid order). ``friction`` (a
+    (ties: the smaller radius, then the grid order). If no design of the grid is within the
+    limit, the grid is designed again with its bandwidths multiplied by the factors of
+    :data:`SWEEP_FALLBACKS`, one pair after the other, until one is (every design is in
+    ``candidates``); if none is, the result is the design with the smallest radius. ``friction`` (a
     :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the controller's model; it
     does not move the poles (it acts along the reference only) but it changes the cost.
     Deterministic: the same arguments give the same result.
@@ -429,22 +446,25 @@ def design_sweep(
         )
 
     rows = []
-    for zeta in dampings:
-        for w in bandwidths:
-            for w3 in thirds:
-                try:
-                    gains = design_gains(
-                        kind,
-                        model,
-                        bandwidth_rad_s=w,
-                        observer_bandwidth_rad_s=w3,
-                        damping=zeta,
-                        control_rate_hz=control_rate_hz,
-                    )
-                    radius = max(corner_radii(make(gains), model=model))
-                except ValueError:
-                    gains, radius = None, math.inf
-                rows.append([zeta, w, w3, radius, math.inf, gains])
+    for scale, scale3 in ((1.0, 1.0), *SWEEP_FALLBACKS):  # other bandwidths until a design is within the limit
+        for zeta in dampings:
+            for w in bandwidths:
+                for w3 in thirds:
+                    try:
+                        gains = design_gains(
+                            kind,
+                            model,
+                            bandwidth_rad_s=w * scale,
+                            observer_bandwidth_rad_s=w3 * scale3,
+                            damping=zeta,
+                            control_rate_hz=control_rate_hz,
+                        )
+                        radius = max(corner_radii(make(gains), model=model))
+                    except ValueError:
+                        gains, radius = None, math.inf
+                    rows.append([zeta, w * scale, w3 * scale3, radius, math.inf, gains])
+        if any(r[3] <= limit for r in rows):
+            break
     within = [i for i, r in enumerate(rows) if r[3] <= limit]
     for i, cost in zip(
         within, _costs(kind, model, control_rate_hz, friction, [rows[i][5] for i in within]), strict=True
