@@ -70,8 +70,9 @@ def test_designed_gains_are_at_least_as_good_as_the_shipped_ones(kind, friction)
     """On set C: worst radius over 64 corners x 3 points and worst sine RMS over C/C1/C2 both
     no worse than ``100hz`` (NDOBC) and ``PID_GAINS`` (fair PID)."""
     radius, cost = _preset(kind, friction)
-    design = design_sweep(kind, friction=friction)
+    design = design_sweep(kind, friction=friction, verify=bool(friction))  # verified: the acceptance's runs
     assert design.meets_limit
+    assert design.verified or not friction
     assert design.worst_radius <= radius
     assert design.cost_mm <= cost
     if friction:
@@ -97,9 +98,21 @@ def test_a_muscle_off_the_grid_gets_a_design_from_the_fallbacks():
     """A muscle whose pressure-to-force gain spreads more than set C's: no PID of the grid meets
     the limit (the worst corner is at 2 mm), a faster pair with a slower integral does."""
     muscle = muscle_set("C").scaled(F0=0.92, F1=0.83, K0=0.82, K1=1.12, B0=1.13, B1=0.8)
-    design = design_sweep("pid", muscle, friction=True)
+    design = design_sweep("pid", muscle, friction=True, verify=False)
     grid = SWEEP_GRIDS["pid"]
     assert len(design.candidates) > len(grid[0]) * len(grid[1]) * len(grid[2])
     assert not any(c[3] <= design.radius_limit for c in design.candidates[: len(grid[0]) * len(grid[1]) * len(grid[2])])
     assert design.meets_limit
     assert design.cost_mm <= 0.02
+
+
+def test_the_verification_rejects_a_design_the_linear_margin_passes():
+    """NDOBC with the friction model: the two lowest-cost designs within the radius limit
+    diverge on a corner in the full simulation; the sweep takes the next that passes."""
+    design = design_sweep(
+        "ndobc", friction=True, dampings=(0.33, 0.38), bandwidths_rad_s=(235.0,), observer_bandwidths_rad_s=(80.0,)
+    )
+    assert design.rejected >= 1
+    assert design.verified and design.damping == 0.38
+    assert not any(diverged for _name, _label, diverged, _rms in design.runs)
+    assert len(design.runs) == 128

@@ -47,7 +47,7 @@ design (sweep's choice)           w, w_3, zeta  worst radius  sine RMS C / C1 / 
 NDOBC ``100hz`` preset            --            0.7999        0.0189 0.0200 0.0185
 NDOBC designed                    225 250 0.42  0.7993        0.0188 0.0200 0.0183
 NDOBC ``100hz``, friction         --            0.7999        0.0110 0.0102 0.0122
-NDOBC designed, friction          235 80 0.33   0.7854        0.0089 0.0085 0.0098
+NDOBC designed, friction          235 80 0.38   0.7557        0.0094 0.0090 0.0104
 fair PID ``PID_GAINS``            --            0.9487        0.0399 0.0441 0.0367
 fair PID designed                 140 70 0.25   0.9476        0.0394 0.0436 0.0363
 fair PID ``PID_GAINS``, friction  --            0.9487        0.0055 0.0097 0.0055
@@ -55,9 +55,14 @@ fair PID designed, friction       140 70 0.25   0.9476        0.0055 0.0097 0.00
 ================================  ============  ============  =========================
 
 ("friction": the controller's model has friction, ``make_controller(..., friction=True)``; the
-worst of the three is the sweep's cost.) A sweep takes about 10-13 s on 2 shared cores, nearly all
-of it the cost's rollouts (one batch of every design within the limit); a design takes about
-0.1 s and its 192 radii about 15 ms. The designs beat or tie the search's gains because they sit
+worst of the three is the sweep's cost.) Every chosen design passed the verification (64 corners
+with friction, sine and step). With the friction model the two lowest-cost NDOBC designs within
+the limit (damping 0.33) diverge on the corner ``F0- F1+ K0- K1+ B0- B1+`` in the sine's start
+and are rejected, as the search rejected the gains before ``100hz``. A sweep with its
+verification takes about 20-30 s on 2 shared cores: a design about 0.1 s, its 192 radii about
+15 ms, the costs of every design within the limit one batch of a few seconds, and the
+verification (128 rollouts of 10 s per verified design) the rest.
+The designs beat or tie the search's gains because they sit
 on the same radius limit with the poles where the search's optimum has them (``100hz``: at 15 mm
 about 225 rad/s, damping 0.43; ``PID_GAINS``: 133 rad/s, damping 0.30, integral pole 85 rad/s).
 A fixed design suffices: the fair PID's loop gain is in Pa/m and the muscle's pressure-to-force
@@ -81,7 +86,7 @@ from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import Sine, Step
 from pm_mujoco.design.linear_loop import fast_spectral_radii, plant_period_map
-from pm_mujoco.design.tuning import TuningResult, corner_radii, corner_rollouts, cost_plants
+from pm_mujoco.design.tuning import TuningResult, _spread_ok, corner_radii, corner_rollouts, cost_plants
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
@@ -327,6 +332,24 @@ def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
     return out
 
 
+def _verify(kind, model, rate, friction, gains: dict) -> tuple[bool, str, list]:
+    """The tuning procedure's verification of one design (:mod:`pm_mujoco.design.tuning`, step 4):
+    rollouts with friction on the 64 corners, sine and 15 mm step, ended at the first divergence;
+    passed when no run diverges and the spread rule holds. Returns ``(passed, verdict, runs)``."""
+    runs = corner_rollouts(
+        lambda: make_controller(kind, model=model, control_rate_hz=rate, gains=gains, friction=friction),
+        stop_at_divergence=True,
+        references=(Sine(), Step()),
+        model=model,
+        control_rate_hz=rate,
+    )
+    bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
+    if bad:
+        return False, f"diverged: {', '.join(bad)}", runs
+    passed, verdict = _spread_ok(runs)
+    return passed, verdict, runs
+
+
 #: The sweep's grid per kind: (dampings, bandwidths [rad/s], observer/integral bandwidths [rad/s]).
 #: NDOBC cancels the model's stiffness K0, so its sampled pair cannot be slower or more damped than
 #: with ``Kp = 0`` (about 225 rad/s at damping 0.4 for set C): its grid lies above that.
@@ -378,6 +401,15 @@ class DesignResult:
         ``inf``: not evaluated, the radius being above the limit, or the run diverged).
     seconds : float
         Wall time of the sweep [s].
+    verified : bool
+        Whether the design passed the verification (``verify``); designs within the limit are
+        verified in order of cost and the first that passes is the result.
+    verdict : str
+        The verification's one line (for a best effort: that of the lowest-cost design).
+    runs : tuple of (str, str, bool, float)
+        Its verification: (reference, corner, diverged, RMS [mm]) per run (empty if not verified).
+    rejected : int
+        Designs within the limit, of lower cost, that failed the verification.
     """
 
     kind: str
@@ -391,6 +423,10 @@ class DesignResult:
     meets_limit: bool
     candidates: tuple[tuple[float, float, float, float, float], ...]
     seconds: float
+    verified: bool = False
+    verdict: str = "not verified"
+    runs: tuple[tuple[str, str, bool, float], ...] = ()
+    rejected: int = 0
 
     def summary(self) -> str:
         """One line: the knobs, the gains, the radius and the cost."""
@@ -399,7 +435,8 @@ class DesignResult:
             f"designed {self.kind}: w={self.bandwidth_rad_s:g} rad/s, w_3={self.observer_bandwidth_rad_s:g} rad/s, "
             f"zeta={self.damping:g} -> {gains}; worst corner radius {self.worst_radius:.4f} "
             f"(limit {self.radius_limit:.2f}{'' if self.meets_limit else ', NOT met'}), worst sine RMS "
-            f"{self.cost_mm:.5f} mm; {len(self.candidates)} designs in {self.seconds:.1f} s"
+            f"{self.cost_mm:.5f} mm; {len(self.candidates)} designs in {self.seconds:.1f} s; verification: "
+            f"{self.verdict if self.verified else 'NOT passed (' + self.verdict + ')'}"
         )
 
 
@@ -413,6 +450,7 @@ def design_sweep(
     radius_limit: float | None = None,
     control_rate_hz: float = 100.0,
     friction=None,
+    verify: bool = True,
     log: Callable[[str], None] | None = None,
 ) -> DesignResult:
     """Design on the grid (default :data:`SWEEP_GRIDS`) and keep the best design.
@@ -427,7 +465,12 @@ def design_sweep(
     ``candidates``); if none is, the result is the design with the smallest radius. ``friction`` (a
     :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the controller's model; it
     does not move the poles (it acts along the reference only) but it changes the cost.
-    Deterministic: the same arguments give the same result.
+    With ``verify`` (default) the designs within the limit are then verified as the tuning
+    procedure verifies a candidate (rollouts with friction on all 64 corners, sine and step, no
+    divergence, spread rule), one after the other in order of cost, and the first that passes
+    is the result (``verified``); the linear margin does not see large-signal events
+    such as a safety stop in the sine's start transient. Deterministic: the same arguments
+    give the same result.
     """
     if kind not in DESIGN_KINDS:
         raise ParameterError("kind", f"must be one of {', '.join(DESIGN_KINDS)}, got {kind!r}")
@@ -473,9 +516,24 @@ def design_sweep(
     if log:
         for zeta, w, w3, radius, cost, _gains in rows:
             log(f"zeta={zeta:g} w={w:g} w_3={w3:g}: worst radius {radius:.4f}, cost {cost:.5g} mm")
-    feasible = [i for i, r in enumerate(rows) if r[3] <= limit and math.isfinite(r[4])]
+    feasible = sorted(
+        (i for i, r in enumerate(rows) if r[3] <= limit and math.isfinite(r[4])),
+        key=lambda i: (rows[i][4], rows[i][3], i),
+    )
+    verdict, runs, verified, rejected = "not verified", (), False, 0
     if feasible:
-        best = min(feasible, key=lambda i: (rows[i][4], rows[i][3], i))
+        best = feasible[0]
+        if verify:
+            for i in feasible:
+                passed, text, verified_runs = _verify(kind, model, control_rate_hz, friction, rows[i][5])
+                if log:
+                    log(f"verify zeta={rows[i][0]:g} w={rows[i][1]:g} w_3={rows[i][2]:g}: {text}")
+                if passed:
+                    best, verdict, runs, verified = i, text, tuple(verified_runs), True
+                    break
+                rejected += 1
+                if i == feasible[0]:
+                    verdict = text  # a best effort's: the lowest cost's
     else:
         placed = [i for i, r in enumerate(rows) if r[5] is not None]
         if not placed:
@@ -497,6 +555,10 @@ def design_sweep(
         meets_limit=radius <= limit,
         candidates=tuple(tuple(r[:5]) for r in rows),
         seconds=time.perf_counter() - t0,
+        verified=verified,
+        verdict=verdict,
+        runs=runs,
+        rejected=rejected,
     )
 
 
@@ -508,34 +570,25 @@ def design_tuning_result(
     friction=None,
     log: Callable[[str], None] | None = None,
 ) -> TuningResult:
-    """:func:`design_sweep`, then the tuning procedure's verification, as a :class:`TuningResult`.
+    """:func:`design_sweep` (verified) as a :class:`TuningResult`, for ``pm-mujoco tune --method design``.
 
-    The design's 64-corner rollouts with friction (sine and 15 mm step,
-    :func:`~pm_mujoco.design.tuning.corner_rollouts`) fill the result's verification, so that
-    ``pm-mujoco tune --method design`` writes the same files as the search. ``evaluations`` is
-    the number of designs of the grid; ``rejected`` is 0 (nothing is searched).
+    The chosen design's verification (64 corners with friction, sine and 15 mm step) fills the
+    result's, so that the command writes the same files as the search. ``evaluations`` is the
+    number of designs; ``rejected`` the lower-cost designs that failed the verification.
 
     Raises
     ------
     RuntimeError
-        If no design of the grid meets the radius limit (the message gives the best effort).
+        If no design meets the radius limit and passes the verification (the message gives the
+        best effort), as the search raises when no candidate passes.
     """
     model = model or muscle_set("C")
     design = design_sweep(kind, model, control_rate_hz=control_rate_hz, friction=friction, log=log)
     if log:
         log(design.summary())
-    if not design.meets_limit:  # tune's contract: exit 1 when nothing meets the margin
-        raise RuntimeError(
-            f"tune --method design: no design of the grid met the radius limit; best effort: {design.summary()}"
-        )
-    runs = corner_rollouts(
-        lambda: make_controller(
-            kind, model=model, control_rate_hz=control_rate_hz, gains=design.gains, friction=friction
-        ),
-        references=(Sine(), Step()),
-        model=model,
-        control_rate_hz=control_rate_hz,
-    )
+    if not (design.meets_limit and design.verified):  # tune's contract: exit 1 when nothing passes
+        raise RuntimeError(f"tune --method design: no design of the grid passed; best effort: {design.summary()}")
+    runs = list(design.runs)
     sine = [r[3] for r in runs if r[0] == "sine"]
     step = [r[3] for r in runs if r[0] == "step"]
     return TuningResult(
@@ -544,10 +597,10 @@ def design_tuning_result(
         worst_radius=design.worst_radius,
         radius_limit=design.radius_limit,
         evaluations=len(design.candidates),
-        rejected=0,
-        corner_median_rms_mm=float(np.nanmedian(sine)),
-        corner_worst_rms_mm=float(np.nanmax(sine)),
-        step_corner_median_rms_mm=float(np.nanmedian(step)),
-        step_corner_worst_rms_mm=float(np.nanmax(step)),
+        rejected=design.rejected,
+        corner_median_rms_mm=float(np.median(sine)),
+        corner_worst_rms_mm=float(np.max(sine)),
+        step_corner_median_rms_mm=float(np.median(step)),
+        step_corner_worst_rms_mm=float(np.max(step)),
         runs=tuple(runs),
     )
