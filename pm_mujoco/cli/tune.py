@@ -16,6 +16,9 @@ candidates, the 64-corner verification table for the sine and the step) to ``--o
 the same verification as a figure, ``verification.png``. ``--friction-comp`` tunes the controller
 with friction in its model (:mod:`pm_mujoco.core.friction`, from ``--model``); ``gains.json``
 records it, and a run with the file must use the same (``--friction-comp`` again).
+``--method design`` derives the gains from the model instead of searching
+(:mod:`pm_mujoco.design.gain_design`: pole placement on the sampled loop, a bandwidth sweep, the
+same verification; ideal loop, ndobc and pid; nothing is checkpointed).
 
 Every radius, cost and verification is saved to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
