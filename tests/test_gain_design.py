@@ -29,12 +29,12 @@ def test_the_loop_has_the_placed_poles(kind, w, zeta, w3):
     assert np.max(np.abs(rest), initial=0.0) < 1e-6  # the other eigenvalues are structural zeros
 
 
-def test_ndobc_first_guess_is_not_exact_but_the_pid_is():
+def test_ndobc_needs_the_exact_placement():
     exact = design_gains("ndobc", bandwidth_rad_s=225.0, damping=0.42, observer_bandwidth_rad_s=250.0)
     guess = design_gains("ndobc", bandwidth_rad_s=225.0, damping=0.42, observer_bandwidth_rad_s=250.0, exact=False)
     assert abs(exact["Kp"] - guess["Kp"]) > 100.0  # the sampled observer moves the pair
-    pid = design_gains("pid", bandwidth_rad_s=140.0, damping=0.3, observer_bandwidth_rad_s=60.0)
-    assert pid == design_gains("pid", bandwidth_rad_s=140.0, damping=0.3, observer_bandwidth_rad_s=60.0, exact=False)
+    poles = loop_poles(make_controller("ndobc", gains=guess), PlantConfig(muscle=muscle_set("C")))[:3]
+    assert not np.allclose(_sorted(poles), _sorted(target_poles(225.0, 0.42, 250.0, 0.01)), atol=1e-2)
 
 
 def test_design_is_deterministic():

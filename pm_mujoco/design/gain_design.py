@@ -3,15 +3,18 @@
 :func:`design_gains` derives a controller's gains from its model and one or two bandwidths;
 :func:`design_sweep` picks the bandwidths on a small fixed grid by the tuning procedure's own
 measures (:mod:`pm_mujoco.design.tuning`: the worst spectral radius over the 64 corners x 3
-operating points, then the worst sine RMS over C, C1 and C2). Everything is deterministic and
-takes seconds (:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii` for the radii).
+operating points, then the worst sine RMS over C, C1 and C2, then the rollouts of the
+verification). Everything is deterministic; a design takes about 0.1 s and its radii
+(:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii`) about 15 ms, a sweep with its
+verification 10-30 s.
 
 The loop and the mapping
 ------------------------
 At rest at the design point ``x0`` (:data:`DESIGN_POINT_M`, 15 mm, the middle of the sine) with
-the holding pressure ``P0``, the plant held over one period ``T`` is the exact ZOH
-discretisation ``z_{k+1} = Ad z_k + bd dP_k`` of its linearisation in ``z = (x, xd)``
-(:func:`~pm_mujoco.design.linear_loop.plant_period_map`; stiffness ``K(P0)``, damping
+the holding pressure ``P0``, the plant held over one period ``T`` is the ZOH discretisation
+``z_{k+1} = Ad z_k + bd dP_k`` of its linearisation in ``z = (x, xd)``, composed of the
+simulator's RK4 physics steps (:func:`~pm_mujoco.design.linear_loop.plant_period_map`, ``"rk4"``;
+within about 1e-5 of the exact exponential at 1 ms; stiffness ``K(P0)``, damping
 ``B(P0) + c``, input gain ``g = F1 - K1*x0`` [N/Pa]). Both controllers are, about that point,
 state feedback on the sample plus one more state, so three closed-loop poles carry the loop
 (the other eigenvalues of the period map are structural zeros). They are placed at::
@@ -30,7 +33,8 @@ has no effect in continuous time (it cancels in ``d(w_hat)/dt``) and stays at th
 **Fair PID** (measured derivative, inverse-model feedforward). With the integral held in the
 state ``q_k = I_{k-1}``, ``P_k = -(kp + ki*T) x_k - kd xd_k + ki q_k`` and ``q_{k+1} = q_k - T x_k``:
 state feedback on the augmented ``(x, xd, q)``, whose gain ``L`` from Ackermann's formula for
-``z_1,2,3`` gives ``kp = L_0 - ki*T``, ``kd = L_1``, ``ki = -L_2`` (exact: the PID is linear).
+``z_1,2,3`` gives ``kp = L_0 - ki*T``, ``kd = L_1``, ``ki = -L_2`` (exact: the PID's law is
+linear, and the loop's period map has these poles to about 1e-7).
 
 **Exact placement.** The first guess ignores how the sampled observer and the model's
 linearisation couple the two parts; :func:`design_gains` then corrects the gains by Newton's
