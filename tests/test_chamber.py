@@ -257,11 +257,38 @@ def test_regulator_tracks_a_command_and_holds_it():
         p, integral, _ = chamber.regulated_step(params, command, p, integral, 0.015, 0.0, DT_S)
         history.append(p - params.atmosphere_pa)
     history = np.array(history)
-    assert abs(history[199] - 2.0e5) < 200.0
-    assert abs(history[-1] - 3.5e5) < 200.0
-    assert history.max() < 3.5e5 + 2e3  # overshoot below 2 kPa
-    # The 2 % settling of the 0 -> 200 kPa step is valve-limited: within 40 ms.
+    assert abs(history[199] - 2.0e5) < 1e3  # the PI's slow tail (its zero at 10 rad/s) within 0.5 %
+    assert abs(history[-1] - 3.5e5) < 1e3
+    assert history[:200].max() < 2.0e5 + 0.02 * 2.0e5  # overshoot below 2 % of the step
+    assert history.max() < 3.5e5 + 0.02 * 1.5e5
+    # The 2 % settling of the 0 -> 200 kPa step is valve-limited, then the 6.6 ms fill: within 40 ms.
     assert np.all(np.abs(history[40:200] - 2.0e5) < 0.02 * 2.0e5)
+
+
+@pytest.mark.parametrize("pressure_pa, x_m", [(1.5e5, 0.0), (2.0e5, 0.015), (2.2e5, 0.03)])
+def test_regulator_small_signal_time_constants(pressure_pa, x_m):
+    """The default gains: a 10 ms geometric mean of the fill and vent time constants on set C's band,
+    and a small step of the proportional loop has the 63 % time the linearisation gives."""
+    params = ChamberParams()
+    tau_fill, tau_vent = chamber.small_signal_time_constants_s(params, pressure_pa, x_m)
+    assert 0.0095 <= math.sqrt(tau_fill * tau_vent) <= 0.0105, (tau_fill, tau_vent)
+    assert tau_fill < 0.008 < 0.013 < tau_vent  # venting is slower through the same conductance
+    p_only = ChamberParams(regulator_ki_per_pa_s=0.0)
+    dt = 1e-5  # fine steps: the 63 % time of the continuous loop
+    for step_pa, tau in ((1e3, tau_fill), (-1e3, tau_vent)):
+        p, integral, t = params.atmosphere_pa + pressure_pa, 0.0, 0.0
+        target = params.atmosphere_pa + pressure_pa + (1.0 - math.exp(-1.0)) * step_pa
+        while (p - target) * step_pa < 0.0:
+            p, integral, _ = chamber.regulated_step(p_only, pressure_pa + step_pa, p, integral, x_m, 0.0, dt)
+            t += dt
+        assert t == pytest.approx(tau, rel=0.02), (step_pa, t, tau)
+
+
+def test_small_signal_time_constants_check_their_inputs():
+    with pytest.raises(ValueError, match="pressure_gauge_pa"):
+        chamber.small_signal_time_constants_s(ChamberParams(), 0.0, 0.0)
+    with pytest.raises(ValueError, match="regulator_kp_per_pa"):
+        chamber.small_signal_time_constants_s(ChamberParams(regulator_kp_per_pa=0.0), 1e5, 0.0)
 
 
 def test_regulator_integral_holds_a_moving_muscle():

@@ -87,7 +87,7 @@ def test_command_is_a_set_point_and_the_chamber_lags():
     lane.hold(10, -math.inf, math.inf)
     after_10ms = lane.chamber_pressure()
     assert 5e4 < after_10ms < 1.5e5  # valve-limited: about 8 MPa/s at full opening
-    for _ in range(10):
+    for _ in range(30):  # the muscle runs to its end stop; the regulator's integral settles at 10 rad/s
         lane.hold(10, -math.inf, math.inf)
     assert lane.chamber_pressure() == pytest.approx(3e5, abs=1e3)
     assert lane.plant.commanded_pressure_pa == lane.chamber_pressure()  # the muscle sees the chamber

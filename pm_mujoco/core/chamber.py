@@ -66,11 +66,33 @@ opening by a PI law evaluated once per physics step::
     u = clip(kp*e + i, -1, 1)
     i <- clip(i + ki*e*dt, -1, 1)   unless u is saturated in the direction of e
 
-The defaults (``kp = 1e-4 1/Pa``: fully open at 10 kPa error; ``ki = 1e-3 1/(Pa*s)``, a zero
-at 10 rad/s) give a small-signal pressure loop of 1.2-2 ms time constant (the valve's
-pressure gain ``G = dp/dt`` per unit opening is about 5e6-9e6 Pa/s at 92-115 mL), inside the
-1 ms step's stability limit ``kp * G * dt < 2`` (at most 0.92 here); large steps are limited
-by the valve's flow (``u`` saturates), and overshoot less than 0.5 kPa.
+Its linearisation about a held pressure ``p`` is ``dp/dt = G * u`` with the valve's pressure
+gain ``G`` [Pa/s] per unit opening, ``G_fill = dp/dt(u = 1)`` on the supply side and
+``G_vent = -dp/dt(u = -1)`` on the exhaust side (:func:`small_signal_time_constants_s`). The
+proportional term alone then closes a first-order loop with the time constants
+``tau_fill = 1/(kp*G_fill)`` for a small rise and ``tau_vent = 1/(kp*G_vent)`` for a small fall;
+the integral (a zero at ``ki/kp``) removes the offset a moving muscle's volume change leaves.
+Large steps are limited by the valve's flow: ``u`` saturates at an error of ``1/kp``.
+
+Choice of the default gains
+    A proportional pressure regulator does not follow its set point at the speed its valve
+    could fill the volume: its inner loop is tuned for a small-signal bandwidth. We take a
+    small-signal time constant of 10 ms (a bandwidth of about 16 Hz) on a load volume of about
+    100 mL as typical of proportional pressure regulators (an order of magnitude, not one
+    datasheet's figure); intelligent-soft-robots/pam_mujoco models the chamber as fixed
+    first-order filters of 16 and 44 ms, and the rig profile
+    (:data:`pm_mujoco.core.rig_profile.RIG`) as one of 10 ms, for which the rig presets'
+    estimator is designed. The default ``kp = 2e-5 1/Pa`` (fully open at a 50 kPa error)
+    puts the geometric mean ``sqrt(tau_fill*tau_vent)`` at 10 ms on the band the muscle
+    works in: at the equilibria of set C between 150 kPa (x = -0.5 mm) and 220 kPa (30 mm)
+    it is 9.7-10.2 ms (``G_fill`` 7.2e6-8.4e6 Pa/s, ``G_vent`` 3.0e6-3.5e6 Pa/s on 100-114 mL),
+    with ``tau_fill`` 6.0-7.0 ms and ``tau_vent`` 14-17 ms: the exhaust path of the same
+    conductance vents more slowly. ``ki = 2e-4 1/(Pa*s)`` keeps the regulator's zero at
+    10 rad/s, a decade below the loop. ``kp * G * dt`` is at most 0.18 at the 1 ms physics
+    step, far inside the fixed-step stability limit 2. The earlier default ``kp = 1e-4``
+    (1.2-1.3 ms filling) is as fast as the valve's flow allows, faster than a regulator is
+    tuned; with it the rig presets, whose estimator expects 10 ms, oscillate at the sample
+    rate.
 
 All the right-hand-side functions are arithmetic on their inputs and work unchanged on
 Python floats (one lane) and numpy arrays (N lanes); branches use
@@ -100,6 +122,7 @@ __all__ = [
     "pressure_rate_pa_per_s",
     "regulated_step",
     "regulator_opening",
+    "small_signal_time_constants_s",
     "step_pressure",
     "step_pressure_on_path",
     "valve_mass_flow",
@@ -163,9 +186,10 @@ class ChamberParams:
     dead_volume_m3 : float
         Volume outside the muscle (port, fittings, tube) [m^3], in [0, 1e-2]. Default 5 mL.
     regulator_kp_per_pa : float
-        Proportional gain of the pressure regulator [1/Pa], in [0, 1e-3]. Default 1e-4.
+        Proportional gain of the pressure regulator [1/Pa], in [0, 1e-3]. Default 2e-5
+        (a 10 ms small-signal time constant, see the module docstring).
     regulator_ki_per_pa_s : float
-        Integral gain of the pressure regulator [1/(Pa*s)], in [0, 1]. Default 1e-3.
+        Integral gain of the pressure regulator [1/(Pa*s)], in [0, 1]. Default 2e-4.
     """
 
     supply_gauge_pa: float = 6.0e5
@@ -181,8 +205,8 @@ class ChamberParams:
     thread_length_m: float = 0.268
     turns: float = 2.31
     dead_volume_m3: float = 5.0e-6
-    regulator_kp_per_pa: float = 1.0e-4
-    regulator_ki_per_pa_s: float = 1.0e-3
+    regulator_kp_per_pa: float = 2.0e-5
+    regulator_ki_per_pa_s: float = 2.0e-4
 
     def __post_init__(self) -> None:
         def put(name, low, high, **kw):
@@ -416,6 +440,38 @@ def regulator_opening(params: ChamberParams, command_gauge_pa, pressure_pa, inte
     wound = ((raw > 1.0) & (error > 0.0)) | ((raw < -1.0) & (error < 0.0))
     new_integral = where(wound, integral, clip(integral + (params.regulator_ki_per_pa_s * dt_s) * error, -1.0, 1.0))
     return opening, new_integral
+
+
+def small_signal_time_constants_s(params: ChamberParams, pressure_gauge_pa: float, x_m: float) -> tuple[float, float]:
+    """The regulator's small-signal time constants ``(tau_fill, tau_vent)`` [s] at a held muscle.
+
+    ``tau = 1/(kp*G)`` with the valve's pressure gain ``G`` of the module docstring at the
+    gauge pressure ``pressure_gauge_pa`` [Pa] and the contraction ``x_m`` [m] (volume held).
+
+    Parameters
+    ----------
+    params : ChamberParams
+        With ``regulator_kp_per_pa > 0``.
+    pressure_gauge_pa : float
+        Chamber gauge pressure [Pa], in (0, supply gauge).
+    x_m : float
+        Contraction [m].
+
+    Returns
+    -------
+    (float, float)
+        The time constants of a small rise and of a small fall [s].
+    """
+    p = check_range(
+        "pressure_gauge_pa", pressure_gauge_pa, 0.0, params.supply_gauge_pa, low_open=True, high_open=True, unit="Pa"
+    )
+    if params.regulator_kp_per_pa <= 0.0:
+        raise ValueError("Parameter `regulator_kp_per_pa`: must be > 0 for a small-signal time constant, got 0")
+    p_abs = params.atmosphere_pa + p
+    g_fill = pressure_rate_pa_per_s(params, p_abs, 1.0, x_m, 0.0)
+    g_vent = -pressure_rate_pa_per_s(params, p_abs, -1.0, x_m, 0.0)
+    kp = params.regulator_kp_per_pa
+    return 1.0 / (kp * g_fill), 1.0 / (kp * g_vent)
 
 
 def regulated_step(

@@ -111,6 +111,8 @@ class ChamberLanes:
         self.opening = 0.0
         self.h_state: tuple = ()
         self.hysteresis_n = 0.0
+        self._hold_sum_pa = 0.0
+        self._hold_steps = 0
 
     def reset(self, pressure_gauge_pa) -> None:
         """Chamber at ``pressure_gauge_pa`` [Pa gauge] (float or array), command equal, regulator at rest."""
@@ -124,11 +126,30 @@ class ChamberLanes:
             self.hysteresis_n = 0.0 * pressure_gauge_pa
         else:
             self.hysteresis_n = 0.0 * pressure_gauge_pa
+        self.begin_hold()
 
     @property
     def gauge_pa(self):
         """The chamber's gauge pressure now [Pa]."""
         return self.pressure_pa - self.params.atmosphere_pa
+
+    def begin_hold(self) -> None:
+        """Start a control hold: :attr:`hold_mean_gauge_pa` averages the physics steps from here on."""
+        self._hold_sum_pa = 0.0
+        self._hold_steps = 0
+
+    @property
+    def hold_mean_gauge_pa(self):
+        """The mean gauge pressure [Pa] that acted on the muscle over the physics steps since
+        :meth:`begin_hold` (each step's held pressure, equally weighted); the chamber's gauge
+        pressure now if no step was taken.
+
+        This is what a pressure transducer at the muscle, averaged over a control sample, reads:
+        the pressure the observers are told had acted during the last hold.
+        """
+        if self._hold_steps == 0:
+            return self.gauge_pa
+        return self._hold_sum_pa / self._hold_steps
 
     def before_step(self) -> tuple:
         """Start a physics step: the regulator's opening; returns ``(gauge pressure [Pa], hysteresis force [N])``
@@ -136,7 +157,10 @@ class ChamberLanes:
         self.opening, self.integral = _chamber.regulator_opening(
             self.params, self.command_pa, self.pressure_pa, self.integral, self.dt_s
         )
-        return self.pressure_pa - self.params.atmosphere_pa, self.hysteresis_n
+        gauge = self.pressure_pa - self.params.atmosphere_pa
+        self._hold_sum_pa = self._hold_sum_pa + gauge
+        self._hold_steps += 1
+        return gauge, self.hysteresis_n
 
     def after_step(self, x0_m, xd0_m_per_s, x1_m, xd1_m_per_s) -> None:
         """End a physics step: RK4 of the chamber along the muscle's path, then the hysteresis update."""

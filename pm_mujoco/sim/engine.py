@@ -30,7 +30,11 @@ With the realistic physics profile (``physics=`` a :class:`~pm_mujoco.core.physi
 the lanes also hold the chamber state (:class:`~pm_mujoco.core.physics.ChamberLanes`, floats
 or arrays) and step it once per physics step beside MuJoCo: the command becomes the pressure
 regulator's set point, the muscle gets the chamber pressure (``ctrl``) and the hysteretic
-force (``xfrc_applied`` of the load) held over each physics step.
+force (``xfrc_applied`` of the load) held over each physics step. The observers are told,
+after each hold, the mean chamber pressure that acted over it
+(:attr:`~pm_mujoco.core.physics.ChamberLanes.hold_mean_gauge_pa`, a pressure transducer at the
+muscle averaged over the sample) in place of the command ``notify_applied`` had in step 3:
+what the seed's valve lag tells them through :func:`hold_mean_pressure`.
 """
 
 from __future__ import annotations
@@ -218,6 +222,10 @@ class PlantLane:
         factor, plant = hold_mean_factor(tau, period_s), self.plant
         return lambda p: hold_mean_pressure(plant.pressure_pa, p, factor)
 
+    def held_pressure(self) -> float | None:
+        """With a chamber, the mean gauge pressure [Pa] that acted over the last hold; else ``None``."""
+        return None if self._chamber is None else self._chamber.hold_mean_gauge_pa
+
     def read(self) -> tuple[float, float]:
         return self.plant.x_m, self.plant.xd_m_per_s
 
@@ -257,6 +265,7 @@ class PlantLane:
     def _hold_chamber(self, nsub: int, x_low_m: float, x_high_m: float) -> None:
         plant, chamber = self.plant, self._chamber
         xfrc = self._data.xfrc_applied
+        chamber.begin_hold()
         for _ in range(nsub):
             gauge, h = chamber.before_step()
             plant.set_pressure(gauge)
@@ -385,6 +394,10 @@ class BatchLanes:
         factor = hold_mean_factor(self._taus, period_s)
         return lambda p: hold_mean_pressure(self._act.copy(), p, factor)
 
+    def held_pressure(self) -> np.ndarray | None:
+        """With a chamber, each lane's mean gauge pressure [Pa] over the last hold; else ``None``."""
+        return None if self._chamber is None else self._chamber.hold_mean_gauge_pa
+
     @property
     def mask(self) -> np.ndarray | None:
         """The live lanes, or ``None`` while all are live."""
@@ -443,6 +456,7 @@ class BatchLanes:
             self._hold_native(nsub, x_low_m, x_high_m)
             return
         chamber = self._chamber
+        chamber.begin_hold()
         for _ in range(nsub):
             if not self.alive.any():
                 break
@@ -617,6 +631,12 @@ def run_engine(
         if k == last:
             break
         lanes.hold(nsub, lo_stop, hi_stop)
+        held = lanes.held_pressure()
+        if held is not None:  # the chamber: observers are told the pressure that acted over the hold
+            if mask is None:
+                controller.notify_applied(held)
+            else:
+                controller.notify_applied(held, active=mask)
         x, xd = lanes.read()
         lanes.fail((x <= lo_stop) | (x >= hi_stop), MSG_END_STOP, lanes.time(), x, xd, "end stop")
         if progress is not None:
