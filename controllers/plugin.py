@@ -28,6 +28,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from pm_mujoco.core.errors import ParameterError
+
 from .base import Controller
 
 __all__ = ["FACTORY_KEYWORDS", "PluginError", "has_law", "is_plugin_spec", "load_factory", "make_plugin"]
@@ -153,7 +155,7 @@ def make_plugin(spec: str, **offered) -> Controller:
     """
     unknown = sorted(set(offered) - set(FACTORY_KEYWORDS))
     if unknown:
-        raise ValueError(f"Parameter `offered`: unknown factory keywords {unknown}; known: {list(FACTORY_KEYWORDS)}")
+        raise ParameterError("offered", f"unknown factory keywords {unknown}; known: {list(FACTORY_KEYWORDS)}")
     factory = load_factory(spec)
     try:
         controller = factory(**_accepted(factory, offered))

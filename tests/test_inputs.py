@@ -444,10 +444,6 @@ API_ROWS: dict[str, tuple[str, list]] = {
             (lambda: _run_tuning("pid", max_evaluations=2.5), "2.5"),
         ],
     ),
-    "tune-workers": (
-        "workers",
-        [(lambda: _run_tuning("pid", workers=0), "0"), (lambda: _run_tuning("pid", workers=2.5), "2.5")],
-    ),
     "reproduce-resume": ("resume", [(lambda: _run_scenarios(resume=True), "None")]),
     # ADRC, Gymnasium, rendering (issue 13)
     "gains-ADRC": (
@@ -647,7 +643,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
         [["render", "--size", "8x8", "--out", "x.png"], ["render", "--size", "big", "--out", "x.png"]],
     ),
     "cli-render-duration": (
-        "duration_s",
+        "--duration",
         [["render", "--duration", "0", "--out", "x.png"], ["render", "--duration", "601", "--out", "x.png"]],
     ),
     "cli-rollout-duration": (
@@ -666,7 +662,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-rollout-choices": ("--plant", [["rollout", "--plant", "C9"]]),
     "cli-rollout-out": ("--out", [["rollout", "--duration", "1.5", "--out", "/proc/forbidden"]]),
     "cli-reproduce-duration": (
-        "duration_s",
+        "--duration",
         [
             ["reproduce", "--duration", "nan"],
             ["reproduce", "--duration", "1.0"],
@@ -687,7 +683,7 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
     "cli-sweep-monte-carlo": ("monte", [["sweep", "--monte-carlo", "-3"], ["sweep", "--monte-carlo", "2.5"]]),
     "cli-sweep-grids": ("viscous", [["sweep", "--viscous", "0,nan"], ["sweep", "--viscous", "-5"]]),
     "cli-sweep-timing": (
-        "control_rate_hz",
+        "--rate",
         [["sweep", "--rate", "300"], ["sweep", "--rate", "inf"]],
     ),
     "cli-sweep-duration": ("duration", [["sweep", "--duration", "inf"], ["sweep", "--duration", "-1"]]),
@@ -713,10 +709,6 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
             ["tune", "--rig", "--controller", "pid-plain", "--out", "t"],
         ],
-    ),
-    "cli-tune-workers": (
-        "--workers",
-        [["tune", "--controller", "pid", "--workers", "0", "--out", "t"], ["tune", "--workers", "x", "--out", "t"]],
     ),
     "cli-tune-resume": ("--resume", [["tune", "--resume", "--out", "no-tune-here"]]),
     "cli-muscle-file": ("--model", [["rollout", "--model", "no-such-muscle.json"]]),

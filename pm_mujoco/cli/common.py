@@ -3,18 +3,77 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-__all__ = ["add_muscle_arguments", "muscle_arg", "prepare_out", "resume_mismatch"]
+from pm_mujoco.core.errors import ParameterError
+
+__all__ = [
+    "PARAMETER_FLAGS",
+    "add_muscle_arguments",
+    "flag_message",
+    "muscle_arg",
+    "muscle_spec",
+    "prepare_out",
+]
+
+#: The parameter a library check names (:class:`~pm_mujoco.core.errors.ParameterError`) -> the
+#: flag that sets it: the one table with which every subcommand's error names its flag.
+PARAMETER_FLAGS = {
+    "control_rate_hz": "--rate",
+    "rate_hz": "--rate",
+    "duration_s": "--duration",
+    "t_start_s": "--t-start",
+    "seed": "--seed",
+    "spread": "--spread",
+    "n_monte_carlo": "--monte-carlo",
+    "nthread": "--nthread",
+    "chunk_size": "--chunk-size",
+    "formats": "--formats",
+    "fps": "--fps",
+    "coulomb_friction_n": "--coulomb",
+    "viscous_friction_ns_per_m": "--viscous",
+    "mass_kg": "--mass",
+    "band_m": "--band",
+    "position_noise_std_m": "--noise",
+    "encoder_resolution_m": "--encoder",
+    "pressure_noise_std_pa": "--pressure-noise",
+    "valve_time_constant_s": "--valve-lag",
+    "position_delay_s": "--position-delay",
+    "max_position_delay_s": "--max-position-delay",
+}
+
+#: The metavar of every flag naming a muscle.
+MUSCLE_METAVAR = "{C,C1,C2,FILE.json}"
+
+
+def muscle_spec(value, flag: str = "--model"):
+    """The muscle a ``--plant``/``--model`` value names: the resolver of every subcommand.
+
+    :func:`pm_mujoco.core.muscle_files.resolve_muscle` (``C``, ``C1``, ``C2`` or a muscle JSON
+    file), with its error naming ``flag``. :func:`muscle_arg` is the same as an argparse type;
+    a subcommand whose ``--model`` may come from a checkpoint (``--resume``) calls this once
+    the value is known.
+
+    Returns
+    -------
+    pm_mujoco.core.muscle_files.MuscleSpec
+
+    Raises
+    ------
+    ValueError
+        One line naming ``flag`` and, for a file, the key.
+    """
+    from pm_mujoco.core.muscle_files import resolve_muscle
+
+    try:
+        return resolve_muscle(value)
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None
 
 
 def muscle_arg(text: str):
-    """argparse type of ``--plant``/``--model``: ``C``, ``C1``, ``C2`` or a muscle JSON file.
-
-    Returns a :class:`pm_mujoco.core.muscle_files.MuscleSpec`; a bad value is one argparse error
-    line (exit 2) naming the flag and, for a file, the key.
-    """
+    """argparse type of ``--plant``/``--model``: :func:`muscle_spec` (a bad value is one argparse
+    error line, exit 2, naming the flag and, for a file, the key)."""
     from pm_mujoco.core.muscle_files import resolve_muscle
 
     try:
@@ -23,50 +82,52 @@ def muscle_arg(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def add_muscle_arguments(parser: argparse.ArgumentParser, *, plant: bool = True, model: bool = True) -> None:
-    """Add ``--plant`` (the simulated muscle) and ``--model`` (the controller's), both default C."""
+def add_muscle_arguments(
+    parser: argparse.ArgumentParser, *, plant: bool = True, model: bool = True, resolve: bool = True
+) -> None:
+    """Add ``--plant`` (the simulated muscle) and ``--model`` (the controller's), both default C.
+
+    With ``resolve`` (default) the values are :class:`~pm_mujoco.core.muscle_files.MuscleSpec`
+    (:func:`muscle_arg`); without, the text as given or ``None`` when left out (a ``--resume``
+    then takes the checkpoint's), to be resolved by :func:`muscle_spec`.
+    """
+    options = {"type": muscle_arg, "default": "C"} if resolve else {"default": None}
     if plant:
         parser.add_argument(
             "--plant",
-            type=muscle_arg,
-            default="C",
-            metavar="{C,C1,C2,FILE.json}",
+            metavar=MUSCLE_METAVAR,
             help="plant muscle: a seed set or a muscle JSON file (default C)",
+            **options,
         )
     if model:
         parser.add_argument(
             "--model",
-            type=muscle_arg,
-            default="C",
-            metavar="{C,C1,C2,FILE.json}",
+            metavar=MUSCLE_METAVAR,
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
+            **options,
         )
 
 
-def resume_mismatch(exc, out: Path, job: str, flags: dict[str, str]) -> str:
-    """The one-line error for a ``--resume`` whose settings differ from the checkpoint's.
+def flag_message(exc: Exception, flags: dict[str, str] | None = None) -> str:
+    """The message of ``exc`` as the command line prints it: a
+    :class:`~pm_mujoco.core.errors.ParameterError` whose parameter a flag sets names the flag
+    (``"--rate: must be in (0, 10000] Hz, got -1.0"``), any other error is its message.
 
     Parameters
     ----------
-    exc : pm_mujoco.jobs.checkpoint.CheckpointError
-        The mismatch (``setting``, ``stored``, ``current``).
-    out : Path
-        The checkpoint folder.
-    job : str
-        What ran there, e.g. ``"sweep"`` or ``"comparison"``.
-    flags : dict of str to str
-        The CLI flag of each setting, by its key in the checkpoint (e.g. ``"sweep.seed"``).
+    exc : Exception
+    flags : dict of str to str, optional
+        More parameter names and their flags, before :data:`PARAMETER_FLAGS` (e.g. a
+        subcommand's ``{"Kp": "--gain Kp"}``). An element ``name[i]`` is named ``flag[i]``.
     """
-    old, new = json.dumps(exc.stored), json.dumps(exc.current)
-    setting = exc.setting or ""
-    flag = flags.get(setting.split("[")[0])
-    if flag and setting in flags:
-        what = f"with {flag} {old}, not {new}"
-    elif flag:  # one element of a list
-        what = f"with a different {flag} (`{setting}` is {old} there, {new} now)"
-    else:
-        what = f"with a different `{setting}` ({old} there, {new} now)"
-    return f"--resume: the {job} in {str(out)!r} was run {what}; drop --resume to start over, or choose another --out"
+    if not isinstance(exc, ParameterError):
+        return str(exc)
+    table = {**PARAMETER_FLAGS, **(flags or {})}
+    base, bracket, index = exc.name.partition("[")
+    flag = table.get(exc.name) or table.get(base)
+    if flag is None:
+        return str(exc)
+    return exc.renamed(flag if exc.name in table else f"{flag}{bracket}{index}")
 
 
 def prepare_out(out: Path, flag: str = "--out") -> Path:

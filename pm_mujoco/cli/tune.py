@@ -15,10 +15,6 @@ model, the rate, the radius limit used) and ``report.md`` (radius limit, distinc
 candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
 the same verification as a figure, ``verification.png``.
 
-``--workers N`` (default: the available cores) shares out the lanes of every radius, cost and
-verification among ``N`` processes (:mod:`pm_mujoco.design.lane_pool`); the files are the same for
-any ``N``, and a tuning may be resumed with another.
-
 Every radius, cost and verification is saved to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
 stops within a control period, keeps what was computed and prints how to resume;
@@ -33,47 +29,32 @@ Exit codes: 0 success, 1 no candidate passed the verification, 2 bad arguments (
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
 from pathlib import Path
 
-from pm_mujoco.cli.common import prepare_out, resume_mismatch
-from pm_mujoco.core.params import MuscleParams
+from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
-from pm_mujoco.jobs.checkpoint import CheckpointError, Interrupted, StopOnSignals, atomic_write_bytes, read_manifest
+from pm_mujoco.jobs.checkpoint import atomic_write_bytes
+from pm_mujoco.jobs.runner import ResumableJob, Setting
 
-__all__ = ["add_parser", "model_from_arg", "run"]
+__all__ = ["add_parser", "run"]
 
-#: The settings of a tuning: argparse dest, flag, key in the checkpoint's ``tune`` config, default.
-_SETTINGS = (
-    ("controller", "--controller", "controller", None),
-    ("model", "--model", "model", "C"),
-    ("rate", "--rate", "control_rate_hz", 100.0),
-    ("max_evaluations", "--max-evaluations", "max_evaluations", None),
-    ("rig_profile", "--rig", "rig_profile", None),
+#: The settings of a tuning (argparse dest, flag, key in the checkpoint's ``tune`` config, default)
+#: and its checkpoint.
+JOB = ResumableJob(
+    "tune",
+    kind="tune",
+    noun="tuning",
+    settings=(
+        Setting("controller", "--controller", "controller", None),
+        Setting("model", "--model", "model", "C"),
+        Setting("rate", "--rate", "control_rate_hz", 100.0),
+        Setting("max_evaluations", "--max-evaluations", "max_evaluations", None),
+        Setting("rig_profile", "--rig", "rig_profile", None),
+    ),
 )
-
-
-def model_from_arg(text: str, flag: str = "--model") -> tuple[str, MuscleParams]:
-    """The controller's model named on the command line: ``(name, MuscleParams)``.
-
-    The one place where ``--model`` is resolved: the seed's sets ``C``, ``C1``, ``C2`` or a
-    muscle file (:func:`pm_mujoco.core.muscle_files.resolve_muscle`; its friction keys do not
-    enter the tuning, which uses the default friction).
-
-    Raises
-    ------
-    ValueError
-        One line naming ``flag``.
-    """
-    from pm_mujoco.core.muscle_files import resolve_muscle
-
-    try:
-        spec = resolve_muscle(text)
-    except ValueError as exc:
-        raise ValueError(f"{flag}: {exc}") from None
-    return spec.label, spec.muscle
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -93,12 +74,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
-    p.add_argument(
-        "--model",
-        default=None,
-        metavar="SET",
-        help="the controller's model: C, C1, C2 or a muscle JSON file (default C)",
-    )
+    add_muscle_arguments(p, plant=False, resolve=False)
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument(
         "--max-evaluations",
@@ -114,16 +90,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help=(
             "continue the interrupted tuning in --out: computed steps are loaded, the others run; "
             "settings left out are taken from it, settings given must match it"
-        ),
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        metavar="N",
-        help=(
-            "processes sharing out each batch's lanes, 1-64 (default: the available cores; 1: one process); "
-            "the result is the same for any N"
         ),
     )
     p.add_argument("--verbose", action="store_true", help="one line per evaluation and verification on stderr")
@@ -147,31 +113,17 @@ def _rig_profile_arg(args: argparse.Namespace):
 def _settings(args: argparse.Namespace) -> dict:
     """The tuning's settings from the flags; with ``--resume`` those left out come from ``--out``."""
     args.rig_profile = _rig_profile_arg(args)
-    given = {key: getattr(args, dest) for dest, _, key, _ in _SETTINGS if getattr(args, dest) is not None}
-    if not args.resume:
-        if "controller" not in given:
-            raise ValueError("--controller: required (ndobc or pid), unless --resume")
-        return {key: default for _, _, key, default in _SETTINGS} | given
-    try:
-        manifest = read_manifest(args.out)
-    except CheckpointError as exc:
-        raise ValueError(f"--resume: {str(exc).removeprefix('Parameter `resume`: ')}") from None
-    stored = manifest.get("config", {}).get("tune") if manifest.get("kind") == "tune" else None
-    if not isinstance(stored, dict):
-        raise ValueError(f"--resume: {str(args.out)!r} holds no tuning checkpoint (kind {manifest.get('kind')!r})")
-    missing = [key for _, _, key, _ in _SETTINGS if key not in stored]
-    if missing:
-        raise ValueError(
-            f"--resume: the tuning in {str(args.out)!r} was written by an older pm-mujoco (no `{missing[0]}` in "
-            "its settings); drop --resume to start over, or choose another --out"
-        )
-    if "rig_profile" in given and given["rig_profile"] != stored["rig_profile"]:
-        there, now = (_profile_text(p) for p in (stored["rig_profile"], given["rig_profile"]))
+    if not args.resume and args.controller is None:
+        raise ValueError("--controller: required (ndobc or pid), unless --resume")
+    settings = JOB.settings(args, args.out)
+    stored = JOB.stored(args.out) if args.resume else settings
+    if args.rig_profile is not None and args.rig_profile != stored["rig_profile"]:
+        there, now = (_profile_text(p) for p in (stored["rig_profile"], args.rig_profile))
         raise ValueError(
             f"--rig: the tuning in {str(args.out)!r} was run on {there}, the flags give {now}; leave the rig "
             "flags out to resume it, or drop --resume to start over"
         )
-    return {key: stored[key] for _, _, key, _ in _SETTINGS} | given
+    return settings
 
 
 def _profile_text(profile: dict) -> str:
@@ -179,17 +131,6 @@ def _profile_text(profile: dict) -> str:
     if not profile:
         return "the ideal loop"
     return "the rig profile " + ", ".join(f"{k}={v}" for k, v in sorted(profile.items()))
-
-
-def _report_interrupt(exc: Interrupted, out: Path) -> int:
-    kept = getattr(exc, "detail", "")
-    command = shlex.join(["pm-mujoco", "tune", "--out", str(out), "--resume"])
-    sys.stderr.write(
-        f"pm-mujoco tune: interrupted by {exc.signal_name}: kept {exc.kept} computed steps ({kept}) in {out}; "
-        f"resume with: {command}\n"
-    )
-    sys.stderr.flush()
-    return exc.exit_code
 
 
 def run(args: argparse.Namespace) -> int:
@@ -214,21 +155,16 @@ def run(args: argparse.Namespace) -> int:
     rig = Rig(**settings["rig_profile"]) if settings["rig_profile"] else None
     try:
         setup = setup_for(kind, rig)
-    except ValueError as exc:
-        raise ValueError(f"--rig: {str(exc).removeprefix('Parameter `controller`: ')}") from None
-    model_name, model = model_from_arg(settings["model"])
-    try:
-        rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
-        control_substeps(rate, PlantConfig().timestep_s)
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("Parameter `control_rate_hz`", "--rate")) from None
+    except ParameterError as exc:
+        raise ValueError(exc.renamed("--rig")) from None
+    spec = muscle_spec(settings["model"], "--model")  # a muscle file's friction does not enter the tuning
+    model_name, model = spec.label, spec.muscle
+    rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
+    control_substeps(rate, PlantConfig().timestep_s)
     budget = settings["max_evaluations"]
     budget = setup.max_evaluations if budget is None else budget
     if not 1 <= budget <= 10_000:
         raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
-    workers = args.workers
-    if workers is not None and not 1 <= workers <= 64:
-        raise ValueError(f"--workers: must be an integer in [1, 64] (processes), got {workers}")
     out: Path = args.out
     prepare_out(out)
     if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
@@ -238,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     log = (lambda line: sys.stderr.write(line + "\n")) if args.verbose else None
 
     t0 = time.perf_counter()
-    with StopOnSignals() as stop:
+    with JOB.session(out, resume=args.resume) as session:
         try:
             result, _memo = run_tuning(
                 kind,
@@ -248,20 +184,16 @@ def run(args: argparse.Namespace) -> int:
                 max_evaluations=budget,
                 out=out,
                 resume=args.resume,
-                stop=stop,
+                stop=session.stop,
                 log=log,
                 progress=progress,
-                workers=workers,
                 rig=rig,
             )
-        except Interrupted as exc:
-            return _report_interrupt(exc, out)
-        except CheckpointError as exc:
-            flags = {f"tune.{key}": flag for _, flag, key, _ in _SETTINGS}
-            raise ValueError(resume_mismatch(exc, out, "tuning", flags)) from None
         except RuntimeError as exc:
             sys.stderr.write(f"pm-mujoco tune: {exc}\n")
             return 1
+    if session.exit_code is not None:
+        return session.exit_code
     wall = time.perf_counter() - t0
     doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig)
     files = [write_gains(out / "gains.json", doc)]

@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pm_mujoco.core.arrays import clip
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import check_range
 
 __all__ = [
@@ -74,7 +75,7 @@ class HysteresisParams:
         transition = check_range("transition_pa", self.transition_pa, 0.0, 1.0e6, low_open=True, unit="Pa")
         object.__setattr__(self, "transition_pa", transition)
         if isinstance(self.elements, bool) or not isinstance(self.elements, int) or not 1 <= self.elements <= 64:
-            raise ValueError(f"Parameter `elements`: must be an int in [1, 64], got {self.elements!r}")
+            raise ParameterError("elements", f"must be an int in [1, 64], got {self.elements!r}")
 
 
 def radii_pa(params: HysteresisParams) -> tuple[float, ...]:

@@ -39,6 +39,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from pm_mujoco.core.errors import ParameterError
+
 __all__ = [
     "DIVERGED_COLOR",
     "DPI",
@@ -177,7 +179,7 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     fmt = _FORMATS.get(path.suffix.lower())
     if fmt is None:
-        raise ValueError(f"Parameter `path`: must end with .png, .svg or .pdf, got {str(path)!r}")
+        raise ParameterError("path", f"must end with .png, .svg or .pdf, got {str(path)!r}")
     with style():
         fig.savefig(path, format=fmt, dpi=DPI, metadata=_NO_DATE.get(fmt))
     return path
