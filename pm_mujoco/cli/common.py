@@ -10,6 +10,7 @@ from pm_mujoco.core.errors import ParameterError
 __all__ = [
     "PARAMETER_FLAGS",
     "add_muscle_arguments",
+    "add_physics_argument",
     "flag_message",
     "muscle_arg",
     "muscle_spec",
@@ -106,6 +107,24 @@ def add_muscle_arguments(
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
             **options,
         )
+
+
+def add_physics_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--physics {seed,realistic}`` (default ``seed``): the plant's physics profile.
+
+    ``realistic`` is :func:`pm_mujoco.core.physics.physics_profile`'s: a pressure regulator,
+    ISO 6358 valve and chamber, and the muscle force's hysteresis; it replaces any valve lag
+    (``--valve-lag``, the rig's included).
+    """
+    from pm_mujoco.core.physics import PHYSICS_PROFILES
+
+    parser.add_argument(
+        "--physics",
+        choices=PHYSICS_PROFILES,
+        default="seed",
+        help="plant physics: seed (the seed's model, default) or realistic (regulated valve and chamber, "
+        "force hysteresis; replaces the valve lag)",
+    )
 
 
 def flag_message(exc: Exception, flags: dict[str, str] | None = None) -> str:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
-from pm_mujoco.cli.common import add_muscle_arguments, flag_message, prepare_out
+from pm_mujoco.cli.common import add_muscle_arguments, add_physics_argument, flag_message, prepare_out
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import check_range
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -132,6 +132,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", type=Path, metavar="DIR", help="write DIR/trajectory.csv and DIR/trajectory.png")
     add_rig_arguments(p)
+    add_physics_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -274,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
         duration_s=duration,
         on_divergence="return",
         rig=rig,
+        physics=args.physics,
     )
 
     if traj.diverged:
@@ -308,6 +310,7 @@ def run(args: argparse.Namespace) -> int:
         "samples": int(traj.t_s.size),
         "rig": rig.as_dict(),
         "rig_description": rig.describe(),
+        "physics": args.physics,
         "transient": transient,
     }
     title = f"{traj.meta['controller']}, plant {args.plant.label}, {args.reference}, {rate:g} Hz"

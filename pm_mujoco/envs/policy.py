@@ -63,6 +63,11 @@ class ControllerPolicy:
         The valve's first-order time constant [s] (0: no lag). With a lag the controller is told
         the mean chamber pressure over each hold (:func:`pm_mujoco.sim.engine.hold_mean_pressure`),
         as in :func:`pm_mujoco.sim.rollout.run_closed_loop`. :meth:`for_environment` sets both.
+    held_pressure : callable, optional
+        With the realistic chamber: reads the mean chamber pressure over the last hold [Pa]
+        (:meth:`pm_mujoco.envs.suite.pneumatic_muscle.Physics.held_pressure`); the controller is
+        told it before each sample after the first, as the engine does after each hold.
+        :meth:`for_environment` sets it.
 
     Attributes
     ----------
@@ -81,6 +86,7 @@ class ControllerPolicy:
         normalized_action: bool = False,
         chamber_pressure: Callable[[], float] | None = None,
         valve_time_constant_s: float = 0.0,
+        held_pressure: Callable[[], float] | None = None,
     ) -> None:
         if not isinstance(controller, Controller):
             raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
@@ -105,6 +111,9 @@ class ControllerPolicy:
         if tau > 0.0:
             factor = hold_mean_factor(tau, controller.dt_s)
             self._observed = lambda p: hold_mean_pressure(chamber_pressure(), p, factor)
+        if held_pressure is not None and not callable(held_pressure):
+            raise ParameterError("held_pressure", f"must be a callable or None, got {held_pressure!r}")
+        self._held = held_pressure
         self.controller = controller
         self._range = (lo, hi)
         self._normalized = normalized_action
@@ -136,6 +145,7 @@ class ControllerPolicy:
             normalized_action=bool(getattr(environment.task, "normalized_action", False)),
             chamber_pressure=(lambda: float(physics.data.act[0])) if lagged else None,
             valve_time_constant_s=float(physics.model.actuator_dynprm[0, 0]) if lagged else 0.0,
+            held_pressure=physics.held_pressure if getattr(physics, "physics_profile", None) is not None else None,
         )
 
     @property
@@ -191,6 +201,8 @@ class ControllerPolicy:
                 "(a pm_mujoco.envs.suite environment without flat_observation)",
             ) from None
         controller = self.controller
+        if not first and self._held is not None:  # the chamber: the pressure that acted over the hold
+            controller.notify_applied(self._held())
         t = self._k * controller.dt_s
         p_cmd, p = control_sample(controller, t, x, xd, xr, xrd, xrdd, self._supply, observed=self._observed)
         self._k += 1

@@ -58,6 +58,11 @@ Task keyword arguments (all tasks)
     pressure at 0 mm balances the plant, valve at that pressure; its sensor gives the
     observations ``position`` and ``velocity`` (one seeded stream per episode, read once per
     control step); the reward and the termination use the true position.
+``physics`` : {"seed", "realistic"} or RealisticPhysics, default "seed"
+    The physics profile (:mod:`pm_mujoco.core.physics`): ``"realistic"`` makes the action the
+    set point of a pressure regulator filling and venting a chamber through an ISO 6358 valve,
+    and adds the muscle force's hysteresis; it replaces the valve lag (a rig's included). The
+    ``pressure`` observation is then the chamber pressure.
 ``gains_file`` : str, Path or sequence of them, optional
     Gains files of ``pm-mujoco tune`` (:mod:`pm_mujoco.design.gains_file`), validated when the task
     is built; ``env.task.controller_gains(kind)`` gives a controller kind's gains from them
@@ -122,6 +127,7 @@ from dm_env import specs
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import Coefficients, muscle_force
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
+from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics, physics_profile
 from pm_mujoco.core.references import Chirp, Reference, Sine, Step
 from pm_mujoco.sim.hook import MuscleForceHook, callback_free
 from pm_mujoco.sim.model import BACKENDS, build_model
@@ -266,9 +272,10 @@ class Physics(dm_mujoco.Physics):
     _config: PlantConfig | None = None
     _backend: str = "native"
     _hook: MuscleForceHook | None = None
+    _chamber: ChamberLanes | None = None
 
     @classmethod
-    def from_config(cls, config: PlantConfig | None = None, backend: str = "native") -> Physics:
+    def from_config(cls, config: PlantConfig | None = None, backend: str = "native", physics=None) -> Physics:
         """Compile :func:`pm_mujoco.sim.model.build_model` for ``config`` and wrap it.
 
         Parameters
@@ -277,19 +284,30 @@ class Physics(dm_mujoco.Physics):
             The plant (default ``PlantConfig()``).
         backend : {"native", "hook"}
             Force path.
+        physics : {"seed", "realistic"} or RealisticPhysics, optional
+            The physics profile (:func:`pm_mujoco.core.physics.physics_profile`; default the
+            seed's). With the realistic one the pressure command is the set point of the
+            chamber's regulator, stepped once per physics step as in :mod:`pm_mujoco.sim.engine`;
+            it replaces any valve lag of ``config``.
         """
         config = PlantConfig() if config is None else config
         if not isinstance(config, PlantConfig):
             raise ParameterError("config", f"must be a PlantConfig, got {type(config).__name__}")
         if backend not in BACKENDS:
             raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}")
-        physics = cls.from_model(wrapper.MjModel(build_model(config, backend)))
-        physics._attach(config, backend)
-        return physics
+        profile = physics_profile(physics)
+        if profile is not None:
+            config = config.replace(valve_time_constant_s=0.0)  # the chamber replaces the lag
+        model = cls.from_model(wrapper.MjModel(build_model(config, backend)))
+        model._attach(config, backend, profile)
+        return model
 
-    def _attach(self, config: PlantConfig, backend: str) -> None:
+    def _attach(self, config: PlantConfig, backend: str, profile: RealisticPhysics | None = None) -> None:
         self._config = config
         self._backend = backend
+        self._chamber = None if profile is None else ChamberLanes(profile, config.timestep_s)
+        if self._chamber is not None:
+            self._chamber.reset(self.commanded_pressure())
         if backend == "hook":
             # The callback receives the raw mujoco objects: bind the hook to those.
             self._hook = MuscleForceHook(self.model.ptr, self.data.ptr, config)
@@ -307,9 +325,35 @@ class Physics(dm_mujoco.Physics):
         """Force path: ``"native"`` or ``"hook"``."""
         return self._backend
 
+    @property
+    def physics_profile(self) -> RealisticPhysics | None:
+        """The realistic profile's parts, or ``None`` on the seed's physics."""
+        return None if self._chamber is None else self._chamber.physics
+
     # -- stepping ----------------------------------------------------------------------
     def step(self, nstep: int = 1) -> None:
-        """Advance ``nstep`` physics steps holding the current ``ctrl`` (the pressure [Pa])."""
+        """Advance ``nstep`` physics steps holding the current ``ctrl`` (the pressure [Pa]).
+
+        With a chamber the command is the regulator's set point, and ``ctrl`` carries the
+        chamber pressure, held over each physics step (:mod:`pm_mujoco.core.physics`)."""
+        chamber = self._chamber
+        if chamber is None:
+            self._step(nstep)
+            return
+        ctrl, qpos, qvel = self.data.ctrl, self.data.qpos, self.data.qvel
+        xfrc = self.data.xfrc_applied
+        load = self.model.body("load").id
+        chamber.begin_hold()
+        for _ in range(nstep):
+            gauge, h = chamber.before_step()
+            ctrl[0] = gauge
+            xfrc[load, 2] = h
+            x0, xd0 = float(qpos[0]), float(qvel[0])
+            self._step(1)
+            chamber.after_step(x0, xd0, float(qpos[0]), float(qvel[0]))
+        ctrl[0] = chamber.gauge_pa
+
+    def _step(self, nstep: int) -> None:
         hook = self._hook
         if hook is None:
             with callback_free():  # refused while a hook plant steps in another thread
@@ -336,11 +380,16 @@ class Physics(dm_mujoco.Physics):
     def reset(self, keyframe_id: int | None = None) -> None:
         """Reset the simulation; the hook forgets its damping mode."""
         super().reset(keyframe_id)
+        if self._chamber is not None:
+            self._chamber.reset(float(self.data.ctrl[0]))
         if self._hook is not None:
             self._hook.reset(self.commanded_pressure())
 
     def after_reset(self) -> None:
-        """Called after an episode's initial state is set: the hook starts from its ``ctrl``."""
+        """Called after an episode's initial state is set: the hook (and the chamber, at rest at
+        the commanded pressure) starts from its ``ctrl``."""
+        if self._chamber is not None:
+            self._chamber.reset(float(self.data.ctrl[0]))
         if self._hook is not None:
             self._hook.reset(self.commanded_pressure())
         super().after_reset()
@@ -349,20 +398,24 @@ class Physics(dm_mujoco.Physics):
         """A copy with its own data (and its own hook on the hook path)."""
         new = super().copy(share_model=share_model)
         if self._config is not None:
-            new._attach(self._config, self._backend)
+            new._attach(self._config, self._backend, self.physics_profile)
+            if self._chamber is not None:
+                new._chamber.__dict__.update(self._chamber.__dict__)  # floats and tuples: a copy
             if self._hook is not None:
                 new._hook.mode = self._hook.mode
                 new._hook.commanded_pa = self._hook.commanded_pa
         return new
 
     def __getstate__(self):
-        return (self.data, self._config, self._backend)
+        return (self.data, self._config, self._backend, self._chamber)
 
     def __setstate__(self, state) -> None:
-        data, config, backend = state
+        data, config, backend, chamber = state
         super().__setstate__(data)
         if config is not None:
-            self._attach(config, backend)
+            self._attach(config, backend, None if chamber is None else chamber.physics)
+            if chamber is not None:
+                self._chamber.__dict__.update(chamber.__dict__)
 
     # -- commands --------------------------------------------------------------------------
     def pressure_range(self) -> tuple[float, float]:
@@ -377,7 +430,10 @@ class Physics(dm_mujoco.Physics):
             raise ParameterError("pressure_pa", f"must be finite, got {p!r}")
         lo, hi = self.pressure_range()
         p = min(max(p, lo), hi)
-        self.named.data.ctrl["muscle"] = p
+        if self._chamber is not None:
+            self._chamber.command_pa = p
+        else:
+            self.named.data.ctrl["muscle"] = p
         return p
 
     # -- measurements -----------------------------------------------------------------------
@@ -390,20 +446,30 @@ class Physics(dm_mujoco.Physics):
         return float(self.named.data.qvel["slider"][0])
 
     def commanded_pressure(self) -> float:
-        """The held pressure command [Pa], clamped to :meth:`pressure_range`."""
+        """The held pressure command [Pa], clamped to :meth:`pressure_range` (with a chamber: its set point)."""
         lo, hi = self.pressure_range()
-        return min(max(float(self.named.data.ctrl["muscle"]), lo), hi)
+        command = self._chamber.command_pa if self._chamber is not None else float(self.named.data.ctrl["muscle"])
+        return min(max(float(command), lo), hi)
 
     def pressure(self) -> float:
-        """The pressure acting on the muscle [Pa]: the command, or the chamber pressure with a valve lag."""
+        """The pressure acting on the muscle [Pa]: the command, or the chamber pressure with a
+        valve lag or the realistic chamber."""
+        if self._chamber is not None:
+            return float(self.data.ctrl[0])
         if self.model.na > 0:
             return float(self.data.act[0])
         return self.commanded_pressure()
 
+    def held_pressure(self) -> float | None:
+        """With the realistic chamber, the mean gauge pressure [Pa] that acted over the last
+        :meth:`step` call (a control hold); ``None`` on the seed's physics."""
+        return None if self._chamber is None else float(self._chamber.hold_mean_gauge_pa)
+
     def muscle_force(self) -> float:
         """Muscle force on the mass for the current state and pressure [N], positive up."""
+        h = 0.0 if self._chamber is None else float(self._chamber.hysteresis_n)
         if self._hook is not None:
-            return float(self._hook.force_n())
+            return float(self._hook.force_n()) + h
         coefficients = Coefficients.from_affine(
             self.named.model.actuator_gainprm["muscle"], self.named.model.actuator_biasprm["muscle"]
         )
@@ -411,7 +477,7 @@ class Physics(dm_mujoco.Physics):
         if self.named.model.actuator_forcelimited["muscle"]:
             lo, hi = self.named.model.actuator_forcerange["muscle"]
             f = min(max(f, lo), hi)
-        return float(f)
+        return float(f) + h
 
     def at_end_stop(self, margin_m: float = END_STOP_MARGIN_M) -> bool:
         """True if the mass is within ``margin_m`` [m] of (or beyond) an end stop."""
@@ -549,6 +615,7 @@ def _make_environment(
     rig=None,
     reward: str = "two_scale",
     pressure_rate_weight: float = 0.0,
+    physics="seed",
 ) -> control.Environment:
     from pm_mujoco.core.rig_profile import task_rig
     from pm_mujoco.design.gains_file import load_gains_files
@@ -558,7 +625,7 @@ def _make_environment(
     if not float(time_limit) > 0.0:
         raise ParameterError("time_limit", f"must be > 0 s (inf allowed), got {time_limit!r}")
     config = rig.plant_config(make_plant_config(plant, scales, coulomb_friction_n, viscous_friction_ns_per_m))
-    physics = Physics.from_config(config, backend)
+    physics = Physics.from_config(config, backend, physics)
     environment_kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" not in environment_kwargs:
         environment_kwargs.setdefault("control_timestep", CONTROL_TIMESTEP_S)
