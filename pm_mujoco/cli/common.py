@@ -109,19 +109,20 @@ def add_muscle_arguments(
         )
 
 
-def add_physics_argument(parser: argparse.ArgumentParser) -> None:
+def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = "seed") -> None:
     """Add ``--physics {seed,realistic}`` (default ``seed``): the plant's physics profile.
 
     ``realistic`` is :func:`pm_mujoco.core.physics.physics_profile`'s: a pressure regulator,
     ISO 6358 valve and chamber, and the muscle force's hysteresis; it replaces any valve lag
-    (``--valve-lag``, the rig's included).
+    (``--valve-lag``, the rig's included). A resumable command passes ``default=None`` to
+    tell a flag left out (then the checkpoint's, else ``seed``) from one given.
     """
     from pm_mujoco.core.physics import PHYSICS_PROFILES
 
     parser.add_argument(
         "--physics",
         choices=PHYSICS_PROFILES,
-        default="seed",
+        default=default,
         help="plant physics: seed (the seed's model, default) or realistic (regulated valve and chamber, "
         "force hysteresis; replaces the valve lag)",
     )

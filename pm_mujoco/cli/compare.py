@@ -24,7 +24,7 @@ import time
 import warnings
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out
+from pm_mujoco.cli.common import add_muscle_arguments, add_physics_argument, muscle_spec, prepare_out
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.runner import ResumableJob, Setting
 
@@ -122,6 +122,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     add_rig_arguments(parser)
+    add_physics_argument(parser, default=None)
     parser.set_defaults(run=run)
     return parser
 
@@ -157,6 +158,11 @@ def run(args: argparse.Namespace) -> int:
     rig = rig_from_args(args)
     if not rig.is_ideal:  # the suite tasks on the rig profile, every controller with its rig preset
         task_kwargs["rig"] = rig
+    physics = args.physics
+    if physics is None and args.resume:  # that of the interrupted comparison
+        physics = JOB.stored(out).get("task_kwargs", {}).get("physics")
+    if physics not in (None, "seed"):  # the seed's physics stays out of the settings: old checkpoints resume
+        task_kwargs["physics"] = physics
     model = muscle_spec(settings["model"], "--model").muscle
     for plant in settings["plants"]:
         muscle_spec(plant, "--plants")

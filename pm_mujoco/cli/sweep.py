@@ -32,7 +32,7 @@ import math
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, prepare_out
+from pm_mujoco.cli.common import add_muscle_arguments, add_physics_argument, prepare_out
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_from_args
 from pm_mujoco.jobs.checkpoint import Interrupted
 from pm_mujoco.jobs.runner import ResumableJob, Setting
@@ -158,6 +158,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     dask.add_argument("--dask-workers", type=int, metavar="N", help="run on a local Dask cluster of N workers")
     add_muscle_arguments(p)
     add_rig_arguments(p)
+    add_physics_argument(p, default=None)
     p.set_defaults(run=run)
     return p
 
@@ -191,9 +192,13 @@ def run(args: argparse.Namespace) -> int:
     if not rig.is_ideal and args.preset is None:
         settings["preset"] = "rig"
     plant, model = args.plant, args.model
+    physics = args.physics
+    if physics is None:  # left out: that of the interrupted sweep, else the seed's
+        physics = JOB.stored(args.out).get("physics", "seed") if args.resume else "seed"
     config = SweepConfig(
         **settings,
         rig=None if rig.is_ideal else rig,
+        physics=physics,
         base_plant=plant.plant_config(),
         model=None if model.label == "C" else model.muscle,
         gains=_file_gains(args, settings, rig),

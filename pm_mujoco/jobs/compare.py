@@ -349,7 +349,13 @@ def run_comparison(
                     extra.get("viscous_friction_ns_per_m"),
                 )
                 ep.direct_max_dx_m = _direct_deviation(
-                    ep, _controller(kind, gains_files, model_muscle, rig), config, backend, duration, rig
+                    ep,
+                    _controller(kind, gains_files, model_muscle, rig),
+                    config,
+                    backend,
+                    duration,
+                    rig,
+                    extra.get("physics", "seed"),
                 )
             references[run] = ep.reference
             bar.update(1)
@@ -469,7 +475,9 @@ def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | Non
     return make_controller(kind, gains=gains, gains_source=None if gains is None else "gains file", **options)
 
 
-def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str, duration: float, rig=None) -> float:
+def _direct_deviation(
+    ep: Episode, controller, config: PlantConfig, backend: str, duration: float, rig=None, physics="seed"
+) -> float:
     """Max ``|x_env - x_direct|`` [m] over the common samples (inf if the lengths differ by > 1)."""
     traj = run_closed_loop(
         controller,
@@ -479,6 +487,7 @@ def _direct_deviation(ep: Episode, controller, config: PlantConfig, backend: str
         duration_s=duration,
         on_divergence="return",
         rig=None if rig is None or rig.is_ideal else rig,
+        physics=physics,
     )
     n = min(traj.x_m.size, ep.x_m.size)
     if abs(traj.x_m.size - ep.x_m.size) > 1 or n == 0:

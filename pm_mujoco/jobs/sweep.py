@@ -68,6 +68,7 @@ from tqdm import tqdm
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import run_percentile
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, corner_params
+from pm_mujoco.core.physics import PHYSICS_PROFILES
 from pm_mujoco.core.references import make_reference
 from pm_mujoco.core.rig_profile import Rig, check_rig
 from pm_mujoco.jobs.checkpoint import Checkpoint, StopOnSignals, atomic_write_bytes, run_chunks
@@ -137,6 +138,8 @@ class SweepConfig:
         gains files, :mod:`pm_mujoco.design.gains_file`), overriding the preset of those kinds.
     rig : Rig, optional
         Run on this rig profile (:mod:`pm_mujoco.core.rig_profile`); ``None``: the ideal loop.
+    physics : {"seed", "realistic"}
+        The physics profile of every plant (:mod:`pm_mujoco.core.physics`); default the seed's.
     model : MuscleParams, optional
         The controllers' model of the muscle; ``None``: set C. The plants are varied about
         ``base_plant.muscle`` (e.g. a muscle file's), whatever the model.
@@ -159,11 +162,14 @@ class SweepConfig:
     gains: dict[str, dict[str, float]] | None = None
     rig: Rig | None = None
     model: MuscleParams | None = None
+    physics: str = "seed"
 
     def __post_init__(self) -> None:
         from controllers import CONTROLLER_KINDS
 
         check_rig(self.rig)
+        if self.physics not in PHYSICS_PROFILES:
+            raise ParameterError("physics", f"must be one of {', '.join(PHYSICS_PROFILES)}, got {self.physics!r}")
         if self.model is not None and not isinstance(self.model, MuscleParams):
             raise ParameterError("model", f"must be a MuscleParams or None, got {self.model!r}")
         if self.gains is not None:
@@ -288,6 +294,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
                         "t_start_s": config.t_start_s,
                         "nthread": config.nthread,
                         "rig": config.rig,
+                        "physics": config.physics,
                     }
                 )
     return tasks
@@ -322,6 +329,7 @@ def run_task(task: dict, progress: Callable[[float], object] | None = None) -> d
         nthread=task["nthread"],
         progress=step_progress,
         rig=task.get("rig"),
+        physics=task.get("physics", "seed"),
     )
     rms = np.full(n, math.inf)
     max_abs = np.full(n, math.inf)
@@ -465,6 +473,7 @@ class SweepResult:
                 "controllers": list(cfg.controller_kinds),
                 "preset": cfg.preset,
                 **({} if cfg.rig is None else {"rig": cfg.rig.as_dict()}),
+                **({} if cfg.physics == "seed" else {"physics": cfg.physics}),
                 **({} if cfg.model is None else {"model": dataclasses.asdict(cfg.model)}),
                 **(
                     {}
@@ -559,6 +568,8 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
         del fields["rig"]
     else:
         fields["rig"] = config.rig.as_dict()
+    if fields["physics"] == "seed":  # and for the seed's physics
+        del fields["physics"]
     if fields["model"] is None:  # and for the controllers' default model, set C
         del fields["model"]
     else:

@@ -1,0 +1,155 @@
+"""The controllers on the realistic physics profile (issue 21, items 4 and 6): acceptance and the plumbing.
+
+The rig presets run behind the estimator on :data:`pm_mujoco.core.rig_profile.RIG`; on the
+realistic profile the chamber (:mod:`pm_mujoco.core.chamber`, its regulator tuned for a 10 ms
+small-signal loop) replaces the rig's 10 ms valve lag, and the observers are told the mean
+chamber pressure over each hold.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from controllers import make_controller
+from pm_mujoco import PlantConfig, muscle_set
+from pm_mujoco.cli import main
+from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.rig_profile import RIG
+from pm_mujoco.jobs.sweep import SweepConfig
+from pm_mujoco.sim.batch import run_closed_loop_batch
+from pm_mujoco.sim.rollout import run_closed_loop
+
+SETS = ("C", "C1", "C2")
+
+
+@pytest.fixture(scope="module")
+def realistic_rig():
+    configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS]
+    out = {}
+    for kind in ("ndobc", "pid"):
+        for ref in (Sine(), Step()):
+            out[kind, ref.name] = run_closed_loop_batch(
+                make_controller(kind, preset="rig"), ref, configs, rig=RIG, physics="realistic"
+            )
+    return out
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+@pytest.mark.parametrize("ref", ["sine", "step"])
+def test_rig_presets_have_no_safety_stop_on_the_realistic_profile(realistic_rig, kind, ref):
+    result = realistic_rig[kind, ref]
+    assert not result.diverged.any(), [m for m in result.divergence if m]
+
+
+def test_rig_ndobc_sine_rms_on_the_realistic_profile(realistic_rig):
+    rms = [realistic_rig["ndobc", "sine"].metrics(i).rms_mm for i in range(len(SETS))]
+    assert max(rms) <= 0.3, rms  # the issue's acceptance (its goal is 0.1 mm)
+    pid = [realistic_rig["pid", "sine"].metrics(i).rms_mm for i in range(len(SETS))]
+    assert min(p / n for p, n in zip(pid, rms, strict=True)) > 1.3, (pid, rms)  # NDOBC still beats the PID
+
+
+def test_the_seed_rig_lag_model_fails_without_the_hold_mean_or_with_a_fast_regulator():
+    """The two causes of the stops before the fix: a regulator as fast as the valve (kp = 1e-4,
+    1.2 ms filling) against the estimator's 10 ms model stops the rig NDOBC at once."""
+    from pm_mujoco.core.chamber import ChamberParams
+
+    fast = RealisticPhysics(chamber=ChamberParams(regulator_kp_per_pa=1e-4, regulator_ki_per_pa_s=1e-3))
+    traj = run_closed_loop(
+        make_controller("ndobc", preset="rig"), Sine(), rig=RIG, physics=fast, duration_s=3.0, on_divergence="return"
+    )
+    slow = run_closed_loop(make_controller("ndobc", preset="rig"), Sine(), rig=RIG, physics="realistic", duration_s=3.0)
+    assert slow.metrics().rms_mm < 0.3
+    assert traj.diverged or traj.metrics().rms_mm > 5 * slow.metrics().rms_mm
+
+
+def test_hold_mean_is_the_mean_of_the_pressures_that_acted():
+    lanes = ChamberLanes(RealisticPhysics(), 1e-3)
+    lanes.reset(1.5e5)
+    lanes.command_pa = 2.0e5
+    assert lanes.hold_mean_gauge_pa == pytest.approx(1.5e5)  # no step yet: the pressure now
+    acted = []
+    for _ in range(10):
+        gauge, _h = lanes.before_step()
+        acted.append(gauge)
+        lanes.after_step(0.0, 0.0, 0.0, 0.0)
+    assert lanes.hold_mean_gauge_pa == sum(acted) / 10
+    assert 1.5e5 < lanes.hold_mean_gauge_pa < lanes.gauge_pa < 2.0e5  # rising through the hold
+    lanes.begin_hold()
+    assert lanes.hold_mean_gauge_pa == lanes.gauge_pa
+
+
+def test_the_controller_is_told_the_hold_mean_chamber_pressure():
+    """After each hold the engine replaces the command it notified by the hold's mean chamber pressure."""
+    seen = []
+    controller = make_controller("pid")
+    notify = controller.notify_applied
+
+    def record(p):
+        seen.append(p)
+        notify(p)
+
+    controller.notify_applied = record
+    traj = run_closed_loop(controller, Step(), physics="realistic", duration_s=0.05, on_divergence="return")
+    commands = traj.pressure_pa
+    assert len(seen) == 2 * len(commands) - 1  # the command at each sample, then the hold mean
+    held = np.array(seen[1::2])
+    assert np.all(held >= 0.0) and np.all(held <= 6e5)
+    assert np.max(np.abs(held - commands[:-1])) > 1e3  # the chamber lags its set point
+
+
+def test_suite_task_with_the_realistic_profile_equals_the_rollout_to_the_bit():
+    from pm_mujoco.envs import suite
+    from pm_mujoco.envs.policy import ControllerPolicy
+
+    env = suite.load("sine", task_kwargs={"rig": RIG, "physics": "realistic", "time_limit": 1.0})
+    assert env.physics.physics_profile is not None
+    policy = ControllerPolicy.for_environment(make_controller("ndobc", preset="rig"), env)
+    ts = env.reset()
+    xs = [env.physics.position()]
+    while not ts.last():
+        ts = env.step(policy(ts))
+        xs.append(env.physics.position())
+    traj = run_closed_loop(make_controller("ndobc", preset="rig"), Sine(), rig=RIG, physics="realistic", duration_s=1.0)
+    assert np.array_equal(np.array(xs), traj.x_m)
+    assert env.physics.held_pressure() is not None
+    seed = suite.load("sine", task_kwargs={"time_limit": 1.0})
+    assert seed.physics.physics_profile is None and seed.physics.held_pressure() is None
+
+
+def test_gymnasium_id_takes_the_physics_keyword():
+    gymnasium = pytest.importorskip("gymnasium")
+    import pm_mujoco  # noqa: F401  (registers the ids)
+
+    env = gymnasium.make("pm_mujoco/Step-v0", physics="realistic")
+    env.reset(seed=0)
+    assert env.unwrapped.dm_env.physics.physics_profile is not None
+
+
+def test_cli_rollout_physics(capsys):
+    argv = ["rollout", "--duration", "1.5", "--json", "--controller", "ndobc", "--rig"]
+    assert main(argv) == 0
+    seed = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--physics", "realistic"]) == 0
+    realistic = json.loads(capsys.readouterr().out)
+    assert seed["physics"] == "seed" and realistic["physics"] == "realistic"
+    assert realistic["rms_mm"] != seed["rms_mm"] and realistic["rms_mm"] < 0.3
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--physics", "ideal"])
+    assert exc.value.code == 2
+    assert "--physics" in capsys.readouterr().err
+
+
+def test_sweep_config_checks_physics_and_a_seed_checkpoint_is_as_it_was():
+    from pm_mujoco.jobs.sweep import checkpoint_config
+
+    with pytest.raises(ParameterError, match="physics"):
+        SweepConfig(physics="ideal")
+    seed = checkpoint_config(SweepConfig(controllers=("pid",), n_monte_carlo=0))
+    realistic = checkpoint_config(SweepConfig(controllers=("pid",), n_monte_carlo=0, physics="realistic"))
+    assert "physics" not in seed["sweep"]  # older seed checkpoints still resume
+    assert realistic["sweep"]["physics"] == "realistic"
