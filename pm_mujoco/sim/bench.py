@@ -18,6 +18,10 @@ disturbs less than wall time):
     1000 steps into reused output arrays (one call for the whole run would need ~0.5 GB of
     outputs at n = 1000); the controls are built before timing.
 
+(d3) ``batched_realistic``: (d) on the realistic physics profile (:mod:`pm_mujoco.core.physics`:
+    the regulated chamber and the hysteresis stepped on arrays between single
+    ``mujoco.batch`` steps), against (d) on the seed's physics.
+
 Also, for information: (d2) the batched loop with ``n`` distinct plants (a Monte Carlo
 sample of the +-10 % box, one compiled model each; compile time included) and (e2)
 open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories at constant pressure, one call.
@@ -25,9 +29,9 @@ open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories at constant pressure
 (f) ``threads``: ``threads_runs`` native closed loops (b) one after another, and the same
     runs on a pool of 2 threads; the ratio is the throughput gained by the second thread.
 
-Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d) at least 85 % of (e)'s steps per second, and
-two threads of native closed loops at least 1.5x the throughput of one.
-(d), (e), (d2), (e2) run in interleaved rounds (``batch_repeat`` of them), so that a change
+Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d) at least 85 % of (e)'s steps per second, (d3)
+at least 50 % of (d)'s, and two threads of native closed loops at least 1.5x the throughput
+of one. (d), (e), (d3), (d2), (e2) run in interleaved rounds (``batch_repeat`` of them), so that a change
 of load hits them alike. Wall times on a shared machine are noisy: the load average is
 printed with the results.
 """
@@ -50,9 +54,15 @@ import numpy as np
 __all__ = ["BenchLine", "BenchResult", "add_arguments", "main", "run_benchmark"]
 
 #: Targets of the issue: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d)/(e) steps/s >= 0.85.
-TARGETS = {"native/bare": 1.3, "hook/native": 2.5, "batched/rollout": 0.85, "threads/one": 1.5}
+TARGETS = {
+    "native/bare": 1.3,
+    "hook/native": 2.5,
+    "batched/rollout": 0.85,
+    "realistic/seed": 0.5,
+    "threads/one": 1.5,
+}
 #: Ratios where higher is better (the others are wall-time ratios, lower is better).
-_HIGHER_IS_BETTER = ("batched/rollout", "threads/one")
+_HIGHER_IS_BETTER = ("batched/rollout", "realistic/seed", "threads/one")
 
 
 @dataclass
@@ -95,6 +105,8 @@ class BenchResult:
             out["hook/native"] = lines["hook"].wall_s / lines["native"].wall_s
         if "batched" in lines and "rollout" in lines:
             out["batched/rollout"] = lines["batched"].steps_per_s / lines["rollout"].steps_per_s
+        if "batched" in lines and "batched_realistic" in lines:
+            out["realistic/seed"] = lines["batched_realistic"].steps_per_s / lines["batched"].steps_per_s
         if "threads" in lines and "sequential" in lines:
             out["threads/one"] = lines["threads"].steps_per_s / lines["sequential"].steps_per_s
         return out
@@ -147,6 +159,7 @@ _LETTERS = {
     "hook": "c",
     "batched": "d",
     "rollout": "e",
+    "batched_realistic": "d3",
     "batched_distinct": "d2",
     "batch_open_loop": "e2",
     "sequential": "f1",
@@ -181,7 +194,7 @@ def run_benchmark(
     threads_runs: int = 4,
     log: Callable[[str], object] | None = None,
 ) -> BenchResult:
-    """Run the measurements (a)-(e) (and (d2), (e2) with ``extras``); see the module docstring.
+    """Run the measurements (a)-(e) and (d3) (and (d2), (e2) with ``extras``); see the module docstring.
 
     Parameters
     ----------
@@ -285,6 +298,12 @@ def run_benchmark(
         "rollout": (
             f"open-loop mujoco.rollout of (d)'s pressures, n = {n}, {nthread} thr.",
             lambda: _open_loop_rollout(model, controls, nthread),
+        ),
+        "batched_realistic": (
+            f"run_closed_loop_batch, n = {n}, same plant, realistic physics",
+            lambda: run_closed_loop_batch(
+                controller, reference, config, n=n, duration_s=duration_s, nthread=nthread, physics="realistic"
+            ),
         ),
     }
     if extras:
