@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from controllers.presets import CONTROLLER_KINDS, PRESETS, make_controller
+from pm_mujoco.cli.common import add_physics_argument
 from pm_mujoco.cli.rollout import _finite_float
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -70,6 +71,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-panel", action="store_true", help="the rig only, without the x/xr/P panel")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="output: FILE.mp4, FILE.gif or FILE.png")
     add_rig_arguments(p)
+    add_physics_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -103,7 +105,13 @@ def run(args: argparse.Namespace) -> int:
         pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
     )
     traj = run_closed_loop(
-        controller, make_reference(args.reference), config, duration_s=duration, on_divergence="return", rig=rig
+        controller,
+        make_reference(args.reference),
+        config,
+        duration_s=duration,
+        on_divergence="return",
+        rig=rig,
+        physics=args.physics,
     )
     title = f"{controller.name}, {args.reference}, plant {args.plant}"
     result = render_trajectory(
