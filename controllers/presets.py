@@ -32,6 +32,14 @@
     the sine over C, C1 and C2 while keeping every corner free of safety stops, with a 0.5 s
     soft start (0.3 s let the hardest corner dip into the lower end stop; the PID keeps 0.3 s,
     with which its corners pass and with 0.5 s three do not).
+``ADRC_RIG_GAINS``
+    ADRC's ``rig`` preset (it measures the position only and has no estimator in front): the
+    best point of the fixed grid of ``scripts/design_adrc_rig.py`` (``w_cl`` 12-60 rad/s,
+    ``k_eso`` 2-6, ``b0`` of ``ADRC_GAINS``) with no safety stop on C, C1, C2, sine and step, on
+    the rig with the seed's and with the realistic physics, ranked by the worst sine RMS. Every
+    ``w_cl`` from 50 rad/s up stops; ``ADRC_GAINS`` (71 rad/s) do too. The preset tracks the
+    sine poorly (4.3 mm worst RMS: pyadrc takes no reference derivatives and 40 rad/s is all
+    the delay and the lag leave); it is the rig's survival design, not a tuned one.
 """
 
 from __future__ import annotations
@@ -46,7 +54,15 @@ from .names import CONTROLLER_KINDS
 from .ndobc import NDOBC
 from .pid import PID
 
-__all__ = ["CONTROLLER_KINDS", "NDOBC_PRESETS", "PID_GAINS", "PRESETS", "RIG_PRESETS", "make_controller"]
+__all__ = [
+    "ADRC_RIG_GAINS",
+    "CONTROLLER_KINDS",
+    "NDOBC_PRESETS",
+    "PID_GAINS",
+    "PRESETS",
+    "RIG_PRESETS",
+    "make_controller",
+]
 
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
@@ -79,7 +95,11 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
     },
 }
 
-#: Preset names (``rig`` applies to NDOBC and the PIDs; ``adrc`` measures the position only and keeps its gains).
+#: ADRC's ``rig`` preset: w_cl [rad/s], k_eso [1], b0 [(m/s^2)/Pa] (``scripts/design_adrc_rig.py``).
+ADRC_RIG_GAINS: dict[str, float] = {"w_cl": 40.0, "k_eso": 6.0, "b0": 2.35506e-3}
+
+#: Preset names (``rig`` puts NDOBC and the PIDs behind the rig estimator and gives ADRC
+#: :data:`ADRC_RIG_GAINS`; ADRC measures the position only and has no estimator in front).
 PRESETS = ("paper", "100hz", "rig")
 
 _ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
@@ -104,7 +124,8 @@ def make_controller(
     kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc"}
         ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias.
         ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``;
-        ``adrc`` is pyadrc's discrete ADRC (:mod:`controllers.adrc`, gains ``ADRC_GAINS``).
+        ``adrc`` is pyadrc's discrete ADRC (:mod:`controllers.adrc`, gains ``ADRC_GAINS``; ``ADRC_RIG_GAINS``
+        with the ``rig`` preset).
     preset : {"paper", "100hz", "rig"}
         Gain set. ``paper`` and ``100hz`` choose the NDOBC gains (the PIDs have one set,
         :data:`PID_GAINS`); ``rig`` builds the controller behind the rig estimator with
@@ -173,7 +194,7 @@ def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig,
     if kind == "adrc":
         from .adrc import ADRC, ADRC_GAINS
 
-        values = _merge(ADRC_GAINS, gains, "ADRC")
+        values = _merge(ADRC_RIG_GAINS if preset == "rig" else ADRC_GAINS, gains, "ADRC")
         return ADRC(dt_s=dt, pressure_limits_pa=pressure_limits_pa, model=model, name=name or "ADRC", **values)
     if gains:
         raise ParameterError("gains", "the constant controller takes no gains")

@@ -39,6 +39,16 @@ def realistic_rig():
     return out
 
 
+@pytest.mark.parametrize("physics", ["seed", "realistic"])
+def test_adrc_rig_preset_has_no_safety_stop_on_either_physics(physics):
+    """scripts/design_adrc_rig.py's point: C, C1, C2, sine and step, on the rig, seed and realistic physics."""
+    pytest.importorskip("pyadrc")
+    configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS] * 2
+    refs = [Sine()] * len(SETS) + [Step()] * len(SETS)
+    result = run_closed_loop_batch(make_controller("adrc", preset="rig"), refs, configs, rig=RIG, physics=physics)
+    assert not result.diverged.any(), [m for m in result.divergence if m]
+
+
 @pytest.mark.parametrize("kind", ["ndobc", "pid"])
 @pytest.mark.parametrize("ref", ["sine", "step"])
 def test_rig_presets_have_no_safety_stop_on_the_realistic_profile(realistic_rig, kind, ref):

@@ -104,9 +104,9 @@ def test_every_knob_works_alone_and_over_the_rig(capsys, flag, value, field, exp
 
 
 def test_adrc_on_the_rig_hits_the_safety_stop():
-    """README: ADRC's ideal-loop bandwidths are not a rig design (it has no rig preset)."""
+    """README: ADRC's ideal-loop bandwidths are not a rig design (its rig preset is ADRC_RIG_GAINS)."""
     configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS]
-    result = run_closed_loop_batch(make_controller("adrc", preset="rig"), Sine(), configs, rig=RIG)
+    result = run_closed_loop_batch(make_controller("adrc", preset="100hz"), Sine(), configs, rig=RIG)
     assert result.diverged.all(), result.divergence
     assert all(": end stop: " in m for m in result.divergence)
 

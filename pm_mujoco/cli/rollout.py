@@ -154,8 +154,9 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
         base, label = (RIG_PRESETS["pid"], "rig PID") if preset == "rig" else (PID_GAINS, "PID")
     elif kind == "adrc":
         from controllers.adrc import ADRC_GAINS
+        from controllers.presets import ADRC_RIG_GAINS
 
-        base, label = ADRC_GAINS, "ADRC"
+        base, label = (ADRC_RIG_GAINS, "rig ADRC") if preset == "rig" else (ADRC_GAINS, "ADRC")
     else:
         if given:
             raise ValueError("--gain: the constant controller takes no gains")
