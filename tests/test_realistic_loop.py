@@ -163,3 +163,16 @@ def test_sweep_config_checks_physics_and_a_seed_checkpoint_is_as_it_was():
     realistic = checkpoint_config(SweepConfig(controllers=("pid",), n_monte_carlo=0, physics="realistic"))
     assert "physics" not in seed["sweep"]  # older seed checkpoints still resume
     assert realistic["sweep"]["physics"] == "realistic"
+
+
+def test_excitation_log_on_the_realistic_profile_is_the_chamber_pressure():
+    from pm_mujoco.design.excite import run_excitation
+
+    seed = run_excitation(duration_s=2.0, pressure_noise_std_pa=0.0)
+    real = run_excitation(duration_s=2.0, pressure_noise_std_pa=0.0, physics="realistic")
+    assert np.array_equal(seed.log.p_pa, seed.p_command_pa)  # the seed's: the command acts
+    lag = real.log.p_pa - real.p_command_pa
+    assert np.max(np.abs(lag)) > 1e3  # the chamber lags its set point
+    assert np.all(real.log.p_pa >= 0.0) and np.all(real.log.p_pa <= 6e5)
+    # the chamber follows its set point through the ~10 ms regulator, which filters the 3-20 Hz part
+    assert 0.9 < np.corrcoef(real.log.p_pa[10:], real.p_command_pa[10:])[0, 1] < 0.99

@@ -24,7 +24,7 @@ import math
 import sys
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, flag_message
+from pm_mujoco.cli.common import add_muscle_arguments, add_physics_argument, flag_message
 
 __all__ = ["add_parser", "run"]
 
@@ -93,6 +93,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="S",
         help="delay of the logged position [s], whole log periods, at most 10 (rig 0.010, else 0)",
     )
+    add_physics_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -124,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
             valve_time_constant_s=_knob(args.valve_lag, args.rig, RIG_VALVE_LAG_S),
             position_delay_s=_knob(args.position_delay, args.rig, RIG_POSITION_DELAY_S),
             backend=backend,
+            physics=args.physics,
         )
     except ValueError as exc:
         from_rig = {"position_delay_s": "--rig (its 10 ms position delay)"} if args.position_delay is None else {}

@@ -36,6 +36,13 @@ optional delay) and the pressure acting on the muscle plus seeded Gaussian noise
 * the run starts at rest at the static equilibrium of the first pressure, chamber included
   (:meth:`pm_mujoco.core.rig_profile.Rig.start` on the plant's own muscle).
 
+**On the realistic physics profile** (``physics="realistic"``, :mod:`pm_mujoco.core.physics`) the
+excitation pressure is the pressure regulator's set point, and the logged pressure is the
+chamber pressure a transducer at the muscle reads, averaged over each log period (the
+pressure the loop tells its controller after each hold), plus the pressure noise: at 1 kHz,
+one physics step per sample, it is the pressure that acted over the sample, so
+``identify(pressure="hold")`` takes it as it acted. It replaces any valve lag.
+
 The holding pressure is taken from the simulated muscle itself: on a real rig the same
 curve is measured by a slow pressure ramp (docs/IDENTIFY.md). The static map needs
 ``K(P) > 0`` over the band (an open-loop stable muscle); otherwise the run is refused.
@@ -52,6 +59,7 @@ from controllers.playback import PlaybackPressure
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import holding_pressure, muscle_curves
 from pm_mujoco.core.params import SLIDER_RANGE_M, PlantConfig, check_range, check_seed
+from pm_mujoco.core.physics import physics_profile
 from pm_mujoco.core.references import Step
 from pm_mujoco.core.rig_profile import RIG, Rig
 from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES
@@ -245,6 +253,18 @@ def chamber_pressure_pa(command_pa, period_s: float, valve_time_constant_s: floa
     return lfilter([0.0, 1.0 - a], [1.0, -a], u, zi=[float(p0_pa)])[0]
 
 
+class _Listening(PlaybackPressure):
+    """The excitation, keeping every pressure the loop tells it (``told``)."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.told: list[float] = []
+
+    def notify_applied(self, pressure_pa: float) -> None:
+        super().notify_applied(pressure_pa)
+        self.told.append(float(pressure_pa))
+
+
 def _delay_samples(position_delay_s: float, period_s: float) -> int:
     """``position_delay_s`` as whole log samples (at most :data:`MAX_DELAY_SAMPLES`)."""
     delay = check_range("position_delay_s", position_delay_s, 0.0, MAX_DELAY_SAMPLES * period_s, unit="s")
@@ -269,6 +289,7 @@ def run_excitation(
     valve_time_constant_s: float = 0.0,
     position_delay_s: float = 0.0,
     backend: str = "native",
+    physics="seed",
 ) -> ExcitationRun:
     """Run the excitation on the simulated rig and return its log.
 
@@ -300,6 +321,8 @@ def run_excitation(
         at most 10 of them (0.01 s at 1 kHz).
     backend : {"native", "hook"}
         Force path (``"hook"`` for a muscle with separate deflation damping).
+    physics : {"seed", "realistic"} or RealisticPhysics
+        The physics profile (module docstring); default the seed's.
 
     Raises
     ------
@@ -331,7 +354,10 @@ def run_excitation(
     t = np.arange(n) * period
     path = excitation_path(t, band_m, seed)
     pressures = excitation_pressures(config, path)
-    controller = PlaybackPressure(
+    profile = physics_profile(physics)
+    if profile is not None:
+        config = config.replace(valve_time_constant_s=0.0)  # the chamber replaces the lag
+    controller = _Listening(
         pressures, dt_s=period, pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa), name="excitation"
     )
     x_start = float(path[0])
@@ -346,6 +372,7 @@ def run_excitation(
         on_divergence="return",
         controller_model=config.muscle,  # the start: at rest where the first pressure holds the plant
         rig=rig,
+        physics=profile,
     )
     if traj.diverged:
         raise ValueError(
@@ -353,8 +380,12 @@ def run_excitation(
             f"({traj.divergence}); narrow the band"
         )
     _, p0 = rig.start(config, config.muscle, x_start)
-    # the loop records the valve command; the muscle (and a transducer at it) sees the chamber
-    chamber = chamber_pressure_pa(traj.pressure_pa, period, config.valve_time_constant_s, p0)
+    if profile is None:
+        # the loop records the valve command; the muscle (and a transducer at it) sees the chamber
+        chamber = chamber_pressure_pa(traj.pressure_pa, period, config.valve_time_constant_s, p0)
+    else:  # told at each sample: the set point, then after the hold the chamber pressure that acted
+        held = np.array(controller.told[1::2])
+        chamber = np.append(held, held[-1]) if held.size else traj.pressure_pa.copy()
     rng = np.random.default_rng([seed, 1])  # a stream of its own, independent of the sensor's
     p_log = chamber + noise_p * rng.standard_normal(chamber.size)
     log = RigLog(traj.t_s.copy(), traj.x_measured_m.copy(), p_log)
