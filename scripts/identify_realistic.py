@@ -21,6 +21,7 @@ from pm_mujoco.core.physics import RealisticPhysics
 from pm_mujoco.design.excite import run_excitation
 from pm_mujoco.design.identify import identify
 
+
 def excitation_log(physics):
     """The 30 s, 1 kHz excitation log of set C on the physics profile ``physics``."""
     return run_excitation(PlantConfig(), duration_s=30.0, physics=physics).log
