@@ -176,3 +176,21 @@ def test_excitation_log_on_the_realistic_profile_is_the_chamber_pressure():
     assert np.all(real.log.p_pa >= 0.0) and np.all(real.log.p_pa <= 6e5)
     # the chamber follows its set point through the ~10 ms regulator, which filters the 3-20 Hz part
     assert 0.9 < np.corrcoef(real.log.p_pa[10:], real.p_command_pa[10:])[0, 1] < 0.99
+
+
+def test_suite_physics_with_a_chamber_copies_and_pickles_with_its_state():
+    import pickle
+
+    from pm_mujoco.envs import suite
+
+    env = suite.load("step", task_kwargs={"physics": "realistic"})
+    env.reset()
+    for _ in range(5):
+        env.step([2.0e5])
+    physics = env.physics
+    copies = [physics.copy(), pickle.loads(pickle.dumps(physics))]
+    assert all(c.pressure() == physics.pressure() != c.commanded_pressure() == 2.0e5 for c in copies)
+    for p in (physics, *copies):
+        p.set_pressure(1.5e5)
+        p.step(10)
+    assert all(c.position() == physics.position() and c.pressure() == physics.pressure() for c in copies)
