@@ -26,7 +26,7 @@
     position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The
     project's procedure (``scripts/design_rig_presets.py``) found no candidate with a radius
     below 1 on all 64 corners with the rig's delay and lag, nor one passing its spread rule
-    (docs/design.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
+    (docs/decisions.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
     search on the worst 64-corner sine RMS on the rig with no safety stop allowed on any corner
     (sine and step; ``scripts/design_rig_presets.py --robust``), the NDOBC's then refined on
     the sine over C, C1 and C2 while keeping every corner free of safety stops, with a 0.5 s

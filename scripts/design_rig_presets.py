@@ -10,7 +10,7 @@ family reached 0.95 on all 64 corners with the rig's delay and lag (see docs/des
 "The rig"). Afterwards the result is also rolled out on the 64 corners with a 15 ms valve lag
 and 4 N Coulomb friction, the issue's robustness check.
 
-That procedure finds no passing candidate on the rig (docs/design.md, section 18). ``--robust``
+That procedure finds no passing candidate on the rig (docs/decisions.md, section 18). ``--robust``
 runs the search the shipped ``rig`` presets come from instead: Nelder-Mead on the log-gains
 minimising the worst sine RMS over the 64 corners on the rig (6 s runs, metrics over
 t >= 1 s), any safety stop on a corner (sine or step) penalised out, from ``ROBUST_STARTS``

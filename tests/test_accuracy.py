@@ -82,7 +82,7 @@ def test_rk4_matches_exact_solution(case):
     viscous, ref = case
     err = float(np.max(np.abs(mujoco_run("RK4", viscous) - ref)))
     print(f"viscous {viscous}: RK4 1 ms max |x error| over 2 s = {err:.2e} m")
-    # README, "The model": "the error is 2e-9 m with RK4" (measured 2.0e-9 m, 1.7e-9 m with viscous 5)
+    # docs/model.md: "the error is 2e-9 m with RK4" (measured 2.0e-9 m, 1.7e-9 m with viscous 5)
     assert 1.5e-9 <= err < 2.5e-9
 
 
@@ -94,7 +94,7 @@ def test_first_order_integrators_are_much_worse(case, integrator):
     print(f"viscous {viscous}: {integrator} 1 ms max |x error| over 2 s = {err:.2e} m")
     assert err > 1e-5
     assert err > 1000 * rk4
-    if integrator == "Euler":  # README, "The model": "3e-4 m with Euler" (measured 2.9e-4 m, 2.6e-4 m)
+    if integrator == "Euler":  # docs/model.md: "3e-4 m with Euler" (measured 2.9e-4 m, 2.6e-4 m)
         assert 2.5e-4 <= err < 3.5e-4
 
 

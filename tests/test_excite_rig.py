@@ -1,6 +1,6 @@
 """``excite --rig``: an identification experiment logged on the rig profile, and its fit.
 
-What the rig profile means for an open-loop log (docs/design.md decision 25):
+What the rig profile means for an open-loop log (docs/decisions.md, decision 25):
 
 * the excitation is the valve command; the muscle sees the chamber pressure, a first-order lag
   of it (10 ms), and the log holds that chamber pressure (plus noise). Checked against

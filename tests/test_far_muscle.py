@@ -55,7 +55,7 @@ def _sine_on_far_muscle(kind: str, gains: Path, capsys) -> dict:
 def test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
     out = _sine_on_far_muscle("ndobc", NDOBC_GAINS, capsys)
     assert out["rms_mm"] <= 0.03, out["rms_mm"]  # the target
-    assert out["rms_mm"] == pytest.approx(0.0169, abs=5e-4)  # the README's 0.017 mm
+    assert out["rms_mm"] == pytest.approx(0.0169, abs=5e-4)  # docs/tuning.md's 0.017 mm
 
 
 def test_pid_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
@@ -65,7 +65,7 @@ def test_pid_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
     assert doc["tuning"]["start"] == pytest.approx({k: v / 0.8 for k, v in PID_GAINS.items()}, rel=1e-12)
     out = _sine_on_far_muscle("pid", PID_GAINS_FILE, capsys)
     assert out["rms_mm"] <= 0.10, out["rms_mm"]  # the target
-    assert out["rms_mm"] == pytest.approx(0.0385, abs=5e-4)  # the README's 0.038 mm
+    assert out["rms_mm"] == pytest.approx(0.0385, abs=5e-4)  # docs/tuning.md's 0.038 mm
 
 
 def test_the_fair_pid_search_starts_from_the_shipped_gains_scaled_by_the_input_gain():

@@ -64,7 +64,7 @@ def test_below_coulomb_level_the_mass_stays_put(x0, net):
         vmax = max(vmax, abs(plant.xd_m_per_s))
     assert plant.time_s == pytest.approx(1.0, abs=1e-9)
     print(f"x0={x0 * 1e3:.0f} mm net={net:+.1f} N: creep max |v| = {vmax:.2e} m/s, |dx| = {abs(plant.x_m - x0):.2e} m")
-    # README, "The model": "a stuck mass stays put (creep < 1e-18 m/s)"; measured 2e-19..7e-19 m/s.
+    # docs/model.md: "a stuck mass stays put (creep < 1e-18 m/s)"; measured 2e-19..7e-19 m/s.
     assert vmax < 1e-18
     assert abs(plant.xd_m_per_s) < 1e-18
     assert abs(plant.x_m - x0) < 1e-15
@@ -88,7 +88,7 @@ def test_sliding_mass_decelerates_as_ideal_coulomb():
     rel = abs(loss_mj / loss_ode - 1.0)
     print(f"Coulomb deceleration: velocity loss MuJoCo {loss_mj:.6e}, ODE {loss_ode:.6e}, rel err {rel:.1e}")
     assert loss_ode > 0.01  # friction (2 N) dominates the loss, not the muscle damping (~0.5 N)
-    # README, "The model": "decelerates as ideal Coulomb friction predicts (3.6e-8 relative)".
+    # docs/model.md: "decelerates as ideal Coulomb friction predicts (3.6e-8 relative)".
     assert 3.55e-8 <= rel < 3.65e-8
     # Without the tuned solref the friction would be a soft damper: check it is not "just damping"
     # by comparing with the loss the muscle damping alone would give.

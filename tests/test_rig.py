@@ -147,11 +147,11 @@ def test_the_estimator_refuses_an_ndobc_with_its_own_observer_fed_twice():
 # -- stability sees the sensor -------------------------------------------------------------
 def test_the_period_map_sees_delay_differencing_and_valve_lag():
     """The 100hz NDOBC is stable in the ideal loop and unstable with each rig effect alone,
-    as the rollouts show (the README's sensing finding)."""
+    as the rollouts show (the sensing finding of docs/rig.md)."""
     configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS]
     ndobc = make_controller("ndobc")
     ideal = lane_spectral_radii(ndobc, configs, [0.015] * 3)
-    assert np.allclose(ideal, [0.3837, 0.6381, 0.7778], atol=1e-4)  # the README's radii, unchanged
+    assert np.allclose(ideal, [0.3837, 0.6381, 0.7778], atol=1e-4)  # docs/results.md's radii, unchanged
     late = lane_spectral_radii(ndobc, configs, [0.015] * 3, sensor=Sensor(delay_samples=1))
     differenced = lane_spectral_radii(ndobc, configs, [0.015] * 3, sensor=Sensor(velocity="difference"))
     lagged = lane_spectral_radii(ndobc, [c.replace(valve_time_constant_s=0.01) for c in configs], [0.015] * 3)

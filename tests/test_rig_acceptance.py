@@ -104,7 +104,7 @@ def test_every_knob_works_alone_and_over_the_rig(capsys, flag, value, field, exp
 
 
 def test_adrc_on_the_rig_hits_the_safety_stop():
-    """README: ADRC's ideal-loop bandwidths are not a rig design (it has no rig preset)."""
+    """docs/results.md: ADRC's ideal-loop bandwidths are not a rig design (it has no rig preset)."""
     configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS]
     result = run_closed_loop_batch(make_controller("adrc", preset="rig"), Sine(), configs, rig=RIG)
     assert result.diverged.all(), result.divergence

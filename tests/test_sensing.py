@@ -181,7 +181,7 @@ STOP_TIME_S = {
 @pytest.mark.parametrize("condition", CONDITIONS)
 def test_imperfect_sensing_ends_in_the_safety_stop_at_the_measured_time(kind, condition):
     """Every shipped 100 Hz design takes the safety stop once the velocity is differenced or the
-    measurement is one sample late (README, "Inputs, faults and sensing"; scripts/sensing_table.py):
+    measurement is one sample late (docs/rig.md; scripts/sensing_table.py):
     they were tuned on the exact state and have no margin for that lag. Pinned: the clean stop
     at an end stop, at the measured time (to the 1 ms physics step), with every channel finite.
     A retuned design that changes an outcome must update ``STOP_TIME_S`` and the README.

@@ -1,7 +1,7 @@
 """``pm-mujoco tune --rig`` and gains files of rig variants (issue "Your own muscle", item 4).
 
 The rig tune runs the project's procedure with every step on :data:`pm_mujoco.core.rig_profile.RIG` from the
-shipped ``rig`` presets, under the radius limits 1.00, 0.98, 0.96. docs/design.md (section 18)
+shipped ``rig`` presets, under the radius limits 1.00, 0.98, 0.96. docs/decisions.md (section 18)
 records that no candidate of this family passes on set C's corners (best worst-corner radius
 about 1.02); the checks here are that the rig path computes what the rig analysis computes
 independently, that its files are tied to the profile, and the refusals.

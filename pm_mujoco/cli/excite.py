@@ -13,7 +13,7 @@ Plays an open-loop multisine of holding pressures around the middle of a positio
 noise, encoder quantisation and pressure noise. ``--rig`` adds the rig profile's 10 ms chamber
 lag (the logged pressure is the chamber pressure) and delays the logged position by the
 profile's 10 ms (``--valve-lag``, ``--position-delay`` override them). The experiment to run on
-a real rig is in docs/IDENTIFY.md. Exit codes: 0 success, 2 a bad argument or an excitation that reached an
+a real rig is in docs/identify.md. Exit codes: 0 success, 2 a bad argument or an excitation that reached an
 end stop.
 """
 

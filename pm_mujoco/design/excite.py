@@ -20,7 +20,7 @@ mass reaches an end stop. The log has the position seen through a
 optional delay) and the pressure acting on the muscle plus seeded Gaussian noise.
 
 **On the rig profile** (``valve_time_constant_s``, ``position_delay_s``; ``excite --rig`` takes
-:data:`~pm_mujoco.core.rig_profile.RIG`'s 10 ms lag and 10 ms delay, docs/design.md decision 25):
+:data:`~pm_mujoco.core.rig_profile.RIG`'s 10 ms lag and 10 ms delay, docs/decisions.md, decision 25):
 
 * the excitation pressure is the **valve command**; the muscle sees the chamber pressure, a
   first-order lag of it. The loop records the command (``Trajectory.pressure_pa``), so the
@@ -37,7 +37,7 @@ optional delay) and the pressure acting on the muscle plus seeded Gaussian noise
   (:meth:`pm_mujoco.core.rig_profile.Rig.start` on the plant's own muscle).
 
 The holding pressure is taken from the simulated muscle itself: on a real rig the same
-curve is measured by a slow pressure ramp (docs/IDENTIFY.md). The static map needs
+curve is measured by a slow pressure ramp (docs/identify.md). The static map needs
 ``K(P) > 0`` over the band (an open-loop stable muscle); otherwise the run is refused.
 """
 

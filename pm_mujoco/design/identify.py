@@ -38,7 +38,7 @@ Method, in three steps (:func:`identify`):
    friction constraint; the simulation matches the MuJoCo rig to 3 nm over 6 s).
    Pressure noise enters this simulation as an input (errors in variables); at 0.5 kPa it is
    the largest error left (up to 0.3 % on ``F(P)`` and ``K(P)`` and 4 % on ``B(P)`` on the
-   muscles of docs/IDENTIFY.md).
+   muscles of docs/identify.md).
 3. **Uncertainty and validation.** The 1-sigma uncertainty is the square root of the
    diagonal of ``s^2 (J^T J)^-1`` at the solution (``J`` the Jacobian of the output-error
    residual, ``s^2`` its mean square per degree of freedom). It treats the residual as white;

@@ -1,7 +1,7 @@
 """Estimate the position delay of a rig log for ``identify --position-delay auto``.
 
 A rig's position sensor is often read late relative to its pressure transducer; a fit that
-ignores a 10 ms delay is 15-39 % off on ``F(P)`` and ``K(P)`` (docs/IDENTIFY.md). This module
+ignores a 10 ms delay is 15-39 % off on ``F(P)`` and ``K(P)`` (docs/identify.md). This module
 finds the delay ``D`` in ``[0, max_position_delay_s]`` on the log's sample grid
 (``D = k * dt``, ``dt`` the median sample period, so also on a non-uniform log, where
 :func:`pm_mujoco.design.identify.advance_position` interpolates) in two stages:
