@@ -183,13 +183,40 @@ def test_rig_estimator_friction_is_an_input():
 
 
 # -- acceptance (issue 20) -------------------------------------------------------------------------
-@pytest.mark.parametrize("plant", PLANTS)
-def test_friction_model_helps_ndobc_and_pid(plant):
-    for kind in ("ndobc", "pid"):
-        without = _sine_rms_mm(make_controller(kind), plant)
-        with_f = _sine_rms_mm(make_controller(kind, friction=FRICTION), plant)
-        print(f"{kind} on {plant}: {without:.4f} -> {with_f:.4f} mm")
-        assert with_f < 0.7 * without
+#: The rows of the table on docs/results.md: (label, kind, preset, friction, rig).
+TABLE_ROWS = (
+    ("NDOBC `100hz`", "ndobc", "100hz", None, None),
+    ("NDOBC `100hz` + friction model", "ndobc", "100hz", FRICTION, None),
+    ("fair PID", "pid", "100hz", None, None),
+    ("fair PID + friction model", "pid", "100hz", FRICTION, None),
+    ("rig NDOBC, rig profile", "ndobc", "rig", None, RIG),
+    ("rig NDOBC + friction model, rig profile", "ndobc", "rig", FRICTION, RIG),
+)
+
+
+@pytest.fixture(scope="module")
+def sine_rms_table():
+    """Sine RMS [mm] of every row of :data:`TABLE_ROWS` on C, C1, C2."""
+    return {
+        label: [_sine_rms_mm(make_controller(kind, preset=preset, friction=f), p, rig=rig) for p in PLANTS]
+        for label, kind, preset, f, rig in TABLE_ROWS
+    }
+
+
+def test_the_friction_table_on_the_results_page_is_the_measured_one(sine_rms_table):
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "results.md").read_text()
+    for label, values in sine_rms_table.items():
+        row = f"| {label} | " + " | ".join(f"{v:.4f}" for v in values) + " |"
+        assert row in page, row
+
+
+def test_friction_model_helps_ndobc_and_pid(sine_rms_table):
+    for name in ("NDOBC `100hz`", "fair PID", "rig NDOBC"):
+        without = sine_rms_table[name if "rig" not in name else "rig NDOBC, rig profile"]
+        with_f = sine_rms_table[f"{name} + friction model" + (", rig profile" if "rig" in name else "")]
+        assert all(w < 0.7 * wo for w, wo in zip(with_f, without, strict=True)), name
 
 
 @pytest.mark.parametrize(
@@ -207,24 +234,24 @@ def test_friction_model_helps_ndobc_and_pid(plant):
         ),
     ],
 )
-def test_ndobc_100hz_with_friction_model_meets_0p012_mm(plant):
-    rms = _sine_rms_mm(make_controller("ndobc", friction=FRICTION), plant)
-    print(f"NDOBC 100hz + friction model on {plant}: {rms:.4f} mm")
-    assert rms <= 0.012
+def test_ndobc_100hz_with_friction_model_meets_0p012_mm(sine_rms_table, plant):
+    assert sine_rms_table["NDOBC `100hz` + friction model"][PLANTS.index(plant)] <= 0.012
+
+
+def test_the_100hz_floor_on_c2_without_friction():
+    plant = PlantConfig(muscle=muscle_set("C2"), coulomb_friction_n=0.0, viscous_friction_ns_per_m=0.0)
+    rms = run_closed_loop(make_controller("ndobc"), Sine(), plant).metrics().rms_mm
+    assert f"{rms:.4f}" == "0.0119"
 
 
 @pytest.mark.parametrize("plant", PLANTS)
-def test_fair_pid_with_friction_model_meets_0p02_mm(plant):
-    rms = _sine_rms_mm(make_controller("pid", friction=FRICTION), plant)
-    print(f"fair PID + friction model on {plant}: {rms:.4f} mm")
-    assert rms <= 0.02
+def test_fair_pid_with_friction_model_meets_0p02_mm(sine_rms_table, plant):
+    assert sine_rms_table["fair PID + friction model"][PLANTS.index(plant)] <= 0.02
 
 
 @pytest.mark.parametrize("plant", PLANTS)
-def test_rig_ndobc_with_friction_model_meets_0p10_mm(plant):
-    rms = _sine_rms_mm(make_controller("ndobc", preset="rig", friction=FRICTION), plant, rig=RIG)
-    print(f"rig NDOBC + friction model on {plant}: {rms:.4f} mm")
-    assert rms <= 0.10
+def test_rig_ndobc_with_friction_model_meets_0p10_mm(sine_rms_table, plant):
+    assert sine_rms_table["rig NDOBC + friction model, rig profile"][PLANTS.index(plant)] <= 0.10
 
 
 # -- the switch everywhere: suite, Gymnasium, compare, sweep, tune, margins, render --------------

@@ -97,6 +97,12 @@ CLAIMS: dict[str, dict[str, str]] = {
         "2 % settling time": "test_metrics.py::test_known_overshoot_and_settling",
     },
     "docs/results.md": {
+        "| NDOBC `100hz` + friction model | 0.0109 | 0.0102 | 0.0122 |": (
+            "test_friction_model.py::test_the_friction_table_on_the_results_page_is_the_measured_one"
+        ),
+        "(0.0119 mm with no plant friction at all)": (
+            "test_friction_model.py::test_the_100hz_floor_on_c2_without_friction"
+        ),
         "Figures 2-10": "test_reproduce_writes_figures_2_to_10",
         "100 Hz control, 1 ms RK4 physics, Coulomb 2 N plus\nviscous 5 N*s/m friction, and 10 s": (
             "test_reproduce.py::test_json_parses_with_the_documented_fields"
@@ -165,6 +171,14 @@ CLAIMS: dict[str, dict[str, str]] = {
         "exits with\n130 or 143": "test_checkpoint.py::test_sigterm_exits_143_and_resumes_exactly",
         "It refuses a\ndiffering setting with exit 2": (
             "test_checkpoint.py::test_resume_refuses_a_different_configuration"
+        ),
+    },
+    "docs/envs.md": {
+        "| NDOBC | 970.3 | 0.019 |": (
+            "test_suite.py::test_the_reward_table_on_the_environments_page_is_the_measured_one"
+        ),
+        "39 of the 1000 steps": (
+            "test_suite.py::test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent"
         ),
     },
     "docs/identify.md": {

@@ -379,6 +379,17 @@ def test_returns_rank_the_controllers_as_their_sine_rms(sine_c_episodes):
     assert full["ndobc"] - full["pid"] >= 0.02 * n_steps
 
 
+def test_the_reward_table_on_the_environments_page_is_the_measured_one(sine_c_episodes):
+    from pathlib import Path
+
+    from controllers.names import display_name
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "envs.md").read_text()
+    for ep in sine_c_episodes:
+        row = f"| {display_name(ep.controller)} | {ep.episode_return:.1f} | {ep.error_stats_mm()[0]:.3f} |"
+        assert row in page, row
+
+
 def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_c_episodes):
     # A reward f(|e|) in [0, 1], non-increasing, is a mixture of thresholds: sum f(e_pid) - sum f(e_ndobc)
     # is at most the largest (over thresholds) excess of the PID's steps beyond it over NDOBC's.
@@ -386,6 +397,7 @@ def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_
     thresholds = np.unique(np.concatenate([by["ndobc"], by["pid"]]))
     excess = [int(np.sum(by["pid"] > t) - np.sum(by["ndobc"] > t)) for t in thresholds]
     assert max(excess) < 0.05 * by["pid"].size
+    assert (max(excess), by["pid"].size) == (39, 1000)  # docs/envs.md: "39 of the 1000 steps"
     ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
     assert ndobc.episode_return - pid.episode_return <= max(excess)
 
