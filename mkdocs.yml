@@ -59,4 +59,7 @@ nav:
       - pm_mujoco.core: api/core.md
       - pm_mujoco.sim: api/sim.md
       - pm_mujoco.design: api/design.md
+      - pm_mujoco.jobs: api/jobs.md
       - pm_mujoco.envs: api/envs.md
+      - pm_mujoco.views: api/views.md
+      - pm_mujoco.cli: api/cli.md

@@ -64,13 +64,15 @@ def dask_client(address: str | None = None, *, n_workers: int = 2, threads_per_w
         threads each (no dashboard), which closes with the client. Its workers ignore SIGINT:
         a Ctrl-C is the client's to handle (it closes the cluster).
 
-    Use the client as a context manager (or call its ``close()``); pass
-    ``client.get_executor()`` to :func:`pm_mujoco.jobs.sweep.run_sweep`.
-
     Raises
     ------
     ImportError
         If the optional extra is not installed (the message says how to install it).
+
+    Notes
+    -----
+    Use the client as a context manager (or call its ``close()``); pass
+    ``client.get_executor()`` to :func:`pm_mujoco.jobs.sweep.run_sweep`.
     """
     try:
         import distributed
