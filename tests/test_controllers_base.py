@@ -6,10 +6,12 @@ import ast
 import math
 import pathlib
 
+import numpy as np
 import pytest
 
 import controllers
-from controllers import NDOBC, PID, ConstantPressure, Controller
+from controllers import NDOBC, PID, ConstantPressure, Controller, make_controller
+from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.params import muscle_set
 
 
@@ -99,3 +101,16 @@ def test_make_controller_names_a_gains_files_controller_by_its_source():
     assert make_controller("pid-plain", gains_source="g.json").name == "PID plain (g.json)"
     assert make_controller("ndobc", preset="rig", gains_source="g.json").name == "NDOBC (g.json)"
     assert make_controller("pid", name="mine", gains_source="g.json").name == "mine"
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+def test_nan_from_the_law_is_a_value_error(kind):
+    ctrl = make_controller(kind)
+    huge = 1e308
+    with pytest.raises(ValueError, match="pressure law gave NaN"):
+        for _ in range(3):
+            ctrl.compute(0.0, huge, -huge, -huge, huge, huge)
+    lanes = ControllerLanes(make_controller(kind), 2)
+    with pytest.raises(ValueError, match="pressure law gave NaN at lane"):
+        for _ in range(3):
+            lanes.compute(0.0, np.full(2, huge), np.full(2, -huge), -huge, huge, huge)

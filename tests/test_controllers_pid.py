@@ -8,8 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers import PID
-from pm_mujoco.core.params import muscle_set
+from controllers import PID, make_controller
+from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.references import Step
+from pm_mujoco.sim.rollout import run_closed_loop
 
 C = muscle_set("C")
 
@@ -214,3 +216,28 @@ def test_property_finite_and_within_limits(seq, derivative, kp, ki, kd):
     for k, s in enumerate(seq):
         p = pid.compute(k * pid.dt_s, *s)
         assert math.isfinite(p) and 0.0 <= p <= 6.0e5
+
+
+def test_pid_anti_windup_sees_a_tighter_plant_supply():
+    """PID limits 0..600 kPa, plant supply 0..240 kPa: the plant's clamp must stop the integral.
+
+    Before, the integral wound up while the plant held 240 kPa, and the step to 40 mm
+    overshot into the end stop; now it settles on the reference.
+    """
+    pid = make_controller("pid-plain")  # the anti-windup case as found (the fair pid jumps its feedforward)
+    traj = run_closed_loop(pid, Step(amplitude_m=0.040), PlantConfig(pressure_max_pa=2.4e5), duration_s=3.0)
+    assert not traj.diverged
+    assert abs(traj.x_m[-1] - 0.040) < 1e-4
+    assert pid.flags["integral_frozen"] > 0 and pid.flags["saturated"] == 0  # held by the plant, not itself
+    assert pid.p_offset_pa + pid.ki * pid.integral_m_s < 2.4e5
+
+
+def test_pid_anti_windup_unchanged_when_the_plant_applies_the_command():
+    a, b = make_controller("pid-plain"), make_controller("pid-plain")
+    for k in range(300):
+        x, xd = 0.001 * math.sin(0.05 * k), 0.0
+        pa = a.compute(0.01 * k, x, xd, 0.045, 0.0, 0.0)
+        a.notify_applied(pa)
+        pb = b.compute(0.01 * k, x, xd, 0.045, 0.0, 0.0)  # never told: assumes its command
+        assert pa == pb
+    assert a.flags == b.flags and a.flags["integral_frozen"] > 0

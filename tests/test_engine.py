@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from controllers import ConstantPressure, make_controller
+from controllers import NDOBC, PID, ConstantPressure, make_controller
 from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine, Step
@@ -24,6 +24,7 @@ from pm_mujoco.sim.engine import (
     run_engine,
 )
 from pm_mujoco.sim.plant import Plant
+from pm_mujoco.sim.rollout import run_closed_loop
 
 
 @pytest.mark.parametrize(("rate_hz", "dt_s", "expected"), [(100.0, 1e-3, 10), (1000.0, 1e-3, 1), (50.0, 5e-4, 40)])
@@ -141,3 +142,15 @@ def test_a_diverging_loop_is_stopped_like_a_rig_safety_stop():
     assert failure is not None
     assert failure.kind == "end stop"
     assert run.lanes.n_samples < 301
+
+
+def test_true_disturbance_of_a_pid_is_measured_against_its_own_model():
+    """Plant C1 without friction, PID modelled on C1: nothing is left unexplained."""
+    plant = PlantConfig(muscle=muscle_set("C1"), coulomb_friction_n=0.0, viscous_friction_ns_per_m=0.0)
+    pid = PID(kp=5e6, ki=3.9e8, kd=5.7e4, model=muscle_set("C1"))
+    traj = run_closed_loop(pid, Sine(), plant, duration_s=2.0, record_true_disturbance=True)
+    assert pid.model == muscle_set("C1")
+    assert np.max(np.abs(traj.disturbance_true_n)) < 1e-9
+    ndobc = NDOBC(muscle_set("C1"), Kp=775.41, K=110.454, c1=10.0, c2=75.5571)
+    same = run_closed_loop(ndobc, Sine(), plant, duration_s=2.0, record_true_disturbance=True)
+    assert np.max(np.abs(same.disturbance_true_n)) < 1e-9

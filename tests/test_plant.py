@@ -490,3 +490,33 @@ def test_divergence_within_multi_step_call():
     with pytest.raises(DivergenceError) as info:
         plant.step(100)  # diverges somewhere inside one mj_step(nstep) call
     assert info.value.time_s == 0.0  # the state before the call is reported
+
+
+def test_reading_the_muscle_force_does_not_change_the_hook():
+    """``Plant.muscle_force_n`` is read-only: reading it between steps leaves the run as it was."""
+    c = muscle_set("C")
+    model = MuscleParams(F0=c.F0, F1=c.F1, K0=c.K0, K1=c.K1, B0=c.B0, B1=c.B1, B0d=2.0 * c.B0, B1d=0.5 * c.B1)
+    config = PlantConfig(muscle=model, valve_time_constant_s=0.02)
+
+    def run(read: bool) -> np.ndarray:
+        plant = Plant(config, "hook")
+        rows = []
+        for k in range(150):
+            plant.set_pressure(2.2e5 + 6e4 * math.sin(0.3 * k))
+            for _ in range(10):
+                plant.step()
+                if read:
+                    for _ in range(3):
+                        plant.muscle_force_n  # noqa: B018 - the read under test
+            rows.append((plant.x_m, plant.xd_m_per_s, plant._hook.mode))
+        return np.array(rows)
+
+    assert np.array_equal(run(False), run(True))
+    # and the read itself changes nothing: a falling command after a rise, before any step
+    plant = Plant(config, "hook")
+    plant.set_pressure(3e5)
+    plant.step(20)
+    plant.set_pressure(1e5)
+    mode = plant._hook.mode
+    plant.muscle_force_n  # noqa: B018 - the read under test
+    assert plant._hook.mode == mode

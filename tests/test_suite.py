@@ -18,7 +18,7 @@ from dm_env import test_utils
 
 from controllers import make_controller
 from pm_mujoco.core.force_law import muscle_force
-from pm_mujoco.core.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed, muscle_set
 from pm_mujoco.envs import suite
 from pm_mujoco.envs.policy import ControllerPolicy
 from pm_mujoco.envs.suite import pneumatic_muscle as pm
@@ -613,3 +613,13 @@ def test_step_type_sequence():
     types = [ts.step_type for ts in _trajectory(env, lambda ts: [2.0e5], episodes=1)]
     assert types[0] == dm_env.StepType.FIRST and types[-1] == dm_env.StepType.LAST
     assert len(types) == 6
+
+
+def test_generator_seed_is_refused_clearly():
+    from pm_mujoco.envs import suite
+
+    with pytest.raises(ValueError, match=r"Parameter `random`: a numpy.random.Generator is not accepted"):
+        suite.load("sine", task_kwargs={"random": np.random.default_rng(0)})
+    assert check_seed("seed", np.random.RandomState(1)) is not None
+    env = suite.load("sine", task_kwargs={"random": np.random.RandomState(0), "time_limit": 0.05})
+    env.reset()

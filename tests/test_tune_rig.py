@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -163,3 +164,39 @@ def test_a_gains_file_and_a_preset_of_the_other_variant_are_refused_naming_the_p
         rig=IDEAL,
     )
     assert "rig" not in doc and set(doc["gains"]) == {"kp", "ki", "kd"}  # the ideal loop has no rig section
+
+
+def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
+    """A candidate rejected under 0.95 and ranked again under 0.90 counts once.
+
+    A one-gain stand-in problem: cost ``|a - 1|``, the start ``a = 1`` has radius 0.93 (so
+    it drops out under 0.90), and the verification rejects every candidate closer than
+    0.0008 to 1. Under 0.95 the six candidates Nelder-Mead evaluates are all verified and
+    rejected; under 0.90 two of them are ranked again (the code before counted 8) before a
+    new one passes.
+    """
+    from pm_mujoco.design import tuning
+
+    class Fake:
+        def __init__(self, a):
+            self.a = a
+
+    failed = set()
+
+    def rollouts(make, stop_at_divergence=False, references=(), **where):
+        a = make().a
+        ok = abs(a - 1.0) >= 0.0008
+        if not ok:
+            failed.add(a)
+        return [("sine", "c", not ok, 0.01 if ok else math.nan), ("step", "c", not ok, 0.001 if ok else math.nan)]
+
+    monkeypatch.setattr(
+        tuning, "corner_radii", lambda make, chord=None, model=None, rig=None: [0.93 if make().a == 1.0 else 0.5]
+    )
+    monkeypatch.setattr(tuning, "scenario_cost", lambda make, **where: abs(make().a - 1.0))
+    monkeypatch.setattr(tuning, "corner_rollouts", rollouts)
+    result = tuning.tune(
+        lambda g: Fake(g["a"]), {"a": 1.0}, max_evaluations=6, max_verifications=6, radius_limits=(0.95, 0.90)
+    )
+    assert result.radius_limit == 0.90 and abs(result.gains["a"] - 1.0) >= 0.0008
+    assert result.rejected == len(failed) == 6
