@@ -56,7 +56,15 @@ from controllers.vectorized import ControllerLanes, controller_lanes
 from pm_mujoco.core.force_law import holding_pressure, muscle_curves
 from pm_mujoco.core.params import PlantConfig, check_range
 
-__all__ = ["INTEGRATORS", "fast_spectral_radii", "phi_template", "plant_period_map", "sensor_memory", "split_memory"]
+__all__ = [
+    "INTEGRATORS",
+    "fast_spectral_radii",
+    "newton_step",
+    "phi_template",
+    "plant_period_map",
+    "sensor_memory",
+    "split_memory",
+]
 
 #: How the plant's linearisation is discretised over a period: exactly, or as the simulator's RK4.
 INTEGRATORS = ("exact", "rk4")
@@ -296,6 +304,34 @@ def _evaluate(part: _ControllerPart, S: np.ndarray, ad, bd, p0, scales, with_jac
     return out, p, jac
 
 
+def newton_step(jac: np.ndarray, f: np.ndarray, todo: np.ndarray) -> np.ndarray:
+    """The Newton steps ``(J - I)^-1 f`` of the fixed-point problems ``Phi(s) = s``, one per lane.
+
+    Parameters
+    ----------
+    jac : ndarray, shape (m, n, n)
+        Jacobians of the period map.
+    f : ndarray, shape (m, n)
+        Residuals ``Phi(s) - s``.
+    todo : ndarray of bool, shape (m,)
+        Lanes still iterating; the others (and lanes with a non-finite Jacobian or residual) get
+        a zero step, a singular one NaN.
+    """
+    step = np.zeros_like(f)
+    ok = todo & np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(f), axis=1)
+    if ok.any():
+        eye = np.eye(f.shape[1])
+        try:
+            step[ok] = np.linalg.solve(jac[ok] - eye, f[ok][:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            for i in np.flatnonzero(ok):
+                try:
+                    step[i] = np.linalg.solve(jac[i] - eye, f[i])
+                except np.linalg.LinAlgError:
+                    step[i] = np.nan
+    return step
+
+
 def fast_spectral_radii(
     controller: Controller,
     plant_configs,
@@ -350,7 +386,6 @@ def fast_spectral_radii(
     coef = _coefficients(configs)
     lag = bool(coef["tau"][0] > 0.0)
     part = _ControllerPart(controller, refs, period, coef, lag, sensor)
-    n = part.n
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
     template = controller_lanes(controller, m)
@@ -368,7 +403,6 @@ def fast_spectral_radii(
         # fixed point does not depend on it; the radius comes from ``integrator``'s.
         return plant_period_map(configs, S[:, 0], period, integrator=how, _coef=coef)
 
-    eye = np.eye(n)
     with np.errstate(all="ignore"):
         jac = None
         for it in range(newton_iterations):
@@ -381,18 +415,8 @@ def fast_spectral_radii(
             todo = residual >= 1e-12
             if not todo.any():
                 break
-            step = np.zeros_like(S)
-            ok = todo & np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(f), axis=1)
-            if ok.any():
-                try:
-                    step[ok] = np.linalg.solve(jac[ok] - eye, f[ok][:, :, None])[:, :, 0]
-                except np.linalg.LinAlgError:
-                    for i in np.flatnonzero(ok):
-                        try:
-                            step[i] = np.linalg.solve(jac[i] - eye, f[i])
-                        except np.linalg.LinAlgError:
-                            step[i] = np.nan
-            step[todo & ~ok] = np.nan
+            step = newton_step(jac, f, todo)
+            step[todo & ~(np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(f), axis=1))] = np.nan
             S = S - step
             scales = np.maximum(scales, np.abs(np.nan_to_num(S)))
         ad, bd, p0 = plant_at(S, integrator)

@@ -32,7 +32,7 @@ import numpy as np
 from controllers import Controller
 from controllers.vectorized import controller_lanes
 from pm_mujoco.core.params import PlantConfig, check_range
-from pm_mujoco.design.linear_loop import phi_template, sensor_memory, split_memory
+from pm_mujoco.design.linear_loop import newton_step, phi_template, sensor_memory, split_memory
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
 
@@ -415,7 +415,6 @@ def lane_spectral_radii(
         fp, fm = out[: n * m].reshape(n, m, n), out[n * m :].reshape(n, m, n)
         return np.transpose((fp - fm) / (2 * h.T[:, :, None]), (1, 2, 0))  # (m, n_out, n_in)
 
-    eye = np.eye(n)
     with np.errstate(all="ignore"):
         usable = chord_jacobian is not None and chord_jacobian.shape == (m, n, n) and np.isfinite(chord_jacobian).all()
         jac = chord_jacobian if usable else jacobian(S, scales)
@@ -427,18 +426,7 @@ def lane_spectral_radii(
                 break
             if it and it % 4 == 0:
                 jac = jacobian(S, scales)
-            step = np.zeros_like(S)
-            ok = todo & np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(f), axis=1)
-            if ok.any():
-                try:
-                    step[ok] = np.linalg.solve(jac[ok] - eye, f[ok][:, :, None])[:, :, 0]
-                except np.linalg.LinAlgError:
-                    for i in np.flatnonzero(ok):
-                        try:
-                            step[i] = np.linalg.solve(jac[i] - eye, f[i])
-                        except np.linalg.LinAlgError:
-                            step[i] = np.nan
-            S = S - step
+            S = S - newton_step(jac, f, todo)
             scales = np.maximum(scales, np.abs(np.nan_to_num(S)))
         f = phi(S) - S
         residual = np.max(np.abs(f) / scales, axis=1)
