@@ -10,6 +10,7 @@ from pm_mujoco.core.errors import ParameterError
 __all__ = [
     "CONTROLLER_METAVAR",
     "PARAMETER_FLAGS",
+    "add_controller_argument",
     "add_friction_argument",
     "add_muscle_arguments",
     "controller_arg",
@@ -92,6 +93,17 @@ def controller_arg(text: str) -> str:
         return check_controller(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("Parameter `controller`: ")) from None
+
+
+def add_controller_argument(parser: argparse.ArgumentParser, default: str = "ndobc") -> None:
+    """Add ``--controller``: one built-in kind or a plug-in ``FILE.py:FACTORY`` (:func:`controller_arg`)."""
+    parser.add_argument(
+        "--controller",
+        type=controller_arg,
+        default=default,
+        metavar=CONTROLLER_METAVAR,
+        help=f"controller: a built-in kind or a plug-in FILE.py:FACTORY (default {default})",
+    )
 
 
 def note_one_lane_plugins(kinds, command: str) -> None:

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from controllers.presets import PRESETS, make_controller
-from pm_mujoco.cli.common import CONTROLLER_METAVAR, add_friction_argument, controller_arg, friction_from_args
+from pm_mujoco.cli.common import add_controller_argument, add_friction_argument, friction_from_args
 from pm_mujoco.cli.rollout import _finite_float
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -58,13 +58,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "arguments, 3 no OpenGL backend."
         ),
     )
-    p.add_argument(
-        "--controller",
-        type=controller_arg,
-        default="ndobc",
-        metavar=CONTROLLER_METAVAR,
-        help="controller: a built-in kind or a plug-in FILE.py:FACTORY (default ndobc)",
-    )
+    add_controller_argument(p)
     p.add_argument(
         "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
     )

@@ -28,10 +28,9 @@ import numpy as np
 from controllers.plugin import is_plugin_spec, tunable_gains
 from controllers.presets import NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
 from pm_mujoco.cli.common import (
-    CONTROLLER_METAVAR,
+    add_controller_argument,
     add_friction_argument,
     add_muscle_arguments,
-    controller_arg,
     flag_message,
     friction_from_args,
     prepare_out,
@@ -87,13 +86,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Exit codes: 0 ok, 1 diverged, 2 bad arguments."
         ),
     )
-    p.add_argument(
-        "--controller",
-        type=controller_arg,
-        default="ndobc",
-        metavar=CONTROLLER_METAVAR,
-        help="controller: a built-in kind or a plug-in FILE.py:FACTORY (default ndobc)",
-    )
+    add_controller_argument(p)
     p.add_argument(
         "--preset",
         choices=PRESETS,
