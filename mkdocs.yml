@@ -16,6 +16,9 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: [.]
+      check_paths: true
 
 plugins:
   - search
@@ -45,6 +48,7 @@ nav:
       - Performance: performance.md
       - Your own muscle: identify.md
       - Environments: envs.md
+      - Write your own controller: plugins.md
       - Inputs: inputs.md
   - Reference:
       - Design: design.md
@@ -55,4 +59,7 @@ nav:
       - pm_mujoco.core: api/core.md
       - pm_mujoco.sim: api/sim.md
       - pm_mujoco.design: api/design.md
+      - pm_mujoco.jobs: api/jobs.md
       - pm_mujoco.envs: api/envs.md
+      - pm_mujoco.views: api/views.md
+      - pm_mujoco.cli: api/cli.md

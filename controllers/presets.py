@@ -26,7 +26,7 @@
     position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The
     project's procedure (``scripts/design_rig_presets.py``) found no candidate with a radius
     below 1 on all 64 corners with the rig's delay and lag, nor one passing its spread rule
-    (docs/design.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
+    (docs/decisions.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
     search on the worst 64-corner sine RMS on the rig with no safety stop allowed on any corner
     (sine and step; ``scripts/design_rig_presets.py --robust``), the NDOBC's then refined on
     the sine over C, C1 and C2 while keeping every corner free of safety stops, with a 0.5 s
@@ -45,6 +45,7 @@
 from __future__ import annotations
 
 from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.friction import FrictionModel, as_friction_model
 from pm_mujoco.core.params import MuscleParams, check_finite, check_range
 
 from .base import Controller
@@ -53,14 +54,17 @@ from .estimated import Estimated
 from .names import CONTROLLER_KINDS
 from .ndobc import NDOBC
 from .pid import PID
+from .plugin import is_plugin_spec, load_factory, make_plugin
 
 __all__ = [
     "ADRC_RIG_GAINS",
     "CONTROLLER_KINDS",
+    "FRICTION_KINDS",
     "NDOBC_PRESETS",
     "PID_GAINS",
     "PRESETS",
     "RIG_PRESETS",
+    "check_controller",
     "make_controller",
 ]
 
@@ -102,6 +106,10 @@ ADRC_RIG_GAINS: dict[str, float] = {"w_cl": 40.0, "k_eso": 6.0, "b0": 2.35506e-3
 #: :data:`ADRC_RIG_GAINS`; ADRC measures the position only and has no estimator in front).
 PRESETS = ("paper", "100hz", "rig")
 
+#: The kinds whose model takes a friction model (``friction`` of :func:`make_controller`); the others
+#: (``pid-plain``: a constant bias; ``constant``; ``adrc``: no muscle model) have no model along the reference.
+FRICTION_KINDS = ("ndobc", "ndobc-no-observer", "pid")
+
 _ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
 
 
@@ -114,6 +122,7 @@ def make_controller(
     pressure_limits_pa: tuple[float, float] = (0.0, 6.0e5),
     gains: dict[str, float] | None = None,
     rig=None,
+    friction: FrictionModel | bool | None = None,
     name: str | None = None,
     gains_source: str | None = None,
 ) -> Controller:
@@ -121,8 +130,11 @@ def make_controller(
 
     Parameters
     ----------
-    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc"}
-        ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias.
+    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain", "constant", "adrc"} or str
+        ``pid`` has the inverse-model feedforward, ``pid-plain`` a constant bias. A spec
+        ``FILE.py:FACTORY`` or ``package.module:FACTORY`` builds a plug-in
+        (:mod:`controllers.plugin`; ``preset`` does not apply, ``gains`` are its
+        ``TUNABLE_GAINS``).
         ``constant`` holds the pressure that balances gravity at ``x = 0`` on ``model``;
         ``adrc`` is pyadrc's discrete ADRC (:mod:`controllers.adrc`, gains ``ADRC_GAINS``; ``ADRC_RIG_GAINS``
         with the ``rig`` preset).
@@ -143,6 +155,12 @@ def make_controller(
     rig : pm_mujoco.core.rig_profile.Rig, optional
         The rig the ``rig`` preset is built for: its delay and valve lag are known to the
         estimator. Default :data:`pm_mujoco.core.rig_profile.RIG`. Ignored by the other presets.
+    friction : FrictionModel or bool, optional
+        Friction in the controller's model (:mod:`pm_mujoco.core.friction`): ``Fc*tanh(xrd/v_s) +
+        c*xrd`` along the reference, in NDOBC's ``H0`` and the fair PID's feedforward. ``True``
+        takes set C's plant friction (2 N, 5 N*s/m) with ``v_s`` = 1 mm/s; ``None``/``False``
+        (default): none, the paper's controllers. Only for :data:`FRICTION_KINDS`. The default
+        name then ends in ``" + friction model"``.
     name : str, optional
         The controller's name (default e.g. ``"NDOBC (100hz)"``, ``"PID"``, ``"NDOBC (rig)"``).
     gains_source : str, optional
@@ -152,18 +170,29 @@ def make_controller(
     Raises
     ------
     ValueError
-        Unknown kind, preset or gain name.
+        Unknown kind, preset or gain name; a friction model for a kind without a model.
     """
-    controller = _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name)
+    controller = _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name, friction)
     if name is None and gains_source is not None:
-        controller.name = f"{controller.name.split(' (')[0]} ({gains_source})"
+        controller.name = f"{controller.name.split(' (')[0]} ({gains_source})" + _suffix(
+            getattr(controller, "friction", None)
+        )
     return controller
 
 
-def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name) -> Controller:
+def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig, name, friction) -> Controller:
     """:func:`make_controller` but for ``gains_source``."""
+    friction = _friction(friction, kind)
+    if is_plugin_spec(kind):
+        rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+        controller = make_plugin(
+            kind, gains, dt_s=1.0 / rate, model=model or MuscleParams(), pressure_limits_pa=pressure_limits_pa, rig=rig
+        )
+        if name is not None:
+            controller.name = name
+        return controller
     if kind not in CONTROLLER_KINDS:
-        raise ParameterError("kind", f"must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
+        raise ParameterError("kind", f"must be one of {', '.join(CONTROLLER_KINDS)} or FILE.py:FACTORY, got {kind!r}")
     rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
     dt = 1.0 / rate
     model = model or MuscleParams()
@@ -171,23 +200,32 @@ def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig,
     if preset not in PRESETS:
         raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
     if preset == "rig" and kind not in ("constant", "adrc"):
-        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name)
+        return _rig_controller(kind, dt, model, pressure_limits_pa, gains, rig, name, friction)
     if kind in ("ndobc", "ndobc-no-observer"):
         if preset not in NDOBC_PRESETS:
             raise ParameterError("preset", f"must be one of {', '.join(NDOBC_PRESETS)}, got {preset!r}")
         values = _merge(NDOBC_PRESETS[preset], gains, "NDOBC")
         observer = kind == "ndobc"
         if name is None:
-            name = f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})"
-        return NDOBC(model, dt_s=dt, use_observer=observer, pressure_limits_pa=pressure_limits_pa, name=name, **values)
+            name = (f"NDOBC ({preset})" if observer else f"NDOBC without observer ({preset})") + _suffix(friction)
+        return NDOBC(
+            model,
+            dt_s=dt,
+            use_observer=observer,
+            pressure_limits_pa=pressure_limits_pa,
+            friction=friction,
+            name=name,
+            **values,
+        )
     if kind in ("pid", "pid-plain"):
         values = _merge(PID_GAINS, gains, "PID")
-        feedforward, default = ("model", "PID") if kind == "pid" else ("constant", "PID plain")
+        feedforward, default = ("model", "PID" + _suffix(friction)) if kind == "pid" else ("constant", "PID plain")
         return PID(
             dt_s=dt,
             pressure_limits_pa=pressure_limits_pa,
             model=model,
             feedforward=feedforward,
+            friction=friction,
             name=name or default,
             **values,
         )
@@ -201,7 +239,27 @@ def _build(kind, preset, control_rate_hz, model, pressure_limits_pa, gains, rig,
     return ConstantPressure.holding(model, dt_s=dt, pressure_limits_pa=pressure_limits_pa, name=name or "constant")
 
 
-def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated:
+def _suffix(friction: FrictionModel | None) -> str:
+    """What a default controller name gets with a friction model."""
+    return "" if friction is None else " + friction model"
+
+
+def _friction(friction, kind: str) -> FrictionModel | None:
+    """``make_controller``'s ``friction`` as a :class:`FrictionModel` or None (checked against ``kind``)."""
+    if not isinstance(friction, (bool, FrictionModel)) and friction is not None:
+        raise ParameterError("friction", f"must be a FrictionModel, a bool or None, got {friction!r}")
+    friction = as_friction_model(friction)
+    if friction is None:
+        return None
+    if kind not in FRICTION_KINDS:
+        raise ParameterError(
+            "friction",
+            f"only for {', '.join(FRICTION_KINDS)} (controllers with a model along the reference), not {kind!r}",
+        )
+    return friction
+
+
+def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None) -> Estimated:
     """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
     from pm_mujoco.core.rig_profile import RIG, Rig
 
@@ -213,11 +271,21 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}
     if family == "ndobc":
         observer = kind == "ndobc"
-        inner = NDOBC(model, dt_s=dt, use_observer=False, h1_at_reference=True, pressure_limits_pa=limits, **values)
+        inner = NDOBC(
+            model,
+            dt_s=dt,
+            use_observer=False,
+            h1_at_reference=True,
+            pressure_limits_pa=limits,
+            friction=friction,
+            **values,
+        )
         default = "NDOBC (rig)" if observer else "NDOBC without observer (rig)"
     else:
         feedforward = "model" if kind == "pid" else "constant"
-        inner = PID(dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, **values)
+        inner = PID(
+            dt_s=dt, pressure_limits_pa=limits, model=model, feedforward=feedforward, friction=friction, **values
+        )
         default = "PID (rig)" if kind == "pid" else "PID plain (rig)"
         observer = False
     return Estimated(
@@ -225,7 +293,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None) -> Estimated
         delay_samples=rig.delay_samples,
         valve_time_constant_s=rig.valve_time_constant_s,
         use_disturbance=observer,
-        name=name or default,
+        name=name or default + _suffix(friction),
         **estimator,
     )
 
@@ -235,3 +303,23 @@ def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> d
     if unknown:
         raise ParameterError("gains", f"unknown {label} gain(s) {sorted(unknown)}; expected {sorted(base)}")
     return {**base, **{k: check_finite(k, v) for k, v in overrides.items()}}
+
+
+def check_controller(kind: str, name: str = "controller") -> str:
+    """``kind`` if it is a built-in kind or a loadable plug-in spec; else one line naming ``name``.
+
+    A plug-in's file or module is imported and its factory looked up (not called), so a bad
+    spec fails before any work is done.
+
+    Raises
+    ------
+    ValueError
+        :class:`~controllers.plugin.PluginError` for a bad plug-in spec, a
+        :class:`~pm_mujoco.core.errors.ParameterError` for an unknown kind.
+    """
+    if is_plugin_spec(kind):
+        load_factory(kind)
+        return kind
+    if kind not in CONTROLLER_KINDS:
+        raise ParameterError(name, f"must be one of {', '.join(CONTROLLER_KINDS)} or FILE.py:FACTORY, got {kind!r}")
+    return kind

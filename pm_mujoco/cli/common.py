@@ -8,12 +8,18 @@ from pathlib import Path
 from pm_mujoco.core.errors import ParameterError
 
 __all__ = [
+    "CONTROLLER_METAVAR",
     "PARAMETER_FLAGS",
+    "add_controller_argument",
+    "add_friction_argument",
     "add_muscle_arguments",
     "add_physics_argument",
+    "controller_arg",
     "flag_message",
+    "friction_from_args",
     "muscle_arg",
     "muscle_spec",
+    "note_one_lane_plugins",
     "prepare_out",
 ]
 
@@ -41,6 +47,8 @@ PARAMETER_FLAGS = {
     "valve_time_constant_s": "--valve-lag",
     "position_delay_s": "--position-delay",
     "max_position_delay_s": "--max-position-delay",
+    "friction": "--friction-comp",
+    "friction_comp": "--friction-comp",
 }
 
 #: The metavar of every flag naming a muscle.
@@ -70,6 +78,48 @@ def muscle_spec(value, flag: str = "--model"):
         return resolve_muscle(value)
     except ValueError as exc:
         raise ValueError(f"{flag}: {exc}") from None
+
+
+#: The metavar of every flag naming a controller: a built-in kind or a plug-in.
+CONTROLLER_METAVAR = "{ndobc,ndobc-no-observer,pid,pid-plain,constant,adrc,FILE.py:FACTORY}"
+
+
+def controller_arg(text: str) -> str:
+    """argparse type of ``--controller``: a built-in kind or a plug-in spec (``FILE.py:FACTORY``,
+    ``package.module:FACTORY``; :mod:`controllers.plugin`). A plug-in's file is imported here,
+    so a bad spec is one argparse error line (exit 2) before any work is done."""
+    from controllers.presets import check_controller
+
+    try:
+        return check_controller(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("Parameter `controller`: ")) from None
+
+
+def add_controller_argument(parser: argparse.ArgumentParser, default: str = "ndobc") -> None:
+    """Add ``--controller``: one built-in kind or a plug-in ``FILE.py:FACTORY`` (:func:`controller_arg`)."""
+    parser.add_argument(
+        "--controller",
+        type=controller_arg,
+        default=default,
+        metavar=CONTROLLER_METAVAR,
+        help=f"controller: a built-in kind or a plug-in FILE.py:FACTORY (default {default})",
+    )
+
+
+def note_one_lane_plugins(kinds, command: str) -> None:
+    """Say on stderr which plug-ins have no law function, so run one lane at a time (slower)."""
+    import sys
+
+    from controllers import make_controller
+    from controllers.plugin import has_law, is_plugin_spec
+
+    for kind in kinds or ():
+        if is_plugin_spec(kind) and not has_law(make_controller(kind)):
+            sys.stderr.write(
+                f"pm-mujoco {command}: note: {kind} overrides compute() and has no law function, "
+                "so it runs one lane at a time (slower than the batched built-ins)\n"
+            )
 
 
 def muscle_arg(text: str):
@@ -126,6 +176,47 @@ def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = 
         help="plant physics: seed (the seed's model, default) or realistic (regulated valve and chamber, "
         "force hysteresis; replaces the valve lag)",
     )
+
+
+def add_friction_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--friction-comp``: friction in the controller's model (off by default)."""
+    parser.add_argument(
+        "--friction-comp",
+        action="store_true",
+        help="put friction in the controller's model: Coulomb with a smooth sign of the reference velocity "
+        "(width 1 mm/s) plus viscous, from the controller's model (a --model file's coulomb_n and "
+        "viscous_ns_per_m where given, else set C's 2 N and 5 N*s/m); NDOBC, the fair PID and the rig "
+        "estimator (default off: the paper's controllers)",
+    )
+
+
+def friction_from_args(args: argparse.Namespace, kind: str | None = None, *, strict: bool = False, spec=None):
+    """The friction model ``--friction-comp`` asks for; ``None`` without the flag.
+
+    Its values are those of the controller's model (:meth:`pm_mujoco.core.friction.FrictionModel.from_spec`):
+    ``spec`` (a :class:`~pm_mujoco.core.muscle_files.MuscleSpec`), else ``args.model`` (a spec or the
+    text of ``--model``), else set C's. With ``kind`` (a controller kind without a model along
+    the reference: ``pid-plain``, ``constant``, ``adrc``) it is ``None`` too, so a run of several
+    kinds gives it to those that have one (:data:`controllers.presets.FRICTION_KINDS`); with
+    ``strict`` such a kind is an error naming the flag instead.
+    """
+    from controllers.presets import FRICTION_KINDS
+    from pm_mujoco.core.friction import FrictionModel
+
+    if not getattr(args, "friction_comp", False):
+        return None
+    if kind is not None and kind not in FRICTION_KINDS:
+        if strict:
+            raise ValueError(
+                f"--friction-comp: only for {', '.join(FRICTION_KINDS)} (controllers with a model along the "
+                f"reference), not {kind!r}"
+            )
+        return None
+    if spec is None:
+        spec = getattr(args, "model", None)
+        if isinstance(spec, str):
+            spec = muscle_spec(spec, "--model")
+    return FrictionModel() if spec is None else FrictionModel.from_spec(spec)
 
 
 def flag_message(exc: Exception, flags: dict[str, str] | None = None) -> str:

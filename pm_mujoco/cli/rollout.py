@@ -25,8 +25,17 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.presets import CONTROLLER_KINDS, NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
-from pm_mujoco.cli.common import add_muscle_arguments, add_physics_argument, flag_message, prepare_out
+from controllers.plugin import is_plugin_spec, tunable_gains
+from controllers.presets import NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
+from pm_mujoco.cli.common import (
+    add_controller_argument,
+    add_friction_argument,
+    add_muscle_arguments,
+    add_physics_argument,
+    flag_message,
+    friction_from_args,
+    prepare_out,
+)
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import check_range
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -78,7 +87,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Exit codes: 0 ok, 1 diverged, 2 bad arguments."
         ),
     )
-    p.add_argument("--controller", choices=CONTROLLER_KINDS, default="ndobc", help="controller (default ndobc)")
+    add_controller_argument(p)
     p.add_argument(
         "--preset",
         choices=PRESETS,
@@ -131,6 +140,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", type=Path, metavar="DIR", help="write DIR/trajectory.csv and DIR/trajectory.png")
+    add_friction_argument(p)
     add_rig_arguments(p)
     add_physics_argument(p)
     p.set_defaults(run=run)
@@ -148,6 +158,12 @@ def default_preset(preset: str | None, rig: Rig) -> str:
 def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[str, float]:
     """The effective gains (preset merged with ``--gain``), checking the names."""
     given = dict(overrides)
+    if is_plugin_spec(kind):
+        declared = tunable_gains(kind)
+        unknown = [name for name in given if name not in declared]
+        if unknown:
+            raise ValueError(f"--gain: unknown gain {unknown[0]!r} of {kind}; it declares {sorted(declared) or 'none'}")
+        return given
     if kind in ("ndobc", "ndobc-no-observer"):
         base, label = (RIG_PRESETS["ndobc"], "rig NDOBC") if preset == "rig" else (NDOBC_PRESETS[preset], "NDOBC")
     elif kind in ("pid", "pid-plain"):
@@ -242,17 +258,26 @@ def run(args: argparse.Namespace) -> int:
     rig = rig_from_args(args)
     preset = default_preset(args.preset, rig)
     model = args.model.muscle
+    friction = friction_from_args(args)
     file_gains, source = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
-        check_gains_match(gains_file, kind=args.controller, control_rate_hz=rate, model=model, rig=rig, preset=preset)
+        check_gains_match(
+            gains_file,
+            kind=args.controller,
+            control_rate_hz=rate,
+            model=model,
+            rig=rig,
+            preset=preset,
+            friction=friction,
+        )
         file_gains = gains_file.gains
         source = args.gains.name
     gains = {**_gains(args.controller, preset, args.gain), **file_gains, **dict(args.gain)}
     _check_window(duration, rate, t_start)
     out = prepare_out(args.out) if args.out is not None else None
 
-    uses_preset = args.controller != "constant" and args.gains is None
+    uses_preset = args.controller != "constant" and not is_plugin_spec(args.controller) and args.gains is None
     try:
         controller = make_controller(
             args.controller,
@@ -263,6 +288,7 @@ def run(args: argparse.Namespace) -> int:
             pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
             gains={**file_gains, **dict(args.gain)},
             gains_source=source,
+            friction=friction,
         )
     except ValueError as exc:  # e.g. a negative gain: name the flag
         raise ValueError(flag_message(exc, {name: f"--gain {name}" for name in gains})) from None
@@ -308,6 +334,7 @@ def run(args: argparse.Namespace) -> int:
         "backend": args.backend,
         "coulomb_n": config.coulomb_friction_n,
         "viscous_ns_per_m": config.viscous_friction_ns_per_m,
+        "friction_comp": None if friction is None else friction.to_dict(),
         "samples": int(traj.t_s.size),
         "rig": rig.as_dict(),
         "rig_description": rig.describe(),

@@ -13,7 +13,9 @@ Runs :func:`pm_mujoco.design.tuning.tune` (batched engine) from the controller's
 ``--rate``, and writes ``gains.json`` (:mod:`pm_mujoco.design.gains_file`: the gains with units, the
 model, the rate, the radius limit used) and ``report.md`` (radius limit, distinct rejected
 candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
-the same verification as a figure, ``verification.png``.
+the same verification as a figure, ``verification.png``. ``--friction-comp`` tunes the controller
+with friction in its model (:mod:`pm_mujoco.core.friction`, from ``--model``); ``gains.json``
+records it, and a run with the file must use the same (``--friction-comp`` again).
 
 Every radius, cost and verification is saved to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
@@ -33,7 +35,7 @@ import sys
 import time
 from pathlib import Path
 
-from pm_mujoco.cli.common import add_muscle_arguments, muscle_spec, prepare_out
+from pm_mujoco.cli.common import add_friction_argument, add_muscle_arguments, muscle_spec, prepare_out
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
 from pm_mujoco.jobs.checkpoint import atomic_write_bytes
@@ -57,6 +59,17 @@ JOB = ResumableJob(
 )
 
 
+def _tunable(text: str) -> str:
+    """argparse type of tune's ``--controller``: a tuned kind; a plug-in is refused in one line."""
+    from pm_mujoco.jobs.tune import setup_for
+
+    try:
+        setup_for(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("Parameter `controller`: ")) from None
+    return text
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``tune`` subcommand."""
     from pm_mujoco.jobs.tune import TUNING_SETUPS
@@ -73,7 +86,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result."
         ),
     )
-    p.add_argument("--controller", choices=tuple(TUNING_SETUPS), default=None, help="controller to tune (required)")
+    p.add_argument(
+        "--controller",
+        type=_tunable,
+        default=None,
+        metavar="{" + ",".join(TUNING_SETUPS) + "}",
+        help="controller to tune (required)",
+    )
     add_muscle_arguments(p, plant=False, resolve=False)
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate [Hz] (default 100)")
     p.add_argument(
@@ -97,8 +116,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     progress.add_argument("--progress", dest="progress", action="store_true", default=None, help="progress counter")
     progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress counter")
     add_rig_arguments(p)
+    add_friction_argument(p)
     p.set_defaults(run=run)
     return p
+
+
+def _friction(args: argparse.Namespace, spec, kind: str):
+    """``--friction-comp``'s friction model from the ``--model`` muscle ``spec`` (its file's friction, else
+    set C's); with ``--resume`` and no flag, the interrupted tuning's; ``None`` without."""
+    from controllers.presets import FRICTION_KINDS
+    from pm_mujoco.core.friction import FrictionModel, friction_model
+
+    if args.friction_comp:
+        if kind not in FRICTION_KINDS:
+            raise ValueError(f"--friction-comp: {kind} has no model along the reference (ndobc, pid only)")
+        return FrictionModel.from_spec(spec)
+    if args.resume:
+        stored = JOB.stored(args.out).get("friction")
+        if stored is not None:
+            return friction_model(**stored)
+    return None
 
 
 def _rig_profile_arg(args: argparse.Namespace):
@@ -157,8 +194,9 @@ def run(args: argparse.Namespace) -> int:
         setup = setup_for(kind, rig)
     except ParameterError as exc:
         raise ValueError(exc.renamed("--rig")) from None
-    spec = muscle_spec(settings["model"], "--model")  # a muscle file's friction does not enter the tuning
+    spec = muscle_spec(settings["model"], "--model")  # a file's friction: only with --friction-comp (the model's)
     model_name, model = spec.label, spec.muscle
+    friction = _friction(args, spec, kind)
     rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
     control_substeps(rate, PlantConfig().timestep_s)
     budget = settings["max_evaluations"]
@@ -188,6 +226,7 @@ def run(args: argparse.Namespace) -> int:
                 log=log,
                 progress=progress,
                 rig=rig,
+                friction=friction,
             )
         except RuntimeError as exc:
             sys.stderr.write(f"pm-mujoco tune: {exc}\n")
@@ -195,9 +234,11 @@ def run(args: argparse.Namespace) -> int:
     if session.exit_code is not None:
         return session.exit_code
     wall = time.perf_counter() - t0
-    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig)
+    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig, friction=friction)
     files = [write_gains(out / "gains.json", doc)]
-    report = report_markdown(result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig)
+    report = report_markdown(
+        result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig, friction=friction
+    )
     files.append(atomic_write_bytes(out / "report.md", report.encode()))
     files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png", rig=rig))
     sys.stdout.write(result.summary() + "\n")

@@ -30,9 +30,9 @@ import mujoco
 import numpy as np
 
 from controllers import Controller
-from controllers.vectorized import ControllerLanes
-from pm_mujoco.core.errors import ParameterError
+from controllers.vectorized import controller_lanes
 from pm_mujoco.core.params import PlantConfig, check_range
+from pm_mujoco.design.linear_loop import newton_step, phi_template, sensor_memory, split_memory
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
 
@@ -246,7 +246,7 @@ class _LaneMap:
         lanes=None,
     ) -> None:
         self.lanes = BatchLanes(configs, nthread, model_cache) if lanes is None else lanes
-        self.ctrl = ControllerLanes(controller, len(configs))
+        self.ctrl = controller_lanes(controller, len(configs))
         self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
         self.period_s = 1.0 / rate_hz
@@ -297,37 +297,6 @@ class _LaneMap:
         cols += [S[:, 1]] + [S[:, base + nx + i] for i in range(nv - 1)] if nv else []
         mem = c.get_state()
         return np.column_stack(cols + [mem[k] for k in self.float_keys])
-
-
-def sensor_memory(sensor) -> tuple[int, bool]:
-    """``(delay_samples, differenced)`` of a sensor for the period map (``(0, False)`` for none).
-
-    Raises
-    ------
-    ValueError
-        For a filtered differenced velocity (its filter state is not part of the map).
-    """
-    if sensor is None:
-        return 0, False
-    if sensor.velocity_filter_s > 0.0:
-        raise ParameterError("sensor", "a filtered velocity is not supported by the period map")
-    return sensor.delay_samples, sensor.differentiates
-
-
-def split_memory(memory: dict) -> tuple[dict, list[str]]:
-    """A controller's ``get_state()`` split into its fixed flags (bools, e.g. ``started``) and
-    the names of its float entries, which are the period map's controller state."""
-    fixed = {k: v for k, v in memory.items() if isinstance(v, bool)}
-    return fixed, [k for k in memory if k not in fixed]
-
-
-def phi_template(controller: Controller) -> dict:
-    """The controller's memory after one sample at rest at 15 mm (which entries are state)."""
-    c = copy.deepcopy(controller)
-    c.reset()
-    c.compute(0.0, 0.015, 0.0, 0.015, 0.0, 0.0)
-    c.notify_applied(c.last_command_pa)
-    return c.settle_memory(c.get_state())
 
 
 def lane_spectral_radii(
@@ -414,7 +383,7 @@ def lane_spectral_radii(
     )
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
-    template_ctrl = ControllerLanes(controller, m)
+    template_ctrl = controller_lanes(controller, m)
     template_ctrl.reset()
     template_ctrl.compute(0.0, refs, np.zeros(m), refs, 0.0, 0.0)
     template_ctrl.notify_applied(template_ctrl.last_command_pa)
@@ -446,7 +415,6 @@ def lane_spectral_radii(
         fp, fm = out[: n * m].reshape(n, m, n), out[n * m :].reshape(n, m, n)
         return np.transpose((fp - fm) / (2 * h.T[:, :, None]), (1, 2, 0))  # (m, n_out, n_in)
 
-    eye = np.eye(n)
     with np.errstate(all="ignore"):
         usable = chord_jacobian is not None and chord_jacobian.shape == (m, n, n) and np.isfinite(chord_jacobian).all()
         jac = chord_jacobian if usable else jacobian(S, scales)
@@ -458,18 +426,7 @@ def lane_spectral_radii(
                 break
             if it and it % 4 == 0:
                 jac = jacobian(S, scales)
-            step = np.zeros_like(S)
-            ok = todo & np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(f), axis=1)
-            if ok.any():
-                try:
-                    step[ok] = np.linalg.solve(jac[ok] - eye, f[ok][:, :, None])[:, :, 0]
-                except np.linalg.LinAlgError:
-                    for i in np.flatnonzero(ok):
-                        try:
-                            step[i] = np.linalg.solve(jac[i] - eye, f[i])
-                        except np.linalg.LinAlgError:
-                            step[i] = np.nan
-            S = S - step
+            S = S - newton_step(jac, f, todo)
             scales = np.maximum(scales, np.abs(np.nan_to_num(S)))
         f = phi(S) - S
         residual = np.max(np.abs(f) / scales, axis=1)

@@ -5,7 +5,9 @@ Procedure (run by ``pm-mujoco tune``, :mod:`pm_mujoco.jobs.tune`, and through it
 the model of the shipped gains, as written below, for another model about that model):
 
 1. **Stable on every corner first.** A candidate's sampled-data spectral radius
-   (:func:`pm_mujoco.design.stability.sampled_data_stability`) is computed on all 64 corners of the
+   (:func:`pm_mujoco.design.stability.sampled_data_stability`'s, computed without the simulator by
+   :func:`pm_mujoco.design.linear_loop.fast_spectral_radii` unless :data:`RADIUS_METHOD` says
+   ``"simulator"``) is computed on all 64 corners of the
    box where each Table 1 coefficient is independently +-10 %, at the operating points
    ``OPERATING_POINTS_M`` (2, 15 and 30 mm: the sine's range, where K(P) and B(P) differ); a
    candidate whose worst radius exceeds the radius limit (first 0.95, a margin below 1) is
@@ -38,9 +40,11 @@ import numpy as np
 from scipy.optimize import minimize
 
 from controllers import Controller
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, corner_params, muscle_set
 from pm_mujoco.core.references import Reference, Sine, Step
 from pm_mujoco.core.rig_profile import Rig
+from pm_mujoco.design.linear_loop import fast_spectral_radii
 from pm_mujoco.design.stability import lane_spectral_radii
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
@@ -51,6 +55,8 @@ __all__ = [
     "OPERATING_POINTS_M",
     "RADIUS_LIMIT",
     "RADIUS_LIMITS",
+    "RADIUS_METHOD",
+    "RADIUS_METHODS",
     "TuningResult",
     "corner_radii",
     "corner_rollouts",
@@ -71,6 +77,10 @@ CORNER_RMS_FLOOR_MM = 0.01
 OPERATING_POINTS_M = (0.002, 0.015, 0.030)
 #: Factors on every coefficient of the model giving the cost's plants (set C -> C, C1, C2).
 COST_SCALES = (1.0, 0.9, 1.1)
+#: How :func:`corner_radii` linearises: without the simulator (``"fast"``) or through it.
+RADIUS_METHODS = ("fast", "simulator")
+#: :func:`corner_radii`'s default method.
+RADIUS_METHOD = "fast"
 
 
 @dataclass(frozen=True)
@@ -136,19 +146,30 @@ def corner_radii(
     chord: dict | None = None,
     model: MuscleParams | None = None,
     rig: Rig | None = None,
+    *,
+    method: str | None = None,
 ) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
     The corners are those of the +-10 % box about ``model`` (default set C).
 
-    All 192 linearisations run as lanes of one batch (:func:`~pm_mujoco.design.stability.lane_spectral_radii`).
     Coulomb friction is excluded from the linearisation (see :mod:`pm_mujoco.design.stability`).
     ``chord``, a dict kept by the caller between calls (as :func:`tune` does), carries the
     last call's Jacobians to start the next call's fixed-point search (it saves one batched
     Jacobian per call; the radii come from fresh Jacobians either way). With a ``rig``, the
     linearisation includes its valve lag and its sensor's delay and differencing
     (:mod:`pm_mujoco.design.stability`).
+
+    ``method`` (default :data:`RADIUS_METHOD`) is ``"fast"``, the period map without the
+    simulator (:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii`: about a hundred times
+    faster, the same radii to ~2e-6), or ``"simulator"``, the map linearised through MuJoCo,
+    all 192 linearisations as lanes of one batch
+    (:func:`~pm_mujoco.design.stability.lane_spectral_radii`). Either way ``chord`` receives
+    the Jacobians.
     """
+    method = RADIUS_METHOD if method is None else method
+    if method not in RADIUS_METHODS:
+        raise ParameterError("method", f"must be one of {', '.join(RADIUS_METHODS)}, got {method!r}")
     base = config or PlantConfig()
     if rig is not None:
         base = rig.plant_config(base)
@@ -157,18 +178,20 @@ def corner_radii(
     pair_plants = [p for p in plants for _ in range(points)]
     pair_refs = [xr for _ in plants for xr in OPERATING_POINTS_M]
     sensor = None if rig is None or rig.senses_exactly else rig.sensor()
-    start = None if chord is None else chord.get("jacobian")
-    radii, jac = lane_spectral_radii(
-        make(),
-        pair_plants,
-        pair_refs,
-        nthread=None,
-        model_cache=_MODELS,
-        lane_cache=_LANES,
-        chord_jacobian=start,
-        return_jacobians=True,
-        sensor=sensor,
-    )
+    if method == "fast":
+        radii, jac = fast_spectral_radii(make(), pair_plants, pair_refs, sensor=sensor, return_jacobians=True)
+    else:
+        radii, jac = lane_spectral_radii(
+            make(),
+            pair_plants,
+            pair_refs,
+            nthread=None,
+            model_cache=_MODELS,
+            lane_cache=_LANES,
+            chord_jacobian=None if chord is None else chord.get("jacobian"),
+            return_jacobians=True,
+            sensor=sensor,
+        )
     if chord is not None:
         chord["jacobian"] = jac
     return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]

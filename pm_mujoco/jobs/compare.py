@@ -38,9 +38,10 @@ import numpy as np
 from dm_control.rl import control
 from tqdm import tqdm
 
-from controllers import CONTROLLER_KINDS, make_controller
+from controllers import CONTROLLER_KINDS, check_controller, make_controller
 from controllers.names import display_name
 from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.friction import as_friction_model
 from pm_mujoco.core.metrics import tracking_metrics
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed
 from pm_mujoco.core.references import Reference
@@ -294,7 +295,11 @@ def run_comparison(
         On a stop request; the finished episodes are on disk.
     """
     seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
-    controllers = _check_names("controllers", controllers, CONTROLLER_KINDS)
+    controllers = tuple(
+        check_controller(c, "controllers") for c in ((controllers,) if isinstance(controllers, str) else controllers)
+    )
+    if not controllers:
+        raise ParameterError("controllers", f"must name at least one of {', '.join(CONTROLLER_KINDS)}")
     tasks = _check_names("tasks", tasks, suite.TASK_NAMES)
     plants = _check_plants(plants)
     model_muscle = _resolve("model", model).muscle
@@ -309,7 +314,10 @@ def run_comparison(
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     extra = dict(task_kwargs or {})
     rig = task_rig(extra.get("rig"))
-    gains_files = checked_gains_files(extra.get("gains_file"), controllers, rig=rig, model=model_muscle)
+    friction = as_friction_model(extra.get("friction_comp"), "friction_comp")
+    gains_files = checked_gains_files(
+        extra.get("gains_file"), controllers, rig=rig, model=model_muscle, friction=friction
+    )
     runs = list(itertools.product(controllers, tasks, plants))
     ckpt = None
     if checkpoint is not None:
@@ -328,7 +336,8 @@ def run_comparison(
             kind, task_name, plant = run
             bar.set_postfix_str(f"{kind} {task_name} {plant}", refresh=False)
             env = suite.load(task_name, env_kwargs(plant))
-            policy = ControllerPolicy.for_environment(_controller(kind, env.task.gains_files, model_muscle, rig), env)
+            controller = _controller(kind, env.task.gains_files, model_muscle, rig, env.task.controller_friction(kind))
+            policy = ControllerPolicy.for_environment(controller, env)
             t0 = time.perf_counter()
             rec = run_episode(env, policy, report)
             wall = time.perf_counter() - t0
@@ -350,7 +359,7 @@ def run_comparison(
                 )
                 ep.direct_max_dx_m = _direct_deviation(
                     ep,
-                    _controller(kind, gains_files, model_muscle, rig),
+                    _controller(kind, gains_files, model_muscle, rig, friction),
                     config,
                     backend,
                     duration,
@@ -407,9 +416,12 @@ def checkpoint_config(
 
     built = []
     rig = task_rig(task_kwargs.get("rig"))
-    gains_files = checked_gains_files(task_kwargs.get("gains_file"), controllers, rig=rig, model=model)
+    friction = as_friction_model(task_kwargs.get("friction_comp"), "friction_comp")
+    gains_files = checked_gains_files(
+        task_kwargs.get("gains_file"), controllers, rig=rig, model=model, friction=friction
+    )
     for kind in controllers:
-        c = _controller(kind, gains_files, model, rig)
+        c = _controller(kind, gains_files, model, rig, friction)
         built.append(
             {
                 "type": type(c).__name__,
@@ -436,11 +448,12 @@ def checkpoint_config(
 
 
 def checked_gains_files(
-    value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None, model=None
+    value, controllers: Sequence[str], flag: str = "task keyword `gains_file`", rig=None, model=None, friction=None
 ) -> tuple:
     """The gains files of the task keyword ``gains_file``, each serving a compared controller
     at the suite's 100 Hz with the model the comparison builds its controllers on (``model``,
-    default set C), on the profile ``rig`` (``None``: the ideal loop):
+    default set C), on the profile ``rig`` (``None``: the ideal loop), with the friction model
+    ``friction`` (task keyword ``friction_comp``; ``None``: none):
     :func:`pm_mujoco.design.gains_file.check_gains_files`.
 
     Raises
@@ -459,16 +472,20 @@ def checked_gains_files(
         flag=flag,
         rig=rig,
         job="compared",
+        friction=friction,
+        friction_flag="--friction-comp (task keyword `friction_comp`)",
     )
     return files
 
 
-def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | None = None, rig=None):
+def _controller(kind: str, gains_files: Sequence = (), model: MuscleParams | None = None, rig=None, friction=None):
     """``make_controller(kind)`` on ``model`` with the gains of the gains file serving ``kind``, if
-    any; on a rig profile (not the ideal loop) its ``rig`` preset."""
+    any; on a rig profile (not the ideal loop) its ``rig`` preset; with ``friction`` (a
+    :class:`~pm_mujoco.core.friction.FrictionModel`) in the model of the kinds that have one."""
+    from controllers.presets import FRICTION_KINDS
     from pm_mujoco.design.gains_file import gains_for_kind
 
-    options = {"model": model}
+    options = {"model": model, "friction": friction if kind in FRICTION_KINDS else None}
     if rig is not None and not rig.is_ideal:
         options.update(preset="rig", rig=rig)
     gains = gains_for_kind(gains_files, kind)

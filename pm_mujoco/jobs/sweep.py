@@ -66,6 +66,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.friction import FrictionModel
 from pm_mujoco.core.metrics import run_percentile
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, corner_params
 from pm_mujoco.core.physics import PHYSICS_PROFILES
@@ -143,6 +144,10 @@ class SweepConfig:
     model : MuscleParams, optional
         The controllers' model of the muscle; ``None``: set C. The plants are varied about
         ``base_plant.muscle`` (e.g. a muscle file's), whatever the model.
+    friction : FrictionModel, optional
+        Friction in the controllers' model (:mod:`pm_mujoco.core.friction`), for the kinds that
+        have a model along the reference (``controllers.presets.FRICTION_KINDS``); ``None``
+        (default): none. The plants' friction is unchanged.
     """
 
     controllers: tuple[str, ...] | None = None
@@ -162,12 +167,15 @@ class SweepConfig:
     gains: dict[str, dict[str, float]] | None = None
     rig: Rig | None = None
     model: MuscleParams | None = None
+    friction: FrictionModel | None = None
     physics: str = "seed"
 
     def __post_init__(self) -> None:
-        from controllers import CONTROLLER_KINDS
+        from controllers import CONTROLLER_KINDS, check_controller
 
         check_rig(self.rig)
+        if self.friction is not None and not isinstance(self.friction, FrictionModel):
+            raise ParameterError("friction", f"must be a FrictionModel or None, got {self.friction!r}")
         if self.physics not in PHYSICS_PROFILES:
             raise ParameterError("physics", f"must be one of {', '.join(PHYSICS_PROFILES)}, got {self.physics!r}")
         if self.model is not None and not isinstance(self.model, MuscleParams):
@@ -185,10 +193,7 @@ class SweepConfig:
             if not kinds:
                 raise ParameterError("controllers", "must not be empty")
             for kind in kinds:
-                if kind not in CONTROLLER_KINDS:
-                    raise ParameterError(
-                        "controllers", f"unknown kind {kind!r}; expected some of {', '.join(CONTROLLER_KINDS)}"
-                    )
+                check_controller(kind, "controllers")  # a built-in kind or a loadable plug-in
             object.__setattr__(self, "controllers", kinds)
         refs = tuple(self.references)
         if not refs:
@@ -265,6 +270,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
     as objects: a remote worker runs exactly the controller the caller configured.
     """
     from controllers import make_controller
+    from controllers.presets import FRICTION_KINDS
 
     cases = build_cases(config) if cases is None else list(cases)
     tasks = []
@@ -276,6 +282,7 @@ def build_tasks(config: SweepConfig, cases: Sequence[SweepCase] | None = None) -
             gains=(config.gains or {}).get(kind),
             rig=config.rig,
             model=config.model,
+            friction=config.friction if kind in FRICTION_KINDS else None,
         )
         for ri, ref_name in enumerate(config.references):
             reference = make_reference(ref_name)
@@ -490,6 +497,7 @@ class SweepResult:
                 "control_rate_hz": cfg.control_rate_hz,
                 "t_start_s": cfg.t_start_s,
                 **({} if cfg.gains is None else {"gains": cfg.gains}),
+                **({} if cfg.friction is None else {"friction": cfg.friction.to_dict()}),
             },
             "summary": [{k: _json_float(v) for k, v in row.items()} for row in self.summary()],
             "runs": runs,
@@ -574,6 +582,10 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
         del fields["model"]
     else:
         fields["model"] = dataclasses.asdict(config.model)
+    if fields["friction"] is None:  # and without friction in the model
+        del fields["friction"]
+    else:
+        fields["friction"] = config.friction.to_dict()
     fields["controllers"] = list(config.controller_kinds)
     fields["base_plant"] = dataclasses.asdict(config.base_plant)
     controllers: dict[int, dict] = {}
@@ -585,7 +597,8 @@ def checkpoint_config(config: SweepConfig, tasks: Sequence[dict] | None = None) 
             {
                 "type": type(c).__name__,
                 "name": c.name,
-                "params": dict(c.params._asdict()),
+                # a plug-in without a law function has no named-tuple params: its repr stands for them
+                "params": dict(c.params._asdict()) if hasattr(c.params, "_asdict") else {"repr": repr(c)},
                 "pressure_limits_pa": list(c.pressure_limits_pa),
             },
         )
