@@ -36,7 +36,14 @@ from controllers import NDOBC, PID, ConstantPressure
 from controllers.presets import make_controller
 from pm_mujoco.cli import main
 from pm_mujoco.core.force_law import DEFLATING, INFLATING, muscle_force
-from pm_mujoco.core.params import SLIDER_RANGE_M, MuscleParams, PlantConfig, corner_params, muscle_set
+from pm_mujoco.core.params import (
+    COEFFICIENT_NAMES,
+    SLIDER_RANGE_M,
+    MuscleParams,
+    PlantConfig,
+    corner_params,
+    muscle_set,
+)
 from pm_mujoco.core.references import REFERENCE_BAND_M, Chirp, MultiStep, Sine, Square, Step
 from pm_mujoco.core.sensing import Sensor
 from pm_mujoco.envs import suite
@@ -115,6 +122,12 @@ def _render(**kw):
     from pm_mujoco.views.video import render_trajectory
 
     return render_trajectory(_run(), PlantConfig(), **kw)
+
+
+def _tuning_box(**kw):
+    from pm_mujoco.jobs.tune import tuning_box
+
+    return tuning_box(**kw)
 
 
 def _muscle_file(extra: dict):
@@ -375,6 +388,10 @@ API_ROWS: dict[str, tuple[str, list]] = {
         "K2",
         [(lambda: _muscle_file({"K2": 1.0}), "K2")],
     ),
+    "muscle-file-ci": (
+        "ci95_relative.F0",
+        [(lambda: _muscle_file({"ci95_relative": {**dict.fromkeys(COEFFICIENT_NAMES, 0.01), "F0": -0.01}}), "-0.01")],
+    ),
     "rig-log": (
         "t_s",
         [
@@ -443,6 +460,10 @@ API_ROWS: dict[str, tuple[str, list]] = {
             (lambda: _run_tuning("pid", max_evaluations=0), "0"),
             (lambda: _run_tuning("pid", max_evaluations=2.5), "2.5"),
         ],
+    ),
+    "tune-box": (
+        "box_pct",
+        [(lambda: _tuning_box(box_pct=60.0), "60.0"), (lambda: _tuning_box(box_pct=0.0), "0.0")],
     ),
     "reproduce-resume": ("resume", [(lambda: _run_scenarios(resume=True), "None")]),
     # ADRC, Gymnasium, rendering (issue 13)
@@ -708,6 +729,14 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["tune", "--controller", "pid", "--rate", "300", "--out", "t"],
             ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
             ["tune", "--rig", "--controller", "pid-plain", "--out", "t"],
+        ],
+    ),
+    "cli-tune-box": (
+        "tune: error: --box",
+        [
+            ["tune", "--controller", "pid", "--box", "0", "--out", "t"],
+            ["tune", "--controller", "pid", "--box", "51", "--out", "t"],
+            ["tune", "--controller", "pid", "--box", "nan", "--out", "t"],
         ],
     ),
     "cli-tune-resume": ("--resume", [["tune", "--resume", "--out", "no-tune-here"]]),

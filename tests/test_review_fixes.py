@@ -131,7 +131,7 @@ def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
         return [("sine", "c", not ok, 0.01 if ok else math.nan), ("step", "c", not ok, 0.001 if ok else math.nan)]
 
     monkeypatch.setattr(
-        tuning, "corner_radii", lambda make, chord=None, model=None, rig=None: [0.93 if make().a == 1.0 else 0.5]
+        tuning, "corner_radii", lambda make, chord=None, model=None, rig=None, **kw: [0.93 if make().a == 1.0 else 0.5]
     )
     monkeypatch.setattr(tuning, "scenario_cost", lambda make, **where: abs(make().a - 1.0))
     monkeypatch.setattr(tuning, "corner_rollouts", rollouts)

@@ -31,12 +31,18 @@ def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsy
     argv = ["tune", "--rig", "--controller", "ndobc", "--max-evaluations", "1"]
     code = main([*argv, "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
-    # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit
-    assert code == 1 and "no candidate passed the verification under radius limits (1.0, 0.98, 0.96)" in err, err
+    # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit,
+    # so the files hold the best effort (exit 3), with the corners above radius 1 listed
+    assert code == 3 and "no candidate passed the verification under radius limits (1.0, 0.98, 0.96)" in err, err
+    doc = json.loads((out / "gains.json").read_text())
+    assert doc["verdict"] == "best effort" and doc["radius_limit"] is None
+    above = [row["corner"] for row in doc["tuning"]["corners"] if row["radius"] >= 1.0]
+    assert above and [line.split(":")[0] for line in doc["tuning"]["failures"] if "radius" in line] == above
+    assert (out / "verification.png").stat().st_size > 0 and "best effort" in (out / "report.md").read_text()
     config = read_manifest(out)["config"]["tune"]
     assert config["rig_profile"] == dataclasses.asdict(RIG)
     assert config["radius_limits"] == list(RIG_RADIUS_LIMITS) and config["fixed"] == {"start_blend_s": 0.5}
-    (chunk,) = sorted((out / "chunks").glob("*.npz"))
+    chunk = sorted((out / "chunks").glob("*.npz"))[0]  # then the best effort's cost and full verification
     stored = float(np.load(chunk)["radius"])
     # independently: the rig analysis of the shipped preset (sensor memory, valve, estimator)
     radii = corner_radii(lambda: make_controller("ndobc", preset="rig", rig=RIG), rig=RIG)
@@ -110,7 +116,7 @@ def test_a_bad_rig_section_exits_2_naming_the_key(tmp_path, capsys, rig, message
 def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
     out = tmp_path / "tune"
     argv = ["tune", "--controller", "pid", "--delay", "2", "--valve-lag", "0.02", "--max-evaluations", "1"]
-    assert main([*argv, "--no-progress", "--out", str(out)]) == 1  # no candidate, as on RIG
+    assert main([*argv, "--no-progress", "--out", str(out)]) == 3  # no candidate, as on RIG: a best effort
     profile = read_manifest(out)["config"]["tune"]["rig_profile"]
     # a knob alone on the ideal base: position only, with that delay and lag (as rollout's flags)
     assert profile["delay_samples"] == 2 and profile["valve_time_constant_s"] == 0.02 and profile["position_only"]

@@ -266,6 +266,8 @@ def run(args: argparse.Namespace) -> int:
     file_gains, source = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
+        if gains_file.best_effort:
+            sys.stderr.write(f"pm-mujoco rollout: {gains_file.best_effort_warning()}\n")
         check_gains_match(
             gains_file,
             kind=args.controller,

@@ -17,6 +17,18 @@ the same verification as a figure, ``verification.png``. ``--friction-comp`` tun
 with friction in its model (:mod:`pm_mujoco.core.friction`, from ``--model``); ``gains.json``
 records it, and a run with the file must use the same (``--friction-comp`` again).
 
+The uncertainty box (the corners of the radius check and of the verification) is ``--box PCT``
+[%] per coefficient when given; else, for a ``--model`` muscle file with ``ci95_relative``
+(written by ``pm-mujoco identify``), each coefficient's 95 % confidence half-width x 3, at least
++-2 % (:func:`pm_mujoco.jobs.tune.tuning_box`); else +-10 % (set C, C1, C2). ``report.md`` and
+``gains.json`` (``tuning.box``) give the box used per coefficient.
+
+The three files are always written: the gains that meet the margin, or, when no candidate
+passes the verification under any radius limit, the best effort
+(:func:`pm_mujoco.design.tuning.tune`, step 6): ``gains.json`` then says ``"verdict": "best
+effort"`` (``rollout --gains`` uses it with a warning) and ``report.md`` lists the failing
+corners and by how much.
+
 Every radius, cost and verification is saved to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
 stops within a control period, keeps what was computed and prints how to resume;
@@ -24,8 +36,9 @@ stops within a control period, keeps what was computed and prints how to resume;
 ``report.md`` as an uninterrupted run. With ``--resume`` the settings default to those of
 the interrupted tuning; a setting given that differs is refused.
 
-Exit codes: 0 success, 1 no candidate passed the verification, 2 bad arguments (or a
-``--resume`` that does not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
+Exit codes: 0 the gains meet the margin, 3 best effort (no candidate passed the verification
+under any radius limit; the files are written), 2 bad arguments (or a ``--resume`` that does
+not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
 """
 
 from __future__ import annotations
@@ -55,6 +68,7 @@ JOB = ResumableJob(
         Setting("rate", "--rate", "control_rate_hz", 100.0),
         Setting("max_evaluations", "--max-evaluations", "max_evaluations", None),
         Setting("rig_profile", "--rig", "rig_profile", None),
+        Setting("box_pct", "--box", "box_pct", None),
     ),
 )
 
@@ -83,7 +97,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "model and its x0.9/x1.1 sets, verified by rollouts on all corners. Writes --out/gains.json (for "
             "rollout/compare/sweep --gains), --out/report.md and --out/verification.png. Each computation is "
             "saved in --out at once; "
-            "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result."
+            "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result. The files are "
+            "always written: exit 0 when the gains meet the margin, exit 3 for a best effort (no candidate passed; "
+            "report.md lists the failing corners)."
         ),
     )
     p.add_argument(
@@ -101,6 +117,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is quicker)",
+    )
+    p.add_argument(
+        "--box",
+        dest="box_pct",
+        type=float,
+        default=None,
+        metavar="PCT",
+        help=(
+            "uncertainty box: +-PCT %% on every coefficient, in (0, 50] (default: from a --model muscle file's "
+            "ci95_relative x 3, at least +-2 %%; else +-10 %%)"
+        ),
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
     p.add_argument(
@@ -176,11 +203,13 @@ def run(args: argparse.Namespace) -> int:
     from pm_mujoco.core.rig_profile import Rig
     from pm_mujoco.design.gains_file import write_gains
     from pm_mujoco.jobs.tune import (
+        BEST_EFFORT_EXIT,
         TUNING_SETUPS,
         gains_json,
         report_markdown,
         run_tuning,
         setup_for,
+        tuning_box,
         verification_figure,
     )
     from pm_mujoco.sim.rollout import control_substeps
@@ -197,6 +226,10 @@ def run(args: argparse.Namespace) -> int:
     spec = muscle_spec(settings["model"], "--model")  # a file's friction: only with --friction-comp (the model's)
     model_name, model = spec.label, spec.muscle
     friction = _friction(args, spec, kind)
+    try:
+        box = tuning_box(spec.ci95_relative, settings["box_pct"])
+    except ParameterError as exc:
+        raise ValueError(exc.renamed("--box")) from None
     rate = check_range("control_rate_hz", settings["control_rate_hz"], 0.0, 1.0e4, low_open=True, unit="Hz")
     control_substeps(rate, PlantConfig().timestep_s)
     budget = settings["max_evaluations"]
@@ -213,34 +246,36 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     with JOB.session(out, resume=args.resume) as session:
-        try:
-            result, _memo = run_tuning(
-                kind,
-                model_name=model_name,
-                model=model,
-                control_rate_hz=rate,
-                max_evaluations=budget,
-                out=out,
-                resume=args.resume,
-                stop=session.stop,
-                log=log,
-                progress=progress,
-                rig=rig,
-                friction=friction,
-            )
-        except RuntimeError as exc:
-            sys.stderr.write(f"pm-mujoco tune: {exc}\n")
-            return 1
+        result, _memo = run_tuning(
+            kind,
+            model_name=model_name,
+            model=model,
+            control_rate_hz=rate,
+            max_evaluations=budget,
+            out=out,
+            resume=args.resume,
+            stop=session.stop,
+            log=log,
+            progress=progress,
+            rig=rig,
+            friction=friction,
+            box=box,
+        )
     if session.exit_code is not None:
         return session.exit_code
     wall = time.perf_counter() - t0
-    doc = gains_json(result, kind, model_name=model_name, model=model, control_rate_hz=rate, rig=rig, friction=friction)
-    files = [write_gains(out / "gains.json", doc)]
-    report = report_markdown(
-        result, kind, model_name=model_name, control_rate_hz=rate, max_evaluations=budget, rig=rig, friction=friction
-    )
+    where = {"model_name": model_name, "control_rate_hz": rate, "rig": rig, "friction": friction, "box": box}
+    files = [write_gains(out / "gains.json", gains_json(result, kind, model=model, **where))]
+    report = report_markdown(result, kind, max_evaluations=budget, **where)
     files.append(atomic_write_bytes(out / "report.md", report.encode()))
     files.append(verification_figure(result, kind, model_name=model_name, path=out / "verification.png", rig=rig))
     sys.stdout.write(result.summary() + "\n")
     sys.stdout.write(f"tuned in {wall:.1f} s; wrote " + ", ".join(str(f) for f in files) + "\n")
+    if not result.meets_margin:
+        sys.stderr.write(
+            f"pm-mujoco tune: best effort: no candidate passed the verification under radius limits "
+            f"{tuple(setup.radius_limits)}; {len(result.failures)} checks fail (see {out / 'report.md'}); "
+            f"exit {BEST_EFFORT_EXIT}\n"
+        )
+        return BEST_EFFORT_EXIT
     return 0

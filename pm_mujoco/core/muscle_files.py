@@ -18,6 +18,11 @@ key                    unit            meaning (where it goes)
 ``viscous_ns_per_m``   N*s/m           optional viscous friction
                                        (``PlantConfig.viscous_friction_ns_per_m``)
 ``name``               text            optional label
+``ci95_relative``      1 (fraction)    optional: per coefficient ``F0`` .. ``B1``, the
+                                       half-width of its 95 % confidence interval over
+                                       its value's magnitude (``1.96 * sigma / |value|``,
+                                       written by ``pm-mujoco identify``; ``pm-mujoco tune``
+                                       takes its uncertainty box from it)
 =====================  ==============  =====================================================
 
 Any other key is refused, naming the key. Every value is checked as ``MuscleParams`` and
@@ -30,6 +35,7 @@ through it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -39,6 +45,7 @@ from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import COEFFICIENT_NAMES, MuscleParams, PlantConfig, check_range, muscle_set
 
 __all__ = [
+    "CI_KEY",
     "FILE_KEYS",
     "SET_NAMES",
     "MuscleSpec",
@@ -60,8 +67,10 @@ _OPTIONAL = {
     "coulomb_n": "N",
     "viscous_ns_per_m": "N*s/m",
 }
+#: The key of the coefficients' relative 95 % confidence half-widths.
+CI_KEY = "ci95_relative"
 #: Every key a muscle file may hold.
-FILE_KEYS = (*COEFFICIENT_NAMES, *_OPTIONAL, "name")
+FILE_KEYS = (*COEFFICIENT_NAMES, *_OPTIONAL, "name", CI_KEY)
 
 
 @dataclass(frozen=True)
@@ -80,6 +89,9 @@ class MuscleSpec:
         ``"C"``, ``"C1"``, ``"C2"``, or the file's ``name`` (else its path).
     path : str or None
         The file it came from (``None`` for a named set).
+    ci95_relative : dict of str to float or None
+        The file's ``ci95_relative``: each coefficient's 95 % confidence half-width over its
+        magnitude (``None`` when the file gives none).
     """
 
     muscle: MuscleParams
@@ -87,6 +99,7 @@ class MuscleSpec:
     viscous_ns_per_m: float | None = None
     label: str = "C"
     path: str | None = None
+    ci95_relative: dict | None = None
 
     def plant_config(
         self, coulomb_n: float | None = None, viscous_ns_per_m: float | None = None, **settings
@@ -152,7 +165,23 @@ def muscle_from_dict(data: dict, source: str = "muscle") -> MuscleSpec:
     name = data.get("name")
     if name is not None and not isinstance(name, str):
         raise ValueError(f"{source}: key `name` must be a string, got {name!r}")
-    return MuscleSpec(muscle, coulomb, viscous, label=name or source, path=None)
+    ci = _ci_of(source, data[CI_KEY]) if CI_KEY in data else None
+    return MuscleSpec(muscle, coulomb, viscous, label=name or source, path=None, ci95_relative=ci)
+
+
+def _ci_of(source: str, value) -> dict[str, float]:
+    """A file's ``ci95_relative``: exactly the six coefficients, each a finite number >= 0."""
+    if not isinstance(value, dict) or set(value) != set(COEFFICIENT_NAMES):
+        raise ValueError(
+            f"{source}: key `{CI_KEY}` must be an object with exactly the keys {', '.join(COEFFICIENT_NAMES)}"
+        )
+    out = {}
+    for name in COEFFICIENT_NAMES:
+        v = _number(source, f"{CI_KEY}.{name}", value[name])
+        if v < 0.0:
+            raise ValueError(f"{source}: key `{CI_KEY}.{name}` must be >= 0, got {v!r}")
+        out[name] = v
+    return out
 
 
 def muscle_to_dict(
@@ -161,6 +190,7 @@ def muscle_to_dict(
     coulomb_n: float | None = None,
     viscous_ns_per_m: float | None = None,
     name: str | None = None,
+    ci95_relative: dict | None = None,
 ) -> dict:
     """The content of a muscle file (plain floats, SI units); the inverse of :func:`muscle_from_dict`."""
     data: dict = {k: float(getattr(muscle, k)) for k in COEFFICIENT_NAMES}
@@ -175,6 +205,8 @@ def muscle_to_dict(
         data["viscous_ns_per_m"] = float(viscous_ns_per_m)
     if name is not None:
         data["name"] = str(name)
+    if ci95_relative is not None:
+        data[CI_KEY] = {k: float(ci95_relative[k]) for k in COEFFICIENT_NAMES}
     return data
 
 
@@ -197,7 +229,7 @@ def load_muscle(path: str | Path) -> MuscleSpec:
         raise ValueError(f"muscle file {str(path)!r}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
     spec = muscle_from_dict(data, source=f"muscle file {str(path)!r}")
     label = data.get("name") or str(path)
-    return MuscleSpec(spec.muscle, spec.coulomb_n, spec.viscous_ns_per_m, label=label, path=str(path))
+    return dataclasses.replace(spec, label=label, path=str(path))
 
 
 def save_muscle(
@@ -207,10 +239,13 @@ def save_muscle(
     coulomb_n: float | None = None,
     viscous_ns_per_m: float | None = None,
     name: str | None = None,
+    ci95_relative: dict | None = None,
 ) -> Path:
     """Write a muscle file (``repr`` precision, so it reads back bit for bit)."""
     path = Path(path)
-    data = muscle_to_dict(muscle, coulomb_n=coulomb_n, viscous_ns_per_m=viscous_ns_per_m, name=name)
+    data = muscle_to_dict(
+        muscle, coulomb_n=coulomb_n, viscous_ns_per_m=viscous_ns_per_m, name=name, ci95_relative=ci95_relative
+    )
     path.write_text(json.dumps(data, indent=2) + "\n")
     return path
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from pm_mujoco.core.errors import ParameterError
@@ -282,8 +283,19 @@ def muscle_set(name: str = "C") -> MuscleParams:
     return MuscleParams().scaled(**{c: s for c in COEFFICIENT_NAMES})
 
 
-def corner_params(base: MuscleParams | None = None, spread: float = 0.1) -> list[tuple[str, MuscleParams]]:
+def corner_params(
+    base: MuscleParams | None = None, spread: float | Mapping[str, float] = 0.1
+) -> list[tuple[str, MuscleParams]]:
     """All 64 corners of the box where each coefficient is independently ``1 +- spread``.
+
+    Parameters
+    ----------
+    base : MuscleParams, optional
+        The centre of the box (default set C).
+    spread : float or mapping of str to float
+        The relative half-width of the box, each in (0, 1): one for every coefficient, or one
+        per coefficient (a mapping with exactly the keys of ``COEFFICIENT_NAMES``, e.g. the
+        box ``pm-mujoco tune`` takes from an identification's confidence intervals).
 
     Returns
     -------
@@ -291,11 +303,21 @@ def corner_params(base: MuscleParams | None = None, spread: float = 0.1) -> list
         A label such as ``"F0+ F1- K0+ K1+ B0- B1-"`` and the parameters, in a fixed order.
     """
     base = base or MuscleParams()
-    check_range("spread", spread, 0.0, 1.0, low_open=True, high_open=True)
+    if isinstance(spread, Mapping):
+        if set(spread) != set(COEFFICIENT_NAMES):
+            raise ParameterError(
+                "spread", f"must have exactly the keys {', '.join(COEFFICIENT_NAMES)}, got {', '.join(spread)}"
+            )
+        spreads = {
+            n: check_range("spread", spread[n], 0.0, 1.0, low_open=True, high_open=True) for n in COEFFICIENT_NAMES
+        }
+    else:
+        check_range("spread", spread, 0.0, 1.0, low_open=True, high_open=True)
+        spreads = dict.fromkeys(COEFFICIENT_NAMES, spread)
     out = []
     for index in range(2 ** len(COEFFICIENT_NAMES)):
         signs = [(index >> bit) & 1 for bit in range(len(COEFFICIENT_NAMES))]
-        scales = {n: (1 + spread if s else 1 - spread) for n, s in zip(COEFFICIENT_NAMES, signs, strict=True)}
+        scales = {n: (1 + spreads[n] if s else 1 - spreads[n]) for n, s in zip(COEFFICIENT_NAMES, signs, strict=True)}
         label = " ".join(f"{n}{'+' if s else '-'}" for n, s in zip(COEFFICIENT_NAMES, signs, strict=True))
         out.append((label, base.scaled(**scales)))
     return out

@@ -10,6 +10,7 @@ A gains file is one JSON object::
       "units": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
       "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
       "model": {"name": "C", "muscle": {"F0": ..., "F1": ..., ...}},   # the controller's model
+      "verdict": "meets the margin",               # or "best effort" (tune found no passing candidate)
       "radius_limit": 0.8,                         # what the tuning found (informative)
       "tuning": {...},
       "rig": {...},                                # only for gains tuned on a rig profile
@@ -35,6 +36,11 @@ Gains tuned with friction in the controller's model (``--friction-comp``,
 Either way the run must use the same (:func:`check_gains_match`): the friction is part of the
 model the gains were designed for.
 
+``verdict`` (optional; ``pm-mujoco tune`` writes it) is ``"meets the margin"`` or ``"best
+effort"``: the gains passed the tuning's verification, or no candidate did and these are the
+best found (:attr:`GainsFile.best_effort`; ``rollout --gains`` uses them with a warning on
+stderr). A file without it is read as meeting the margin (files of older versions).
+
 Gains numbers are written with Python's shortest round-trip repr, so a file read back
 gives the tuned floats to the bit.
 """
@@ -52,6 +58,7 @@ from pm_mujoco.core.friction import FrictionModel, friction_model
 from pm_mujoco.core.params import MuscleParams
 
 __all__ = [
+    "BEST_EFFORT",
     "GAINS_FORMAT",
     "GAINS_VERSION",
     "GAIN_UNITS",
@@ -68,6 +75,9 @@ __all__ = [
 ]
 
 GAINS_FORMAT = "pm-mujoco gains"
+#: The ``verdict`` of a gains file whose tuning met no margin, and the one of one that did.
+BEST_EFFORT = "best effort"
+_VERDICTS = ("meets the margin", BEST_EFFORT)
 GAINS_VERSION = 1
 
 #: The gains of each tunable controller and their units (the keys of ``NDOBC_PRESETS`` / ``PID_GAINS``).
@@ -114,6 +124,8 @@ class GainsFile:
         The rig profile the gains were tuned on (``None``: the ideal loop).
     friction : FrictionModel or None
         The friction in the controller's model the gains were tuned with (``None``: none).
+    best_effort : bool
+        The file's ``verdict`` is ``"best effort"``: the tuning found no candidate that met the margin.
     """
 
     path: Path
@@ -124,6 +136,16 @@ class GainsFile:
     model: MuscleParams
     rig: object = None
     friction: FrictionModel | None = None
+    best_effort: bool = False
+
+    def best_effort_warning(self) -> str:
+        """The one warning line for a best-effort file (``""`` for one that met the margin)."""
+        if not self.best_effort:
+            return ""
+        return (
+            f"warning: {str(self.path)!r} holds best-effort gains: their tuning found no candidate that met the "
+            "margin on every corner (its report.md lists the failing corners)"
+        )
 
     def kinds(self) -> tuple[str, ...]:
         """The make_controller kinds these gains serve."""
@@ -279,7 +301,11 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
     except ValueError as exc:
         raise ValueError(f"{key('model.muscle')}: {exc}") from None
     friction = _friction_of(key("friction"), doc["friction"]) if "friction" in doc else None
-    return GainsFile(path, controller, values, rate, model["name"], params, rig, friction)
+    verdict = doc.get("verdict", _VERDICTS[0])
+    if verdict not in _VERDICTS:
+        allowed = ", ".join(map(json.dumps, _VERDICTS))
+        raise ValueError(f"{key('verdict')}: must be one of {allowed}, got {json.dumps(verdict)}")
+    return GainsFile(path, controller, values, rate, model["name"], params, rig, friction, verdict == BEST_EFFORT)
 
 
 def _friction_of(head: str, value) -> FrictionModel:

@@ -69,6 +69,7 @@ from pm_mujoco.design.identify_delay import (
 from pm_mujoco.design.logs import RigLog, check_log
 
 __all__ = [
+    "CI95_SIGMAS",
     "MAX_POSITION_DELAY_S",
     "PARAMETER_NAMES",
     "PARAMETER_UNITS",
@@ -82,6 +83,8 @@ __all__ = [
 
 #: The fitted parameters, in order: the six coefficients and the Coulomb level [N].
 PARAMETER_NAMES = (*COEFFICIENT_NAMES, "coulomb_n")
+#: Half-width of a 95 % confidence interval in standard deviations (normal).
+CI95_SIGMAS = 1.96
 #: How the logged pressure acts between two samples.
 PRESSURE_MODES = ("hold", "linear")
 
@@ -182,6 +185,19 @@ class IdentifyResult:
     def parameters(self) -> dict[str, float]:
         """The fitted parameters by name (:data:`PARAMETER_NAMES`)."""
         return {**self.muscle.coefficients(), "coulomb_n": self.coulomb_n}
+
+    def ci95_relative(self) -> dict[str, float]:
+        """Each coefficient's 95 % confidence half-width over its magnitude, ``1.96 * std / |value|``.
+
+        What ``muscle.json`` stores as ``ci95_relative`` (:mod:`pm_mujoco.core.muscle_files`).
+        ``std`` is a lower bound (module docstring, step 3), so this is too; ``pm-mujoco tune``
+        widens it. A coefficient fitted as exactly 0 or with an undefined ``std`` gets ``inf``.
+        """
+        out = {}
+        for name, value in self.muscle.coefficients().items():
+            std = self.std[name]
+            out[name] = CI95_SIGMAS * std / abs(value) if value != 0.0 and math.isfinite(std) else math.inf
+        return out
 
     def curves(self) -> dict[str, tuple[float, float]]:
         """``F(P)`` [N], ``K(P)`` [N/m] and ``B(P)`` [N*s/m] at both ends of the pressure range."""

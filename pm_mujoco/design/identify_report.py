@@ -1,8 +1,11 @@
 """The files of ``pm-mujoco identify``: the muscle file, the report and the figure.
 
 ``DIR/muscle.json`` is a muscle file (:mod:`pm_mujoco.core.muscle_files`) of the fitted
-coefficients, the mass used, the fitted Coulomb level and ``viscous_ns_per_m = 0`` (the rig's
-viscous friction is inside ``B0``). ``DIR/report.md`` lists the coefficients with their
+coefficients, the mass used, the fitted Coulomb level, ``viscous_ns_per_m = 0`` (the rig's
+viscous friction is inside ``B0``) and ``ci95_relative``, each coefficient's 95 % confidence
+half-width over its magnitude (:meth:`~pm_mujoco.design.identify.IdentifyResult.ci95_relative`;
+left out if one is not finite), from which ``pm-mujoco tune`` takes its uncertainty box.
+``DIR/report.md`` lists the coefficients with their
 uncertainty, the curves at both ends of the pressure range and the held-out validation;
 ``DIR/fit.png`` is :func:`pm_mujoco.views.identify_figures.plot_identification`. With an estimated position
 delay (``--position-delay auto``) the report has the scan, the JSON ``position_delay_estimated``
@@ -20,10 +23,18 @@ from pm_mujoco.design.identify import PARAMETER_NAMES, PARAMETER_UNITS, Identify
 __all__ = ["result_summary", "write_identification"]
 
 
+def _ci(result: IdentifyResult) -> dict | None:
+    """The muscle file's ``ci95_relative`` (``None`` if one is not finite)."""
+    ci = result.ci95_relative()
+    return ci if all(math.isfinite(v) for v in ci.values()) else None
+
+
 def result_summary(result: IdentifyResult) -> dict:
     """The JSON of ``identify --json``: ``{"muscle": {...}, "validation_rms_mm": ...}`` and more."""
     return {
-        "muscle": muscle_to_dict(result.muscle, coulomb_n=result.coulomb_n, viscous_ns_per_m=0.0),
+        "muscle": muscle_to_dict(
+            result.muscle, coulomb_n=result.coulomb_n, viscous_ns_per_m=0.0, ci95_relative=_ci(result)
+        ),
         "validation_rms_mm": result.validation_rms_mm,
         "train_rms_mm": result.train_rms_mm,
         "std": result.std,
@@ -122,12 +133,14 @@ def _report(result: IdentifyResult, source: str, files: dict[str, str]) -> str:
         "",
         "## Coefficients",
         "",
-        "| parameter | value | 1-sigma | unit | equation-error start |",
-        "|---|---|---|---|---|",
+        "| parameter | value | 1-sigma | 95 % half-width [% of value] | unit | equation-error start |",
+        "|---|---|---|---|---|---|",
     ]
+    ci = result.ci95_relative()
     for name in PARAMETER_NAMES:
+        rel = f"{ci[name] * 100:.2g}" if name in ci else ""
         lines.append(
-            f"| `{name}` | {params[name]:.6g} | {result.std[name]:.2g} | {PARAMETER_UNITS[name]} | "
+            f"| `{name}` | {params[name]:.6g} | {result.std[name]:.2g} | {rel} | {PARAMETER_UNITS[name]} | "
             f"{result.equation_error[name]:.6g} |"
         )
     lines += [
@@ -197,6 +210,7 @@ def write_identification(result: IdentifyResult, out: str | Path, source: str = 
         coulomb_n=result.coulomb_n,
         viscous_ns_per_m=0.0,
         name=f"identified from {Path(source).name}",
+        ci95_relative=_ci(result),
     )
     Path(files["report"]).write_text(_report(result, source, files))
     plot_identification(result, files["figure"])

@@ -28,12 +28,24 @@ the model of the shipped gains, as written below, for another model about that m
    steps 2-4 are repeated from the same start with the next, tighter radius limit of
    ``RADIUS_LIMITS`` (0.95, 0.90, ..., 0.75): the linear margin is raised until the nonlinear
    simulation agrees. Every controller goes through the same steps and limits.
+6. **Never empty-handed.** If no candidate passes under any limit, the result is the best
+   effort (:attr:`TuningResult.meets_margin` False): of the verified candidates, the first in
+   the procedure's order (radius limits in turn, lowest cost first within a limit) among those
+   with no safety stop, else the first of all; with none verified (no candidate under any
+   limit), the candidate of the smallest worst-corner radius. Its verification is run on all
+   corners and references (no early stop), and :attr:`TuningResult.failures` lists what fails:
+   corners whose radius is not below the first limit, runs that hit the safety stop, and runs
+   above the spread rule's bound.
+
+The box (step 1's and step 4's corners) is +-10 % per coefficient by default; ``box`` gives
+another relative half-width per coefficient (:func:`~pm_mujoco.core.params.corner_params`).
+The cost's plants (step 2) stay the model x1, x0.9, x1.1 whatever the box.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +64,7 @@ __all__ = [
     "CORNER_RMS_FLOOR_MM",
     "CORNER_SPREAD_LIMIT",
     "COST_SCALES",
+    "DEFAULT_BOX",
     "OPERATING_POINTS_M",
     "RADIUS_LIMIT",
     "RADIUS_LIMITS",
@@ -77,6 +90,8 @@ CORNER_RMS_FLOOR_MM = 0.01
 OPERATING_POINTS_M = (0.002, 0.015, 0.030)
 #: Factors on every coefficient of the model giving the cost's plants (set C -> C, C1, C2).
 COST_SCALES = (1.0, 0.9, 1.1)
+#: The box's relative half-width per coefficient when none is given (+-10 %).
+DEFAULT_BOX = 0.1
 #: How :func:`corner_radii` linearises: without the simulator (``"fast"``) or through it.
 RADIUS_METHODS = ("fast", "simulator")
 #: :func:`corner_radii`'s default method.
@@ -108,6 +123,16 @@ class TuningResult:
     runs : tuple of (str, str, bool, float)
         The verification of the result: (reference name, corner label, diverged, RMS [mm])
         for every reference and corner, as :func:`corner_rollouts` returns them.
+    meets_margin : bool
+        True: the result passed the verification under ``radius_limit``. False: no candidate
+        did under any limit, and this is the best effort (module docstring, step 6).
+    corner_radii : tuple of (str, float)
+        (corner label, worst spectral radius over ``OPERATING_POINTS_M``) for every corner.
+    failures : tuple of (str, str, float, float)
+        What fails (empty when ``meets_margin``): ``("radius", corner, radius, limit)`` for
+        a radius not below the first limit; ``(reference, corner, nan, nan)`` with the RMS
+        ``nan`` for a run that hit the safety stop; ``(reference, corner, rms_mm, bound_mm)``
+        for a run above the spread rule's bound.
     """
 
     gains: dict[str, float]
@@ -121,13 +146,23 @@ class TuningResult:
     step_corner_median_rms_mm: float
     step_corner_worst_rms_mm: float
     runs: tuple[tuple[str, str, bool, float], ...] = ()
+    meets_margin: bool = True
+    corner_radii: tuple[tuple[str, float], ...] = ()
+    failures: tuple[tuple[str, str, float, float], ...] = ()
+
+    @property
+    def verdict(self) -> str:
+        """``"meets the margin"`` or ``"best effort"``."""
+        return "meets the margin" if self.meets_margin else "best effort"
 
     def summary(self) -> str:
         """A few lines for the terminal: the gains and every number the choice rests on."""
+        head = "" if self.meets_margin else f"best effort ({len(self.failures)} failing checks): "
+        limit = f"limit {self.radius_limit:.2f}" if math.isfinite(self.radius_limit) else "under no limit"
         return (
-            f"chosen: {self.gains}\n  worst sine RMS over the model x1/x0.9/x1.1 (C/C1/C2 for set C) "
+            f"{head}chosen: {self.gains}\n  worst sine RMS over the model x1/x0.9/x1.1 (C/C1/C2 for set C) "
             f"{self.cost_mm:.5f} mm, worst corner radius "
-            f"{self.worst_radius:.4f} (limit {self.radius_limit:.2f}), {self.evaluations} evaluations, "
+            f"{self.worst_radius:.4f} ({limit}), {self.evaluations} evaluations, "
             f"{self.rejected} candidates rejected in verification\n  64-corner rollouts with friction: sine RMS median "
             f"{self.corner_median_rms_mm:.4f} mm, worst {self.corner_worst_rms_mm:.4f} mm; step RMS median "
             f"{self.step_corner_median_rms_mm:.4g} mm, worst {self.step_corner_worst_rms_mm:.4g} mm"
@@ -148,10 +183,13 @@ def corner_radii(
     rig: Rig | None = None,
     *,
     method: str | None = None,
+    box: float | Mapping[str, float] | None = None,
 ) -> list[float]:
     """Worst spectral radius over ``OPERATING_POINTS_M`` on each of the 64 corners.
 
-    The corners are those of the +-10 % box about ``model`` (default set C).
+    The corners are those of the box about ``model`` (default set C) whose relative
+    half-width per coefficient is ``box`` (:func:`~pm_mujoco.core.params.corner_params`'s
+    ``spread``; default :data:`DEFAULT_BOX`, +-10 %).
 
     Coulomb friction is excluded from the linearisation (see :mod:`pm_mujoco.design.stability`).
     ``chord``, a dict kept by the caller between calls (as :func:`tune` does), carries the
@@ -173,7 +211,7 @@ def corner_radii(
     base = config or PlantConfig()
     if rig is not None:
         base = rig.plant_config(base)
-    plants = [base.replace(muscle=params) for _label, params in corner_params(model)]
+    plants = [base.replace(muscle=params) for _label, params in corner_params(model, _box(box))]
     points = len(OPERATING_POINTS_M)
     pair_plants = [p for p in plants for _ in range(points)]
     pair_refs = [xr for _ in plants for xr in OPERATING_POINTS_M]
@@ -195,6 +233,10 @@ def corner_radii(
     if chord is not None:
         chord["jacobian"] = jac
     return [float(r) for r in radii.reshape(len(plants), points).max(axis=1)]
+
+
+def _box(box):
+    return DEFAULT_BOX if box is None else box
 
 
 def cost_plants(model: MuscleParams | None = None) -> list[MuscleParams]:
@@ -246,16 +288,18 @@ def corner_rollouts(
     progress: Callable[[int], object] | None = None,
     rig: Rig | None = None,
     config: PlantConfig | None = None,
+    box: float | Mapping[str, float] | None = None,
 ) -> list[tuple[str, str, bool, float]]:
     """Rollouts with friction on all 64 corners: (reference name, corner, diverged, rms_mm).
 
-    The corners are those of the +-10 % box about ``model`` (default set C). Every reference
+    The corners are those of the box ``box`` about ``model`` (default set C; the box as
+    :func:`corner_radii`'s, default +-10 %). Every reference
     and corner runs as a lane of one batch. With ``stop_at_divergence`` the batch ends as soon
     as a run fails, and the list holds only the failed run(s). ``progress`` is called after
     every control period. The runs are on ``rig`` (default the ideal loop), with ``config``'s
     friction and supply (default ``PlantConfig()``).
     """
-    corners = list(corner_params(model))
+    corners = list(corner_params(model, _box(box)))
     refs = [r for r in references for _ in corners]
     base = config or PlantConfig()
     plants = [base.replace(muscle=params) for _ in references for _label, params in corners]
@@ -295,6 +339,23 @@ def _spread_ok(runs: list[tuple[str, str, bool, float]]) -> tuple[bool, str]:
     return ok, "; ".join(verdicts)
 
 
+def _failures(
+    corner_radii: Sequence[tuple[str, float]], runs: Sequence[tuple[str, str, bool, float]], limit: float
+) -> tuple[tuple[str, str, float, float], ...]:
+    """What a candidate fails (:attr:`TuningResult.failures`): radius, safety stop, spread."""
+    out = [("radius", label, radius, limit) for label, radius in corner_radii if not radius < limit]
+    for name in dict.fromkeys(r[0] for r in runs):
+        mine = [r for r in runs if r[0] == name]
+        finite = [r[3] for r in mine if not r[2] and math.isfinite(r[3])]
+        bound = CORNER_SPREAD_LIMIT * float(np.median(finite)) + CORNER_RMS_FLOOR_MM if finite else math.nan
+        for _name, label, diverged, rms in mine:
+            if diverged or not math.isfinite(rms):
+                out.append((name, label, math.nan, math.nan))
+            elif rms > bound:
+                out.append((name, label, rms, bound))
+    return tuple(out)
+
+
 def tune(
     factory: Callable[[dict[str, float]], Controller],
     start: dict[str, float],
@@ -310,6 +371,7 @@ def tune(
     memo: Callable[[str, tuple[float, ...], Callable[[], dict]], dict] | None = None,
     progress: Callable[[int], object] | None = None,
     rig: Rig | None = None,
+    box: float | Mapping[str, float] | None = None,
 ) -> TuningResult:
     """Tune the gains ``names`` (default all of ``start``) by the module's procedure.
 
@@ -333,35 +395,42 @@ def tune(
     radius_limits : sequence of float
         The radius limits tried in turn (largest first); see the module docstring.
     model : MuscleParams, optional
-        The muscle tuned for (default set C): the corners are the +-10 % box about it and
-        the cost's plants are :func:`cost_plants` of it.
+        The muscle tuned for (default set C): the corners are the box about it and the
+        cost's plants are :func:`cost_plants` of it.
     control_rate_hz : float
         Control rate of the rollouts [Hz] (the radii use the controller's ``dt_s``).
     memo : callable, optional
         ``memo(what, key, compute) -> dict``: every radius, cost and verification goes
-        through it, in the order the search needs them (``what`` is ``"radius"``, ``"cost"``
-        or ``"verify"``, ``key`` the candidate's log-gains, ``compute()`` the payload). A
-        checkpoint returns a stored payload instead of computing it
-        (:mod:`pm_mujoco.jobs.tune`); the search is deterministic, so the result is the
-        same to the bit.
+        through it, in the order the search needs them (``what`` is ``"radius"``, ``"cost"``,
+        ``"verify"`` or, for a best effort's full verification, ``"verify-all"``; ``key`` the
+        candidate's log-gains, ``compute()`` the payload). A checkpoint returns a stored
+        payload instead of computing it (:mod:`pm_mujoco.jobs.tune`); the search is
+        deterministic, so the result is the same to the bit.
     progress : callable, optional
         Called with ``1`` after every control period of the rollouts (it may raise to
         abandon the search, e.g. on a stop request).
     rig : Rig, optional
         Tune for this rig profile: every step (radii, cost, verification) runs on it.
+    box : float or mapping of str to float, optional
+        The relative half-width of the corners' box, one or per coefficient (default
+        :data:`DEFAULT_BOX`, +-10 %).
 
-    Raises
-    ------
-    RuntimeError
-        If no candidate passes the verification under any radius limit.
+    Returns
+    -------
+    TuningResult
+        The first candidate that passes; if none does under any limit, the best effort
+        (``meets_margin`` False, module docstring step 6).
     """
     names = list(names or start)
     fixed = dict(fixed or {})
+    box = _box(box)
     radii: dict[tuple[float, ...], float] = {}
+    corner_radii_of: dict[tuple[float, ...], tuple[tuple[str, float], ...]] = {}
     costs: dict[tuple[float, ...], float] = {}
     verified: dict[tuple[float, ...], tuple[bool, list]] = {}
     recall = memo or (lambda what, key, compute: compute())
     where = {"model": model, "control_rate_hz": control_rate_hz, "progress": progress, "rig": rig}
+    labels = [label for label, _params in corner_params(model, box)]
 
     def gains_of(key) -> dict[str, float]:
         return {**fixed, **{n: float(10.0**v) for n, v in zip(names, key, strict=True)}}
@@ -370,10 +439,14 @@ def tune(
 
     def radius_payload(key) -> dict:
         try:
-            radius = max(corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model, rig=rig))
+            per_corner = corner_radii(lambda: factory(gains_of(key)), chord=chord, model=model, rig=rig, box=box)
         except ValueError:  # gain outside the controller's valid range
             return {"radius": math.inf}
-        return {"radius": radius, **({"jacobian": chord["jacobian"]} if "jacobian" in chord else {})}
+        return {
+            "radius": max(per_corner),
+            "corner_radii": np.asarray(per_corner, dtype=float),
+            **({"jacobian": chord["jacobian"]} if "jacobian" in chord else {}),
+        }
 
     def radius_of(key) -> float:
         if key not in radii:
@@ -381,6 +454,10 @@ def tune(
             if "jacobian" in payload:  # the next search starts from it, whether computed or stored
                 chord["jacobian"] = payload["jacobian"]
             radii[key] = float(payload["radius"])
+            per_corner = np.atleast_1d(payload.get("corner_radii", np.full(len(labels), math.inf))).tolist()
+            if len(per_corner) != len(labels):  # a stand-in radius without corners (tests)
+                per_corner = [radii[key]] * len(labels)
+            corner_radii_of[key] = tuple((label, float(r)) for label, r in zip(labels, per_corner, strict=True))
         return radii[key]
 
     def cost_payload(key) -> dict:
@@ -395,8 +472,10 @@ def tune(
             costs[key] = float(recall("cost", key, lambda: cost_payload(key))["cost"])
         return costs[key]
 
-    def verify_payload(key) -> dict:
-        runs = corner_rollouts(lambda: factory(gains_of(key)), stop_at_divergence=True, references=_VERIFY, **where)
+    def verify_payload(key, stop_at_divergence: bool = True) -> dict:
+        runs = corner_rollouts(
+            lambda: factory(gains_of(key)), stop_at_divergence=stop_at_divergence, references=_VERIFY, box=box, **where
+        )
         bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
         ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
         return {
@@ -408,7 +487,45 @@ def tune(
             "rms_mm": np.array([r[3] for r in runs], dtype=float),
         }
 
+    def runs_of(payload) -> list[tuple[str, str, bool, float]]:
+        return [
+            (str(name), str(label), bool(div), float(rms))
+            for name, label, div, rms in zip(
+                np.atleast_1d(payload["references"]).tolist(),
+                np.atleast_1d(payload["corners"]).tolist(),
+                np.atleast_1d(payload["diverged"]).tolist(),
+                np.atleast_1d(payload["rms_mm"]).tolist(),
+                strict=True,
+            )
+        ]
+
+    def result_of(key, limit: float, runs, meets: bool) -> TuningResult:
+        sine = [r[3] for r in runs if r[0] == "sine"] or [math.nan]
+        step = [r[3] for r in runs if r[0] == "step"] or [math.nan]
+
+        def median(values):  # over the runs that did not stop (a best effort's may have); the worst is nan then
+            finite = [v for v in values if math.isfinite(v)]
+            return float(np.median(finite)) if finite else math.nan
+
+        return TuningResult(
+            gains=gains_of(key),
+            cost_mm=costs[key],
+            worst_radius=radii[key],
+            radius_limit=limit,
+            evaluations=len(radii),
+            rejected=len(rejected),
+            corner_median_rms_mm=median(sine),
+            corner_worst_rms_mm=float(np.max(sine)),
+            step_corner_median_rms_mm=median(step),
+            step_corner_worst_rms_mm=float(np.max(step)),
+            runs=tuple(runs),
+            meets_margin=meets,
+            corner_radii=corner_radii_of[key],
+            failures=() if meets else _failures(corner_radii_of[key], runs, radius_limits[0]),
+        )
+
     rejected: set[tuple[float, ...]] = set()  # distinct candidates (a key can be re-ranked under a later limit)
+    order: list[tuple[float, tuple[float, ...]]] = []  # (limit, key): the verified candidates, in the procedure's order
     for limit in radius_limits:
         evaluated: set[tuple[float, ...]] = set()
 
@@ -428,36 +545,34 @@ def tune(
         for cost, key in ranked[:max_verifications]:
             if key not in verified:
                 payload = recall("verify", key, lambda k=key: verify_payload(k))
-                runs = [
-                    (str(name), str(label), bool(div), float(rms))
-                    for name, label, div, rms in zip(
-                        np.atleast_1d(payload["references"]).tolist(),
-                        np.atleast_1d(payload["corners"]).tolist(),
-                        np.atleast_1d(payload["diverged"]).tolist(),
-                        np.atleast_1d(payload["rms_mm"]).tolist(),
-                        strict=True,
-                    )
-                ]
-                verified[key] = (bool(payload["ok"]), runs)
+                verified[key] = (bool(payload["ok"]), runs_of(payload))
+                order.append((limit, key))
                 if log:
                     log(f"verify (limit {limit:.2f}): cost {cost:.5g} mm -> {payload['verdict']}")
             ok, runs = verified[key]
             if not ok:
                 rejected.add(key)
                 continue
-            sine = [r[3] for r in runs if r[0] == "sine"]
-            step = [r[3] for r in runs if r[0] == "step"]
-            return TuningResult(
-                gains=gains_of(key),
-                cost_mm=cost,
-                worst_radius=radii[key],
-                radius_limit=limit,
-                evaluations=len(radii),
-                rejected=len(rejected),
-                corner_median_rms_mm=float(np.median(sine)),
-                corner_worst_rms_mm=float(np.max(sine)),
-                step_corner_median_rms_mm=float(np.median(step)),
-                step_corner_worst_rms_mm=float(np.max(step)),
-                runs=tuple(runs),
-            )
-    raise RuntimeError(f"tune: no candidate passed the verification under radius limits {tuple(radius_limits)}")
+            return result_of(key, limit, runs, True)
+
+    # best effort (module docstring, step 6)
+    if order:
+        safe = [(limit, key) for limit, key in order if not any(r[2] for r in verified[key][1])]
+        limit, key = (safe or order)[0]
+    else:
+        finite = [k for k in radii if math.isfinite(radii[k])] or list(radii)
+        key = min(finite, key=lambda k: (radii[k], costs.get(k, math.inf)))
+        limit = math.nan
+    cost_of(key)
+    if key in verified and not any(r[2] for r in verified[key][1]):
+        runs = verified[key][1]  # not stopped early: every run is there
+    else:
+        payload = recall("verify-all", key, lambda: verify_payload(key, stop_at_divergence=False))
+        runs = runs_of(payload)
+    result = result_of(key, limit, runs, False)
+    if log:
+        log(
+            f"best effort: no candidate passed under radius limits {tuple(radius_limits)}; "
+            f"{len(result.failures)} checks fail"
+        )
+    return result

@@ -14,7 +14,18 @@ needed, so the chunk that held the previous ones is rewritten without them (abou
 each); a stop between the two writes leaves both, which is harmless.
 
 :func:`gains_json` and :func:`report_markdown` turn the result into ``gains.json``
-(:mod:`pm_mujoco.design.gains_file`) and ``report.md``.
+(:mod:`pm_mujoco.design.gains_file`) and ``report.md``; both say which uncertainty box was used
+and the verdict, ``"meets the margin"`` or ``"best effort"`` (with the checks that fail).
+
+The uncertainty box (:func:`tuning_box`): the corners of the radius check and of the
+verification are those of a box about the model whose relative half-width per coefficient is
+
+* ``box_pct`` / 100 for every coefficient, when given (``tune --box PCT``);
+* else, for a muscle file with ``ci95_relative`` (written by ``pm-mujoco identify``), each
+  coefficient's 95 % confidence half-width times :data:`BOX_WIDENING` (3: the identification's
+  uncertainty treats the residual as white, a lower bound), at least :data:`BOX_FLOOR` (2 %)
+  and at most :data:`BOX_CEILING` (50 %);
+* else (set C, C1, C2, a file without intervals) :data:`~pm_mujoco.design.tuning.DEFAULT_BOX`, +-10 %.
 """
 
 from __future__ import annotations
@@ -38,6 +49,7 @@ from pm_mujoco.design.tuning import (
     CORNER_RMS_FLOOR_MM,
     CORNER_SPREAD_LIMIT,
     COST_SCALES,
+    DEFAULT_BOX,
     OPERATING_POINTS_M,
     RADIUS_LIMITS,
     TuningResult,
@@ -46,20 +58,112 @@ from pm_mujoco.design.tuning import (
 from pm_mujoco.jobs.checkpoint import Checkpoint, ChunkSequence, StopOnSignals
 
 __all__ = [
+    "BEST_EFFORT_EXIT",
+    "BOX_CEILING",
+    "BOX_FLOOR",
+    "BOX_WIDENING",
     "RIG_RADIUS_LIMITS",
     "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
+    "TuningBox",
     "TuningSetup",
     "controller_factory",
+    "corner_table",
+    "failure_lines",
     "gains_json",
     "input_gain_ratio",
     "report_markdown",
     "run_tuning",
     "setup_for",
+    "tuning_box",
     "tuning_checkpoint",
     "tuning_config",
     "verification_figure",
 ]
+
+
+#: Factor on an identification's 95 % confidence half-width giving the box's half-width.
+BOX_WIDENING = 3.0
+#: Smallest half-width of a box taken from confidence intervals (+-2 %).
+BOX_FLOOR = 0.02
+#: Largest half-width of a box taken from confidence intervals or given (+-50 %).
+BOX_CEILING = 0.5
+#: Exit code of ``pm-mujoco tune`` for a best effort (no candidate met the margin; the files are written).
+BEST_EFFORT_EXIT = 3
+
+
+@dataclass(frozen=True)
+class TuningBox:
+    """The uncertainty box of a tuning: a relative half-width per coefficient and where it came from.
+
+    Attributes
+    ----------
+    spread : dict of str to float
+        Relative half-width of each coefficient (``COEFFICIENT_NAMES``), in (0, :data:`BOX_CEILING`].
+    source : str
+        ``"default"`` (+-10 %), ``"--box"`` (given) or ``"confidence intervals"`` (the muscle file's).
+    ci95_relative : dict or None
+        The muscle file's intervals it was widened from (``source == "confidence intervals"``).
+    box_pct : float or None
+        The ``--box`` given [%] (``source == "--box"``).
+    """
+
+    spread: dict[str, float]
+    source: str
+    ci95_relative: dict[str, float] | None = None
+    box_pct: float | None = None
+
+    def describe(self) -> str:
+        """The box in one sentence, for the report."""
+        if self.source == "--box":
+            return f"+-{self.box_pct:g} % per coefficient (`--box {self.box_pct:g}`)"
+        if self.source == "default":
+            return f"+-{DEFAULT_BOX * 100:g} % per coefficient (the default)"
+        return (
+            f"from the muscle file's 95 % confidence intervals (`ci95_relative`) x {BOX_WIDENING:g}, at least "
+            f"+-{BOX_FLOOR * 100:g} % and at most +-{BOX_CEILING * 100:g} % per coefficient"
+        )
+
+    def to_dict(self) -> dict:
+        """The box as JSON (``gains.json``'s ``tuning.box``)."""
+        return {
+            "source": self.source,
+            "relative_half_width": dict(self.spread),
+            **({"ci95_relative": dict(self.ci95_relative)} if self.ci95_relative is not None else {}),
+            **(
+                {"widening": BOX_WIDENING, "floor": BOX_FLOOR, "ceiling": BOX_CEILING}
+                if self.source == "confidence intervals"
+                else {}
+            ),
+        }
+
+
+def tuning_box(ci95_relative: dict | None = None, box_pct: float | None = None) -> TuningBox:
+    """The uncertainty box of a tuning (module docstring): ``box_pct`` if given, else from
+    ``ci95_relative`` (a muscle file's), else +-10 %.
+
+    Parameters
+    ----------
+    ci95_relative : dict of str to float, optional
+        Each coefficient's 95 % confidence half-width over its magnitude
+        (:attr:`pm_mujoco.core.muscle_files.MuscleSpec.ci95_relative`).
+    box_pct : float, optional
+        The box's half-width [%] for every coefficient, in (0, 50].
+
+    Raises
+    ------
+    ValueError
+        ``box_pct`` out of range (the message names ``box_pct``).
+    """
+    from pm_mujoco.core.params import COEFFICIENT_NAMES, check_range
+
+    if box_pct is not None:
+        pct = check_range("box_pct", box_pct, 0.0, BOX_CEILING * 100, low_open=True, unit="%")
+        return TuningBox(dict.fromkeys(COEFFICIENT_NAMES, pct / 100.0), "--box", box_pct=pct)
+    if ci95_relative is None:
+        return TuningBox(dict.fromkeys(COEFFICIENT_NAMES, DEFAULT_BOX), "default")
+    spread = {n: min(BOX_CEILING, max(BOX_FLOOR, BOX_WIDENING * float(ci95_relative[n]))) for n in COEFFICIENT_NAMES}
+    return TuningBox(spread, "confidence intervals", {n: float(ci95_relative[n]) for n in COEFFICIENT_NAMES})
 
 
 @dataclass(frozen=True)
@@ -224,16 +328,19 @@ def tuning_config(
     max_evaluations: int,
     rig: Rig | None = None,
     friction=None,
+    box: TuningBox | None = None,
 ) -> dict:
     """Everything a tuning's result depends on, as JSON: what a checkpoint must match to resume.
 
     With ``friction`` (the model's friction) ``tune`` also holds ``friction``; without, the
-    configuration is as it was before friction models existed."""
+    configuration is as it was before friction models existed. ``box`` (default +-10 %) is
+    held as ``box_pct`` (the ``--box`` given, else ``None``) and ``corner_box``, its half-widths."""
     import mujoco
     import scipy
 
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
+    box = tuning_box() if box is None else box
     return {
         "tune": {
             "controller": kind,
@@ -250,6 +357,8 @@ def tuning_config(
             "cost_scales": list(COST_SCALES),
             "corner_spread_limit": CORNER_SPREAD_LIMIT,
             "corner_rms_floor_mm": CORNER_RMS_FLOOR_MM,
+            "box_pct": box.box_pct,
+            "corner_box": box.to_dict(),  # after box_pct in the manifest's key order: a refusal names --box
             **({} if friction is None else {"friction": friction.to_dict()}),
         },
         "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
@@ -257,7 +366,12 @@ def tuning_config(
 
 
 #: The computations of the search, as :meth:`~pm_mujoco.jobs.checkpoint.ChunkSequence.describe` lists them.
-_STEP_WORDS = {"radius": ("radius", "radii"), "cost": ("cost", "costs"), "verify": ("verification", "verifications")}
+_STEP_WORDS = {
+    "radius": ("radius", "radii"),
+    "cost": ("cost", "costs"),
+    "verify": ("verification", "verifications"),
+    "verify-all": ("full verification", "full verifications"),
+}
 
 
 def tuning_checkpoint(
@@ -287,7 +401,8 @@ def tuning_checkpoint(
         Polled at every computation (and by :meth:`~pm_mujoco.jobs.checkpoint.ChunkSequence.check_stop`).
     """
     tune_cfg = config["tune"]
-    n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * len(tune_cfg["radius_limits"])
+    # + a best effort's cost and full verification
+    n_chunks = (2 * max_evaluations + tune_cfg["max_verifications"]) * len(tune_cfg["radius_limits"]) + 2
     checkpoint = Checkpoint.open(directory, kind="tune", config=config, n_chunks=n_chunks, resume=resume)
     return ChunkSequence(checkpoint, stop=stop, newest_only=("jacobian",), words=_STEP_WORDS)
 
@@ -306,6 +421,7 @@ def run_tuning(
     progress: bool = False,
     rig: Rig | None = None,
     friction=None,
+    box: TuningBox | None = None,
 ) -> tuple[TuningResult, ChunkSequence]:
     """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
 
@@ -338,6 +454,8 @@ def run_tuning(
     friction : FrictionModel, optional
         Friction in the controller's model (:mod:`pm_mujoco.core.friction`; ``ndobc`` and
         ``pid`` only); ``None`` (default): none.
+    box : TuningBox, optional
+        The uncertainty box (:func:`tuning_box`; default +-10 %).
 
     Returns
     -------
@@ -354,8 +472,9 @@ def run_tuning(
     Interrupted
         On a stop request; its ``kept`` is the number of computations on disk and its
         ``detail`` says which (``"12 radii, 11 costs, 1 verification"``).
-    RuntimeError
-        No candidate passed the verification.
+
+    A result that does not meet the margin is returned too (``result.meets_margin`` False:
+    the best effort, :func:`pm_mujoco.design.tuning.tune`).
     """
     from tqdm import tqdm
 
@@ -383,10 +502,13 @@ def run_tuning(
         if kind not in FRICTION_KINDS:
             raise ParameterError("friction", f"{kind} has no model along the reference (ndobc, pid only)")
 
+    box = tuning_box() if box is None else box
+    if not isinstance(box, TuningBox):
+        raise ParameterError("box", f"must be a TuningBox (pm_mujoco.jobs.tune.tuning_box) or None, got {box!r}")
     if out is None:
         steps = ChunkSequence(None, stop=stop, words=_STEP_WORDS)
     else:
-        config = tuning_config(kind, model_name, model, rate, budget, rig, friction)
+        config = tuning_config(kind, model_name, model, rate, budget, rig, friction, box)
         steps = tuning_checkpoint(out, config, max_evaluations=budget, resume=resume, stop=stop)
     bar = tqdm(desc=f"tune {kind}", unit=" step", file=sys.stderr, disable=not progress)
 
@@ -413,10 +535,45 @@ def run_tuning(
             log=log,
             radius_limits=setup.radius_limits,
             rig=rig,
+            box=box.spread,
         )
     finally:
         bar.close()
     return result, steps
+
+
+def _number_or_null(value: float) -> float | None:
+    """A float for JSON: ``None`` (null) when not finite (a run that stopped, no radius limit)."""
+    return float(value) if math.isfinite(value) else None
+
+
+def corner_table(result: TuningResult) -> list[dict]:
+    """Each corner's worst radius and sine and step RMS [mm] (``None``: the run hit the safety stop)."""
+    rms = {(r[0], r[1]): (math.nan if r[2] else r[3]) for r in result.runs}
+    return [
+        {
+            "corner": label,
+            "radius": _number_or_null(radius),
+            "sine_rms_mm": _number_or_null(rms.get(("sine", label), math.nan)),
+            "step_rms_mm": _number_or_null(rms.get(("step", label), math.nan)),
+        }
+        for label, radius in result.corner_radii
+    ]
+
+
+def failure_lines(result: TuningResult) -> list[str]:
+    """The checks a best effort fails, one line each (empty when the margin is met)."""
+    lines = []
+    for what, corner, value, bound in result.failures:
+        if what == "radius":
+            lines.append(f"{corner}: radius {value:.4f}, not below the limit {bound:.2f} (by {value - bound:+.4f})")
+        elif not math.isfinite(value):
+            lines.append(f"{corner}: {what} hit the safety stop")
+        else:
+            lines.append(
+                f"{corner}: {what} RMS {value:.4g} mm above the spread bound {bound:.4g} mm (x{value / bound:.3g})"
+            )
+    return lines
 
 
 def gains_json(
@@ -428,12 +585,18 @@ def gains_json(
     control_rate_hz: float,
     rig: Rig | None = None,
     friction=None,
+    box: TuningBox | None = None,
 ) -> dict:
     """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`).
 
-    ``friction``: the friction in the model the gains were tuned with (recorded in the file)."""
+    ``friction``: the friction in the model the gains were tuned with (recorded in the file).
+    ``verdict`` is ``"meets the margin"`` or ``"best effort"`` (``radius_limit`` is then
+    ``null`` if no candidate was under any limit); ``tuning.box`` is the uncertainty box
+    (:meth:`TuningBox.to_dict`, default +-10 %), ``tuning.corners`` each corner's radius and
+    RMS, ``tuning.failures`` what a best effort fails."""
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
+    box = tuning_box() if box is None else box
     return gains_document(
         kind,
         result.gains,
@@ -441,19 +604,23 @@ def gains_json(
         model_name=model_name,
         model=model,
         extra={
-            "radius_limit": result.radius_limit,
+            "verdict": result.verdict,
+            "radius_limit": _number_or_null(result.radius_limit),
             "tuning": {
-                "worst_corner_radius": result.worst_radius,
+                "worst_corner_radius": _number_or_null(result.worst_radius),
                 "worst_cost_rms_mm": result.cost_mm,
                 "evaluations": result.evaluations,
                 "rejected_candidates": result.rejected,
-                "sine_corner_median_rms_mm": result.corner_median_rms_mm,
-                "sine_corner_worst_rms_mm": result.corner_worst_rms_mm,
-                "step_corner_median_rms_mm": result.step_corner_median_rms_mm,
-                "step_corner_worst_rms_mm": result.step_corner_worst_rms_mm,
+                "sine_corner_median_rms_mm": _number_or_null(result.corner_median_rms_mm),
+                "sine_corner_worst_rms_mm": _number_or_null(result.corner_worst_rms_mm),
+                "step_corner_median_rms_mm": _number_or_null(result.step_corner_median_rms_mm),
+                "step_corner_worst_rms_mm": _number_or_null(result.step_corner_worst_rms_mm),
                 "start": setup.start_for(model),
                 "fixed": dict(setup.fixed),
                 "procedure": "pm_mujoco.design.tuning (docs/design.md, section 10)",
+                "box": box.to_dict(),
+                "failures": failure_lines(result),
+                "corners": corner_table(result),
             },
         },
         rig=rig,
@@ -474,10 +641,15 @@ def report_markdown(
     max_evaluations: int,
     rig: Rig | None = None,
     friction=None,
+    box: TuningBox | None = None,
 ) -> str:
-    """``report.md``: the radius limit used, the rejected count and the 64-corner verification table.
+    """``report.md``: the verdict, the box, the radius limit used, the rejected count and the
+    64-corner table (radius, sine and step RMS).
 
     With ``friction`` (the model's friction) the report says so under the title."""
+    from pm_mujoco.core.params import COEFFICIENT_NAMES
+
+    box = tuning_box() if box is None else box
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     units = gain_units(kind, on_rig=rig is not None)
@@ -493,11 +665,37 @@ def report_markdown(
             f"{friction.width_m_per_s * 1e3:g} mm/s), viscous {friction.viscous_ns_per_m:g} N*s/m.",
             "",
         ]
+    if result.meets_margin:
+        verdict = [
+            f"**Verdict: meets the margin.** Radius below {result.radius_limit:.2f} on all 64 corners and the "
+            "verification passed (exit code 0).",
+            "",
+        ]
+    else:
+        failures = failure_lines(result)
+        verdict = [
+            "**Verdict: best effort.** No candidate passed the verification under any radius limit; these are the "
+            f'best gains found (exit code {BEST_EFFORT_EXIT}; the gains file says `"verdict": "best effort"`). '
+            f"{len(failures)} checks fail:",
+            "",
+            *(f"- {line}" for line in failures),
+            "",
+        ]
+    box_rows = ["| coefficient | box half-width [%] |" + (" 95 % CI half-width [%] |" if box.ci95_relative else "")]
+    box_rows.append("|---|---|" + ("---|" if box.ci95_relative else ""))
+    for name in COEFFICIENT_NAMES:
+        ci = f" {box.ci95_relative[name] * 100:.3g} |" if box.ci95_relative else ""
+        box_rows.append(f"| `{name}` | {box.spread[name] * 100:.4g} |{ci}")
     lines = [
         f"# Tuning of {label} for model {model_name} at {control_rate_hz:g} Hz",
         *where,
+        *verdict,
+        f"Uncertainty box: {box.describe()}.",
+        "",
+        *box_rows,
+        "",
         "Procedure: `pm_mujoco.design.tuning` (docs/design.md, section 10): spectral radius below the radius limit "
-        "on all 64 corners of the +-10 % box of the model's coefficients (at 2, 15 and 30 mm), then the "
+        "on all 64 corners of the box of the model's coefficients above (at 2, 15 and 30 mm), then the "
         "lowest worst sine RMS over the model and the model x0.9 and x1.1 (Nelder-Mead on log-gains, "
         f"at most {max_evaluations} evaluations per limit), then rollouts with friction on all 64 corners, "
         f"sine and 15 mm step: no safety stop and, per reference, worst corner RMS <= {CORNER_SPREAD_LIMIT:g} x "
@@ -507,7 +705,8 @@ def report_markdown(
         "",
         "| | |",
         "|---|---|",
-        f"| radius limit used | {result.radius_limit:.2f} |",
+        f"| verdict | {result.verdict} |",
+        f"| radius limit used | {'none' if not math.isfinite(result.radius_limit) else f'{result.radius_limit:.2f}'} |",
         f"| worst corner spectral radius | {result.worst_radius:.4f} |",
         f"| worst sine RMS over the cost's 3 plants | {result.cost_mm:.5f} mm |",
         f"| distinct candidates evaluated | {result.evaluations} |",
@@ -521,23 +720,25 @@ def report_markdown(
     for name, unit in units.items():
         note = " (held fixed)" if name in fixed else ""
         lines.append(f"| `{name}` | {result.gains[name]:.6g}{note} | {unit} |")
-    sine = {r[1]: r[3] for r in result.runs if r[0] == "sine"}
-    step = {r[1]: r[3] for r in result.runs if r[0] == "step"}
     lines += [
         "",
         "## Verification: 64 corners, with friction",
         "",
-        "RMS tracking error over t >= 1 s [mm], 10 s runs; corner labels give the sign of each coefficient's "
-        "10 % change.",
+        "Worst spectral radius over the operating points, and RMS tracking error over t >= 1 s [mm], 10 s runs "
+        "(\"diverged\": the safety stop); corner labels give the sign of each coefficient's change by the box's "
+        "half-width.",
         "",
-        "| corner | sine RMS [mm] | step RMS [mm] |",
-        "|---|---|---|",
+        "| corner | radius | sine RMS [mm] | step RMS [mm] |",
+        "|---|---|---|---|",
     ]
-    for corner in sine:
-        lines.append(f"| {corner} | {_mm(sine[corner])} | {_mm(step.get(corner, math.nan))} |")
+    for row in corner_table(result):
+        sine, step = (math.nan if row[k] is None else row[k] for k in ("sine_rms_mm", "step_rms_mm"))
+        radius = "n/a" if row["radius"] is None else f"{row['radius']:.4f}"
+        lines.append(f"| {row['corner']} | {radius} | {_mm(sine)} | {_mm(step)} |")
     lines += [
-        f"| **median** | {_mm(result.corner_median_rms_mm)} | {_mm(result.step_corner_median_rms_mm)} |",
-        f"| **worst** | {_mm(result.corner_worst_rms_mm)} | {_mm(result.step_corner_worst_rms_mm)} |",
+        f"| **median** | | {_mm(result.corner_median_rms_mm)} | {_mm(result.step_corner_median_rms_mm)} |",
+        f"| **worst** | {result.worst_radius:.4f} | {_mm(result.corner_worst_rms_mm)} | "
+        f"{_mm(result.step_corner_worst_rms_mm)} |",
         "",
     ]
     return "\n".join(lines)
