@@ -94,6 +94,11 @@ def test_identify_excite_logs_of_scaled_muscles_meet_the_tolerances(identified):
         written = json.loads((out / "muscle.json").read_text())
         assert written["F1"] == result.muscle.F1 and written["coulomb_n"] == result.coulomb_n
         assert written["viscous_ns_per_m"] == 0.0  # folded into B0
+        # the 95 % half-widths over the magnitudes, from which `tune --model` takes its box
+        coefficients = result.muscle.coefficients()
+        expected = {n: 1.96 * result.std[n] / abs(coefficients[n]) for n in COEFFICIENT_NAMES}
+        assert written["ci95_relative"] == pytest.approx(expected, rel=1e-12)
+        print("ci95_relative [%]:", {n: round(100 * v, 3) for n, v in written["ci95_relative"].items()})
         assert result.validation_rms_mm < 0.2  # noise-driven: about 0.07 mm measured
         report = (out / "report.md").read_text()
         assert "RMS of simulated minus logged position" in report and "1-sigma" in report
