@@ -32,9 +32,10 @@ from pm_mujoco.jobs.checkpoint import (
     Interrupted,
     StopOnSignals,
     read_manifest,
-    run_chunks,
 )
 from pm_mujoco.jobs.sweep import SweepConfig, run_sweep
+
+from interrupting import STOP_LATENCY_S, chunk_files
 
 SETTINGS = {
     "--controllers": "ndobc,pid",
@@ -59,11 +60,6 @@ CONFIG = SweepConfig(
 )
 N_CHUNKS = 2 * 2 * 9  # 70 plants in tasks of 8
 RESULT_FILES = ("summary.json", "runs.csv")
-STOP_LATENCY_S = 2.0  # the issue's bound: stop within a second or two
-
-
-def _chunks(out: Path) -> list[Path]:
-    return sorted((out / "chunks").glob("*.npz"))
 
 
 def _start_sweep(out: Path, *extra: str, **popen) -> subprocess.Popen:
@@ -77,9 +73,9 @@ def _start_sweep(out: Path, *extra: str, **popen) -> subprocess.Popen:
     )
 
 
-def _wait_for_chunks(out: Path, n: int, proc: subprocess.Popen | None = None, timeout_s: float = 120.0) -> None:
+def _wait_forchunk_files(out: Path, n: int, proc: subprocess.Popen | None = None, timeout_s: float = 120.0) -> None:
     deadline = time.monotonic() + timeout_s
-    while len(_chunks(out)) < n:
+    while len(chunk_files(out)) < n:
         if proc is not None and proc.poll() is not None:
             pytest.fail(f"the sweep ended before {n} chunks were written: {proc.communicate()}")
         if time.monotonic() > deadline:
@@ -96,7 +92,7 @@ def _stop(proc: subprocess.Popen, send) -> tuple[float, str, str]:
 
 
 def _assert_kept_and_valid(out: Path, err: str, signame: str) -> int:
-    kept = len(_chunks(out))
+    kept = len(chunk_files(out))
     assert 0 < kept < N_CHUNKS, (kept, err)
     line = (
         f"pm-mujoco sweep: interrupted by {signame}: kept {kept} of {N_CHUNKS} chunks in {out}; "
@@ -106,7 +102,7 @@ def _assert_kept_and_valid(out: Path, err: str, signame: str) -> int:
     assert "Traceback" not in err
     assert not list((out / "chunks").glob(".*")), "a temporary file was left behind"
     ckpt = Checkpoint.open(out, kind="sweep", config=read_manifest(out)["config"], n_chunks=N_CHUNKS, resume=True)
-    assert sorted(ckpt.load_finished()) == [int(p.stem) for p in _chunks(out)]  # every kept chunk is readable
+    assert sorted(ckpt.load_finished()) == [int(p.stem) for p in chunk_files(out)]  # every kept chunk is readable
     return kept
 
 
@@ -120,7 +116,7 @@ def uninterrupted(tmp_path_factory) -> Path:
     """The reference: the same sweep, run once without interruption (in this process)."""
     out = tmp_path_factory.mktemp("uninterrupted") / "sweep"
     assert main(["sweep", *ARGS, "--out", str(out)]) == 0
-    assert len(_chunks(out)) == N_CHUNKS
+    assert len(chunk_files(out)) == N_CHUNKS
     return out
 
 
@@ -128,7 +124,7 @@ def uninterrupted(tmp_path_factory) -> Path:
 def test_sigint_then_resume_equals_the_uninterrupted_run(tmp_path, uninterrupted, capsys):
     out = tmp_path / "sweep"
     proc = _start_sweep(out)
-    _wait_for_chunks(out, 3, proc)
+    _wait_forchunk_files(out, 3, proc)
     latency, _, err = _stop(proc, lambda: proc.send_signal(signal.SIGINT))
     assert proc.returncode == 130, err
     assert latency < STOP_LATENCY_S, latency
@@ -144,7 +140,7 @@ def test_sigint_then_resume_equals_the_uninterrupted_run(tmp_path, uninterrupted
 def test_sigterm_exits_143_and_resumes_exactly(tmp_path, uninterrupted):
     out = tmp_path / "sweep"
     proc = _start_sweep(out)
-    _wait_for_chunks(out, 2, proc)
+    _wait_forchunk_files(out, 2, proc)
     latency, _, err = _stop(proc, lambda: proc.send_signal(signal.SIGTERM))
     assert proc.returncode == 143, err
     assert latency < STOP_LATENCY_S, latency
@@ -162,10 +158,10 @@ def test_dask_sigint_then_resume_with_a_worker_killed(tmp_path, uninterrupted):
     out = tmp_path / "sweep"
     # A Ctrl-C in a terminal: SIGINT to the whole process group (the CLI and its Dask cluster).
     proc = _start_sweep(out, "--dask-workers", "2", start_new_session=True)
-    _wait_for_chunks(out, 3, proc)
+    _wait_forchunk_files(out, 3, proc)
     latency, _, err = _stop(proc, lambda: os.killpg(proc.pid, signal.SIGINT))
     assert proc.returncode == 130, err
-    kept = len(_chunks(out))
+    kept = len(chunk_files(out))
     assert 0 < kept < N_CHUNKS and f"kept {kept} of {N_CHUNKS} chunks in {out}" in err, err
     assert f"resume with: pm-mujoco sweep --out {out} --resume --dask-workers 2" in err
 
@@ -176,14 +172,14 @@ def test_dask_sigint_then_resume_with_a_worker_killed(tmp_path, uninterrupted):
         assert len(set(pids.values())) == 2
 
         def kill_a_busy_worker():
-            _wait_for_chunks(out, kept + 2)
+            _wait_forchunk_files(out, kept + 2)
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
                 busy = {w: keys for w, keys in client.processing().items() if keys}
                 if busy:
                     worker, keys = next(iter(busy.items()))
                     os.kill(pids[worker], signal.SIGKILL)
-                    killed.update(pid=pids[worker], tasks=list(keys), chunks_before=len(_chunks(out)))
+                    killed.update(pid=pids[worker], tasks=list(keys), chunks_before=len(chunk_files(out)))
                     return
                 time.sleep(0.005)
 
@@ -195,7 +191,7 @@ def test_dask_sigint_then_resume_with_a_worker_killed(tmp_path, uninterrupted):
         assert killed, "no worker was busy to be killed"
         assert killed["tasks"] and killed["chunks_before"] < N_CHUNKS  # it died with a task in progress
         assert killed["pid"] not in client.run(os.getpid).values()  # the nanny started a new process
-    assert len(_chunks(out)) == N_CHUNKS
+    assert len(chunk_files(out)) == N_CHUNKS
     result.to_json(out / "summary.json")
     result.to_csv(out / "runs.csv")
     _assert_same_files(out, uninterrupted)
@@ -203,7 +199,7 @@ def test_dask_sigint_then_resume_with_a_worker_killed(tmp_path, uninterrupted):
 
 
 def test_resume_refuses_a_different_configuration(uninterrupted, capsys):
-    before = [p.stat().st_mtime_ns for p in _chunks(uninterrupted)]
+    before = [p.stat().st_mtime_ns for p in chunk_files(uninterrupted)]
     code = main(["sweep", "--out", str(uninterrupted), "--resume", "--monte-carlo", "5", "--no-plots"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
@@ -213,7 +209,7 @@ def test_resume_refuses_a_different_configuration(uninterrupted, capsys):
     with pytest.raises(CheckpointError, match=r"`sweep.base_plant.coulomb_friction_n` is 2.0 there, 3.0 now") as info:
         run_sweep(other_plant, checkpoint=uninterrupted, resume=True)
     assert info.value.setting == "sweep.base_plant.coulomb_friction_n"
-    assert [p.stat().st_mtime_ns for p in _chunks(uninterrupted)] == before  # a refusal changes nothing
+    assert [p.stat().st_mtime_ns for p in chunk_files(uninterrupted)] == before  # a refusal changes nothing
     # Settings left out are taken from the checkpoint; a finished one is only assembled again.
     files = {name: (uninterrupted / name).read_bytes() for name in RESULT_FILES}
     assert main(["sweep", "--out", str(uninterrupted), "--resume", "--seed", "0", "--no-plots"]) == 0
@@ -235,7 +231,7 @@ COMPARE_FILES = ("compare.csv", "compare.md")
 def test_compare_sigint_then_resume_equals_the_uninterrupted_run(tmp_path, capsys):
     expected = tmp_path / "uninterrupted"
     assert main(["compare", *COMPARE_ARGS, "--out", str(expected)]) == 0
-    n = len(_chunks(expected))
+    n = len(chunk_files(expected))
     assert n == 2 * 4 * 3  # one chunk per episode
     out = tmp_path / "compare"
     out.mkdir()
@@ -246,10 +242,10 @@ def test_compare_sigint_then_resume_equals_the_uninterrupted_run(tmp_path, capsy
         text=True,
         cwd=tmp_path,
     )
-    _wait_for_chunks(out, 3, proc)
+    _wait_forchunk_files(out, 3, proc)
     latency, _, err = _stop(proc, lambda: proc.send_signal(signal.SIGINT))
     assert proc.returncode == 130 and latency < STOP_LATENCY_S, (latency, err)
-    kept = len(_chunks(out))
+    kept = len(chunk_files(out))
     assert 0 < kept < n
     assert (
         f"pm-mujoco compare: interrupted by SIGINT: kept {kept} of {n} chunks in {out}; "

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from pm_mujoco import cli
+from pm_mujoco.cli import main
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.jobs.reproduce import (
     FIGURES,
@@ -23,6 +24,8 @@ from pm_mujoco.jobs.reproduce import (
     reproduce,
     scenarios,
 )
+
+from interrupting import STOP_LATENCY_S, chunk_files, interrupt_after
 
 DURATION_S = 2.0
 
@@ -231,3 +234,44 @@ def test_function_rejects_bad_arguments(tmp_path):
         reproduce(tmp_path, 2.0, formats="png,gif")
     with pytest.raises(ValueError, match="base_config"):
         reproduce(tmp_path, 2.0, base_config="C")
+
+
+# -- reproduce --------------------------------------------------------------------------------------------
+REPRODUCE_ARGS = ["reproduce", "--duration", "3", "--no-figures", "--no-margins", "--quiet"]
+
+
+def _outputs(folder: Path) -> dict[str, bytes]:
+    """Every output file but the checkpoint and timing.json."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != "timing.json" and "checkpoint" not in p.parts
+    }
+
+
+def test_reproduce_interrupted_by_sigint_then_resumed_equals_the_uninterrupted_run(tmp_path, capsys):
+    expected = tmp_path / "uninterrupted"
+    assert main([*REPRODUCE_ARGS, "--out", str(expected)]) == 0
+    n = len(chunk_files(expected / "checkpoint"))
+    assert n == 12  # one chunk per group of scenarios (controller, preset, rate): 4 ideal, 4 rig, 4 paper
+    out = tmp_path / "reproduce"
+    done, latency = interrupt_after([*REPRODUCE_ARGS, "--out", str(out)], out / "checkpoint", 2, tmp_path)
+    assert done.returncode == 130 and latency < STOP_LATENCY_S, (latency, done.stderr)
+    kept = len(chunk_files(out / "checkpoint"))
+    assert 2 <= kept < n
+    assert (
+        f"pm-mujoco reproduce: interrupted by SIGINT: kept {kept} of {n} chunks in {out / 'checkpoint'}; "
+        f"resume with: pm-mujoco reproduce --out {out} --resume"
+    ) in done.stderr
+    capsys.readouterr()
+    assert main(["reproduce", "--out", str(out), "--resume", "--no-figures", "--no-margins", "--quiet"]) == 0
+    files = _outputs(out)
+    assert set(files) == {"REPORT.md", "metrics.md", "metrics.csv", "metrics.json"}
+    assert files == _outputs(expected)
+    timing = json.loads((out / "timing.json").read_text())
+    assert len(timing["groups"]) == n and timing["total"] > 0
+    assert main(["reproduce", "--out", str(out), "--resume", "--duration", "4", "--no-figures", "--no-margins"]) == 2
+    assert f"--resume: the reproduce job in '{out / 'checkpoint'}' was run with --duration 3.0, not 4.0" in (
+        capsys.readouterr().err
+    )
+    print(f"reproduce: stopped {latency:.3f} s after SIGINT, {kept} of {n} chunks kept")
