@@ -32,6 +32,7 @@ from pm_mujoco.jobs.checkpoint import (
     Interrupted,
     StopOnSignals,
     read_manifest,
+    run_chunks,
 )
 from pm_mujoco.jobs.sweep import SweepConfig, run_sweep
 
