@@ -47,6 +47,8 @@ def test_adrc_rig_preset_has_no_safety_stop_on_either_physics(physics):
     refs = [Sine()] * len(SETS) + [Step()] * len(SETS)
     result = run_closed_loop_batch(make_controller("adrc", preset="rig"), refs, configs, rig=RIG, physics=physics)
     assert not result.diverged.any(), [m for m in result.divergence if m]
+    sine_rms_mm = [result.metrics(i).rms_mm for i in range(len(SETS))]
+    assert all(3.5 < r < 5.0 for r in sine_rms_mm), sine_rms_mm  # docs/results.md: "only to about 4 mm"
 
 
 @pytest.mark.parametrize("kind", ["ndobc", "pid"])
