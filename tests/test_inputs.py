@@ -657,6 +657,15 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
         ],
     ),
     "cli-margins": ("--controller/--preset", [["margins", "--controller", "pid-plain", "--preset", "rig"]]),
+    "cli-physics": (
+        "--physics",
+        [["rollout", "--physics", "bogus"], ["sweep", "--physics", "bogus"], ["compare", "--physics", "bogus"]],
+    ),
+    "cli-controller-plugin": (
+        "does not exist",
+        [["rollout", "--controller", "/nope.py:make"], ["compare", "--controller", "/nope.py:make"]],
+    ),
+    "cli-friction-comp": ("--friction-comp", [["rollout", "--controller", "adrc", "--friction-comp"]]),
     "cli-rollout-rate": ("--rate", [["rollout", "--rate", "300"], ["rollout", "--rate", "-100"]]),
     "cli-render-out": ("--out", [["render", "--out", "x.avi"], ["render", "--out", "x"]]),
     "cli-render-size": (
