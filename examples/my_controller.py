@@ -33,6 +33,10 @@ class ModelPD(Controller):
         self.reset()
 
 
-def make(dt_s=0.01, model=None, pressure_limits_pa=(0.0, 6.0e5)):
-    """The factory the commands call: the control period [s], the model and the supply limits [Pa]."""
-    return ModelPD(model=model, dt_s=dt_s, pressure_limits_pa=pressure_limits_pa)
+def make(kp_pa_per_m=5.0e6, kd_pa_s_per_m=5.0e4, dt_s=0.01, model=None, pressure_limits_pa=(0.0, 6.0e5)):
+    """The factory the commands call: the gains, the control period [s], the model, the supply [Pa]."""
+    return ModelPD(kp_pa_per_m, kd_pa_s_per_m, model=model, dt_s=dt_s, pressure_limits_pa=pressure_limits_pa)
+
+
+#: The gains that ``pm-mujoco tune`` may search, with their (low, high) bounds.
+make.TUNABLE_GAINS = {"kp_pa_per_m": (1.0e6, 2.0e7), "kd_pa_s_per_m": (1.0e4, 2.0e5)}

@@ -230,14 +230,32 @@ def test_bad_plugin_specs_exit_2_with_one_line(plugin_dir, command, spec, messag
     assert message.format(dir=plugin_dir) in err
 
 
-def test_tune_refuses_a_plugin_in_one_line(outside_file, capsys):
+def test_tune_refuses_a_plugin_without_tunable_gains_in_one_line(plugin_dir, capsys):
     from pm_mujoco.cli import main
 
     with pytest.raises(SystemExit) as info:
-        main(["tune", "--controller", f"{outside_file}:make"])
+        main(["tune", "--controller", f"{plugin_dir / 'hold.py'}:make"])
     err = capsys.readouterr().err
-    assert info.value.code == 2
-    assert "is a plug-in: tune designs the built-in kinds" in err
+    assert info.value.code == 2 and err.count("\n") == 1
+    assert "declares no TUNABLE_GAINS" in err
+
+
+def test_tune_searches_a_plugins_declared_gains_within_their_bounds(outside_file, tmp_path, capsys):
+    import json
+
+    spec = f"{outside_file}:make"
+    code, _, _ = _cli(
+        ["tune", "--controller", spec, "--max-evaluations", "3", "--out", tmp_path / "t", "--no-progress"], capsys
+    )
+    assert code == 0
+    doc = json.loads((tmp_path / "t" / "gains.json").read_text())
+    assert doc["controller"] == spec and doc["verdict"] == "meets the margin"
+    bounds = load_factory(spec).TUNABLE_GAINS
+    assert set(doc["gains"]) == set(bounds)
+    assert all(bounds[k][0] <= v <= bounds[k][1] for k, v in doc["gains"].items())
+    # the tuned file is read back by rollout for the same plug-in
+    code, out, _ = _cli(["rollout", "--controller", spec, "--gains", tmp_path / "t" / "gains.json", "--json"], capsys)
+    assert code == 0 and json.loads(out)["gains"] == doc["gains"]
 
 
 def test_a_compute_only_plugin_runs_lane_by_lane_in_a_batch_equal_to_its_one_lane_runs(plugin_dir):

@@ -48,6 +48,7 @@ import sys
 import time
 from pathlib import Path
 
+from controllers.plugin import is_plugin_spec
 from pm_mujoco.cli.common import add_friction_argument, add_muscle_arguments, muscle_spec, prepare_out
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
@@ -106,7 +107,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--controller",
         type=_tunable,
         default=None,
-        metavar="{" + ",".join(TUNING_SETUPS) + "}",
+        metavar="{" + ",".join(TUNING_SETUPS) + ",FILE.py:FACTORY}",
         help="controller to tune (required)",
     )
     add_muscle_arguments(p, plant=False, resolve=False)
@@ -216,8 +217,8 @@ def run(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     kind = settings["controller"]
-    if kind not in TUNING_SETUPS:
-        raise ValueError(f"--controller: must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
+    if kind not in TUNING_SETUPS and not is_plugin_spec(kind):
+        raise ValueError(f"--controller: must be one of {', '.join(TUNING_SETUPS)} or a plug-in, got {kind!r}")
     rig = Rig(**settings["rig_profile"]) if settings["rig_profile"] else None
     try:
         setup = setup_for(kind, rig)

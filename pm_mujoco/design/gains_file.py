@@ -53,6 +53,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from controllers.plugin import is_plugin_spec, tunable_gains
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.friction import FrictionModel, friction_model
 from pm_mujoco.core.params import MuscleParams
@@ -149,7 +150,7 @@ class GainsFile:
 
     def kinds(self) -> tuple[str, ...]:
         """The make_controller kinds these gains serve."""
-        return _KINDS[self.controller]
+        return _KINDS.get(self.controller, (self.controller,))  # a plug-in serves itself
 
 
 def gains_document(
@@ -168,7 +169,7 @@ def gains_document(
     With ``rig`` (a :class:`~pm_mujoco.core.rig_profile.Rig`) the gains also hold :data:`RIG_GAIN_UNITS`
     and the document the profile; with ``friction`` (the model's friction) the document holds it.
     """
-    if controller not in GAIN_UNITS:
+    if controller not in GAIN_UNITS and not is_plugin_spec(controller):
         raise ParameterError("controller", f"must be one of {', '.join(GAIN_UNITS)}, got {controller!r}")
     rig = None if rig is None or rig.is_ideal else rig  # the ideal loop: no `rig` section
     units = gain_units(controller, rig is not None)
@@ -187,7 +188,12 @@ def gains_document(
 
 
 def gain_units(controller: str, on_rig: bool = False) -> dict[str, str]:
-    """The gain names and units of ``controller``'s file, with the estimator's keys on a rig."""
+    """The gain names and units of ``controller``'s file, with the estimator's keys on a rig.
+
+    A plug-in (``FILE.py:FACTORY``) has the gains its factory's ``TUNABLE_GAINS`` declares, in the
+    units it uses (written as ``"plug-in"``)."""
+    if is_plugin_spec(controller):
+        return dict.fromkeys(tunable_gains(controller), "plug-in")
     if on_rig and controller == "pid-plain":
         raise ParameterError("controller", "pid-plain has no rig variant (use pid)")
     if not on_rig:
@@ -253,7 +259,7 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
             f"{key('version')}: this pm-mujoco reads version {GAINS_VERSION}, got {json.dumps(doc['version'])}"
         )
     controller = doc["controller"]
-    if controller not in GAIN_UNITS:
+    if controller not in GAIN_UNITS and not is_plugin_spec(controller):
         raise ValueError(f"{key('controller')}: must be one of {', '.join(GAIN_UNITS)}, got {json.dumps(controller)}")
     rig = _rig_of(key("rig"), doc["rig"]) if "rig" in doc else None
     try:

@@ -67,6 +67,7 @@ __all__ = [
     "TUNING_SETUPS",
     "TuningBox",
     "TuningSetup",
+    "clip_to_bounds",
     "controller_factory",
     "corner_table",
     "failure_lines",
@@ -284,14 +285,18 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
     ValueError
         Unknown ``kind``, or ``pid-plain`` on a rig (it has no rig variant).
     """
-    from controllers.plugin import is_plugin_spec
+    from controllers.plugin import is_plugin_spec, tunable_gains
 
     if is_plugin_spec(kind):
-        raise ParameterError(
-            "controller",
-            f"{kind} is a plug-in: tune designs the built-in kinds ({', '.join(TUNING_SETUPS)}); "
-            "a plug-in's factory sets its own gains",
-        )
+        bounds = tunable_gains(kind)
+        if not bounds:
+            raise ParameterError(
+                "controller",
+                f"{kind} declares no TUNABLE_GAINS: tune searches the gains a plug-in's factory declares "
+                "with their (low, high) bounds (docs/plugins.md)",
+            )
+        # the search starts at the geometric middle of each gain's bounds (it runs on log gains)
+        return TuningSetup(start={name: math.sqrt(lo * hi) for name, (lo, hi) in bounds.items()}, fixed={})
     if kind not in TUNING_SETUPS:
         raise ParameterError("controller", f"must be one of {', '.join(TUNING_SETUPS)}, got {kind!r}")
     if rig is None or rig.is_ideal:
@@ -299,6 +304,14 @@ def setup_for(kind: str, rig: Rig | None = None) -> TuningSetup:
     if kind not in RIG_TUNING_SETUPS:
         raise ParameterError("controller", f"{kind} has no rig variant; on a rig tune one of ndobc, pid")
     return RIG_TUNING_SETUPS[kind]
+
+
+def clip_to_bounds(kind: str, gains: dict[str, float]) -> dict[str, float]:
+    """A plug-in's gains clipped to its ``TUNABLE_GAINS`` bounds (the search runs unbounded on log gains)."""
+    from controllers.plugin import tunable_gains
+
+    bounds = tunable_gains(kind)
+    return {name: min(max(float(v), bounds[name][0]), bounds[name][1]) for name, v in gains.items()}
 
 
 def controller_factory(
@@ -313,8 +326,13 @@ def controller_factory(
     model (``None``: none; ``ndobc`` and ``pid`` only).
     """
     from controllers import make_controller
+    from controllers.plugin import is_plugin_spec
 
     setup_for(kind, rig)  # refuses a kind that is not tuned, and pid-plain on a rig
+    if is_plugin_spec(kind):  # a plug-in gets its gains within its declared bounds, and the rig profile
+        return lambda gains: make_controller(
+            kind, gains=clip_to_bounds(kind, gains), model=model, control_rate_hz=control_rate_hz, rig=rig
+        )
     options = {"preset": "rig", "rig": rig} if rig is not None and not rig.is_ideal else {}
     options["friction"] = friction
     return lambda gains: make_controller(kind, gains=gains, model=model, control_rate_hz=control_rate_hz, **options)
@@ -539,6 +557,10 @@ def run_tuning(
         )
     finally:
         bar.close()
+    from controllers.plugin import is_plugin_spec
+
+    if is_plugin_spec(kind):  # report the gains the controller ran with
+        result = dataclasses.replace(result, gains=clip_to_bounds(kind, result.gains))
     return result, steps
 
 
