@@ -1,0 +1,122 @@
+"""The learning baseline (pm_mujoco.envs.learning, examples/train_sac.py): the residual env, and a smoke training."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from pm_mujoco.envs import learning
+from pm_mujoco.envs.learning import DEFAULT_CORRECTION_PA, ResidualPID, evaluate, make_env
+from pm_mujoco.jobs.compare import format_table, run_comparison
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "train_sac.py"
+
+
+def test_residual_with_zero_correction_is_the_fair_pid_of_compare_bit_for_bit():
+    ours = evaluate(make_env("residual"), lambda _obs: np.zeros(1), "pid")
+    (theirs,) = run_comparison(["pid"], ["sine"], ["C"])
+    for name in ("t_s", "x_m", "xr_m", "pressure_pa", "reward"):
+        assert np.array_equal(getattr(ours, name), getattr(theirs, name)), name
+    assert format_table([ours]) == format_table([theirs])
+    assert learning.pressure_rate_rms_kpa_per_s(ours) == learning.pressure_rate_rms_kpa_per_s(theirs)
+
+
+def test_residual_action_adds_its_correction_to_the_pid_command():
+    env = make_env("residual", time_limit=0.5)
+    observation, _ = env.reset(seed=0)
+    lo, hi = env.unwrapped.dm_env.physics.pressure_range()
+    for a in (0.5, -1.0, 0.25, 1.0):
+        p_pid = env.pid_command_pa
+        scaled = (p_pid - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+        assert observation["pid_pressure"][0] == pytest.approx(min(max(scaled, -1.0), 1.0))
+        expected = min(max(p_pid + a * DEFAULT_CORRECTION_PA, lo), hi)
+        assert env.pressure_for_action([a]) == expected
+        observation, _, terminated, truncated, info = env.step(np.array([a]))
+        assert info["pressure_command_pa"] == expected
+        assert info["pid_command_pa"] == p_pid
+        assert not (terminated or truncated)
+
+
+def test_residual_env_passes_the_gymnasium_checker():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped")  # it is a wrapper, by design
+        check_env(make_env("residual", time_limit=0.2), skip_render_check=True)
+
+
+@pytest.mark.parametrize(
+    ("build", "name"),
+    [
+        (lambda: make_env("ppo"), "agent"),
+        (lambda: make_env("residual", correction_pa=0.0), "correction_pa"),
+        (lambda: ResidualPID(make_env("sac")), "env"),
+        (lambda: learning.train("sac", steps=0), "steps"),
+        (lambda: learning.train("sac", steps=10, seed=-1), "seed"),
+    ],
+)
+def test_bad_options_name_the_parameter(build, name):
+    with pytest.raises(ValueError, match=f"`{name}`"):
+        build()
+
+
+SMOKE = {"steps": 300, "learning_starts": 100, "eval_every": 150, "net_arch": (16, 16), "batch_size": 32}
+
+
+def _rows(folder: Path) -> list[dict]:
+    return json.loads((folder / "evaluation.json").read_text())["rows"]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("train_sac", EXAMPLE)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return script
+
+
+def _check_outputs(result) -> None:
+    for path in (result.policy_path, result.figure_path, result.table_path, result.curve_path):
+        assert path.is_file() and path.stat().st_size > 0, path
+    assert result.figure_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table = result.table_path.read_text()
+    assert "| controller" in table and "RMS [mm]" in table and "PID (model feedforward)" in table
+    assert result.curve.steps == [0, 150, 300]
+    assert all(math.isfinite(v) for v in result.curve.episode_return)
+
+
+def test_smoke_sac_writes_its_outputs_and_the_script_repeats_it_with_the_seed(tmp_path):
+    pytest.importorskip("stable_baselines3", reason="the [rl] extra (stable-baselines3, torch) is not installed")
+    first = learning.train("sac", seed=3, out_dir=tmp_path / "a", progress=False, **SMOKE)
+    _check_outputs(first)
+    argv = ["--agent", "sac", "--seed", "3", "--out", str(tmp_path / "b"), "--no-progress"]
+    argv += ["--steps", "300", "--learning-starts", "100", "--eval-every", "150", "--net", "16", "16"]
+    argv += ["--batch-size", "32"]
+    assert _script().main(argv) == 0
+    assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
+    curves = [json.loads((tmp_path / d / "curve.json").read_text()) for d in ("a", "b")]
+    assert curves[0]["rms_mm"] == curves[1]["rms_mm"] and curves[0]["return"] == curves[1]["return"]
+    again = learning.evaluate_policy(first.policy_path, "sac")
+    assert np.array_equal(again.x_m, first.final.x_m) and np.array_equal(again.reward, first.final.reward)
+
+
+def test_smoke_residual_writes_its_outputs_and_another_seed_learns_otherwise(tmp_path):
+    pytest.importorskip("stable_baselines3", reason="the [rl] extra (stable-baselines3, torch) is not installed")
+    first = learning.train("residual", seed=3, out_dir=tmp_path / "a", progress=False, **SMOKE)
+    _check_outputs(first)
+    assert "SAC residual over PID" in first.table_path.read_text()
+    other = learning.train("residual", seed=4, out_dir=tmp_path / "c", progress=False, **SMOKE)
+    assert other.final.episode_return != first.final.episode_return
+    assert first.baseline.episode_return == other.baseline.episode_return  # the PID is the PID
+
+
+def test_script_reports_a_bad_option_in_one_line(capsys):
+    pytest.importorskip("stable_baselines3", reason="the [rl] extra (stable-baselines3, torch) is not installed")
+    assert _script().main(["--steps", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("train_sac: Parameter `steps`") and "\n" not in err
