@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from controllers.names import display_name
 from pm_mujoco.envs.learning import (
     AGENT_LABELS,
     AGENTS,
@@ -53,6 +54,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--pressure-rate-weight", type=float, default=0.0, help="training reward's pressure-rate penalty, in [0, 1]"
     )
+    parser.add_argument(
+        "--zero-init",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="zero the actor's output layer (auto: yes for the residual agent)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--evaluate", metavar="POLICY.zip", default=None, help="only evaluate a saved policy")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop training after this wall time")
@@ -70,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         print(format_table([episode, pid]))
         print(
             "pressure-rate RMS [kPa/s] (t >= 1 s): "
-            + ", ".join(f"{ep.controller} {pressure_rate_rms_kpa_per_s(ep):.1f}" for ep in (episode, pid))
+            + ", ".join(f"{display_name(ep.controller)} {pressure_rate_rms_kpa_per_s(ep):.1f}" for ep in (episode, pid))
         )
         return 0
     try:
@@ -90,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.no_progress,
             max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,
             stop_on_signals=True,
+            zero_initial_action={"auto": None, "yes": True, "no": False}[args.zero_init],
         )
     except (ValueError, ImportError) as exc:
         print(f"train_sac: {exc}", file=sys.stderr)

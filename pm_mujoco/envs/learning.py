@@ -355,6 +355,7 @@ def train(
     progress: bool = True,
     max_wall_s: float | None = None,
     stop_on_signals: bool = False,
+    zero_initial_action: bool | None = None,
 ) -> TrainResult:
     """Train SAC (``agent="sac"``) or the residual agent on the sine, evaluate, and write the results.
 
@@ -390,6 +391,10 @@ def train(
         Stop training after this much wall time [s] (evaluations excluded) and write the
         results of the steps reached (``TrainResult.steps``); the step count then depends on
         the machine's speed.
+    zero_initial_action : bool, optional
+        Zero the actor's output layer, so that the initial deterministic policy acts 0 (for the
+        residual agent: the fair PID exactly, the usual start of residual learning). Default:
+        True for ``"residual"``, False for ``"sac"``.
     stop_on_signals : bool
         On SIGINT or SIGTERM stop training at the next step and write the results of the steps
         reached (a second signal stops at once).
@@ -447,6 +452,13 @@ def train(
         device="cpu",
         verbose=0,
     )
+
+    if zero_initial_action is None:
+        zero_initial_action = agent == "residual"
+    if zero_initial_action:
+        with torch.no_grad():
+            model.actor.mu.weight.zero_()
+            model.actor.mu.bias.zero_()
 
     def act(observation):
         action, _ = model.predict(observation, deterministic=True)
@@ -553,10 +565,11 @@ def train(
             "learning_rate": learning_rate,
             "correction_pa": correction_pa,
             "pressure_rate_weight": pressure_rate_weight,
+            "zero_initial_action": bool(zero_initial_action),
         },
         "rows": [
             {
-                "controller": ep.controller,
+                "controller": display_name(ep.controller),
                 "return": ep.episode_return,
                 "rms_mm": ep.error_stats_mm()[0],
                 "pressure_rate_rms_kpa_per_s": pressure_rate_rms_kpa_per_s(ep),
@@ -568,7 +581,8 @@ def train(
     (out / "evaluation.json").write_text(json.dumps(summary, indent=1))
     with open(table_path, "a") as fh:
         fh.write("pressure-rate RMS [kPa/s] (t >= 1 s): ")
-        fh.write(", ".join(f"{ep.controller} {pressure_rate_rms_kpa_per_s(ep):.1f}" for ep in rows) + "\n")
+        fh.write(", ".join(f"{display_name(ep.controller)} {pressure_rate_rms_kpa_per_s(ep):.1f}" for ep in rows))
+        fh.write("\n")
     return TrainResult(
         agent=agent,
         seed=seed,
