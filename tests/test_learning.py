@@ -110,6 +110,9 @@ def test_smoke_residual_writes_its_outputs_and_another_seed_learns_otherwise(tmp
     first = learning.train("residual", seed=3, out_dir=tmp_path / "a", progress=False, **SMOKE)
     _check_outputs(first)
     assert "SAC residual over PID" in first.table_path.read_text()
+    # the actor's output layer starts at zero: before training the residual agent is the fair PID
+    assert first.curve.rms_mm[0] == first.baseline.error_stats_mm()[0]
+    assert first.curve.episode_return[0] == first.baseline.episode_return
     other = learning.train("residual", seed=4, out_dir=tmp_path / "c", progress=False, **SMOKE)
     assert other.final.episode_return != first.final.episode_return
     assert first.baseline.episode_return == other.baseline.episode_return  # the PID is the PID
