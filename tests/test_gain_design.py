@@ -116,3 +116,17 @@ def test_the_verification_rejects_a_design_the_linear_margin_passes():
     assert design.verified and design.damping == 0.38
     assert not any(diverged for _name, _label, diverged, _rms in design.runs)
     assert len(design.runs) == 128
+
+
+def test_a_design_that_fails_is_a_best_effort_with_its_failures(monkeypatch):
+    """tune's contract (never empty-handed): the design comes back with meets_margin False."""
+    import pm_mujoco.design.gain_design as gd
+
+    monkeypatch.setitem(gd.SWEEP_GRIDS, "pid", ((0.25,), (140.0,), (70.0,)))
+    monkeypatch.setitem(gd.SWEEP_RADIUS_LIMITS, "pid", 0.5)
+    monkeypatch.setattr(gd, "SWEEP_FALLBACKS", ())
+    result = gd.design_tuning_result("pid", friction=True)
+    assert not result.meets_margin and result.verdict == "best effort"
+    assert len(result.runs) == 128 and len(result.corner_radii) == 64
+    assert any(kind == "radius" for kind, *_rest in result.failures)
+    assert result.worst_radius == max(radius for _label, radius in result.corner_radii)

@@ -18,7 +18,7 @@ from dm_env import test_utils
 
 from controllers import make_controller
 from pm_mujoco.core.force_law import muscle_force
-from pm_mujoco.core.params import MuscleParams, PlantConfig, muscle_set
+from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed, muscle_set
 from pm_mujoco.envs import suite
 from pm_mujoco.envs.policy import ControllerPolicy
 from pm_mujoco.envs.suite import pneumatic_muscle as pm
@@ -379,6 +379,17 @@ def test_returns_rank_the_controllers_as_their_sine_rms(sine_c_episodes):
     assert full["ndobc"] - full["pid"] >= 0.02 * n_steps
 
 
+def test_the_reward_table_on_the_environments_page_is_the_measured_one(sine_c_episodes):
+    from pathlib import Path
+
+    from controllers.names import display_name
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "envs.md").read_text()
+    for ep in sine_c_episodes:
+        row = f"| {display_name(ep.controller)} | {ep.episode_return:.1f} | {ep.error_stats_mm()[0]:.3f} |"
+        assert row in page, row
+
+
 def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_c_episodes):
     # A reward f(|e|) in [0, 1], non-increasing, is a mixture of thresholds: sum f(e_pid) - sum f(e_ndobc)
     # is at most the largest (over thresholds) excess of the PID's steps beyond it over NDOBC's.
@@ -386,6 +397,7 @@ def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_
     thresholds = np.unique(np.concatenate([by["ndobc"], by["pid"]]))
     excess = [int(np.sum(by["pid"] > t) - np.sum(by["ndobc"] > t)) for t in thresholds]
     assert max(excess) < 0.05 * by["pid"].size
+    assert (max(excess), by["pid"].size) == (39, 1000)  # docs/envs.md: "39 of the 1000 steps"
     ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
     assert ndobc.episode_return - pid.episode_return <= max(excess)
 
@@ -601,3 +613,13 @@ def test_step_type_sequence():
     types = [ts.step_type for ts in _trajectory(env, lambda ts: [2.0e5], episodes=1)]
     assert types[0] == dm_env.StepType.FIRST and types[-1] == dm_env.StepType.LAST
     assert len(types) == 6
+
+
+def test_generator_seed_is_refused_clearly():
+    from pm_mujoco.envs import suite
+
+    with pytest.raises(ValueError, match=r"Parameter `random`: a numpy.random.Generator is not accepted"):
+        suite.load("sine", task_kwargs={"random": np.random.default_rng(0)})
+    assert check_seed("seed", np.random.RandomState(1)) is not None
+    env = suite.load("sine", task_kwargs={"random": np.random.RandomState(0), "time_limit": 0.05})
+    env.reset()

@@ -10,8 +10,10 @@ from pm_mujoco.core.errors import ParameterError
 __all__ = [
     "CONTROLLER_METAVAR",
     "PARAMETER_FLAGS",
+    "add_controller_argument",
     "add_friction_argument",
     "add_muscle_arguments",
+    "add_physics_argument",
     "controller_arg",
     "flag_message",
     "friction_from_args",
@@ -95,6 +97,17 @@ def controller_arg(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("Parameter `controller`: ")) from None
 
 
+def add_controller_argument(parser: argparse.ArgumentParser, default: str = "ndobc") -> None:
+    """Add ``--controller``: one built-in kind or a plug-in ``FILE.py:FACTORY`` (:func:`controller_arg`)."""
+    parser.add_argument(
+        "--controller",
+        type=controller_arg,
+        default=default,
+        metavar=CONTROLLER_METAVAR,
+        help=f"controller: a built-in kind or a plug-in FILE.py:FACTORY (default {default})",
+    )
+
+
 def note_one_lane_plugins(kinds, command: str) -> None:
     """Say on stderr which plug-ins have no law function, so run one lane at a time (slower)."""
     import sys
@@ -145,6 +158,25 @@ def add_muscle_arguments(
             help="the controller's model of the muscle: a seed set or a muscle JSON file (default C)",
             **options,
         )
+
+
+def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = "seed") -> None:
+    """Add ``--physics {seed,realistic}`` (default ``seed``): the plant's physics profile.
+
+    ``realistic`` is :func:`pm_mujoco.core.physics.physics_profile`'s: a pressure regulator,
+    ISO 6358 valve and chamber, and the muscle force's hysteresis; it replaces any valve lag
+    (``--valve-lag``, the rig's included). A resumable command passes ``default=None`` to
+    tell a flag left out (then the checkpoint's, else ``seed``) from one given.
+    """
+    from pm_mujoco.core.physics import PHYSICS_PROFILES
+
+    parser.add_argument(
+        "--physics",
+        choices=PHYSICS_PROFILES,
+        default=default,
+        help="plant physics: seed (the seed's model, default) or realistic (regulated valve and chamber, "
+        "force hysteresis; replaces the valve lag)",
+    )
 
 
 def add_friction_argument(parser: argparse.ArgumentParser) -> None:

@@ -22,7 +22,12 @@ import sys
 from pathlib import Path
 
 from controllers.presets import PRESETS, make_controller
-from pm_mujoco.cli.common import CONTROLLER_METAVAR, add_friction_argument, controller_arg, friction_from_args
+from pm_mujoco.cli.common import (
+    add_controller_argument,
+    add_friction_argument,
+    add_physics_argument,
+    friction_from_args,
+)
 from pm_mujoco.cli.rollout import _finite_float
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
 from pm_mujoco.core.references import REFERENCES, make_reference
@@ -58,13 +63,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "arguments, 3 no OpenGL backend."
         ),
     )
-    p.add_argument(
-        "--controller",
-        type=controller_arg,
-        default="ndobc",
-        metavar=CONTROLLER_METAVAR,
-        help="controller: a built-in kind or a plug-in FILE.py:FACTORY (default ndobc)",
-    )
+    add_controller_argument(p)
     p.add_argument(
         "--preset", choices=PRESETS, default=None, help="gain set (default rig with a rig profile, else 100hz)"
     )
@@ -78,6 +77,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="output: FILE.mp4, FILE.gif or FILE.png")
     add_friction_argument(p)
     add_rig_arguments(p)
+    add_physics_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -113,7 +113,13 @@ def run(args: argparse.Namespace) -> int:
         friction=friction,
     )
     traj = run_closed_loop(
-        controller, make_reference(args.reference), config, duration_s=duration, on_divergence="return", rig=rig
+        controller,
+        make_reference(args.reference),
+        config,
+        duration_s=duration,
+        on_divergence="return",
+        rig=rig,
+        physics=args.physics,
     )
     title = f"{controller.name}, {args.reference}, plant {args.plant}"
     result = render_trajectory(

@@ -28,10 +28,10 @@ import numpy as np
 from controllers.plugin import is_plugin_spec, tunable_gains
 from controllers.presets import NDOBC_PRESETS, PID_GAINS, PRESETS, RIG_PRESETS, make_controller
 from pm_mujoco.cli.common import (
-    CONTROLLER_METAVAR,
+    add_controller_argument,
     add_friction_argument,
     add_muscle_arguments,
-    controller_arg,
+    add_physics_argument,
     flag_message,
     friction_from_args,
     prepare_out,
@@ -87,13 +87,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Exit codes: 0 ok, 1 diverged, 2 bad arguments."
         ),
     )
-    p.add_argument(
-        "--controller",
-        type=controller_arg,
-        default="ndobc",
-        metavar=CONTROLLER_METAVAR,
-        help="controller: a built-in kind or a plug-in FILE.py:FACTORY (default ndobc)",
-    )
+    add_controller_argument(p)
     p.add_argument(
         "--preset",
         choices=PRESETS,
@@ -148,6 +142,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="DIR", help="write DIR/trajectory.csv and DIR/trajectory.png")
     add_friction_argument(p)
     add_rig_arguments(p)
+    add_physics_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -175,8 +170,9 @@ def _gains(kind: str, preset: str, overrides: list[tuple[str, float]]) -> dict[s
         base, label = (RIG_PRESETS["pid"], "rig PID") if preset == "rig" else (PID_GAINS, "PID")
     elif kind == "adrc":
         from controllers.adrc import ADRC_GAINS
+        from controllers.presets import ADRC_RIG_GAINS
 
-        base, label = ADRC_GAINS, "ADRC"
+        base, label = (ADRC_RIG_GAINS, "rig ADRC") if preset == "rig" else (ADRC_GAINS, "ADRC")
     else:
         if given:
             raise ValueError("--gain: the constant controller takes no gains")
@@ -266,6 +262,8 @@ def run(args: argparse.Namespace) -> int:
     file_gains, source = {}, None
     if args.gains is not None:
         gains_file = load_gains(args.gains, flag="--gains")
+        if gains_file.best_effort:
+            sys.stderr.write(f"pm-mujoco rollout: {gains_file.best_effort_warning()}\n")
         check_gains_match(
             gains_file,
             kind=args.controller,
@@ -306,6 +304,7 @@ def run(args: argparse.Namespace) -> int:
         duration_s=duration,
         on_divergence="return",
         rig=rig,
+        physics=args.physics,
     )
 
     if traj.diverged:
@@ -341,6 +340,7 @@ def run(args: argparse.Namespace) -> int:
         "samples": int(traj.t_s.size),
         "rig": rig.as_dict(),
         "rig_description": rig.describe(),
+        "physics": args.physics,
         "transient": transient,
     }
     title = f"{traj.meta['controller']}, plant {args.plant.label}, {args.reference}, {rate:g} Hz"

@@ -35,6 +35,7 @@ from pathlib import Path
 from pm_mujoco.cli.common import (
     add_friction_argument,
     add_muscle_arguments,
+    add_physics_argument,
     friction_from_args,
     note_one_lane_plugins,
     prepare_out,
@@ -166,6 +167,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_muscle_arguments(p)
     add_friction_argument(p)
     add_rig_arguments(p)
+    add_physics_argument(p, default=None)
     p.set_defaults(run=run)
     return p
 
@@ -214,9 +216,13 @@ def run(args: argparse.Namespace) -> int:
     plant, model = args.plant, args.model
     note_one_lane_plugins(settings.get("controllers"), "sweep")
     friction = _friction(args)
+    physics = args.physics
+    if physics is None:  # left out: that of the interrupted sweep, else the seed's
+        physics = JOB.stored(args.out).get("physics", "seed") if args.resume else "seed"
     config = SweepConfig(
         **settings,
         rig=None if rig.is_ideal else rig,
+        physics=physics,
         base_plant=plant.plant_config(),
         model=None if model.label == "C" else model.muscle,
         gains=_file_gains(args, settings, rig, friction),

@@ -87,10 +87,18 @@ from controllers import Controller
 from controllers.presets import make_controller
 from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.errors import ParameterError
-from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, muscle_set
+from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
 from pm_mujoco.core.references import Sine, Step
 from pm_mujoco.design.linear_loop import fast_spectral_radii, plant_period_map
-from pm_mujoco.design.tuning import TuningResult, _spread_ok, corner_radii, corner_rollouts, cost_plants
+from pm_mujoco.design.tuning import (
+    DEFAULT_BOX,
+    TuningResult,
+    _failures,
+    _spread_ok,
+    corner_radii,
+    corner_rollouts,
+    cost_plants,
+)
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
@@ -336,16 +344,18 @@ def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
     return out
 
 
-def _verify(kind, model, rate, friction, gains: dict) -> tuple[bool, str, list]:
+def _verify(kind, model, rate, friction, gains: dict, box=None, stop_at_divergence=True) -> tuple[bool, str, list]:
     """The tuning procedure's verification of one design (:mod:`pm_mujoco.design.tuning`, step 4):
-    rollouts with friction on the 64 corners, sine and 15 mm step, ended at the first divergence;
-    passed when no run diverges and the spread rule holds. Returns ``(passed, verdict, runs)``."""
+    rollouts with friction on the 64 corners of ``box``, sine and 15 mm step, ended at the first
+    divergence (unless not ``stop_at_divergence``); passed when no run diverges and the spread
+    rule holds. Returns ``(passed, verdict, runs)``."""
     runs = corner_rollouts(
         lambda: make_controller(kind, model=model, control_rate_hz=rate, gains=gains, friction=friction),
-        stop_at_divergence=True,
+        stop_at_divergence=stop_at_divergence,
         references=(Sine(), Step()),
         model=model,
         control_rate_hz=rate,
+        box=box,
     )
     bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
     if bad:
@@ -455,6 +465,7 @@ def design_sweep(
     control_rate_hz: float = 100.0,
     friction=None,
     verify: bool = True,
+    box=None,
     log: Callable[[str], None] | None = None,
 ) -> DesignResult:
     """Design on the grid (default :data:`SWEEP_GRIDS`) and keep the best design.
@@ -468,7 +479,9 @@ def design_sweep(
     :data:`SWEEP_FALLBACKS`, one pair after the other, until one is (every design is in
     ``candidates``); if none is, the result is the design with the smallest radius. ``friction`` (a
     :class:`~pm_mujoco.core.friction.FrictionModel`) is the friction in the controller's model; it
-    does not move the poles (it acts along the reference only) but it changes the cost.
+    does not move the poles (it acts along the reference only) but it changes the cost. ``box``
+    is the corners' relative half-width per coefficient (a float or a mapping, as
+    :func:`~pm_mujoco.design.tuning.corner_radii` takes it; default +-10 %).
     With ``verify`` (default) the designs within the limit are then verified as the tuning
     procedure verifies a candidate (rollouts with friction on all 64 corners, sine and step, no
     divergence, spread rule), one after the other in order of cost, and the first that passes
@@ -506,7 +519,7 @@ def design_sweep(
                             damping=zeta,
                             control_rate_hz=control_rate_hz,
                         )
-                        radius = max(corner_radii(make(gains), model=model))
+                        radius = max(corner_radii(make(gains), model=model, box=box))
                     except ValueError:
                         gains, radius = None, math.inf
                     rows.append([zeta, w * scale, w3 * scale3, radius, math.inf, gains])
@@ -529,7 +542,7 @@ def design_sweep(
         best = feasible[0]
         if verify:
             for i in feasible:
-                passed, text, verified_runs = _verify(kind, model, control_rate_hz, friction, rows[i][5])
+                passed, text, verified_runs = _verify(kind, model, control_rate_hz, friction, rows[i][5], box)
                 if log:
                     log(f"verify zeta={rows[i][0]:g} w={rows[i][1]:g} w_3={rows[i][2]:g}: {text}")
                 if passed:
@@ -572,29 +585,43 @@ def design_tuning_result(
     *,
     control_rate_hz: float = 100.0,
     friction=None,
+    box=None,
     log: Callable[[str], None] | None = None,
 ) -> TuningResult:
     """:func:`design_sweep` (verified) as a :class:`TuningResult`, for ``pm-mujoco tune --method design``.
 
-    The chosen design's verification (64 corners with friction, sine and 15 mm step) fills the
-    result's, so that the command writes the same files as the search. ``evaluations`` is the
-    number of designs; ``rejected`` the lower-cost designs that failed the verification.
-
-    Raises
-    ------
-    RuntimeError
-        If no design meets the radius limit and passes the verification (the message gives the
-        best effort), as the search raises when no candidate passes.
+    The chosen design's verification (the corners of ``box`` with friction, sine and 15 mm step)
+    fills the result's, so that the command writes the same files as the search. ``evaluations``
+    is the number of designs; ``rejected`` the lower-cost designs that failed the verification.
+    When no design meets the radius limit and passes the verification, the result is the best
+    effort (``meets_margin`` False, as :func:`~pm_mujoco.design.tuning.tune`'s step 6): the sweep's
+    design, its verification run on every corner and reference, and ``failures`` listing what fails.
     """
     model = model or muscle_set("C")
-    design = design_sweep(kind, model, control_rate_hz=control_rate_hz, friction=friction, log=log)
+    design = design_sweep(kind, model, control_rate_hz=control_rate_hz, friction=friction, box=box, log=log)
     if log:
         log(design.summary())
-    if not (design.meets_limit and design.verified):  # tune's contract: exit 1 when nothing passes
-        raise RuntimeError(f"tune --method design: no design of the grid passed; best effort: {design.summary()}")
-    runs = list(design.runs)
+    meets = design.meets_limit and design.verified
+    if meets:
+        runs = list(design.runs)
+    else:
+        runs = _verify(kind, model, control_rate_hz, friction, design.gains, box, stop_at_divergence=False)[2]
+    radii = corner_radii(
+        lambda: make_controller(
+            kind, model=model, control_rate_hz=control_rate_hz, gains=design.gains, friction=friction
+        ),
+        model=model,
+        box=box,
+    )
+    labels = [label for label, _params in corner_params(model, DEFAULT_BOX if box is None else box)]
+    per_corner = tuple(zip(labels, radii, strict=True))
     sine = [r[3] for r in runs if r[0] == "sine"]
     step = [r[3] for r in runs if r[0] == "step"]
+
+    def median(values):  # over the runs that did not stop (a best effort's may have)
+        finite = [v for v in values if math.isfinite(v)]
+        return float(np.median(finite)) if finite else math.nan
+
     return TuningResult(
         gains=dict(design.gains),
         cost_mm=design.cost_mm,
@@ -602,9 +629,12 @@ def design_tuning_result(
         radius_limit=design.radius_limit,
         evaluations=len(design.candidates),
         rejected=design.rejected,
-        corner_median_rms_mm=float(np.median(sine)),
+        corner_median_rms_mm=median(sine),
         corner_worst_rms_mm=float(np.max(sine)),
-        step_corner_median_rms_mm=float(np.median(step)),
+        step_corner_median_rms_mm=median(step),
         step_corner_worst_rms_mm=float(np.max(step)),
         runs=tuple(runs),
+        meets_margin=meets,
+        corner_radii=per_corner,
+        failures=() if meets else _failures(per_corner, runs, design.radius_limit),
     )
