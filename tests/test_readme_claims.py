@@ -119,7 +119,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         "ρ = 0.38 at a 15 mm hold on C": "test_100hz_preset_radius_on_c",
         "at most 0.80 over the 64 corners": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
         "at 2, 15 and 30 mm": "test_rig_and_procedure_constants",
-        "these\nbandwidths hit the safety stop on C, C1 and C2": (
+        "these ideal-loop bandwidths hit the safety stop on C,\nC1 and C2": (
             "test_rig_acceptance.py::test_adrc_on_the_rig_hits_the_safety_stop"
         ),
     },
@@ -131,7 +131,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         "The PID passed under 0.95.": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
         "NDOBC needed 0.80": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
         "radius 1.116, and in one measured run": (
-            "test_tune_rig.py::test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset"
+            "test_tune.py::test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset"
         ),
         "tracks the sine on it to 0.017 mm RMS": (
             "test_far_muscle.py::test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it"
