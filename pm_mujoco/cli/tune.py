@@ -275,7 +275,14 @@ def run(args: argparse.Namespace) -> int:
     if session.exit_code is not None:
         return session.exit_code
     wall = time.perf_counter() - t0
-    where = {"model_name": model_name, "control_rate_hz": rate, "rig": rig, "friction": friction, "box": box}
+    where = {
+        "model_name": model_name,
+        "control_rate_hz": rate,
+        "rig": rig,
+        "friction": friction,
+        "box": box,
+        "method": args.method,
+    }
     files = [write_gains(out / "gains.json", gains_json(result, kind, model=model, **where))]
     report = report_markdown(result, kind, max_evaluations=budget, **where)
     files.append(atomic_write_bytes(out / "report.md", report.encode()))

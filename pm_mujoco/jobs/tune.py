@@ -622,6 +622,7 @@ def gains_json(
     rig: Rig | None = None,
     friction=None,
     box: TuningBox | None = None,
+    method: str = "search",
 ) -> dict:
     """The ``gains.json`` object of a tuning result (:func:`pm_mujoco.design.gains_file.gains_document`).
 
@@ -643,6 +644,7 @@ def gains_json(
             "verdict": result.verdict,
             "radius_limit": _number_or_null(result.radius_limit),
             "tuning": {
+                **({"method": "design (pm_mujoco.design.gain_design)"} if method == "design" else {}),
                 "worst_corner_radius": _number_or_null(result.worst_radius),
                 "worst_cost_rms_mm": result.cost_mm,
                 "evaluations": result.evaluations,
@@ -678,6 +680,7 @@ def report_markdown(
     rig: Rig | None = None,
     friction=None,
     box: TuningBox | None = None,
+    method: str = "search",
 ) -> str:
     """``report.md``: the verdict, the box, the radius limit used, the rejected count and the
     64-corner table (radius, sine and step RMS).
@@ -730,14 +733,24 @@ def report_markdown(
         "",
         *box_rows,
         "",
-        "Procedure: `pm_mujoco.design.tuning` (docs/design.md, section 10): spectral radius below the radius limit "
-        "on all 64 corners of the box of the model's coefficients above (at 2, 15 and 30 mm), then the "
-        "lowest worst sine RMS over the model and the model x0.9 and x1.1 (Nelder-Mead on log-gains, "
-        f"at most {max_evaluations} evaluations per limit), then rollouts with friction on all 64 corners, "
-        f"sine and 15 mm step: no safety stop and, per reference, worst corner RMS <= {CORNER_SPREAD_LIMIT:g} x "
-        f"median + {CORNER_RMS_FLOOR_MM:g} mm. Radius limits tried in turn: "
-        + ", ".join(f"{v:.2f}" for v in setup.radius_limits)
-        + ".",
+        (
+            "Procedure: `pm_mujoco.design.gain_design` (`--method design`): the sampled loop's poles placed at "
+            "each bandwidth and damping of a grid, the spectral radius of each design on all 64 corners of the box "
+            "above (at 2, 15 and 30 mm), then the lowest worst sine RMS over the model and the model x0.9 and x1.1 "
+            "among the designs below the radius limit, verified in order of cost by "
+            if method == "design"
+            else "Procedure: `pm_mujoco.design.tuning` (docs/design.md, section 10): spectral radius below the "
+            "radius limit on all 64 corners of the box of the model's coefficients above (at 2, 15 and 30 mm), "
+            "then the lowest worst sine RMS over the model and the model x0.9 and x1.1 (Nelder-Mead on log-gains, "
+            f"at most {max_evaluations} evaluations per limit), then "
+        )
+        + f"rollouts with friction on all 64 corners, sine and 15 mm step: no safety stop and, per reference, "
+        f"worst corner RMS <= {CORNER_SPREAD_LIMIT:g} x median + {CORNER_RMS_FLOOR_MM:g} mm."
+        + (
+            ""
+            if method == "design"
+            else " Radius limits tried in turn: " + ", ".join(f"{v:.2f}" for v in setup.radius_limits) + "."
+        ),
         "",
         "| | |",
         "|---|---|",
@@ -745,7 +758,8 @@ def report_markdown(
         f"| radius limit used | {'none' if not math.isfinite(result.radius_limit) else f'{result.radius_limit:.2f}'} |",
         f"| worst corner spectral radius | {result.worst_radius:.4f} |",
         f"| worst sine RMS over the cost's 3 plants | {result.cost_mm:.5f} mm |",
-        f"| distinct candidates evaluated | {result.evaluations} |",
+        f"| {'designs of the grid' if method == 'design' else 'distinct candidates'} evaluated "
+        f"| {result.evaluations} |",
         f"| distinct candidates rejected by the verification | {result.rejected} |",
         "",
         "## Gains",
