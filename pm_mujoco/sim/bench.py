@@ -18,9 +18,12 @@ disturbs less than wall time):
     1000 steps into reused output arrays (one call for the whole run would need ~0.5 GB of
     outputs at n = 1000); the controls are built before timing.
 
-(d3) ``batched_realistic``: (d) on the realistic physics profile (:mod:`pm_mujoco.core.physics`:
-    the regulated chamber and the hysteresis stepped on arrays between single
-    ``mujoco.batch`` steps), against (d) on the seed's physics.
+(d3) ``batched_realistic``: the rig NDOBC (``preset="rig"``) on the rig profile, batched, on the
+    realistic physics profile (:mod:`pm_mujoco.core.physics`: the regulated chamber and the
+    hysteresis stepped on arrays between single ``mujoco.batch`` steps), against (d4)
+    ``batched_rig``, the same loop on the seed's physics. (The ideal ``100hz`` presets stop on the
+    chamber within 0.2 s, so they cannot time it.) Every lane must run to the end: a lane that
+    stopped would make the steps per second meaningless, and the bench refuses it.
 
 Also, for information: (d2) the batched loop with ``n`` distinct plants (a Monte Carlo
 sample of the +-10 % box, one compiled model each; compile time included) and (e2)
@@ -30,7 +33,7 @@ open-loop ``mujoco.batch.Batch.step`` of ``n`` trajectories at constant pressure
     runs on a pool of 2 threads; the ratio is the throughput gained by the second thread.
 
 Targets: (b)/(a) <= 1.3, (c)/(b) <= 2.5, (d) at least 85 % of (e)'s steps per second, (d3)
-at least 50 % of (d)'s, and two threads of native closed loops at least 1.5x the throughput
+at least 50 % of (d4)'s, and two threads of native closed loops at least 1.5x the throughput
 of one. (d), (e), (d3), (d2), (e2) run in interleaved rounds (``batch_repeat`` of them), so that a change
 of load hits them alike. Wall times on a shared machine are noisy: the load average is
 printed with the results.
@@ -105,8 +108,8 @@ class BenchResult:
             out["hook/native"] = lines["hook"].wall_s / lines["native"].wall_s
         if "batched" in lines and "rollout" in lines:
             out["batched/rollout"] = lines["batched"].steps_per_s / lines["rollout"].steps_per_s
-        if "batched" in lines and "batched_realistic" in lines:
-            out["realistic/seed"] = lines["batched_realistic"].steps_per_s / lines["batched"].steps_per_s
+        if "batched_rig" in lines and "batched_realistic" in lines:
+            out["realistic/seed"] = lines["batched_realistic"].steps_per_s / lines["batched_rig"].steps_per_s
         if "threads" in lines and "sequential" in lines:
             out["threads/one"] = lines["threads"].steps_per_s / lines["sequential"].steps_per_s
         return out
@@ -160,11 +163,21 @@ _LETTERS = {
     "batched": "d",
     "rollout": "e",
     "batched_realistic": "d3",
+    "batched_rig": "d4",
     "batched_distinct": "d2",
     "batch_open_loop": "e2",
     "sequential": "f1",
     "threads": "f2",
 }
+
+
+def _whole(result):
+    """``result`` if every lane ran to the end; a lane that stopped makes a step count meaningless."""
+    if np.any(result.diverged):
+        raise RuntimeError(
+            "bench: a lane of the realistic-physics comparison stopped early; its steps per second mean nothing"
+        )
+    return result
 
 
 def key_letter(key: str) -> str:
@@ -285,6 +298,15 @@ def run_benchmark(
         wall, cpu = _best(fn, repeat)
         lines[key] = BenchLine(key, label, wall, threads_runs * nsteps, cpu)
 
+    from pm_mujoco.core.rig_profile import RIG
+
+    rig_controller = make_controller("ndobc", preset="rig", rig=RIG)
+
+    def rig_run(physics: str):
+        return run_closed_loop_batch(
+            rig_controller, reference, config, n=n, duration_s=duration_s, nthread=nthread, rig=RIG, physics=physics
+        )
+
     # (d), (e) [and (d2), (e2)]: interleaved rounds, so that load changes hit all alike
     say(f"(d) recording the pressures of the batched loop for (e), n = {n}")
     recorded = run_closed_loop_batch(controller, reference, config, n=n, duration_s=duration_s, nthread=nthread)
@@ -300,10 +322,12 @@ def run_benchmark(
             lambda: _open_loop_rollout(model, controls, nthread),
         ),
         "batched_realistic": (
-            f"run_closed_loop_batch, n = {n}, same plant, realistic physics",
-            lambda: run_closed_loop_batch(
-                controller, reference, config, n=n, duration_s=duration_s, nthread=nthread, physics="realistic"
-            ),
+            f"run_closed_loop_batch, n = {n}, rig NDOBC on the rig profile, realistic physics",
+            lambda: _whole(rig_run("realistic")),
+        ),
+        "batched_rig": (
+            f"run_closed_loop_batch, n = {n}, rig NDOBC on the rig profile, seed physics",
+            lambda: _whole(rig_run("seed")),
         ),
     }
     if extras:
