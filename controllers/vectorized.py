@@ -39,7 +39,33 @@ def _check_n(n: int) -> int:
     return int(n)
 
 
-class ControllerLanes:
+class _Lanes:
+    """What both lane views share: the scalar controller, ``n``, the per-lane counters and its configuration."""
+
+    def __init__(self, controller: Controller, n: int) -> None:
+        if not isinstance(controller, Controller):
+            raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
+        self.n = _check_n(n)
+        self.controller = controller
+        self.name = controller.name
+        self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
+        #: Raise ``ValueError`` when the law gives NaN on a lane, or NaN is notified as applied (the
+        #: protocol); the period map of
+        #: :mod:`pm_mujoco.design.stability` turns it off and lets such a lane's linearisation fail alone.
+        self.raise_on_nan = True
+
+    dt_s = property(lambda self: self.controller.dt_s, doc="Control period [s].")
+    pressure_limits_pa = property(
+        lambda self: self.controller.pressure_limits_pa, doc="(min, max) commanded gauge pressure [Pa]."
+    )
+
+    @property
+    def scalar_repr(self) -> str:
+        """``repr()`` of the scalar controller (for run metadata)."""
+        return repr(self.controller)
+
+
+class ControllerLanes(_Lanes):
     """``n`` lanes of one configured controller; see the module docstring.
 
     Parameters
@@ -62,33 +88,14 @@ class ControllerLanes:
     """
 
     def __init__(self, controller: Controller, n: int) -> None:
-        if not isinstance(controller, Controller):
-            raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
-        self.n = _check_n(n)
-        self.controller = controller
-        self.name = controller.name
+        super().__init__(controller, n)
         self._law = controller.law
         self._params = controller.params
         self._events = controller.EVENTS
         self._p_min, self._p_max = controller.pressure_limits_pa
-        self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
-        #: Raise ``ValueError`` when the law gives NaN on a lane, or NaN is notified as applied (the
-        #: protocol); the period map of
-        #: :mod:`pm_mujoco.design.stability` turns it off and lets such a lane's linearisation fail alone.
-        self.raise_on_nan = True
         self.reset()
 
     # -- configuration -------------------------------------------------------------------
-    dt_s = property(lambda self: self.controller.dt_s, doc="Control period [s].")
-    pressure_limits_pa = property(
-        lambda self: self.controller.pressure_limits_pa, doc="(min, max) commanded gauge pressure [Pa]."
-    )
-
-    @property
-    def scalar_repr(self) -> str:
-        """``repr()`` of the scalar controller (for run metadata)."""
-        return repr(self.controller)
-
     @property
     def last_command_pa(self) -> np.ndarray:
         """The last clamped output per lane [Pa] (``nan`` before the first); a copy."""
@@ -245,7 +252,7 @@ class ControllerLanes:
         return f"{type(self).__name__}(n={self.n}, {self.controller!r})"
 
 
-class SerialLanes:
+class SerialLanes(_Lanes):
     """``n`` lanes of a controller without a law function: ``n`` copies, stepped one by one.
 
     The interface of :class:`ControllerLanes`; lane ``i`` is the scalar protocol of copy
@@ -260,21 +267,9 @@ class SerialLanes:
     """
 
     def __init__(self, controller: Controller, n: int) -> None:
-        if not isinstance(controller, Controller):
-            raise ParameterError("controller", f"must be a controllers.Controller, got {controller!r}")
-        self.n = _check_n(n)
-        self.controller = controller
-        self.name = controller.name
+        super().__init__(controller, n)
         self.copies = [copy.deepcopy(controller) for _ in range(self.n)]
-        self.raise_on_nan = True
-        self.flags: dict[str, np.ndarray] = {key: np.zeros(self.n, dtype=np.int64) for key in controller.flags}
         self.reset()
-
-    dt_s = property(lambda self: self.controller.dt_s, doc="Control period [s].")
-    pressure_limits_pa = property(
-        lambda self: self.controller.pressure_limits_pa, doc="(min, max) commanded gauge pressure [Pa]."
-    )
-    scalar_repr = property(lambda self: repr(self.controller), doc="``repr()`` of the scalar controller.")
 
     @property
     def last_command_pa(self) -> np.ndarray:
@@ -315,13 +310,6 @@ class SerialLanes:
             c.reset()
         for value in self.flags.values():
             value[:] = 0
-
-    def _lanes_of(self, name: str, value) -> np.ndarray:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (self.n,))
-        if self.raise_on_nan and not np.isfinite(arr).all():
-            i = int(np.flatnonzero(~np.isfinite(arr))[0])
-            raise ParameterError(name, f"must be finite, got {float(arr[i])!r} at lane {i}")
-        return arr
 
     def compute(self, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, active=None) -> np.ndarray:
         """Commanded pressure per lane [Pa]; inactive lanes keep their last command."""
