@@ -18,7 +18,8 @@ with friction in its model (:mod:`pm_mujoco.core.friction`, from ``--model``); `
 records it, and a run with the file must use the same (``--friction-comp`` again).
 ``--method design`` derives the gains from the model instead of searching
 (:mod:`pm_mujoco.design.gain_design`: pole placement on the sampled loop, a bandwidth sweep, the
-same verification; ideal loop, ndobc and pid; nothing is checkpointed).
+same verification; ndobc and pid; with ``--rig`` :mod:`pm_mujoco.design.rig_design`; nothing is
+checkpointed).
 
 The uncertainty box (the corners of the radius check and of the verification) is ``--box PCT``
 [%] per coefficient when given; else, for a ``--model`` muscle file with ``ci95_relative``
@@ -137,7 +138,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--method",
         choices=("search", "design"),
         default="search",
-        help="search: Nelder-Mead (default); design: pole placement from the model (ideal loop; ndobc, pid)",
+        help="search: Nelder-Mead (default); design: pole placement from the model (ndobc, pid; ideal loop or --rig)",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
     p.add_argument(

@@ -477,8 +477,9 @@ def run_tuning(
         The uncertainty box (:func:`tuning_box`; default +-10 %).
     method : {"search", "design"}
         ``"search"`` (default): the Nelder-Mead procedure above; ``"design"``: the gains from the
-        model by pole placement (:func:`pm_mujoco.design.gain_design.design_tuning_result`; ideal
-        loop, ``ndobc`` and ``pid``), nothing checkpointed.
+        model by pole placement (:func:`pm_mujoco.design.gain_design.design_tuning_result`; on a
+        rig :func:`pm_mujoco.design.rig_design.rig_design_tuning_result`; ``ndobc`` and ``pid``),
+        nothing checkpointed.
 
     Returns
     -------
@@ -530,9 +531,16 @@ def run_tuning(
         raise ParameterError("box", f"must be a TuningBox (pm_mujoco.jobs.tune.tuning_box) or None, got {box!r}")
     if method == "design":
         from pm_mujoco.design.gain_design import DESIGN_KINDS, design_tuning_result
+        from pm_mujoco.design.rig_design import rig_design_tuning_result
 
-        if rig is not None or kind not in DESIGN_KINDS:
-            raise ParameterError("method", f"design: the ideal loop of {', '.join(DESIGN_KINDS)} only")
+        if kind not in DESIGN_KINDS:
+            raise ParameterError("method", f"design: {', '.join(DESIGN_KINDS)} only")
+        if rig is not None:  # pm_mujoco.design.rig_design, under the first rig radius limit
+            result = rig_design_tuning_result(
+                kind, model, rig=rig, control_rate_hz=rate, friction=friction, box=box.spread,
+                radius_limit=RIG_RADIUS_LIMITS[0], log=log,
+            )  # fmt: skip
+            return result, ChunkSequence(None, stop=stop, words=_STEP_WORDS)
         result = design_tuning_result(kind, model, control_rate_hz=rate, friction=friction, box=box.spread, log=log)
         return result, ChunkSequence(None, stop=stop, words=_STEP_WORDS)
     if method != "search":
@@ -644,7 +652,11 @@ def gains_json(
             "verdict": result.verdict,
             "radius_limit": _number_or_null(result.radius_limit),
             "tuning": {
-                **({"method": "design (pm_mujoco.design.gain_design)"} if method == "design" else {}),
+                **(
+                    {"method": f"design (pm_mujoco.design.{'rig' if rig else 'gain'}_design)"}
+                    if method == "design"
+                    else {}
+                ),
                 "worst_corner_radius": _number_or_null(result.worst_radius),
                 "worst_cost_rms_mm": result.cost_mm,
                 "evaluations": result.evaluations,

@@ -1,0 +1,497 @@
+"""Gains from the model for the rig loop: pole placement with the estimator separated, not a search.
+
+:func:`rig_design_gains` derives the gains of a rig controller (:class:`controllers.estimated.Estimated`
+in front of NDOBC with ``H1`` on the reference, or the fair PID; :data:`controllers.presets.RIG_PRESETS`'s
+keys) from the controller's model, the rig's delay and valve lag and a few bandwidths;
+:func:`rig_design_sweep` picks the bandwidths on a small fixed grid (:data:`RIG_SWEEP_GRIDS`) by the
+tuning procedure's measures: the worst spectral radius over the box's 64 corners x 3 operating points
+(:func:`~pm_mujoco.design.tuning.corner_radii` with the rig: the period map with the delay, the
+differenced position, the valve lag and every controller state, estimator included), then the
+worst sine RMS over the model x1/x0.9/x1.1 on the rig, then the verification rollouts (64 corners
+with friction, sine and step, on the rig: no safety stop, the spread rule). Deterministic; a tune
+takes 15-30 s, most of it the one verification.
+
+The design
+----------
+**Separation.** The estimator (:mod:`controllers.estimator`) predicts the state over the delay with
+the controller's model and the measured hold pressures, so with the model exact the loop's
+eigenvalues are those of state feedback on the plant's own period map plus the estimator's
+(``exp(-w_e T r)`` and the disturbance's ``exp(-w_d T)``, its two bandwidths). The tracking part is
+designed on the ZOH period map of the controller's model with the rig's valve lag,
+``z = (x, xd, P_ch)`` at rest at the design point ``x0`` (15 mm; :func:`plant_period_map`, RK4), with
+no viscous plant friction: NDOBC's disturbance estimate cancels whatever the model leaves out
+(the plant's 5 N*s/m included), so the loop it closes is the model's.
+
+**NDOBC.** Linearised at ``x0``, the rig NDOBC's pressure is ``dP = -(Kp dx + K dxd)/g``
+(``g = F1 - K1 x0`` [N/Pa], ``H1`` on the reference) and the valve lead makes the command
+``du = (1 + l) dP - l dP_ch`` with ``l = c f/(1 - f)`` (``c``: ``valve_compensation``,
+``f = (tau/T)(1 - exp(-T/tau))``). That is state feedback ``du = -L z`` with
+``L = ((1 + l) Kp/g, (1 + l) K/g, l)``: three gains for three poles. Ackermann's formula places
+``exp(s T)`` of the pair ``s = w(-zeta +- j sqrt(1 - zeta^2))`` and the valve pole ``exp(-w_v T)``,
+and ``l = L_2``, ``Kp = g L_0/(1 + l)``, ``K = g L_1/(1 + l)``.
+
+**Fair PID.** With the integral in the state (``q_{k+1} = q_k - T x_k``, as
+:mod:`pm_mujoco.design.gain_design`), ``du = -L (x, xd, P_ch, q)`` with
+``L = ((1 + l)(kp + ki T), (1 + l) kd, l, -(1 + l) ki)``: four poles, the fourth the integral's
+``exp(-w_i T)`` with ``w_i`` = :data:`PID_INTEGRAL_RATIO` x ``w``.
+
+A design whose gains are negative or whose ``c`` is outside [0, 1] is not placeable (radius ``inf``).
+The soft start (``start_blend_s``) is a large-signal choice and keeps the preset's value.
+
+**Where separation is approximate.** The estimator integrates each hold at its mean pressure
+while the chamber follows the valve exponentially within the hold, and it knows no viscous
+plant friction; the loop's dominant poles therefore sit 0.1-0.2 further out than placed
+(:func:`~pm_mujoco.design.linear_loop.fast_spectral_radii` on the nominal plant), and its
+chamber reconstruction has a fixed mode at ``a - (1 - a) f/(1 - f)`` (``a = exp(-T/tau)``;
+-0.718 for the rig's 10 ms at 100 Hz) that no gain moves. The sweep ranks by the radius of the
+true loop, so the grid's knobs only have to span the designs, not hit the poles exactly.
+
+Measured (set C, :data:`~pm_mujoco.core.rig_profile.RIG`, 100 Hz; 2 shared cores)
+--------------------------------------------------------------------------------
+See docs/tuning.md ("Tuning on a rig profile by design") for the table; tests/test_rig_design.py
+asserts the +-2 % radii and the rig NDOBC's sine RMS with friction.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers import Controller
+from controllers.presets import RIG_PRESETS, make_controller
+from controllers.vectorized import ControllerLanes
+from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
+from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.rig_profile import RIG, Rig
+from pm_mujoco.design.gain_design import _ackermann
+from pm_mujoco.design.linear_loop import plant_period_map
+from pm_mujoco.design.tuning import (
+    DEFAULT_BOX,
+    TuningResult,
+    _failures,
+    _spread_ok,
+    corner_radii,
+    corner_rollouts,
+    cost_plants,
+)
+from pm_mujoco.sim.batch import run_closed_loop_batch
+
+__all__ = [
+    "DESIGN_POINT_M",
+    "PID_INTEGRAL_RATIO",
+    "RIG_COSTED",
+    "RIG_DESIGN_KINDS",
+    "RIG_SWEEP_GRIDS",
+    "RIG_VERIFICATIONS",
+    "RigDesignResult",
+    "rig_design_gains",
+    "rig_design_sweep",
+    "rig_design_tuning_result",
+]
+
+#: The controller kinds :func:`rig_design_gains` designs (their rig variants).
+RIG_DESIGN_KINDS = ("ndobc", "pid")
+#: Contraction of the design point [m] (the middle of the sine).
+DESIGN_POINT_M = 0.015
+#: The PID's integral pole bandwidth over its tracking bandwidth.
+PID_INTEGRAL_RATIO = 0.25
+
+#: The sweep's grid per kind: (bandwidths w, dampings zeta, valve bandwidths w_v, estimator
+#: bandwidth pairs (w_e, w_d)) [rad/s]. From a coarse exploration on set C (243 designs per kind):
+#: NDOBC's smallest +-10 % radii lie at w 130-200 rad/s, zeta 0.7-1, w_v 80-170 rad/s with the
+#: estimator at (150, 250) rad/s; the PID's at w 80-120 rad/s, zeta 0.5-0.7.
+RIG_SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple]] = {
+    "ndobc": ((130.0, 160.0, 200.0), (0.7, 0.85, 1.0), (80.0, 120.0, 170.0), ((150.0, 250.0), (220.0, 160.0))),
+    "pid": ((80.0, 100.0, 120.0), (0.5, 0.7), (60.0, 120.0, 250.0), ((250.0, 160.0), (160.0, 160.0))),
+}
+#: How many designs within the radius limit (smallest radius first) get their cost rolled out.
+RIG_COSTED = 6
+#: How many of those (lowest cost first) may be verified; the verification is most of a tune's time.
+RIG_VERIFICATIONS = 2
+
+
+def _hold_mean_factor(tau_s: float, period_s: float) -> float:
+    """``f = (tau/T)*(1 - exp(-T/tau))`` (0 without a lag)."""
+    return tau_s / period_s * -math.expm1(-period_s / tau_s) if tau_s > 0.0 else 0.0
+
+
+def rig_design_gains(
+    kind: str,
+    model: MuscleParams | None = None,
+    *,
+    bandwidth_rad_s: float,
+    damping: float,
+    valve_bandwidth_rad_s: float,
+    estimator_bandwidth_rad_s: float,
+    disturbance_bandwidth_rad_s: float,
+    rig: Rig = RIG,
+    control_rate_hz: float = 100.0,
+    design_point_m: float = DESIGN_POINT_M,
+) -> dict[str, float]:
+    """The rig gains of the module docstring for one set of knobs.
+
+    Parameters
+    ----------
+    kind : {"ndobc", "pid"}
+    model : MuscleParams, optional
+        The controller's model, also the design plant (default set C).
+    bandwidth_rad_s, damping : float
+        The tracking pair: ``w`` [rad/s] > 0, ``zeta`` in (0, 1].
+    valve_bandwidth_rad_s : float
+        ``w_v`` [rad/s] > 0, the pole of the valve state (unused without a valve lag).
+    estimator_bandwidth_rad_s, disturbance_bandwidth_rad_s : float
+        The estimator's ``w_e`` and ``w_d`` [rad/s] (:func:`controllers.estimator.estimator_params`).
+    rig : Rig
+        The rig profile (its delay is the estimator's; its valve lag is in the design plant).
+    control_rate_hz : float
+    design_point_m : float
+        In [0, 0.045] m.
+
+    Returns
+    -------
+    dict
+        Every key of ``RIG_PRESETS[kind]``.
+
+    Raises
+    ------
+    ValueError
+        A bad argument, or knobs that need a negative gain or a ``valve_compensation`` outside [0, 1].
+    """
+    if kind not in RIG_DESIGN_KINDS:
+        raise ParameterError("kind", f"must be one of {', '.join(RIG_DESIGN_KINDS)}, got {kind!r}")
+    if not isinstance(rig, Rig):
+        raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig, got {rig!r}")
+    model = model or muscle_set("C")
+    rate = check_range("control_rate_hz", control_rate_hz, 0.0, 1.0e4, low_open=True, unit="Hz")
+    point = check_range("design_point_m", design_point_m, 0.0, 0.045, unit="m")
+    w = check_range("bandwidth_rad_s", bandwidth_rad_s, 0.0, low_open=True, unit="rad/s")
+    zeta = check_range("damping", damping, 0.0, 1.0, low_open=True)
+    w_v = check_range("valve_bandwidth_rad_s", valve_bandwidth_rad_s, 0.0, low_open=True, unit="rad/s")
+    period = 1.0 / rate
+    config = rig.plant_config(PlantConfig(muscle=model)).replace(viscous_friction_ns_per_m=0.0)
+    ad, bd, _p0 = plant_period_map([config], [point], period, integrator="rk4")
+    ad, bd = ad[0], bd[0]
+    n = ad.shape[0]
+    lag = n == 3
+    g = model.F1 - model.K1 * point
+    s = w * complex(-zeta, math.sqrt(max(0.0, 1.0 - zeta * zeta)))
+    poles = [np.exp(s * period), np.exp(np.conj(s) * period)] + ([math.exp(-w_v * period)] if lag else [])
+    if kind == "ndobc":
+        gain = _ackermann(ad, bd, np.array(poles))
+        lead = float(gain[2]) if lag else 0.0
+        gains = {"Kp": g * gain[0] / (1.0 + lead), "K": g * gain[1] / (1.0 + lead)}
+    else:
+        a = np.zeros((n + 1, n + 1))
+        a[:n, :n] = ad
+        a[n, 0] = -period
+        a[n, n] = 1.0
+        poles.append(math.exp(-PID_INTEGRAL_RATIO * w * period))
+        gain = _ackermann(a, np.r_[bd, 0.0], np.array(poles))
+        lead = float(gain[2]) if lag else 0.0
+        ki = -gain[n] / (1.0 + lead)
+        gains = {"kp": gain[0] / (1.0 + lead) - ki * period, "ki": ki, "kd": gain[1] / (1.0 + lead)}
+    f = _hold_mean_factor(rig.valve_time_constant_s, period)
+    compensation = lead * (1.0 - f) / f if lag else 0.0
+    bad = [k for k, v in gains.items() if not (math.isfinite(v) and v >= 0.0)]
+    if bad or not (lead > -1.0 and 0.0 <= compensation <= 1.0):
+        raise ParameterError(
+            "bandwidth_rad_s",
+            f"w={w!r}, zeta={zeta!r}, w_v={w_v!r} rad/s need gains {gains} and valve_compensation "
+            f"{compensation!r} (negative gains {bad}; the compensation must be in [0, 1])",
+        )
+    gains.update(
+        bandwidth_rad_s=check_range(
+            "estimator_bandwidth_rad_s", estimator_bandwidth_rad_s, 0.0, low_open=True, unit="rad/s"
+        ),
+        disturbance_bandwidth_rad_s=check_range(
+            "disturbance_bandwidth_rad_s", disturbance_bandwidth_rad_s, 0.0, low_open=True, unit="rad/s"
+        ),
+        valve_compensation=compensation,
+        start_blend_s=RIG_PRESETS[kind]["start_blend_s"],
+    )
+    return {k: float(v) for k, v in gains.items()}
+
+
+def _varied(first, others):
+    """``first``'s fields, those that differ in ``others`` as per-lane arrays (nested named tuples too)."""
+    if isinstance(first, tuple) and hasattr(first, "_fields"):
+        return type(first)(*(_varied(v, [o[i] for o in others]) for i, v in enumerate(first)))
+    if isinstance(first, float) and any(v != first for v in others):
+        return np.array(others, dtype=float)
+    return first
+
+
+class _RigCandidateLanes(ControllerLanes):
+    """Lanes of several rig controllers that differ in their gains only, ``repeats`` lanes each
+    (the estimator's and the inner law's parameters become per-lane arrays)."""
+
+    def __init__(self, controllers: Sequence[Controller], repeats: int) -> None:
+        super().__init__(controllers[0], len(controllers) * repeats)
+        params = [c.params for c in controllers]
+        self._params = _varied(params[0], [p for p in params for _ in range(repeats)])
+
+
+def _factory(kind, model, rate, rig, friction, gains) -> Callable[[], Controller]:
+    return lambda: make_controller(
+        kind, preset="rig", rig=rig, model=model, control_rate_hz=rate, gains=gains, friction=friction
+    )
+
+
+def _costs(kind, model, rate, rig, friction, designs: Sequence[dict]) -> list[float]:
+    """The worst sine RMS on the rig over :func:`cost_plants` of each design, in one batch (inf: a safety stop)."""
+    if not designs:
+        return []
+    plants = [PlantConfig(muscle=params) for params in cost_plants(model)]
+    controllers = [_factory(kind, model, rate, rig, friction, g)() for g in designs]
+    result = run_closed_loop_batch(
+        _RigCandidateLanes(controllers, len(plants)),
+        Sine(),
+        plants * len(designs),
+        control_rate_hz=rate,
+        duration_s=10.0,
+        rig=rig,
+    )
+    out = []
+    for i in range(len(designs)):
+        lanes = range(i * len(plants), (i + 1) * len(plants))
+        diverged = any(bool(result.diverged[j]) for j in lanes)
+        out.append(math.inf if diverged else max(result.metrics(j).rms_mm for j in lanes))
+    return out
+
+
+def _verify(kind, model, rate, rig, friction, gains, box, stop_at_divergence=True):
+    """The verification on the rig (64 corners of ``box`` with friction, sine and step): ``(passed, verdict, runs)``."""
+    runs = corner_rollouts(
+        _factory(kind, model, rate, rig, friction, gains),
+        stop_at_divergence=stop_at_divergence,
+        references=(Sine(), Step()),
+        model=model,
+        control_rate_hz=rate,
+        rig=rig,
+        box=box,
+    )
+    bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
+    if bad:
+        return False, f"diverged: {', '.join(bad)}", runs
+    passed, verdict = _spread_ok(runs)
+    return passed, verdict, runs
+
+
+@dataclass(frozen=True)
+class RigDesignResult:
+    """Outcome of :func:`rig_design_sweep`.
+
+    Attributes
+    ----------
+    kind : str
+    gains : dict
+    knobs : tuple of float
+        ``(w, zeta, w_v, w_e, w_d)`` of the chosen design.
+    worst_radius : float
+        Its worst radius over the box's corners x 3 operating points, on the rig.
+    corner_radii : tuple of float
+        Per corner (the order of :func:`~pm_mujoco.core.params.corner_params`).
+    cost_mm : float
+        Its worst sine RMS on the rig over the model x1/x0.9/x1.1 [mm].
+    radius_limit : float
+    meets_limit : bool
+    candidates : tuple of (w, zeta, w_v, w_e, w_d, worst radius, cost_mm)
+    verified : bool
+    verdict : str
+    runs : tuple
+        Its verification (empty if not verified).
+    rejected : int
+        Designs of lower cost within the limit that failed the verification.
+    seconds : float
+    """
+
+    kind: str
+    gains: dict[str, float]
+    knobs: tuple[float, ...]
+    worst_radius: float
+    corner_radii: tuple[float, ...]
+    cost_mm: float
+    radius_limit: float
+    meets_limit: bool
+    candidates: tuple[tuple[float, ...], ...]
+    verified: bool
+    verdict: str
+    runs: tuple[tuple[str, str, bool, float], ...]
+    rejected: int
+    seconds: float
+
+    def summary(self) -> str:
+        """One line: the knobs, the gains, the radius, the cost and the verification."""
+        w, zeta, w_v, w_e, w_d = self.knobs
+        gains = ", ".join(f"{k}={v:.6g}" for k, v in self.gains.items())
+        return (
+            f"designed rig {self.kind}: w={w:g} rad/s, zeta={zeta:g}, w_v={w_v:g} rad/s, estimator {w_e:g}/{w_d:g} "
+            f"rad/s -> {gains}; worst corner radius {self.worst_radius:.4f} (limit {self.radius_limit:.2f}"
+            f"{'' if self.meets_limit else ', NOT met'}), worst sine RMS {self.cost_mm:.5f} mm; "
+            f"{len(self.candidates)} designs in {self.seconds:.1f} s; verification: "
+            f"{self.verdict if self.verified else 'NOT passed (' + self.verdict + ')'}"
+        )
+
+
+def rig_design_sweep(
+    kind: str,
+    model: MuscleParams | None = None,
+    *,
+    rig: Rig = RIG,
+    control_rate_hz: float = 100.0,
+    friction=None,
+    box: float | Mapping[str, float] | None = None,
+    radius_limit: float = 1.0,
+    grid: tuple | None = None,
+    verify: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> RigDesignResult:
+    """Design on the grid (default :data:`RIG_SWEEP_GRIDS`) and keep the best design.
+
+    Every design's radii on the rig over the corners of ``box`` (default +-10 %) x 3 operating
+    points are computed; of those within ``radius_limit`` the :data:`RIG_COSTED` smallest radii
+    get their cost (the rig sine over the model x1/x0.9/x1.1, with ``friction`` in the controllers'
+    model), and in order of cost (ties: radius, grid order) at most :data:`RIG_VERIFICATIONS` are
+    verified; the first that passes is the result. With none within the limit the result is the
+    design of the smallest radius (best effort), its cost evaluated and (with ``verify``) its
+    verification run on every corner. Deterministic.
+    """
+    if kind not in RIG_DESIGN_KINDS:
+        raise ParameterError("kind", f"must be one of {', '.join(RIG_DESIGN_KINDS)}, got {kind!r}")
+    t0 = time.perf_counter()
+    model = model or muscle_set("C")
+    limit = check_range("radius_limit", radius_limit, 0.0, 1.0, low_open=True)
+    bandwidths, dampings, valves, estimators = RIG_SWEEP_GRIDS[kind] if grid is None else grid
+    rows = []  # [w, zeta, w_v, w_e, w_d, radius, cost, gains, corner radii]
+    for w in bandwidths:
+        for zeta in dampings:
+            for w_v in valves:
+                for w_e, w_d in estimators:
+                    knobs = (float(w), float(zeta), float(w_v), float(w_e), float(w_d))
+                    try:
+                        gains = rig_design_gains(
+                            kind,
+                            model,
+                            bandwidth_rad_s=w,
+                            damping=zeta,
+                            valve_bandwidth_rad_s=w_v,
+                            estimator_bandwidth_rad_s=w_e,
+                            disturbance_bandwidth_rad_s=w_d,
+                            rig=rig,
+                            control_rate_hz=control_rate_hz,
+                        )
+                        radii = corner_radii(
+                            _factory(kind, model, control_rate_hz, rig, friction, gains), model=model, rig=rig, box=box
+                        )
+                    except ValueError:
+                        gains, radii = None, [math.inf]
+                    rows.append([*knobs, max(radii), math.inf, gains, tuple(radii)])
+    within = sorted((i for i, r in enumerate(rows) if r[5] <= limit), key=lambda i: (rows[i][5], i))[:RIG_COSTED]
+    placed = [i for i, r in enumerate(rows) if r[7] is not None]
+    if not placed:
+        raise ParameterError("grid", f"no design of the grid could be placed for the rig {kind}")
+    best = min(placed, key=lambda i: (rows[i][5], i))
+    costed = within or [best]
+    for i, cost in zip(
+        costed, _costs(kind, model, control_rate_hz, rig, friction, [rows[i][7] for i in costed]), strict=True
+    ):
+        rows[i][6] = cost
+    if log:
+        for r in rows:
+            log(
+                f"w={r[0]:g} zeta={r[1]:g} w_v={r[2]:g} w_e={r[3]:g} w_d={r[4]:g}: radius {r[5]:.4f} cost {r[6]:.5g} mm"
+            )
+    verdict, runs, verified, rejected = "not verified", (), False, 0
+    feasible = sorted((i for i in within if math.isfinite(rows[i][6])), key=lambda i: (rows[i][6], rows[i][5], i))
+    if feasible:
+        best = feasible[0]
+        if verify:
+            for i in feasible[:RIG_VERIFICATIONS]:
+                passed, text, checked = _verify(kind, model, control_rate_hz, rig, friction, rows[i][7], box)
+                if log:
+                    log(f"verify w={rows[i][0]:g} zeta={rows[i][1]:g} w_v={rows[i][2]:g}: {text}")
+                if passed:
+                    best, verdict, runs, verified = i, text, tuple(checked), True
+                    break
+                rejected += 1
+                if i == feasible[0]:
+                    verdict = text
+    row = rows[best]
+    return RigDesignResult(
+        kind=kind,
+        gains=row[7],
+        knobs=tuple(row[:5]),
+        worst_radius=row[5],
+        corner_radii=row[8],
+        cost_mm=row[6],
+        radius_limit=limit,
+        meets_limit=row[5] <= limit,
+        candidates=tuple(tuple(r[:7]) for r in rows),
+        verified=verified,
+        verdict=verdict,
+        runs=runs,
+        rejected=rejected,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def rig_design_tuning_result(
+    kind: str,
+    model: MuscleParams | None = None,
+    *,
+    rig: Rig = RIG,
+    control_rate_hz: float = 100.0,
+    friction=None,
+    box: float | Mapping[str, float] | None = None,
+    radius_limit: float = 1.0,
+    log: Callable[[str], None] | None = None,
+) -> TuningResult:
+    """:func:`rig_design_sweep` as a :class:`~pm_mujoco.design.tuning.TuningResult`, for
+    ``pm-mujoco tune --rig --method design``.
+
+    A design that meets ``radius_limit`` (the first of ``jobs.tune.RIG_RADIUS_LIMITS``, 1.0) and
+    passes the verification meets the margin; otherwise the result is the best effort, its
+    verification run on every corner and reference and ``failures`` listing what fails.
+    """
+    model = model or muscle_set("C")
+    design = rig_design_sweep(
+        kind, model, rig=rig, control_rate_hz=control_rate_hz, friction=friction, box=box,
+        radius_limit=radius_limit, log=log,
+    )  # fmt: skip
+    if log:
+        log(design.summary())
+    meets = design.meets_limit and design.verified
+    if meets:
+        runs = list(design.runs)
+    else:
+        runs = _verify(kind, model, control_rate_hz, rig, friction, design.gains, box, stop_at_divergence=False)[2]
+    labels = [label for label, _params in corner_params(model, DEFAULT_BOX if box is None else box)]
+    per_corner = tuple(zip(labels, design.corner_radii, strict=True))
+    sine = [r[3] for r in runs if r[0] == "sine"]
+    step = [r[3] for r in runs if r[0] == "step"]
+
+    def median(values):
+        finite = [v for v in values if math.isfinite(v)]
+        return float(np.median(finite)) if finite else math.nan
+
+    return TuningResult(
+        gains=dict(design.gains),
+        cost_mm=design.cost_mm,
+        worst_radius=design.worst_radius,
+        radius_limit=design.radius_limit,
+        evaluations=len(design.candidates),
+        rejected=design.rejected,
+        corner_median_rms_mm=median(sine),
+        corner_worst_rms_mm=float(np.max(sine)),
+        step_corner_median_rms_mm=median(step),
+        step_corner_worst_rms_mm=float(np.max(step)),
+        runs=tuple(runs),
+        meets_margin=meets,
+        corner_radii=per_corner,
+        failures=() if meets else _failures(per_corner, runs, design.radius_limit),
+    )
