@@ -83,13 +83,10 @@ def test_designed_gains_are_at_least_as_good_as_the_shipped_ones(kind, friction)
 
 
 def test_tune_method_design_refuses_what_it_does_not_design():
-    from pm_mujoco.core.rig_profile import RIG
     from pm_mujoco.jobs.tune import run_tuning
 
     with pytest.raises(ParameterError, match="method"):
         run_tuning("pid-plain", method="design")
-    with pytest.raises(ParameterError, match="method"):
-        run_tuning("ndobc", method="design", rig=RIG)
     with pytest.raises(ParameterError, match="method"):
         run_tuning("ndobc", method="anneal")
 

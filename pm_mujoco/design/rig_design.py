@@ -195,6 +195,7 @@ def rig_design_gains(
         lead = float(gain[2]) if lag else 0.0
         ki = -gain[n] / (1.0 + lead)
         gains = {"kp": gain[0] / (1.0 + lead) - ki * period, "ki": ki, "kd": gain[1] / (1.0 + lead)}
+    gains = {k: float(v) for k, v in gains.items()}
     f = _hold_mean_factor(rig.valve_time_constant_s, period)
     compensation = lead * (1.0 - f) / f if lag else 0.0
     bad = [k for k, v in gains.items() if not (math.isfinite(v) and v >= 0.0)]
@@ -202,7 +203,7 @@ def rig_design_gains(
         raise ParameterError(
             "bandwidth_rad_s",
             f"w={w!r}, zeta={zeta!r}, w_v={w_v!r} rad/s need gains {gains} and valve_compensation "
-            f"{compensation!r} (negative gains {bad}; the compensation must be in [0, 1])",
+            f"{compensation:.6g} (negative gains {bad}; the compensation must be in [0, 1])",
         )
     gains.update(
         bandwidth_rad_s=check_range(

@@ -1,0 +1,106 @@
+"""The rig design (pm_mujoco.design.rig_design): placement, the +-2 % radii, the rig NDOBC's RMS."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.presets import RIG_PRESETS, make_controller
+from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.params import COEFFICIENT_NAMES, PlantConfig, muscle_set
+from pm_mujoco.core.rig_profile import RIG
+from pm_mujoco.design.linear_loop import fast_spectral_radii
+from pm_mujoco.design.rig_design import RIG_SWEEP_GRIDS, rig_design_gains, rig_design_sweep
+from pm_mujoco.design.tuning import corner_radii
+from pm_mujoco.jobs.tune import tuning_box
+
+KNOBS = {
+    "bandwidth_rad_s": 130.0,
+    "damping": 0.7,
+    "valve_bandwidth_rad_s": 120.0,
+    "estimator_bandwidth_rad_s": 150.0,
+    "disturbance_bandwidth_rad_s": 250.0,
+}
+
+
+def seeded_muscle(seed: int = 7):
+    """Set C with every coefficient scaled by a seeded factor in [0.8, 1.2]."""
+    factors = np.random.default_rng(seed).uniform(0.8, 1.2, len(COEFFICIENT_NAMES))
+    return muscle_set("C").scaled(**dict(zip(COEFFICIENT_NAMES, factors.tolist(), strict=True)))
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+def test_without_lag_and_model_error_the_loop_has_the_placed_and_the_estimator_poles(kind):
+    """Separation: no valve lag and no viscous plant friction (the estimator's model exact),
+    the rig loop's eigenvalues (delay, differenced position, estimator) contain the tracking
+    pair, the PID's integral pole and the estimator's three poles."""
+    rig = RIG.replace(valve_time_constant_s=0.0)
+    gains = rig_design_gains(kind, rig=rig, **KNOBS)
+    plant = PlantConfig(muscle=muscle_set("C"), viscous_friction_ns_per_m=0.0)
+    controller = make_controller(kind, preset="rig", rig=rig, gains=gains)
+    _r, jac = fast_spectral_radii(controller, [plant], [0.015], sensor=rig.sensor(), return_jacobians=True)
+    eig = np.linalg.eigvals(jac[0])
+    t = 0.01
+    s = 130.0 * complex(-0.7, math.sqrt(1 - 0.49))
+    placed = [np.exp(s * t), np.exp(np.conj(s) * t)] + ([math.exp(-0.25 * 130.0 * t)] if kind == "pid" else [])
+    for z in placed:
+        assert np.min(np.abs(eig - z)) < 1e-4, (z, eig)
+    # the estimator's: exp(-w_e*T*r), r = 1, 1.001 (a near double root: its numerical eigenvalues
+    # split by about 2e-3), and exp(-w_d*T*1.002)
+    estimator = np.sort(np.abs(eig[np.abs(eig - math.exp(-1.5)) < 5e-3]))
+    assert len(estimator) == 2
+    assert abs(np.mean(estimator) - math.exp(-1.5)) < 5e-4
+    assert np.min(np.abs(eig - math.exp(-250.0 * t * 1.002))) < 1e-3
+
+
+def test_the_design_has_the_preset_keys_and_refuses_what_it_cannot_place():
+    for kind in ("ndobc", "pid"):
+        assert set(rig_design_gains(kind, **KNOBS)) == set(RIG_PRESETS[kind])
+    with pytest.raises(ParameterError, match="kind"):
+        rig_design_gains("adrc", **KNOBS)
+    with pytest.raises(ParameterError, match="bandwidth_rad_s"):  # a valve pole so slow it needs Kp < 0
+        rig_design_gains("ndobc", **{**KNOBS, "valve_bandwidth_rad_s": 10.0})
+
+
+@pytest.fixture(scope="module")
+def small_box_designs():
+    """The sweeps on the +-2 % box (no verification): set C (NDOBC, PID) and a seeded muscle (NDOBC)."""
+    box = tuning_box(box_pct=2).spread
+    return {
+        ("ndobc", "C"): rig_design_sweep("ndobc", muscle_set("C"), box=box, friction=True, verify=False),
+        ("pid", "C"): rig_design_sweep("pid", muscle_set("C"), box=box, friction=True, verify=False),
+        ("ndobc", "seeded"): rig_design_sweep("ndobc", seeded_muscle(), box=box, friction=True, verify=False),
+    }
+
+
+@pytest.mark.parametrize("which", [("ndobc", "C"), ("pid", "C"), ("ndobc", "seeded")])
+def test_the_rig_design_is_stable_on_every_corner_of_the_small_box(small_box_designs, which):
+    design = small_box_designs[which]
+    assert design.meets_limit
+    assert max(design.corner_radii) < 1.0
+    assert len(design.corner_radii) == 64
+    limit = {"ndobc": 0.85, "pid": 0.97}[which[0]]  # measured 0.81-0.83 and 0.95
+    assert design.worst_radius < limit
+
+
+def test_the_radii_are_those_of_the_loop_the_gains_make(small_box_designs):
+    design = small_box_designs[("ndobc", "C")]
+    again = corner_radii(
+        lambda: make_controller("ndobc", preset="rig", rig=RIG, gains=design.gains, friction=True),
+        rig=RIG,
+        box=tuning_box(box_pct=2).spread,
+    )
+    assert tuple(again) == design.corner_radii
+
+
+@pytest.mark.parametrize("which", [("ndobc", "C"), ("ndobc", "seeded")])
+def test_the_rig_ndobc_tracks_the_sine_with_friction(small_box_designs, which):
+    """Acceptance: worst sine RMS on the rig over the model x1/x0.9/x1.1 <= 0.10 mm (C: C, C1, C2)."""
+    assert small_box_designs[which].cost_mm <= 0.10
+
+
+def test_the_grid_is_small():
+    for kind, (w, zeta, w_v, estimators) in RIG_SWEEP_GRIDS.items():
+        assert len(w) * len(zeta) * len(w_v) * len(estimators) <= 60, kind
