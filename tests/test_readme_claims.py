@@ -142,6 +142,15 @@ CLAIMS: dict[str, dict[str, str]] = {
         "(x1.25 here;": (
             "test_far_muscle.py::test_the_fair_pid_search_starts_from_the_shipped_gains_scaled_by_the_input_gain"
         ),
+        "(worst radius below 0.85 for NDOBC, below 0.97 for the PID)": (
+            "test_rig_design.py::test_the_rig_design_is_stable_on_every_corner_of_the_small_box"
+        ),
+        "tracks the sine on C, C1 and C2 below 0.10 mm": (
+            "test_rig_design.py::test_the_rig_ndobc_tracks_the_sine_with_friction"
+        ),
+        "worst-corner radius is about 1.02": (
+            "test_rig_design.py::test_on_the_default_box_no_design_is_under_one_and_the_best_effort_still_tracks"
+        ),
     },
     "docs/rig.md": {
         "keeps the seed's start, so its results in [Results](results.md) are unchanged": (
