@@ -46,10 +46,34 @@ chamber reconstruction has a fixed mode at ``a - (1 - a) f/(1 - f)`` (``a = exp(
 -0.718 for the rig's 10 ms at 100 Hz) that no gain moves. The sweep ranks by the radius of the
 true loop, so the grid's knobs only have to span the designs, not hit the poles exactly.
 
-Measured (set C, :data:`~pm_mujoco.core.rig_profile.RIG`, 100 Hz; 2 shared cores)
---------------------------------------------------------------------------------
-See docs/tuning.md ("Tuning on a rig profile by design") for the table; tests/test_rig_design.py
-asserts the +-2 % radii and the rig NDOBC's sine RMS with friction.
+Measured (:data:`~pm_mujoco.core.rig_profile.RIG`, 100 Hz; ``run_tuning(..., method="design")``)
+---------------------------------------------------------------------------------------------
+"seeded": set C with every coefficient x ``default_rng(7).uniform(0.8, 1.2, 6)``
+(tests/test_rig_design.py); "fr": friction in the controller's model. RMS: the rig sine on the
+model x1 / x0.9 / x1.1 (C, C1, C2 for set C); corners: the verification's 64 corners with plant
+friction (sine median / worst); time on 2 cores shared with other jobs (load average 7-11).
+
+=============  ======  ============  ==================  ======================  =======  ======
+case           box     worst radius  RMS [mm]            corner sine [mm]        verdict  time
+=============  ======  ============  ==================  ======================  =======  ======
+NDOBC C        +-2 %   0.8198        0.143 0.160 0.128   0.191 / 0.314           meets    43 s
+NDOBC C fr     +-2 %   0.8128        0.015 0.029 0.019   0.122 / 0.281           meets    42 s
+PID C          +-2 %   0.9377        0.208 0.229 0.191   0.209 / 0.391           meets    51 s
+NDOBC seeded   +-2 %   0.9926        0.113 0.127 0.100   0.153 / 0.253           meets    41 s
+NDOBC seed fr  +-2 %   0.9300        0.010 0.021 0.018   0.101 / 0.229           meets    45 s
+PID seeded     +-2 %   0.9332        0.192 0.208 0.180   0.193 / 0.338           meets    51 s
+NDOBC C fr     +-10 %  1.0193        0.022 0.032 0.027   0.443 / 3.97, no stop   best ef  45 s
+PID C fr       +-10 %  1.0263        0.151 0.179 0.132   0.737 / 4 stops         best ef  45 s
+=============  ======  ============  ==================  ======================  =======  ======
+
+For comparison the ``rig`` preset NDOBC: +-2 % radius 0.9035, +-10 % radius 1.1156; C/C1/C2
+worst 0.147 mm (0.049 mm with the friction model); +-10 % corners worst 2.02 mm (with the
+friction model 2.01 mm and one safety stop). On +-10 % no design of the grid (nor of 500 random
+knob sets, w 60-350 rad/s, zeta 0.4-1, w_v 40-400, w_e 60-500, w_d 60-600 rad/s) is below 1 on
+every corner (best 1.010); the grid's ten smallest radii (1.019-1.024) all run without a safety
+stop on the 64 corners but with a worst corner of 3.7-5.7 mm (median 0.40-0.45 mm): a corner
+just past 1 settles into a limit cycle with the plant's Coulomb friction. Designs with
+a radius above 1.1 (w 250-350 rad/s, zeta 0.5) stop on 40-54 of the 64 corners.
 """
 
 from __future__ import annotations
