@@ -746,10 +746,10 @@ def report_markdown(
         *box_rows,
         "",
         (
-            "Procedure: `pm_mujoco.design.gain_design` (`--method design`): the sampled loop's poles placed at "
-            "each bandwidth and damping of a grid, the spectral radius of each design on all 64 corners of the box "
-            "above (at 2, 15 and 30 mm), then the lowest worst sine RMS over the model and the model x0.9 and x1.1 "
-            "among the designs below the radius limit, verified in order of cost by "
+            f"Procedure: `pm_mujoco.design.{'rig' if rig else 'gain'}_design` (`--method design`): the sampled "
+            "loop's poles placed at each bandwidth and damping of a grid, the spectral radius of each design on "
+            "all 64 corners of the box above (at 2, 15 and 30 mm), then the lowest worst sine RMS over the model "
+            "and the model x0.9 and x1.1 among the designs below the radius limit, verified in order of cost by "
             if method == "design"
             else "Procedure: `pm_mujoco.design.tuning` (docs/design.md, section 10): spectral radius below the "
             "radius limit on all 64 corners of the box of the model's coefficients above (at 2, 15 and 30 mm), "
