@@ -115,3 +115,24 @@ def test_on_the_default_box_no_design_is_under_one_and_the_best_effort_still_tra
     assert all(c[5] > 1.0 for c in design.candidates)
     assert design.worst_radius == pytest.approx(1.02, abs=0.005)
     assert design.cost_mm <= 0.10
+
+
+def test_tune_method_design_on_a_rig_is_the_rig_design(monkeypatch):
+    """``run_tuning(method="design", rig=...)`` hands the box, the friction and the first rig radius limit over."""
+    import pm_mujoco.design.rig_design as rig_design
+    from pm_mujoco.core.friction import as_friction_model
+    from pm_mujoco.jobs.tune import RIG_RADIUS_LIMITS, run_tuning
+
+    seen = {}
+
+    def fake(kind, model, **kwargs):
+        seen.update(kind=kind, model=model, **kwargs)
+        return "result"
+
+    monkeypatch.setattr(rig_design, "rig_design_tuning_result", fake)
+    friction = as_friction_model(True)
+    result, _steps = run_tuning("pid", method="design", rig=RIG, friction=friction, box=tuning_box(box_pct=2))
+    assert result == "result"
+    assert seen["kind"] == "pid" and seen["rig"] == RIG and seen["friction"] is friction
+    assert seen["box"] == tuning_box(box_pct=2).spread
+    assert seen["radius_limit"] == RIG_RADIUS_LIMITS[0]
