@@ -9,7 +9,8 @@ tuning procedure's measures: the worst spectral radius over the box's 64 corners
 differenced position, the valve lag and every controller state, estimator included), then the
 worst sine RMS over the model x1/x0.9/x1.1 on the rig, then the verification rollouts (64 corners
 with friction, sine and step, on the rig: no safety stop, the spread rule). Deterministic; a tune
-takes 15-30 s, most of it the one verification.
+took 40-50 s on 2 cores shared with other jobs (load average 7-11), two thirds of it the one
+verification's 128 rollouts of 10 s (13 s of them on an idle machine).
 
 The design
 ----------
