@@ -74,7 +74,11 @@ knob sets, w 60-350 rad/s, zeta 0.4-1, w_v 40-400, w_e 60-500, w_d 60-600 rad/s)
 every corner (best 1.010); the grid's ten smallest radii (1.019-1.024) all run without a safety
 stop on the 64 corners but with a worst corner of 3.7-5.7 mm (median 0.40-0.45 mm): a corner
 just past 1 settles into a limit cycle with the plant's Coulomb friction. Designs with
-a radius above 1.1 (w 250-350 rad/s, zeta 0.5) stop on 40-54 of the 64 corners.
+a radius above 1.1 (w 250-350 rad/s, zeta 0.5) stop on 40-54 of the 64 corners. The preset's
+region (w 140 rad/s, zeta 0.36, w_v 90 rad/s, estimator 150.6/163.6 rad/s: Kp 2403 N/m,
+c 0.50) has the radius 1.104 and a worst corner of 2.20 mm without a stop: a stiffer, less
+damped loop bounds the limit cycles better than the smallest radius does, but the ranking by
+radius (the procedure's, as :func:`~pm_mujoco.design.tuning.tune`'s best effort) does not see it.
 """
 
 from __future__ import annotations
