@@ -136,3 +136,13 @@ def test_tune_method_design_on_a_rig_is_the_rig_design(monkeypatch):
     assert seen["kind"] == "pid" and seen["rig"] == RIG and seen["friction"] is friction
     assert seen["box"] == tuning_box(box_pct=2).spread
     assert seen["radius_limit"] == RIG_RADIUS_LIMITS[0]
+
+
+def test_the_batched_cost_is_the_tuning_cost_of_the_chosen_gains(small_box_designs):
+    from pm_mujoco.design.tuning import scenario_cost
+
+    design = small_box_designs[("ndobc", "C")]
+    again = scenario_cost(
+        lambda: make_controller("ndobc", preset="rig", rig=RIG, gains=design.gains, friction=True), rig=RIG
+    )
+    assert again == design.cost_mm
