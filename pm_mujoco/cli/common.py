@@ -21,6 +21,7 @@ __all__ = [
     "muscle_spec",
     "note_one_lane_plugins",
     "prepare_out",
+    "refuse_linearised_physics",
 ]
 
 #: The parameter a library check names (:class:`~pm_mujoco.core.errors.ParameterError`) -> the
@@ -161,12 +162,14 @@ def add_muscle_arguments(
 
 
 def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = "seed") -> None:
-    """Add ``--physics {seed,realistic}`` (default ``seed``): the plant's physics profile.
+    """Add ``--physics {seed,realistic,chamber,hysteresis}`` (default ``seed``): the plant's physics profile.
 
-    ``realistic`` is :func:`pm_mujoco.core.physics.physics_profile`'s: a pressure regulator,
-    ISO 6358 valve and chamber, and the muscle force's hysteresis; it replaces any valve lag
-    (``--valve-lag``, the rig's included). A resumable command passes ``default=None`` to
-    tell a flag left out (then the checkpoint's, else ``seed``) from one given.
+    The choices are :data:`pm_mujoco.core.physics.PHYSICS_PROFILES` (resolved by
+    :func:`~pm_mujoco.core.physics.physics_profile`): ``realistic`` is a pressure regulator,
+    ISO 6358 valve and chamber, and the muscle force's hysteresis; ``chamber`` and
+    ``hysteresis`` are each part alone. A chamber replaces any valve lag (``--valve-lag``, the
+    rig's included). A resumable command passes ``default=None`` to tell a flag left out
+    (then the checkpoint's, else ``seed``) from one given.
     """
     from pm_mujoco.core.physics import PHYSICS_PROFILES
 
@@ -174,9 +177,27 @@ def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = 
         "--physics",
         choices=PHYSICS_PROFILES,
         default=default,
-        help="plant physics: seed (the seed's model, default) or realistic (regulated valve and chamber, "
-        "force hysteresis; replaces the valve lag)",
+        help="plant physics: seed (the seed's model, default), realistic (regulated valve and chamber, "
+        "force hysteresis; replaces the valve lag), chamber or hysteresis (that part alone)",
     )
+
+
+def refuse_linearised_physics(args: argparse.Namespace, command: str) -> None:
+    """Refuse a ``--physics`` other than ``seed`` for a command whose results are radii of the linearised loop.
+
+    The period map that :mod:`pm_mujoco.design.linear_loop` and :mod:`pm_mujoco.design.stability`
+    linearise holds the position, velocity, valve pressure, sensor memory and controller
+    states, not the chamber's pressure, the regulator's integral or the hysteresis
+    operators (whose rate-independent switching has no derivative at a hold); so the radius
+    would be that of another plant. ``ValueError`` in one line naming the flag and the reason.
+    """
+    physics = getattr(args, "physics", None)
+    if physics not in (None, "seed"):
+        raise ValueError(
+            f"--physics {physics}: {command} works on the spectral radius of the linearised loop, whose state has "
+            "no chamber pressure, regulator integral or hysteresis operators (and a hysteresis has no derivative "
+            "at a hold); only --physics seed"
+        )
 
 
 def add_friction_argument(parser: argparse.ArgumentParser) -> None:

@@ -8,7 +8,10 @@ Examples
     pm-mujoco margins --json          # one JSON object
     pm-mujoco margins --controller ndobc --preset rig --plant C
 
-Definitions: :mod:`pm_mujoco.design.margins`. Exit codes: 0 ok, 2 bad arguments.
+Definitions: :mod:`pm_mujoco.design.margins`. ``--physics`` takes only ``seed``: the delay and
+valve-lag margins are spectral radii of the linearised loop, whose state has no chamber,
+regulator or hysteresis (:func:`pm_mujoco.cli.common.refuse_linearised_physics`).
+Exit codes: 0 ok, 2 bad arguments.
 """
 
 from __future__ import annotations
@@ -18,7 +21,14 @@ import json
 import sys
 
 from controllers.plugin import is_plugin_spec
-from pm_mujoco.cli.common import add_friction_argument, controller_arg, friction_from_args, note_one_lane_plugins
+from pm_mujoco.cli.common import (
+    add_friction_argument,
+    add_physics_argument,
+    controller_arg,
+    friction_from_args,
+    note_one_lane_plugins,
+    refuse_linearised_physics,
+)
 from pm_mujoco.design.margins import SHIPPED, format_table, margins
 
 __all__ = ["add_parser", "run"]
@@ -49,12 +59,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plant", choices=("C", "C1", "C2"), action="append", help="only these plants (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     add_friction_argument(p)
+    add_physics_argument(p)  # seed only: the margins are radii of the linearised loop (refuse_linearised_physics)
     p.set_defaults(run=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco margins``; returns the exit code."""
+    refuse_linearised_physics(args, "margins")
     wanted = args.controller or []
     plugins = [k for k in wanted if is_plugin_spec(k)]
     note_one_lane_plugins(plugins, "margins")

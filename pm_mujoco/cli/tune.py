@@ -39,6 +39,11 @@ stops within a control period, keeps what was computed and prints how to resume;
 ``report.md`` as an uninterrupted run. With ``--resume`` the settings default to those of
 the interrupted tuning; a setting given that differs is refused.
 
+``--physics`` takes only ``seed``: every candidate is judged by the spectral radius of the
+linearised loop, whose state has no chamber, regulator or hysteresis
+(:func:`pm_mujoco.cli.common.refuse_linearised_physics`); a tuned gain set is checked on the
+realistic plant by ``rollout --gains ... --physics realistic``.
+
 Exit codes: 0 the gains meet the margin, 3 best effort (no candidate passed the verification
 under any radius limit; the files are written), 2 bad arguments (or a ``--resume`` that does
 not match), 130 stopped by SIGINT, 143 stopped by SIGTERM.
@@ -52,7 +57,14 @@ import time
 from pathlib import Path
 
 from controllers.plugin import is_plugin_spec
-from pm_mujoco.cli.common import add_friction_argument, add_muscle_arguments, muscle_spec, prepare_out
+from pm_mujoco.cli.common import (
+    add_friction_argument,
+    add_muscle_arguments,
+    add_physics_argument,
+    muscle_spec,
+    prepare_out,
+    refuse_linearised_physics,
+)
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.rig_profile import add_rig_arguments, rig_flags_given, rig_from_args
 from pm_mujoco.jobs.checkpoint import atomic_write_bytes
@@ -154,6 +166,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     progress.add_argument("--no-progress", dest="progress", action="store_false", help="no progress counter")
     add_rig_arguments(p)
     add_friction_argument(p)
+    add_physics_argument(p)  # seed only: the tuning's radii are of the linearised loop (refuse_linearised_physics)
     p.set_defaults(run=run)
     return p
 
@@ -209,6 +222,7 @@ def _profile_text(profile: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``pm-mujoco tune``; returns the exit code."""
+    refuse_linearised_physics(args, "tune")
     from pm_mujoco.core.params import PlantConfig, check_range
     from pm_mujoco.core.rig_profile import Rig
     from pm_mujoco.design.gains_file import write_gains

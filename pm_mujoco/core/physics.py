@@ -7,6 +7,11 @@
     :class:`RealisticPhysics`: the command is the set point of a pressure regulator that
     fills and vents a chamber through an ISO 6358 valve (:mod:`pm_mujoco.core.chamber`), and
     the muscle force has a rate-independent hysteresis (:mod:`pm_mujoco.core.hysteresis`).
+``"chamber"``
+    The regulator, valve and chamber alone (no force hysteresis).
+``"hysteresis"``
+    The force hysteresis alone: the muscle gets the commanded pressure at once, as on the
+    seed's physics, and the hysteresis operators follow it.
 
 Stepping (:class:`ChamberLanes`)
 --------------------------------
@@ -38,8 +43,8 @@ from pm_mujoco.core.hysteresis import HysteresisParams
 
 __all__ = ["PHYSICS_PROFILES", "ChamberLanes", "RealisticPhysics", "physics_profile"]
 
-#: The names of the physics profiles.
-PHYSICS_PROFILES = ("seed", "realistic")
+#: The names of the physics profiles: the one list every ``physics`` option and ``--physics`` flag takes.
+PHYSICS_PROFILES = ("seed", "realistic", "chamber", "hysteresis")
 
 
 @dataclass(frozen=True)
@@ -48,35 +53,46 @@ class RealisticPhysics:
 
     Attributes
     ----------
-    chamber : ChamberParams
-        Valve, chamber and regulator (default :class:`~pm_mujoco.core.chamber.ChamberParams`).
+    chamber : ChamberParams or None
+        Valve, chamber and regulator (default :class:`~pm_mujoco.core.chamber.ChamberParams`);
+        ``None`` for the hysteresis alone (the muscle gets the command at once).
     hysteresis : HysteresisParams or None
         The force hysteresis; ``None`` for the chamber alone.
     """
 
-    chamber: ChamberParams = field(default_factory=ChamberParams)
+    chamber: ChamberParams | None = field(default_factory=ChamberParams)
     hysteresis: HysteresisParams | None = field(default_factory=HysteresisParams)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.chamber, ChamberParams):
-            raise ParameterError("chamber", f"must be a ChamberParams, got {self.chamber!r}")
+        if self.chamber is not None and not isinstance(self.chamber, ChamberParams):
+            raise ParameterError("chamber", f"must be a ChamberParams or None, got {self.chamber!r}")
         if self.hysteresis is not None and not isinstance(self.hysteresis, HysteresisParams):
             raise ParameterError("hysteresis", f"must be a HysteresisParams or None, got {self.hysteresis!r}")
+        if self.chamber is None and self.hysteresis is None:
+            raise ParameterError("chamber", "and hysteresis cannot both be None (that is the seed's physics)")
+
+    @property
+    def name(self) -> str:
+        """``"realistic"`` (both parts), ``"chamber"`` or ``"hysteresis"`` (one part)."""
+        if self.chamber is None:
+            return "hysteresis"
+        return "realistic" if self.hysteresis is not None else "chamber"
 
     def describe(self) -> dict:
         """The profile as plain data (for run metadata)."""
         import dataclasses
 
-        h = self.hysteresis
+        c, h = self.chamber, self.hysteresis
         return {
-            "physics": "realistic",
-            "chamber": dataclasses.asdict(self.chamber),
+            "physics": self.name,
+            "chamber": None if c is None else dataclasses.asdict(c),
             "hysteresis": None if h is None else dataclasses.asdict(h),
         }
 
 
 def physics_profile(physics) -> RealisticPhysics | None:
-    """Resolve a ``physics`` option: ``"seed"`` or ``None`` -> ``None``; ``"realistic"`` -> the defaults.
+    """Resolve a ``physics`` option: ``"seed"`` or ``None`` -> ``None``; ``"realistic"`` -> the defaults;
+    ``"chamber"``, ``"hysteresis"`` -> the defaults of that part alone.
 
     A :class:`RealisticPhysics` is returned unchanged; anything else raises ``ValueError``
     naming ``physics``.
@@ -85,6 +101,10 @@ def physics_profile(physics) -> RealisticPhysics | None:
         return None
     if physics == "realistic":
         return RealisticPhysics()
+    if physics == "chamber":
+        return RealisticPhysics(hysteresis=None)
+    if physics == "hysteresis":
+        return RealisticPhysics(chamber=None)
     if isinstance(physics, RealisticPhysics):
         return physics
     names = ", ".join(PHYSICS_PROFILES)
@@ -103,7 +123,9 @@ class ChamberLanes:
 
     def __init__(self, physics: RealisticPhysics, dt_s: float) -> None:
         self.physics = physics
-        self.params = physics.chamber
+        #: No chamber (the hysteresis alone): the pressure is the command at once.
+        self.instant = physics.chamber is None
+        self.params = ChamberParams() if self.instant else physics.chamber  # the atmosphere's pressure
         self.hysteresis = physics.hysteresis
         self.dt_s = float(dt_s)
         self.pressure_pa = self.params.atmosphere_pa  # absolute
@@ -155,19 +177,32 @@ class ChamberLanes:
     def before_step(self) -> tuple:
         """Start a physics step: the regulator's opening; returns ``(gauge pressure [Pa], hysteresis force [N])``
         that act on the muscle over the step."""
-        self.opening, self.integral = _chamber.regulator_opening(
-            self.params, self.command_pa, self.pressure_pa, self.integral, self.dt_s
-        )
+        if self.instant:
+            self.pressure_pa = self.params.atmosphere_pa + self.command_pa
+            if self.hysteresis is not None:
+                self._move_hysteresis()
+        else:
+            self.opening, self.integral = _chamber.regulator_opening(
+                self.params, self.command_pa, self.pressure_pa, self.integral, self.dt_s
+            )
         gauge = self.pressure_pa - self.params.atmosphere_pa
         self._hold_sum_pa = self._hold_sum_pa + gauge
         self._hold_steps += 1
         return gauge, self.hysteresis_n
 
     def after_step(self, x0_m, xd0_m_per_s, x1_m, xd1_m_per_s) -> None:
-        """End a physics step: RK4 of the chamber along the muscle's path, then the hysteresis update."""
+        """End a physics step: RK4 of the chamber along the muscle's path, then the hysteresis update.
+
+        Without a chamber the pressure stays the command's (it moved in :meth:`before_step`)."""
+        if self.instant:
+            return
         path = _chamber.hermite_path(x0_m, xd0_m_per_s, x1_m, xd1_m_per_s, self.dt_s)
         self.pressure_pa = _chamber.step_pressure_on_path(self.params, self.pressure_pa, self.opening, path, self.dt_s)
         if self.hysteresis is not None:
-            gauge = self.pressure_pa - self.params.atmosphere_pa
-            self.h_state = _hysteresis.update_state(self.hysteresis, self.h_state, gauge)
-            self.hysteresis_n = _hysteresis.hysteresis_force_n(self.hysteresis, self.h_state, gauge)
+            self._move_hysteresis()
+
+    def _move_hysteresis(self) -> None:
+        """The hysteresis operators move to the chamber's pressure now."""
+        gauge = self.pressure_pa - self.params.atmosphere_pa
+        self.h_state = _hysteresis.update_state(self.hysteresis, self.h_state, gauge)
+        self.hysteresis_n = _hysteresis.hysteresis_force_n(self.hysteresis, self.h_state, gauge)
