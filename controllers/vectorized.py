@@ -17,6 +17,11 @@ Differences from the scalar protocol
 A controller without a law function (one that only overrides ``compute()``, e.g. a
 plug-in) runs in :class:`SerialLanes` instead: ``n`` copies of it, one lane after the other,
 with the same interface. :func:`controller_lanes` picks the right one.
+
+:class:`MixedLanes` puts several controllers (of one control period) into one set of lanes,
+one lane each: the lanes of each controller run as its own :func:`controller_lanes`, so a
+batch of plants can run a comparison of controllers in one go (each lane equals its
+controller's one-lane run).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from pm_mujoco.core.errors import ParameterError
 
 from .base import INPUT_NAMES, Controller, clamp_command, has_law
 
-__all__ = ["ControllerLanes", "SerialLanes", "controller_lanes"]
+__all__ = ["ControllerLanes", "MixedLanes", "SerialLanes", "controller_lanes"]
 
 
 def _check_n(n: int) -> int:
@@ -63,6 +68,14 @@ class _Lanes:
     def scalar_repr(self) -> str:
         """``repr()`` of the scalar controller (for run metadata)."""
         return repr(self.controller)
+
+    def lane_name(self, i: int) -> str:
+        """The name of lane ``i``'s controller (for run metadata)."""
+        return self.name
+
+    def lane_repr(self, i: int) -> str:
+        """``repr()`` of lane ``i``'s controller (for run metadata)."""
+        return self.scalar_repr
 
 
 class ControllerLanes(_Lanes):
@@ -331,6 +344,112 @@ class SerialLanes(_Lanes):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(n={self.n}, {self.controller!r})"
+
+
+class MixedLanes(_Lanes):
+    """One lane per controller, for controllers of one control period: the lanes of each distinct
+    controller object are one :func:`controller_lanes` of it (its law on arrays, or its copies).
+
+    The interface the batched loop uses (:func:`pm_mujoco.sim.batch.run_closed_loop_batch`):
+    ``reset``, ``compute``, ``notify_applied``, the per-lane outputs and counters. Lane ``i``
+    equals a one-lane run of ``controllers[i]`` bit for bit.
+
+    Parameters
+    ----------
+    controllers : sequence of Controller
+        Lane ``i`` runs ``controllers[i]`` (the same object on several lanes: one group of lanes
+        of it). All must have the same ``dt_s``.
+    """
+
+    def __init__(self, controllers) -> None:
+        controllers = list(controllers)
+        if not controllers:
+            raise ParameterError("controllers", "must hold at least one controller")
+        super().__init__(controllers[0], len(controllers))
+        for i, c in enumerate(controllers):
+            if not isinstance(c, Controller):
+                raise ParameterError(f"controllers[{i}]", f"must be a controllers.Controller, got {c!r}")
+            if c.dt_s != controllers[0].dt_s:
+                raise ParameterError(f"controllers[{i}]", f"has dt_s {c.dt_s:g} s, lane 0 {controllers[0].dt_s:g} s")
+        groups: dict[int, list[int]] = {}
+        for i, c in enumerate(controllers):
+            groups.setdefault(id(c), []).append(i)
+        self.controllers = controllers
+        self.name = "mixed"
+        self._parts = [(np.array(idx), controller_lanes(controllers[idx[0]], len(idx))) for idx in groups.values()]
+        self._where = {int(i): (part, j) for idx, part in self._parts for j, i in enumerate(idx)}
+        keys = sorted({key for c in controllers for key in c.flags})
+        self.flags = {key: np.zeros(self.n, dtype=np.int64) for key in keys}
+
+    @property
+    def raise_on_nan(self) -> bool:
+        return self._raise_on_nan
+
+    @raise_on_nan.setter
+    def raise_on_nan(self, value: bool) -> None:
+        self._raise_on_nan = bool(value)
+        for _, part in getattr(self, "_parts", ()):
+            part.raise_on_nan = self._raise_on_nan
+
+    def _gather(self, name: str) -> np.ndarray:
+        out = np.empty(self.n)
+        for idx, part in self._parts:
+            out[idx] = getattr(part, name)
+        return out
+
+    last_command_pa = property(lambda self: self._gather("last_command_pa"), doc="Last clamped output per lane [Pa].")
+    last_applied_pa = property(
+        lambda self: self._gather("last_applied_pa"), doc="Pressure assumed applied in the last sample, per lane [Pa]."
+    )
+    disturbance_estimate_n = property(
+        lambda self: self._gather("disturbance_estimate_n"),
+        doc="Per-lane disturbance estimate [N]; ``nan`` for controllers without one.",
+    )
+
+    def lane_flags(self, i: int) -> dict[str, int]:
+        """The counters of lane ``i``."""
+        part, j = self._where[int(i)]
+        return part.lane_flags(j)
+
+    def lane_name(self, i: int) -> str:
+        return self.controllers[i].name
+
+    def lane_repr(self, i: int) -> str:
+        return repr(self.controllers[i])
+
+    def reset(self) -> None:
+        """Reset every lane and zero the counters."""
+        for _, part in self._parts:
+            part.reset()
+        for value in self.flags.values():
+            value[:] = 0
+
+    def compute(self, t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2, active=None) -> np.ndarray:
+        """Commanded pressure per lane [Pa]; inactive lanes keep their last command."""
+        values = (t_s, x_m, xd_m_per_s, xr_m, xrd_m_per_s, xrdd_m_per_s2)
+        inputs = [np.broadcast_to(np.asarray(v, dtype=float), (self.n,)) for v in values]
+        mask = None if active is None else np.asarray(active, dtype=bool)
+        out = np.empty(self.n)
+        for idx, part in self._parts:
+            sub = None if mask is None else mask[idx]
+            args = [float(inputs[0][idx[0]])] + [v[idx] for v in inputs[1:]]  # one time for all lanes
+            out[idx] = part.compute(*args) if sub is None else part.compute(*args, active=sub)
+            for key, counts in part.flags.items():
+                self.flags[key][idx] = counts
+        return out
+
+    def notify_applied(self, pressure_pa, active=None) -> None:
+        """The pressure each lane's plant applied this sample [Pa]."""
+        p = np.broadcast_to(np.asarray(pressure_pa, dtype=float), (self.n,))
+        mask = None if active is None else np.asarray(active, dtype=bool)
+        for idx, part in self._parts:
+            if mask is None:
+                part.notify_applied(p[idx])
+            else:
+                part.notify_applied(p[idx], active=mask[idx])
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n={self.n}, {len(self._parts)} controllers)"
 
 
 def controller_lanes(controller: Controller, n: int) -> ControllerLanes | SerialLanes:

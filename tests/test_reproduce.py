@@ -95,7 +95,7 @@ def test_every_promised_file_exists_and_is_non_trivial(job):
 def test_tables_have_a_row_for_every_scenario(job):
     summary, _ = job
     ids = [sc.id for sc in scenarios()]
-    assert len(ids) == len(set(ids)) == 56  # 24 seed, 24 rig, 8 of the 100 Hz finding
+    assert len(ids) == len(set(ids)) == 80  # 24 seed, 24 rig, 8 of the 100 Hz finding, 18 realistic, 6 friction
     md = _md_rows(summary.table_md.read_text(), "scenario")
     assert [r["scenario"].strip("`") for r in md] == ids
     with summary.table_csv.open() as fh:
@@ -199,6 +199,47 @@ def test_report_numbers_equal_the_json(job):
         assert f"figures/{name}.png" in report and f"figures/{name}.svg" in report
 
 
+def test_realistic_and_friction_sections(job):
+    """The realistic group (rig presets on the realistic physics, chamber pressure recorded) and the
+    friction group (friction in the controller's model) have their rows, tables and figures."""
+    summary, _ = job
+    rows = {r["scenario"]: r for r in _json(summary)["rows"]}
+    realistic = [r for r in rows.values() if r["group"] == "realistic"]
+    assert {(r["controller"], r["plant"], r["reference"]) for r in realistic} == {
+        (c, p, ref) for c in ("ndobc", "pid", "adrc") for p in ("C", "C1", "C2") for ref in ("step", "sine")
+    }
+    for r in realistic:
+        assert r["physics"] == "realistic" and r["preset"] == "rig" and r["spectral_radius"] is None
+        assert not r["diverged"], r["scenario"]
+        assert r["rms_mm"] < (6.0 if r["controller"] == "adrc" else 1.0), r["scenario"]  # measured 4.3, 0.64 at most
+        tr = summary.trajectories[r["scenario"]]
+        p = tr.chamber_pressure_pa
+        # the chamber lags the set point: its pressure is recorded and is not the command
+        assert p is not None and p.shape == tr.t_s.shape and 1e5 < p[-1] < 3e5
+        assert max(abs(p - tr.pressure_pa)) > 1e3
+    assert all(tr.chamber_pressure_pa is None for k, tr in summary.trajectories.items() if "/realistic" not in k)
+    friction = [r for r in rows.values() if r["group"] == "friction"]
+    assert len(friction) == 6 and all(r["friction_comp"] and r["physics"] == "seed" for r in friction)
+    assert all(not r["friction_comp"] for r in rows.values() if r["group"] != "friction")
+    report = summary.report.read_text()
+    for cells in _md_rows(report, "controller, ideal loop, 100 Hz"):
+        kind = "ndobc" if cells["controller, ideal loop, 100 Hz"].startswith("NDOBC") else "pid"
+        preset = "100hz" if kind == "ndobc" else "-"
+        base = rows[f"{kind}/{preset}/{cells['plant']}/sine/100Hz"]
+        with_ = rows[f"{kind}/{preset}/{cells['plant']}/sine/100Hz/friction"]
+        assert _matches(cells["sine RMS without [mm]"], base["rms_mm"])
+        assert _matches(cells["sine RMS with friction [mm]"], with_["rms_mm"])
+        assert with_["spectral_radius"] == base["spectral_radius"]  # friction of the reference: the hold is the same
+    table = _md_rows(report, "controller, 100 Hz")  # the first such table is the seed headline's
+    assert table
+    lines = _md_rows(report.split("## Realistic physics", 1)[1], "controller, 100 Hz")
+    assert len(lines) == 9
+    for cells in lines:
+        kind = {"NDOBC": "ndobc", "PID": "pid", "ADRC": "adrc"}[cells["controller, 100 Hz"].split()[0]]
+        assert _matches(cells["sine RMS [mm]"], rows[f"{kind}/rig/{cells['plant']}/sine/100Hz/realistic"]["rms_mm"])
+        assert _matches(cells["step RMS [mm]"], rows[f"{kind}/rig/{cells['plant']}/step/100Hz/realistic"]["rms_mm"])
+
+
 def test_progress_has_one_line_per_scenario(job):
     _, progress = job
     n = len(scenarios())
@@ -253,7 +294,7 @@ def test_reproduce_interrupted_by_sigint_then_resumed_equals_the_uninterrupted_r
     expected = tmp_path / "uninterrupted"
     assert main([*REPRODUCE_ARGS, "--out", str(expected)]) == 0
     n = len(chunk_files(expected / "checkpoint"))
-    assert n == 12  # one chunk per group of scenarios (controller, preset, rate): 4 ideal, 4 rig, 4 paper
+    assert n == 14  # one chunk per group (controller, preset, rate): 4 ideal, 4 rig, 4 paper; realistic; friction
     out = tmp_path / "reproduce"
     done, latency = interrupt_after([*REPRODUCE_ARGS, "--out", str(out)], out / "checkpoint", 2, tmp_path)
     assert done.returncode == 130 and latency < STOP_LATENCY_S, (latency, done.stderr)

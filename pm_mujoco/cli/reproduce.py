@@ -55,6 +55,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="LIST",
         help="figure formats, comma-separated, of png, svg, pdf (default: png,svg)",
     )
+    from pm_mujoco.core.physics import PHYSICS_PROFILES
+
+    parser.add_argument(
+        "--physics",
+        choices=[p for p in PHYSICS_PROFILES if p != "seed"],
+        default="realistic",
+        help="the physics profile of the realistic section (default realistic: regulated valve and chamber, "
+        "force hysteresis; chamber or hysteresis for one part alone); the paper's sections run on the seed's",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--no-figures", action="store_true", help="write the tables and REPORT.md only (quicker)")
     parser.add_argument(
@@ -90,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
             stop=session.stop,
             figures=not args.no_figures,
             margins=not args.no_margins,
+            physics=args.physics,
         )
     if session.exit_code is not None:
         return session.exit_code

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers import Controller
-from controllers.vectorized import ControllerLanes, SerialLanes, controller_lanes
+from controllers.vectorized import ControllerLanes, MixedLanes, SerialLanes, controller_lanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import (
     TRANSIENT_WINDOW_S,
@@ -114,6 +114,7 @@ muscle_force_n, disturbance_estimate_n, disturbance_true_n : numpy.ndarray
     meta: list = field(default_factory=list)
     x_measured_m: np.ndarray | None = None
     xd_measured_m_per_s: np.ndarray | None = None
+    chamber_pressure_pa: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -135,7 +136,7 @@ muscle_force_n, disturbance_estimate_n, disturbance_true_n : numpy.ndarray
         i = i % self.n
         k = int(self.n_samples[i])
         cols = {"t_s": self.t_s[:k].copy()}
-        for name in (*_CHANNELS, "x_measured_m", "xd_measured_m_per_s"):
+        for name in (*_CHANNELS, "x_measured_m", "xd_measured_m_per_s", "chamber_pressure_pa"):
             values = getattr(self, name)
             cols[name] = None if values is None else values[i, :k].copy()
         return Trajectory(
@@ -319,7 +320,7 @@ def run_closed_loop_batch(
     if profile is not None:
         configs = [c.replace(valve_time_constant_s=0.0) for c in configs]  # the chamber replaces the lag
     count = len(configs)
-    if isinstance(controller, (ControllerLanes, SerialLanes)):
+    if isinstance(controller, (ControllerLanes, SerialLanes, MixedLanes)):
         if controller.n != count:
             raise ParameterError("controller", f"has {controller.n} lanes for {count} trajectories")
         lanes_ctrl = controller
@@ -385,8 +386,8 @@ def run_closed_loop_batch(
     meta = []
     for i, c in enumerate(configs):
         lane_meta = run_meta(
-            lanes_ctrl.name,
-            lanes_ctrl.scalar_repr,
+            lanes_ctrl.lane_name(i),
+            lanes_ctrl.lane_repr(i),
             refs[i],
             c,
             backend="native",

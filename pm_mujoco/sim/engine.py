@@ -227,6 +227,11 @@ class PlantLane:
         """With a chamber, the mean gauge pressure [Pa] that acted over the last hold; else ``None``."""
         return None if self._chamber is None else self._chamber.hold_mean_gauge_pa
 
+    @property
+    def has_chamber(self) -> bool:
+        """Whether the plant runs on a physics profile with a chamber state (:mod:`pm_mujoco.core.physics`)."""
+        return self._chamber is not None
+
     def read(self) -> tuple[float, float]:
         return self.plant.x_m, self.plant.xd_m_per_s
 
@@ -397,6 +402,11 @@ class BatchLanes:
     def held_pressure(self) -> np.ndarray | None:
         """With a chamber, each lane's mean gauge pressure [Pa] over the last hold; else ``None``."""
         return None if self._chamber is None else self._chamber.hold_mean_gauge_pa
+
+    @property
+    def has_chamber(self) -> bool:
+        """Whether the plants run on a physics profile with a chamber state (:mod:`pm_mujoco.core.physics`)."""
+        return self._chamber is not None
 
     @property
     def mask(self) -> np.ndarray | None:
@@ -609,7 +619,8 @@ def run_engine(
     controller.reset()
     table = reference_table(refs, period_s, nsamples)
     ref_at = table[0].tolist() if lanes.n == 1 else np.ascontiguousarray(table.transpose(1, 2, 0))
-    nchannels = len(CHANNELS) + (2 if measure is not None else 0)
+    chamber = lanes.has_chamber  # then also the chamber's gauge pressure at each sample
+    nchannels = len(CHANNELS) + (2 if measure is not None else 0) + (1 if chamber else 0)
     lanes.start_records(nsamples, nchannels)
     observed = lanes.observer_pressure(period_s)
     last = nsamples - 1
@@ -627,7 +638,8 @@ def run_engine(
             passive, constraint = lanes.constraint_and_passive()
             w_true = force - muscle_force(disturbance_model, p_now, x, xd) + passive + constraint
         values = (x, xd, p_cmd, p, force, controller.disturbance_estimate_n, w_true)
-        lanes.record(k, values if measure is None else (*values, xm, xdm))
+        values = values if measure is None else (*values, xm, xdm)
+        lanes.record(k, (*values, lanes.chamber_pressure()) if chamber else values)
         if k == last:
             break
         lanes.hold(nsub, lo_stop, hi_stop)
@@ -647,6 +659,7 @@ def run_engine(
             break
     cols = lanes.columns()
     names = CHANNELS + (("x_measured_m", "xd_measured_m_per_s") if measure is not None else ())
+    names += ("chamber_pressure_pa",) if chamber else ()
     return EngineRun(dict(zip(names, cols, strict=True)), table, lanes)
 
 

@@ -70,6 +70,10 @@ class Trajectory:
     x_measured_m, xd_measured_m_per_s : ndarray or None
         What the controller was given as position [m] and velocity [m/s] when the run used a
         ``sensor`` (``None`` otherwise: the controller saw ``x_m``, ``xd_m_per_s``).
+    chamber_pressure_pa : ndarray or None
+        On a physics profile with a chamber (:mod:`pm_mujoco.core.physics`), the chamber's gauge
+        pressure at each instant [Pa] (``pressure_pa`` is then the regulator's set point);
+        ``None`` otherwise.
     diverged : bool
         True if the run ended early on a :class:`DivergenceError`.
     divergence : str or None
@@ -97,6 +101,7 @@ class Trajectory:
     meta: dict = field(default_factory=dict)
     x_measured_m: np.ndarray | None = None
     xd_measured_m_per_s: np.ndarray | None = None
+    chamber_pressure_pa: np.ndarray | None = None
 
     @property
     def error_m(self) -> np.ndarray:
@@ -128,13 +133,15 @@ class Trajectory:
     def to_csv(self, path: str | Path) -> Path:
         """Write all recorded channels as CSV (header names carry the units).
 
-        The measured channels ``x_measured_m``, ``xd_measured_m_per_s`` are appended as the
-        last two columns when the run used a sensor.
+        The measured channels ``x_measured_m``, ``xd_measured_m_per_s`` are appended when the
+        run used a sensor, then ``chamber_pressure_pa`` on a profile with a chamber.
         """
         path = Path(path)
         names = [name for name, _ in _FIELDS]
         if self.x_measured_m is not None:
             names += ["x_measured_m", "xd_measured_m_per_s"]
+        if self.chamber_pressure_pa is not None:
+            names.append("chamber_pressure_pa")
         with path.open("w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(names)

@@ -10,6 +10,9 @@
 * the **100 Hz finding**: the ``paper`` preset (the seed's ``K = 700``, ``Kp = 500``; with and
   without the observer) at 100 Hz and at 1 kHz on plant C, both references, next to the
   ``100hz`` preset at 100 Hz (the seed-scenario rows on plant C);
+* the **rig scenarios**, the **realistic physics** (the rig presets of NDOBC, the fair PID
+  and ADRC on a regulated chamber with force hysteresis) and **friction in the controller's
+  model** (NDOBC and the fair PID on the sine with ``friction=True``);
 
 records every run with the true lumped disturbance, computes the metrics of
 :mod:`pm_mujoco.core.metrics` over ``t >= 1 s`` and the sampled-data spectral radius of every
@@ -72,6 +75,7 @@ from pm_mujoco.jobs.reproduce.scenarios import (
     CONTROLLER_MODEL,
     FAST_RATE_HZ,
     PLANTS,
+    REALISTIC_DURATION_S,
     REFERENCES,
     SEED_RATE_HZ,
     STABILITY_REFERENCE_M,
@@ -161,6 +165,7 @@ def reproduce(
     stop: StopOnSignals | None = None,
     figures: bool = True,
     margins: bool = True,
+    physics: str = "realistic",
 ) -> ReproduceSummary:
     """Run every scenario, write the figures, tables and ``REPORT.md`` into ``out_dir``.
 
@@ -190,6 +195,9 @@ def reproduce(
     margins : bool
         Compute the robustness margins of every shipped preset (:mod:`pm_mujoco.design.margins`, about
         a minute on 2 cores) into ``margins.json`` and ``REPORT.md`` (default).
+    physics : str
+        The physics profile of the realistic group (:data:`pm_mujoco.core.physics.PHYSICS_PROFILES`
+        but ``"seed"``; default ``"realistic"``); the other groups run on the seed's physics.
 
     Returns
     -------
@@ -206,12 +214,15 @@ def reproduce(
     base = check_base_config(base_config)
     out = Path(out_dir)
     fig_dir = out / "figures"
+    n_scenarios = len(scenarios(physics))  # checks physics
     prepare_out(fig_dir, flag="Parameter `out_dir`:")  # after validation: bad options leave nothing
     stream = None if quiet else (stream if stream is not None else sys.stderr)
 
-    progress(stream, f"pm-mujoco reproduce: {len(scenarios())} scenarios, {duration:g} s each -> {out}")
+    progress(stream, f"pm-mujoco reproduce: {n_scenarios} scenarios, {duration:g} s each -> {out}")
     checkpoint = out / CHECKPOINT_DIR
-    rows, trajs, timing = run_scenarios(duration, base, stream, checkpoint=checkpoint, resume=resume, stop=stop)
+    rows, trajs, timing = run_scenarios(
+        duration, base, stream, checkpoint=checkpoint, resume=resume, stop=stop, physics=physics
+    )
     t_roll, t_stab = timing["rollouts"], timing["stability"]
     n_groups = len(timing["groups"])
 
@@ -236,6 +247,8 @@ def reproduce(
     t_margins = time.perf_counter() - t0
 
     settings = _settings(base, duration, fmts if figures else ())
+    settings["realistic_physics"] = physics
+    settings["realistic_duration_s"] = min(duration, REALISTIC_DURATION_S)
     table_md, table_csv, table_json = write_tables(out, rows, settings)
     report = out / "REPORT.md"
     report.write_text(report_markdown(rows, settings, drawn, out, margins_table=margins_table))

@@ -21,7 +21,15 @@ from matplotlib.lines import Line2D
 from controllers.names import display_name
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.jobs.reproduce.running import find_row, progress
-from pm_mujoco.jobs.reproduce.scenarios import CONTROLLERS, FAST_RATE_HZ, PLANTS, REFERENCES, SEED_RATE_HZ, T_START_S
+from pm_mujoco.jobs.reproduce.scenarios import (
+    CONTROLLERS,
+    FAST_RATE_HZ,
+    PLANTS,
+    REALISTIC_CONTROLLERS,
+    REFERENCES,
+    SEED_RATE_HZ,
+    T_START_S,
+)
 from pm_mujoco.sim.rollout import Trajectory
 from pm_mujoco.views.style import (
     FIGURE_WIDTH_IN,
@@ -271,6 +279,36 @@ def _fig_finding(rows: Rows, trajs: Trajectories, duration_s: float, title: str,
     return fig
 
 
+def _fig_realistic(rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str) -> Figure:
+    """The realistic group: tracking error (top) and chamber pressure (bottom) per controller, plants in colour."""
+    fig, axes = new_figure(FIGURE_WIDTH_IN, 5.5, 2, len(REALISTIC_CONTROLLERS), title=title)
+    runs = []
+    for col, c in enumerate(REALISTIC_CONTROLLERS):
+        ax_e, ax_p = axes[0, col], axes[1, col]
+        series = []
+        for p in PLANTS:
+            tr = _seed_traj(rows, trajs, c, p, reference, "realistic")
+            runs.append(tr)
+            e = mm(tr.error_m)
+            series.append((tr.t_s, e))
+            ax_e.plot(tr.t_s, e, color=PLANT_COLORS[p], label=f"plant {p}")
+            mark_stop(ax_e, tr.t_s, e, PLANT_COLORS[p], tr.diverged)
+            if tr.chamber_pressure_pa is not None:
+                pc = kpa(tr.chamber_pressure_pa)
+                ax_p.plot(tr.t_s, pc, color=PLANT_COLORS[p], label=f"plant {p}")
+                mark_stop(ax_p, tr.t_s, pc, PLANT_COLORS[p], tr.diverged)
+        _error_axis(ax_e, series)
+        ax_e.set_title(display_name(c) + " (`rig`)", loc="left", fontsize=10)
+        ax_p.set_xlabel(LABELS["time"])
+        for ax in (ax_e, ax_p):
+            ax.set_xlim(0.0, max(tr.t_s[-1] for tr in runs))
+        if col == 0:
+            ax_e.set_ylabel(LABELS["error"])
+            ax_p.set_ylabel("chamber pressure, gauge [kPa]")
+    _key_legend(fig, ["ndobc"], _extra_handles(runs), reference=False)
+    return fig
+
+
 def _fig_measured(rows: Rows, trajs: Trajectories, duration_s: float, title: str, reference: str) -> Figure:
     """The rig NDOBC: true against measured position (delayed, noisy, quantised), per plant."""
     fig, axes = new_figure(FIGURE_WIDTH_IN, 6.5, 3, title=title)
@@ -325,6 +363,9 @@ FIGURES: dict[str, str] = {
     "fig20_rig_disturbance_sine": "The rig profile: the estimator's disturbance estimate against the true lumped "
     "disturbance (rig NDOBC, sine)",
     "fig21_rig_pressure_sine": "The rig profile: pressure of every sine run",
+    "fig22_realistic_step": "Realistic physics (regulator, valve, chamber, force hysteresis): step tracking error "
+    "and chamber pressure of NDOBC, the fair PID and ADRC (`rig` presets on the rig profile)",
+    "fig23_realistic_sine": "Realistic physics: sine tracking error and chamber pressure",
 }
 
 _WITH_WITHOUT = ("ndobc", "ndobc-no-observer")
@@ -368,6 +409,8 @@ _MAKERS: dict[str, tuple[Callable[..., Figure], str, tuple]] = {
         ("sine", "rig"),
     ),
     "fig21_rig_pressure_sine": (_fig_pressure, "Rig profile, pressure, sine", ("sine", "rig")),
+    "fig22_realistic_step": (_fig_realistic, "Realistic physics, rig profile, step 15 mm", ("step",)),
+    "fig23_realistic_sine": (_fig_realistic, "Realistic physics, rig profile, sine", ("sine",)),
 }
 assert list(_MAKERS) == list(FIGURES)
 

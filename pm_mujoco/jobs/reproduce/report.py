@@ -15,7 +15,13 @@ from pm_mujoco.core import metrics as metrics_module
 from pm_mujoco.jobs.reproduce.figures import FIGURES
 from pm_mujoco.jobs.reproduce.running import find_row
 from pm_mujoco.jobs.reproduce.scenarios import FAST_RATE_HZ, SEED_RATE_HZ
-from pm_mujoco.jobs.reproduce.tables import fmt, headline_markdown, metrics_markdown
+from pm_mujoco.jobs.reproduce.tables import (
+    fmt,
+    friction_markdown,
+    headline_markdown,
+    metrics_markdown,
+    realistic_markdown,
+)
 
 __all__ = ["report_markdown"]
 
@@ -159,6 +165,45 @@ def _rig_text(settings: dict, margins_table: str | None, first: dict) -> list[st
     return lines
 
 
+def _realistic_text(settings: dict, rows: Sequence[dict], first: dict) -> list[str]:
+    """The sections on the realistic physics and on friction in the controller's model."""
+    figs = ", ".join(f"[{n}]({first[n]})" for n in ("fig22_realistic_step", "fig23_realistic_sine") if n in first)
+    physics = settings.get("realistic_physics", "realistic")
+    parts = {
+        "realistic": "a pressure regulator (the command is its set point) filling and venting the muscle's "
+        "chamber through an ISO 6358 valve, the chamber's volume changing with the contraction, and a "
+        "rate-independent hysteresis of the muscle force",
+        "chamber": "a pressure regulator (the command is its set point) filling and venting the muscle's "
+        "chamber through an ISO 6358 valve, without the force hysteresis",
+        "hysteresis": "the rate-independent hysteresis of the muscle force alone (the pressure follows the command)",
+    }[physics]
+    lines = [
+        "## Realistic physics",
+        "",
+        f"NDOBC, the fair PID and ADRC, each with its `rig` preset on the rig profile, on the `{physics}` physics "
+        f"profile (`pm_mujoco/core/physics.py`): {parts}. The chamber replaces the rig's 10 ms valve lag; the "
+        "observers are told the mean chamber pressure of each hold. The runs are "
+        f"{settings.get('realistic_duration_s', 0):g} s long (the chamber is stepped at the physics rate; "
+        "all 18 in one batch), metrics over t >= 1 s as everywhere; no spectral radius (the linearised loop "
+        "has no chamber or hysteresis state). The last column is the same controller on the rig profile with "
+        "the seed's physics.",
+        "",
+        realistic_markdown(rows),
+        "",
+        "Figures (tracking error and chamber pressure against time): " + (figs or "not drawn") + ".",
+        "",
+        "## Friction in the controller's model",
+        "",
+        "`--friction-comp` (`controllers.presets.make_controller(..., friction=True)`: Coulomb with a smooth "
+        "sign of the reference velocity plus viscous, set C's 2 N and 5 N*s/m) is off by default, so the "
+        "paper's results above stand. With it, on the ideal loop, the sine:",
+        "",
+        friction_markdown(rows),
+        "",
+    ]
+    return lines
+
+
 def report_markdown(
     rows: Sequence[dict],
     settings: dict,
@@ -188,7 +233,9 @@ def report_markdown(
     pid_txt = ", ".join(f"{k} = {v:g}" for k, v in s["pid_gains"].items())
     n_seed = sum(r["group"] == "seed" for r in rows)
     n_rig = sum(r["group"] == "rig" for r in rows)
-    n_find = len(rows) - n_seed - n_rig
+    n_find = sum(r["group"] == "100hz-finding" for r in rows)
+    n_real = sum(r["group"] == "realistic" for r in rows)
+    n_fric = sum(r["group"] == "friction" for r in rows)
     diverged = [r for r in rows if r["diverged"]]
     fig_lines = []
     for name, paths in figures.items():
@@ -216,7 +263,12 @@ def report_markdown(
         f"observer, on plant C, both references, at {s['control_rate_hz']:g} Hz and at "
         f"{s['fast_rate_hz']:g} Hz, "
         "compared with the `100hz` preset at 100 Hz (the seed-scenario rows on plant C).",
-        f"- Every run: {s['duration_s']:g} s simulated, starting {s['initial_state']}; "
+        f"- **Realistic physics ({n_real} runs):** NDOBC, the fair PID and ADRC with their `rig` presets on the "
+        "rig profile with a regulated chamber and force hysteresis (see below).",
+        f"- **Friction in the controller's model ({n_fric} runs):** NDOBC (`100hz`) and the fair PID on the sine "
+        "with `friction=True`, against the seed scenarios without.",
+        f"- Every run: {s['duration_s']:g} s simulated (the realistic physics: "
+        f"{s.get('realistic_duration_s', s['duration_s']):g} s), starting {s['initial_state']}; "
         "the true lumped disturbance recorded alongside the observer's estimate.",
         f"- References: step = {s['references']['step']}; sine = {s['references']['sine']}.",
         f"- Runs that hit the safety stop: {len(diverged)}"
@@ -287,6 +339,7 @@ def report_markdown(
         + ".",
         "",
         *_rig_text(s, margins_table, first),
+        *_realistic_text(s, rows, first),
         "## What the seed claims but does not show",
         "",
         "- **Control effort:** the pressure of every run, "

@@ -1,6 +1,6 @@
 """Run the scenarios of :mod:`pm_mujoco.jobs.reproduce.scenarios` and turn each run into a row.
 
-:func:`run_scenarios` runs all 26 scenarios (no files written): one closed loop each,
+:func:`run_scenarios` runs every scenario (no files written): one closed loop each,
 recording the true lumped disturbance, plus the sampled-data spectral radius of every
 (controller, preset, plant, rate), computed once (:class:`SpectralRadii`). Each run gives
 a row (a dict, :func:`scenario_row`), the JSON row of ``metrics.json``.
@@ -12,7 +12,11 @@ JSON row fields
 ``group``
     ``"seed"`` (the seed's scenarios) or ``"100hz-finding"`` (the extra paper-gain runs).
 ``controller``
-    ``"ndobc"``, ``"ndobc-no-observer"`` or ``"pid"`` (:func:`controllers.presets.make_controller`).
+    ``"ndobc"``, ``"ndobc-no-observer"``, ``"pid"``, ``"pid-plain"`` or ``"adrc"``
+    (:func:`controllers.presets.make_controller`).
+``physics``, ``friction_comp``
+    The plant's physics profile (``"seed"``, or the realistic group's) and whether the
+    controller's model has friction.
 ``preset``
     NDOBC gain preset (``"100hz"``, ``"paper"``); ``null`` for PID.
 ``gains``
@@ -57,6 +61,7 @@ from typing import TextIO
 
 import numpy as np
 
+from controllers.vectorized import MixedLanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.metrics import TrackingMetrics
 from pm_mujoco.core.params import PlantConfig, check_range, muscle_set
@@ -65,6 +70,8 @@ from pm_mujoco.design.stability import lane_spectral_radii, sampled_data_stabili
 from pm_mujoco.jobs.checkpoint import Checkpoint, StopOnSignals, run_chunks
 from pm_mujoco.jobs.reproduce.scenarios import (
     CONTROLLER_MODEL,
+    MIXED_GROUPS,
+    REALISTIC_DURATION_S,
     REFERENCES,
     STABILITY_REFERENCE_M,
     T_START_S,
@@ -86,6 +93,8 @@ __all__ = [
     "check_duration",
     "checkpoint_config",
     "find_row",
+    "group_controller",
+    "group_duration",
     "progress",
     "run_group",
     "run_scenarios",
@@ -99,10 +108,11 @@ METRIC_FIELDS = tuple(f.name for f in dataclasses.fields(TrackingMetrics))
 #: Every JSON row field and its meaning (also written into metrics.json as "fields").
 ROW_FIELDS: dict[str, str] = {
     "scenario": "identifier controller/preset/plant/reference/rate",
-    "group": "'seed' (the seed's scenarios, ideal loop), 'rig' (the same on the rig profile) or "
-    "'100hz-finding' (paper gains at 100 Hz and 1 kHz)",
+    "group": "'seed' (the seed's scenarios, ideal loop), 'rig' (the same on the rig profile), "
+    "'100hz-finding' (paper gains at 100 Hz and 1 kHz), 'realistic' (the rig presets on the realistic "
+    "physics) or 'friction' (friction in the controller's model)",
     "profile": "'ideal' (exact state, instant pressure) or 'rig' (pm_mujoco.core.rig_profile.RIG)",
-    "controller": "make_controller kind: ndobc, ndobc-no-observer, pid (inverse-model feedforward) or pid-plain",
+    "controller": "make_controller kind: ndobc, ndobc-no-observer, pid (inverse-model feedforward), pid-plain or adrc",
     "preset": "gain preset (100hz, paper, rig); null for the PIDs in the ideal loop",
     "gains": "gains used, read from controllers.presets at run time",
     "plant": "Table 1 set of the simulated plant (C, C1 = 0.9*C, C2 = 1.1*C)",
@@ -110,11 +120,14 @@ ROW_FIELDS: dict[str, str] = {
     "reference": "step or sine",
     "reference_description": "full description of the reference",
     "rate_hz": "control rate [Hz]",
+    "physics": "the plant's physics profile (pm_mujoco.core.physics): seed, or the realistic group's",
+    "friction_comp": "true if the controller's model has friction (controllers.presets.make_controller friction=True)",
     "diverged": "true if the run hit the safety stop (end stop, non-finite state, MuJoCo warning)",
     "divergence_time_s": "time of the safety stop [s]; null if none",
     "divergence_message": "why the run stopped; null if it did not",
     "spectral_radius": "sampled-data spectral radius at a 15 mm hold on this plant and rate "
-    "(< 1 stable; Coulomb friction left out); null if no unsaturated fixed point",
+    "(< 1 stable; Coulomb friction left out); null if no unsaturated fixed point, and off the seed's "
+    "physics (the linearisation has no chamber or hysteresis state)",
     "saturated_samples": "control samples whose command hit the pressure limits",
     "samples": "samples recorded",
     "rms_mm": "RMS error over t >= t_start_s [mm] (null if diverged)",
@@ -198,6 +211,8 @@ class SpectralRadii:
 
     @staticmethod
     def _compute(sc: Scenario, config: PlantConfig) -> float | None:
+        if sc.physics != "seed":  # the period map has no chamber, regulator or hysteresis state
+            return None
         rig = scenario_rig(sc)
         if rig is not None:  # the period map with the rig's sensor memory and valve
             radius = lane_spectral_radii(
@@ -220,11 +235,36 @@ class SpectralRadii:
 
 
 def scenario_groups(scs: Sequence[Scenario]) -> list[list[Scenario]]:
-    """The scenarios that share a batch: one group per controller, preset and rate, in run order."""
+    """The scenarios that share a batch, in run order: one group per controller, preset and rate,
+    and one per group of :data:`~pm_mujoco.jobs.reproduce.scenarios.MIXED_GROUPS` (its controllers
+    side by side, :class:`controllers.vectorized.MixedLanes`)."""
     groups: dict[tuple, list[Scenario]] = {}
     for sc in scs:
-        groups.setdefault((sc.controller, sc.preset, sc.rate_hz), []).append(sc)
+        key = (sc.group,) if sc.group in MIXED_GROUPS else (sc.controller, sc.preset, sc.rate_hz)
+        groups.setdefault(key, []).append(sc)
     return list(groups.values())
+
+
+def group_duration(members: Sequence[Scenario], duration_s: float) -> float:
+    """The simulated time of a group [s]: ``duration_s``, at most
+    :data:`~pm_mujoco.jobs.reproduce.scenarios.REALISTIC_DURATION_S` off the seed's physics."""
+    if members[0].physics != "seed":
+        return min(float(duration_s), REALISTIC_DURATION_S)
+    return float(duration_s)
+
+
+def group_controller(members: Sequence[Scenario], configs: Sequence[PlantConfig]):
+    """The controller of a group's batch: the scenarios' one controller, or, when they differ,
+    :class:`~controllers.vectorized.MixedLanes` with one controller per distinct
+    :attr:`~pm_mujoco.jobs.reproduce.scenarios.Scenario.controller_key`."""
+    keys = {sc.controller_key for sc in members}
+    if len(keys) == 1:
+        return make_scenario_controller(members[0], configs[0])
+    made: dict[tuple, object] = {}
+    for sc, config in zip(members, configs, strict=True):
+        if sc.controller_key not in made:
+            made[sc.controller_key] = make_scenario_controller(sc, config)
+    return MixedLanes([made[sc.controller_key] for sc in members])
 
 
 def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict:
@@ -241,15 +281,16 @@ def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict
     configs = [scenario_plant(sc, base) for sc in members]
     t0 = time.perf_counter()
     result = run_closed_loop_batch(
-        make_scenario_controller(members[0], configs[0]),
+        group_controller(members, configs),
         [REFERENCES[sc.reference] for sc in members],
         configs,
         control_rate_hz=members[0].rate_hz,
-        duration_s=task["duration_s"],
+        duration_s=group_duration(members, task["duration_s"]),
         record_true_disturbance=True,
         controller_model=muscle_set(CONTROLLER_MODEL),
         progress=report,
         rig=scenario_rig(members[0]),
+        physics=members[0].physics,
     )
     rollout_s = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -259,7 +300,7 @@ def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict
         traj = result.trajectory(i)
         rho = radii(sc, config)
         lane = {"t_s": traj.t_s, **{name: getattr(traj, name) for name in _CHANNELS}}
-        for name in ("x_measured_m", "xd_measured_m_per_s"):  # empty without a sensor
+        for name in ("x_measured_m", "xd_measured_m_per_s", "chamber_pressure_pa"):  # empty without
             lane[name] = np.full(0, np.nan) if getattr(traj, name) is None else getattr(traj, name)
         lane.update(
             diverged=bool(traj.diverged),
@@ -274,6 +315,12 @@ def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict
     return {"lanes": lanes, "rollout_s": rollout_s, "stability_s": time.perf_counter() - t0}
 
 
+def _channel(lane: dict, name: str) -> np.ndarray | None:
+    """An optional channel of a lane: ``None`` when it was stored empty (or not at all)."""
+    values = lane.get(name)
+    return np.asarray(values) if values is not None and np.size(values) else None
+
+
 def _lane_run(sc: Scenario, lane: dict) -> tuple[Trajectory, float | None, dict]:
     """The trajectory, radius and controller flags of one lane of a :func:`run_group` chunk."""
     meta = json.loads(lane["meta"])
@@ -282,6 +329,7 @@ def _lane_run(sc: Scenario, lane: dict) -> tuple[Trajectory, float | None, dict]
         **{name: np.asarray(lane[name]) for name in _CHANNELS},
         x_measured_m=np.asarray(lane["x_measured_m"]) if np.size(lane["x_measured_m"]) else None,
         xd_measured_m_per_s=np.asarray(lane["xd_measured_m_per_s"]) if np.size(lane["xd_measured_m_per_s"]) else None,
+        chamber_pressure_pa=_channel(lane, "chamber_pressure_pa"),
         reference=REFERENCES[sc.reference],
         diverged=bool(lane["diverged"]),
         divergence=str(lane["divergence"]) if lane["has_divergence"] else None,
@@ -326,6 +374,8 @@ def scenario_row(sc: Scenario, traj: Trajectory, rho: float | None, flags: dict)
         "reference": sc.reference,
         "reference_description": REFERENCES[sc.reference].describe(),
         "rate_hz": float(sc.rate_hz),
+        "physics": sc.physics,
+        "friction_comp": bool(sc.friction),
         "diverged": bool(traj.diverged),
         "divergence_time_s": float(traj.divergence_time_s) if traj.diverged else None,
         "divergence_message": traj.divergence if traj.diverged else None,
@@ -377,6 +427,7 @@ def run_scenarios(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     stop: StopOnSignals | None = None,
+    physics: str = "realistic",
 ) -> tuple[list[dict], dict[str, Trajectory], dict]:
     """Run every scenario of :func:`~pm_mujoco.jobs.reproduce.scenarios.scenarios`, in order; write no result file.
 
@@ -401,6 +452,9 @@ def run_scenarios(
     stop : StopOnSignals, optional
         Polled after every control period; once set, the group in progress is abandoned and
         :class:`~pm_mujoco.jobs.checkpoint.Interrupted` is raised.
+    physics : str
+        The realistic group's physics profile (default ``"realistic"``; ``"chamber"`` or
+        ``"hysteresis"`` for one part alone).
 
     Returns
     -------
@@ -424,7 +478,7 @@ def run_scenarios(
     """
     duration = check_duration(duration_s)
     base = check_base_config(base_config)
-    scs = scenarios()
+    scs = scenarios(physics)
     if resume and checkpoint is None:
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     groups = scenario_groups(scs)

@@ -10,7 +10,15 @@
   one-sample delay, a 10 ms valve lag, the equilibrium start), same plants and references;
 * the **100 Hz finding** (group ``"100hz-finding"``): the ``paper`` preset (the seed's
   ``K = 700``, ``Kp = 500``; with and without the observer) at 100 Hz and at 1 kHz on plant C,
-  both references.
+  both references;
+* the **realistic physics** (group ``"realistic"``): NDOBC, the fair PID and ADRC with the
+  ``rig`` preset on the rig profile and the realistic physics profile
+  (:mod:`pm_mujoco.core.physics`: regulator, valve, chamber, force hysteresis), same plants and
+  references, :data:`REALISTIC_DURATION_S` long at most (one batch of all 18 runs);
+* **friction in the controller's model** (group ``"friction"``): NDOBC (``100hz``) and the fair
+  PID on the ideal loop with ``friction=True`` (:func:`controllers.presets.make_controller`), plants
+  C, C1, C2, the sine; the runs without are the seed scenarios' (``--friction-comp`` is off by
+  default, so the paper's results stand).
 
 The controller's model is always set C (:data:`CONTROLLER_MODEL`).
 """
@@ -21,6 +29,7 @@ from dataclasses import dataclass
 
 import controllers.presets as presets
 from controllers import Controller
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Reference, Sine, Step
 from pm_mujoco.core.rig_profile import RIG, Rig
@@ -29,8 +38,11 @@ __all__ = [
     "CONTROLLERS",
     "CONTROLLER_MODEL",
     "FAST_RATE_HZ",
+    "MIXED_GROUPS",
     "PLANTS",
     "PROFILES",
+    "REALISTIC_CONTROLLERS",
+    "REALISTIC_DURATION_S",
     "REFERENCES",
     "SEED_RATE_HZ",
     "STABILITY_REFERENCE_M",
@@ -61,6 +73,15 @@ CONTROLLER_MODEL = "C"
 T_START_S = 1.0
 #: Constant reference of the stability linearisation [m].
 STABILITY_REFERENCE_M = 0.015
+#: Controllers of the realistic-physics group (all with the ``rig`` preset).
+REALISTIC_CONTROLLERS = ("ndobc", "pid", "adrc")
+#: Longest simulated time of a realistic-physics run [s]: the chamber is stepped in Python at the
+#: physics rate, so the group is kept to a few seconds of wall clock (the metrics window
+#: ``t >= 1 s`` then holds about two periods of the sine).
+REALISTIC_DURATION_S = 5.0
+#: Groups whose scenarios of different controllers run as one batch
+#: (:class:`controllers.vectorized.MixedLanes`).
+MIXED_GROUPS = ("realistic", "friction")
 
 
 @dataclass(frozen=True)
@@ -70,7 +91,7 @@ class Scenario:
     Attributes
     ----------
     group : str
-        ``"seed"``, ``"rig"`` or ``"100hz-finding"``.
+        ``"seed"``, ``"rig"``, ``"100hz-finding"``, ``"realistic"`` or ``"friction"``.
     controller : str
         ``make_controller`` kind.
     preset : str or None
@@ -82,6 +103,11 @@ class Scenario:
         ``"step"`` or ``"sine"``.
     rate_hz : float
         Control rate [Hz].
+    physics : str
+        The plant's physics profile (:data:`pm_mujoco.core.physics.PHYSICS_PROFILES`), ``"seed"``
+        but for the realistic group.
+    friction : bool
+        Friction in the controller's model (the friction group).
     """
 
     group: str
@@ -90,11 +116,15 @@ class Scenario:
     plant: str
     reference: str
     rate_hz: float
+    physics: str = "seed"
+    friction: bool = False
 
     @property
     def id(self) -> str:
-        """``controller/preset/plant/reference/rateHz``."""
-        return f"{self.controller}/{self.preset or '-'}/{self.plant}/{self.reference}/{self.rate_hz:g}Hz"
+        """``controller/preset/plant/reference/rateHz``, then ``/<physics>`` off the seed's physics and
+        ``/friction`` with friction in the controller's model."""
+        out = f"{self.controller}/{self.preset or '-'}/{self.plant}/{self.reference}/{self.rate_hz:g}Hz"
+        return out + (f"/{self.physics}" if self.physics != "seed" else "") + ("/friction" if self.friction else "")
 
     @property
     def profile(self) -> str:
@@ -103,12 +133,24 @@ class Scenario:
 
     def stability_key(self) -> tuple:
         """What the spectral radius depends on (not the reference)."""
-        return (self.controller, self.preset, self.plant, self.rate_hz)
+        return (self.controller, self.preset, self.plant, self.rate_hz, self.physics, self.friction)
+
+    @property
+    def controller_key(self) -> tuple:
+        """What the controller depends on: the scenarios of a batch with one key share one controller."""
+        return (self.controller, self.preset, self.rate_hz, self.friction)
 
 
-def scenarios() -> list[Scenario]:
-    """All scenarios in run order: the 24 seed scenarios, the 24 rig scenarios, then the 8
-    paper-gain runs."""
+def scenarios(physics: str = "realistic") -> list[Scenario]:
+    """All scenarios in run order: the 24 seed scenarios, the 24 rig scenarios, the 8
+    paper-gain runs, the 18 runs of the realistic group (on ``physics``, a profile of
+    :data:`pm_mujoco.core.physics.PHYSICS_PROFILES` other than ``"seed"``), then the 6 runs
+    with friction in the controller's model."""
+    from pm_mujoco.core.physics import PHYSICS_PROFILES
+
+    if physics not in PHYSICS_PROFILES or physics == "seed":
+        names = ", ".join(p for p in PHYSICS_PROFILES if p != "seed")
+        raise ParameterError("physics", f"must be one of {names} (the realistic group's profile), got {physics!r}")
     out = []
     for group in ("seed", "rig"):
         for reference in REFERENCES:
@@ -123,11 +165,22 @@ def scenarios() -> list[Scenario]:
         for rate in (SEED_RATE_HZ, FAST_RATE_HZ):
             for controller in ("ndobc", "ndobc-no-observer"):
                 out.append(Scenario("100hz-finding", controller, "paper", "C", reference, rate))
+    for reference in REFERENCES:
+        for controller in REALISTIC_CONTROLLERS:
+            for plant in PLANTS:
+                out.append(Scenario("realistic", controller, "rig", plant, reference, SEED_RATE_HZ, physics=physics))
+    for controller, preset in (("ndobc", "100hz"), ("pid", None)):
+        for plant in PLANTS:
+            out.append(Scenario("friction", controller, preset, plant, "sine", SEED_RATE_HZ, friction=True))
     return out
 
 
 def scenario_gains(sc: Scenario) -> dict[str, float]:
     """The gains ``sc`` runs with, read from ``controllers.presets`` now (``PID_GAINS`` or the NDOBC preset)."""
+    if sc.controller == "adrc":
+        from controllers.adrc import ADRC_GAINS
+
+        return dict(presets.ADRC_RIG_GAINS if sc.preset == "rig" else ADRC_GAINS)
     if sc.preset == "rig":
         return dict(presets.RIG_PRESETS["ndobc" if sc.controller.startswith("ndobc") else "pid"])
     if sc.controller.startswith("pid"):
@@ -154,4 +207,5 @@ def make_scenario_controller(sc: Scenario, config: PlantConfig) -> Controller:
         control_rate_hz=sc.rate_hz,
         model=muscle_set(CONTROLLER_MODEL),
         pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa),
+        friction=True if sc.friction else None,
     )

@@ -15,16 +15,24 @@ from pathlib import Path
 
 from controllers.names import display_name
 from pm_mujoco.jobs.reproduce.running import ROW_FIELDS, find_row
-from pm_mujoco.jobs.reproduce.scenarios import CONTROLLERS, FAST_RATE_HZ, PLANTS, SEED_RATE_HZ
+from pm_mujoco.jobs.reproduce.scenarios import (
+    CONTROLLERS,
+    FAST_RATE_HZ,
+    PLANTS,
+    REALISTIC_CONTROLLERS,
+    SEED_RATE_HZ,
+)
 
 __all__ = [
     "TABLE_COLUMNS",
     "fmt",
+    "friction_markdown",
     "headline_markdown",
     "metrics_markdown",
     "public_rows",
     "ratio_range",
     "ratios_text",
+    "realistic_markdown",
     "status",
     "write_tables",
 ]
@@ -199,6 +207,73 @@ def _finding_table(rows: Sequence[dict]) -> str:
                 ]
             )
     headers = ["controller (plant C)", "preset", "rate [Hz]", "spectral radius", "step RMS [mm]", "sine RMS [mm]"]
+    return _md_table(headers, body)
+
+
+def realistic_markdown(rows: Sequence[dict]) -> str:
+    """The realistic group: per controller and plant, step and sine RMS and the rig group's sine RMS beside it."""
+    body = []
+    for c in REALISTIC_CONTROLLERS:
+        for p in PLANTS:
+            step = find_row(rows, group="realistic", controller=c, plant=p, reference="step")
+            sine = find_row(rows, group="realistic", controller=c, plant=p, reference="sine")
+            rig = find_row(rows, group="rig", controller=c, plant=p, reference="sine")
+            body.append(
+                [
+                    display_name(c) + " (`rig`)",
+                    p,
+                    _rms_or_status(step),
+                    _rms_or_status(sine),
+                    _cell(sine, "max_abs_mm") if sine and not sine["diverged"] else "—",
+                    f"{fmt(sine['pressure_min_kpa'], 3)}..{fmt(sine['pressure_max_kpa'], 3)}"
+                    if sine and not sine["diverged"]
+                    else "—",
+                    _rms_or_status(rig),
+                ]
+            )
+    headers = [
+        "controller, 100 Hz",
+        "plant",
+        "step RMS [mm]",
+        "sine RMS [mm]",
+        "sine max [mm]",
+        "sine set point [kPa]",
+        "sine RMS, rig profile on the seed's physics [mm]",
+    ]
+    return _md_table(headers, body)
+
+
+def friction_markdown(rows: Sequence[dict]) -> str:
+    """The friction group: sine RMS without (the seed scenarios) and with friction in the controller's model."""
+    body = []
+    for c in ("ndobc", "pid"):
+        for p in PLANTS:
+            without = find_row(rows, group="seed", controller=c, plant=p, reference="sine")
+            with_ = find_row(rows, group="friction", controller=c, plant=p, reference="sine")
+            ratio = "—"
+            if without and with_ and not without["diverged"] and not with_["diverged"]:
+                ratio = fmt(with_["rms_mm"] / without["rms_mm"], 3)
+            label = display_name(c) + (f" (`{without['preset']}`)" if without and without["preset"] else "")
+            body.append(
+                [
+                    label,
+                    p,
+                    _rms_or_status(without),
+                    _rms_or_status(with_),
+                    ratio,
+                    _cell(without, "max_abs_mm") if without and not without["diverged"] else "—",
+                    _cell(with_, "max_abs_mm") if with_ and not with_["diverged"] else "—",
+                ]
+            )
+    headers = [
+        "controller, ideal loop, 100 Hz",
+        "plant",
+        "sine RMS without [mm]",
+        "sine RMS with friction [mm]",
+        "with / without",
+        "sine max without [mm]",
+        "sine max with [mm]",
+    ]
     return _md_table(headers, body)
 
 
