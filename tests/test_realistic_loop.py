@@ -196,3 +196,37 @@ def test_suite_physics_with_a_chamber_copies_and_pickles_with_its_state():
         p.set_pressure(1.5e5)
         p.step(10)
     assert all(c.position() == physics.position() and c.pressure() == physics.pressure() for c in copies)
+
+
+@pytest.mark.parametrize("command", ["margins", "tune"])
+def test_radius_commands_refuse_a_physics_without_a_linearisation(command, capsys, tmp_path):
+    """margins and tune take --physics, and refuse all but seed in one line (their radii are of the
+    linearised loop, whose state has no chamber, regulator or hysteresis)."""
+    extra = ["--controller", "ndobc", "--out", str(tmp_path / "t")] if command == "tune" else []
+    for physics in ("realistic", "chamber", "hysteresis"):
+        assert main([command, *extra, "--physics", physics]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"pm-mujoco {command}: error: --physics {physics}: ")
+        assert "linearised loop" in err[0] and "only --physics seed" in err[0]
+    assert not (tmp_path / "t").exists()
+
+
+def test_mixed_lanes_equal_each_controllers_own_run_to_the_bit():
+    """controllers.vectorized.MixedLanes: several controllers in one batch (reproduce's realistic group)."""
+    from controllers.vectorized import MixedLanes
+
+    kinds = ("ndobc", "pid", "ndobc")
+    made = {k: make_controller(k, preset="rig", rig=RIG) for k in set(kinds)}
+    refs = [Sine(), Sine(), Step(amplitude_m=0.015)]
+    configs = [PlantConfig(), PlantConfig(muscle=muscle_set("C1")), PlantConfig()]
+    mixed = MixedLanes([made[k] for k in kinds])
+    batch = run_closed_loop_batch(mixed, refs, configs, duration_s=1.0, physics="chamber", rig=RIG)
+    for i, kind in enumerate(kinds):
+        own = make_controller(kind, preset="rig", rig=RIG)
+        one = run_closed_loop(own, refs[i], configs[i], duration_s=1.0, physics="chamber", rig=RIG)
+        tr = batch.trajectory(i)
+        assert np.array_equal(tr.x_m, one.x_m) and np.array_equal(tr.chamber_pressure_pa, one.chamber_pressure_pa)
+        assert tr.meta["controller"] == one.meta["controller"] and not tr.diverged
+        assert np.array_equal(tr.disturbance_estimate_n, one.disturbance_estimate_n, equal_nan=True)
+    with pytest.raises(ValueError, match="controllers\\[1\\]"):
+        MixedLanes([made["ndobc"], make_controller("pid", control_rate_hz=200.0)])

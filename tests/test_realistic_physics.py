@@ -164,3 +164,37 @@ def test_hook_path_equals_native():
     assert np.ptp(runs[0].x_m) > 2e-4  # it moves
     assert np.array_equal(runs[0].x_m, runs[1].x_m)
     assert np.array_equal(runs[0].muscle_force_n, runs[1].muscle_force_n)
+
+
+def test_chamber_and_hysteresis_alone():
+    """The per-part profiles: ``chamber`` is the chamber without the hysteresis force; ``hysteresis``
+    is the seed's instant pressure with the hysteresis force on top."""
+    assert physics_profile("chamber") == RealisticPhysics(hysteresis=None)
+    assert physics_profile("hysteresis") == RealisticPhysics(chamber=None)
+    assert [physics_profile(p).name for p in ("realistic", "chamber", "hysteresis")] == [
+        "realistic",
+        "chamber",
+        "hysteresis",
+    ]
+    with pytest.raises(ValueError, match="Parameter `chamber`"):
+        RealisticPhysics(chamber=None, hysteresis=None)
+    pid = {"kp": 1e6, "ki": 2e7, "kd": 1e4}
+    ref = Sine()
+    seed = run_closed_loop(PID(**pid), ref, duration_s=0.5)
+    hyst = run_closed_loop(PID(**pid), ref, duration_s=0.5, physics="hysteresis")
+    cham = run_closed_loop(PID(**pid), ref, duration_s=0.5, physics="chamber", on_divergence="return")
+    # hysteresis alone: the muscle gets the command at once (the chamber channel is the applied pressure)
+    gap = np.abs(hyst.chamber_pressure_pa[1:] - hyst.pressure_pa[:-1])
+    assert np.max(gap) < 1e-6  # [Pa]: (atmosphere + command) - atmosphere, rounded
+    assert seed.chamber_pressure_pa is None and hyst.meta["physics"]["chamber"] is None
+    # the same first sample; after it, the hysteresis force moves the mass off the seed's path
+    assert hyst.x_m[0] == seed.x_m[0] and np.max(np.abs(hyst.x_m - seed.x_m)) > 1e-5
+    # the chamber alone lags the set point and has no hysteresis force
+    lane = PlantLane(Plant(PlantConfig()), physics_profile("chamber"))
+    lane.reset(0.0, 1e5)
+    lane.apply(3e5)
+    lane.hold(10, -math.inf, math.inf)
+    assert 1e5 < lane.chamber_pressure() < 2.5e5 and lane.muscle_force(0.0, 0.0) == lane.plant.muscle_force_n
+    assert (
+        cham.meta["physics"]["hysteresis"] is None and np.max(np.abs(cham.chamber_pressure_pa - cham.pressure_pa)) > 1e3
+    )
