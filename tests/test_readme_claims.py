@@ -95,6 +95,11 @@ CLAIMS: dict[str, dict[str, str]] = {
         "bit-identical where both apply": "test_plant.py::test_hook_equals_native",
         "over t >= 1 s of a 10 s run": "test_rig_and_procedure_constants",
         "2 % settling time": "test_metrics.py::test_known_overshoot_and_settling",
+        "below 0.1 mm on the chamber alone": "test_identify_realistic.py::test_chamber_only_log_is_explained",
+        "below 0.35 mm on the realistic profile, at least twice": (
+            "test_identify_realistic.py::test_hysteresis_leaves_a_residual"
+        ),
+        "5 s runs in one batch": "test_reproduce.py::test_realistic_and_friction_sections",
     },
     "docs/results.md": {
         "| NDOBC `100hz` + friction model | 0.0109 | 0.0102 | 0.0122 |": (

@@ -44,11 +44,11 @@ def now():
         mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)
         _, trajectories, _ = run_scenarios(10.0)
     # the stored PID is today's pid-plain (pid has the model feedforward now); the stored run had
-    # neither the fair PID nor the rig scenarios
+    # neither the fair PID nor the rig, realistic-physics or friction scenarios (ids with a sixth part)
     return {
         STORED_ID.get(sid, sid): traj
         for sid, traj in trajectories.items()
-        if sid.split("/")[0] != "pid" and "/rig/" not in sid
+        if sid.split("/")[0] != "pid" and "/rig/" not in sid and len(sid.split("/")) == 5
     }
 
 

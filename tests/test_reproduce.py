@@ -218,6 +218,11 @@ def test_realistic_and_friction_sections(job):
         assert p is not None and p.shape == tr.t_s.shape and 1e5 < p[-1] < 3e5
         assert max(abs(p - tr.pressure_pa)) > 1e3
     assert all(tr.chamber_pressure_pa is None for k, tr in summary.trajectories.items() if "/realistic" not in k)
+    from pm_mujoco.jobs.reproduce.running import scenario_groups
+    from pm_mujoco.jobs.reproduce.scenarios import REALISTIC_DURATION_S
+
+    assert REALISTIC_DURATION_S == 5.0  # docs/model.md: "5 s runs in one batch"
+    assert [len(g) for g in scenario_groups(scenarios()) if g[0].group == "realistic"] == [18]
     friction = [r for r in rows.values() if r["group"] == "friction"]
     assert len(friction) == 6 and all(r["friction_comp"] and r["physics"] == "seed" for r in friction)
     assert all(not r["friction_comp"] for r in rows.values() if r["group"] != "friction")
