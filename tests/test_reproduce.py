@@ -280,6 +280,12 @@ def test_function_rejects_bad_arguments(tmp_path):
         reproduce(tmp_path, 2.0, formats="png,gif")
     with pytest.raises(ValueError, match="base_config"):
         reproduce(tmp_path, 2.0, base_config="C")
+    with pytest.raises(ValueError, match="Parameter `physics`"):  # the realistic section needs a chamber or hysteresis
+        reproduce(tmp_path / "p", 2.0, physics="seed")
+    assert not (tmp_path / "p").exists()
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["reproduce", "--out", str(tmp_path / "p"), "--physics", "seed"])
+    assert exc.value.code == 2
 
 
 # -- reproduce --------------------------------------------------------------------------------------------

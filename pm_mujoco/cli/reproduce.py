@@ -34,7 +34,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="run every seed scenario and write figures, metrics tables and REPORT.md",
         description=(
             "Run NDOBC (with/without observer) and PID against plants C, C1, C2 on the seed's step and "
-            "sine, plus the seed's gains at 100 Hz and 1 kHz; write Figures 2-10 and extras, a metrics "
+            "sine, plus the seed's gains at 100 Hz and 1 kHz, the rig presets on the rig profile and on the "
+            "realistic physics, and friction in the controller's model; write Figures 2-10 and extras, a metrics "
             "table (Markdown, CSV, JSON) and REPORT.md into --out. Progress goes to stderr, the report's "
             "path to stdout."
         ),
