@@ -298,7 +298,7 @@ def _fig_realistic(rows: Rows, trajs: Trajectories, duration_s: float, title: st
                 ax_p.plot(tr.t_s, pc, color=PLANT_COLORS[p], label=f"plant {p}")
                 mark_stop(ax_p, tr.t_s, pc, PLANT_COLORS[p], tr.diverged)
         _error_axis(ax_e, series)
-        ax_e.set_title(display_name(c) + " (`rig`)", loc="left", fontsize=10)
+        ax_e.set_title(display_name(c) + ", rig preset", loc="left", fontsize=10)
         ax_p.set_xlabel(LABELS["time"])
         for ax in (ax_e, ax_p):
             ax.set_xlim(0.0, max(tr.t_s[-1] for tr in runs))
