@@ -13,7 +13,7 @@ from pm_mujoco.core import chamber, force_law, hysteresis
 from pm_mujoco.core.params import PlantConfig
 from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics, physics_profile
 from pm_mujoco.core.references import Sine
-from pm_mujoco.core.rig_profile import Rig, equilibrium_position_m
+from pm_mujoco.core.rig_profile import RIG, Rig, equilibrium_position_m
 from pm_mujoco.sim.batch import run_closed_loop_batch
 from pm_mujoco.sim.engine import PlantLane
 from pm_mujoco.sim.plant import Plant
@@ -178,6 +178,8 @@ def test_chamber_and_hysteresis_alone():
     ]
     with pytest.raises(ValueError, match="Parameter `chamber`"):
         RealisticPhysics(chamber=None, hysteresis=None)
+    with pytest.raises(ValueError, match=r"Parameter `physics`: 'hysteresis' .* takes no valve lag"):
+        run_closed_loop(PID(kp=1e6, ki=2e7, kd=1e4), Sine(), duration_s=0.1, physics="hysteresis", rig=RIG)
     pid = {"kp": 1e6, "ki": 2e7, "kd": 1e4}
     ref = Sine()
     seed = run_closed_loop(PID(**pid), ref, duration_s=0.5)

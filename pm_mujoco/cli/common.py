@@ -50,6 +50,7 @@ PARAMETER_FLAGS = {
     "position_delay_s": "--position-delay",
     "max_position_delay_s": "--max-position-delay",
     "friction": "--friction-comp",
+    "physics": "--physics",
     "friction_comp": "--friction-comp",
 }
 
@@ -168,8 +169,9 @@ def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = 
     :func:`~pm_mujoco.core.physics.physics_profile`): ``realistic`` is a pressure regulator,
     ISO 6358 valve and chamber, and the muscle force's hysteresis; ``chamber`` and
     ``hysteresis`` are each part alone. A chamber replaces any valve lag (``--valve-lag``, the
-    rig's included). A resumable command passes ``default=None`` to tell a flag left out
-    (then the checkpoint's, else ``seed``) from one given.
+    rig's included); the hysteresis alone takes none (it is refused with one). A resumable
+    command passes ``default=None`` to tell a flag left out (then the checkpoint's, else
+    ``seed``) from one given.
     """
     from pm_mujoco.core.physics import PHYSICS_PROFILES
 
@@ -178,7 +180,8 @@ def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = 
         choices=PHYSICS_PROFILES,
         default=default,
         help="plant physics: seed (the seed's model, default), realistic (regulated valve and chamber, "
-        "force hysteresis; replaces the valve lag), chamber or hysteresis (that part alone)",
+        "force hysteresis; replaces the valve lag), chamber or hysteresis (that part alone; hysteresis takes "
+        "no valve lag)",
     )
 
 

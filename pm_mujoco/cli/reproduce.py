@@ -56,14 +56,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="LIST",
         help="figure formats, comma-separated, of png, svg, pdf (default: png,svg)",
     )
-    from pm_mujoco.core.physics import PHYSICS_PROFILES
+    from pm_mujoco.jobs.reproduce.scenarios import REALISTIC_PHYSICS
 
     parser.add_argument(
         "--physics",
-        choices=[p for p in PHYSICS_PROFILES if p != "seed"],
+        choices=REALISTIC_PHYSICS,
         default="realistic",
         help="the physics profile of the realistic section (default realistic: regulated valve and chamber, "
-        "force hysteresis; chamber or hysteresis for one part alone); the paper's sections run on the seed's",
+        "force hysteresis; chamber: without the hysteresis); the paper's sections run on the seed's",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--no-figures", action="store_true", help="write the tables and REPORT.md only (quicker)")

@@ -72,6 +72,12 @@ class RealisticPhysics:
             raise ParameterError("chamber", "and hysteresis cannot both be None (that is the seed's physics)")
 
     @property
+    def replaces_valve_lag(self) -> bool:
+        """Whether the profile has a chamber, which replaces a first-order valve lag
+        (``PlantConfig.valve_time_constant_s``, the rig's included); the hysteresis alone takes none."""
+        return self.chamber is not None
+
+    @property
     def name(self) -> str:
         """``"realistic"`` (both parts), ``"chamber"`` or ``"hysteresis"`` (one part)."""
         if self.chamber is None:

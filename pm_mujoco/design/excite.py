@@ -355,7 +355,7 @@ def run_excitation(
     path = excitation_path(t, band_m, seed)
     pressures = excitation_pressures(config, path)
     profile = physics_profile(physics)
-    if profile is not None:
+    if profile is not None and profile.replaces_valve_lag:
         config = config.replace(valve_time_constant_s=0.0)  # the chamber replaces the lag
     controller = _Listening(
         pressures, dt_s=period, pressure_limits_pa=(config.pressure_min_pa, config.pressure_max_pa), name="excitation"

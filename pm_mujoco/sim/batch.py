@@ -317,7 +317,7 @@ def run_closed_loop_batch(
         configs = [rig.plant_config(c) for c in configs]
         if not rig.senses_exactly:
             sensor = rig.sensor()
-    if profile is not None:
+    if profile is not None and profile.replaces_valve_lag:
         configs = [c.replace(valve_time_constant_s=0.0) for c in configs]  # the chamber replaces the lag
     count = len(configs)
     if isinstance(controller, (ControllerLanes, SerialLanes, MixedLanes)):

@@ -314,7 +314,13 @@ def _chamber_lanes(physics: RealisticPhysics | None, configs: Sequence[PlantConf
     if not isinstance(physics, RealisticPhysics):
         raise ParameterError("physics", f"must be a RealisticPhysics or None, got {physics!r}")
     if any(c.valve_time_constant_s > 0.0 for c in configs):
-        raise ParameterError("physics", "the realistic chamber replaces the valve lag; valve_time_constant_s must be 0")
+        if physics.replaces_valve_lag:
+            raise ParameterError("physics", "the chamber replaces the valve lag; valve_time_constant_s must be 0")
+        raise ParameterError(
+            "physics",
+            "'hysteresis' keeps the seed's instant pressure and takes no valve lag (valve_time_constant_s, the "
+            "rig's included, must be 0); 'realistic' or 'chamber' replace the lag by a chamber",
+        )
     return ChamberLanes(physics, configs[0].timestep_s)
 
 

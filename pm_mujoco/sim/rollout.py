@@ -238,7 +238,7 @@ def run_closed_loop(
             plant_config = rig.plant_config(plant_config or PlantConfig())
         elif rig.plant_config(plant.config) != plant.config:
             raise ParameterError("rig", "its valve lag differs from the config of the given `plant`")
-    if profile is not None and plant is None and plant_config is not None:
+    if profile is not None and profile.replaces_valve_lag and plant is None and plant_config is not None:
         plant_config = plant_config.replace(valve_time_constant_s=0.0)  # the chamber replaces the lag
     if plant is None:
         plant = Plant(plant_config, backend=backend)

@@ -302,7 +302,7 @@ class Physics(dm_mujoco.Physics):
         if backend not in BACKENDS:
             raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}")
         profile = physics_profile(physics)
-        if profile is not None:
+        if profile is not None and profile.replaces_valve_lag:
             config = config.replace(valve_time_constant_s=0.0)  # the chamber replaces the lag
         model = cls.from_model(wrapper.MjModel(build_model(config, backend)))
         model._attach(config, backend, profile)

@@ -196,8 +196,9 @@ def reproduce(
         Compute the robustness margins of every shipped preset (:mod:`pm_mujoco.design.margins`, about
         a minute on 2 cores) into ``margins.json`` and ``REPORT.md`` (default).
     physics : str
-        The physics profile of the realistic group (:data:`pm_mujoco.core.physics.PHYSICS_PROFILES`
-        but ``"seed"``; default ``"realistic"``); the other groups run on the seed's physics.
+        The physics profile of the realistic group (``"realistic"``, default, or ``"chamber"``:
+        :data:`~pm_mujoco.jobs.reproduce.scenarios.REALISTIC_PHYSICS`); the other groups run on the
+        seed's physics.
 
     Returns
     -------

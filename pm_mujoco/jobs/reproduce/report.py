@@ -175,7 +175,6 @@ def _realistic_text(settings: dict, rows: Sequence[dict], first: dict) -> list[s
         "rate-independent hysteresis of the muscle force",
         "chamber": "a pressure regulator (the command is its set point) filling and venting the muscle's "
         "chamber through an ISO 6358 valve, without the force hysteresis",
-        "hysteresis": "the rate-independent hysteresis of the muscle force alone (the pressure follows the command)",
     }[physics]
     lines = [
         "## Realistic physics",
@@ -186,8 +185,7 @@ def _realistic_text(settings: dict, rows: Sequence[dict], first: dict) -> list[s
         f"{settings.get('realistic_duration_s', 0):g} s long (the chamber is stepped at the physics rate; "
         "all 18 in one batch), metrics over t >= 1 s as everywhere; no spectral radius (the linearised loop "
         "has no chamber or hysteresis state). The last column is the same controller on the rig profile with "
-        "the seed's physics (ADRC is not in the rig group: a dash). The errors peak where the pressure turns, "
-        "where the hysteresis force changes sign.",
+        "the seed's physics (ADRC is not in the rig group: a dash).",
         "",
         realistic_markdown(rows),
         "",

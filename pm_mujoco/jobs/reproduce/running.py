@@ -453,8 +453,8 @@ def run_scenarios(
         Polled after every control period; once set, the group in progress is abandoned and
         :class:`~pm_mujoco.jobs.checkpoint.Interrupted` is raised.
     physics : str
-        The realistic group's physics profile (default ``"realistic"``; ``"chamber"`` or
-        ``"hysteresis"`` for one part alone).
+        The realistic group's physics profile (default ``"realistic"``; ``"chamber"`` without the
+        hysteresis).
 
     Returns
     -------

@@ -43,6 +43,7 @@ __all__ = [
     "PROFILES",
     "REALISTIC_CONTROLLERS",
     "REALISTIC_DURATION_S",
+    "REALISTIC_PHYSICS",
     "REFERENCES",
     "SEED_RATE_HZ",
     "STABILITY_REFERENCE_M",
@@ -75,6 +76,9 @@ T_START_S = 1.0
 STABILITY_REFERENCE_M = 0.015
 #: Controllers of the realistic-physics group (all with the ``rig`` preset).
 REALISTIC_CONTROLLERS = ("ndobc", "pid", "adrc")
+#: The physics profiles the realistic group can run on: those with a chamber, which replaces the rig's
+#: valve lag (the hysteresis alone takes no lag, :mod:`pm_mujoco.core.physics`).
+REALISTIC_PHYSICS = ("realistic", "chamber")
 #: Longest simulated time of a realistic-physics run [s]: the chamber is stepped in Python at the
 #: physics rate, so the group is kept to a few seconds of wall clock (the metrics window
 #: ``t >= 1 s`` then holds about two periods of the sine).
@@ -143,14 +147,13 @@ class Scenario:
 
 def scenarios(physics: str = "realistic") -> list[Scenario]:
     """All scenarios in run order: the 24 seed scenarios, the 24 rig scenarios, the 8
-    paper-gain runs, the 18 runs of the realistic group (on ``physics``, a profile of
-    :data:`pm_mujoco.core.physics.PHYSICS_PROFILES` other than ``"seed"``), then the 6 runs
-    with friction in the controller's model."""
-    from pm_mujoco.core.physics import PHYSICS_PROFILES
-
-    if physics not in PHYSICS_PROFILES or physics == "seed":
-        names = ", ".join(p for p in PHYSICS_PROFILES if p != "seed")
-        raise ParameterError("physics", f"must be one of {names} (the realistic group's profile), got {physics!r}")
+    paper-gain runs, the 18 runs of the realistic group (on ``physics``, one of
+    :data:`REALISTIC_PHYSICS`), then the 6 runs with friction in the controller's model."""
+    if physics not in REALISTIC_PHYSICS:
+        names = ", ".join(REALISTIC_PHYSICS)
+        raise ParameterError(
+            "physics", f"must be one of {names} (the realistic group's profile, with a chamber), got {physics!r}"
+        )
     out = []
     for group in ("seed", "rig"):
         for reference in REFERENCES:
