@@ -42,7 +42,7 @@ def now():
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)
-        _, trajectories, _ = run_scenarios(10.0)
+        _, trajectories, _ = run_scenarios(10.0, groups=("seed", "100hz-finding"))
     # the stored PID is today's pid-plain (pid has the model feedforward now); the stored run had
     # neither the fair PID nor the rig, realistic-physics or friction scenarios (ids with a sixth part)
     return {

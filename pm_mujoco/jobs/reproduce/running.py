@@ -428,6 +428,7 @@ def run_scenarios(
     resume: bool = False,
     stop: StopOnSignals | None = None,
     physics: str = "realistic",
+    groups: Sequence[str] | None = None,
 ) -> tuple[list[dict], dict[str, Trajectory], dict]:
     """Run every scenario of :func:`~pm_mujoco.jobs.reproduce.scenarios.scenarios`, in order; write no result file.
 
@@ -455,6 +456,9 @@ def run_scenarios(
     physics : str
         The realistic group's physics profile (default ``"realistic"``; ``"chamber"`` without the
         hysteresis).
+    groups : sequence of str, optional
+        Only the scenarios of these groups (:attr:`Scenario.group`), e.g. for a test that needs
+        the seed's and the rig's rows only; default all.
 
     Returns
     -------
@@ -478,7 +482,9 @@ def run_scenarios(
     """
     duration = check_duration(duration_s)
     base = check_base_config(base_config)
-    scs = scenarios(physics)
+    scs = [sc for sc in scenarios(physics) if groups is None or sc.group in groups]
+    if not scs:
+        raise ParameterError("groups", f"selects no scenario, got {groups!r}")
     if resume and checkpoint is None:
         raise ValueError("Parameter `resume`: needs a `checkpoint` folder to resume from, got checkpoint=None")
     groups = scenario_groups(scs)
