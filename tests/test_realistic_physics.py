@@ -166,7 +166,7 @@ def test_hook_path_equals_native():
     assert np.array_equal(runs[0].muscle_force_n, runs[1].muscle_force_n)
 
 
-def test_chamber_and_hysteresis_alone():
+def test_chamber_and_hysteresis_alone(tmp_path):
     """The per-part profiles: ``chamber`` is the chamber without the hysteresis force; ``hysteresis``
     is the seed's instant pressure with the hysteresis force on top."""
     assert physics_profile("chamber") == RealisticPhysics(hysteresis=None)
@@ -189,6 +189,9 @@ def test_chamber_and_hysteresis_alone():
     gap = np.abs(hyst.chamber_pressure_pa[1:] - hyst.pressure_pa[:-1])
     assert np.max(gap) < 1e-6  # [Pa]: (atmosphere + command) - atmosphere, rounded
     assert seed.chamber_pressure_pa is None and hyst.meta["physics"]["chamber"] is None
+    header = hyst.to_csv(tmp_path / "h.csv").read_text().splitlines()[0].split(",")
+    assert header[-1] == "chamber_pressure_pa"
+    assert "chamber_pressure_pa" not in seed.to_csv(tmp_path / "s.csv").read_text()
     # the same first sample; after it, the hysteresis force moves the mass off the seed's path
     assert hyst.x_m[0] == seed.x_m[0] and np.max(np.abs(hyst.x_m - seed.x_m)) > 1e-5
     # the chamber alone lags the set point and has no hysteresis force
