@@ -10,7 +10,10 @@ JSON row fields
 ``scenario``
     Identifier ``controller/preset/plant/reference/rate``, e.g. ``ndobc/100hz/C1/sine/100Hz``.
 ``group``
-    ``"seed"`` (the seed's scenarios) or ``"100hz-finding"`` (the extra paper-gain runs).
+    ``"seed"`` (the seed's scenarios), ``"rig"`` (the same on the rig profile),
+    ``"100hz-finding"`` (the extra paper-gain runs), ``"realistic"`` (the rig presets on the
+    realistic physics, at most :data:`~pm_mujoco.jobs.reproduce.scenarios.REALISTIC_DURATION_S`
+    long, no spectral radius) or ``"friction"`` (friction in the controller's model).
 ``controller``
     ``"ndobc"``, ``"ndobc-no-observer"``, ``"pid"``, ``"pid-plain"`` or ``"adrc"``
     (:func:`controllers.presets.make_controller`).
