@@ -294,6 +294,8 @@ def run_group(task: dict, report: Callable[[int], object] | None = None) -> dict
         progress=report,
         rig=scenario_rig(members[0]),
         physics=members[0].physics,
+        # a chamber is stepped one physics step at a time: one thread spares a sync per step (same results)
+        nthread=1 if members[0].physics != "seed" else None,
     )
     rollout_s = time.perf_counter() - t0
     t0 = time.perf_counter()
