@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import pytest
 
+from pm_mujoco.core.hysteresis import HysteresisParams
 from pm_mujoco.core.params import PlantConfig
 from pm_mujoco.design.identify_physics import PHYSICS_CASES, fit_on_physics
 
@@ -46,6 +47,7 @@ def test_chamber_only_log_is_explained(fits):
 
 def test_hysteresis_leaves_a_residual(fits):
     assert DURATION_S == 10.0  # docs/model.md: "On 10 s logs of set C"
+    assert HysteresisParams().width_n == 12.0  # "what the 12 N hysteresis leaves unexplained"
     chamber, realistic = fits["chamber"].validation_rms_mm, fits["realistic"].validation_rms_mm
     print(f"identify held-out residual, 10 s logs: chamber only {chamber:.4f} mm, realistic {realistic:.4f} mm")
     assert realistic < REALISTIC_HELD_OUT_MM, realistic

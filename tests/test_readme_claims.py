@@ -101,6 +101,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         ),
         "5 s runs in one batch": "test_reproduce.py::test_realistic_and_friction_sections",
         "On 10 s logs of set C": "test_identify_realistic.py::test_hysteresis_leaves_a_residual",
+        "what the 12 N hysteresis leaves unexplained": "test_identify_realistic.py::test_hysteresis_leaves_a_residual",
     },
     "docs/results.md": {
         "| NDOBC `100hz` + friction model | 0.0109 | 0.0102 | 0.0122 |": (
