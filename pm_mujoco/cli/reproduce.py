@@ -34,7 +34,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="run every seed scenario and write figures, metrics tables and REPORT.md",
         description=(
             "Run NDOBC (with/without observer) and PID against plants C, C1, C2 on the seed's step and "
-            "sine, plus the seed's gains at 100 Hz and 1 kHz; write Figures 2-10 and extras, a metrics "
+            "sine, plus the seed's gains at 100 Hz and 1 kHz, the rig presets on the rig profile and on the "
+            "realistic physics, and friction in the controller's model; write Figures 2-10 and extras, a metrics "
             "table (Markdown, CSV, JSON) and REPORT.md into --out. Progress goes to stderr, the report's "
             "path to stdout."
         ),
@@ -54,6 +55,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default="png,svg",
         metavar="LIST",
         help="figure formats, comma-separated, of png, svg, pdf (default: png,svg)",
+    )
+    from pm_mujoco.jobs.reproduce.scenarios import REALISTIC_PHYSICS
+
+    parser.add_argument(
+        "--physics",
+        choices=REALISTIC_PHYSICS,
+        default="realistic",
+        help="the physics profile of the realistic section (default realistic: regulated valve and chamber, "
+        "force hysteresis; chamber: without the hysteresis); the paper's sections run on the seed's",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--no-figures", action="store_true", help="write the tables and REPORT.md only (quicker)")
@@ -90,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
             stop=session.stop,
             figures=not args.no_figures,
             margins=not args.no_margins,
+            physics=args.physics,
         )
     if session.exit_code is not None:
         return session.exit_code
