@@ -55,6 +55,12 @@ def main(argv: list[str] | None = None) -> int:
         "--pressure-rate-weight", type=float, default=0.0, help="training reward's pressure-rate penalty, in [0, 1]"
     )
     parser.add_argument(
+        "--target-entropy",
+        type=float,
+        default=None,
+        help="SAC's entropy target (default: stable-baselines3's -1; -4 explores with less noise)",
+    )
+    parser.add_argument(
         "--zero-init",
         choices=("auto", "yes", "no"),
         default="auto",
@@ -94,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             learning_rate=args.learning_rate,
             correction_pa=args.correction_kpa * 1e3,
             pressure_rate_weight=args.pressure_rate_weight,
+            target_entropy=args.target_entropy,
             progress=not args.no_progress,
             max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,
             stop_on_signals=True,

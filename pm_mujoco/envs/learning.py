@@ -352,6 +352,7 @@ def train(
     learning_rate: float = 3e-4,
     correction_pa: float = DEFAULT_CORRECTION_PA,
     pressure_rate_weight: float = 0.0,
+    target_entropy: float | None = None,
     progress: bool = True,
     max_wall_s: float | None = None,
     stop_on_signals: bool = False,
@@ -385,6 +386,10 @@ def train(
         The residual agent's largest correction [Pa].
     pressure_rate_weight : float
         Weight of the task's pressure-rate penalty in the *training* reward (evaluation uses the default).
+    target_entropy : float, optional
+        SAC's entropy target (stable-baselines3's ``target_entropy``; default ``None``: its
+        ``-1`` for the one action). Lower (e.g. ``-4``) keeps the exploration noise smaller,
+        which the sub-millimetre task needs (docs/envs.md).
     progress : bool
         Show a tqdm progress bar of the environment steps on stderr.
     max_wall_s : float, optional
@@ -419,6 +424,10 @@ def train(
     if max_wall_s is not None and not (isinstance(max_wall_s, (int, float)) and max_wall_s > 0):
         raise ValueError(f"Parameter `max_wall_s`: must be > 0 s or None, got {max_wall_s!r}")
     batch_size = _check_int("batch_size", batch_size, 1)
+    if target_entropy is not None and not (
+        isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool) and math.isfinite(target_entropy)
+    ):
+        raise ValueError(f"Parameter `target_entropy`: must be a finite number or None, got {target_entropy!r}")
     arch = [_check_int("net_arch", n, 1) for n in net_arch]
     try:
         import torch
@@ -448,6 +457,7 @@ def train(
         batch_size=batch_size,
         learning_starts=learning_starts,
         policy_kwargs={"net_arch": arch},
+        target_entropy="auto" if target_entropy is None else float(target_entropy),
         seed=seed,
         device="cpu",
         verbose=0,
@@ -565,6 +575,7 @@ def train(
             "learning_rate": learning_rate,
             "correction_pa": correction_pa,
             "pressure_rate_weight": pressure_rate_weight,
+            "target_entropy": target_entropy,
             "zero_initial_action": bool(zero_initial_action),
         },
         "rows": [
