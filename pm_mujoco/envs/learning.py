@@ -424,9 +424,8 @@ def train(
     if max_wall_s is not None and not (isinstance(max_wall_s, (int, float)) and max_wall_s > 0):
         raise ValueError(f"Parameter `max_wall_s`: must be > 0 s or None, got {max_wall_s!r}")
     batch_size = _check_int("batch_size", batch_size, 1)
-    if target_entropy is not None and not (
-        isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool) and math.isfinite(target_entropy)
-    ):
+    number = isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool)
+    if target_entropy is not None and not (number and math.isfinite(target_entropy)):
         raise ValueError(f"Parameter `target_entropy`: must be a finite number or None, got {target_entropy!r}")
     arch = [_check_int("net_arch", n, 1) for n in net_arch]
     try:
