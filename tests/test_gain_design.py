@@ -45,7 +45,7 @@ def test_design_is_deterministic():
 
 def test_bad_arguments_name_the_parameter():
     with pytest.raises(ParameterError, match="kind"):
-        design_gains("adrc", bandwidth_rad_s=100.0)
+        design_gains("constant", bandwidth_rad_s=100.0)
     with pytest.raises(ParameterError, match="damping"):
         design_gains("pid", bandwidth_rad_s=100.0, damping=1.5)
     # NDOBC cancels K0: a slow, well-damped pair needs Kp < 0
@@ -87,7 +87,7 @@ def test_tune_method_design_refuses_what_it_does_not_design():
     from pm_mujoco.jobs.tune import run_tuning
 
     with pytest.raises(ParameterError, match="method"):
-        run_tuning("pid-plain", method="design")
+        run_tuning("pid", method="design", rig=RIG)
     with pytest.raises(ParameterError, match="method"):
         run_tuning("ndobc", method="design", rig=RIG)
     with pytest.raises(ParameterError, match="method"):
@@ -130,3 +130,39 @@ def test_a_design_that_fails_is_a_best_effort_with_its_failures(monkeypatch):
     assert len(result.runs) == 128 and len(result.corner_radii) == 64
     assert any(kind == "radius" for kind, *_rest in result.failures)
     assert result.worst_radius == max(radius for _label, radius in result.corner_radii)
+
+
+def test_the_plain_pid_is_placed_as_the_fair_pid():
+    """The two PIDs' laws differ only in the bias along the reference: the same gains place the same poles."""
+    knobs = {"bandwidth_rad_s": 140.0, "damping": 0.25, "observer_bandwidth_rad_s": 70.0}
+    gains = design_gains("pid-plain", **knobs)
+    assert gains == design_gains("pid", **knobs)
+    poles = loop_poles(make_controller("pid-plain", gains=gains), PlantConfig(muscle=muscle_set("C")))
+    assert np.allclose(_sorted(poles[:3]), _sorted(target_poles(140.0, 0.25, 70.0, 0.01)), atol=1e-6)
+
+
+def test_adrc_is_designed_from_the_model_and_beats_its_searched_gains():
+    """ADRC: b0 the model's input gain at ADRC_B0_POINT_M, k_eso = w_3/w; on a part of the grid
+    (w_cl 70 rad/s) the sweep is within the limit 0.95 and no worse than ``ADRC_GAINS`` (the search's)."""
+    pytest.importorskip("pyadrc")
+    from controllers.adrc import ADRC_GAINS
+    from pm_mujoco.design.gain_design import ADRC_B0_POINT_M
+
+    model = muscle_set("C")
+    gains = design_gains("adrc", bandwidth_rad_s=70.0, observer_bandwidth_rad_s=350.0)
+    assert gains["w_cl"] == pytest.approx(70.0, rel=1e-12) and gains["k_eso"] == pytest.approx(5.0, rel=1e-12)
+    assert gains["b0"] == (model.F1 - model.K1 * ADRC_B0_POINT_M) / model.mass_kg
+    with pytest.raises(ParameterError, match="damping"):
+        design_gains("adrc", bandwidth_rad_s=70.0, damping=0.7)
+    design = design_sweep("adrc", bandwidths_rad_s=(70.0,), observer_bandwidths_rad_s=(4.0, 5.0), verify=False)
+    radius, cost = _preset_gains("adrc", ADRC_GAINS)
+    assert design.meets_limit and design.worst_radius <= radius and design.cost_mm <= cost
+    again = make_controller("adrc", gains=design.gains)
+    assert scenario_cost(lambda: again) == design.cost_mm  # the serial lanes' cost is the tuning's, to the bit
+
+
+def _preset_gains(kind, gains):
+    def make():
+        return make_controller(kind, gains=gains)
+
+    return max(corner_radii(make)), scenario_cost(make)

@@ -148,7 +148,8 @@ def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tmp_path, 
     assert "--rig: pid-plain has no rig variant" in capsys.readouterr().err
     # a resume of an ideal-loop tuning with rig flags is refused, naming --rig and both loops
     out = tmp_path / "ideal"
-    assert main(["tune", "--controller", "pid", "--max-evaluations", "1", "--no-progress", "--out", str(out)]) == 0
+    argv = ["tune", "--controller", "pid", "--method", "search", "--max-evaluations", "1", "--no-progress"]
+    assert main([*argv, "--out", str(out)]) == 0
     capsys.readouterr()
     assert main(["tune", "--out", str(out), "--resume", "--rig"]) == 2
     err = capsys.readouterr().err
@@ -214,7 +215,7 @@ def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
     assert result.rejected == len(failed) == 6
 
 
-TUNE_ARGS = ["tune", "--controller", "pid", "--max-evaluations", "4", "--no-progress"]
+TUNE_ARGS = ["tune", "--controller", "pid", "--method", "search", "--max-evaluations", "4", "--no-progress"]
 
 
 TUNE_FILES = ("gains.json", "report.md", "verification.png")
@@ -269,7 +270,18 @@ def test_tune_resume_refuses_a_different_configuration(tuned, capsys):
 CI = {"F0": 0.001, "F1": 0.004, "K0": 0.02, "K1": 0.3, "B0": 0.05, "B1": 0.006}
 
 
-BOX_ARGS = ["tune", "--controller", "pid", "--box", "40", "--max-evaluations", "1", "--no-progress"]
+BOX_ARGS = [
+    "tune",
+    "--controller",
+    "pid",
+    "--method",
+    "search",
+    "--box",
+    "40",
+    "--max-evaluations",
+    "1",
+    "--no-progress",
+]
 
 
 def test_the_box_from_intervals_is_widened_floored_and_capped():

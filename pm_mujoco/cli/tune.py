@@ -4,21 +4,25 @@ Examples
 --------
 ::
 
-    pm-mujoco tune --controller ndobc --out results/tune_ndobc        # the shipped 100hz preset
+    pm-mujoco tune --controller ndobc --out results/tune_ndobc        # designed, 10-30 s
     pm-mujoco tune --controller pid --model C1 --out results/tune_pid_c1
+    pm-mujoco tune --controller ndobc --method search --out results/s  # the search: the shipped 100hz preset
     pm-mujoco rollout --gains results/tune_ndobc/gains.json           # use the result
 
-Runs :func:`pm_mujoco.design.tuning.tune` (batched engine) from the controller's documented start
-(:data:`pm_mujoco.jobs.tune.TUNING_SETUPS`) for the controller's model ``--model`` at
-``--rate``, and writes ``gains.json`` (:mod:`pm_mujoco.design.gains_file`: the gains with units, the
-model, the rate, the radius limit used) and ``report.md`` (radius limit, distinct rejected
-candidates, the 64-corner verification table for the sine and the step) to ``--out``, and
-the same verification as a figure, ``verification.png``. ``--friction-comp`` tunes the controller
-with friction in its model (:mod:`pm_mujoco.core.friction`, from ``--model``); ``gains.json``
-records it, and a run with the file must use the same (``--friction-comp`` again).
-``--method design`` derives the gains from the model instead of searching
-(:mod:`pm_mujoco.design.gain_design`: pole placement on the sampled loop, a bandwidth sweep, the
-same verification; ideal loop, ndobc and pid; nothing is checkpointed).
+By default (``--method design``, for ndobc, pid, pid-plain and adrc in the ideal loop;
+:func:`pm_mujoco.jobs.tune.default_method`) the gains are derived from the model
+(:mod:`pm_mujoco.design.gain_design`: pole placement on the sampled loop, a small bandwidth
+sweep, the same verification; nothing is checkpointed). ``--method search`` (the default on a
+rig profile and for plug-ins) runs :func:`pm_mujoco.design.tuning.tune` (Nelder-Mead, batched
+engine, minutes) from the controller's documented start
+(:data:`pm_mujoco.jobs.tune.TUNING_SETUPS`). Either way the gains are for the controller's
+model ``--model`` at ``--rate``, and ``tune`` writes ``gains.json``
+(:mod:`pm_mujoco.design.gains_file`: the gains with units, the model, the rate, the radius
+limit used) and ``report.md`` (radius limit, distinct rejected candidates, the 64-corner
+verification table for the sine and the step) to ``--out``, and the same verification as a
+figure, ``verification.png``. ``--friction-comp`` tunes the controller with friction in its
+model (:mod:`pm_mujoco.core.friction`, from ``--model``); ``gains.json`` records it, and a run
+with the file must use the same (``--friction-comp`` again).
 
 The uncertainty box (the corners of the radius check and of the verification) is ``--box PCT``
 [%] per coefficient when given; else, for a ``--model`` muscle file with ``ci95_relative``
@@ -32,7 +36,7 @@ passes the verification under any radius limit, the best effort
 effort"`` (``rollout --gains`` uses it with a warning) and ``report.md`` lists the failing
 corners and by how much.
 
-Every radius, cost and verification is saved to ``--out`` as soon as it is computed
+The search saves every radius, cost and verification to ``--out`` as soon as it is computed
 (``manifest.json``, ``chunks/``; :mod:`pm_mujoco.jobs.tune`). Ctrl-C (SIGINT) or SIGTERM
 stops within a control period, keeps what was computed and prints how to resume;
 ``--resume`` continues in the same ``--out`` and writes the same ``gains.json`` and
@@ -96,11 +100,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "tune",
         help="design a controller's gains by the project's tuning procedure (gains.json, report.md, verification.png)",
         description=(
-            "Tune NDOBC or the PID by pm_mujoco.design.tuning's procedure from its documented start: stable with a "
-            "margin on the 64 corners of the +-10 % box about the model, best worst-case sine RMS over the "
-            "model and its x0.9/x1.1 sets, verified by rollouts on all corners. Writes --out/gains.json (for "
-            "rollout/compare/sweep --gains), --out/report.md and --out/verification.png. Each computation is "
-            "saved in --out at once; "
+            "Tune a controller's gains for the model: stable with a margin on the 64 corners of the box about "
+            "the model, best worst-case sine RMS over the model and its x0.9/x1.1 sets, verified by rollouts on "
+            "all corners. By design (pole placement and a small bandwidth sweep, seconds; the default for ndobc, "
+            "pid, pid-plain, adrc in the ideal loop) or by the Nelder-Mead search of pm_mujoco.design.tuning "
+            "(--method search, minutes; the default on a rig and for plug-ins). Writes --out/gains.json (for "
+            "rollout/compare/sweep --gains), --out/report.md and --out/verification.png. The search saves each "
+            "computation in --out at once; "
             "Ctrl-C or SIGTERM stops (exit 130 or 143) and --resume continues with the same result. The files are "
             "always written: exit 0 when the gains meet the margin, exit 3 for a best effort (no candidate passed; "
             "report.md lists the failing corners)."
@@ -120,7 +126,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is quicker)",
+        help=(
+            "the search's Nelder-Mead budget per radius limit (default 100, the shipped gains' budget; smaller is "
+            "quicker); --method search only"
+        ),
     )
     p.add_argument(
         "--box",
@@ -136,8 +145,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         choices=("search", "design"),
-        default="search",
-        help="search: Nelder-Mead (default); design: pole placement from the model (ideal loop; ndobc, pid)",
+        default=None,
+        help=(
+            "design: pole placement from the model (the default for ndobc, pid, pid-plain, adrc in the ideal "
+            "loop); search: Nelder-Mead (the default on a rig, for plug-ins and with --resume)"
+        ),
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output and checkpoint folder")
     p.add_argument(
@@ -188,7 +200,7 @@ def _settings(args: argparse.Namespace) -> dict:
     """The tuning's settings from the flags; with ``--resume`` those left out come from ``--out``."""
     args.rig_profile = _rig_profile_arg(args)
     if not args.resume and args.controller is None:
-        raise ValueError("--controller: required (ndobc or pid), unless --resume")
+        raise ValueError("--controller: required (e.g. ndobc or pid), unless --resume")
     settings = JOB.settings(args, args.out)
     stored = JOB.stored(args.out) if args.resume else settings
     if args.rig_profile is not None and args.rig_profile != stored["rig_profile"]:
@@ -205,6 +217,22 @@ def _profile_text(profile: dict) -> str:
     if not profile:
         return "the ideal loop"
     return "the rig profile " + ", ".join(f"{k}={v}" for k, v in sorted(profile.items()))
+
+
+def _method(args: argparse.Namespace, kind: str, rig, settings: dict) -> str:
+    """``--method``, else :func:`~pm_mujoco.jobs.tune.default_method` (``search`` with ``--resume``:
+    only the search is checkpointed); the design refuses ``--resume`` and ``--max-evaluations``."""
+    from pm_mujoco.jobs.tune import default_method
+
+    method = args.method or ("search" if args.resume else default_method(kind, rig))
+    if method == "design" and args.resume:
+        raise ValueError("--resume: only the search (--method search) is checkpointed; a design takes seconds")
+    if method == "design" and settings["max_evaluations"] is not None:
+        raise ValueError(
+            f"--max-evaluations: the search's budget; {kind} is designed (--method design, the default in the ideal "
+            "loop): add --method search to search"
+        )
+    return method
 
 
 def run(args: argparse.Namespace) -> int:
@@ -246,6 +274,7 @@ def run(args: argparse.Namespace) -> int:
     budget = setup.max_evaluations if budget is None else budget
     if not 1 <= budget <= 10_000:
         raise ValueError(f"--max-evaluations: must be in [1, 10000], got {budget}")
+    method = _method(args, kind, rig, settings)
     out: Path = args.out
     prepare_out(out)
     if not args.resume:  # a new tuning: no result of an earlier one may stand next to its checkpoint
@@ -270,7 +299,7 @@ def run(args: argparse.Namespace) -> int:
             rig=rig,
             friction=friction,
             box=box,
-            method=args.method,
+            method=method,
         )
     if session.exit_code is not None:
         return session.exit_code
@@ -281,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
         "rig": rig,
         "friction": friction,
         "box": box,
-        "method": args.method,
+        "method": method,
     }
     files = [write_gains(out / "gains.json", gains_json(result, kind, model=model, **where))]
     report = report_markdown(result, kind, max_evaluations=budget, **where)
@@ -290,10 +319,14 @@ def run(args: argparse.Namespace) -> int:
     sys.stdout.write(result.summary() + "\n")
     sys.stdout.write(f"tuned in {wall:.1f} s; wrote " + ", ".join(str(f) for f in files) + "\n")
     if not result.meets_margin:
+        limits = (
+            f"the design's radius limit {result.radius_limit:.2f}"
+            if method == "design"
+            else (f"radius limits {tuple(setup.radius_limits)}")
+        )
         sys.stderr.write(
-            f"pm-mujoco tune: best effort: no candidate passed the verification under radius limits "
-            f"{tuple(setup.radius_limits)}; {len(result.failures)} checks fail (see {out / 'report.md'}); "
-            f"exit {BEST_EFFORT_EXIT}\n"
+            f"pm-mujoco tune: best effort: no candidate passed the verification under {limits}; "
+            f"{len(result.failures)} checks fail (see {out / 'report.md'}); exit {BEST_EFFORT_EXIT}\n"
         )
         return BEST_EFFORT_EXIT
     return 0

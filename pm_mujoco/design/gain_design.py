@@ -76,6 +76,7 @@ the range, but the limit is met without scheduling the gains on the reference.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -85,7 +86,7 @@ import numpy as np
 
 from controllers import Controller
 from controllers.presets import make_controller
-from controllers.vectorized import ControllerLanes
+from controllers.vectorized import ControllerLanes, SerialLanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
 from pm_mujoco.core.references import Sine, Step
@@ -102,6 +103,7 @@ from pm_mujoco.design.tuning import (
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
+    "ADRC_B0_POINT_M",
     "DEFAULT_DAMPING",
     "DESIGN_KINDS",
     "DESIGN_POINT_M",
@@ -118,7 +120,13 @@ __all__ = [
 ]
 
 #: The controller kinds :func:`design_gains` designs (the ideal loop).
-DESIGN_KINDS = ("ndobc", "pid")
+DESIGN_KINDS = ("ndobc", "pid", "pid-plain", "adrc")
+#: The PID kinds: the fair PID (model feedforward) and ``pid-plain`` (constant bias) have the same
+#: law about a constant reference, so the same placement (their costs differ).
+_PID_KINDS = ("pid", "pid-plain")
+#: Where ADRC's ``b0`` is the model's input gain ``(F1 - K1*x)/M`` [m]: half-way from the design
+#: point to the stiff end of the range (30 mm), where the gain is largest (module docstring).
+ADRC_B0_POINT_M = 0.0225
 #: Contraction of the design point [m] (the middle of the sine ``0.015 sin(3t) + 0.015`` m).
 DESIGN_POINT_M = 0.015
 #: Damping ratio of the tracking pole pair.
@@ -149,6 +157,9 @@ def _ackermann(a: np.ndarray, b: np.ndarray, poles: np.ndarray) -> np.ndarray:
 
 def _first_guess(kind: str, model: MuscleParams, config: PlantConfig, point_m: float, period_s: float, poles):
     """The analytic gains of the module docstring (before the exact placement)."""
+    if kind == "adrc":  # pyadrc places its own poles from (w_cl, k_eso, b0): nothing to solve
+        w_cl = -math.log(float(np.real(poles[0]))) / period_s
+        return {"w_cl": w_cl, "k_eso": -math.log(float(np.real(poles[2]))) / period_s / w_cl, "b0": adrc_b0(model)}
     ad, bd, p0 = plant_period_map([config.replace(muscle=model)], [point_m], period_s, integrator="rk4")
     ad, bd, p0 = ad[0], bd[0], float(p0[0])
     g = model.F1 - model.K1 * point_m
@@ -168,6 +179,20 @@ def _first_guess(kind: str, model: MuscleParams, config: PlantConfig, point_m: f
     gain = _ackermann(a, np.array([bd[0], bd[1], 0.0]), poles)
     ki = -gain[2]
     return {"kp": gain[0] - ki * period_s, "ki": ki, "kd": gain[1]}
+
+
+def adrc_b0(model: MuscleParams, point_m: float = ADRC_B0_POINT_M) -> float:
+    """ADRC's ``b0`` [(m/s^2)/Pa]: the model's input gain ``(F1 - K1*x)/M`` at ``point_m`` (at rest).
+
+    Raises
+    ------
+    ValueError
+        If the gain is not positive there (no pressure moves the muscle).
+    """
+    gain = (model.F1 - model.K1 * point_m) / model.mass_kg
+    if not gain > 0.0:
+        raise ParameterError("model", f"its input gain (F1 - K1*x)/M must be > 0 at x = {point_m} m, got {gain!r}")
+    return float(gain)
 
 
 #: The gains the exact placement adjusts, per kind (NDOBC's ``c1`` stays).
@@ -195,7 +220,7 @@ def design_gains(
     *,
     bandwidth_rad_s: float,
     observer_bandwidth_rad_s: float | None = None,
-    damping: float = DEFAULT_DAMPING,
+    damping: float | None = None,
     control_rate_hz: float = 100.0,
     design_point_m: float = DESIGN_POINT_M,
     config: PlantConfig | None = None,
@@ -205,16 +230,19 @@ def design_gains(
 
     Parameters
     ----------
-    kind : {"ndobc", "pid"}
-        NDOBC (gains ``Kp, K, c1, c2``) or the fair PID (``kp, ki, kd``), ideal loop.
+    kind : {"ndobc", "pid", "pid-plain", "adrc"}
+        NDOBC (gains ``Kp, K, c1, c2``), the fair PID or the plain PID (``kp, ki, kd``; the same
+        gains for both) or ADRC (``w_cl, k_eso, b0``), ideal loop.
     model : MuscleParams, optional
         The controller's model, also the design plant (default set C).
     bandwidth_rad_s : float
         Tracking bandwidth ``w`` [rad/s], > 0.
     observer_bandwidth_rad_s : float, optional
-        ``w_3`` [rad/s], > 0: NDOBC's observer, the PID's integral action. Default ``w``.
-    damping : float
-        Damping ratio of the tracking pair, in (0, 1].
+        ``w_3`` [rad/s], > 0: NDOBC's observer, the PID's integral action, ADRC's observer
+        (``k_eso = w_3/w``). Default ``w``.
+    damping : float, optional
+        Damping ratio of the tracking pair, in (0, 1]; default :data:`DEFAULT_DAMPING` (ADRC: 1,
+        pyadrc's double pole, the only value it takes).
     control_rate_hz : float
         Control rate [Hz] (the period ``T`` of the ZOH).
     design_point_m : float
@@ -244,9 +272,13 @@ def design_gains(
     point = check_range("design_point_m", design_point_m, 0.0, 0.045, unit="m")
     period = 1.0 / rate
     third = bandwidth_rad_s if observer_bandwidth_rad_s is None else observer_bandwidth_rad_s
+    if damping is None:
+        damping = 1.0 if kind == "adrc" else DEFAULT_DAMPING
+    if kind == "adrc" and damping != 1.0:
+        raise ParameterError("damping", f"ADRC's closed-loop poles are a double real pole: must be 1, got {damping!r}")
     poles = target_poles(bandwidth_rad_s, damping, third, period)
     plant = (config or PlantConfig()).replace(muscle=model)
-    gains = _first_guess(kind, model, plant, point, period, poles)
+    gains = _first_guess("pid" if kind in _PID_KINDS else kind, model, plant, point, period, poles)
     if exact and kind == "ndobc":  # the PID's first guess is exact already (it is linear state feedback)
         gains = _place_exactly(kind, model, plant, point, rate, gains, np.real(np.poly(poles)[1:]))
     bad = [name for name, value in gains.items() if not (math.isfinite(value) and value > 0.0)]
@@ -321,6 +353,18 @@ class _CandidateLanes(ControllerLanes):
         self._params = type(first)(*fields)
 
 
+def _candidate_lanes(kind: str, controllers: Sequence[Controller], repeats: int):
+    """The lanes of :func:`_costs`: :class:`_CandidateLanes`, or for ADRC (whose law keeps one
+    pyadrc object per parameter set, so its gains cannot be per-lane arrays) copies of each
+    controller stepped one by one (:class:`~controllers.vectorized.SerialLanes`; the same numbers)."""
+    if kind != "adrc":
+        return _CandidateLanes(controllers, repeats)
+    lanes = SerialLanes(controllers[0], len(controllers) * repeats)
+    lanes.copies = [copy.deepcopy(c) for c in controllers for _ in range(repeats)]
+    lanes.reset()
+    return lanes
+
+
 def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
     """:func:`~pm_mujoco.design.tuning.scenario_cost` of each design, all in one batch (the same numbers)."""
     if not designs:
@@ -330,7 +374,7 @@ def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
         make_controller(kind, model=model, control_rate_hz=rate, gains=g, friction=friction) for g in designs
     ]
     result = run_closed_loop_batch(
-        _CandidateLanes(controllers, len(plants)),
+        _candidate_lanes(kind, controllers, len(plants)),
         Sine(),
         plants * len(designs),
         control_rate_hz=rate,
@@ -370,7 +414,13 @@ def _verify(kind, model, rate, friction, gains: dict, box=None, stop_at_divergen
 SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
     "ndobc": ((0.33, 0.38, 0.42), (225.0, 235.0), (80.0, 150.0, 250.0)),
     "pid": ((0.2, 0.25, 0.3), (130.0, 140.0, 150.0), (50.0, 60.0, 70.0)),
+    "pid-plain": ((0.2, 0.25, 0.3), (130.0, 140.0, 150.0), (50.0, 60.0, 70.0)),
+    # ADRC: pyadrc's double pole (damping 1), w_cl [rad/s], and k_eso [1] (not rad/s: _RELATIVE_THIRD)
+    "adrc": ((1.0,), (60.0, 70.0, 80.0), (3.0, 4.0, 5.0, 6.0)),
 }
+#: The kinds whose grid gives the observer bandwidth as a multiple of the tracking bandwidth
+#: (ADRC's ``k_eso``); the sweep designs with ``w_3 = k_eso * w``.
+_RELATIVE_THIRD = ("adrc",)
 #: Factors (on the bandwidths, on the observer/integral bandwidths) of the grid tried in turn
 #: when no design of the grid is within the radius limit (the grid is for set C; a muscle whose
 #: pressure-to-force gain spreads more over the range needs, for the PID, a faster pair and a
@@ -387,7 +437,7 @@ SWEEP_FALLBACKS: tuple[tuple[float, float], ...] = (
 #: The sweep's radius limit per kind: the limit under which the shipped gains were found
 #: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`controllers.presets`), so that a design
 #: has at least the margin the shipped gains have.
-SWEEP_RADIUS_LIMITS: dict[str, float] = {"ndobc": 0.80, "pid": 0.95}
+SWEEP_RADIUS_LIMITS: dict[str, float] = {"ndobc": 0.80, "pid": 0.95, "pid-plain": 0.95, "adrc": 0.95}
 
 
 @dataclass(frozen=True)
@@ -509,20 +559,21 @@ def design_sweep(
     for scale, scale3 in ((1.0, 1.0), *SWEEP_FALLBACKS):  # other bandwidths until a design is within the limit
         for zeta in dampings:
             for w in bandwidths:
-                for w3 in thirds:
+                for third in thirds:
+                    w3 = third * scale3 * (w * scale if kind in _RELATIVE_THIRD else 1.0)
                     try:
                         gains = design_gains(
                             kind,
                             model,
                             bandwidth_rad_s=w * scale,
-                            observer_bandwidth_rad_s=w3 * scale3,
+                            observer_bandwidth_rad_s=w3,
                             damping=zeta,
                             control_rate_hz=control_rate_hz,
                         )
                         radius = max(corner_radii(make(gains), model=model, box=box))
                     except ValueError:
                         gains, radius = None, math.inf
-                    rows.append([zeta, w * scale, w3 * scale3, radius, math.inf, gains])
+                    rows.append([zeta, w * scale, w3, radius, math.inf, gains])
         if any(r[3] <= limit for r in rows):
             break
     within = [i for i, r in enumerate(rows) if r[3] <= limit]

@@ -5,7 +5,7 @@ A gains file is one JSON object::
     {
       "format": "pm-mujoco gains",
       "version": 1,
-      "controller": "ndobc",                       # or "pid", "pid-plain"
+      "controller": "ndobc",                       # or "pid", "pid-plain", "adrc"
       "gains": {"Kp": 760.2, "K": 110.5, "c1": 10.0, "c2": 75.6},
       "units": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
       "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
@@ -86,6 +86,7 @@ GAIN_UNITS: dict[str, dict[str, str]] = {
     "ndobc": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
     "pid": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
     "pid-plain": {"kp": "Pa/m", "ki": "Pa/(m*s)", "kd": "Pa*s/m"},
+    "adrc": {"w_cl": "rad/s", "k_eso": "1", "b0": "(m/s^2)/Pa"},
 }
 
 #: The estimator's keys of a rig variant (``controllers.presets.RIG_PRESETS``) and their units.
@@ -101,7 +102,7 @@ RIG_GAIN_UNITS: dict[str, str] = {
 _RIG_LAW_GAINS = {"ndobc": ("Kp", "K"), "pid": ("kp", "ki", "kd")}
 
 #: make_controller kinds served by a file of each controller.
-_KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",)}
+_KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",), "adrc": ("adrc",)}
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,7 @@ class GainsFile:
     ----------
     path : Path
     controller : str
-        ``"ndobc"``, ``"pid"`` or ``"pid-plain"``.
+        ``"ndobc"``, ``"pid"``, ``"pid-plain"`` or ``"adrc"``.
     gains : dict of str to float
         In the units of :data:`GAIN_UNITS`.
     control_rate_hz : float
@@ -196,6 +197,8 @@ def gain_units(controller: str, on_rig: bool = False) -> dict[str, str]:
         return dict.fromkeys(tunable_gains(controller), "plug-in")
     if on_rig and controller == "pid-plain":
         raise ParameterError("controller", "pid-plain has no rig variant (use pid)")
+    if on_rig and controller not in _RIG_LAW_GAINS:
+        raise ParameterError("controller", f"{controller} has no rig file (its rig preset is not tuned)")
     if not on_rig:
         return dict(GAIN_UNITS[controller])
     law = {name: unit for name, unit in GAIN_UNITS[controller].items() if name in _RIG_LAW_GAINS[controller]}
@@ -265,7 +268,7 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
     try:
         units = gain_units(controller, rig is not None)
     except ValueError:
-        raise ValueError(f"{key('rig')}: a pid-plain file cannot be for a rig profile (no rig variant)") from None
+        raise ValueError(f"{key('rig')}: a {controller} file cannot be for a rig profile (no rig variant)") from None
     gains = doc["gains"]
     if not isinstance(gains, dict):
         raise ValueError(f"{key('gains')}: must be an object of {', '.join(units)}, got {json.dumps(gains)}")
@@ -508,6 +511,6 @@ def load_gains_files(value, flag: str = "Parameter `gains_file`") -> tuple[Gains
         return ()
     paths = [value] if isinstance(value, (str, Path)) else list(value)
     files = tuple(load_gains(p, flag=flag) for p in paths)
-    for kind in ("ndobc", "ndobc-no-observer", "pid", "pid-plain"):
+    for kind in ("ndobc", "ndobc-no-observer", "pid", "pid-plain", "adrc"):
         gains_for_kind(files, kind, flag=flag)  # refuses two files for one controller
     return files

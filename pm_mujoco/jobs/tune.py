@@ -70,6 +70,7 @@ __all__ = [
     "clip_to_bounds",
     "controller_factory",
     "corner_table",
+    "default_method",
     "failure_lines",
     "gains_json",
     "input_gain_ratio",
@@ -240,7 +241,22 @@ TUNING_SETUPS: dict[str, TuningSetup] = {
     "ndobc": TuningSetup(start={"K": 100.0, "Kp": 500.0, "c2": 60.0}, fixed={"c1": 10.0}),
     "pid": TuningSetup(start=dict(PID_GAINS), fixed={}, scale_to_model=True),
     "pid-plain": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
+    # ADRC (scripts/tune_adrc.py): the best point of a coarse grid; the ten best candidates sit on a
+    # period-2 limit cycle of the step on some corners, so the search verifies further down the ranking
+    "adrc": TuningSetup(
+        start={"w_cl": 60.0, "k_eso": 4.0, "b0": 3.0e-3}, fixed={}, max_evaluations=60, max_verifications=60
+    ),
 }
+
+
+def default_method(kind: str, rig: Rig | None = None) -> str:
+    """``tune``'s method when ``--method`` is not given: ``"design"`` for the kinds
+    :mod:`pm_mujoco.design.gain_design` designs in the ideal loop, else ``"search"`` (the rig
+    variants, plug-ins: they have only their ``TUNABLE_GAINS`` bounds)."""
+    from pm_mujoco.design.gain_design import DESIGN_KINDS
+
+    ideal = rig is None or rig.is_ideal
+    return "design" if ideal and kind in DESIGN_KINDS else "search"
 
 
 def verification_figure(result: TuningResult, kind: str, *, model_name: str, path, rig: Rig | None = None) -> Path:
@@ -440,13 +456,14 @@ def run_tuning(
     rig: Rig | None = None,
     friction=None,
     box: TuningBox | None = None,
-    method: str = "search",
+    method: str | None = None,
 ) -> tuple[TuningResult, ChunkSequence]:
-    """Tune ``kind`` (``"ndobc"`` or ``"pid"``) by :func:`pm_mujoco.design.tuning.tune` from its documented start.
+    """Tune ``kind`` by design (:mod:`pm_mujoco.design.gain_design`) or by :func:`pm_mujoco.design.tuning.tune`
+    from its documented start (``method``, default :func:`default_method`).
 
     Parameters
     ----------
-    kind : {"ndobc", "pid", "pid-plain"}
+    kind : {"ndobc", "pid", "pid-plain", "adrc"} or FILE.py:FACTORY
     model_name : str
         The model's name, for the files (``"C"``, ``"C1"``, ``"C2"``).
     model : MuscleParams, optional
@@ -475,10 +492,11 @@ def run_tuning(
         ``pid`` only); ``None`` (default): none.
     box : TuningBox, optional
         The uncertainty box (:func:`tuning_box`; default +-10 %).
-    method : {"search", "design"}
-        ``"search"`` (default): the Nelder-Mead procedure above; ``"design"``: the gains from the
-        model by pole placement (:func:`pm_mujoco.design.gain_design.design_tuning_result`; ideal
-        loop, ``ndobc`` and ``pid``), nothing checkpointed.
+    method : {"search", "design"}, optional
+        ``"search"``: the Nelder-Mead procedure above; ``"design"``: the gains from the model by
+        pole placement (:func:`pm_mujoco.design.gain_design.design_tuning_result`; ideal loop,
+        ``ndobc``, ``pid``, ``pid-plain``, ``adrc``), nothing checkpointed. Default
+        :func:`default_method` (``"search"`` with ``resume``: only the search is checkpointed).
 
     Returns
     -------
@@ -528,6 +546,8 @@ def run_tuning(
     box = tuning_box() if box is None else box
     if not isinstance(box, TuningBox):
         raise ParameterError("box", f"must be a TuningBox (pm_mujoco.jobs.tune.tuning_box) or None, got {box!r}")
+    if method is None:
+        method = "search" if resume else default_method(kind, rig)
     if method == "design":
         from pm_mujoco.design.gain_design import DESIGN_KINDS, design_tuning_result
 
