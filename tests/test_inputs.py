@@ -738,6 +738,8 @@ CLI_ROWS: dict[str, tuple[str, list[list[str]]]] = {
             ["tune", "--controller", "pid", "--rate", "300", "--out", "t"],
             ["tune", "--controller", "pid", "--max-evaluations", "0", "--out", "t"],
             ["tune", "--rig", "--controller", "pid-plain", "--out", "t"],
+            ["tune", "--controller", "pid", "--max-evaluations", "5", "--out", "t"],  # the design has no budget
+            ["tune", "--controller", "pid", "--method", "design", "--resume", "--out", "t"],
         ],
     ),
     "cli-tune-box": (

@@ -38,6 +38,7 @@ __all__ = [
     "check_seed",
     "corner_params",
     "muscle_set",
+    "seeded_muscle",
 ]
 
 #: Load mass of the seed [kg].
@@ -281,6 +282,24 @@ def muscle_set(name: str = "C") -> MuscleParams:
         raise ParameterError("name", f"must be one of C, C1, C2, got {name!r}")
     s = _SET_SCALES[name]
     return MuscleParams().scaled(**{c: s for c in COEFFICIENT_NAMES})
+
+
+def seeded_muscle(seed: int, spread: float = 0.2) -> MuscleParams:
+    """A muscle off set C: each coefficient independently set C's times a factor uniform in
+    ``[1 - spread, 1 + spread]`` (``numpy.random.default_rng(seed)``, in ``COEFFICIENT_NAMES``
+    order); the same seed gives the same muscle. For tests and benchmarks of the tuning.
+
+    Raises
+    ------
+    ValueError
+        ``seed`` not a non-negative integer, or ``spread`` not in [0, 0.5].
+    """
+    import numpy as np
+
+    seed = check_seed("seed", seed, allow_none=False, allow_generator=False)
+    spread = check_range("spread", spread, 0.0, 0.5)
+    factors = np.random.default_rng(seed).uniform(1.0 - spread, 1.0 + spread, len(COEFFICIENT_NAMES))
+    return muscle_set("C").scaled(**{c: float(f) for c, f in zip(COEFFICIENT_NAMES, factors, strict=True)})
 
 
 def corner_params(

@@ -36,6 +36,19 @@ state feedback on the augmented ``(x, xd, q)``, whose gain ``L`` from Ackermann'
 ``z_1,2,3`` gives ``kp = L_0 - ki*T``, ``kd = L_1``, ``ki = -L_2`` (exact: the PID's law is
 linear, and the loop's period map has these poles to about 1e-7).
 
+**Plain PID** (``pid-plain``, a constant bias instead of the feedforward). About a constant
+reference its law is the fair PID's, so the same gains place the same poles; the sweep ranks its
+designs by its own cost.
+
+**ADRC** (pyadrc, :mod:`controllers.adrc`). pyadrc places its own discrete poles from its
+bandwidths (both closed-loop poles at ``-w_cl``, damping 1; the observer's at
+``-k_eso*w_cl``), so the design is the choice of ``(w_cl, k_eso, b0)``: ``w_cl = w``,
+``k_eso = w_3/w`` and ``b0`` the model's input gain ``(F1 - K1*x)/M`` at :data:`ADRC_B0_POINT_M`
+(22.5 mm). The gain grows about 3x over the range and the loop gain is ``b/b0``: with ``b0`` from
+the design point (15 mm) the loop at 30 mm is 1.5x faster than designed and no design of the
+grid is below 0.95 (best 0.958); from 22.5 mm the searched ``ADRC_GAINS`` are matched
+(``b0`` 2.42e-3 against the search's 2.36e-3).
+
 **Exact placement.** The first guess ignores how the sampled observer and the model's
 linearisation couple the two parts; :func:`design_gains` then corrects the gains by Newton's
 method so that the three nonzero poles of the loop's own period map (its Jacobian from

@@ -1,0 +1,96 @@
+"""Issue 20's acceptance: seeded muscles, excite -> identify -> tune (design), tracked on the true muscle.
+
+Each muscle is :func:`~pm_mujoco.core.params.seeded_muscle` (every coefficient independently
+0.8-1.2 x set C's). On it ``pm-mujoco excite`` logs 30 s (ideal rig), ``pm-mujoco identify``
+writes ``fit/muscle.json`` with ``ci95_relative`` (so tune's box is from the intervals, at least
++-2 %), and ``pm-mujoco tune --controller ndobc`` and ``--controller pid`` (the default method:
+the design) must meet the margin (exit 0). Then, on the TRUE muscle in the ideal loop, the
+tuned gains track the sine without a safety stop to ``RMS_BOUNDS_MM`` (NDOBC 0.03 mm, the fair
+PID 0.05 mm). The commands run in this process (``pm_mujoco.cli.main``), so no interpreter
+starts per step.
+
+Cost: one muscle is about 60-80 s of one core (excite 5 s, identify 10 s, the two designs
+20-40 s each). Seed 1 runs by default; seeds 2 and 3 and the rig case are marked ``slow``
+(all of them: ``pytest -m slow tests/test_tune_acceptance.py``).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pm_mujoco.cli import main
+from pm_mujoco.core.muscle_files import save_muscle
+from pm_mujoco.core.params import PlantConfig, seeded_muscle
+from pm_mujoco.core.references import Sine
+
+#: The acceptance bounds on the true muscle: the worst sine RMS over t >= 1 s [mm].
+RMS_BOUNDS_MM = {"ndobc": 0.03, "pid": 0.05}
+#: Seeds of the muscles; only the first runs by default.
+SEEDS = (1, 2, 3)
+_SLOW = pytest.mark.slow
+
+
+@pytest.fixture(scope="module", params=[SEEDS[0], *(pytest.param(seed, marks=_SLOW) for seed in SEEDS[1:])])
+def identified(request, tmp_path_factory):
+    """(seed, true muscle, folder, path of fit/muscle.json) after excite and identify."""
+    seed = request.param
+    root = tmp_path_factory.mktemp(f"seeded_{seed}")
+    truth = seeded_muscle(seed)
+    true_file = save_muscle(root / "true.json", truth, name=f"seeded muscle {seed}")
+    log = root / "rig.csv"
+    assert main(["excite", "--out", str(log), "--plant", str(true_file), "--duration", "30"]) == 0
+    assert main(["identify", str(log), "--out", str(root / "fit")]) == 0
+    return seed, truth, root, root / "fit" / "muscle.json"
+
+
+def _true_rms_mm(kind: str, gains_path, truth) -> tuple[float, bool]:
+    """The tuned gains (with the identified model) on the true muscle: sine RMS [mm] and safety stop."""
+    from controllers.presets import make_controller
+    from pm_mujoco.design.gains_file import load_gains
+    from pm_mujoco.sim.rollout import run_closed_loop
+
+    tuned = load_gains(gains_path)
+    controller = make_controller(kind, model=tuned.model, gains=tuned.gains, control_rate_hz=tuned.control_rate_hz)
+    trajectory = run_closed_loop(
+        controller,
+        Sine(),
+        PlantConfig(muscle=truth),
+        control_rate_hz=tuned.control_rate_hz,
+        on_divergence="return",
+    )
+    return trajectory.metrics().rms_mm, bool(trajectory.diverged)
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+def test_a_seeded_muscle_identified_then_designed_tracks_on_the_true_muscle(identified, kind, capsys):
+    seed, truth, root, fit = identified
+    fitted = json.loads(fit.read_text())
+    assert set(fitted["ci95_relative"]) == {"F0", "F1", "K0", "K1", "B0", "B1"}
+    out = root / f"tune_{kind}"
+    code = main(["tune", "--controller", kind, "--model", str(fit), "--no-progress", "--out", str(out)])
+    summary = capsys.readouterr().out
+    assert code == 0, summary
+    doc = json.loads((out / "gains.json").read_text())
+    assert doc["verdict"] == "meets the margin" and doc["tuning"]["method"].startswith("design")
+    assert doc["tuning"]["box"]["source"] == "confidence intervals"
+    assert min(doc["tuning"]["box"]["relative_half_width"].values()) >= 0.02
+    rms, stopped = _true_rms_mm(kind, out / "gains.json", truth)
+    print(f"seed {seed} {kind}: sine RMS on the true muscle {rms:.4f} mm (bound {RMS_BOUNDS_MM[kind]} mm)")
+    assert not stopped
+    assert rms <= RMS_BOUNDS_MM[kind]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=False,
+    reason="the rig design (pm_mujoco.design.rig_design) is not merged: tune --rig searches and, as on set C, "
+    "ends in a best effort (exit 3)",
+)
+@pytest.mark.parametrize("kind", ["ndobc", "pid"])
+def test_a_seeded_muscle_tuned_for_the_rig_meets_the_margin(identified, kind):
+    """The rig helper's case (TODO: drop the xfail when ``--rig`` designs)."""
+    _seed, _truth, root, fit = identified
+    out = root / f"tune_rig_{kind}"
+    assert main(["tune", "--rig", "--controller", kind, "--model", str(fit), "--no-progress", "--out", str(out)]) == 0
