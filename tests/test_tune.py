@@ -420,3 +420,19 @@ def test_a_gains_file_with_an_unknown_verdict_is_refused(best_effort, tmp_path):
     (tmp_path / "g.json").write_text(json.dumps(doc))
     with pytest.raises(ValueError, match="key `verdict`: must be one of"):
         load_gains(tmp_path / "g.json")
+
+
+def test_tune_designs_by_default_in_the_ideal_loop_and_searches_elsewhere(tmp_path):
+    """``default_method``: the design for the kinds it covers in the ideal loop; the search on a rig,
+    for a plug-in (only its bounds are known) and with ``--resume`` (only the search is checkpointed)."""
+    from pm_mujoco.core.rig_profile import Rig
+    from pm_mujoco.design.gain_design import DESIGN_KINDS
+    from pm_mujoco.design.gains_file import GAIN_UNITS
+    from pm_mujoco.jobs.tune import TUNING_SETUPS, default_method, setup_for
+
+    assert set(DESIGN_KINDS) == set(TUNING_SETUPS) == {"ndobc", "pid", "pid-plain", "adrc"}
+    assert all(default_method(kind) == default_method(kind, Rig()) == "design" for kind in DESIGN_KINDS)
+    assert default_method("ndobc", RIG) == default_method("pid", RIG) == "search"
+    plugin = Path(__file__).parent.parent / "examples" / "my_controller.py"
+    assert default_method(f"{plugin}:make") == "search"
+    assert list(setup_for("adrc").start) == list(GAIN_UNITS["adrc"])  # the search's coordinates are its gains
