@@ -9,9 +9,11 @@ tuned gains track the sine without a safety stop to ``RMS_BOUNDS_MM`` (NDOBC 0.0
 PID 0.05 mm). The commands run in this process (``pm_mujoco.cli.main``), so no interpreter
 starts per step.
 
-Cost: one muscle is about 60-80 s of one core (excite 5 s, identify 10 s, the two designs
-20-40 s each). Seed 1 runs by default; seeds 2 and 3 and the rig case are marked ``slow``
-(all of them: ``pytest -m slow tests/test_tune_acceptance.py``).
+Cost: one muscle is about 60 s of CPU (measured: seeds 2 and 3 together 125 s; excite and
+identify about 7 s, the two designs about 25 s each, most of it their 128-run verifications).
+Seed 1 runs by default; seeds 2 and 3 and the rig case are marked ``slow`` (all of them:
+``pytest -m slow tests/test_tune_acceptance.py``; every number of the path:
+``python scripts/tune_seeded.py``).
 """
 
 from __future__ import annotations
