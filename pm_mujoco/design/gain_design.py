@@ -568,6 +568,8 @@ def design_sweep(
             kind, model=model, control_rate_hz=control_rate_hz, gains=gains, friction=friction
         )
 
+    make(None)()  # a controller that cannot be built at all (ADRC without pyadrc) is refused here, by name
+
     rows = []
     for scale, scale3 in ((1.0, 1.0), *SWEEP_FALLBACKS):  # other bandwidths until a design is within the limit
         for zeta in dampings:
