@@ -96,3 +96,18 @@ def test_a_seeded_muscle_tuned_for_the_rig_meets_the_margin(identified, kind):
     _seed, _truth, root, fit = identified
     out = root / f"tune_rig_{kind}"
     assert main(["tune", "--rig", "--controller", kind, "--model", str(fit), "--no-progress", "--out", str(out)]) == 0
+
+
+def test_the_seeded_muscles_are_reproducible_and_within_20_percent_of_set_c():
+    from pm_mujoco.core.errors import ParameterError
+    from pm_mujoco.core.params import COEFFICIENT_NAMES, muscle_set
+
+    c = muscle_set("C")
+    factors = [[getattr(seeded_muscle(seed), n) / getattr(c, n) for n in COEFFICIENT_NAMES] for seed in SEEDS]
+    assert all(0.8 <= f <= 1.2 for row in factors for f in row)
+    assert max(abs(f - 1.0) for row in factors for f in row) > 0.15  # far from C on some coefficient
+    assert seeded_muscle(SEEDS[0]) == seeded_muscle(SEEDS[0]) and seeded_muscle(1) != seeded_muscle(2)
+    with pytest.raises(ParameterError, match="seed"):
+        seeded_muscle(-1)
+    with pytest.raises(ParameterError, match="spread"):
+        seeded_muscle(1, spread=0.6)
