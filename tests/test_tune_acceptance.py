@@ -11,14 +11,15 @@ starts per step.
 
 Cost: one muscle is about 60 s of CPU (measured: seeds 2 and 3 together 125 s; excite and
 identify about 7 s, the two designs about 25 s each, most of it their 128-run verifications).
-Seed 1 runs by default; seeds 2 and 3 and the rig case are marked ``slow`` (all of them:
-``pytest -m slow tests/test_tune_acceptance.py``; every number of the path:
-``python scripts/tune_seeded.py``).
+Seed 1 runs by default; seeds 2 and 3 and the rig case only with ``PM_MUJOCO_ALL_SEEDS=1``
+(``PM_MUJOCO_ALL_SEEDS=1 pytest tests/test_tune_acceptance.py``; they are also marked ``slow``,
+which the default run does not deselect). Every number of the path: ``python scripts/tune_seeded.py``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -31,10 +32,15 @@ from pm_mujoco.core.references import Sine
 RMS_BOUNDS_MM = {"ndobc": 0.03, "pid": 0.05}
 #: Seeds of the muscles; only the first runs by default.
 SEEDS = (1, 2, 3)
-_SLOW = pytest.mark.slow
+#: Seeds 2, 3 and the rig case: only with PM_MUJOCO_ALL_SEEDS=1 (each muscle costs about 60 s of CPU).
+ALL_SEEDS = os.environ.get("PM_MUJOCO_ALL_SEEDS") == "1"
+_MORE = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not ALL_SEEDS, reason="seeds 2, 3 and the rig case: set PM_MUJOCO_ALL_SEEDS=1 (60 s CPU each)"),
+]
 
 
-@pytest.fixture(scope="module", params=[SEEDS[0], *(pytest.param(seed, marks=_SLOW) for seed in SEEDS[1:])])
+@pytest.fixture(scope="module", params=[SEEDS[0], *(pytest.param(seed, marks=_MORE) for seed in SEEDS[1:])])
 def identified(request, tmp_path_factory):
     """(seed, true muscle, folder, path of fit/muscle.json) after excite and identify."""
     seed = request.param
@@ -84,7 +90,8 @@ def test_a_seeded_muscle_identified_then_designed_tracks_on_the_true_muscle(iden
     assert rms <= RMS_BOUNDS_MM[kind]
 
 
-@pytest.mark.slow
+@_MORE[0]
+@_MORE[1]
 @pytest.mark.xfail(
     strict=False,
     reason="the rig design (pm_mujoco.design.rig_design) is not merged: tune --rig searches and, as on set C, "
