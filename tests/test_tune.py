@@ -148,7 +148,8 @@ def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tmp_path, 
     assert "--rig: pid-plain has no rig variant" in capsys.readouterr().err
     # a resume of an ideal-loop tuning with rig flags is refused, naming --rig and both loops
     out = tmp_path / "ideal"
-    assert main(["tune", "--controller", "pid", "--max-evaluations", "1", "--no-progress", "--out", str(out)]) == 0
+    argv = ["tune", "--controller", "pid", "--method", "search", "--max-evaluations", "1", "--no-progress"]
+    assert main([*argv, "--out", str(out)]) == 0
     capsys.readouterr()
     assert main(["tune", "--out", str(out), "--resume", "--rig"]) == 2
     err = capsys.readouterr().err
@@ -214,7 +215,7 @@ def test_tuning_counts_each_rejected_candidate_once(monkeypatch):
     assert result.rejected == len(failed) == 6
 
 
-TUNE_ARGS = ["tune", "--controller", "pid", "--max-evaluations", "4", "--no-progress"]
+TUNE_ARGS = ["tune", "--controller", "pid", "--method", "search", "--max-evaluations", "4", "--no-progress"]
 
 
 TUNE_FILES = ("gains.json", "report.md", "verification.png")
@@ -269,7 +270,18 @@ def test_tune_resume_refuses_a_different_configuration(tuned, capsys):
 CI = {"F0": 0.001, "F1": 0.004, "K0": 0.02, "K1": 0.3, "B0": 0.05, "B1": 0.006}
 
 
-BOX_ARGS = ["tune", "--controller", "pid", "--box", "40", "--max-evaluations", "1", "--no-progress"]
+BOX_ARGS = [
+    "tune",
+    "--controller",
+    "pid",
+    "--method",
+    "search",
+    "--box",
+    "40",
+    "--max-evaluations",
+    "1",
+    "--no-progress",
+]
 
 
 def test_the_box_from_intervals_is_widened_floored_and_capped():
@@ -408,3 +420,20 @@ def test_a_gains_file_with_an_unknown_verdict_is_refused(best_effort, tmp_path):
     (tmp_path / "g.json").write_text(json.dumps(doc))
     with pytest.raises(ValueError, match="key `verdict`: must be one of"):
         load_gains(tmp_path / "g.json")
+
+
+def test_tune_designs_by_default_for_the_kinds_it_covers_and_searches_elsewhere(tmp_path):
+    """``default_method``: the design for the kinds it covers in the ideal loop and on a rig; the search
+    for a plug-in (only its bounds are known) and with ``--resume`` (only the search is checkpointed)."""
+    from pm_mujoco.core.rig_profile import Rig
+    from pm_mujoco.design.gain_design import DESIGN_KINDS
+    from pm_mujoco.design.gains_file import GAIN_UNITS
+    from pm_mujoco.jobs.tune import TUNING_SETUPS, default_method, setup_for
+
+    assert set(DESIGN_KINDS) == set(TUNING_SETUPS) == {"ndobc", "pid", "pid-plain", "adrc"}
+    assert all(default_method(kind) == default_method(kind, Rig()) == "design" for kind in DESIGN_KINDS)
+    assert default_method("ndobc", RIG) == default_method("pid", RIG) == "design"
+    assert default_method("adrc", RIG) == default_method("pid-plain", RIG) == "search"
+    plugin = Path(__file__).parent.parent / "examples" / "my_controller.py"
+    assert default_method(f"{plugin}:make") == "search"
+    assert list(setup_for("adrc").start) == list(GAIN_UNITS["adrc"])  # the search's coordinates are its gains
