@@ -217,3 +217,28 @@ def test_the_ideal_profile_keeps_the_seed_start_and_its_results():
     rig = run_closed_loop(make_controller("ndobc", preset="rig"), Sine(), cfg, duration_s=2.0, rig=RIG)
     p0 = muscle_set("C").holding_pressure_pa(0.0)
     assert rig.x_m[0] == pytest.approx(equilibrium_position_m(muscle_set("C1"), p0), abs=1e-15)
+
+
+def test_a_plant_whose_equilibrium_is_beyond_the_slider_starts_on_the_end_stop():
+    """The rig's start on a plant far from the model: its mass rests on the stop it presses on, and
+    the run ends in the safety stop at once rather than with an error about the start."""
+    import dataclasses
+
+    from pm_mujoco.core.errors import DivergenceError
+    from pm_mujoco.core.force_law import equilibrium_position
+    from pm_mujoco.core.params import SLIDER_RANGE_M
+    from pm_mujoco.core.rig_profile import resting_position_m
+
+    c = muscle_set("C")
+    p0 = c.holding_pressure_pa(0.0)
+    assert resting_position_m(c, p0) == pytest.approx(0.0, abs=1e-15)  # in range: the equilibrium itself
+    low = dataclasses.replace(c, F1=0.7 * c.F1)
+    assert resting_position_m(low, p0) == equilibrium_position(low, p0) == pytest.approx(-5.416e-3, rel=1e-3)
+    soft = dataclasses.replace(c, F1=0.7 * c.F1, K0=0.4 * c.K0)  # K(p0) <= 0 and F(p0) < M*g: falls
+    assert math.isnan(equilibrium_position(soft, p0)) and resting_position_m(soft, p0) == SLIDER_RANGE_M[0]
+    lifted = dataclasses.replace(c, F0=300.0)  # F(p0) - M*g = 403 N up on K(p0) = 6 176 N/m: 65 mm
+    assert resting_position_m(lifted, p0) == SLIDER_RANGE_M[1]
+    with pytest.raises(DivergenceError, match="end stop"):
+        run_closed_loop(
+            make_controller("ndobc", preset="rig"), Sine(), PlantConfig(muscle=soft), duration_s=1.0, rig=RIG
+        )

@@ -46,6 +46,7 @@ __all__ = [
     "add_rig_arguments",
     "check_rig",
     "equilibrium_position_m",
+    "resting_position_m",
     "rig_flags_given",
     "rig_from_args",
     "task_rig",
@@ -139,12 +140,13 @@ class Rig:
         Returns ``(x0_m, None)`` (the seed's start: the valve at its lower limit) unless
         :attr:`equilibrium_start`; then ``(x_eq, p0)``: ``p0`` is the controller model's
         holding pressure at ``x0_m`` (clamped to the supply), ``x_eq`` where ``p0`` holds the
-        plant at rest without friction (:func:`equilibrium_position_m`).
+        plant at rest without friction (:func:`resting_position_m`: on an end stop when the
+        plant's equilibrium lies beyond it, as a real mass would rest there).
         """
         if not self.equilibrium_start:
             return x0_m, None
         p0 = min(max(model.holding_pressure_pa(x0_m), config.pressure_min_pa), config.pressure_max_pa)
-        return equilibrium_position_m(config.muscle, p0), p0
+        return resting_position_m(config.muscle, p0), p0
 
     def describe(self) -> str:
         """One line, e.g. ``"position only, noise 5 um, encoder 10 um, delay 1 sample, valve lag 10 ms, ..."``."""
@@ -216,6 +218,19 @@ def equilibrium_position_m(muscle: MuscleParams, pressure_pa: float) -> float:
             f"the equilibrium at {pressure_pa:g} Pa is x = {x:g} m, outside the slider range [{lo:g}, {hi:g}] m",
         )
     return x
+
+
+def resting_position_m(muscle: MuscleParams, pressure_pa: float) -> float:
+    """Where ``pressure_pa`` leaves ``muscle``'s mass at rest without friction [m]: its static
+    equilibrium (:func:`equilibrium_position_m`) inside the slider range, else the end stop it
+    presses on (the lower one if the equilibrium is below the range, the upper one if above or
+    if ``K(P) <= 0`` and the net static force ``F(P) - M*g`` lifts the mass)."""
+    lo, hi = SLIDER_RANGE_M
+    x = equilibrium_position(muscle, pressure_pa)
+    if math.isnan(x):  # no stable equilibrium: the mass goes where the net force at x = 0 pushes it
+        force = muscle_curves(muscle, pressure_pa)[0] - muscle.weight_n
+        return hi if force > 0.0 else lo
+    return min(max(float(x), lo), hi)
 
 
 def check_rig(rig, sensor=None) -> Rig | None:
