@@ -90,19 +90,38 @@ def test_a_seeded_muscle_identified_then_designed_tracks_on_the_true_muscle(iden
     assert rms <= RMS_BOUNDS_MM[kind]
 
 
+#: The rig acceptance bound on the true muscle: the rig NDOBC's sine RMS over t >= 1 s [mm].
+RIG_NDOBC_BOUND_MM = 0.15
+
+
 @_MORE[0]
 @_MORE[1]
-@pytest.mark.xfail(
-    strict=False,
-    reason="the rig design (pm_mujoco.design.rig_design) is not merged: tune --rig searches and, as on set C, "
-    "ends in a best effort (exit 3)",
-)
 @pytest.mark.parametrize("kind", ["ndobc", "pid"])
-def test_a_seeded_muscle_tuned_for_the_rig_meets_the_margin(identified, kind):
-    """The rig helper's case (TODO: drop the xfail when ``--rig`` designs)."""
-    _seed, _truth, root, fit = identified
+def test_a_seeded_muscle_designed_for_the_rig_meets_the_margin_and_tracks_on_the_true_muscle(identified, kind):
+    """``tune --rig --friction-comp`` (the rig design, pm_mujoco.design.rig_design, with the friction the
+    identification measured in the controller's model) on the identified model: exit 0, and on the TRUE
+    muscle on the rig no safety stop; the rig NDOBC within RIG_NDOBC_BOUND_MM. (Without the friction
+    model the rig NDOBC of seed 1 gave 0.1500 mm: the rig's Coulomb friction is its largest error.)"""
+    from controllers.presets import make_controller
+    from pm_mujoco.core.rig_profile import RIG
+    from pm_mujoco.design.gains_file import load_gains
+    from pm_mujoco.sim.rollout import run_closed_loop
+
+    seed, truth, root, fit = identified
     out = root / f"tune_rig_{kind}"
-    assert main(["tune", "--rig", "--controller", kind, "--model", str(fit), "--no-progress", "--out", str(out)]) == 0
+    argv = ["tune", "--rig", "--friction-comp", "--controller", kind, "--model", str(fit), "--no-progress"]
+    assert main([*argv, "--out", str(out)]) == 0
+    tuned = load_gains(out / "gains.json")
+    assert tuned.friction is not None and tuned.friction.coulomb_n == json.loads(fit.read_text())["coulomb_n"]
+    controller = make_controller(
+        kind, preset="rig", rig=RIG, model=tuned.model, gains=tuned.gains, friction=tuned.friction
+    )
+    run = run_closed_loop(controller, Sine(), PlantConfig(muscle=truth), rig=RIG, on_divergence="return")
+    rms = run.metrics().rms_mm
+    print(f"seed {seed} rig {kind}: sine RMS on the true muscle {rms:.4f} mm")
+    assert not run.diverged
+    if kind == "ndobc":
+        assert rms <= RIG_NDOBC_BOUND_MM
 
 
 def test_the_seeded_muscles_are_reproducible_and_within_20_percent_of_set_c():
