@@ -35,7 +35,7 @@ from interrupting import STOP_LATENCY_S, chunk_files, interrupt_after
 
 def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsys):
     out = tmp_path / "tune"
-    argv = ["tune", "--rig", "--controller", "ndobc", "--max-evaluations", "1"]
+    argv = ["tune", "--rig", "--method", "search", "--controller", "ndobc", "--max-evaluations", "1"]
     code = main([*argv, "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
     # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit,
@@ -122,7 +122,19 @@ def test_a_bad_rig_section_exits_2_naming_the_key(tmp_path, capsys, rig, message
 
 def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
     out = tmp_path / "tune"
-    argv = ["tune", "--controller", "pid", "--delay", "2", "--valve-lag", "0.02", "--max-evaluations", "1"]
+    argv = [
+        "tune",
+        "--controller",
+        "pid",
+        "--method",
+        "search",
+        "--delay",
+        "2",
+        "--valve-lag",
+        "0.02",
+        "--max-evaluations",
+        "1",
+    ]
     assert main([*argv, "--no-progress", "--out", str(out)]) == 3  # no candidate, as on RIG: a best effort
     profile = read_manifest(out)["config"]["tune"]["rig_profile"]
     # a knob alone on the ideal base: position only, with that delay and lag (as rollout's flags)
