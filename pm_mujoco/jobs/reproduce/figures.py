@@ -298,7 +298,7 @@ def _fig_realistic(rows: Rows, trajs: Trajectories, duration_s: float, title: st
                 ax_p.plot(tr.t_s, pc, color=PLANT_COLORS[p], label=f"plant {p}")
                 mark_stop(ax_p, tr.t_s, pc, PLANT_COLORS[p], tr.diverged)
         _error_axis(ax_e, series)
-        ax_e.set_title(display_name(c) + ", rig preset", loc="left", fontsize=10)
+        ax_e.set_title(display_name(c), loc="left", fontsize=10)
         ax_p.set_xlabel(LABELS["time"])
         for ax in (ax_e, ax_p):
             ax.set_xlim(0.0, max(tr.t_s[-1] for tr in runs))
@@ -409,8 +409,8 @@ _MAKERS: dict[str, tuple[Callable[..., Figure], str, tuple]] = {
         ("sine", "rig"),
     ),
     "fig21_rig_pressure_sine": (_fig_pressure, "Rig profile, pressure, sine", ("sine", "rig")),
-    "fig22_realistic_step": (_fig_realistic, "Realistic physics, rig profile, step 15 mm", ("step",)),
-    "fig23_realistic_sine": (_fig_realistic, "Realistic physics, rig profile, sine", ("sine",)),
+    "fig22_realistic_step": (_fig_realistic, "Realistic physics, rig profile and rig presets, step 15 mm", ("step",)),
+    "fig23_realistic_sine": (_fig_realistic, "Realistic physics, rig profile and rig presets, sine", ("sine",)),
 }
 assert list(_MAKERS) == list(FIGURES)
 
