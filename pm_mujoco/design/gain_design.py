@@ -102,16 +102,15 @@ from controllers.presets import make_controller
 from controllers.vectorized import ControllerLanes, SerialLanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
-from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.references import Sine
 from pm_mujoco.design.linear_loop import fast_spectral_radii, plant_period_map
 from pm_mujoco.design.tuning import (
     DEFAULT_BOX,
     TuningResult,
-    _failures,
-    _spread_ok,
     corner_radii,
-    corner_rollouts,
     cost_plants,
+    verified_result,
+    verify_corners,
 )
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
@@ -402,23 +401,15 @@ def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
 
 
 def _verify(kind, model, rate, friction, gains: dict, box=None, stop_at_divergence=True) -> tuple[bool, str, list]:
-    """The tuning procedure's verification of one design (:mod:`pm_mujoco.design.tuning`, step 4):
-    rollouts with friction on the 64 corners of ``box``, sine and 15 mm step, ended at the first
-    divergence (unless not ``stop_at_divergence``); passed when no run diverges and the spread
-    rule holds. Returns ``(passed, verdict, runs)``."""
-    runs = corner_rollouts(
+    """The tuning procedure's verification of one design (:func:`~pm_mujoco.design.tuning.verify_corners`:
+    rollouts with friction on the 64 corners of ``box``, sine and 15 mm step). Returns ``(passed, verdict, runs)``."""
+    return verify_corners(
         lambda: make_controller(kind, model=model, control_rate_hz=rate, gains=gains, friction=friction),
         stop_at_divergence=stop_at_divergence,
-        references=(Sine(), Step()),
         model=model,
         control_rate_hz=rate,
         box=box,
     )
-    bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
-    if bad:
-        return False, f"diverged: {', '.join(bad)}", runs
-    passed, verdict = _spread_ok(runs)
-    return passed, verdict, runs
 
 
 #: The sweep's grid per kind: (dampings, bandwidths [rad/s], observer/integral bandwidths [rad/s]).
@@ -680,27 +671,15 @@ def design_tuning_result(
         box=box,
     )
     labels = [label for label, _params in corner_params(model, DEFAULT_BOX if box is None else box)]
-    per_corner = tuple(zip(labels, radii, strict=True))
-    sine = [r[3] for r in runs if r[0] == "sine"]
-    step = [r[3] for r in runs if r[0] == "step"]
-
-    def median(values):  # over the runs that did not stop (a best effort's may have)
-        finite = [v for v in values if math.isfinite(v)]
-        return float(np.median(finite)) if finite else math.nan
-
-    return TuningResult(
-        gains=dict(design.gains),
+    return verified_result(
+        design.gains,
         cost_mm=design.cost_mm,
         worst_radius=design.worst_radius,
         radius_limit=design.radius_limit,
         evaluations=len(design.candidates),
         rejected=design.rejected,
-        corner_median_rms_mm=median(sine),
-        corner_worst_rms_mm=float(np.max(sine)),
-        step_corner_median_rms_mm=median(step),
-        step_corner_worst_rms_mm=float(np.max(step)),
-        runs=tuple(runs),
+        runs=runs,
         meets_margin=meets,
-        corner_radii=per_corner,
-        failures=() if meets else _failures(per_corner, runs, design.radius_limit),
+        corner_radii=tuple(zip(labels, radii, strict=True)),
+        failure_limit=design.radius_limit,
     )

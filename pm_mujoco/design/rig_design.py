@@ -95,18 +95,17 @@ from controllers.presets import RIG_PRESETS, make_controller
 from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
-from pm_mujoco.core.references import Sine, Step
+from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import RIG, Rig
 from pm_mujoco.design.gain_design import _ackermann
 from pm_mujoco.design.linear_loop import plant_period_map
 from pm_mujoco.design.tuning import (
     DEFAULT_BOX,
     TuningResult,
-    _failures,
-    _spread_ok,
     corner_radii,
-    corner_rollouts,
     cost_plants,
+    verified_result,
+    verify_corners,
 )
 from pm_mujoco.sim.batch import run_closed_loop_batch
 
@@ -295,21 +294,16 @@ def _costs(kind, model, rate, rig, friction, designs: Sequence[dict]) -> list[fl
 
 
 def _verify(kind, model, rate, rig, friction, gains, box, stop_at_divergence=True):
-    """The verification on the rig (64 corners of ``box`` with friction, sine and step): ``(passed, verdict, runs)``."""
-    runs = corner_rollouts(
+    """The verification on the rig (:func:`~pm_mujoco.design.tuning.verify_corners`: 64 corners of ``box``
+    with friction, sine and step): ``(passed, verdict, runs)``."""
+    return verify_corners(
         _factory(kind, model, rate, rig, friction, gains),
         stop_at_divergence=stop_at_divergence,
-        references=(Sine(), Step()),
         model=model,
         control_rate_hz=rate,
         rig=rig,
         box=box,
     )
-    bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
-    if bad:
-        return False, f"diverged: {', '.join(bad)}", runs
-    passed, verdict = _spread_ok(runs)
-    return passed, verdict, runs
 
 
 @dataclass(frozen=True)
@@ -501,27 +495,15 @@ def rig_design_tuning_result(
     else:
         runs = _verify(kind, model, control_rate_hz, rig, friction, design.gains, box, stop_at_divergence=False)[2]
     labels = [label for label, _params in corner_params(model, DEFAULT_BOX if box is None else box)]
-    per_corner = tuple(zip(labels, design.corner_radii, strict=True))
-    sine = [r[3] for r in runs if r[0] == "sine"]
-    step = [r[3] for r in runs if r[0] == "step"]
-
-    def median(values):
-        finite = [v for v in values if math.isfinite(v)]
-        return float(np.median(finite)) if finite else math.nan
-
-    return TuningResult(
-        gains=dict(design.gains),
+    return verified_result(
+        design.gains,
         cost_mm=design.cost_mm,
         worst_radius=design.worst_radius,
         radius_limit=design.radius_limit,
         evaluations=len(design.candidates),
         rejected=design.rejected,
-        corner_median_rms_mm=median(sine),
-        corner_worst_rms_mm=float(np.max(sine)),
-        step_corner_median_rms_mm=median(step),
-        step_corner_worst_rms_mm=float(np.max(step)),
-        runs=tuple(runs),
+        runs=runs,
         meets_margin=meets,
-        corner_radii=per_corner,
-        failures=() if meets else _failures(per_corner, runs, design.radius_limit),
+        corner_radii=tuple(zip(labels, design.corner_radii, strict=True)),
+        failure_limit=design.radius_limit,
     )

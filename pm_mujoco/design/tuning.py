@@ -76,6 +76,8 @@ __all__ = [
     "cost_plants",
     "scenario_cost",
     "tune",
+    "verified_result",
+    "verify_corners",
 ]
 
 #: Largest accepted spectral radius on any corner (the first limit tried).
@@ -356,6 +358,63 @@ def _failures(
     return tuple(out)
 
 
+def verify_corners(
+    make: Callable[[], Controller], *, stop_at_divergence: bool = True, **where
+) -> tuple[bool, str, list[tuple[str, str, bool, float]]]:
+    """The procedure's verification of one controller (step 4): :func:`corner_rollouts` of the sine
+    and the 15 mm step (``where``: its ``model``, ``control_rate_hz``, ``rig``, ``box``), ended at the
+    first divergence unless not ``stop_at_divergence``; passed when no run diverges and the spread
+    rule holds. Returns ``(passed, verdict, runs)``; the verdict of a divergence names every run."""
+    runs = corner_rollouts(make, stop_at_divergence=stop_at_divergence, references=_VERIFY, **where)
+    bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
+    if bad:
+        return False, f"diverged: {', '.join(bad)}", runs
+    passed, verdict = _spread_ok(runs)
+    return passed, verdict, runs
+
+
+def verified_result(
+    gains: Mapping[str, float],
+    *,
+    cost_mm: float,
+    worst_radius: float,
+    radius_limit: float,
+    evaluations: int,
+    rejected: int,
+    runs: Sequence[tuple[str, str, bool, float]],
+    meets_margin: bool,
+    corner_radii: Sequence[tuple[str, float]],
+    failure_limit: float,
+) -> TuningResult:
+    """A :class:`TuningResult` from a candidate's verification ``runs`` (:func:`corner_rollouts`' rows):
+    the sine's and the step's corner median and worst RMS, and, unless ``meets_margin``, the
+    failures (:func:`_failures`, the radius against ``failure_limit``). The median is over the runs
+    that did not stop (a best effort's may have); the worst is nan then."""
+    sine = [r[3] for r in runs if r[0] == "sine"] or [math.nan]
+    step = [r[3] for r in runs if r[0] == "step"] or [math.nan]
+
+    def median(values):
+        finite = [v for v in values if math.isfinite(v)]
+        return float(np.median(finite)) if finite else math.nan
+
+    return TuningResult(
+        gains=dict(gains),
+        cost_mm=cost_mm,
+        worst_radius=worst_radius,
+        radius_limit=radius_limit,
+        evaluations=evaluations,
+        rejected=rejected,
+        corner_median_rms_mm=median(sine),
+        corner_worst_rms_mm=float(np.max(sine)),
+        step_corner_median_rms_mm=median(step),
+        step_corner_worst_rms_mm=float(np.max(step)),
+        runs=tuple(runs),
+        meets_margin=meets_margin,
+        corner_radii=corner_radii,
+        failures=() if meets_margin else _failures(corner_radii, runs, failure_limit),
+    )
+
+
 def tune(
     factory: Callable[[dict[str, float]], Controller],
     start: dict[str, float],
@@ -500,28 +559,17 @@ def tune(
         ]
 
     def result_of(key, limit: float, runs, meets: bool) -> TuningResult:
-        sine = [r[3] for r in runs if r[0] == "sine"] or [math.nan]
-        step = [r[3] for r in runs if r[0] == "step"] or [math.nan]
-
-        def median(values):  # over the runs that did not stop (a best effort's may have); the worst is nan then
-            finite = [v for v in values if math.isfinite(v)]
-            return float(np.median(finite)) if finite else math.nan
-
-        return TuningResult(
-            gains=gains_of(key),
+        return verified_result(
+            gains_of(key),
             cost_mm=costs[key],
             worst_radius=radii[key],
             radius_limit=limit,
             evaluations=len(radii),
             rejected=len(rejected),
-            corner_median_rms_mm=median(sine),
-            corner_worst_rms_mm=float(np.max(sine)),
-            step_corner_median_rms_mm=median(step),
-            step_corner_worst_rms_mm=float(np.max(step)),
-            runs=tuple(runs),
+            runs=runs,
             meets_margin=meets,
             corner_radii=corner_radii_of[key],
-            failures=() if meets else _failures(corner_radii_of[key], runs, radius_limits[0]),
+            failure_limit=radius_limits[0],
         )
 
     rejected: set[tuple[float, ...]] = set()  # distinct candidates (a key can be re-ranked under a later limit)
