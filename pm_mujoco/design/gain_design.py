@@ -344,25 +344,28 @@ def _place_exactly(kind, model, plant, point, rate, gains, target, iterations: i
     return {**gains, **dict(zip(names, x.tolist(), strict=True))}
 
 
+def _varied(first, others):
+    """``first``'s fields, those that differ in ``others`` as per-lane arrays (nested named tuples too)."""
+    if isinstance(first, tuple) and hasattr(first, "_fields"):
+        return type(first)(*(_varied(v, [o[i] for o in others]) for i, v in enumerate(first)))
+    if isinstance(first, float) and any(v != first for v in others):
+        return np.array(others, dtype=float)
+    return first
+
+
 class _CandidateLanes(ControllerLanes):
     """Lanes of several controllers that differ in their gains only, ``repeats`` lanes each.
 
-    The parameters that differ between the controllers become per-lane arrays (the laws run
-    on arrays, :mod:`controllers.vectorized`), so lane ``i*repeats + j`` computes what
+    The parameters that differ between the controllers (also inside nested parameter tuples,
+    e.g. a rig controller's estimator and inner law) become per-lane arrays (the laws run on
+    arrays, :mod:`controllers.vectorized`), so lane ``i*repeats + j`` computes what
     ``controllers[i]`` does, to the bit.
     """
 
     def __init__(self, controllers: Sequence[Controller], repeats: int) -> None:
         super().__init__(controllers[0], len(controllers) * repeats)
-        first = controllers[0].params
-        fields = []
-        for i, value in enumerate(first):
-            values = [c.params[i] for c in controllers]
-            if isinstance(value, float) and not isinstance(value, bool) and any(v != value for v in values):
-                fields.append(np.repeat(np.array(values, dtype=float), repeats))
-            else:
-                fields.append(value)
-        self._params = type(first)(*fields)
+        params = [c.params for c in controllers]
+        self._params = _varied(params[0], [p for p in params for _ in range(repeats)])
 
 
 def _candidate_lanes(kind: str, controllers: Sequence[Controller], repeats: int):
@@ -377,27 +380,38 @@ def _candidate_lanes(kind: str, controllers: Sequence[Controller], repeats: int)
     return lanes
 
 
-def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
-    """:func:`~pm_mujoco.design.tuning.scenario_cost` of each design, all in one batch (the same numbers)."""
-    if not designs:
+def _batch_costs(
+    kind: str, controllers: Sequence[Controller], model: MuscleParams, rate: float, rig=None
+) -> list[float]:
+    """The worst sine RMS over :func:`~pm_mujoco.design.tuning.cost_plants` of each controller (of
+    one ``kind``, differing in their gains), all in one batch, on ``rig`` (default the ideal loop);
+    ``inf`` for a safety stop. The same numbers as one :func:`~pm_mujoco.design.tuning.scenario_cost`
+    per controller."""
+    if not controllers:
         return []
     plants = [PlantConfig(muscle=params) for params in cost_plants(model)]
-    controllers = [
-        make_controller(kind, model=model, control_rate_hz=rate, gains=g, friction=friction) for g in designs
-    ]
     result = run_closed_loop_batch(
         _candidate_lanes(kind, controllers, len(plants)),
         Sine(),
-        plants * len(designs),
+        plants * len(controllers),
         control_rate_hz=rate,
         duration_s=10.0,
+        rig=rig,
     )
     out = []
-    for i in range(len(designs)):
+    for i in range(len(controllers)):
         lanes = range(i * len(plants), (i + 1) * len(plants))
         diverged = any(bool(result.diverged[j]) for j in lanes)
         out.append(math.inf if diverged else max(result.metrics(j).rms_mm for j in lanes))
     return out
+
+
+def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:
+    """:func:`_batch_costs` of each design (the same numbers as :func:`~pm_mujoco.design.tuning.scenario_cost`)."""
+    controllers = [
+        make_controller(kind, model=model, control_rate_hz=rate, gains=g, friction=friction) for g in designs
+    ]
+    return _batch_costs(kind, controllers, model, rate)
 
 
 def _verify(kind, model, rate, friction, gains: dict, box=None, stop_at_divergence=True) -> tuple[bool, str, list]:

@@ -92,22 +92,18 @@ import numpy as np
 
 from controllers import Controller
 from controllers.presets import RIG_PRESETS, make_controller
-from controllers.vectorized import ControllerLanes
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
-from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import RIG, Rig
-from pm_mujoco.design.gain_design import _ackermann
+from pm_mujoco.design.gain_design import _ackermann, _batch_costs
 from pm_mujoco.design.linear_loop import plant_period_map
 from pm_mujoco.design.tuning import (
     DEFAULT_BOX,
     TuningResult,
     corner_radii,
-    cost_plants,
     verified_result,
     verify_corners,
 )
-from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
     "DESIGN_POINT_M",
@@ -246,25 +242,6 @@ def rig_design_gains(
     return {k: float(v) for k, v in gains.items()}
 
 
-def _varied(first, others):
-    """``first``'s fields, those that differ in ``others`` as per-lane arrays (nested named tuples too)."""
-    if isinstance(first, tuple) and hasattr(first, "_fields"):
-        return type(first)(*(_varied(v, [o[i] for o in others]) for i, v in enumerate(first)))
-    if isinstance(first, float) and any(v != first for v in others):
-        return np.array(others, dtype=float)
-    return first
-
-
-class _RigCandidateLanes(ControllerLanes):
-    """Lanes of several rig controllers that differ in their gains only, ``repeats`` lanes each
-    (the estimator's and the inner law's parameters become per-lane arrays)."""
-
-    def __init__(self, controllers: Sequence[Controller], repeats: int) -> None:
-        super().__init__(controllers[0], len(controllers) * repeats)
-        params = [c.params for c in controllers]
-        self._params = _varied(params[0], [p for p in params for _ in range(repeats)])
-
-
 def _factory(kind, model, rate, rig, friction, gains) -> Callable[[], Controller]:
     return lambda: make_controller(
         kind, preset="rig", rig=rig, model=model, control_rate_hz=rate, gains=gains, friction=friction
@@ -272,25 +249,10 @@ def _factory(kind, model, rate, rig, friction, gains) -> Callable[[], Controller
 
 
 def _costs(kind, model, rate, rig, friction, designs: Sequence[dict]) -> list[float]:
-    """The worst sine RMS on the rig over :func:`cost_plants` of each design, in one batch (inf: a safety stop)."""
-    if not designs:
-        return []
-    plants = [PlantConfig(muscle=params) for params in cost_plants(model)]
+    """The worst sine RMS on the rig over :func:`cost_plants` of each design, in one batch (inf: a safety
+    stop; :func:`~pm_mujoco.design.gain_design._batch_costs`)."""
     controllers = [_factory(kind, model, rate, rig, friction, g)() for g in designs]
-    result = run_closed_loop_batch(
-        _RigCandidateLanes(controllers, len(plants)),
-        Sine(),
-        plants * len(designs),
-        control_rate_hz=rate,
-        duration_s=10.0,
-        rig=rig,
-    )
-    out = []
-    for i in range(len(designs)):
-        lanes = range(i * len(plants), (i + 1) * len(plants))
-        diverged = any(bool(result.diverged[j]) for j in lanes)
-        out.append(math.inf if diverged else max(result.metrics(j).rms_mm for j in lanes))
-    return out
+    return _batch_costs(kind, controllers, model, rate, rig=rig)
 
 
 def _verify(kind, model, rate, rig, friction, gains, box, stop_at_divergence=True):
