@@ -31,7 +31,9 @@ import numpy as np
 
 from controllers import Controller
 from controllers.vectorized import controller_lanes
+from pm_mujoco.core import hysteresis as _hysteresis
 from pm_mujoco.core.params import PlantConfig, check_range
+from pm_mujoco.core.physics import physics_profile
 from pm_mujoco.design.linear_loop import newton_step, phi_template, sensor_memory, split_memory
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
@@ -231,7 +233,10 @@ def sampled_data_stability(
 class _LaneMap:
     """The period map of :class:`closed_loop_map` for ``L`` lanes at once (native batch).
 
-    Lane ``l`` runs plant ``configs[l]`` at the constant reference ``references_m[l]``.
+    Lane ``l`` runs plant ``configs[l]`` at the constant reference ``references_m[l]``. With a
+    physics profile (``physics``, :mod:`pm_mujoco.core.physics`) the state also holds the
+    chamber's gauge pressure and the regulator's integral (with a chamber), and the play
+    operators of a hysteresis sit at :attr:`centre_pa` (stuck; see :func:`lane_spectral_radii`).
     """
 
     def __init__(
@@ -244,8 +249,9 @@ class _LaneMap:
         model_cache,
         sensor=None,
         lanes=None,
+        physics=None,
     ) -> None:
-        self.lanes = BatchLanes(configs, nthread, model_cache) if lanes is None else lanes
+        self.lanes = BatchLanes(configs, nthread, model_cache, physics=physics) if lanes is None else lanes
         self.ctrl = controller_lanes(controller, len(configs))
         self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
@@ -257,7 +263,20 @@ class _LaneMap:
         self.delay, self.differenced = sensor_memory(sensor)
         self.n_past_x = self.delay + (1 if self.differenced else 0)
         self.n_past_v = 0 if self.differenced else self.delay
-        self.head = (3 if self.has_act else 2) + self.n_past_x + self.n_past_v
+        chamber = self.lanes.chamber
+        #: The chamber's state is in the map: its gauge pressure [Pa] and the regulator's integral [-].
+        self.has_chamber = chamber is not None and not chamber.instant
+        #: The muscle force has play operators (held stuck at :attr:`centre_pa`).
+        self.has_hysteresis = chamber is not None and chamber.hysteresis is not None
+        #: Where the play operators sit [Pa gauge], per lane: ``None`` puts them at each
+        #: evaluation's applied command (no hysteresis force at a hold, the fixed point's
+        #: search); an array holds them there (the Jacobian at the fixed point).
+        self.centre_pa: np.ndarray | None = None
+        #: Lanes whose play operators moved in the last evaluation (a slip: not the stuck linearisation).
+        self.slipped = np.zeros(len(configs), dtype=bool)
+        self.applied_pa = np.zeros(len(configs))
+        self.chamber_at = (3 if self.has_act else 2) + self.n_past_x + self.n_past_v
+        self.head = self.chamber_at + (2 if self.has_chamber else 0)
 
     def measured(self, S: np.ndarray):
         """The sensor's reading at this sample: positions ``d`` samples back (differenced)."""
@@ -284,17 +303,33 @@ class _LaneMap:
         head = self.head
         base = 3 if self.has_act else 2
         lanes.reset(S[:, 0], S[:, 1], S[:, 2] if self.has_act else None)
+        chamber = lanes.chamber
+        if self.has_chamber:
+            chamber.pressure_pa = chamber.params.atmosphere_pa + S[:, self.chamber_at]
+            chamber.integral = S[:, self.chamber_at + 1].copy()
         c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
         xm, xdm = self.measured(S)
-        control_sample(c, 0.0, xm, xdm, self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
+        _, applied = control_sample(c, 0.0, xm, xdm, self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
+        self.applied_pa = applied.copy()
+        if self.has_hysteresis:
+            centre = applied.copy() if self.centre_pa is None else self.centre_pa
+            params = chamber.hysteresis
+            chamber.h_state = _hysteresis.initial_state(params, centre)
+            chamber.hysteresis_n = _hysteresis.hysteresis_force_n(params, chamber.h_state, chamber.gauge_pa)
         with np.errstate(all="ignore"):
             lanes.hold(self.nsub, -math.inf, math.inf)  # no safety stop inside the linearisation
+        if chamber is not None:  # the engine's notification after a hold: the pressure that acted over it
+            c.notify_applied(chamber.hold_mean_gauge_pa)
+        if self.has_hysteresis:
+            self.slipped = np.any([y != centre for y in chamber.h_state], axis=0)
         x, xd = lanes.read()
         cols = [x, xd] + ([lanes.chamber_pressure()] if self.has_act else [])
         # the sensor's memory shifts by one sample: this sample's state becomes the newest past one
         nx, nv = self.n_past_x, self.n_past_v
         cols += [S[:, 0]] + [S[:, base + i] for i in range(nx - 1)] if nx else []
         cols += [S[:, 1]] + [S[:, base + nx + i] for i in range(nv - 1)] if nv else []
+        if self.has_chamber:
+            cols += [chamber.gauge_pa, chamber.integral]
         mem = c.get_state()
         return np.column_stack(cols + [mem[k] for k in self.float_keys])
 
@@ -311,6 +346,7 @@ def lane_spectral_radii(
     return_jacobians: bool = False,
     sensor=None,
     lane_cache: dict | None = None,
+    physics=None,
 ):
     """:func:`sampled_data_stability`'s spectral radius for many (plant, reference) pairs at once.
 
@@ -350,16 +386,51 @@ def lane_spectral_radii(
         thread count, shared between calls with the same plants (a tuning's corners): every
         map resets the batch's whole state first, so a reused batch gives the same numbers
         as a new one, without building it again.
+    physics : {"seed", "realistic", "chamber", "hysteresis"} or RealisticPhysics, optional
+        The plant's physics profile (:func:`pm_mujoco.core.physics.physics_profile`; default
+        the seed's). A chamber replaces the configs' valve lag, as in a rollout, and adds
+        the chamber's gauge pressure [Pa] and the regulator's integral [-] to the state,
+        after the sensor's memory. A hysteresis is linearised with its play operators stuck
+        where the fixed point puts them (see the Notes).
 
     Returns
     -------
     numpy.ndarray
         Spectral radius per pair (and the ``(pairs, n, n)`` Jacobians with
         ``return_jacobians``).
+
+    Raises
+    ------
+    RuntimeError
+        If a play operator slipped in a step of the final Jacobian (its linearisation would
+        not be the stuck one; it cannot happen with the steps used, this is a guard).
+
+    Notes
+    -----
+    On a physics profile (:mod:`pm_mujoco.core.physics`):
+
+    - **The fixed point.** At a hold with a constant reference the chamber's pressure equals the
+      command and the regulator's integral and opening are 0 (no flow into a still muscle).
+    - **The hysteresis** (rate-independent play operators) has no derivative where an operator
+      starts to slip; at a hold within its band every operator is stuck and the force is
+      ``h = (W/2N) * sum_i (y_i - P)/r_i`` with the ``y_i`` constant: a linear function of the
+      pressure, a local stiffness ``dh/dP = -(W/2N) * sum_i 1/r_i`` (-2.5e-4 N/Pa by default,
+      35 % of set C's ``F1``). The map is linearised with the operators stuck at the centre of
+      their band, ``y_i = P*`` (no hysteresis force at the fixed point, so the fixed point is
+      that of the plant without hysteresis): the stuck operators are constants of the map, not
+      states (each would be an eigenvalue of exactly 1, a memory that does not decay). A
+      difference step moves the pressure by far less than the smallest radius ``r_1`` (12.5 kPa
+      by default), so no operator slips; the final Jacobian checks it.
+    - **The valve** has different small-signal gains for filling and venting (a kink at the
+      closed valve, where the fixed point is). Central differences average the two one-sided
+      slopes: the describing-function gain of the kink for an oscillation about the hold.
     """
     from pm_mujoco.sim.batch import default_nthread
 
+    profile = physics_profile(physics)
     configs = [c.replace(coulomb_friction_n=0.0) for c in plant_configs]
+    if profile is not None and profile.replaces_valve_lag:
+        configs = [c.replace(valve_time_constant_s=0.0) for c in configs]  # the chamber replaces the lag
     refs = np.array([check_range("reference_m", r, 0.0, 0.045, unit="m") for r in references_m], dtype=float)
     m = len(configs)
     rate = 1.0 / controller.dt_s
@@ -371,15 +442,15 @@ def lane_spectral_radii(
         """The batch of ``copies`` times the plants, from ``lane_cache`` (``None``: build one)."""
         if lane_cache is None:
             return None
-        key = (plants_key, copies, nthread)
+        key = (plants_key, copies, nthread, profile)
         if key not in lane_cache:
-            lane_cache[key] = BatchLanes(configs * copies, nthread, cache)
+            lane_cache[key] = BatchLanes(configs * copies, nthread, cache, physics=profile)
         return lane_cache[key]
 
-    phi = _LaneMap(controller, configs, refs, rate, nthread, cache, sensor, lanes_of(1))
+    phi = _LaneMap(controller, configs, refs, rate, nthread, cache, sensor, lanes_of(1), profile)
     n = phi.head + len(phi.float_keys)
     jac_map = _LaneMap(
-        controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache, sensor, lanes_of(2 * n)
+        controller, configs * (2 * n), np.tile(refs, 2 * n), rate, nthread, cache, sensor, lanes_of(2 * n), profile
     )
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
@@ -390,6 +461,7 @@ def lane_spectral_radii(
     mem = controller.settle_memory(template_ctrl.get_state())
     head = [refs, np.zeros(m)] + ([template_ctrl.last_command_pa] if phi.has_act else [])
     head += [refs] * phi.n_past_x + [np.zeros(m)] * phi.n_past_v
+    head += [template_ctrl.last_command_pa, np.zeros(m)] if phi.has_chamber else []  # chamber at the command
     S = np.column_stack(head + [mem[k] for k in phi.float_keys])
 
     def scales_at(S: np.ndarray) -> np.ndarray:
@@ -399,7 +471,7 @@ def lane_spectral_radii(
         out[:, 1] = 1e-2  # xd [m/s]
         base = 3 if phi.has_act else 2
         out[:, base : base + phi.n_past_x] = 1e-3  # past positions [m]
-        out[:, base + phi.n_past_x : phi.head] = 1e-2  # past velocities [m/s]
+        out[:, base + phi.n_past_x : phi.chamber_at] = 1e-2  # past velocities [m/s]
         return out
 
     scales = scales_at(S)
@@ -430,12 +502,17 @@ def lane_spectral_radii(
             scales = np.maximum(scales, np.abs(np.nan_to_num(S)))
         f = phi(S) - S
         residual = np.max(np.abs(f) / scales, axis=1)
-        p_op = phi.lanes._ctrl.copy()  # the command the map applied at the fixed point
+        p_op = phi.applied_pa.copy()  # the command the map applied at the fixed point
         pmin = np.array([c.pressure_min_pa for c in configs])
         pmax = np.array([c.pressure_max_pa for c in configs])
+        jac_map.centre_pa = np.tile(p_op, 2 * n)  # play operators stuck at the fixed point's pressure
         jac = jacobian(S, scales_at(S))  # steps from the fixed point alone: the radius does not depend on the path
+        jac_map.centre_pa = None
+        slipped = jac_map.slipped.reshape(2 * n, m).any(axis=0)
     radii = np.full(m, math.inf)
     good = (residual <= 1e-9) & (pmin < p_op) & (p_op < pmax) & np.all(np.isfinite(jac), axis=(1, 2))
+    if (good & slipped).any():
+        raise RuntimeError("lane_spectral_radii: a play operator slipped in a difference step of the Jacobian")
     if good.any():
         radii[good] = np.max(np.abs(np.linalg.eigvals(jac[good])), axis=1)
     if usable and not good.all():  # the borrowed Jacobian misled the search: those pairs again, from scratch
@@ -449,5 +526,6 @@ def lane_spectral_radii(
             model_cache=model_cache,
             return_jacobians=True,
             sensor=sensor,
+            physics=profile,
         )
     return (radii, jac) if return_jacobians else radii

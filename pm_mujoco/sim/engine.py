@@ -415,6 +415,13 @@ class BatchLanes:
         return self._chamber is not None
 
     @property
+    def chamber(self) -> ChamberLanes | None:
+        """The lanes' chamber, regulator and hysteresis state (arrays), or ``None`` on the seed's physics.
+
+        The period map of :mod:`pm_mujoco.design.stability` sets it after :meth:`reset`."""
+        return self._chamber
+
+    @property
     def mask(self) -> np.ndarray | None:
         """The live lanes, or ``None`` while all are live."""
         return None if self.alive.all() else self.alive
