@@ -26,6 +26,19 @@ preset's own profile (the ideal loop for ``paper``/``100hz``, :data:`pm_mujoco.c
 
 A margin reads ``None`` when the loop is already unstable at the profile's own value, and the
 upper end of the search when it is stable there too (reported with ``>=``).
+
+Physics profiles
+----------------
+With ``physics`` (:mod:`pm_mujoco.core.physics`) the plant is that profile's, as in a rollout
+(a chamber replaces the profile's valve lag), and the radii come from the simulator's period
+map (:func:`~pm_mujoco.design.stability.lane_spectral_radii`, whose state then holds the
+chamber's pressure and the regulator's integral, and whose hysteresis is linearised with its
+play operators stuck; see its Notes). The delay and noise margins are defined as above.
+The valve-lag margin does not apply: a chamber replaces the first-order lag, and the
+hysteresis alone takes none (:func:`pm_mujoco.sim.engine` refuses a lag with it);
+:attr:`Margin.valve_lag_applies` is then ``False`` and the table says ``n/a``. The presets
+whose profile has a valve lag (``rig``) do not run on the hysteresis alone (a
+``ParameterError``).
 """
 
 from __future__ import annotations
@@ -38,7 +51,9 @@ import numpy as np
 
 from controllers import make_controller
 from controllers.presets import FRICTION_KINDS
+from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import PlantConfig, muscle_set
+from pm_mujoco.core.physics import physics_profile
 from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import IDEAL, RIG, Rig
 from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES, Sensor
@@ -67,6 +82,7 @@ SHIPPED: tuple[tuple[str, str], ...] = (
     ("pid-plain", "100hz"),
     ("ndobc", "rig"),
     ("pid", "rig"),
+    ("adrc", "rig"),
 )
 #: Upper end of the valve-lag search [s].
 MAX_LAG_S = 0.2
@@ -119,6 +135,12 @@ class Margin:
     valve_lag_at_limit : bool
     noise_um : float or None
     noise_at_limit : bool
+    physics : str
+        The physics profile's name (:data:`pm_mujoco.core.physics.PHYSICS_PROFILES`).
+    valve_lag_applies : bool
+        Whether the plant has a first-order valve lag to vary (not with a chamber, which
+        replaces it, nor with the hysteresis alone, which takes none); ``valve_lag_ms`` is
+        ``None`` when it does not.
     """
 
     controller: str
@@ -131,6 +153,8 @@ class Margin:
     valve_lag_at_limit: bool
     noise_um: float | None
     noise_at_limit: bool
+    physics: str = "seed"
+    valve_lag_applies: bool = True
 
     def to_dict(self) -> dict:
         """JSON-safe fields."""
@@ -155,12 +179,15 @@ def _sensor(profile: Rig, delay: int, noise_m: float | None = None) -> Sensor | 
     return profile.replace(**changes).sensor()
 
 
-def _worst_radius(controller, configs: Sequence[PlantConfig], sensor, method: str = "fast") -> np.ndarray:
-    """Worst radius over the operating points, per config (``method`` as :func:`margins`'s ``radius``)."""
+def _worst_radius(controller, configs: Sequence[PlantConfig], sensor, method: str = "fast", physics=None) -> np.ndarray:
+    """Worst radius over the operating points, per config (``method`` as :func:`margins`'s ``radius``;
+    ``physics`` a profile, simulator only)."""
     points = OPERATING_POINTS_M
-    radius = fast_spectral_radii if method == "fast" else lane_spectral_radii
     plants, refs = [c for c in configs for _ in points], [x for _ in configs for x in points]
-    radii = radius(controller, plants, refs, sensor=sensor)
+    if method == "fast":
+        radii = fast_spectral_radii(controller, plants, refs, sensor=sensor)
+    else:
+        radii = lane_spectral_radii(controller, plants, refs, sensor=sensor, physics=physics)
     return radii.reshape(len(configs), len(points)).max(axis=1)
 
 
@@ -169,8 +196,9 @@ def margins(
     plants: Sequence[str] = _SETS,
     *,
     progress: Callable[[str], object] | None = None,
-    radius: str = "fast",
+    radius: str | None = None,
     friction=None,
+    physics=None,
 ) -> list[Margin]:
     """The margins of each ``(controller, preset)`` on each plant set.
 
@@ -181,29 +209,57 @@ def margins(
     plants : sequence of {"C", "C1", "C2"}
     progress : callable, optional
         Receives one line per preset when it is done.
-    radius : {"fast", "simulator"}
+    radius : {"fast", "simulator"}, optional
         How the spectral radii are computed: without the simulator
-        (:func:`pm_mujoco.design.linear_loop.fast_spectral_radii`, default) or by linearising
-        through it (:func:`pm_mujoco.design.stability.lane_spectral_radii`); the two agree to
-        about 2e-6.
+        (:func:`pm_mujoco.design.linear_loop.fast_spectral_radii`, the default on the seed's
+        physics) or by linearising through it (:func:`pm_mujoco.design.stability.lane_spectral_radii`,
+        the default and the only method on another physics profile); the two agree to about
+        2e-6.
     friction : pm_mujoco.core.friction.FrictionModel, optional
         Friction in the controllers' model (for the kinds with a model along the reference,
         ``controllers.presets.FRICTION_KINDS``); default None: none. It is a function of the
         reference only, so it leaves the radii at a hold unchanged and moves the noise margin.
+    physics : {"seed", "realistic", "chamber", "hysteresis"} or RealisticPhysics, optional
+        The plant's physics profile (default the seed's); see the module docstring.
+
+    Raises
+    ------
+    ParameterError
+        A ``radius`` not in ``RADIUS_METHODS`` or ``"fast"`` with a physics profile; a preset
+        whose profile has a valve lag on the hysteresis alone.
     """
+    ph = physics_profile(physics)
+    if radius is None:
+        radius = "fast" if ph is None else "simulator"
     if radius not in RADIUS_METHODS:
-        raise ValueError(f"Parameter `radius`: must be one of {', '.join(RADIUS_METHODS)}, got {radius!r}")
+        raise ParameterError("radius", f"must be one of {', '.join(RADIUS_METHODS)}, got {radius!r}")
+    if ph is not None and radius != "simulator":
+        raise ParameterError(
+            "radius", f"the period map without the simulator has no chamber or hysteresis ({ph.name}): use 'simulator'"
+        )
+    for kind, preset in shipped:
+        if ph is not None and not ph.replaces_valve_lag and preset_profile(preset).valve_time_constant_s > 0.0:
+            raise ParameterError(
+                "physics",
+                f"{ph.name!r} takes no valve lag, and the {preset!r} preset's profile has one ({kind}); "
+                "'realistic' or 'chamber' replace the lag by a chamber",
+            )
     out: list[Margin] = []
     for kind, preset in shipped:
         profile = preset_profile(preset)
         own = friction if kind in FRICTION_KINDS else None
         controller = make_controller(kind, preset=preset, rig=profile, friction=own)
         base = [profile.plant_config(PlantConfig(muscle=muscle_set(p))) for p in plants]
-        nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples), radius)
+        if ph is not None and ph.replaces_valve_lag:
+            base = [c.replace(valve_time_constant_s=0.0) for c in base]  # the chamber replaces the lag
+        nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples), radius, ph)
         stable0 = nominal < 1.0
-        delay, delay_top = _delay_margin(controller, profile, base, stable0, radius)
-        lag, lag_top = _lag_margin(controller, profile, base, stable0, radius)
-        noise, noise_top = _noise_margin(controller, profile, base, stable0)
+        delay, delay_top = _delay_margin(controller, profile, base, stable0, radius, ph)
+        if ph is None:
+            lag, lag_top = _lag_margin(controller, profile, base, stable0, radius)
+        else:  # no first-order lag to vary: the chamber replaces it, the hysteresis alone takes none
+            lag, lag_top = np.full(len(base), math.nan), np.zeros(len(base), dtype=bool)
+        noise, noise_top = _noise_margin(controller, profile, base, stable0, ph)
         for i, plant in enumerate(plants):
             out.append(
                 Margin(
@@ -217,6 +273,8 @@ def margins(
                     valve_lag_at_limit=bool(lag_top[i]),
                     noise_um=None if not math.isfinite(noise[i]) else float(noise[i]) * 1e6,
                     noise_at_limit=bool(noise_top[i]),
+                    physics="seed" if ph is None else ph.name,
+                    valve_lag_applies=ph is None,
                 )
             )
         if progress is not None:
@@ -224,13 +282,13 @@ def margins(
     return out
 
 
-def _delay_margin(controller, profile: Rig, base, stable0, method: str):
+def _delay_margin(controller, profile: Rig, base, stable0, method: str, physics=None):
     best = np.where(stable0, profile.delay_samples, -1)
     live = stable0.copy()
     for d in range(profile.delay_samples + 1, MAX_DELAY_SAMPLES + 1):
         if not live.any():
             break
-        radius = _worst_radius(controller, base, _sensor(profile, d), method)
+        radius = _worst_radius(controller, base, _sensor(profile, d), method, physics)
         ok = live & (radius < 1.0)
         best = np.where(ok, d, best)
         live = ok
@@ -270,30 +328,36 @@ def _lag_margin(controller, profile: Rig, base, stable0, method: str):
     return np.where(stable0, lo, math.nan), at_top
 
 
-def _survives(controller, profile: Rig, config: PlantConfig, noise_m: float) -> bool:
+def _survives(controller, profile: Rig, config: PlantConfig, noise_m: float, physics=None) -> bool:
     sensor = _sensor(profile, profile.delay_samples, noise_m)
     rig = None if profile.is_ideal else profile.replace(position_noise_std_m=noise_m)
     traj = run_closed_loop(
-        controller, Sine(), config, sensor=sensor if rig is None else None, rig=rig, on_divergence="return"
+        controller,
+        Sine(),
+        config,
+        sensor=sensor if rig is None else None,
+        rig=rig,
+        on_divergence="return",
+        physics=physics,
     )
     return not traj.diverged
 
 
-def _noise_margin(controller, profile: Rig, base, stable0):
+def _noise_margin(controller, profile: Rig, base, stable0, physics=None):
     out, top = np.full(len(base), math.nan), np.zeros(len(base), dtype=bool)
     for i, config in enumerate(base):
         if not stable0[i]:
             continue
         lo = max(profile.position_noise_std_m, 1e-8)
-        if not _survives(controller, profile, config, lo):
+        if not _survives(controller, profile, config, lo, physics):
             continue
-        if _survives(controller, profile, config, MAX_NOISE_M):
+        if _survives(controller, profile, config, MAX_NOISE_M, physics):
             out[i], top[i] = MAX_NOISE_M, True
             continue
         hi = MAX_NOISE_M
         while hi / lo > NOISE_FACTOR:
             mid = math.sqrt(lo * hi)
-            if _survives(controller, profile, config, mid):
+            if _survives(controller, profile, config, mid, physics):
                 lo = mid
             else:
                 hi = mid
@@ -309,15 +373,26 @@ def _cell(value, at_limit: bool, fmt: str) -> str:
 
 
 def format_table(rows: list[Margin]) -> str:
-    """The margins as a Markdown table (one row per preset and plant)."""
+    """The margins as a Markdown table (one row per preset and plant).
+
+    Rows on a physics profile other than the seed's get a ``physics`` column, and their
+    valve-lag cell reads ``n/a (chamber)`` or ``n/a (no lag)`` (:attr:`Margin.valve_lag_applies`).
+    """
+    physics = any(m.physics != "seed" for m in rows)
+    extra = (" physics |", "---|") if physics else ("", "")
     lines = [
-        "| controller | preset | plant | radius (own profile) | delay [samples] | valve lag [ms] | noise [um] |",
-        "|---|---|---|---|---|---|---|",
+        f"| controller | preset | plant |{extra[0]} radius (own profile) | delay [samples] | valve lag [ms] "
+        "| noise [um] |",
+        f"|---|---|---|{extra[1]}---|---|---|---|",
     ]
     for m in rows:
+        if m.valve_lag_applies:
+            lag = _cell(m.valve_lag_ms, m.valve_lag_at_limit, ".1f")
+        else:
+            lag = "n/a (no lag)" if m.physics == "hysteresis" else "n/a (chamber)"
+        column = f" {m.physics} |" if physics else ""
         lines.append(
-            f"| {m.controller} | {m.preset} | {m.plant} | {m.nominal_radius:.3f} | "
-            f"{_cell(m.delay_samples, m.delay_at_limit, 'd')} | {_cell(m.valve_lag_ms, m.valve_lag_at_limit, '.1f')} | "
-            f"{_cell(m.noise_um, m.noise_at_limit, '.3g')} |"
+            f"| {m.controller} | {m.preset} | {m.plant} |{column} {m.nominal_radius:.3f} | "
+            f"{_cell(m.delay_samples, m.delay_at_limit, 'd')} | {lag} | {_cell(m.noise_um, m.noise_at_limit, '.3g')} |"
         )
     return "\n".join(lines)
