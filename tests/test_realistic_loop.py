@@ -198,11 +198,12 @@ def test_suite_physics_with_a_chamber_copies_and_pickles_with_its_state():
     assert all(c.position() == physics.position() and c.pressure() == physics.pressure() for c in copies)
 
 
-@pytest.mark.parametrize("command", ["margins", "tune"])
+@pytest.mark.parametrize("command", ["tune"])
 def test_radius_commands_refuse_a_physics_without_a_linearisation(command, capsys, tmp_path):
-    """margins and tune take --physics, and refuse all but seed in one line (their radii are of the
-    linearised loop, whose state has no chamber, regulator or hysteresis)."""
-    extra = ["--controller", "ndobc", "--out", str(tmp_path / "t")] if command == "tune" else []
+    """tune takes --physics, and refuses all but seed in one line (its radii are of the simulator-free
+    linearised loop, whose state has no chamber, regulator or hysteresis). margins takes them:
+    tests/test_margins_physics.py."""
+    extra = ["--controller", "ndobc", "--out", str(tmp_path / "t")]
     for physics in ("realistic", "chamber", "hysteresis"):
         assert main([command, *extra, "--physics", physics]) == 2
         err = capsys.readouterr().err.strip().splitlines()
