@@ -8,6 +8,7 @@ what a direct closed-loop rollout (the engine's single-lane path) does, and the 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -16,7 +17,9 @@ import pytest
 from controllers import make_controller
 from pm_mujoco import PlantConfig, muscle_set
 from pm_mujoco.cli import main
+from pm_mujoco.core.chamber import ChamberParams, flow_function
 from pm_mujoco.core.errors import ParameterError
+from pm_mujoco.core.force_law import holding_pressure
 from pm_mujoco.core.hysteresis import HysteresisParams
 from pm_mujoco.core.physics import RealisticPhysics
 from pm_mujoco.core.references import Step
@@ -136,3 +139,60 @@ def test_cli_margins_bad_physics_selection_is_one_line(argv, text, capsys):
     assert main(["margins", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("pm-mujoco margins: error: ") and text in err[0], err
+
+
+def _valve_with_gains(params: ChamberParams, pressure_pa: float, fill: float, vent: float) -> ChamberParams:
+    """``params`` with the conductances scaled so that the flow per opening at the closed valve,
+    at the absolute chamber pressure ``pressure_pa``, is ``fill`` times the supply path's and
+    ``vent`` times the exhaust path's (each a fraction of ``(supply + exhaust)`` slopes)."""
+    supply = (
+        params.supply_conductance_m3_per_s_pa
+        * params.supply_pa
+        * flow_function(pressure_pa / params.supply_pa, params.critical_ratio, params.laminar_ratio)
+    )
+    exhaust = (
+        params.exhaust_conductance_m3_per_s_pa
+        * pressure_pa
+        * flow_function(params.atmosphere_pa / pressure_pa, params.critical_ratio, params.laminar_ratio)
+    )
+    both = supply + exhaust
+    return dataclasses.replace(
+        params,
+        supply_conductance_m3_per_s_pa=params.supply_conductance_m3_per_s_pa * fill * both / supply,
+        exhaust_conductance_m3_per_s_pa=params.exhaust_conductance_m3_per_s_pa * vent * both / exhaust,
+    )
+
+
+def test_the_valve_kink_is_linearised_with_the_mean_of_its_two_gains():
+    """At the fixed point the valve is closed, where filling and venting have different gains
+    (2.6 times at 2 mm on C). Central differences give the radius of a valve with the mean gain
+    both ways (the kink's describing-function gain) to 0.001 (docs/margins.md); either gain alone
+    gives another radius: NDOBC's rig preset on C at 2 mm, chamber alone, 0.900 central, 1.080
+    with the filling gain both ways, 0.918 with the venting gain."""
+    controller = make_controller("ndobc", preset="rig", rig=RIG)
+    config = RIG.plant_config(PlantConfig(muscle=muscle_set("C")))
+    base = ChamberParams()
+    p_abs = base.atmosphere_pa + holding_pressure(config.muscle, 0.002)  # the fixed point's chamber pressure
+
+    def radius(chamber: ChamberParams) -> float:
+        physics = RealisticPhysics(chamber=chamber, hysteresis=None)
+        return float(lane_spectral_radii(controller, [config], [0.002], sensor=RIG.sensor(), physics=physics)[0])
+
+    supply = (
+        base.supply_conductance_m3_per_s_pa
+        * base.supply_pa
+        * flow_function(p_abs / base.supply_pa, base.critical_ratio, base.laminar_ratio)
+    )
+    exhaust = (
+        base.exhaust_conductance_m3_per_s_pa
+        * p_abs
+        * flow_function(base.atmosphere_pa / p_abs, base.critical_ratio, base.laminar_ratio)
+    )
+    share = supply / (supply + exhaust)
+    central = radius(base)
+    mean = radius(_valve_with_gains(base, p_abs, 0.5, 0.5))
+    filling = radius(_valve_with_gains(base, p_abs, share, share))
+    venting = radius(_valve_with_gains(base, p_abs, 1.0 - share, 1.0 - share))
+    assert round(supply / exhaust, 1) == 2.6
+    assert abs(central - mean) < 1e-3, (central, mean)
+    assert (round(central, 3), round(filling, 3), round(venting, 3)) == (0.900, 1.080, 0.918)

@@ -157,7 +157,9 @@ def _rig_text(settings: dict, margins_table: str | None, first: dict) -> list[st
             "Each shipped preset on C, C1 and C2, one knob at a time from the preset's own profile "
             "(`pm-mujoco margins`, `pm_mujoco/design/margins.py`): the largest position delay and valve lag with "
             "a sampled-data spectral radius below 1 at 2, 15 and 30 mm, and the largest position noise "
-            "with which the sine runs without a safety stop.",
+            "with which the sine runs without a safety stop. On the seed's physics; `pm-mujoco margins "
+            "--physics realistic` gives the rig presets' margins on the chamber and hysteresis (about half a "
+            "minute, so not part of this run).",
             "",
             margins_table,
             "",
