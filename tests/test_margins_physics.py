@@ -20,7 +20,7 @@ from pm_mujoco.cli import main
 from pm_mujoco.core.chamber import ChamberParams, flow_function
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import holding_pressure
-from pm_mujoco.core.hysteresis import HysteresisParams
+from pm_mujoco.core.hysteresis import HysteresisParams, hysteresis_force_n, initial_state, radii_pa
 from pm_mujoco.core.physics import RealisticPhysics
 from pm_mujoco.core.references import Step
 from pm_mujoco.core.rig_profile import RIG
@@ -196,3 +196,41 @@ def test_the_valve_kink_is_linearised_with_the_mean_of_its_two_gains():
     assert round(supply / exhaust, 1) == 2.6
     assert abs(central - mean) < 1e-3, (central, mean)
     assert (round(central, 3), round(filling, 3), round(venting, 3)) == (0.900, 1.080, 0.918)
+
+
+def test_stuck_play_operators_are_a_local_stiffness_of_the_pressure():
+    """docs/margins.md: stuck operators give dh/dP = -(W/2N)*sum(1/r_i) = -2.5e-4 N/Pa by default,
+    35 % of set C's F1; the smallest radius is 12.5 kPa; the regulator's zero ki/kp = 10 rad/s is
+    exp(-0.1) = 0.905 per 10 ms period."""
+    params = HysteresisParams()
+    centre = 2.0e5
+    state = initial_state(params, centre)
+    slope = (hysteresis_force_n(params, state, centre + 1.0) - hysteresis_force_n(params, state, centre - 1.0)) / 2.0
+    assert round(slope, 10) == -2.5e-4
+    assert round(-slope / muscle_set("C").F1, 2) == 0.35
+    assert radii_pa(params)[0] == 12.5e3
+    chamber = ChamberParams()
+    assert round(float(np.exp(-chamber.regulator_ki_per_pa_s / chamber.regulator_kp_per_pa * 0.01)), 3) == 0.905
+
+
+def test_adrc_rig_preset_unstable_radius_is_a_safety_stop_without_coulomb_friction():
+    """ADRC's rig preset reads 'unstable' (radius above 1 at 30 mm on either physics); its rollouts
+    hold only because the plant's Coulomb friction (left out of the linearisation) sticks the mass:
+    without it a step to 30 mm ends in the safety stop, with set C's 2 N it does not."""
+    controller = make_controller("adrc", preset="rig", rig=RIG)
+    for physics in ("seed", "realistic"):
+        config = PlantConfig(muscle=muscle_set("C"))
+        plants = [RIG.plant_config(config)]
+        radius = lane_spectral_radii(controller, plants, [0.03], sensor=RIG.sensor(), physics=physics)
+        assert radius[0] > 1.05, (physics, radius)
+        for coulomb_n, stops in ((0.0, True), (2.0, False)):
+            trajectory = run_closed_loop(
+                controller,
+                Step(amplitude_m=0.03),
+                config.replace(coulomb_friction_n=coulomb_n),
+                rig=RIG,
+                physics=physics,
+                duration_s=3.0,
+                on_divergence="return",
+            )
+            assert trajectory.diverged == stops, (physics, coulomb_n)

@@ -186,13 +186,15 @@ def add_physics_argument(parser: argparse.ArgumentParser, default: str | None = 
 
 
 def refuse_linearised_physics(args: argparse.Namespace, command: str) -> None:
-    """Refuse a ``--physics`` other than ``seed`` for a command whose results are radii of the linearised loop.
+    """Refuse a ``--physics`` other than ``seed`` for a command whose results are radii of the linearised loop
+    without the simulator (``tune``).
 
-    The period map that :mod:`pm_mujoco.design.linear_loop` and :mod:`pm_mujoco.design.stability`
-    linearise holds the position, velocity, valve pressure, sensor memory and controller
-    states, not the chamber's pressure, the regulator's integral or the hysteresis
-    operators (whose rate-independent switching has no derivative at a hold); so the radius
-    would be that of another plant. ``ValueError`` in one line naming the flag and the reason.
+    The simulator-free period map of :mod:`pm_mujoco.design.linear_loop` holds the position,
+    velocity, valve pressure, sensor memory and controller states, not the chamber's pressure,
+    the regulator's integral or the hysteresis operators; so the radius would be that of another
+    plant. (``margins`` takes the profiles: it linearises through the simulator with those states,
+    :func:`pm_mujoco.design.stability.lane_spectral_radii`.) ``ValueError`` in one line naming the
+    flag and the reason.
     """
     physics = getattr(args, "physics", None)
     if physics not in (None, "seed"):
