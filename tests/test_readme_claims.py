@@ -177,6 +177,32 @@ CLAIMS: dict[str, dict[str, str]] = {
     },
     "docs/margins.md": {
         "`pm-mujoco margins [--json]`": "test_margins_table_on_its_page_is_the_regenerated_one",
+        "`pm-mujoco margins --physics realistic` (or": (
+            "test_realistic_margins_table_on_its_page_is_the_regenerated_one"
+        ),
+        "a step to 30 mm ends in the safety stop": (
+            "test_margins_physics.py::test_adrc_rig_preset_unstable_radius_is_a_safety_stop_without_coulomb_friction"
+        ),
+        "By default that is -2.5e-4 N/Pa, 35 % of set": (
+            "test_margins_physics.py::test_stuck_play_operators_are_a_local_stiffness_of_the_pressure"
+        ),
+        "12.5 kPa": "test_margins_physics.py::test_stuck_play_operators_are_a_local_stiffness_of_the_pressure",
+        "2.6 times at 2 mm on C": (
+            "test_margins_physics.py::test_the_valve_kink_is_linearised_with_the_mean_of_its_two_gains"
+        ),
+        "1.080 with the filling gain both ways,\n  0.918 with the venting gain": (
+            "test_margins_physics.py::test_the_valve_kink_is_linearised_with_the_mean_of_its_two_gains"
+        ),
+        "to 1e-9": "test_margins_physics.py::test_seed_radii_are_those_of_the_map_before_the_physics_option",
+        "decays per period by the radius, within 0.005": (
+            "test_margins_physics.py::test_the_radius_on_the_chamber_predicts_the_decay_of_a_small_step_in_a_rollout"
+        ),
+        "`exp(-(ki/kp) T)` = 0.905": (
+            "test_margins_physics.py::test_stuck_play_operators_are_a_local_stiffness_of_the_pressure"
+        ),
+        "At 1 sample it decays below 1e-9 m": (
+            "test_margins_physics.py::test_a_delay_past_the_margin_grows_in_a_rollout_and_one_within_it_decays"
+        ),
     },
     "docs/performance.md": {
         "| (b) `run_closed_loop`, native path | 0.0923 | 108k |": "test_benchmark_table_is_consistent",
@@ -318,6 +344,17 @@ def test_margins_table_on_its_page_is_the_regenerated_one():
     table = format_table(margins())
     assert _tables(_section(PAGES["docs/margins.md"], "The shipped presets")) == [table], (
         "docs/margins.md's table is stale: run `python scripts/make_docs_figures.py`"
+    )
+
+
+def test_realistic_margins_table_on_its_page_is_the_regenerated_one():
+    """docs/margins.md's realistic table equals ``pm-mujoco margins --physics realistic``'s (the rig
+    presets; about 10 s of CPU)."""
+    from pm_mujoco.design.margins import SHIPPED, format_table, margins
+
+    table = format_table(margins([s for s in SHIPPED if s[1] == "rig"], physics="realistic"))
+    assert _tables(_section(PAGES["docs/margins.md"], "On the realistic physics")) == [table], (
+        "docs/margins.md's realistic table is stale: paste `pm-mujoco margins --physics realistic`"
     )
 
 
