@@ -47,7 +47,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "For every shipped preset on C, C1 and C2: the largest position delay [samples] and valve lag "
             "[ms] at which the sampled-data loop is still stable, and the largest position noise [um] at "
             "which the sine runs without a safety stop (pm_mujoco/design/margins.py). Each knob is changed alone, "
-            "from the preset's own profile (ideal for paper/100hz, the rig for rig)."
+            "from the preset's own profile (ideal for paper/100hz, the rig for rig). With --physics realistic, chamber "
+            "or hysteresis the loop is linearised through the simulator with the chamber's pressure and the "
+            "regulator's integral in its state and the hysteresis stuck; the valve-lag margin is then n/a, and "
+            "without --preset a chamber takes the rig presets."
         ),
     )
     kinds = sorted({k for k, _ in SHIPPED})
