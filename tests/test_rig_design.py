@@ -106,11 +106,17 @@ def test_the_grid_is_small():
         assert len(w) * len(zeta) * len(w_v) * len(estimators) <= 60, kind
 
 
-def test_on_the_default_box_no_design_is_under_one_and_the_best_effort_still_tracks():
+@pytest.fixture(scope="module")
+def default_box_design():
+    """The NDOBC sweep on the default +-10 % box with the friction model (no verification)."""
+    return rig_design_sweep("ndobc", muscle_set("C"), friction=True, verify=False)
+
+
+def test_on_the_default_box_no_design_is_under_one_and_the_best_effort_still_tracks(default_box_design):
     """+-10 %: the grid's smallest worst-corner radius is about 1.02 (docs/decisions.md section 18:
     the search's best was 1.015-1.024); that best effort tracks the sine on C, C1, C2 with the
     friction model below 0.10 mm (measured 0.032 mm)."""
-    design = rig_design_sweep("ndobc", muscle_set("C"), friction=True, verify=False)
+    design = default_box_design
     assert not design.meets_limit
     assert all(c[5] > 1.0 for c in design.candidates)
     assert design.worst_radius == pytest.approx(1.02, abs=0.005)
@@ -146,3 +152,53 @@ def test_the_batched_cost_is_the_tuning_cost_of_the_chosen_gains(small_box_desig
         lambda: make_controller("ndobc", preset="rig", rig=RIG, gains=design.gains, friction=True), rig=RIG
     )
     assert again == design.cost_mm
+
+
+#: NDOBC rig gains with a radius below 1 on every corner of the +-10 % box at 2, 15 and 30 mm
+#: (measured 0.9927): Nelder-Mead on the worst radius over the raw gains (not the design knobs),
+#: restarted once from the grid's best effort (rig_design's docstring).
+RAW_MINIMAX_GAINS = {
+    "Kp": 3571.1344,
+    "K": 184.7102,
+    "bandwidth_rad_s": 163.1701,
+    "disturbance_bandwidth_rad_s": 78.8222,
+    "valve_compensation": 0.6007,
+    "start_blend_s": 0.5,
+}
+#: The corner whose sine RMS is the worst of the 64 for every rig NDOBC measured (rig_design's docstring).
+STIFF_CORNER = "F0+ F1- K0+ K1- B0+ B1-"
+
+
+def _stiff_corner_sine_rms_mm(gains):
+    """Sine RMS [mm] on the rig on :data:`STIFF_CORNER`, with the plant's Coulomb friction and without."""
+    from pm_mujoco.core.params import corner_params
+    from pm_mujoco.core.references import Sine
+    from pm_mujoco.sim.batch import run_closed_loop_batch
+
+    corner = dict(corner_params(None, tuning_box(box_pct=10).spread))[STIFF_CORNER]
+    plants = [PlantConfig(muscle=corner), PlantConfig(muscle=corner, coulomb_friction_n=0.0)]
+    controller = make_controller("ndobc", preset="rig", rig=RIG, gains=gains, friction=True)
+    result = run_closed_loop_batch(controller, Sine(), plants, rig=RIG)
+    assert not result.diverged.any()
+    return [result.metrics(i).rms_mm for i in range(2)]
+
+
+@pytest.mark.parametrize("which", ["grid best effort", "radius below 1"])
+def test_the_worst_default_box_corner_is_a_tracking_error_of_the_stiff_plant_not_a_friction_limit_cycle(
+    default_box_design, which
+):
+    """+-10 %: the worst corner (stiffness ``K(P)`` about 5x the model's at the sine's pressures) keeps
+    an RMS of mm (measured 3.98 mm for the grid's best effort, 2.84 mm for :data:`RAW_MINIMAX_GAINS`),
+    within 5 % of it without the plant's Coulomb friction (3.89, 2.79 mm): a tracking error, not a
+    limit cycle that friction sustains, and a radius below 1 on every corner does not remove it."""
+    if which == "radius below 1":
+        gains = RAW_MINIMAX_GAINS
+        radii = corner_radii(
+            lambda: make_controller("ndobc", preset="rig", rig=RIG, gains=gains, friction=True), rig=RIG
+        )
+        assert max(radii) < 1.0
+    else:
+        gains = default_box_design.gains
+    with_coulomb, without = _stiff_corner_sine_rms_mm(gains)
+    assert with_coulomb > {"grid best effort": 3.0, "radius below 1": 2.0}[which]
+    assert abs(with_coulomb - without) < 0.05 * with_coulomb
