@@ -165,22 +165,38 @@ RAW_MINIMAX_GAINS = {
     "valve_compensation": 0.6007,
     "start_blend_s": 0.5,
 }
+#: The NDOBC rig gains of the smallest worst +-10 % corner found without a safety stop (1.38 mm,
+#: radius 1.118): Nelder-Mead on the worst sine RMS over the 32 ``K0+`` corners (rig_design's docstring).
+SHORT_MODE_GAINS = {
+    "Kp": 4706.1578,
+    "K": 65.919041,
+    "bandwidth_rad_s": 153.68247,
+    "disturbance_bandwidth_rad_s": 84.914199,
+    "valve_compensation": 0.82208321,
+    "start_blend_s": 0.5,
+}
 #: The corner whose sine RMS is the worst of the 64 for every rig NDOBC measured (rig_design's docstring).
 STIFF_CORNER = "F0+ F1- K0+ K1- B0+ B1-"
 
 
+_STIFF_CORNER_RUNS: dict = {}
+
+
 def _stiff_corner_sine_rms_mm(gains):
-    """Sine RMS [mm] on the rig on :data:`STIFF_CORNER`, with the plant's Coulomb friction and without."""
-    from pm_mujoco.core.params import corner_params
+    """Sine RMS [mm] on the rig on :data:`STIFF_CORNER`, with the plant's Coulomb friction and without
+    (each design run once per module, as the lanes of one batch)."""
     from pm_mujoco.core.references import Sine
     from pm_mujoco.sim.batch import run_closed_loop_batch
 
-    corner = dict(corner_params(None, tuning_box(box_pct=10).spread))[STIFF_CORNER]
-    plants = [PlantConfig(muscle=corner), PlantConfig(muscle=corner, coulomb_friction_n=0.0)]
-    controller = make_controller("ndobc", preset="rig", rig=RIG, gains=gains, friction=True)
-    result = run_closed_loop_batch(controller, Sine(), plants, rig=RIG)
-    assert not result.diverged.any()
-    return [result.metrics(i).rms_mm for i in range(2)]
+    key = tuple(sorted(gains.items()))
+    if key not in _STIFF_CORNER_RUNS:
+        corner = dict(corner_params_of_box())[STIFF_CORNER]
+        plants = [PlantConfig(muscle=corner), PlantConfig(muscle=corner, coulomb_friction_n=0.0)]
+        controller = make_controller("ndobc", preset="rig", rig=RIG, gains=gains, friction=True)
+        result = run_closed_loop_batch(controller, Sine(), plants, rig=RIG)
+        assert not result.diverged.any()
+        _STIFF_CORNER_RUNS[key] = [result.metrics(i).rms_mm for i in range(2)]
+    return _STIFF_CORNER_RUNS[key]
 
 
 @pytest.mark.parametrize("which", ["grid best effort", "radius below 1"])
@@ -202,3 +218,36 @@ def test_the_worst_default_box_corner_is_a_tracking_error_of_the_stiff_plant_not
     with_coulomb, without = _stiff_corner_sine_rms_mm(gains)
     assert with_coulomb > {"grid best effort": 3.0, "radius below 1": 2.0}[which]
     assert abs(with_coulomb - without) < 0.05 * with_coulomb
+
+
+def _slow_mode_time_constant_s(gains):
+    """The time constant [s] of the largest positive real eigenvalue of the rig loop linearised on
+    :data:`STIFF_CORNER` at 30 mm (a mode the nominal loop does not have)."""
+    corner = dict(corner_params_of_box())[STIFF_CORNER]
+    controller = make_controller("ndobc", preset="rig", rig=RIG, gains=gains, friction=True)
+    plant = RIG.plant_config(PlantConfig(muscle=corner))
+    _r, jac = fast_spectral_radii(controller, [plant], [0.03], sensor=RIG.sensor(), return_jacobians=True)
+    eig = np.linalg.eigvals(jac[0])
+    slow = max(float(z.real) for z in eig if abs(z.imag) < 1e-9 and z.real > 0.0)
+    return -0.01 / math.log(slow)
+
+
+def corner_params_of_box(pct=10):
+    from pm_mujoco.core.params import corner_params
+
+    return corner_params(None, tuning_box(box_pct=pct).spread)
+
+
+def test_the_stiff_corner_rms_follows_its_slow_mode(default_box_design):
+    """The worst corner's sine RMS grows with the time constant of its slow real mode (measured
+    0.089, 0.167, 0.236 s and 1.38, 2.01, 2.84 mm for :data:`SHORT_MODE_GAINS`, the ``rig`` preset and
+    :data:`RAW_MINIMAX_GAINS`), at 10-17 mm per second of it; the short mode's design stays below the
+    preset's 2.01 mm."""
+    rows = []
+    for gains in (SHORT_MODE_GAINS, RIG_PRESETS["ndobc"], RAW_MINIMAX_GAINS):
+        tau = _slow_mode_time_constant_s(gains)
+        rms = _stiff_corner_sine_rms_mm(gains)[0]
+        rows.append((tau, rms))
+        assert 10.0 < rms / tau < 17.0, (gains, tau, rms)
+    assert [r[1] for r in rows] == sorted(r[1] for r in rows)
+    assert rows[0][1] < 1.5

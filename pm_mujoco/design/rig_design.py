@@ -72,13 +72,30 @@ worst 0.147 mm (0.049 mm with the friction model); +-10 % corners worst 2.02 mm 
 friction model 2.01 mm and one safety stop). On +-10 % no design of the grid (nor of 500 random
 knob sets, w 60-350 rad/s, zeta 0.4-1, w_v 40-400, w_e 60-500, w_d 60-600 rad/s) is below 1 on
 every corner (best 1.010); the grid's ten smallest radii (1.019-1.024) all run without a safety
-stop on the 64 corners but with a worst corner of 3.7-5.7 mm (median 0.40-0.45 mm): a corner
-just past 1 settles into a limit cycle with the plant's Coulomb friction. Designs with
-a radius above 1.1 (w 250-350 rad/s, zeta 0.5) stop on 40-54 of the 64 corners. The preset's
-region (w 140 rad/s, zeta 0.36, w_v 90 rad/s, estimator 150.6/163.6 rad/s: Kp 2403 N/m,
-c 0.50) has the radius 1.104 and a worst corner of 2.20 mm without a stop: a stiffer, less
-damped loop bounds the limit cycles better than the smallest radius does, but the ranking by
-radius (the procedure's, as :func:`~pm_mujoco.design.tuning.tune`'s best effort) does not see it.
+stop on the 64 corners but with a worst corner of 3.7-5.7 mm (median 0.40-0.45 mm). Designs with
+a radius above 1.1 (w 250-350 rad/s, zeta 0.5) stop on 40-54 of the 64 corners.
+
+**What limits the +-10 % box** (measured with the friction model, 64-corner rig sine with plant
+friction, tests/test_rig_design.py). The worst corner is, for every design measured,
+``F0+ F1- K0+ K1-`` (B0, B1 change it by < 0.02 mm): at the sine's pressures its stiffness
+``K(P) = K0 + K1*P`` is about five times the model's (3 700 against 750 N/m at 250 kPa), so the
+disturbance estimate must follow ``dK*x``, some 90 N over the sine. Its error is a tracking
+error at twice the sine's frequency, not a limit cycle: without the plant's Coulomb friction it
+is within 3 % (grid best effort 3.98 -> 3.89 mm). Linearised there, the loop has a slow real
+mode that the nominal loop does not have, and the worst corner's RMS follows its time constant
+at 30 mm, about 12-16 mm per second of it over seven designs (0.061 s: 0.98 mm, 0.089 s:
+1.38 mm, 0.167 s: 2.01 mm (the preset), 0.236 s: 2.84 mm); it shortens with ``Kp/K`` and little
+else. A radius below 1 is reachable outside the knob family: Nelder-Mead on the worst radius
+over the five raw gains (``Kp``, ``K``, the two estimator bandwidths, ``valve_compensation``),
+restarted once from the grid's best effort, reaches 0.9927 (``Kp`` 3571 N/m, ``K`` 184.7 N*s/m,
+estimator 163.2/78.8 rad/s, ``c`` 0.601), but its damping (``Kp/K`` 19) leaves that mode at
+0.236 s: worst corner 2.84 mm, median 0.79 mm, no stop. A short mode needs ``Kp/K`` of 70-130,
+and the corners with more force gain and less damping (``F1+ K0+ K1- B0-``) then stop: the
+smallest worst corner found without a stop is 1.38 mm (median 0.50 mm, radius 1.118; ``Kp``
+4706 N/m, ``K`` 65.92 N*s/m, estimator 153.7/84.9 rad/s, ``c`` 0.822, by Nelder-Mead on the
+32 ``K0+`` corners' rollouts; its third closed-loop pole on the nominal plant is real and
+negative, -0.225, outside the knob family's ``exp(-w_v T)``), and 0.98 mm on the stiff corners
+(``Kp/K`` 128, radius 1.157) stops on four others.
 """
 
 from __future__ import annotations
