@@ -83,9 +83,10 @@ disturbance estimate must follow ``dK*x``, some 90 N over the sine. Its error is
 error at twice the sine's frequency, not a limit cycle: without the plant's Coulomb friction it
 is within 3 % (grid best effort 3.98 -> 3.89 mm). Linearised there, the loop has a slow real
 mode that the nominal loop does not have, and the worst corner's RMS follows its time constant
-at 30 mm, about 12-16 mm per second of it over seven designs (0.061 s: 0.98 mm, 0.089 s:
-1.38 mm, 0.167 s: 2.01 mm (the preset), 0.236 s: 2.84 mm); it shortens with ``Kp/K`` and little
-else. A radius below 1 is reachable outside the knob family: Nelder-Mead on the worst radius
+at 30 mm, about 12-16 mm per second of it over six designs (0.061 s: 0.98 mm, 0.089 s:
+1.38 mm, 0.167 s: 2.01 mm (the preset), 0.236 s: 2.84 mm; for the grid's best effort the mode
+is unstable there, 1.0067); it shortens with ``Kp/K`` and little else. A radius below 1 is
+reachable outside the knob family: Nelder-Mead on the worst radius
 over the five raw gains (``Kp``, ``K``, the two estimator bandwidths, ``valve_compensation``),
 restarted once from the grid's best effort, reaches 0.9927 (``Kp`` 3571 N/m, ``K`` 184.7 N*s/m,
 estimator 163.2/78.8 rad/s, ``c`` 0.601), but its damping (``Kp/K`` 19) leaves that mode at
