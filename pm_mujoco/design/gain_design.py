@@ -433,8 +433,12 @@ SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, 
     "ndobc": ((0.33, 0.38, 0.42), (225.0, 235.0), (80.0, 150.0, 250.0)),
     "pid": ((0.2, 0.25, 0.3), (130.0, 140.0, 150.0), (50.0, 60.0, 70.0)),
     "pid-plain": ((0.2, 0.25, 0.3), (130.0, 140.0, 150.0), (50.0, 60.0, 70.0)),
-    # ADRC: pyadrc's double pole (damping 1), w_cl [rad/s], and k_eso [1] (not rad/s: _RELATIVE_THIRD)
-    "adrc": ((1.0,), (60.0, 70.0, 80.0), (3.0, 4.0, 5.0, 6.0)),
+    # ADRC: pyadrc's double pole (damping 1), w_cl [rad/s], and k_eso [1] (not rad/s: _RELATIVE_THIRD).
+    # No k_eso = 6 (an observer at 360-480 rad/s, nearly deadbeat at 100 Hz): on set C and seeded muscle 1
+    # its design had the lowest cost and failed the verification (the step's period-2 limit cycle on
+    # some corners, the spread rule), a verification of 128 rollouts spent for nothing; on seeded
+    # muscles 2 and 3 it was above the radius limit.
+    "adrc": ((1.0,), (60.0, 70.0, 80.0), (3.0, 4.0, 5.0)),
 }
 #: The kinds whose grid gives the observer bandwidth as a multiple of the tracking bandwidth
 #: (ADRC's ``k_eso``); the sweep designs with ``w_3 = k_eso * w``.
