@@ -47,9 +47,11 @@ from .base import DEFAULT_PRESSURE_LIMITS_PA, Controller
 
 __all__ = ["ADRC", "ADRC_GAINS", "ADRCParams", "ADRCState", "adrc_law", "pyadrc_available"]
 
-#: Bandwidths and input gain tuned for 100 Hz by ``scripts/tune_adrc.py`` (the procedure of
-#: :mod:`pm_mujoco.design.tuning`): w_cl [rad/s], k_eso [1], b0 [(m/s^2)/Pa].
-ADRC_GAINS: dict[str, float] = {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3}
+#: Bandwidths and input gain for 100 Hz: w_cl [rad/s], k_eso [1], b0 [(m/s^2)/Pa]; exactly what
+#: ``pm-mujoco tune --controller adrc`` writes to gains.json on model C (the design of
+#: :mod:`pm_mujoco.design.gain_design`: ``b0`` set C's input gain at 22.5 mm, the sweep's choice of
+#: ``w_cl`` and ``k_eso``; worst radius 0.9241, limit 0.95).
+ADRC_GAINS: dict[str, float] = {"w_cl": 70.0, "k_eso": 5.0, "b0": 0.0024160735826296745}
 
 
 def pyadrc_available() -> bool:

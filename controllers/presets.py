@@ -6,18 +6,21 @@
     gains are unstable under a 100 Hz zero-order hold (their continuous closed-loop poles are
     -21 and -886 rad/s) and stable at 1 kHz: see :mod:`pm_mujoco.design.stability`.
 ``100hz``
-    Gains designed for a 100 Hz zero-order hold by ``scripts/design_100hz_preset.py`` with the
-    procedure of :mod:`pm_mujoco.design.tuning` (stable on all 64 corners with a margin, then the
-    best worst-case sine RMS over C/C1/C2, then verified by rollouts with friction on all 64
-    corners, sine and step, with the safety stop checked at every physics step). Found under
-    the radius limit 0.80 (worst corner radius 0.7999). The gains before that safety stop
-    (Kp = 775.410, K = 110.454, c2 = 75.5571) reach 49.75 mm inside a hold on the corner
-    ``F0- F1- K0+ K1- B0- B1+`` during the sine's start transient, 0.25 mm from the end
-    stop, and are rejected now.
+    Gains designed for a 100 Hz zero-order hold: exactly what ``pm-mujoco tune --controller ndobc``
+    writes to ``gains.json`` on its defaults (model C, ideal loop, ``--method design``: pole placement
+    on the sampled loop and a small bandwidth sweep, :mod:`pm_mujoco.design.gain_design`; the sweep's
+    choice is ``w`` = 225 rad/s, damping 0.42, observer 250 rad/s). Worst spectral radius 0.7993 over
+    the 64 corners of the +-10 % box (limit 0.80), then the best worst-case sine RMS over C/C1/C2,
+    verified by rollouts with friction on all 64 corners, sine and step, with the safety stop
+    checked at every physics step (tests/test_gain_design.py pins the preset to the command's
+    output to the bit).
 ``PID_GAINS``
-    PID gains from ``scripts/tune_pid.py``, the same procedure (found under the limit 0.95).
+    PID gains, exactly what ``pm-mujoco tune --controller pid`` writes on its defaults (the same
+    design; ``w`` = 140 rad/s, damping 0.25, integral pole 70 rad/s; worst radius 0.9476, limit 0.95).
     ``pid`` puts them around the inverse-model feedforward NDOBC has (the fair comparison);
-    ``pid-plain`` around a constant holding-pressure bias (the first version's PID).
+    ``pid-plain`` around a constant holding-pressure bias (the first version's PID). About a constant
+    reference the two laws are the same, so the design places the same poles for both, and
+    ``pm-mujoco tune --controller pid-plain`` (ranking by its own cost) writes the same gains.
 ``rig``
     Gains for the rig profile (:data:`pm_mujoco.core.rig_profile.RIG`): each controller behind the
     estimator of :mod:`controllers.estimator` (:class:`controllers.estimated.Estimated`), with
@@ -71,11 +74,13 @@ __all__ = [
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
 NDOBC_PRESETS: dict[str, dict[str, float]] = {
     "paper": {"Kp": 500.0, "K": 700.0, "c1": 10.0, "c2": 60.0},
-    "100hz": {"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224},
+    # pm-mujoco tune --controller ndobc (model C, ideal loop, the design): its gains.json to the bit
+    "100hz": {"Kp": 1449.691885482481, "K": 109.36913819817862, "c1": 10.0, "c2": 70.86242702622317},
 }
 
-#: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m], tuned for 100 Hz.
-PID_GAINS: dict[str, float] = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}
+#: PID gains kp [Pa/m], ki [Pa/(m*s)], kd [Pa*s/m] for 100 Hz: what ``pm-mujoco tune --controller pid``
+#: (and ``--controller pid-plain``) writes to gains.json on model C, to the bit.
+PID_GAINS: dict[str, float] = {"kp": 5516363.938862542, "ki": 389418600.63663435, "kd": 56324.83915397169}
 
 #: Rig presets: the inner law's gains plus the estimator's bandwidths [rad/s], the share of the
 #: valve-lag lead and the soft-start time [s] (:class:`controllers.estimated.Estimated`).

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from controllers import NDOBC_PRESETS, PID_GAINS, make_controller
+from controllers import make_controller
 from pm_mujoco import DivergenceError, PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine, Step
 from pm_mujoco.design.stability import sampled_data_stability
-from pm_mujoco.design.tuning import OPERATING_POINTS_M, RADIUS_LIMIT, corner_radii
+from pm_mujoco.design.tuning import OPERATING_POINTS_M, corner_radii
 from pm_mujoco.sim.rollout import run_closed_loop
 
 SETS = ("C", "C1", "C2")
@@ -148,28 +148,3 @@ def test_observer_fed_the_applied_pressure_stays_right_under_saturation():
     bad_gap = np.abs(bad.disturbance_estimate_n[saturated] - bad.disturbance_true_n[saturated])
     assert float(np.max(bad_gap)) > 100.0  # measured: about 635 N
     assert float(np.max(np.abs(bad.error_m[(bad.t_s > 0.5) & (bad.t_s < 3.0)]))) > 1e-2  # about 17 mm
-
-
-@pytest.mark.parametrize("kind", ["ndobc", "pid"])
-def test_shipped_gains_pass_the_tuning_verification(kind):
-    """The shipped gains pass the tuning procedure's own checks, called directly.
-
-    Not a search: the checks of :func:`pm_mujoco.design.tuning.tune` applied to the shipped gains.
-    The worst spectral radius over the 64 corners and 3 operating points is below the radius
-    limit under which the gains were found (0.80 for NDOBC, 0.95 for the PID), and all 64
-    corner rollouts with friction, sine and step, stay clear of the end stops with no corner
-    more than CORNER_SPREAD_LIMIT times worse than the median (+ CORNER_RMS_FLOOR_MM).
-    """
-    from pm_mujoco.design.tuning import _VERIFY, _spread_ok, corner_radii, corner_rollouts
-
-    shipped = dict(NDOBC_PRESETS["100hz"]) if kind == "ndobc" else dict(PID_GAINS)
-    limit = 0.80 if kind == "ndobc" else RADIUS_LIMIT
-
-    def factory():
-        return make_controller(kind, gains=shipped)
-
-    assert max(corner_radii(factory)) < limit
-    runs = corner_rollouts(factory, references=_VERIFY)
-    assert len(runs) == 128 and not any(diverged for _, _, diverged, _ in runs)
-    ok, verdict = _spread_ok(runs)
-    assert ok, verdict

@@ -6,7 +6,7 @@ F1, K1, B1 x0.8): its holding pressure at 15 mm is 319 kPa instead of 214 kPa.
 ``pm-mujoco tune --controller ndobc --model tests/fixtures/far_muscle.json`` wrote (62 s on 2 idle
 cores, 107 s for the PID below; found under the radius limit 0.95, worst corner radius 0.9498), and
 ``tests/fixtures/far_muscle_pid_gains.json`` what ``pm-mujoco tune --controller pid`` wrote for
-the same model (the PID around the model's feedforward, started from ``PID_GAINS`` x 1.25).
+the same model (the PID around the model's feedforward, searched from ``PID_SEARCH_START`` x 1.25).
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from controllers.presets import PID_GAINS
 from pm_mujoco.cli import main
 from pm_mujoco.cli.common import muscle_spec
 from pm_mujoco.core.muscle_files import resolve_muscle
 from pm_mujoco.core.params import muscle_set
-from pm_mujoco.jobs.tune import TUNING_SETUPS, input_gain_ratio
+from pm_mujoco.jobs.tune import PID_SEARCH_START, TUNING_SETUPS, input_gain_ratio
 
 FIXTURES = Path(__file__).parent / "fixtures"
 MUSCLE = FIXTURES / "far_muscle.json"
@@ -61,16 +60,16 @@ def test_ndobc_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
 def test_pid_tuned_for_the_far_muscle_tracks_the_sine_on_it(capsys):
     doc = json.loads(PID_GAINS_FILE.read_text())
     assert doc["controller"] == "pid" and doc["model"]["name"] == "far"
-    # the documented start: PID_GAINS x (set C's dF/dP over the far muscle's) = x 1/0.8
-    assert doc["tuning"]["start"] == pytest.approx({k: v / 0.8 for k, v in PID_GAINS.items()}, rel=1e-12)
+    # the documented start: PID_SEARCH_START x (set C's dF/dP over the far muscle's) = x 1/0.8
+    assert doc["tuning"]["start"] == pytest.approx({k: v / 0.8 for k, v in PID_SEARCH_START.items()}, rel=1e-12)
     out = _sine_on_far_muscle("pid", PID_GAINS_FILE, capsys)
     assert out["rms_mm"] <= 0.10, out["rms_mm"]  # the issue's target
     assert out["rms_mm"] == pytest.approx(0.0385, abs=5e-4)  # docs/tuning.md's 0.038 mm
 
 
-def test_the_fair_pid_search_starts_from_the_shipped_gains_scaled_by_the_input_gain():
+def test_the_fair_pid_search_starts_from_its_documented_start_scaled_by_the_input_gain():
     setup = TUNING_SETUPS["pid"]
-    assert setup.start_for(muscle_set("C")) == PID_GAINS  # set C: the ratio is 1 exactly
+    assert setup.start_for(muscle_set("C")) == PID_SEARCH_START  # set C: the ratio is 1 exactly
     far = resolve_muscle(str(MUSCLE)).muscle
     # F1 and K1 are set C's x0.8, so dF/dP = F1 - K1*x is x0.8 at every x: the ratio is 1/0.8
     assert input_gain_ratio(far) == pytest.approx(1.25, rel=1e-12)

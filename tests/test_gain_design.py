@@ -60,24 +60,67 @@ def _preset(kind, friction):
     return max(corner_radii(make)), scenario_cost(make)
 
 
+#: The gains the Nelder-Mead search of :mod:`pm_mujoco.design.tuning` gave on set C before the
+#: design (the shipped ``100hz``, ``PID_GAINS`` and ``ADRC_GAINS`` then): issue 20's acceptance
+#: is that the design is at least as good on set C.
+_SEARCHED = {
+    "ndobc": {"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224},
+    "pid": {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4},
+    "adrc": {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3},
+}
+
+
+def _shipped(kind):
+    from controllers.presets import NDOBC_PRESETS, PID_GAINS
+
+    if kind == "adrc":
+        from controllers.adrc import ADRC_GAINS
+
+        return ADRC_GAINS
+    return NDOBC_PRESETS["100hz"] if kind == "ndobc" else PID_GAINS
+
+
+@pytest.mark.parametrize("kind", ["ndobc", "pid", "adrc"])
+def test_the_shipped_gains_are_what_tune_writes_on_set_c(kind):
+    """``100hz``, ``PID_GAINS`` and ``ADRC_GAINS`` are ``pm-mujoco tune --controller KIND``'s gains on
+    its defaults (set C, ideal loop, the design), to the bit: :func:`pm_mujoco.jobs.tune.run_tuning`
+    is the command's job. The result meets the margin: worst radius over the 64 corners x 3
+    points below the sweep's limit (0.80 for NDOBC, 0.95 for the PID and ADRC) and the
+    verification's 128 rollouts with friction (sine and step) free of safety stops and within
+    the spread rule. Its radius and cost are no worse than those of the search's gains."""
+    if kind == "adrc":
+        pytest.importorskip("pyadrc")
+    from pm_mujoco.design.gain_design import SWEEP_RADIUS_LIMITS
+    from pm_mujoco.jobs.tune import run_tuning
+
+    result, _steps = run_tuning(kind)
+    assert result.gains == _shipped(kind)
+    assert result.meets_margin and result.radius_limit == SWEEP_RADIUS_LIMITS[kind]
+    assert result.radius_limit == (0.80 if kind == "ndobc" else 0.95)
+    assert result.worst_radius < result.radius_limit
+    assert len(result.runs) == 128 and not any(diverged for _name, _label, diverged, _rms in result.runs)
+    shipped = make_controller(kind)
+    assert max(corner_radii(lambda: shipped)) == result.worst_radius
+    assert scenario_cost(lambda: shipped) == result.cost_mm  # the batched cost is the tuning's, to the bit
+    radius, cost = _preset_gains(kind, _SEARCHED[kind])
+    assert result.worst_radius <= radius and result.cost_mm <= cost
+
+
 #: Issue 20's acceptance with friction in the model: worst sine RMS over C, C1, C2 [mm].
 _FRICTION_BOUNDS_MM = {"ndobc": 0.012, "pid": 0.02}
 
 
-@pytest.mark.parametrize("friction", [None, True], ids=["no friction model", "friction model"])
 @pytest.mark.parametrize("kind", ["ndobc", "pid"])
-def test_designed_gains_are_at_least_as_good_as_the_shipped_ones(kind, friction):
-    """On set C: worst radius over 64 corners x 3 points and worst sine RMS over C/C1/C2 both
-    no worse than ``100hz`` (NDOBC) and ``PID_GAINS`` (fair PID)."""
-    radius, cost = _preset(kind, friction)
-    design = design_sweep(kind, friction=friction, verify=bool(friction))  # verified: the acceptance's runs
-    assert design.meets_limit
-    assert design.verified or not friction
+def test_designed_gains_with_the_friction_model_are_at_least_as_good_as_the_shipped_ones(kind):
+    """On set C with the friction model: worst radius over 64 corners x 3 points and worst sine RMS
+    over C/C1/C2 both no worse than ``100hz`` (NDOBC) and ``PID_GAINS`` (fair PID) with it."""
+    radius, cost = _preset(kind, True)
+    design = design_sweep(kind, friction=True)  # verified: the acceptance's runs
+    assert design.meets_limit and design.verified
     assert design.worst_radius <= radius
     assert design.cost_mm <= cost
-    if friction:
-        assert design.cost_mm <= _FRICTION_BOUNDS_MM[kind]
-    again = make_controller(kind, gains=design.gains, friction=friction)
+    assert design.cost_mm <= _FRICTION_BOUNDS_MM[kind]
+    again = make_controller(kind, gains=design.gains, friction=True)
     assert max(corner_radii(lambda: again)) == design.worst_radius
     assert scenario_cost(lambda: again) == design.cost_mm  # the batched cost is the tuning's, to the bit
 
@@ -139,11 +182,10 @@ def test_the_plain_pid_is_placed_as_the_fair_pid():
     assert np.allclose(_sorted(poles[:3]), _sorted(target_poles(140.0, 0.25, 70.0, 0.01)), atol=1e-6)
 
 
-def test_adrc_is_designed_from_the_model_and_beats_its_searched_gains():
-    """ADRC: b0 the model's input gain at ADRC_B0_POINT_M, k_eso = w_3/w; on a part of the grid
-    (w_cl 70 rad/s) the sweep is within the limit 0.95 and no worse than ``ADRC_GAINS`` (the search's)."""
+def test_adrc_is_designed_from_the_model():
+    """ADRC: b0 the model's input gain at ADRC_B0_POINT_M, k_eso = w_3/w, damping 1 only (the
+    sweep's choice on set C is pinned by test_the_shipped_gains_are_what_tune_writes_on_set_c)."""
     pytest.importorskip("pyadrc")
-    from controllers.adrc import ADRC_GAINS
     from pm_mujoco.design.gain_design import ADRC_B0_POINT_M
 
     model = muscle_set("C")
@@ -152,11 +194,6 @@ def test_adrc_is_designed_from_the_model_and_beats_its_searched_gains():
     assert gains["b0"] == (model.F1 - model.K1 * ADRC_B0_POINT_M) / model.mass_kg
     with pytest.raises(ParameterError, match="damping"):
         design_gains("adrc", bandwidth_rad_s=70.0, damping=0.7)
-    design = design_sweep("adrc", bandwidths_rad_s=(70.0,), observer_bandwidths_rad_s=(4.0, 5.0), verify=False)
-    radius, cost = _preset_gains("adrc", ADRC_GAINS)
-    assert design.meets_limit and design.worst_radius <= radius and design.cost_mm <= cost
-    again = make_controller("adrc", gains=design.gains)
-    assert scenario_cost(lambda: again) == design.cost_mm  # the serial lanes' cost is the tuning's, to the bit
 
 
 def _preset_gains(kind, gains):

@@ -124,7 +124,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         "ρ = 0.979 at\n1 kHz": "test_paper_gains_radii_and_safety_stop",
         "(K = 110.461 N*s/m, Kp = 760.248 N/m, c1 = 10,\nc2 = 75.622 N*s/m)": "test_gains_are_the_shipped_ones",
         "ρ = 0.38 at a 15 mm hold on C": "test_100hz_preset_radius_on_c",
-        "at most 0.80 over the 64 corners": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
+        "at most 0.80 over the 64 corners": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
         "at 2, 15 and 30 mm": "test_rig_and_procedure_constants",
         "these ideal-loop bandwidths hit the safety stop on C,\nC1 and C2": (
             "test_rig_acceptance.py::test_adrc_on_the_rig_hits_the_safety_stop"
@@ -135,8 +135,8 @@ CLAIMS: dict[str, dict[str, str]] = {
         "at 2, 15 and 30 mm": "test_rig_and_procedure_constants",
         "more than 5 times the median RMS (+0.01 mm)": "test_rig_and_procedure_constants",
         "0.95, 0.90, ..., 0.75": "test_rig_and_procedure_constants",
-        "The PID passed under 0.95.": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
-        "NDOBC needed 0.80": "test_acceptance.py::test_shipped_gains_pass_the_tuning_verification",
+        "The PID passed under 0.95.": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
+        "NDOBC needed 0.80": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
         "radius 1.116, and in one measured run": (
             "test_tune.py::test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset"
         ),
@@ -147,7 +147,7 @@ CLAIMS: dict[str, dict[str, str]] = {
             "test_far_muscle.py::test_pid_tuned_for_the_far_muscle_tracks_the_sine_on_it"
         ),
         "(x1.25 here;": (
-            "test_far_muscle.py::test_the_fair_pid_search_starts_from_the_shipped_gains_scaled_by_the_input_gain"
+            "test_far_muscle.py::test_the_fair_pid_search_starts_from_its_documented_start_scaled_by_the_input_gain"
         ),
         "(worst radius below 0.85 for NDOBC, below 0.97 for the PID)": (
             "test_rig_design.py::test_the_rig_design_is_stable_on_every_corner_of_the_small_box"

@@ -29,9 +29,11 @@ def stored():
         return {key: data[key] for key in data.files}
 
 
-#: The ``100hz`` NDOBC preset as it was when the fixture was stored (it has since been re-tuned
-#: under the in-hold safety stop); the fixture checks the engine, so it runs these gains.
+#: The ``100hz`` NDOBC preset and the PID gains as they were when the fixture was stored (since
+#: re-tuned under the in-hold safety stop, then designed: ``pm-mujoco tune``); the fixture checks
+#: the engine, so it runs these gains.
 STORED_100HZ = {"Kp": 775.410, "K": 110.454, "c1": 10.0, "c2": 75.5571}
+STORED_PID_GAINS = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +44,7 @@ def now():
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(presets.NDOBC_PRESETS, "100hz", STORED_100HZ)
+        mp.setattr(presets, "PID_GAINS", STORED_PID_GAINS)
         _, trajectories, _ = run_scenarios(10.0, groups=("seed", "100hz-finding"))
     # the stored PID is today's pid-plain (pid has the model feedforward now); the stored run had
     # neither the fair PID nor the rig, realistic-physics or friction scenarios (ids with a sixth part)

@@ -1,4 +1,4 @@
-"""The tuning job of ``pm-mujoco tune`` (and of ``scripts/design_100hz_preset.py``, ``scripts/tune_pid.py``).
+"""The tuning job of ``pm-mujoco tune``.
 
 :func:`run_tuning` runs :func:`pm_mujoco.design.tuning.tune` for one controller from its documented
 start (:data:`TUNING_SETUPS`, docs/design.md section 10) on a given model and control rate.
@@ -40,7 +40,6 @@ from pathlib import Path
 import numpy as np
 
 from controllers.names import display_name
-from controllers.presets import PID_GAINS
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams
 from pm_mujoco.core.rig_profile import Rig
@@ -62,6 +61,7 @@ __all__ = [
     "BOX_CEILING",
     "BOX_FLOOR",
     "BOX_WIDENING",
+    "PID_SEARCH_START",
     "RIG_RADIUS_LIMITS",
     "RIG_TUNING_SETUPS",
     "TUNING_SETUPS",
@@ -231,18 +231,22 @@ def input_gain_ratio(model: MuscleParams) -> float:
     return float(np.mean(ratios))
 
 
-#: The starts of docs/design.md section 10. NDOBC: an earlier 100 Hz hand design, ``c1`` held
-#: at 10 N/m (it cancels out of the continuous-time estimate dynamics). ``pid-plain`` (the
-#: constant bias): a slow, stable PID; the shipped ``PID_GAINS`` come from it. ``pid`` (around
-#: the model's inverse-model feedforward): ``PID_GAINS`` scaled by :func:`input_gain_ratio`. The
-#: feedforward depends on the reference only, so the fair PID's linearised loop is the plain
-#: one's and ``PID_GAINS`` are a stable start of its search (they are the fair PID's shipped gains).
+#: The fair PID's search start on set C (``pm-mujoco tune --controller pid --method search``): the
+#: gains the ``pid-plain`` search below found on set C. The feedforward depends on the reference
+#: only, so the fair PID's linearised loop is the plain one's and they are a stable start of its search.
+PID_SEARCH_START: dict[str, float] = {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4}
+
+#: The search's starts (``--method search``, docs/design.md section 10). NDOBC: an earlier 100 Hz
+#: hand design, ``c1`` held at 10 N/m (it cancels out of the continuous-time estimate dynamics).
+#: ``pid-plain`` (the constant bias): a slow, stable PID. ``pid`` (around the model's inverse-model
+#: feedforward): :data:`PID_SEARCH_START` scaled by :func:`input_gain_ratio`. ADRC: the best point of
+#: a coarse grid; the ten best candidates sit on a period-2 limit cycle of the step on some corners,
+#: so the search verifies further down the ranking. The shipped gains (``100hz``, ``PID_GAINS``,
+#: ``ADRC_GAINS``) are the design's (``--method design``, the default), not the search's.
 TUNING_SETUPS: dict[str, TuningSetup] = {
     "ndobc": TuningSetup(start={"K": 100.0, "Kp": 500.0, "c2": 60.0}, fixed={"c1": 10.0}),
-    "pid": TuningSetup(start=dict(PID_GAINS), fixed={}, scale_to_model=True),
+    "pid": TuningSetup(start=dict(PID_SEARCH_START), fixed={}, scale_to_model=True),
     "pid-plain": TuningSetup(start={"kp": 1.0e6, "ki": 1.0e8, "kd": 2.0e4}, fixed={}),
-    # ADRC (scripts/tune_adrc.py): the best point of a coarse grid; the ten best candidates sit on a
-    # period-2 limit cycle of the step on some corners, so the search verifies further down the ranking
     "adrc": TuningSetup(
         start={"w_cl": 60.0, "k_eso": 4.0, "b0": 3.0e-3}, fixed={}, max_evaluations=60, max_verifications=60
     ),
