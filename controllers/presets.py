@@ -38,9 +38,9 @@
 ``ADRC_RIG_GAINS``
     ADRC's ``rig`` preset (it measures the position only and has no estimator in front): the
     best point of the fixed grid of ``scripts/design_adrc_rig.py`` (``w_cl`` 12-60 rad/s,
-    ``k_eso`` 2-6, ``b0`` of ``ADRC_GAINS``) with no safety stop on C, C1, C2, sine and step, on
-    the rig with the seed's and with the realistic physics, ranked by the worst sine RMS. Every
-    ``w_cl`` from 50 rad/s up stops; ``ADRC_GAINS`` (71 rad/s) do too. The preset tracks the
+    ``k_eso`` 2-6, ``b0`` = 2.35506e-3 (m/s^2)/Pa) with no safety stop on C, C1, C2, sine and step,
+    on the rig with the seed's and with the realistic physics, ranked by the worst sine RMS. Every
+    ``w_cl`` from 50 rad/s up stops; ``ADRC_GAINS`` (70 rad/s) do too. The preset tracks the
     sine poorly (4.3 mm worst RMS: pyadrc takes no reference derivatives and 40 rad/s is all
     the delay and the lag leave); it is the rig's survival design, not a tuned one.
 """

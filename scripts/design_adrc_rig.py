@@ -1,6 +1,6 @@
 """Search ADRC gains for the rig profile that survive the seed's and the realistic physics.
 
-``make_controller("adrc", preset="rig")`` used ``ADRC_GAINS`` (tuned on the ideal loop), which
+``make_controller("adrc", preset="rig")`` used the ideal loop's ADRC gains, which
 hits the safety stop on the rig (:data:`pm_mujoco.core.rig_profile.RIG`: position only, 10 um
 encoder, 5 um noise, one-sample delay, 10 ms valve lag, equilibrium start) on both physics
 profiles. This script evaluates a grid of ``(w_cl, k_eso, b0)``: each candidate runs on C, C1
@@ -9,7 +9,8 @@ realistic profile (:mod:`pm_mujoco.core.physics`). A candidate is admissible if 
 safety stop; among those the lowest worst-case sine RMS over the six sine runs wins (ties: the
 lower worst step RMS). The grid is fixed and the runs deterministic, so the result is
 reproducible. Usage: ``python scripts/design_adrc_rig.py [--quick]`` (``--quick``: a 2 x 2 grid).
-The grid: ``w_cl`` in 12-60 rad/s (ADRC_GAINS has 71), ``k_eso`` 2-6, ``b0`` that of ADRC_GAINS.
+The grid: ``w_cl`` in 12-60 rad/s, ``k_eso`` 2-6, ``b0`` = 2.35506e-3 (m/s^2)/Pa, that of the ideal
+loop's searched gains (``w_cl`` 71 rad/s) the rig preset was made from.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import itertools
 import math
 import sys
 
-from controllers.adrc import ADRC, ADRC_GAINS
+from controllers.adrc import ADRC
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine, Step
 from pm_mujoco.core.rig_profile import RIG
@@ -28,7 +29,7 @@ from pm_mujoco.sim.batch import run_closed_loop_batch
 SETS = ("C", "C1", "C2")
 W_CL_RAD_S = (12.0, 16.0, 22.0, 30.0, 40.0, 50.0, 60.0)
 K_ESO = (2.0, 3.0, 4.0, 6.0)
-B0 = (ADRC_GAINS["b0"],)
+B0 = (2.35506e-3,)
 
 
 def evaluate(gains: dict) -> tuple[bool, float, float]:

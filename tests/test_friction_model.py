@@ -219,21 +219,7 @@ def test_friction_model_helps_ndobc_and_pid(sine_rms_table):
         assert all(w < 0.7 * wo for w, wo in zip(with_f, without, strict=True)), name
 
 
-@pytest.mark.parametrize(
-    "plant",
-    [
-        "C",
-        "C1",
-        pytest.param(
-            "C2",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="0.0122 mm: the 100hz gains' own floor on C2 without any plant friction is 0.0119 mm "
-                "(the sampled loop, not the friction); needs the new design of issue 20, item 2",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("plant", PLANTS)
 def test_ndobc_100hz_with_friction_model_meets_0p012_mm(sine_rms_table, plant):
     assert sine_rms_table["NDOBC `100hz` + friction model"][PLANTS.index(plant)] <= 0.012
 
@@ -241,7 +227,7 @@ def test_ndobc_100hz_with_friction_model_meets_0p012_mm(sine_rms_table, plant):
 def test_the_100hz_floor_on_c2_without_friction():
     plant = PlantConfig(muscle=muscle_set("C2"), coulomb_friction_n=0.0, viscous_friction_ns_per_m=0.0)
     rms = run_closed_loop(make_controller("ndobc"), Sine(), plant).metrics().rms_mm
-    assert f"{rms:.4f}" == "0.0119"
+    assert f"{rms:.4f}" == "0.0114"
 
 
 @pytest.mark.parametrize("plant", PLANTS)

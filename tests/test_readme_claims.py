@@ -18,7 +18,8 @@ Not pinned (measurements of one machine and day, stated as such): the benchmark'
 times (only their arithmetic and targets are checked here), "about 12 s on 2 cores", the
 tune times and the 80-evaluation rig search ("in one measured run", re-run by
 ``pm-mujoco tune --rig --controller ndobc``), and the
-history of the tuning run ("36 distinct candidates", re-derived by ``scripts/design_100hz_preset.py``
+history of the tuning run ("36 distinct candidates", re-derived by
+``pm-mujoco tune --controller ndobc --method search``
 in 5-15 minutes).
 """
 
@@ -104,17 +105,17 @@ CLAIMS: dict[str, dict[str, str]] = {
         "what the 12 N hysteresis leaves unexplained": "test_identify_realistic.py::test_hysteresis_leaves_a_residual",
     },
     "docs/results.md": {
-        "| NDOBC `100hz` + friction model | 0.0109 | 0.0102 | 0.0122 |": (
+        "| NDOBC `100hz` + friction model | 0.0104 | 0.0097 | 0.0116 |": (
             "test_friction_model.py::test_the_friction_table_on_the_results_page_is_the_measured_one"
         ),
-        "(0.0119 mm with no plant friction at all)": (
+        "(0.0114 mm with no plant friction at all)": (
             "test_friction_model.py::test_the_100hz_floor_on_c2_without_friction"
         ),
         "Figures 2-10": "test_reproduce_writes_figures_2_to_10",
         "100 Hz control, 1 ms RK4 physics, Coulomb 2 N plus\nviscous 5 N*s/m friction, and 10 s": (
             "test_reproduce.py::test_json_parses_with_the_documented_fields"
         ),
-        "| NDOBC (`100hz`) | C | 0.0006231 |": "test_headline_table_on_the_pages_is_the_regenerated_one",
+        "| NDOBC (`100hz`) | C | 0.0004781 |": "test_headline_table_on_the_pages_is_the_regenerated_one",
         "Sine RMS relative to NDOBC on C, C1, C2:": "test_headline_table_on_the_pages_is_the_regenerated_one",
         "**The fair comparison is the PID with the model feedforward**": "test_observer_and_pid_ratios",
         "(K = 700 N*s/m, Kp = 500 N/m)": "test_gains_are_the_shipped_ones",
@@ -122,8 +123,8 @@ CLAIMS: dict[str, dict[str, str]] = {
         "ρ = 6.83 at 100 Hz": "test_paper_gains_radii_and_safety_stop",
         "hits the safety stop within 0.03 s": "test_paper_gains_radii_and_safety_stop",
         "ρ = 0.979 at\n1 kHz": "test_paper_gains_radii_and_safety_stop",
-        "(K = 110.461 N*s/m, Kp = 760.248 N/m, c1 = 10,\nc2 = 75.622 N*s/m)": "test_gains_are_the_shipped_ones",
-        "ρ = 0.38 at a 15 mm hold on C": "test_100hz_preset_radius_on_c",
+        "(K = 109.369 N*s/m, Kp = 1449.692 N/m, c1 = 10,\nc2 = 70.862 N*s/m)": "test_gains_are_the_shipped_ones",
+        "ρ = 0.39 at a 15 mm hold on C": "test_100hz_preset_radius_on_c",
         "at most 0.80 over the 64 corners": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
         "at 2, 15 and 30 mm": "test_rig_and_procedure_constants",
         "these ideal-loop bandwidths hit the safety stop on C,\nC1 and C2": (
@@ -190,10 +191,10 @@ CLAIMS: dict[str, dict[str, str]] = {
         ),
     },
     "docs/envs.md": {
-        "| NDOBC | 970.3 | 0.019 |": (
+        "| NDOBC | 969.7 | 0.019 |": (
             "test_suite.py::test_the_reward_table_on_the_environments_page_is_the_measured_one"
         ),
-        "39 of the 1000 steps": (
+        "40 of the 1000 steps": (
             "test_suite.py::test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent"
         ),
     },
@@ -346,17 +347,17 @@ def test_paper_gains_radii_and_safety_stop(scenario_runs):
 
 
 def test_100hz_preset_radius_on_c(scenario_runs):
-    """docs/results.md: "The `100hz` preset ... gives ρ = 0.38 at a 15 mm hold on C"."""
+    """docs/results.md: "The `100hz` preset ... gives ρ = 0.39 at a 15 mm hold on C"."""
     rows, _, _ = scenario_runs
     row = find_row(rows, group="seed", controller="ndobc", preset="100hz", plant="C", reference="sine")
-    assert _rounds_to(row["spectral_radius"], "0.38"), row["spectral_radius"]
+    assert _rounds_to(row["spectral_radius"], "0.39"), row["spectral_radius"]
 
 
 def test_gains_are_the_shipped_ones():
     """The gains docs/results.md states are those of controllers.presets, to the digits stated."""
     paper, fast = NDOBC_PRESETS["paper"], NDOBC_PRESETS["100hz"]
     assert (paper["K"], paper["Kp"]) == (700.0, 500.0)
-    stated = {"K": "110.461", "Kp": "760.248", "c1": "10", "c2": "75.622"}
+    stated = {"K": "109.369", "Kp": "1449.692", "c1": "10", "c2": "70.862"}
     for name, text in stated.items():
         assert _rounds_to(fast[name], text), (name, fast[name])
 

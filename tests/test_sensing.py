@@ -170,10 +170,10 @@ CONDITIONS = {
 #: Measured: the time [s] at which each controller's 2 s sine run takes the safety stop under
 #: each condition (every one does; noise and the encoder imply a differenced velocity).
 STOP_TIME_S = {
-    "ndobc": {"noise": 0.036, "encoder": 0.036, "delay": 0.015, "differenced": 0.036, "all": 0.015},
-    "ndobc-no-observer": {"noise": 0.073, "encoder": 0.073, "delay": 0.016, "differenced": 0.073, "all": 0.016},
-    "pid": {"noise": 0.049, "encoder": 0.049, "delay": 0.021, "differenced": 0.049, "all": 0.021},
-    "pid-plain": {"noise": 0.088, "encoder": 0.088, "delay": 0.027, "differenced": 0.088, "all": 0.026},
+    "ndobc": {"noise": 0.035, "encoder": 0.035, "delay": 0.015, "differenced": 0.035, "all": 0.015},
+    "ndobc-no-observer": {"noise": 0.042, "encoder": 0.042, "delay": 0.016, "differenced": 0.042, "all": 0.016},
+    "pid": {"noise": 0.045, "encoder": 0.045, "delay": 0.021, "differenced": 0.045, "all": 0.021},
+    "pid-plain": {"noise": 0.087, "encoder": 0.087, "delay": 0.026, "differenced": 0.087, "all": 0.025},
 }
 
 
@@ -204,7 +204,7 @@ def test_imperfect_sensing_ends_in_the_safety_stop_at_the_measured_time(kind, co
 @pytest.mark.parametrize("kind", ["ndobc", "ndobc-no-observer", "pid"])
 def test_with_the_exact_velocity_noise_and_quantisation_cost_little(kind):
     """README: "With the exact velocity, noise and quantisation cost little": 5 um noise or a
-    10 um encoder with the exact velocity change the sine RMS by under 5 % (measured at most 3.0 %,
+    10 um encoder with the exact velocity change the sine RMS by under 5 % (measured at most 2.9 %,
     NDOBC with the encoder), where a differenced velocity ends in the safety stop (above)."""
     exact = _run(kind).metrics().rms_mm
     for sensor in (

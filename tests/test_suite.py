@@ -397,7 +397,7 @@ def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_
     thresholds = np.unique(np.concatenate([by["ndobc"], by["pid"]]))
     excess = [int(np.sum(by["pid"] > t) - np.sum(by["ndobc"] > t)) for t in thresholds]
     assert max(excess) < 0.05 * by["pid"].size
-    assert (max(excess), by["pid"].size) == (39, 1000)  # docs/envs.md: "39 of the 1000 steps"
+    assert (max(excess), by["pid"].size) == (40, 1000)  # docs/envs.md: "40 of the 1000 steps"
     ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
     assert ndobc.episode_return - pid.episode_return <= max(excess)
 

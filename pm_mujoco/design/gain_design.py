@@ -46,8 +46,8 @@ bandwidths (both closed-loop poles at ``-w_cl``, damping 1; the observer's at
 ``k_eso = w_3/w`` and ``b0`` the model's input gain ``(F1 - K1*x)/M`` at :data:`ADRC_B0_POINT_M`
 (22.5 mm). The gain grows about 3x over the range and the loop gain is ``b/b0``: with ``b0`` from
 the design point (15 mm) the loop at 30 mm is 1.5x faster than designed and no design of the
-grid is below 0.95 (best 0.958); from 22.5 mm the searched ``ADRC_GAINS`` are matched
-(``b0`` 2.42e-3 against the search's 2.36e-3).
+grid is below 0.95 (best 0.958); from 22.5 mm the search's gains are matched (``b0``
+2.42e-3 against the search's 2.36e-3).
 
 **Exact placement.** The first guess ignores how the sampled observer and the model's
 linearisation couple the two parts; :func:`design_gains` then corrects the gains by Newton's
@@ -58,30 +58,35 @@ targets: the characteristic polynomial's three leading coefficients matched to t
 
 Measured (set C, ideal loop, 100 Hz; tests/test_gain_design.py asserts the comparisons)
 ---------------------------------------------------------------------------------------
-================================  ============  ============  =========================
-design (sweep's choice)           w, w_3, zeta  worst radius  sine RMS C / C1 / C2 [mm]
-================================  ============  ============  =========================
-NDOBC ``100hz`` preset            --            0.7999        0.0189 0.0200 0.0185
-NDOBC designed                    225 250 0.42  0.7993        0.0188 0.0200 0.0183
-NDOBC ``100hz``, friction         --            0.7999        0.0110 0.0102 0.0122
-NDOBC designed, friction          235 80 0.38   0.7557        0.0094 0.0090 0.0104
-fair PID ``PID_GAINS``            --            0.9487        0.0399 0.0441 0.0367
-fair PID designed                 140 70 0.25   0.9476        0.0394 0.0436 0.0363
-fair PID ``PID_GAINS``, friction  --            0.9487        0.0055 0.0097 0.0055
-fair PID designed, friction       140 70 0.25   0.9476        0.0055 0.0097 0.0055
-================================  ============  ============  =========================
+The shipped ``100hz``, ``PID_GAINS`` and ``ADRC_GAINS`` are the designs (what ``pm-mujoco tune``
+writes on set C, to the bit); "searched": the Nelder-Mead search's gains on set C
+(:mod:`pm_mujoco.design.tuning`), shipped before the design.
+
+==================================  ============  ============  =========================
+design (sweep's choice)             w, w_3, zeta  worst radius  sine RMS C / C1 / C2 [mm]
+==================================  ============  ============  =========================
+NDOBC searched                      --            0.7999        0.0189 0.0200 0.0185
+NDOBC designed, ``100hz``           225 250 0.42  0.7993        0.0188 0.0200 0.0183
+NDOBC ``100hz``, friction           225 250 0.42  0.7993        0.0104 0.0097 0.0116
+NDOBC designed, friction            235 80 0.38   0.7557        0.0094 0.0090 0.0104
+fair PID searched                   --            0.9487        0.0399 0.0441 0.0367
+fair PID designed, ``PID_GAINS``    140 70 0.25   0.9476        0.0394 0.0436 0.0363
+fair PID designed, friction         140 70 0.25   0.9476        0.0055 0.0097 0.0055
+ADRC searched                       --            0.926         1.710 1.705 1.715
+ADRC designed, ``ADRC_GAINS``       70 350 1      0.9241        1.700 1.695 1.705
+==================================  ============  ============  =========================
 
 ("friction": the controller's model has friction, ``make_controller(..., friction=True)``; the
 worst of the three is the sweep's cost.) Every chosen design passed the verification (64 corners
 with friction, sine and step). With the friction model the two lowest-cost NDOBC designs within
 the limit (damping 0.33) diverge on the corner ``F0- F1+ K0- K1+ B0- B1+`` in the sine's start
-and are rejected, as the search rejected the gains before ``100hz``. A sweep with its
+and are rejected, as the search rejected candidates that reached an end stop. A sweep with its
 verification takes about 20-30 s on 2 shared cores: a design about 0.1 s, its 192 radii about
 15 ms, the costs of every design within the limit one batch of a few seconds, and the
 verification (128 rollouts of 10 s per verified design) the rest.
 The designs beat or tie the search's gains because they sit
-on the same radius limit with the poles where the search's optimum has them (``100hz``: at 15 mm
-about 225 rad/s, damping 0.43; ``PID_GAINS``: 133 rad/s, damping 0.30, integral pole 85 rad/s).
+on the same radius limit with the poles where the search's optimum has them (NDOBC: at 15 mm
+about 225 rad/s, damping 0.43; the PID: 133 rad/s, damping 0.30, integral pole 85 rad/s).
 A fixed design suffices: the fair PID's loop gain is in Pa/m and the muscle's pressure-to-force
 gain ``F1 - K1*x`` changes about 3x between 2 and 30 mm, so its worst corner sits at an end of
 the range, but the limit is met without scheduling the gains on the reference.
@@ -456,9 +461,9 @@ SWEEP_FALLBACKS: tuple[tuple[float, float], ...] = (
     (0.85, 1.0),
     (0.85, 0.5),
 )
-#: The sweep's radius limit per kind: the limit under which the shipped gains were found
-#: (``100hz``: 0.80, ``PID_GAINS``: 0.95; :mod:`controllers.presets`), so that a design
-#: has at least the margin the shipped gains have.
+#: The sweep's radius limit per kind: the limit under which the search of
+#: :mod:`pm_mujoco.design.tuning` found its gains on set C (NDOBC: 0.80, the PID: 0.95), so that
+#: a design has at least the margin the searched gains have.
 SWEEP_RADIUS_LIMITS: dict[str, float] = {"ndobc": 0.80, "pid": 0.95, "pid-plain": 0.95, "adrc": 0.95}
 
 

@@ -6,7 +6,7 @@ A gains file is one JSON object::
       "format": "pm-mujoco gains",
       "version": 1,
       "controller": "ndobc",                       # or "pid", "pid-plain", "adrc"
-      "gains": {"Kp": 760.2, "K": 110.5, "c1": 10.0, "c2": 75.6},
+      "gains": {"Kp": 1449.7, "K": 109.4, "c1": 10.0, "c2": 70.9},
       "units": {"Kp": "N/m", "K": "N*s/m", "c1": "N/m", "c2": "N*s/m"},
       "control_rate_hz": 100.0,                    # the rate the gains were tuned for [Hz]
       "model": {"name": "C", "muscle": {"F0": ..., "F1": ..., ...}},   # the controller's model

@@ -10,7 +10,7 @@ Jacobian: < 1 means the sampled-data loop is locally asymptotically stable.
 
 Coulomb friction is left out of the linearisation (it is not differentiable; at a stuck
 equilibrium it would freeze the state), the viscous part stays. Rollouts with friction are
-the complement: see ``scripts/design_100hz_preset.py``.
+the complement: see :mod:`pm_mujoco.design.tuning`.
 
 With a sensor (:func:`lane_spectral_radii`'s ``sensor``, e.g. a rig profile's), the state also
 holds the sensor's memory: the ``d`` positions (and, with an exact delayed velocity, the ``d``

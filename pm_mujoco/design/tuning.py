@@ -1,8 +1,8 @@
 """One gain-tuning procedure for every controller, so that comparisons are fair.
 
-Procedure (run by ``pm-mujoco tune``, :mod:`pm_mujoco.jobs.tune`, and through it by
-``scripts/design_100hz_preset.py`` for NDOBC and ``scripts/tune_pid.py`` for PID; for set C,
-the model of the shipped gains, as written below, for another model about that model):
+Procedure (run by ``pm-mujoco tune --method search``, :mod:`pm_mujoco.jobs.tune`; its measures,
+steps 1, 2 and 4, are also those of the default design, :mod:`pm_mujoco.design.gain_design`;
+for set C as written below, for another model about that model):
 
 1. **Stable on every corner first.** A candidate's sampled-data spectral radius
    (:func:`pm_mujoco.design.stability.sampled_data_stability`'s, computed without the simulator by
