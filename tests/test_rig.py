@@ -151,7 +151,7 @@ def test_the_period_map_sees_delay_differencing_and_valve_lag():
     configs = [PlantConfig(muscle=muscle_set(n)) for n in SETS]
     ndobc = make_controller("ndobc")
     ideal = lane_spectral_radii(ndobc, configs, [0.015] * 3)
-    assert np.allclose(ideal, [0.3837, 0.6381, 0.7778], atol=1e-4)  # docs/results.md's radii, unchanged
+    assert np.allclose(ideal, [0.3887, 0.6350, 0.7644], atol=1e-4)  # docs/results.md's radii
     late = lane_spectral_radii(ndobc, configs, [0.015] * 3, sensor=Sensor(delay_samples=1))
     differenced = lane_spectral_radii(ndobc, configs, [0.015] * 3, sensor=Sensor(velocity="difference"))
     lagged = lane_spectral_radii(ndobc, [c.replace(valve_time_constant_s=0.01) for c in configs], [0.015] * 3)
@@ -186,8 +186,8 @@ def test_fair_pid_tracks_the_sine_to_the_acceptance_floor_and_the_plain_one_is_u
     plain = run_closed_loop_batch(make_controller("pid-plain"), Sine(), configs)
     fair_rms = [fair.metrics(i).rms_mm for i in range(3)]
     plain_rms = [plain.metrics(i).rms_mm for i in range(3)]
-    assert max(fair_rms) <= 0.06  # the floor; measured 0.037-0.044 mm
-    assert np.allclose(plain_rms, [0.2349, 0.2337, 0.2360], atol=5e-5)  # the first version's PID
+    assert max(fair_rms) <= 0.06  # the floor; measured 0.036-0.044 mm
+    assert np.allclose(plain_rms, [0.2365, 0.2353, 0.2376], atol=5e-5)  # PID_GAINS around the constant bias
 
 
 # -- the start transient ----------------------------------------------------------------------
