@@ -98,6 +98,8 @@ def test_the_shipped_gains_are_what_tune_writes_on_set_c(kind):
     assert result.meets_margin and result.radius_limit == SWEEP_RADIUS_LIMITS[kind]
     assert result.radius_limit == (0.80 if kind == "ndobc" else 0.95)
     assert result.worst_radius < result.radius_limit
+    # docs/design.md's table and docs/results.md's ADRC radius 0.924
+    assert f"{result.worst_radius:.4f}" == {"ndobc": "0.7993", "pid": "0.9476", "adrc": "0.9241"}[kind]
     assert len(result.runs) == 128 and not any(diverged for _name, _label, diverged, _rms in result.runs)
     shipped = make_controller(kind)
     assert max(corner_radii(lambda: shipped)) == result.worst_radius

@@ -125,6 +125,8 @@ CLAIMS: dict[str, dict[str, str]] = {
         "ρ = 0.979 at\n1 kHz": "test_paper_gains_radii_and_safety_stop",
         "(K = 109.369 N*s/m, Kp = 1449.692 N/m, c1 = 10,\nc2 = 70.862 N*s/m)": "test_gains_are_the_shipped_ones",
         "ρ = 0.39 at a 15 mm hold on C": "test_100hz_preset_radius_on_c",
+        "`w_cl` = 70 rad/s,\n`k_eso` = 5, `b0` = 2.416e-3 (m/s^2)/Pa": "test_gains_are_the_shipped_ones",
+        "worst corner\nradius 0.924": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
         "at most 0.80 over the 64 corners": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
         "at 2, 15 and 30 mm": "test_rig_and_procedure_constants",
         "these ideal-loop bandwidths hit the safety stop on C,\nC1 and C2": (
@@ -354,12 +356,16 @@ def test_100hz_preset_radius_on_c(scenario_runs):
 
 
 def test_gains_are_the_shipped_ones():
-    """The gains docs/results.md states are those of controllers.presets, to the digits stated."""
+    """The gains docs/results.md states are those of controllers.presets and controllers.adrc, to the digits stated."""
     paper, fast = NDOBC_PRESETS["paper"], NDOBC_PRESETS["100hz"]
     assert (paper["K"], paper["Kp"]) == (700.0, 500.0)
     stated = {"K": "109.369", "Kp": "1449.692", "c1": "10", "c2": "70.862"}
     for name, text in stated.items():
         assert _rounds_to(fast[name], text), (name, fast[name])
+    from controllers.adrc import ADRC_GAINS
+
+    for name, text in {"w_cl": "70", "k_eso": "5", "b0": "2.416e-3"}.items():
+        assert _rounds_to(ADRC_GAINS[name], text), (name, ADRC_GAINS[name])
 
 
 def test_rig_and_procedure_constants():
