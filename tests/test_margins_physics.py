@@ -53,7 +53,8 @@ def test_seed_radii_are_those_of_the_map_before_the_physics_option():
             make_controller(kind, preset=preset, rig=RIG), _rig_plants(plant), POINTS_M, sensor=RIG.sensor()
         )
         np.testing.assert_allclose(radii, want, rtol=0, atol=1e-9, err_msg=f"{kind} {preset} {plant}")
-    ideal = make_controller("ndobc", preset="100hz")
+    # the gains of the former ``100hz`` preset, with which the values before were computed
+    ideal = make_controller("ndobc", gains={"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224})
     plants = [PlantConfig(muscle=muscle_set("C"))] * len(POINTS_M)
     seed = lane_spectral_radii(ideal, plants, POINTS_M)
     np.testing.assert_allclose(seed, [0.372765463858136, 0.383702943085862, 0.455961344139149], rtol=0, atol=1e-9)
