@@ -5,8 +5,8 @@ Usage::
     python scripts/tune_seeded.py            # seeds 1, 2, 3 (about 1-2 min of CPU per muscle)
     python scripts/tune_seeded.py 4 5 --rig  # other seeds; also tune --rig (the search, minutes)
 
-The path of ``tests/test_tune_acceptance.py`` (which runs seed 1 by default, all three with
-``PM_MUJOCO_ALL_SEEDS=1``), with every number printed: per muscle the identified coefficients over the true
+The path of ``tests/test_tune_acceptance.py`` (which runs seeds 1, 2 and 3, ideal and rig), with
+every number printed: per muscle the identified coefficients over the true
 ones, the tuning box per coefficient (from ``ci95_relative``), and per controller the exit code,
 the design's knobs and margin, and the tuned gains' sine RMS on the true muscle in the ideal
 loop. The commands run in this process (``pm_mujoco.cli.main``).

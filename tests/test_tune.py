@@ -146,8 +146,9 @@ def test_tune_takes_the_rig_knobs_and_a_resume_must_keep_them(tmp_path, capsys):
     assert "delay_samples=1" in err and "--rig: the tuning in" in err, err
 
 
-def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tmp_path, capsys):
-    """``--delay 0`` is a position-only rig on tune as on rollout (0 is a value, not "not given")."""
+def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tuned, tmp_path, capsys):
+    """``--delay 0`` is a position-only rig on tune as on rollout (0 is a value, not "not given"); a
+    resume of the ideal-loop tuning ``tuned`` with ``--rig`` is refused."""
     from pm_mujoco.cli import build_parser
     from pm_mujoco.cli.tune import _rig_profile_arg
     from pm_mujoco.core.rig_profile import rig_from_args
@@ -159,13 +160,12 @@ def test_a_zero_knob_is_a_given_knob_and_a_resume_names_the_rig_flags(tmp_path, 
     assert main(["tune", "--controller", "pid-plain", "--delay", "0", "--out", str(tmp_path / "p")]) == 2
     assert "--rig: pid-plain has no rig variant" in capsys.readouterr().err
     # a resume of an ideal-loop tuning with rig flags is refused, naming --rig and both loops
-    out = tmp_path / "ideal"
-    argv = ["tune", "--controller", "pid", "--method", "search", "--max-evaluations", "1", "--no-progress"]
-    assert main([*argv, "--out", str(out)]) == 0
+    before = [p.stat().st_mtime_ns for p in chunk_files(tuned)]
     capsys.readouterr()
-    assert main(["tune", "--out", str(out), "--resume", "--rig"]) == 2
+    assert main(["tune", "--out", str(tuned), "--resume", "--rig"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--rig: the tuning in" in err and "was run on the ideal loop" in err, err
+    assert [p.stat().st_mtime_ns for p in chunk_files(tuned)] == before  # a refusal changes nothing
 
 
 def test_a_gains_file_and_a_preset_of_the_other_variant_are_refused_naming_the_preset(tmp_path, capsys):

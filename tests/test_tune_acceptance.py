@@ -9,17 +9,17 @@ tuned gains track the sine without a safety stop to ``RMS_BOUNDS_MM`` (NDOBC 0.0
 PID 0.05 mm). The commands run in this process (``pm_mujoco.cli.main``), so no interpreter
 starts per step.
 
-Cost: one muscle is about 60 s of CPU (measured: seeds 2 and 3 together 125 s; excite and
-identify about 7 s, the two designs about 25 s each, most of it their 128-run verifications).
-Seed 1 runs by default; seeds 2 and 3 and the rig case only with ``PM_MUJOCO_ALL_SEEDS=1``
-(``PM_MUJOCO_ALL_SEEDS=1 pytest tests/test_tune_acceptance.py``; they are also marked ``slow``,
-which the default run does not deselect). Every number of the path: ``python scripts/tune_seeded.py``.
+Cost: one muscle is about 110 s of CPU (excite and identify about 7 s, each of the four designs
+about 25 s, most of it its 128-run verification). All three seeds, ideal and rig, run by
+default. The tests of one seed are one ``xdist_group`` (``tune_acceptance_seed_<seed>``): its
+excite and identify run once, on one worker, and its four tunes share the compiled corner
+models there; the three seeds run on the workers side by side (tests/conftest.py orders them
+first). Every number of the path: ``python scripts/tune_seeded.py``.
 """
 
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 
@@ -30,17 +30,15 @@ from pm_mujoco.core.references import Sine
 
 #: The acceptance bounds on the true muscle: the worst sine RMS over t >= 1 s [mm].
 RMS_BOUNDS_MM = {"ndobc": 0.03, "pid": 0.05}
-#: Seeds of the muscles; only the first runs by default.
+#: Seeds of the muscles.
 SEEDS = (1, 2, 3)
-#: Seeds 2, 3 and the rig case: only with PM_MUJOCO_ALL_SEEDS=1 (each muscle costs about 60 s of CPU).
-ALL_SEEDS = os.environ.get("PM_MUJOCO_ALL_SEEDS") == "1"
-_MORE = [
-    pytest.mark.slow,
-    pytest.mark.skipif(not ALL_SEEDS, reason="seeds 2, 3 and the rig case: set PM_MUJOCO_ALL_SEEDS=1 (60 s CPU each)"),
-]
 
 
-@pytest.fixture(scope="module", params=[SEEDS[0], *(pytest.param(seed, marks=_MORE) for seed in SEEDS[1:])])
+@pytest.fixture(
+    scope="module",
+    params=[pytest.param(seed, marks=pytest.mark.xdist_group(f"tune_acceptance_seed_{seed}")) for seed in SEEDS],
+    ids=str,
+)
 def identified(request, tmp_path_factory):
     """(seed, true muscle, folder, path of fit/muscle.json) after excite and identify."""
     seed = request.param
@@ -94,8 +92,6 @@ def test_a_seeded_muscle_identified_then_designed_tracks_on_the_true_muscle(iden
 RIG_NDOBC_BOUND_MM = 0.15
 
 
-@_MORE[0]
-@_MORE[1]
 @pytest.mark.parametrize("kind", ["ndobc", "pid"])
 def test_a_seeded_muscle_designed_for_the_rig_meets_the_margin_and_tracks_on_the_true_muscle(identified, kind):
     """``tune --rig --friction-comp`` (the rig design, pm_mujoco.design.rig_design, with the friction the
