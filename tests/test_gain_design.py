@@ -12,6 +12,32 @@ from pm_mujoco.design.gain_design import SWEEP_GRIDS, design_gains, design_sweep
 from pm_mujoco.design.tuning import corner_radii, scenario_cost
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _each_verification_once():
+    """Each design's verification (:func:`pm_mujoco.design.gain_design._verify`: 128 rollouts, about 20 s)
+    runs once in this module and is reused when a later test verifies the same design: the lowest-cost
+    NDOBC designs of the small grid of the rejection test are those of the full grid, and the best
+    effort's PID design is the full grid's. Deterministic rollouts, so the reused result is the one
+    a second run would give to the bit. A result with no run stopped holds for either
+    ``stop_at_divergence`` (nothing stops the batch early)."""
+    import pm_mujoco.design.gain_design as gd
+
+    verify, done = gd._verify, {}
+
+    def once(kind, model, rate, friction, gains, box=None, stop_at_divergence=True):
+        key = (kind, model, rate, friction, tuple(gains.items()), repr(box))
+        for stop in (stop_at_divergence, not stop_at_divergence):
+            result = done.get((*key, stop))
+            if result is not None and (stop == stop_at_divergence or not any(r[2] for r in result[2])):
+                return result
+        result = done[(*key, stop_at_divergence)] = verify(kind, model, rate, friction, gains, box, stop_at_divergence)
+        return result
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(gd, "_verify", once)
+        yield
+
+
 def _sorted(poles):
     poles = np.asarray(poles, dtype=complex)
     return poles[np.lexsort((poles.imag, poles.real))]
