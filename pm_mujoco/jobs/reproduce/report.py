@@ -185,8 +185,9 @@ def _realistic_text(settings: dict, rows: Sequence[dict], first: dict) -> list[s
         f"profile (`pm_mujoco/core/physics.py`): {parts}. The chamber replaces the rig's 10 ms valve lag; the "
         "observers are told the mean chamber pressure of each hold. The runs are "
         f"{settings.get('realistic_duration_s', 0):g} s long (the chamber is stepped at the physics rate; "
-        "all 18 in one batch), metrics over t >= 1 s as everywhere; no spectral radius (the linearised loop "
-        "has no chamber or hysteresis state). The last column is the same controller on the rig profile with "
+        "all 18 in one batch), metrics over t >= 1 s as everywhere; no spectral radius in this table "
+        "(`pm-mujoco margins --physics realistic` gives the rig presets' radii on it). "
+        "The last column is the same controller on the rig profile with "
         "the seed's physics (ADRC is not in the rig group: a dash).",
         "",
         realistic_markdown(rows),

@@ -13,7 +13,8 @@ JSON row fields
     ``"seed"`` (the seed's scenarios), ``"rig"`` (the same on the rig profile),
     ``"100hz-finding"`` (the extra paper-gain runs), ``"realistic"`` (the rig presets on the
     realistic physics, at most :data:`~pm_mujoco.jobs.reproduce.scenarios.REALISTIC_DURATION_S`
-    long, no spectral radius) or ``"friction"`` (friction in the controller's model).
+    long, no spectral radius: see ``pm-mujoco margins --physics``) or ``"friction"`` (friction
+    in the controller's model).
 ``controller``
     ``"ndobc"``, ``"ndobc-no-observer"``, ``"pid"``, ``"pid-plain"`` or ``"adrc"``
     (:func:`controllers.presets.make_controller`).
