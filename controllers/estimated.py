@@ -33,6 +33,10 @@ Friction in the model: when the wrapped controller has one (its ``friction``,
 model on both sides, so the estimator's ``w`` carries only what the model leaves out and nothing is
 cancelled twice. The force of the latest hold is memory (``est_friction_n``).
 
+With the estimator's stiffness term (``stiffness_rate`` > 0, off by default;
+:mod:`controllers.estimator`) the disturbance of step 4 is the one at ``x_hat``,
+``w_hat + w1*(x_hat - xc)``, and ``w1`` adapts only once the soft start is over.
+
 The wrapped law sees, as the pressure applied during the last sample, its own clamped output
 moved by what the supply took off the total command: anti-windup from the applied pressure
 works through the wrapper.
@@ -86,29 +90,37 @@ class EstimatedParams(NamedTuple):
 
 
 @cache
-def _state_type(delay: int, inner_state_type: type, friction: bool = False) -> type:
+def _state_type(delay: int, inner_state_type: type, friction: bool = False, stiffness: bool = False) -> type:
     """The flat state: the estimator's fields, the inner law's (``inner_...``), then :data:`_OWN_FIELDS`.
 
-    With ``friction`` the estimator's friction fields and, last, ``est_friction_n``. It pickles
-    by value, as ``(_state, (delay, inner_state_type, values))`` (with friction, ``True`` after
-    them; the inner state type is a module-level class, pickled by reference).
+    With ``friction`` the estimator's friction fields and, last, ``est_friction_n``; with
+    ``stiffness`` the estimator's stiffness fields. It pickles by value, as
+    ``(_state, (delay, inner_state_type, values))`` (with friction, ``True`` after them; with the
+    stiffness term ``friction, True``; the inner state type is a module-level class, pickled by
+    reference).
     """
-    est_fields = estimator_state_type(delay, friction)._fields
+    est_fields = estimator_state_type(delay, friction, stiffness)._fields
     inner_fields = tuple(f"inner_{f}" for f in inner_state_type._fields)
     own = (*_OWN_FIELDS, _FRICTION_FIELD) if friction else _OWN_FIELDS
-    name = f"EstimatedState{delay}_{inner_state_type.__name__}" + ("_friction" if friction else "")
+    name = (
+        f"EstimatedState{delay}_{inner_state_type.__name__}"
+        + ("_friction" if friction else "")
+        + ("_stiffness" if stiffness else "")
+    )
     state = NamedTuple(name, [(f, object) for f in (*est_fields, *inner_fields, *own)])
     state.__module__ = __name__
-    if friction:
+    if stiffness:
+        state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self), friction, True))
+    elif friction:
         state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self), True))
     else:
         state.__reduce__ = lambda self: (_state, (delay, inner_state_type, tuple(self)))
     return state
 
 
-def _state(delay: int, inner_state_type: type, values, friction: bool = False) -> tuple:
+def _state(delay: int, inner_state_type: type, values, friction: bool = False, stiffness: bool = False) -> tuple:
     """A state of :func:`_state_type` with field values ``values`` (what unpickling calls)."""
-    return _state_type(delay, inner_state_type, friction)(*values)
+    return _state_type(delay, inner_state_type, friction, stiffness)(*values)
 
 
 def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applied):
@@ -120,12 +132,16 @@ def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applie
     ne = g.n_est
     friction = g.friction is not None
     end = -6 if friction else -5
-    est_state = estimator_state_type(g.est.delay, friction)(*s[:ne])
+    est_state = estimator_state_type(g.est.delay, friction, g.est.stiffness)(*s[:ne])
     inner_state = g.inner_state_type(*s[ne:end])
     offset_prev, time_prev, chamber_prev, command_prev, inner_prev = s[-6:-1] if friction else s[-5:]
     started = est_state.started
     p_start = inverse_model_pressure(g.model, y, 0.0, 0.0)
-    if friction:
+    if g.est.stiffness:  # the stiffness term adapts once the soft start is over
+        x, xd, w, est_state = estimator_step(
+            g.est, est_state, y, p_applied, p_start, s[-1] if friction else 0.0, time_prev >= g.blend_s
+        )
+    elif friction:
         x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start, s[-1])
     else:
         x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start)
@@ -187,6 +203,9 @@ class Estimated(Controller):
         RK4 steps per period of the estimator's prediction.
     disturbance_bandwidth_rad_s : float, optional
         The disturbance estimate's own bandwidth [rad/s]; default ``bandwidth_rad_s``.
+    stiffness_rate, stiffness_mean_s, stiffness_max_n_per_m, stiffness_centre_m
+        The estimator's stiffness term (:func:`controllers.estimator.estimator_params`); rate 0
+        (default): none. Its slope adapts only after the soft start.
     name : str, optional
         Default the inner controller's name with ``" + estimator"``.
     """
@@ -204,6 +223,10 @@ class Estimated(Controller):
         use_disturbance: bool | None = None,
         substeps: int = 5,
         disturbance_bandwidth_rad_s: float | None = None,
+        stiffness_rate: float = 0.0,
+        stiffness_mean_s: float = 1.0,
+        stiffness_max_n_per_m: float = 5000.0,
+        stiffness_centre_m: float | None = None,
         name: str | None = None,
     ) -> None:
         if not isinstance(inner, Controller) or type(inner).law is Controller.law:
@@ -239,6 +262,10 @@ class Estimated(Controller):
             substeps=substeps,
             disturbance_bandwidth_rad_s=disturbance_bandwidth_rad_s,
             friction=friction is not None,
+            stiffness_rate=stiffness_rate,
+            stiffness_mean_s=stiffness_mean_s,
+            stiffness_max_n_per_m=stiffness_max_n_per_m,
+            stiffness_centre_m=stiffness_centre_m,
         )
         tau = check_range("valve_time_constant_s", valve_time_constant_s, 0.0, 0.2, unit="s")
         comp = check_range("valve_compensation", valve_compensation, 0.0, 1.0)
@@ -252,8 +279,8 @@ class Estimated(Controller):
             inner_law=type(inner).law,
             inner=inner.params,
             inner_state_type=inner_state_type,
-            state_type=_state_type(delay_samples, inner_state_type, friction is not None),
-            n_est=len(estimator_state_type(delay_samples, friction is not None)._fields),
+            state_type=_state_type(delay_samples, inner_state_type, friction is not None, est.stiffness),
+            n_est=len(estimator_state_type(delay_samples, friction is not None, est.stiffness)._fields),
             model=model,
             M=model.mass_kg,
             use_disturbance=use_disturbance,
@@ -280,7 +307,7 @@ class Estimated(Controller):
         inner = self._inner.initial_state()
         friction = g.friction is not None
         own = (0.0, 0.0, math.nan, math.nan, math.nan, *((0.0,) if friction else ()))
-        return g.state_type(*initial_estimator_state(g.est.delay, friction), *inner, *own)
+        return g.state_type(*initial_estimator_state(g.est.delay, friction, g.est.stiffness), *inner, *own)
 
     def settle_memory(self, memory: dict) -> dict:
         """The soft start over: its clock at ``start_blend_s`` and its offset dropped."""

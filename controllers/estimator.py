@@ -26,6 +26,40 @@ smooth sign of the estimated velocity (which made the estimate diverge, issue 20
 ``w`` then estimates only what the model leaves out. The holds' forces ``f1 .. fd`` are memory
 beside their pressures.
 
+**Stiffness term** (option, off by default: ``stiffness_rate`` 0). A plant stiffer or softer than
+the model leaves a disturbance that grows with the position; ``w`` follows it only with the
+estimator's lag, and inside the closed loop that lag is a slow real mode (the worst +-10 % corner,
+``F0+ F1- K0+ K1-``, :mod:`pm_mujoco.design.rig_design`). With the term the disturbance of (1) is
+``w + w1*(x - xc)``: ``w1`` [N/m] is a slow parameter (the model's stiffness error, sign: ``w1 < 0``
+for a stiffer plant) that the prediction integrates with the state, and the disturbance the law
+gets is the one at the estimate at ``k``. ``w1`` is not in the gain design (linearised at rest it
+is not observable beside ``w``); it adapts once per sample, after the correction, by a centred
+least-mean-squares step on the posterior ``x`` and ``w``::
+
+    w1 <- clip(w1 + gamma*T*(x - x_mean)*(w - w_mean), -w1_max, w1_max)
+    w  <- w - dw1*(x - xc)            (the disturbance at x does not jump)
+
+with running means ``x_mean``, ``w_mean`` (time constant ``stiffness_mean_s``; ``w_mean`` is
+shifted like ``w``). While ``w1`` is wrong by ``b``, ``w`` carries ``b*(x - xc)`` and the step moves
+``w1`` by ``gamma*T*var(x)*b`` per sample towards the slope. The innovation itself is no regressor:
+the integrating ``w`` leaves an innovation in phase with the *derivative* of the unmodelled
+force, orthogonal to ``x`` on a sine. ``w1`` learns only while the position moves; held still it
+stays. :class:`controllers.estimated.Estimated` holds it (``adapt`` of :func:`estimator_step`)
+during its soft start, whose transient is no stiffness information (adapting through it
+overshot ``w1`` on the soft corners, ``F0- F1+ K0- K1+``, into a safety stop).
+
+Measured (the ``rig`` NDOBC preset, friction in the model and the plant, rig sine; the rate
+``gamma`` = 1e4 1/(m^2*s)): on ``F0+ F1- K0+ K1-`` ``w1`` is -3074 N/m 0.5 s after the soft start
+and -3344 N/m at 10 s, the slope of the true disturbance along the run (-3345 N/m; what is left
+of it beside the line, 2.7 N RMS, is the estimator's ``w``), and the loop linearised there
+with that ``w1`` has no slow mode left (slowest real eigenvalue 0.37 against 0.85-0.94, radius
+0.76-0.77 at 2, 15 and 30 mm); the worst of the 64 +-10 % corners falls from 2.01 mm (one safety
+stop) to 0.24 mm (none; that corner 0.17 mm), C, C1, C2 stay at 0.045-0.049 mm. Rates 5e3-3e4
+stop on no corner, 5e4 and more on the four ``F0- F1+ K0- K1+``. Not yet for the period-map
+radius (:mod:`pm_mujoco.design.linear_loop`): at any fixed point the adaptation is neutral in
+``w1`` (an eigenvalue 1, and ``(J - I)`` singular for its Newton step), so a design procedure
+has to linearise with ``w1`` frozen at its learnt value and the ``w1`` direction pinned.
+
 The estimator thus runs in the measurement's (delayed) time and a model-based prediction
 bridges the delay, so no term of the law acts on a stale position. The pressures of the last
 ``d`` holds are its memory besides the posterior.
@@ -47,7 +81,7 @@ import math
 from functools import cache
 from typing import NamedTuple
 
-from pm_mujoco.core.arrays import where
+from pm_mujoco.core.arrays import clip, where
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.force_law import curve_force, muscle_curves
 from pm_mujoco.core.params import MuscleParams, check_range
@@ -69,6 +103,9 @@ __all__ = [
 DEFAULT_OPERATING_POINT_M = 0.015
 #: Default RK4 steps per control period of the prediction.
 DEFAULT_SUBSTEPS = 5
+#: The memory of the stiffness term: its slope ``w1`` [N/m] and the running means of the
+#: posterior position [m] and of ``w`` [N].
+_STIFFNESS_FIELDS = ("w1", "x_mean", "w_mean")
 
 
 class EstimatorParams(NamedTuple):
@@ -90,61 +127,76 @@ class EstimatorParams(NamedTuple):
     l3: float  #: on w [N/m]
     bandwidth_rad_s: float  #: the design bandwidth (for reports)
     friction: bool = False  #: model (1) has each hold's friction force f_j (a known input)
+    stiffness: bool = False  #: the disturbance has a stiffness term ``w1*(x - xc)`` (module docstring)
+    stiffness_rate: float = 0.0  #: adaptation rate gamma of ``w1`` [1/(m^2*s)]
+    stiffness_centre_m: float = DEFAULT_OPERATING_POINT_M  #: xc [m]
+    stiffness_mean_s: float = 1.0  #: time constant of the running means [s]
+    stiffness_max_n_per_m: float = 5000.0  #: bound on ``|w1|`` [N/m]
 
 
 @cache
-def estimator_state_type(delay: int, friction: bool = False) -> type:
+def estimator_state_type(delay: int, friction: bool = False, stiffness: bool = False) -> type:
     """The named tuple of the estimator's memory for a delay of ``delay`` samples.
 
     Fields: ``started`` (bool), the posterior ``x`` [m], ``xd`` [m/s], ``w`` [N] at the
     latest measured time, and ``p1 .. p<delay>`` [Pa], the mean pressures of the holds since;
-    with ``friction`` then ``f1 .. f<delay>`` [N], those holds' model friction forces.
+    with ``friction`` then ``f1 .. f<delay>`` [N], those holds' model friction forces; with
+    ``stiffness`` then ``w1`` [N/m], ``x_mean`` [m], ``w_mean`` [N] (module docstring).
     A state pickles (and copies) by value, as ``(estimator_state, (delay, values))`` (with
-    friction ``(delay, values, True)``), so it unpickles in any process, whether or not the type
-    was made there.
+    friction ``(delay, values, True)``, with the stiffness term ``(delay, values, friction, True)``),
+    so it unpickles in any process, whether or not the type was made there.
     """
     fields = ["started", "x", "xd", "w", *(f"p{i}" for i in range(1, delay + 1))]
     if friction:
         fields += [f"f{i}" for i in range(1, delay + 1)]
-    name = f"EstimatorState{delay}" + ("Friction" if friction else "")
+    if stiffness:
+        fields += list(_STIFFNESS_FIELDS)
+    name = f"EstimatorState{delay}" + ("Friction" if friction else "") + ("Stiffness" if stiffness else "")
     state = NamedTuple(name, [(f, object) for f in fields])
     state.__module__ = __name__
-    if friction:
+    if stiffness:
+        state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self), friction, True))
+    elif friction:
         state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self), True))
     else:
         state.__reduce__ = lambda self: (estimator_state, (delay, tuple(self)))
     return state
 
 
-def estimator_state(delay: int, values, friction: bool = False) -> tuple:
+def estimator_state(delay: int, values, friction: bool = False, stiffness: bool = False) -> tuple:
     """The estimator state of ``delay`` (:func:`estimator_state_type`) with field values ``values``."""
-    return estimator_state_type(delay, friction)(*values)
+    return estimator_state_type(delay, friction, stiffness)(*values)
 
 
-def _derivatives(g: EstimatorParams, curves, x, xd, w):
-    """``(xd, xdd)`` of model (1) [m/s, m/s^2] with the hold's ``curves = muscle_curves(g, P)``."""
+def _derivatives(g: EstimatorParams, curves, x, xd, w, w1=None):
+    """``(xd, xdd)`` of model (1) [m/s, m/s^2] with the hold's ``curves = muscle_curves(g, P)``.
+
+    With ``w1`` [N/m] the disturbance is ``w + w1*(x - xc)`` (the stiffness term)."""
+    if w1 is not None:
+        w = w + w1 * (x - g.stiffness_centre_m)
     return xd, (curve_force(curves, x, xd) - g.weight + w) / g.M
 
 
-def predict_hold(g: EstimatorParams, x, xd, w, p):
+def predict_hold(g: EstimatorParams, x, xd, w, p, w1=None):
     """Model (1) over one control period at the mean pressure ``p`` [Pa]: ``(x, xd)`` after it.
 
-    RK4 with ``g.substeps`` steps; ``w`` is constant. Floats or arrays.
+    RK4 with ``g.substeps`` steps; ``w`` is constant (with ``w1`` [N/m] the disturbance is
+    ``w + w1*(x - xc)``). Floats or arrays.
     """
     h = g.step_s
     half = 0.5 * h
     curves = muscle_curves(g, p)  # F(P), K(P), B(P) of the hold (inflation damping)
     for _ in range(g.substeps):
-        v1, a1 = _derivatives(g, curves, x, xd, w)
-        v2, a2 = _derivatives(g, curves, x + half * v1, xd + half * a1, w)
-        v3, a3 = _derivatives(g, curves, x + half * v2, xd + half * a2, w)
-        v4, a4 = _derivatives(g, curves, x + h * v3, xd + h * a3, w)
+        v1, a1 = _derivatives(g, curves, x, xd, w, w1)
+        v2, a2 = _derivatives(g, curves, x + half * v1, xd + half * a1, w, w1)
+        v3, a3 = _derivatives(g, curves, x + half * v2, xd + half * a2, w, w1)
+        v4, a4 = _derivatives(g, curves, x + h * v3, xd + h * a3, w, w1)
         x = x + (h / 6.0) * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
         xd = xd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
     return x, xd
 
 
-def estimator_step(g: EstimatorParams, s, y, p_applied, p_start, f_applied=0.0):
+def estimator_step(g: EstimatorParams, s, y, p_applied, p_start, f_applied=0.0, adapt=True):
     """One sample of the estimator (module docstring); one lane (floats) or N (arrays).
 
     Parameters
@@ -161,6 +213,9 @@ def estimator_step(g: EstimatorParams, s, y, p_applied, p_start, f_applied=0.0):
     f_applied : float or ndarray
         The model's friction force during the latest hold [N] (used with ``g.friction``; the
         holds before the first sample have none).
+    adapt : bool or ndarray
+        With the stiffness term: whether ``w1`` adapts at this sample (the running means always
+        do); :class:`controllers.estimated.Estimated` holds it during the soft start.
 
     Returns
     -------
@@ -173,30 +228,54 @@ def estimator_step(g: EstimatorParams, s, y, p_applied, p_start, f_applied=0.0):
     holds = (*s[4 : 4 + d], p_applied)  # P_{k-d-1} .. P_{k-1}: d + 1 holds since the posterior
     first = where(started, holds[0], p_start)
     if g.friction:  # each hold's model friction is a known force, -f_j in model (1)
-        forces = (*s[4 + d :], f_applied)
-        x, xd = predict_hold(g, s.x, s.xd, s.w - where(started, forces[0], 0.0), first)
+        forces = (*s[4 + d : 4 + 2 * d], f_applied)
+        w_first = s.w - where(started, forces[0], 0.0)
     else:
-        x, xd = predict_hold(g, s.x, s.xd, s.w, first)
+        w_first = s.w
+    w1 = s.w1 if g.stiffness else None
+    x, xd = predict_hold(g, s.x, s.xd, w_first, first, w1)
     innovation = y - x
     x = where(started, x + g.l1 * innovation, y)
     xd = where(started, xd + g.l2 * innovation, 0.0)
     w = where(started, s.w + g.l3 * innovation, 0.0)
     later = tuple(where(started, p, p_start) for p in holds[1:])
-    if g.friction:
-        later_f = tuple(where(started, f, 0.0) for f in forces[1:])
-        state = estimator_state_type(d, True)(True, x, xd, w, *later, *later_f)
-        for p, f in zip(later, later_f, strict=True):
-            x, xd = predict_hold(g, x, xd, w - f, p)
-        return x, xd, w, state
-    state = estimator_state_type(d)(True, x, xd, w, *later)
-    for p in later:
-        x, xd = predict_hold(g, x, xd, w, p)
+    later_f = tuple(where(started, f, 0.0) for f in forces[1:]) if g.friction else ()
+    stiff = ()
+    if g.stiffness:
+        w, w1, stiff = _adapt_stiffness(g, s, started, x, w, adapt)
+    state = estimator_state_type(d, g.friction, g.stiffness)(True, x, xd, w, *later, *later_f, *stiff)
+    for j, p in enumerate(later):
+        x, xd = predict_hold(g, x, xd, w - later_f[j] if g.friction else w, p, w1)
+    if g.stiffness:  # the disturbance at the estimate now
+        w = w + w1 * (x - g.stiffness_centre_m)
     return x, xd, w, state
 
 
-def initial_estimator_state(delay: int, friction: bool = False):
+def _adapt_stiffness(g: EstimatorParams, s, started, x, w, adapt):
+    """One sample of the stiffness term's adaptation (module docstring): ``(w, w1, memory)``.
+
+    ``x``, ``w`` are the posterior position [m] and disturbance [N]; ``w`` is returned shifted so
+    that the disturbance at ``x``, ``w + w1*(x - xc)``, does not jump when ``w1`` moves.
+    """
+    period = g.step_s * g.substeps
+    a = period / g.stiffness_mean_s
+    dx = x - s.x_mean
+    dw = w - s.w_mean
+    limit = g.stiffness_max_n_per_m
+    stepped = clip(s.w1 + (g.stiffness_rate * period) * dx * dw, -limit, limit)
+    w1 = where(started, where(adapt, stepped, s.w1), 0.0)
+    change = w1 - s.w1
+    w = where(started, w - change * (x - g.stiffness_centre_m), w)
+    x_mean = where(started, s.x_mean + a * dx, x)
+    w_mean = where(started, s.w_mean + a * dw - change * (x_mean - g.stiffness_centre_m), w)
+    return w, w1, (w1, x_mean, w_mean)
+
+
+def initial_estimator_state(delay: int, friction: bool = False, stiffness: bool = False):
     """The memory after a reset: not started (the first sample sets it)."""
-    return estimator_state_type(delay, friction)(False, 0.0, 0.0, 0.0, *([math.nan] * (delay * (2 if friction else 1))))
+    return estimator_state_type(delay, friction, stiffness)(
+        False, 0.0, 0.0, 0.0, *([math.nan] * (delay * (2 if friction else 1))), *((0.0, 0.0, 0.0) if stiffness else ())
+    )
 
 
 def estimator_params(
@@ -209,6 +288,10 @@ def estimator_params(
     operating_point_m: float = DEFAULT_OPERATING_POINT_M,
     disturbance_bandwidth_rad_s: float | None = None,
     friction: bool = False,
+    stiffness_rate: float = 0.0,
+    stiffness_mean_s: float = 1.0,
+    stiffness_max_n_per_m: float = 5000.0,
+    stiffness_centre_m: float | None = None,
 ) -> EstimatorParams:
     """Validated :class:`EstimatorParams` with the gain designed for this period and bandwidth.
 
@@ -232,6 +315,15 @@ def estimator_params(
     friction : bool
         Model (1) has each hold's friction force, given to :func:`estimator_step` with the hold
         (see the module docstring). The gain is the same either way: the force is an input.
+    stiffness_rate : float
+        Adaptation rate gamma of the stiffness term [1/(m^2*s)], in [0, 1e7]; 0 (default): no
+        stiffness term, the estimator of (1) unchanged (module docstring, "Stiffness term").
+    stiffness_mean_s : float
+        Time constant of the running means the adaptation centres on [s], in (0, 100].
+    stiffness_max_n_per_m : float
+        Bound on ``|w1|`` [N/m], in (0, 1e5].
+    stiffness_centre_m : float, optional
+        The centre ``xc`` of the stiffness term [m]; default ``operating_point_m``.
     """
     if not isinstance(model, MuscleParams):
         raise ParameterError("model", f"must be a MuscleParams, got {type(model).__name__}")
@@ -274,4 +366,18 @@ def estimator_params(
         return predict_hold(g, x, xd, w, p_op)
 
     l1, l2, l3 = estimator_gain(step, g.step_s * g.substeps, bandwidth, operating_point_m, disturbance_bandwidth_rad_s)
-    return g._replace(l1=l1, l2=l2, l3=l3, friction=friction)
+    rate = check_range("stiffness_rate", stiffness_rate, 0.0, 1e7, unit="1/(m^2*s)")
+    stiffness = {}
+    if rate > 0.0:
+        stiffness = {
+            "stiffness": True,
+            "stiffness_rate": rate,
+            "stiffness_mean_s": check_range("stiffness_mean_s", stiffness_mean_s, 0.0, 100.0, low_open=True, unit="s"),
+            "stiffness_max_n_per_m": check_range(
+                "stiffness_max_n_per_m", stiffness_max_n_per_m, 0.0, 1e5, low_open=True, unit="N/m"
+            ),
+            "stiffness_centre_m": operating_point_m
+            if stiffness_centre_m is None
+            else check_range("stiffness_centre_m", stiffness_centre_m, -0.1, 0.1, unit="m"),
+        }
+    return g._replace(l1=l1, l2=l2, l3=l3, friction=friction, **stiffness)
