@@ -264,8 +264,11 @@ def _friction(friction, kind: str) -> FrictionModel | None:
     return friction
 
 
-def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None) -> Estimated:
-    """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
+def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None, estimator_options=None) -> Estimated:
+    """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`).
+
+    ``estimator_options``: further keywords of :class:`controllers.estimated.Estimated` (e.g. the
+    estimator's ``stiffness_rate``, which no preset sets; ``scripts/rig_stiffness_term.py``)."""
     from pm_mujoco.core.rig_profile import RIG, Rig
 
     rig = RIG if rig is None else rig
@@ -300,6 +303,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
         use_disturbance=observer,
         name=name or default + _suffix(friction),
         **estimator,
+        **(estimator_options or {}),
     )
 
 

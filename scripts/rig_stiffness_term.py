@@ -20,8 +20,7 @@ import math
 import numpy as np
 
 from controllers.estimated import Estimated
-from controllers.ndobc import NDOBC
-from controllers.presets import _ESTIMATOR_KEYS, RIG_PRESETS, make_controller
+from controllers.presets import RIG_PRESETS, _rig_controller, make_controller
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import RIG
@@ -32,26 +31,10 @@ from pm_mujoco.sim.batch import run_closed_loop_batch
 def rig_ndobc(stiffness_rate: float = 0.0, gain_scale: float = 1.0, rig=RIG) -> Estimated:
     """The rig NDOBC preset with friction in its model and the stiffness term at ``stiffness_rate``."""
     preset = make_controller("ndobc", preset="rig", rig=rig, friction=True)
-    gains = dict(RIG_PRESETS["ndobc"])
-    estimator = {key: gains.pop(key) for key in _ESTIMATOR_KEYS}
-    gains["Kp"] *= gain_scale
-    gains["K"] *= gain_scale
-    inner = NDOBC(
-        muscle_set("C"),
-        dt_s=preset.dt_s,
-        use_observer=False,
-        h1_at_reference=True,
-        pressure_limits_pa=preset.pressure_limits_pa,
-        friction=preset.friction,
-        **gains,
-    )
-    return Estimated(
-        inner,
-        delay_samples=rig.delay_samples,
-        valve_time_constant_s=rig.valve_time_constant_s,
-        use_disturbance=True,
-        stiffness_rate=stiffness_rate,
-        **estimator,
+    gains = {key: RIG_PRESETS["ndobc"][key] * gain_scale for key in ("Kp", "K")}
+    options = {"stiffness_rate": stiffness_rate}
+    return _rig_controller(
+        "ndobc", preset.dt_s, muscle_set("C"), preset.pressure_limits_pa, gains, rig, None, preset.friction, options
     )
 
 

@@ -8,10 +8,10 @@ import pickle
 
 import pytest
 
-from controllers import NDOBC, make_controller
+from controllers import make_controller
 from controllers.estimated import Estimated
 from controllers.estimator import estimator_params, estimator_step, initial_estimator_state, predict_hold
-from controllers.presets import _ESTIMATOR_KEYS, RIG_PRESETS
+from controllers.presets import _rig_controller
 from pm_mujoco import PlantConfig, muscle_set
 from pm_mujoco.core.params import corner_params
 from pm_mujoco.core.references import Sine
@@ -25,24 +25,9 @@ STIFF_CORNER = "F0+ F1- K0+ K1- B0+ B1-"
 def _rig_ndobc(stiffness_rate: float = 0.0) -> Estimated:
     """The rig NDOBC preset with friction in the model, with the stiffness term at ``stiffness_rate``."""
     preset = make_controller("ndobc", preset="rig", rig=RIG, friction=True)
-    gains = dict(RIG_PRESETS["ndobc"])
-    estimator = {key: gains.pop(key) for key in _ESTIMATOR_KEYS}
-    inner = NDOBC(
-        muscle_set("C"),
-        dt_s=preset.dt_s,
-        use_observer=False,
-        h1_at_reference=True,
-        pressure_limits_pa=preset.pressure_limits_pa,
-        friction=preset.friction,
-        **gains,
-    )
-    return Estimated(
-        inner,
-        delay_samples=RIG.delay_samples,
-        valve_time_constant_s=RIG.valve_time_constant_s,
-        use_disturbance=True,
-        stiffness_rate=stiffness_rate,
-        **estimator,
+    options = {"stiffness_rate": stiffness_rate}
+    return _rig_controller(
+        "ndobc", preset.dt_s, muscle_set("C"), preset.pressure_limits_pa, {}, RIG, None, preset.friction, options
     )
 
 
