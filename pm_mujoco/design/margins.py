@@ -249,9 +249,8 @@ def margins(
         profile = preset_profile(preset)
         own = friction if kind in FRICTION_KINDS else None
         controller = make_controller(kind, preset=preset, rig=profile, friction=own)
+        # with a chamber, lane_spectral_radii and run_closed_loop each replace the profile's valve lag
         base = [profile.plant_config(PlantConfig(muscle=muscle_set(p))) for p in plants]
-        if ph is not None and ph.replaces_valve_lag:
-            base = [c.replace(valve_time_constant_s=0.0) for c in base]  # the chamber replaces the lag
         nominal = _worst_radius(controller, base, _sensor(profile, profile.delay_samples), radius, ph)
         stable0 = nominal < 1.0
         delay, delay_top = _delay_margin(controller, profile, base, stable0, radius, ph)
