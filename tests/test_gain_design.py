@@ -11,6 +11,8 @@ from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.design.gain_design import SWEEP_GRIDS, design_gains, design_sweep, loop_poles, target_poles
 from pm_mujoco.design.tuning import corner_radii, scenario_cost
 
+from searched_gains import SEARCHED_GAINS
+
 
 @pytest.fixture(scope="module", autouse=True)
 def _each_verification_once():
@@ -86,16 +88,6 @@ def _preset(kind, friction):
     return max(corner_radii(make)), scenario_cost(make)
 
 
-#: The gains the Nelder-Mead search of :mod:`pm_mujoco.design.tuning` gave on set C before the
-#: design (the shipped ``100hz``, ``PID_GAINS`` and ``ADRC_GAINS`` then): issue 20's acceptance
-#: is that the design is at least as good on set C.
-_SEARCHED = {
-    "ndobc": {"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224},
-    "pid": {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4},
-    "adrc": {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3},
-}
-
-
 def _shipped(kind):
     from controllers.presets import NDOBC_PRESETS, PID_GAINS
 
@@ -130,7 +122,7 @@ def test_the_shipped_gains_are_what_tune_writes_on_set_c(kind):
     shipped = make_controller(kind)
     assert max(corner_radii(lambda: shipped)) == result.worst_radius
     assert scenario_cost(lambda: shipped) == result.cost_mm  # the batched cost is the tuning's, to the bit
-    radius, cost = _preset_gains(kind, _SEARCHED[kind])
+    radius, cost = _preset_gains(kind, SEARCHED_GAINS[kind])  # issue 20: at least as good as the search
     assert result.worst_radius <= radius and result.cost_mm <= cost
 
 

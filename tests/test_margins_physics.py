@@ -28,6 +28,8 @@ from pm_mujoco.design.margins import format_table, margins
 from pm_mujoco.design.stability import lane_spectral_radii
 from pm_mujoco.sim.rollout import run_closed_loop
 
+from searched_gains import SEARCHED_GAINS
+
 POINTS_M = (0.002, 0.015, 0.030)
 #: The rig without noise or encoder: a small perturbation's decay is then visible to 1e-15 m.
 QUIET_RIG = RIG.replace(position_noise_std_m=0.0, encoder_resolution_m=0.0)
@@ -53,8 +55,7 @@ def test_seed_radii_are_those_of_the_map_before_the_physics_option():
             make_controller(kind, preset=preset, rig=RIG), _rig_plants(plant), POINTS_M, sensor=RIG.sensor()
         )
         np.testing.assert_allclose(radii, want, rtol=0, atol=1e-9, err_msg=f"{kind} {preset} {plant}")
-    # the gains of the former ``100hz`` preset, with which the values before were computed
-    ideal = make_controller("ndobc", gains={"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224})
+    ideal = make_controller("ndobc", gains=SEARCHED_GAINS["ndobc"])  # the former ``100hz``, as then
     plants = [PlantConfig(muscle=muscle_set("C"))] * len(POINTS_M)
     seed = lane_spectral_radii(ideal, plants, POINTS_M)
     np.testing.assert_allclose(seed, [0.372765463858136, 0.383702943085862, 0.455961344139149], rtol=0, atol=1e-9)
