@@ -175,6 +175,29 @@ class Controller:
         """
         return memory
 
+    def linearisation(self, plants) -> tuple[Controller, dict[str, tuple[float, ...]]]:
+        """The controller a period map linearises on ``plants``, and the memory it holds there.
+
+        Memory that adapts a parameter (the rig estimator's stiffness slope) is neutral at every
+        fixed point of the loop: held still, it stays where it is, an eigenvalue of exactly 1.
+        The period maps of :mod:`pm_mujoco.design` linearise a copy that does not adapt and hold
+        those entries as parameters of the map, one value per plant (what the adaptation settles
+        to on that plant), not as states.
+
+        Parameters
+        ----------
+        plants : sequence of MuscleParams
+            The simulated muscle of each lane.
+
+        Returns
+        -------
+        controller : Controller
+            The controller to linearise (the default: this one).
+        pinned : dict of str to tuple of float
+            Memory entries held fixed, one value per plant (the default: none).
+        """
+        return self, {}
+
     @staticmethod
     def estimate_of(params, state):
         """The disturbance estimate [N] held in ``state``; NaN for controllers without one."""

@@ -44,6 +44,7 @@ works through the wrapper.
 
 from __future__ import annotations
 
+import copy
 import math
 from functools import cache
 from typing import NamedTuple
@@ -55,7 +56,14 @@ from pm_mujoco.core.friction import FrictionModel, friction_force
 from pm_mujoco.core.params import MuscleParams, check_range
 
 from .base import Controller
-from .estimator import EstimatorParams, estimator_params, estimator_state_type, estimator_step, initial_estimator_state
+from .estimator import (
+    EstimatorParams,
+    estimator_params,
+    estimator_state_type,
+    estimator_step,
+    initial_estimator_state,
+    stiffness_slope_n_per_m,
+)
 from .ndobc import NDOBC
 
 __all__ = ["Estimated", "EstimatedParams", "estimated_law"]
@@ -315,6 +323,28 @@ class Estimated(Controller):
         out["est_time_s"] = memory["est_time_s"] * 0.0 + self._params.blend_s
         out["est_offset_m"] = memory["est_offset_m"] * 0.0
         return out
+
+    def linearisation(self, plants) -> tuple[Controller, dict[str, tuple[float, ...]]]:
+        """With the stiffness term: a copy that does not adapt, and ``w1`` held per plant.
+
+        At a fixed point of the loop the adaptation is decoupled to first order (its step is a
+        product of two deviations from their running means, both 0 there), so the Jacobian is
+        block-triangular: the loop with ``w1`` frozen, and the adaptation's own eigenvalues (1 for
+        ``w1``, ``1 - T/stiffness_mean_s`` for the means). The period map therefore linearises the
+        copy with the rate 0 and holds ``w1`` at the slope it settles to on each plant
+        (:func:`controllers.estimator.stiffness_slope_n_per_m`), the means at 0 (unused at rate 0).
+        Without the term: this controller and nothing held (:meth:`Controller.linearisation`).
+        """
+        g = self._params
+        if not g.est.stiffness:
+            return self, {}
+        frozen = copy.deepcopy(self)
+        frozen._params = g._replace(est=g.est._replace(stiffness_rate=0.0))
+        frozen.reset()
+        limit = g.est.stiffness_max_n_per_m
+        slopes = tuple(stiffness_slope_n_per_m(g.model, plant, limit) for plant in plants)
+        zeros = (0.0,) * len(slopes)
+        return frozen, {"w1": slopes, "x_mean": zeros, "w_mean": zeros}
 
     @staticmethod
     def estimate_of(params: EstimatedParams, state):

@@ -55,10 +55,13 @@ of it beside the line, 2.7 N RMS, is the estimator's ``w``), and the loop linear
 with that ``w1`` has no slow mode left (slowest real eigenvalue 0.37 against 0.85-0.94, radius
 0.76-0.77 at 2, 15 and 30 mm); the worst of the 64 +-10 % corners falls from 2.01 mm (one safety
 stop) to 0.24 mm (none; that corner 0.17 mm), C, C1, C2 stay at 0.045-0.049 mm. Rates 5e3-3e4
-stop on no corner, 5e4 and more on the four ``F0- F1+ K0- K1+``. Not yet for the period-map
-radius (:mod:`pm_mujoco.design.linear_loop`): at any fixed point the adaptation is neutral in
-``w1`` (an eigenvalue 1, and ``(J - I)`` singular for its Newton step), so a design procedure
-has to linearise with ``w1`` frozen at its learnt value and the ``w1`` direction pinned.
+stop on no corner, 5e4 and more on the four ``F0- F1+ K0- K1+``.
+
+**In the period map.** At any fixed point the adaptation is neutral in ``w1`` (an eigenvalue 1,
+and ``(J - I)`` singular for a Newton step) and decoupled to first order (its step is a product of
+two deviations that vanish there). The period maps of :mod:`pm_mujoco.design` therefore linearise
+the estimator with ``w1`` frozen at the slope it settles to on each plant,
+:func:`stiffness_slope_n_per_m` (:meth:`controllers.estimated.Estimated.linearisation`).
 
 The estimator thus runs in the measurement's (delayed) time and a model-based prediction
 bridges the delay, so no term of the law acts on a stale position. The pressures of the last
@@ -83,7 +86,7 @@ from typing import NamedTuple
 
 from pm_mujoco.core.arrays import clip, where
 from pm_mujoco.core.errors import ParameterError
-from pm_mujoco.core.force_law import curve_force, muscle_curves
+from pm_mujoco.core.force_law import curve_force, holding_pressure, muscle_curves
 from pm_mujoco.core.params import MuscleParams, check_range
 from pm_mujoco.core.sensing import MAX_DELAY_SAMPLES
 
@@ -97,6 +100,7 @@ __all__ = [
     "estimator_state_type",
     "estimator_step",
     "predict_hold",
+    "stiffness_slope_n_per_m",
 ]
 
 #: Where the gain is designed: the slider's mid-range hold [m].
@@ -271,10 +275,79 @@ def _adapt_stiffness(g: EstimatorParams, s, started, x, w, adapt):
     return w, w1, (w1, x_mean, w_mean)
 
 
+#: The sine a stiffness slope is predicted on: centre and amplitude [m] (the seed's sine).
+SLOPE_SINE_M = (0.015, 0.015)
+
+
+@cache
+def stiffness_slope_n_per_m(
+    model: MuscleParams, plant: MuscleParams, limit_n_per_m: float = 5000.0, samples: int = 720
+) -> float:
+    """The slope ``w1`` [N/m] the stiffness term settles to on ``plant``, predicted from the models.
+
+    On a slow sine the disturbance the estimator sees is, to first order, the plant's static
+    muscle force less the model's at the plant's holding pressure,
+    ``dS(x) = [F_p(P) - K_p(P)*x] - [F_m(P) - K_m(P)*x]`` with ``P`` the plant's holding pressure at
+    ``x``: the damping and mass terms are in quadrature with ``x`` on a sine, and the friction is in
+    the model or a known input. The centred least-mean-squares step of the module docstring then
+    settles at the regression slope of ``dS`` on ``x`` over the sine's positions
+    (:data:`SLOPE_SINE_M`, ``samples`` equally spaced phases), clipped to ``+-limit_n_per_m``.
+
+    Measured on the +-10 % corners of set C with the ``rig`` NDOBC (rig sine, 10 s, friction in the
+    model and the plant): ``F0+ F1- K0+ K1- B0- B1-`` learns -3341 N/m against -3336 predicted,
+    ``F0- F1+ K0- K1+ B0- B1-`` 2740 against 2729, ``F0- F1- K0- K1+ B0- B1+`` 2539 against 2558,
+    set C's ``F0- F1- K0- K1- B0- B1-`` -4.9 against 0.0.
+
+    Parameters
+    ----------
+    model : MuscleParams
+        The controller's model.
+    plant : MuscleParams
+        The simulated muscle.
+    limit_n_per_m : float
+        The term's bound on ``|w1|`` [N/m].
+    samples : int
+        Phases of the sine.
+
+    Returns
+    -------
+    float
+        The predicted slope [N/m]; 0 where the plant cannot hold the mass somewhere on the sine.
+    """
+    centre, amplitude = SLOPE_SINE_M
+    xs = [centre + amplitude * math.sin(2.0 * math.pi * i / samples) for i in range(samples)]
+    d_static = []
+    for x in xs:
+        p = holding_pressure(plant, x)
+        d_static.append(curve_force(muscle_curves(plant, p), x, 0.0) - curve_force(muscle_curves(model, p), x, 0.0))
+    if not all(math.isfinite(d) for d in d_static):
+        return 0.0
+    x_mean = math.fsum(xs) / samples
+    d_mean = math.fsum(d_static) / samples
+    slope = math.fsum((x - x_mean) * (d - d_mean) for x, d in zip(xs, d_static, strict=True)) / math.fsum(
+        (x - x_mean) ** 2 for x in xs
+    )
+    return min(max(slope, -limit_n_per_m), limit_n_per_m)
+
+
 def initial_estimator_state(delay: int, friction: bool = False, stiffness: bool = False):
     """The memory after a reset: not started (the first sample sets it)."""
     return estimator_state_type(delay, friction, stiffness)(
         False, 0.0, 0.0, 0.0, *([math.nan] * (delay * (2 if friction else 1))), *((0.0, 0.0, 0.0) if stiffness else ())
+    )
+
+
+@cache
+def _designed_gain(g: EstimatorParams, model: MuscleParams, operating_point_m: float, disturbance_bandwidth_rad_s):
+    """The gain ``(l1, l2, l3)`` of :func:`estimator_params` (its design depends on these only; a
+    design sweep builds many controllers with the same estimator, so it is designed once)."""
+    p_op = model.holding_pressure_pa(operating_point_m)
+
+    def step(x, xd, w):
+        return predict_hold(g, x, xd, w, p_op)
+
+    return estimator_gain(
+        step, g.step_s * g.substeps, g.bandwidth_rad_s, operating_point_m, disturbance_bandwidth_rad_s
     )
 
 
@@ -356,16 +429,11 @@ def estimator_params(
     )
     if not isinstance(friction, bool):
         raise ParameterError("friction", f"must be a bool, got {friction!r}")
-    p_op = model.holding_pressure_pa(operating_point_m)
     if disturbance_bandwidth_rad_s is not None:
         disturbance_bandwidth_rad_s = check_range(
             "disturbance_bandwidth_rad_s", disturbance_bandwidth_rad_s, 0.0, 3.0 / dt, low_open=True, unit="rad/s"
         )
-
-    def step(x, xd, w):
-        return predict_hold(g, x, xd, w, p_op)
-
-    l1, l2, l3 = estimator_gain(step, g.step_s * g.substeps, bandwidth, operating_point_m, disturbance_bandwidth_rad_s)
+    l1, l2, l3 = _designed_gain(g, model, operating_point_m, disturbance_bandwidth_rad_s)
     rate = check_range("stiffness_rate", stiffness_rate, 0.0, 1e7, unit="1/(m^2*s)")
     stiffness = {}
     if rate > 0.0:

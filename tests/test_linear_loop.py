@@ -41,7 +41,8 @@ def _agree(controller, plants, refs, sensor, integrators=("rk4", "exact")):
     assert np.isfinite(slow).all()
     for integrator in integrators:
         fast = fast_spectral_radii(controller, plants, refs, sensor=sensor, integrator=integrator)
-        tol = TOLERANCE if integrator == "rk4" else 2 * TOLERANCE  # exact: + the simulator's RK4 error
+        # exact: + the simulator's RK4 error at 1 ms (up to 2.2e-5 on the rig NDOBC's corners)
+        tol = TOLERANCE if integrator == "rk4" else 3 * TOLERANCE
         assert np.max(np.abs(fast - slow)) < tol, (integrator, np.max(np.abs(fast - slow)))
 
 

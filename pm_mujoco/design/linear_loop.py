@@ -23,7 +23,7 @@ composition of the simulator's physics steps (``integrator="rk4"``, the default:
 RK4 step of a linear system is the Taylor polynomial of degree 4 of the step's matrix, which is
 what MuJoCo integrates). Around the equilibrium the plant's own flow is constant, so its
 variational equation is this linear system and the plant part is exact (for ``"rk4"``: exactly
-the simulated plant's). The two differ by the simulator's RK4 error at 1 ms: up to about 1e-5 in
+the simulated plant's). The two differ by the simulator's RK4 error at 1 ms: up to about 2e-5 in
 the radius on the shipped presets, where ``"rk4"`` agrees with the simulator's radius to about
 2e-6 (the rest is the simulator's finite differences).
 
@@ -61,6 +61,7 @@ __all__ = [
     "fast_spectral_radii",
     "newton_step",
     "phi_template",
+    "pinned_memory",
     "plant_period_map",
     "sensor_memory",
     "split_memory",
@@ -85,11 +86,19 @@ def sensor_memory(sensor) -> tuple[int, bool]:
     return sensor.delay_samples, sensor.differentiates
 
 
-def split_memory(memory: dict) -> tuple[dict, list[str]]:
+def split_memory(memory: dict, pinned=()) -> tuple[dict, list[str]]:
     """A controller's ``get_state()`` split into its fixed flags (bools, e.g. ``started``) and
-    the names of its float entries, which are the period map's controller state."""
+    the names of its float entries, which are the period map's controller state; the entries
+    named in ``pinned`` are neither (the map holds them, :meth:`controllers.Controller.linearisation`)."""
     fixed = {k: v for k, v in memory.items() if isinstance(v, bool)}
-    return fixed, [k for k in memory if k not in fixed]
+    return fixed, [k for k in memory if k not in fixed and k not in pinned]
+
+
+def pinned_memory(controller: Controller, configs) -> tuple[Controller, dict[str, np.ndarray]]:
+    """:meth:`controllers.Controller.linearisation` on the plants of ``configs``: the controller to
+    linearise and the memory it holds, as one array per entry (one value per lane)."""
+    linearised, pinned = controller.linearisation([c.muscle for c in configs])
+    return linearised, {key: np.asarray(values, dtype=float) for key, values in pinned.items()}
 
 
 def phi_template(controller: Controller) -> dict:
@@ -202,14 +211,17 @@ def plant_period_map(
 class _ControllerPart:
     """The controller's half of the period map for ``L`` lanes: ``s -> (command, new memory)``."""
 
-    def __init__(self, controller: Controller, references_m, period_s: float, coef: dict, lag: bool, sensor) -> None:
+    def __init__(
+        self, controller: Controller, references_m, period_s: float, coef: dict, lag: bool, sensor, configs
+    ) -> None:
+        controller, self.pinned = pinned_memory(controller, configs)
         self.controller = controller
         self.xr = np.asarray(references_m, dtype=float)
         self.period_s = period_s
         self.coef = coef
         self.lag = lag
         self.factor = _hold_mean_factor(coef["tau"], period_s)
-        self.fixed, self.float_keys = split_memory(phi_template(controller))
+        self.fixed, self.float_keys = split_memory(phi_template(controller), self.pinned)
         self.delay, self.differenced = sensor_memory(sensor)
         self.n_past_x = self.delay + (1 if self.differenced else 0)
         self.n_past_v = 0 if self.differenced else self.delay
@@ -238,7 +250,8 @@ class _ControllerPart:
         else:
             xm, xdm = past_x[d].copy(), past_v[d].copy()
         head = self.head
-        c.set_state({**self.fixed, **{key: S[:, head + i] for i, key in enumerate(self.float_keys)}})
+        held = {key: np.tile(values, copies) for key, values in self.pinned.items()}
+        c.set_state({**self.fixed, **held, **{key: S[:, head + i] for i, key in enumerate(self.float_keys)}})
         xr = np.tile(self.xr, copies)
         with np.errstate(all="ignore"):
             p_cmd = c.compute(0.0, xm, xdm, xr, 0.0, 0.0)
@@ -363,7 +376,7 @@ def fast_spectral_radii(
         The plant's discretisation for the Jacobian (see :func:`plant_period_map`): ``"rk4"``
         (default) the simulator's physics steps, so the radius is that of the simulated loop
         (it agrees with the simulator's to about 2e-6 on the shipped presets); ``"exact"``
-        the matrix exponential, the continuous plant's (about 1e-5 from the simulator's, the
+        the matrix exponential, the continuous plant's (about 2e-5 from the simulator's, the
         simulator's RK4 error at 1 ms). Newton's method uses the RK4 steps either way (same
         fixed point).
 
@@ -385,7 +398,8 @@ def fast_spectral_radii(
     period = controller.dt_s
     coef = _coefficients(configs)
     lag = bool(coef["tau"][0] > 0.0)
-    part = _ControllerPart(controller, refs, period, coef, lag, sensor)
+    part = _ControllerPart(controller, refs, period, coef, lag, sensor, configs)
+    controller = part.controller  # what is linearised (memory that adapts held: pinned_memory)
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
     template = controller_lanes(controller, m)

@@ -34,7 +34,7 @@ from controllers.vectorized import controller_lanes
 from pm_mujoco.core import hysteresis as _hysteresis
 from pm_mujoco.core.params import PlantConfig, check_range
 from pm_mujoco.core.physics import physics_profile
-from pm_mujoco.design.linear_loop import newton_step, phi_template, sensor_memory, split_memory
+from pm_mujoco.design.linear_loop import newton_step, phi_template, pinned_memory, sensor_memory, split_memory
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
 
@@ -103,6 +103,8 @@ class closed_loop_map:
         reference_m: float,
         backend: str = "native",
     ) -> None:
+        controller, pinned = pinned_memory(controller, [plant_config])
+        self._pinned = {key: float(values[0]) for key, values in pinned.items()}
         self.controller = copy.deepcopy(controller)
         self.controller.reset()
         self.plant = Plant(plant_config, backend=backend)
@@ -113,7 +115,9 @@ class closed_loop_map:
         # Controller memory: the float entries are state, bools are fixed (started = True).
         self.controller.compute(0.0, reference_m, 0.0, reference_m, 0.0, 0.0)
         self.controller.notify_applied(self.controller.last_command_pa)
-        self._fixed, self._float_keys = split_memory(self.controller.settle_memory(self.controller.get_state()))
+        self._fixed, self._float_keys = split_memory(
+            self.controller.settle_memory(self.controller.get_state()), self._pinned
+        )
         names = ["x_m", "xd_m_per_s"] + (["valve_pressure_pa"] if self._has_act else [])
         self.state_names = tuple(names + [f"controller{k}" for k in self._float_keys])
 
@@ -132,7 +136,8 @@ class closed_loop_map:
         if self._has_act:
             p.data.act[0] = s[2]
             i = 3
-        c.set_state({**self._fixed, **{k: float(v) for k, v in zip(self._float_keys, s[i:], strict=True)}})
+        floats = {k: float(v) for k, v in zip(self._float_keys, s[i:], strict=True)}
+        c.set_state({**self._fixed, **self._pinned, **floats})
         control_sample(
             c, 0.0, float(s[0]), float(s[1]), self.reference_m, 0.0, 0.0, p.set_pressure, observed=self._observed
         )
@@ -252,6 +257,7 @@ class _LaneMap:
         physics=None,
     ) -> None:
         self.lanes = BatchLanes(configs, nthread, model_cache, physics=physics) if lanes is None else lanes
+        controller, self.pinned = pinned_memory(controller, configs)
         self.ctrl = controller_lanes(controller, len(configs))
         self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
@@ -259,7 +265,7 @@ class _LaneMap:
         self.xr = np.asarray(references_m, dtype=float)
         self.has_act = self.lanes.has_valve_lag
         self.observed = self.lanes.observer_pressure(1.0 / rate_hz)
-        self.fixed, self.float_keys = split_memory(phi_template(controller))
+        self.fixed, self.float_keys = split_memory(phi_template(controller), self.pinned)
         self.delay, self.differenced = sensor_memory(sensor)
         self.n_past_x = self.delay + (1 if self.differenced else 0)
         self.n_past_v = 0 if self.differenced else self.delay
@@ -307,7 +313,7 @@ class _LaneMap:
         if self.has_chamber:
             chamber.pressure_pa = chamber.params.atmosphere_pa + S[:, self.chamber_at]
             chamber.integral = S[:, self.chamber_at + 1].copy()
-        c.set_state({**self.fixed, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
+        c.set_state({**self.fixed, **self.pinned, **{k: S[:, head + i] for i, k in enumerate(self.float_keys)}})
         xm, xdm = self.measured(S)
         _, applied = control_sample(c, 0.0, xm, xdm, self.xr, 0.0, 0.0, lanes.apply, observed=self.observed)
         self.applied_pa = applied.copy()
@@ -454,6 +460,7 @@ def lane_spectral_radii(
     )
 
     # initial guess: rest at the reference, valve at the command, memory after one sample (settled)
+    controller = pinned_memory(controller, configs)[0]  # what the maps linearise (adapting memory held)
     template_ctrl = controller_lanes(controller, m)
     template_ctrl.reset()
     template_ctrl.compute(0.0, refs, np.zeros(m), refs, 0.0, 0.0)
