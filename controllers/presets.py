@@ -26,15 +26,18 @@
     estimator of :mod:`controllers.estimator` (:class:`controllers.estimated.Estimated`), with
     the rig's delay and valve lag known to it. NDOBC evaluates eq. 24's ``H1`` on the
     reference and takes the estimator's disturbance estimate; the PIDs take the estimator's
-    position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The
-    project's procedure (``scripts/design_rig_presets.py``) found no candidate with a radius
-    below 1 on all 64 corners with the rig's delay and lag, nor one passing its spread rule
-    (docs/decisions.md, section 18). ``RIG_PRESETS`` are therefore the result of a Nelder-Mead
-    search on the worst 64-corner sine RMS on the rig with no safety stop allowed on any corner
-    (sine and step; ``scripts/design_rig_presets.py --robust``), the NDOBC's then refined on
-    the sine over C, C1 and C2 while keeping every corner free of safety stops, with a 0.5 s
-    soft start (0.3 s let the hardest corner dip into the lower end stop; the PID keeps 0.3 s,
-    with which its corners pass and with 0.5 s three do not).
+    position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The gains are
+    the result of a Nelder-Mead search on the worst 64-corner sine RMS on the rig with no safety
+    stop allowed on any corner (sine and step; ``scripts/design_rig_presets.py --robust``), the
+    NDOBC's then refined on the sine over C, C1 and C2 while keeping every corner free of safety
+    stops, with a 0.5 s soft start (0.3 s let the hardest corner dip into the lower end stop; the PID
+    keeps 0.3 s, with which its corners pass and with 0.5 s three do not). The NDOBC's estimator
+    has the stiffness term (``stiffness_rate``, :mod:`controllers.estimator`): with friction in the
+    model it takes the worst +-10 % corner from 2.01 mm and a safety stop to 0.24 mm. ``pm-mujoco
+    tune --rig`` designs rig NDOBC gains that meet the radius margin on that box
+    (:mod:`pm_mujoco.design.rig_design`); they are not the preset, because none of them tracks C1
+    without a friction model below the rig's 0.15 mm floor (best 0.1496 mm; docs/decisions.md,
+    section 18).
 ``ADRC_RIG_GAINS``
     ADRC's ``rig`` preset (it measures the position only and has no estimator in front): the
     best point of the fixed grid of ``scripts/design_adrc_rig.py`` (``w_cl`` 12-60 rad/s,
@@ -92,6 +95,7 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
         "disturbance_bandwidth_rad_s": 163.58,
         "valve_compensation": 0.48739,
         "start_blend_s": 0.5,
+        "stiffness_rate": 1.0e4,
     },
     "pid": {
         "kp": 1.7359e6,
@@ -115,7 +119,15 @@ PRESETS = ("paper", "100hz", "rig")
 #: (``pid-plain``: a constant bias; ``constant``; ``adrc``: no muscle model) have no model along the reference.
 FRICTION_KINDS = ("ndobc", "ndobc-no-observer", "pid")
 
-_ESTIMATOR_KEYS = ("bandwidth_rad_s", "disturbance_bandwidth_rad_s", "valve_compensation", "start_blend_s")
+#: The rig gains that configure the estimator (:class:`controllers.estimated.Estimated`), not the law;
+#: ``stiffness_rate`` [1/(m^2*s)] (the estimator's stiffness term, 0: none) is the NDOBC's only.
+_ESTIMATOR_KEYS = (
+    "bandwidth_rad_s",
+    "disturbance_bandwidth_rad_s",
+    "valve_compensation",
+    "start_blend_s",
+    "stiffness_rate",
+)
 
 
 def make_controller(
@@ -264,11 +276,8 @@ def _friction(friction, kind: str) -> FrictionModel | None:
     return friction
 
 
-def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None, estimator_options=None) -> Estimated:
-    """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`).
-
-    ``estimator_options``: further keywords of :class:`controllers.estimated.Estimated` (e.g. the
-    estimator's ``stiffness_rate``, which no preset sets; ``scripts/rig_stiffness_term.py``)."""
+def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None) -> Estimated:
+    """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
     from pm_mujoco.core.rig_profile import RIG, Rig
 
     rig = RIG if rig is None else rig
@@ -276,7 +285,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
         raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     family = "ndobc" if kind.startswith("ndobc") else "pid"
     values = _merge(RIG_PRESETS[family], gains, f"rig {family.upper()}")
-    estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS}
+    estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS if key in values}
     if family == "ndobc":
         observer = kind == "ndobc"
         inner = NDOBC(
@@ -303,7 +312,6 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
         use_disturbance=observer,
         name=name or default + _suffix(friction),
         **estimator,
-        **(estimator_options or {}),
     )
 
 

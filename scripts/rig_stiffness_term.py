@@ -2,12 +2,12 @@
 
 Each row is one controller: the ``rig`` NDOBC behind the rig estimator with friction in its model
 (``make_controller("ndobc", preset="rig", friction=True)``'s gains), the stiffness term of
-:mod:`controllers.estimator` off (the shipped preset) or at the rates given, optionally with ``Kp``
-and ``K`` scaled. Columns: the rig sine RMS [mm] on C, C1, C2 (the cost's plants, with the plant's
-friction), then :func:`pm_mujoco.design.tuning.verify_corners` (the tuning procedure's own
-verification: the 64 corners of +-10 %, sine and 15 mm step, on the rig with plant friction): the
-worst and median RMS of each reference, the safety stops, and whether it passes (no stop and the
-spread rule). Usage::
+:mod:`controllers.estimator` off or at the rates given (the shipped preset has 1e4), optionally
+with ``Kp`` and ``K`` scaled. Columns: the rig sine RMS [mm] on C, C1, C2 (the cost's plants, with
+the plant's friction), then :func:`pm_mujoco.design.tuning.verify_corners` (the tuning procedure's
+own verification: the 64 corners of +-10 %, sine and 15 mm step, on the rig with plant friction):
+the worst and median RMS of each reference, the safety stops, and whether it passes (no stop and
+the spread rule). Usage::
 
     python scripts/rig_stiffness_term.py [--rates 1e4 ...] [--gain-scale 1.0] [--seed 0]
 """
@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from controllers.estimated import Estimated
-from controllers.presets import RIG_PRESETS, _rig_controller, make_controller
+from controllers.presets import RIG_PRESETS, make_controller
 from pm_mujoco.core.params import PlantConfig, muscle_set
 from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import RIG
@@ -30,11 +30,9 @@ from pm_mujoco.sim.batch import run_closed_loop_batch
 
 def rig_ndobc(stiffness_rate: float = 0.0, gain_scale: float = 1.0, rig=RIG) -> Estimated:
     """The rig NDOBC preset with friction in its model and the stiffness term at ``stiffness_rate``."""
-    preset = make_controller("ndobc", preset="rig", rig=rig, friction=True)
     gains = {key: RIG_PRESETS["ndobc"][key] * gain_scale for key in ("Kp", "K")}
-    options = {"stiffness_rate": stiffness_rate}
-    return _rig_controller(
-        "ndobc", preset.dt_s, muscle_set("C"), preset.pressure_limits_pa, gains, rig, None, preset.friction, options
+    return make_controller(
+        "ndobc", preset="rig", rig=rig, friction=True, gains={**gains, "stiffness_rate": stiffness_rate}
     )
 
 

@@ -1,10 +1,10 @@
-"""The gains the Nelder-Mead search of :mod:`pm_mujoco.design.tuning` gave on set C, shipped as
-``100hz``, ``PID_GAINS`` and ``ADRC_GAINS`` before the design replaced them (imported by the tests
-that compare with them or were recorded with them)."""
+"""Gains that searches gave and the project shipped before the design replaced them: on set C,
+``100hz``, ``PID_GAINS`` and ``ADRC_GAINS``, and the rig NDOBC preset (imported by the tests that
+compare with them or were recorded with them)."""
 
 from __future__ import annotations
 
-__all__ = ["SEARCHED_GAINS"]
+__all__ = ["FORMER_RIG_NDOBC_GAINS", "SEARCHED_GAINS"]
 
 #: NDOBC ``Kp`` [N/m], ``K`` [N*s/m], ``c1`` [N/m], ``c2`` [N*s/m]; PID ``kp`` [Pa/m], ``ki`` [Pa/(m*s)],
 #: ``kd`` [Pa*s/m]; ADRC ``w_cl`` [rad/s], ``k_eso`` [1], ``b0`` [(m/s^2)/Pa].
@@ -12,4 +12,16 @@ SEARCHED_GAINS: dict[str, dict[str, float]] = {
     "ndobc": {"Kp": 760.248, "K": 110.461, "c1": 10.0, "c2": 75.6224},
     "pid": {"kp": 5.01208e6, "ki": 3.92752e8, "kd": 5.73581e4},
     "adrc": {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3},
+}
+
+#: The rig NDOBC preset before the estimator's stiffness term (the search's gains, the term off): the
+#: slow-mode and stiffness-term studies compare with it.
+FORMER_RIG_NDOBC_GAINS = {
+    "Kp": 2650.0,
+    "K": 66.265,
+    "bandwidth_rad_s": 150.612,
+    "disturbance_bandwidth_rad_s": 163.58,
+    "valve_compensation": 0.48739,
+    "start_blend_s": 0.5,
+    "stiffness_rate": 0.0,
 }

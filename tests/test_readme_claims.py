@@ -63,6 +63,9 @@ CLAIMS: dict[str, dict[str, str]] = {
         "one simulated hour": "test_soak.py::test_one_simulated_hour_error_bounded_and_estimate_without_drift",
         "K(P) > 0 below 263 kPa (K0/(-K1) = 1.5010e4/5.703e-2 Pa)": "test_stiffness_band_and_runaway_above_it",
         "above it the plant runs to the upper end stop": "test_stiffness_band_and_runaway_above_it",
+        "tracks the sine within 0.2388 mm": (
+            "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
+        ),
     },
     "docs/model.md": {
         "0.829 kg": "test_params.py::test_table1_c_in_si",
@@ -140,7 +143,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         "0.95, 0.90, ..., 0.75": "test_rig_and_procedure_constants",
         "The PID passed under 0.95.": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
         "NDOBC needed 0.80": "test_gain_design.py::test_the_shipped_gains_are_what_tune_writes_on_set_c",
-        "radius 1.116, and in one measured run": (
+        "with radius 1.0230 to 1.0597 above the limit 1.00": (
             "test_tune.py::test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset"
         ),
         "tracks the sine on it to 0.017 mm RMS": (
@@ -152,14 +155,19 @@ CLAIMS: dict[str, dict[str, str]] = {
         "(x1.25 here;": (
             "test_far_muscle.py::test_the_fair_pid_search_starts_from_its_documented_start_scaled_by_the_input_gain"
         ),
-        "(worst radius below 0.85 for NDOBC, below 0.97 for the PID)": (
+        "(worst radius below 0.85 for NDOBC, below\n0.97 for the PID)": (
             "test_rig_design.py::test_the_rig_design_is_stable_on_every_corner_of_the_small_box"
         ),
         "tracks the sine on C, C1 and C2 below 0.10 mm": (
             "test_rig_design.py::test_the_rig_ndobc_tracks_the_sine_with_friction"
         ),
-        "worst-corner radius is about 1.02": (
-            "test_rig_design.py::test_on_the_default_box_no_design_is_under_one_and_the_best_effort_still_tracks"
+        "Its worst radius is 0.9908": "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin",
+        "a worst sine RMS of 0.4155 mm": "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin",
+        "-3336 against -3343 N/m learnt": (
+            "test_estimator_stiffness.py::test_the_predicted_slope_is_the_slope_learnt_on_the_stiff_corner"
+        ),
+        "no design of the grid gets\nbelow 1.00 on every corner": (
+            "test_rig_design.py::test_without_the_stiffness_term_no_default_box_design_is_under_one"
         ),
     },
     "docs/rig.md": {
@@ -176,7 +184,16 @@ CLAIMS: dict[str, dict[str, str]] = {
             "test_sensing.py::test_imperfect_sensing_ends_in_the_safety_stop_at_the_measured_time"
         ),
         "about 12 000 N/m of\npressure-dependent stiffness": "test_pressure_dependent_stiffness_at_the_sine_midpoint",
-        "| NDOBC (`rig`) | C | 0.01847 |": "test_headline_table_on_the_pages_is_the_regenerated_one",
+        "| NDOBC (`rig`) | C | 0.01271 |": "test_headline_table_on_the_pages_is_the_regenerated_one",
+        "±10 % box is 0.2388 mm, with no safety stop": (
+            "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
+        ),
+        "(its worst radius there is 1.06 with the slope\nfrozen)": (
+            "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
+        ),
+        "(the chosen one: 0.1547 mm,\nagainst the preset's 0.1463 mm)": (
+            "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin"
+        ),
     },
     "docs/margins.md": {
         "`pm-mujoco margins [--json]`": "test_margins_table_on_its_page_is_the_regenerated_one",

@@ -16,6 +16,8 @@ from pm_mujoco.design.rig_design import RIG_SWEEP_GRIDS, rig_design_gains, rig_d
 from pm_mujoco.design.tuning import corner_radii
 from pm_mujoco.jobs.tune import tuning_box
 
+from searched_gains import FORMER_RIG_NDOBC_GAINS
+
 KNOBS = {
     "bandwidth_rad_s": 130.0,
     "damping": 0.7,
@@ -112,15 +114,65 @@ def default_box_design():
     return rig_design_sweep("ndobc", muscle_set("C"), friction=True, verify=False)
 
 
-def test_on_the_default_box_no_design_is_under_one_and_the_best_effort_still_tracks(default_box_design):
-    """+-10 %: the grid's smallest worst-corner radius is about 1.02 (docs/decisions.md section 18:
-    the search's best was 1.015-1.024); that best effort tracks the sine on C, C1, C2 with the
-    friction model below 0.10 mm (measured 0.032 mm)."""
+def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
+    """+-10 % with the estimator's stiffness term (what ``pm-mujoco tune --controller ndobc --rig
+    --friction-comp`` runs): four designs have a radius below 1 on every corner. In order of cost the
+    verification rejects the first two (the spread rule) and passes the third, w 160 rad/s: radius
+    0.9908, no safety stop, worst corner 0.4155 mm (sine), C, C1, C2 at most 0.0414 mm."""
+    from pm_mujoco.design.rig_design import _verify
+
     design = default_box_design
-    assert not design.meets_limit
-    assert all(c[5] > 1.0 for c in design.candidates)
-    assert design.worst_radius == pytest.approx(1.02, abs=0.005)
-    assert design.cost_mm <= 0.10
+    within = sorted((c for c in design.candidates if c[5] < 1.0), key=lambda c: (c[6], c[5]))
+    assert len(within) == 4
+    assert [c[:3] for c in within] == [
+        (200.0, 0.7, 80.0),
+        (130.0, 0.7, 170.0),
+        (160.0, 0.7, 120.0),
+        (160.0, 0.85, 170.0),
+    ]
+    chosen = within[2]
+    gains = rig_design_gains(
+        "ndobc",
+        bandwidth_rad_s=chosen[0],
+        damping=chosen[1],
+        valve_bandwidth_rad_s=chosen[2],
+        estimator_bandwidth_rad_s=chosen[3],
+        disturbance_bandwidth_rad_s=chosen[4],
+    )
+    passed, _verdict, runs = _verify("ndobc", muscle_set("C"), 100.0, RIG, True, gains, None, stop_at_divergence=False)
+    assert passed and not any(diverged for _name, _label, diverged, _rms in runs)
+    worst_sine = max(rms for name, _label, _d, rms in runs if name == "sine")
+    assert worst_sine <= 1.0 and chosen[6] <= 0.10
+    assert (f"{chosen[5]:.4f}", f"{worst_sine:.4f}", f"{chosen[6]:.4f}") == ("0.9908", "0.4155", "0.0414")  # docs
+    # without a friction model in the controller: C1 above the rig's 0.15 mm floor (docs/rig.md)
+    from pm_mujoco.design.rig_design import _costs
+
+    assert f"{_costs('ndobc', muscle_set('C'), 100.0, RIG, None, [gains])[0]:.4f}" == "0.1547"
+
+
+def test_without_the_stiffness_term_no_default_box_design_is_under_one():
+    """The same grid with the term off (its radii only): every design's worst +-10 % corner radius is
+    above 1 (the grid's best about 1.02); the term is what brings the box under 1."""
+    model = muscle_set("C")
+    w, zeta, w_v, estimators = RIG_SWEEP_GRIDS["ndobc"]
+    radii = []
+    for knobs in [(a, b, c, e) for a in w for b in zeta for c in w_v for e in estimators]:
+        try:
+            gains = rig_design_gains(
+                "ndobc",
+                model,
+                bandwidth_rad_s=knobs[0],
+                damping=knobs[1],
+                valve_bandwidth_rad_s=knobs[2],
+                estimator_bandwidth_rad_s=knobs[3][0],
+                disturbance_bandwidth_rad_s=knobs[3][1],
+                stiffness_rate=0.0,
+            )
+        except ParameterError:
+            continue
+        make = lambda g=gains: make_controller("ndobc", preset="rig", rig=RIG, gains=g, friction=True)  # noqa: E731
+        radii.append(max(corner_radii(make, rig=RIG)))
+    assert min(radii) > 1.0
 
 
 def test_tune_method_design_on_a_rig_is_the_rig_design(monkeypatch):
@@ -164,6 +216,7 @@ RAW_MINIMAX_GAINS = {
     "disturbance_bandwidth_rad_s": 78.8222,
     "valve_compensation": 0.6007,
     "start_blend_s": 0.5,
+    "stiffness_rate": 0.0,
 }
 #: The NDOBC rig gains of the smallest worst +-10 % corner found without a safety stop (1.38 mm,
 #: radius 1.118): Nelder-Mead on the worst sine RMS over the 32 ``K0+`` corners (rig_design's docstring).
@@ -174,6 +227,7 @@ SHORT_MODE_GAINS = {
     "disturbance_bandwidth_rad_s": 84.914199,
     "valve_compensation": 0.82208321,
     "start_blend_s": 0.5,
+    "stiffness_rate": 0.0,
 }
 #: The corner whose sine RMS is the worst of the 64 for every rig NDOBC measured (rig_design's docstring).
 STIFF_CORNER = "F0+ F1- K0+ K1- B0+ B1-"
@@ -199,14 +253,14 @@ def _stiff_corner_sine_rms_mm(gains):
     return _STIFF_CORNER_RUNS[key]
 
 
-@pytest.mark.parametrize("which", ["grid best effort", "radius below 1"])
-def test_the_worst_default_box_corner_is_a_tracking_error_of_the_stiff_plant_not_a_friction_limit_cycle(
-    default_box_design, which
-):
-    """+-10 %: the worst corner (stiffness ``K(P)`` about 5x the model's at the sine's pressures) keeps
-    an RMS of mm (measured 3.98 mm for the grid's best effort, 2.84 mm for :data:`RAW_MINIMAX_GAINS`),
-    within 5 % of it without the plant's Coulomb friction (3.89, 2.79 mm): a tracking error, not a
-    limit cycle that friction sustains, and a radius below 1 on every corner does not remove it."""
+@pytest.mark.parametrize("which", ["former preset", "radius below 1", "stiffness term"])
+def test_the_worst_default_box_corner_is_a_tracking_error_of_the_stiff_plant_not_a_friction_limit_cycle(which):
+    """+-10 %: without the estimator's stiffness term the worst corner (stiffness ``K(P)`` about 5x the
+    model's at the sine's pressures) keeps an RMS of mm (measured 2.01 mm for the former ``rig``
+    preset, 2.84 mm for :data:`RAW_MINIMAX_GAINS`), within 7 % of it without the plant's Coulomb
+    friction (2.13 and 2.79 mm): a tracking error, not a limit cycle that friction sustains, and a
+    radius below 1 on every corner does not remove it. The shipped preset, the same gains with the
+    term, leaves 0.17 mm there."""
     if which == "radius below 1":
         gains = RAW_MINIMAX_GAINS
         radii = corner_radii(
@@ -214,10 +268,13 @@ def test_the_worst_default_box_corner_is_a_tracking_error_of_the_stiff_plant_not
         )
         assert max(radii) < 1.0
     else:
-        gains = default_box_design.gains
+        gains = FORMER_RIG_NDOBC_GAINS if which == "former preset" else RIG_PRESETS["ndobc"]
     with_coulomb, without = _stiff_corner_sine_rms_mm(gains)
-    assert with_coulomb > {"grid best effort": 3.0, "radius below 1": 2.0}[which]
-    assert abs(with_coulomb - without) < 0.05 * with_coulomb
+    if which == "stiffness term":
+        assert with_coulomb < 0.3
+        return
+    assert with_coulomb > {"former preset": 1.5, "radius below 1": 2.0}[which]
+    assert abs(with_coulomb - without) < 0.07 * with_coulomb
 
 
 def _slow_mode_time_constant_s(gains):
@@ -238,13 +295,13 @@ def corner_params_of_box(pct=10):
     return corner_params(None, tuning_box(box_pct=pct).spread)
 
 
-def test_the_stiff_corner_rms_follows_its_slow_mode(default_box_design):
+def test_the_stiff_corner_rms_follows_its_slow_mode():
     """The worst corner's sine RMS grows with the time constant of its slow real mode (measured
-    0.089, 0.167, 0.236 s and 1.38, 2.01, 2.84 mm for :data:`SHORT_MODE_GAINS`, the ``rig`` preset and
-    :data:`RAW_MINIMAX_GAINS`), at 10-17 mm per second of it; the short mode's design stays below the
-    preset's 2.01 mm."""
+    0.089, 0.167, 0.236 s and 1.38, 2.01, 2.84 mm for :data:`SHORT_MODE_GAINS`, the former ``rig``
+    preset and :data:`RAW_MINIMAX_GAINS`, all without the stiffness term), at 10-17 mm per second of
+    it; the short mode's design stays below the former preset's 2.01 mm."""
     rows = []
-    for gains in (SHORT_MODE_GAINS, RIG_PRESETS["ndobc"], RAW_MINIMAX_GAINS):
+    for gains in (SHORT_MODE_GAINS, FORMER_RIG_NDOBC_GAINS, RAW_MINIMAX_GAINS):
         tau = _slow_mode_time_constant_s(gains)
         rms = _stiff_corner_sine_rms_mm(gains)[0]
         rows.append((tau, rms))

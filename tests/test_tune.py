@@ -38,24 +38,29 @@ def test_tune_rig_runs_every_step_on_the_rig_from_the_rig_preset(tmp_path, capsy
     argv = ["tune", "--rig", "--method", "search", "--controller", "ndobc", "--max-evaluations", "1"]
     code = main([*argv, "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
-    # the shipped rig preset is above radius 1 on some corner: no candidate under any rig limit,
+    # the shipped rig preset is above radius 1 on some corners: no candidate under any rig limit,
     # so the files hold the best effort (exit 3), with the corners above radius 1 listed
     assert code == 3 and "no candidate passed the verification under radius limits (1.0, 0.98, 0.96)" in err, err
     doc = json.loads((out / "gains.json").read_text())
     assert doc["verdict"] == "best effort" and doc["radius_limit"] is None
     above = [row["corner"] for row in doc["tuning"]["corners"] if row["radius"] >= 1.0]
     assert above and [line.split(":")[0] for line in doc["tuning"]["failures"] if "radius" in line] == above
+    # docs/tuning.md: the 8 corners F1+ K0- K1+ above radius 1 (1.0230 to 1.0597), every rollout passing
+    assert len(doc["tuning"]["failures"]) == len(above) == 8 and all("F1+ K0- K1+" in c for c in above)
+    radii_above = [row["radius"] for row in doc["tuning"]["corners"] if row["radius"] >= 1.0]
+    assert (f"{min(radii_above):.4f}", f"{max(radii_above):.4f}") == ("1.0230", "1.0597")
     assert (out / "verification.png").stat().st_size > 0 and "best effort" in (out / "report.md").read_text()
     config = read_manifest(out)["config"]["tune"]
     assert config["rig_profile"] == dataclasses.asdict(RIG)
-    assert config["radius_limits"] == list(RIG_RADIUS_LIMITS) and config["fixed"] == {"start_blend_s": 0.5}
+    assert config["radius_limits"] == list(RIG_RADIUS_LIMITS)
+    assert config["fixed"] == {"start_blend_s": 0.5, "stiffness_rate": 1e4}
     chunk = sorted((out / "chunks").glob("*.npz"))[0]  # then the best effort's cost and full verification
     stored = float(np.load(chunk)["radius"])
     # independently: the rig analysis of the shipped preset (sensor memory, valve, estimator)
     radii = corner_radii(lambda: make_controller("ndobc", preset="rig", rig=RIG), rig=RIG)
     # (the search's gains are 10**log10 of the preset's, rounded to 12 digits: equal to ~1e-8)
     assert stored == pytest.approx(max(radii), rel=1e-6)
-    assert round(stored, 3) == 1.116, stored  # the README's and docs/design.md's worst corner
+    assert round(stored, 3) == 1.06, stored  # docs/tuning.md's worst corner (the slope frozen per corner)
 
 
 def test_tune_rig_refuses_the_plain_pid(tmp_path, capsys):

@@ -23,7 +23,8 @@ names of that controller, each a finite number > 0), ``control_rate_hz`` (> 0) a
 ``model`` (``name`` and ``muscle``, the fields of :class:`~pm_mujoco.core.params.MuscleParams`);
 ``units`` must match the controller's units when present. Gains tuned on a rig profile
 (``pm-mujoco tune --rig``) carry ``rig`` (the fields of :class:`~pm_mujoco.core.rig_profile.Rig`) and
-the estimator's keys :data:`RIG_GAIN_UNITS` next to the law's gains: they build the
+the estimator's keys :data:`RIG_GAIN_UNITS` next to the law's gains (and the NDOBC's
+``stiffness_rate`` >= 0, :data:`RIG_OPTIONAL_GAINS`: 0 where a file lacks it): they build the
 controller's ``rig`` variant, and are refused for a run on another profile, as an ideal-loop
 file is refused on a rig (:func:`check_gains_match`). Every problem raises a
 ``ValueError`` naming the file and the key (the CLI exits 2 with that line). A file of
@@ -64,6 +65,7 @@ __all__ = [
     "GAINS_VERSION",
     "GAIN_UNITS",
     "RIG_GAIN_UNITS",
+    "RIG_OPTIONAL_GAINS",
     "GainsFile",
     "check_gains_files",
     "check_gains_match",
@@ -100,6 +102,10 @@ RIG_GAIN_UNITS: dict[str, str] = {
 #: The law's gains of each rig variant (the NDOBC's observer gains c1, c2 are the estimator's
 #: there): with :data:`RIG_GAIN_UNITS`, the keys of ``controllers.presets.RIG_PRESETS``.
 _RIG_LAW_GAINS = {"ndobc": ("Kp", "K"), "pid": ("kp", "ki", "kd")}
+
+#: Rig keys of one variant only, with their units, and the value a file without them means: the rig
+#: NDOBC's estimator stiffness term (``controllers.estimator``; 0, none, in files from before it).
+RIG_OPTIONAL_GAINS: dict[str, dict[str, tuple[str, float]]] = {"ndobc": {"stiffness_rate": ("1/(m^2*s)", 0.0)}}
 
 #: make_controller kinds served by a file of each controller.
 _KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",), "adrc": ("adrc",)}
@@ -202,7 +208,8 @@ def gain_units(controller: str, on_rig: bool = False) -> dict[str, str]:
     if not on_rig:
         return dict(GAIN_UNITS[controller])
     law = {name: unit for name, unit in GAIN_UNITS[controller].items() if name in _RIG_LAW_GAINS[controller]}
-    return {**law, **RIG_GAIN_UNITS}
+    optional = {name: unit for name, (unit, _default) in RIG_OPTIONAL_GAINS.get(controller, {}).items()}
+    return {**law, **RIG_GAIN_UNITS, **optional}
 
 
 def write_gains(path: str | Path, document: dict) -> Path:
@@ -276,7 +283,14 @@ def load_gains(path: str | Path, flag: str = "Parameter `gains_file`") -> GainsF
         if name not in units:
             raise ValueError(f"{key('gains.' + name)}: not a {controller} gain; expected {', '.join(units)}")
     values = {}
+    optional = RIG_OPTIONAL_GAINS.get(controller, {}) if rig is not None else {}
     for name in units:
+        if name in optional:
+            value = gains.get(name, optional[name][1])
+            values[name] = _number(key(f"gains.{name}"), value, positive=False)
+            if values[name] < 0.0:
+                raise ValueError(f"{key('gains.' + name)}: must be >= 0, got {json.dumps(value)}")
+            continue
         if name not in gains:
             raise ValueError(f"{key('gains.' + name)}: missing")
         values[name] = _number(key(f"gains.{name}"), gains[name], positive=True)

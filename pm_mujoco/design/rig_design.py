@@ -8,9 +8,12 @@ tuning procedure's measures: the worst spectral radius over the box's 64 corners
 (:func:`~pm_mujoco.design.tuning.corner_radii` with the rig: the period map with the delay, the
 differenced position, the valve lag and every controller state, estimator included), then the
 worst sine RMS over the model x1/x0.9/x1.1 on the rig, then the verification rollouts (64 corners
-with friction, sine and step, on the rig: no safety stop, the spread rule). Deterministic; a tune
-took 40-50 s on 2 cores shared with other jobs (load average 7-11), two thirds of it the one
-verification's 128 rollouts of 10 s (13 s of them on an idle machine).
+with friction, sine and step, on the rig: no safety stop, the spread rule). Deterministic; each
+verification is 128 rollouts of 10 s, about 19 s on 2 idle cores and most of a tune's time.
+
+The rig NDOBC's estimator has the stiffness term (``stiffness_rate`` :data:`RIG_STIFFNESS_RATE`,
+:mod:`controllers.estimator`). The radii linearise it with its slope frozen at what it settles to on
+each corner (:meth:`controllers.estimated.Estimated.linearisation`); the rollouts run it as it is.
 
 The design
 ----------
@@ -50,7 +53,10 @@ true loop, so the grid's knobs only have to span the designs, not hit the poles 
 Measured (:data:`~pm_mujoco.core.rig_profile.RIG`, 100 Hz; ``run_tuning(..., method="design")``)
 ---------------------------------------------------------------------------------------------
 "seeded": set C with every coefficient x ``default_rng(7).uniform(0.8, 1.2, 6)``
-(tests/test_rig_design.py); "fr": friction in the controller's model. RMS: the rig sine on the
+(tests/test_rig_design.py); "fr": friction in the controller's model. The first eight rows are
+NDOBC designs without the estimator's stiffness term (``stiffness_rate=0``) on the former 54-design
+grid (w 130/160/200 rad/s); the last row is the default, with the term (:data:`RIG_STIFFNESS_RATE`)
+on :data:`RIG_SWEEP_GRIDS`. RMS: the rig sine on the
 model x1 / x0.9 / x1.1 (C, C1, C2 for set C); corners: the verification's 64 corners with plant
 friction (sine median / worst); time on 2 cores shared with other jobs (load average 7-11).
 
@@ -65,11 +71,25 @@ NDOBC seed fr  +-2 %   0.9300        0.010 0.021 0.018   0.101 / 0.229          
 PID seeded     +-2 %   0.9332        0.192 0.208 0.180   0.193 / 0.338           meets    51 s
 NDOBC C fr     +-10 %  1.0193        0.022 0.032 0.027   0.443 / 3.97, no stop   best ef  45 s
 PID C fr       +-10 %  1.0263        0.151 0.179 0.132   0.737 / 4 stops         best ef  45 s
+NDOBC C fr w1  +-10 %  0.9908        0.036 0.041 0.039   0.134 / 0.4155, no stop meets    29 s
 =============  ======  ============  ==================  ======================  =======  ======
 
-For comparison the ``rig`` preset NDOBC: +-2 % radius 0.9035, +-10 % radius 1.1156; C/C1/C2
-worst 0.147 mm (0.049 mm with the friction model); +-10 % corners worst 2.02 mm (with the
-friction model 2.01 mm and one safety stop). On +-10 % no design of the grid (nor of 500 random
+The last row's time is for one verification on an idle machine (2 cores): about 9 s for the 54
+designs' radii and the costs, 19-22 s per verification. With the term four designs are below 1 on
+every corner (0.990-0.999). Ranked by cost, the first two fail the spread rule (w 200 rad/s: sine
+worst 0.81 mm against a median of 0.137; w 130: step worst 0.109 against 0.016). The two at w 160
+pass, so the tune verifies three (:data:`RIG_VERIFICATIONS`, about 65 s). The estimator pair (120,
+200) rad/s has smaller radii (0.958), but all of its designs below 1 fail the step's spread. Without
+a friction model in the controller, the chosen design tracks C1 at 0.1547 mm, and the best of 34
+designs below 1 measured around it at 0.1496 mm. The ``rig`` preset (the search's gains with the
+term, radius 1.06 on this box) gives 0.1463 mm, within the rig's 0.15 mm floor, so it stays the
+preset.
+
+For comparison the ``rig`` preset NDOBC's gains without the stiffness term: +-2 % radius 0.9035,
++-10 % radius 1.1156; C/C1/C2 worst 0.147 mm (0.049 mm with the friction model); +-10 % corners
+worst 2.02 mm (with the friction model 2.01 mm and one safety stop); with the term (the preset):
++-10 % radius 1.0597, corners worst 0.239 mm with the friction model, 0.311 mm without, no stop.
+Without the term, on +-10 % no design of the grid (nor of 500 random
 knob sets, w 60-350 rad/s, zeta 0.4-1, w_v 40-400, w_e 60-500, w_d 60-600 rad/s) is below 1 on
 every corner (best 1.010); the grid's ten smallest radii (1.019-1.024) all run without a safety
 stop on the 64 corners but with a worst corner of 3.7-5.7 mm (median 0.40-0.45 mm). Designs with
@@ -128,6 +148,7 @@ __all__ = [
     "PID_INTEGRAL_RATIO",
     "RIG_COSTED",
     "RIG_DESIGN_KINDS",
+    "RIG_STIFFNESS_RATE",
     "RIG_SWEEP_GRIDS",
     "RIG_VERIFICATIONS",
     "RigDesignResult",
@@ -146,15 +167,21 @@ PID_INTEGRAL_RATIO = 0.25
 #: The sweep's grid per kind: (bandwidths w, dampings zeta, valve bandwidths w_v, estimator
 #: bandwidth pairs (w_e, w_d)) [rad/s]. From a coarse exploration on set C (243 designs per kind):
 #: NDOBC's smallest +-10 % radii lie at w 130-200 rad/s, zeta 0.7-1, w_v 80-170 rad/s with the
-#: estimator at (150, 250) rad/s; the PID's at w 80-120 rad/s, zeta 0.5-0.7.
+#: estimator at (150, 250) rad/s; the PID's at w 80-120 rad/s, zeta 0.5-0.7. A muscle stiffer than
+#: set C needs the larger w: at 130-160 rad/s its placement asks for a negative ``Kp``.
 RIG_SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple]] = {
     "ndobc": ((130.0, 160.0, 200.0), (0.7, 0.85, 1.0), (80.0, 120.0, 170.0), ((150.0, 250.0), (220.0, 160.0))),
     "pid": ((80.0, 100.0, 120.0), (0.5, 0.7), (60.0, 120.0, 250.0), ((250.0, 160.0), (160.0, 160.0))),
 }
+#: The rig NDOBC's stiffness-term rate [1/(m^2*s)] (:mod:`controllers.estimator`): measured with the
+#: ``rig`` preset's gains, 5e3-3e4 stop on no +-10 % corner and 5e4 on four soft ones; 1e4 learns the
+#: stiff corner's slope within 0.5 s of the soft start.
+RIG_STIFFNESS_RATE = 1.0e4
 #: How many designs within the radius limit (smallest radius first) get their cost rolled out.
 RIG_COSTED = 6
-#: How many of those (lowest cost first) may be verified; the verification is most of a tune's time.
-RIG_VERIFICATIONS = 2
+#: How many of those (lowest cost first) may be verified; the verification is most of a tune's time
+#: (about 19 s each on 2 cores). On set C's +-10 % box the third passes (the module docstring).
+RIG_VERIFICATIONS = 3
 
 
 def _hold_mean_factor(tau_s: float, period_s: float) -> float:
@@ -174,6 +201,7 @@ def rig_design_gains(
     rig: Rig = RIG,
     control_rate_hz: float = 100.0,
     design_point_m: float = DESIGN_POINT_M,
+    stiffness_rate: float = RIG_STIFFNESS_RATE,
 ) -> dict[str, float]:
     """The rig gains of the module docstring for one set of knobs.
 
@@ -193,6 +221,10 @@ def rig_design_gains(
     control_rate_hz : float
     design_point_m : float
         In [0, 0.045] m.
+    stiffness_rate : float
+        NDOBC only: the estimator's stiffness-term rate [1/(m^2*s)], in [0, 1e7] (0: no term);
+        default :data:`RIG_STIFFNESS_RATE`. It is not placed: the term is frozen in the period map
+        (:meth:`controllers.estimated.Estimated.linearisation`).
 
     Returns
     -------
@@ -257,6 +289,8 @@ def rig_design_gains(
         valve_compensation=compensation,
         start_blend_s=RIG_PRESETS[kind]["start_blend_s"],
     )
+    if kind == "ndobc":
+        gains["stiffness_rate"] = check_range("stiffness_rate", stiffness_rate, 0.0, 1e7, unit="1/(m^2*s)")
     return {k: float(v) for k, v in gains.items()}
 
 

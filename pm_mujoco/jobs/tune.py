@@ -285,13 +285,18 @@ def verification_figure(result: TuningResult, kind: str, *, model_name: str, pat
 RIG_RADIUS_LIMITS = (1.0, 0.98, 0.96)
 
 
+#: Rig keys the search holds at the preset's value: the soft start [s] and the NDOBC estimator's
+#: stiffness-term rate [1/(m^2*s)] (a learning rate, not a loop gain: the radius freezes its slope).
+_RIG_FIXED_KEYS = ("start_blend_s", "stiffness_rate")
+
+
 def _rig_setup(kind: str) -> TuningSetup:
-    """A rig variant's documented start: its ``RIG_PRESETS`` entry, the soft start held fixed."""
+    """A rig variant's documented start: its ``RIG_PRESETS`` entry, :data:`_RIG_FIXED_KEYS` held fixed."""
     from controllers.presets import RIG_PRESETS
 
     gains = dict(RIG_PRESETS[kind])
-    blend = gains.pop("start_blend_s")
-    return TuningSetup(start=gains, fixed={"start_blend_s": blend}, max_evaluations=80, radius_limits=RIG_RADIUS_LIMITS)
+    fixed = {key: gains.pop(key) for key in _RIG_FIXED_KEYS if key in gains}
+    return TuningSetup(start=gains, fixed=fixed, max_evaluations=80, radius_limits=RIG_RADIUS_LIMITS)
 
 
 #: The starts on a rig profile (``tune --rig``): the shipped ``rig`` presets; ``pid-plain`` has
