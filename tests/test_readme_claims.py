@@ -191,6 +191,9 @@ CLAIMS: dict[str, dict[str, str]] = {
         "(its worst radius there is 1.06 with the slope\nfrozen)": (
             "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
         ),
+        "slope (-3343 N/m\nat the end of a 10 s sine)": (
+            "test_estimator_stiffness.py::test_the_predicted_slope_is_the_slope_learnt_on_the_stiff_corner"
+        ),
         "(the chosen one: 0.1547 mm,\nagainst the preset's 0.1463 mm)": (
             "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin"
         ),

@@ -260,7 +260,7 @@ def test_the_worst_default_box_corner_is_a_tracking_error_of_the_stiff_plant_not
     preset, 2.84 mm for :data:`RAW_MINIMAX_GAINS`), within 7 % of it without the plant's Coulomb
     friction (2.13 and 2.79 mm): a tracking error, not a limit cycle that friction sustains, and a
     radius below 1 on every corner does not remove it. The shipped preset, the same gains with the
-    term, leaves 0.17 mm there."""
+    term, leaves below 0.3 mm there (measured 0.17 mm)."""
     if which == "radius below 1":
         gains = RAW_MINIMAX_GAINS
         radii = corner_radii(
