@@ -145,14 +145,11 @@ def estimated_law(g: EstimatedParams, s, y, xd_measured, xr, xrd, xrdd, p_applie
     offset_prev, time_prev, chamber_prev, command_prev, inner_prev = s[-6:-1] if friction else s[-5:]
     started = est_state.started
     p_start = inverse_model_pressure(g.model, y, 0.0, 0.0)
-    if g.est.stiffness:  # the stiffness term adapts once the soft start is over
-        x, xd, w, est_state = estimator_step(
-            g.est, est_state, y, p_applied, p_start, s[-1] if friction else 0.0, time_prev >= g.blend_s
-        )
-    elif friction:
-        x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start, s[-1])
-    else:
-        x, xd, w, est_state = estimator_step(g.est, est_state, y, p_applied, p_start)
+    # the latest hold's model friction (used with a friction model); the stiffness term (if any)
+    # adapts once the soft start is over
+    x, xd, w, est_state = estimator_step(
+        g.est, est_state, y, p_applied, p_start, s[-1] if friction else 0.0, time_prev >= g.blend_s
+    )
     # the soft start's clock stops at Tb and its offset is dropped there: after the start the
     # law has no memory of it (and the period map of pm_mujoco.design.stability a fixed point)
     later = time_prev + g.dt_s
@@ -338,9 +335,11 @@ class Estimated(Controller):
         g = self._params
         if not g.est.stiffness:
             return self, {}
-        frozen = copy.deepcopy(self)
-        frozen._params = g._replace(est=g.est._replace(stiffness_rate=0.0))
-        frozen.reset()
+        frozen = self
+        if g.est.stiffness_rate != 0.0:  # a frozen copy is its own linearisation
+            frozen = copy.deepcopy(self)
+            frozen._params = g._replace(est=g.est._replace(stiffness_rate=0.0))
+            frozen.reset()
         limit = g.est.stiffness_max_n_per_m
         slopes = tuple(stiffness_slope_n_per_m(g.model, plant, limit) for plant in plants)
         zeros = (0.0,) * len(slopes)

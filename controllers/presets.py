@@ -36,8 +36,8 @@
     model it takes the worst +-10 % corner from 2.01 mm and a safety stop to 0.24 mm. ``pm-mujoco
     tune --rig`` designs rig NDOBC gains that meet the radius margin on that box
     (:mod:`pm_mujoco.design.rig_design`); they are not the preset, because none of them tracks C1
-    without a friction model below the rig's 0.15 mm floor (best 0.1496 mm; docs/decisions.md,
-    section 18).
+    without a friction model below the rig's 0.15 mm floor (best 0.1496 mm; the measurements are in
+    the docstring of :mod:`pm_mujoco.design.rig_design`).
 ``ADRC_RIG_GAINS``
     ADRC's ``rig`` preset (it measures the position only and has no estimator in front): the
     best point of the fixed grid of ``scripts/design_adrc_rig.py`` (``w_cl`` 12-60 rad/s,

@@ -4,6 +4,8 @@ compare with them or were recorded with them)."""
 
 from __future__ import annotations
 
+from controllers.presets import RIG_PRESETS
+
 __all__ = ["FORMER_RIG_NDOBC_GAINS", "SEARCHED_GAINS"]
 
 #: NDOBC ``Kp`` [N/m], ``K`` [N*s/m], ``c1`` [N/m], ``c2`` [N*s/m]; PID ``kp`` [Pa/m], ``ki`` [Pa/(m*s)],
@@ -14,14 +16,6 @@ SEARCHED_GAINS: dict[str, dict[str, float]] = {
     "adrc": {"w_cl": 71.1608, "k_eso": 3.95406, "b0": 2.35506e-3},
 }
 
-#: The rig NDOBC preset before the estimator's stiffness term (the search's gains, the term off): the
-#: slow-mode and stiffness-term studies compare with it.
-FORMER_RIG_NDOBC_GAINS = {
-    "Kp": 2650.0,
-    "K": 66.265,
-    "bandwidth_rad_s": 150.612,
-    "disturbance_bandwidth_rad_s": 163.58,
-    "valve_compensation": 0.48739,
-    "start_blend_s": 0.5,
-    "stiffness_rate": 0.0,
-}
+#: The rig NDOBC preset before the estimator's stiffness term: the search's gains (still the preset's)
+#: with the term off. The slow-mode and stiffness-term studies compare with it.
+FORMER_RIG_NDOBC_GAINS = {**RIG_PRESETS["ndobc"], "stiffness_rate": 0.0}
