@@ -402,6 +402,44 @@ def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_
     assert ndobc.episode_return - pid.episode_return <= max(excess)
 
 
+def _largest_down_set_excess(good, bad):
+    """Over every region of (|e|, |ev|) that holds each pair smaller in both errors than one of
+    its own pairs, the largest (steps of ``good`` in it) - (steps of ``bad`` in it): the most that a
+    reward in [0, 1] non-increasing in both errors can separate the two returns by (exact, by
+    dynamic programming over the columns of a staircase)."""
+    e_values = np.unique(np.concatenate([good[0], bad[0]]))
+    v_values = np.unique(np.concatenate([good[1], bad[1]]))
+    weight = np.zeros((v_values.size, e_values.size))
+    for (e, v), sign in ((good, 1.0), (bad, -1.0)):
+        np.add.at(weight, (np.searchsorted(v_values, v), np.searchsorted(e_values, e)), sign)
+    column = np.concatenate([np.zeros((v_values.size, 1)), np.cumsum(weight, axis=1)], axis=1)
+    best = np.maximum.accumulate(column[-1])  # the staircase's height can only grow towards small |ev|
+    for j in range(v_values.size - 2, -1, -1):
+        best = np.maximum.accumulate(column[j] + best)
+    return float(best[-1])
+
+
+def test_the_velocity_error_does_not_open_the_gap_either(sine_c_episodes):
+    # docs/envs.md: the velocity error alone counts 68 steps; the best measured product of narrow terms
+    # separates NDOBC and the fair PID by 36 of 1000; a staircase region fitted to the episode by 83.
+    errors = {}
+    for ep in sine_c_episodes:
+        xrd = ep.reference.sample(ep.t_s)[1]
+        errors[ep.controller] = (np.abs(ep.error_m[1:]), np.abs(ep.xd_m_per_s[1:] - xrd[1:]))
+    ndobc, pid = errors["ndobc"], errors["pid"]
+    v_thresholds = np.unique(np.concatenate([ndobc[1], pid[1]]))
+    assert max(int(np.sum(pid[1] > t) - np.sum(ndobc[1] > t)) for t in v_thresholds) == 68
+
+    def product(e, v):
+        narrow_e = rewards.tolerance(e, bounds=(0, 2e-5), margin=1e-5, sigmoid="gaussian", value_at_margin=0.1)
+        narrow_v = rewards.tolerance(v, bounds=(0, 3e-3), margin=4e-3, sigmoid="gaussian", value_at_margin=0.1)
+        return float(np.sum(narrow_e * narrow_v))
+
+    gap = product(*ndobc) - product(*pid)
+    assert 35.5 <= gap <= 36.5 < 0.05 * ndobc[0].size
+    assert _largest_down_set_excess(ndobc, pid) == 83.0
+
+
 def test_random_steps_targets_are_seeded_and_in_range():
     env = _load("random_steps", time_limit=30.0, random=7)
     env.reset()

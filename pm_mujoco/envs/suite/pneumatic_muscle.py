@@ -102,8 +102,10 @@ return counts the start transient (the RMS of :mod:`pm_mujoco.jobs.compare` leav
 
 A per-step reward of the error alone cannot separate two controllers by more than the largest
 difference, over all thresholds, in the number of steps each spends beyond the threshold (any
-such reward is a mixture of thresholds). On the sine (plant C) that is 38 of 1000 steps for
-NDOBC against the fair PID; the default separates them by 22.6 (970.3 against 947.7).
+such reward is a mixture of thresholds). On the sine (plant C) that is 40 of 1000 steps for
+NDOBC against the fair PID; the default separates them by 25.5 (969.7 against 944.1). Adding the
+velocity error ``|xd - xrd|`` does not open the gap: a product of a narrow position term and a
+narrow velocity term separates them by at most 36 of 1000 even at full weight (docs/envs.md).
 
 ``pressure_rate_weight`` (task keyword, default 0, in [0, 1]) multiplies the reward by
 ``1 - w * (1 - tolerance(|dP/dt|, margin=1 MPa/s, sigmoid="gaussian", value_at_margin=0.1))``,
