@@ -78,7 +78,8 @@ The last row's time is for one verification on an idle machine (2 cores): about 
 designs' radii and the costs, 19-22 s per verification. With the term four designs are below 1 on
 every corner (0.990-0.999). Ranked by cost, the first two fail the spread rule (w 200 rad/s: sine
 worst 0.81 mm against a median of 0.137; w 130: step worst 0.109 against 0.016). The two at w 160
-pass, so the tune verifies three (:data:`RIG_VERIFICATIONS`, about 65 s). The estimator pair (120,
+pass, so the tune verifies three (:data:`RIG_VERIFICATIONS`; the first fails on the sine and so
+skips the step's half, and the tune takes about 65 s). The estimator pair (120,
 200) rad/s has smaller radii (0.958), but all of its designs below 1 fail the step's spread. Without
 a friction model in the controller, the chosen design tracks C1 at 0.1547 mm, and the best of 34
 designs below 1 measured around it at 0.1496 mm. The ``rig`` preset (the search's gains with the

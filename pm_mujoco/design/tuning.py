@@ -362,15 +362,28 @@ def verify_corners(
     make: Callable[[], Controller], *, stop_at_divergence: bool = True, **where
 ) -> tuple[bool, str, list[tuple[str, str, bool, float]]]:
     """The procedure's verification of one controller (step 4): :func:`corner_rollouts` of the sine
-    and the 15 mm step (``where``: its ``model``, ``control_rate_hz``, ``rig``, ``box``), ended at the
-    first divergence unless not ``stop_at_divergence``; passed when no run diverges and the spread
-    rule holds. Returns ``(passed, verdict, runs)``; the verdict of a divergence names every run."""
-    runs = corner_rollouts(make, stop_at_divergence=stop_at_divergence, references=_VERIFY, **where)
-    bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
-    if bad:
-        return False, f"diverged: {', '.join(bad)}", runs
-    passed, verdict = _spread_ok(runs)
-    return passed, verdict, runs
+    and the 15 mm step (``where``: its ``model``, ``control_rate_hz``, ``rig``, ``box``); passed when
+    no run diverges and the spread rule holds for each reference. Returns ``(passed, verdict, runs)``;
+    the verdict of a divergence names every run.
+
+    With ``stop_at_divergence`` the references run one after the other, the sine first, and the
+    first that fails ends the verification: its batch at the first divergence, or, when the spread
+    rule fails, before the next reference, which could not make the controller pass. ``runs`` then
+    holds what was run. Each rollout is a lane of its own, so a verification that passes gives the
+    same runs, to the bit, as one batch of both references. Without ``stop_at_divergence`` both
+    references run to the end in one batch (a best effort's report lists every failure)."""
+    batches = [_VERIFY] if not stop_at_divergence else [(reference,) for reference in _VERIFY]
+    runs: list[tuple[str, str, bool, float]] = []
+    for references in batches:
+        part = corner_rollouts(make, stop_at_divergence=stop_at_divergence, references=references, **where)
+        runs += part
+        bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
+        if bad:
+            return False, f"diverged: {', '.join(bad)}", runs
+        passed, verdict = _spread_ok(runs)
+        if not passed:
+            return False, verdict, runs
+    return True, verdict, runs
 
 
 def verified_result(
@@ -532,11 +545,9 @@ def tune(
         return costs[key]
 
     def verify_payload(key, stop_at_divergence: bool = True) -> dict:
-        runs = corner_rollouts(
-            lambda: factory(gains_of(key)), stop_at_divergence=stop_at_divergence, references=_VERIFY, box=box, **where
+        ok, verdict, runs = verify_corners(
+            lambda: factory(gains_of(key)), stop_at_divergence=stop_at_divergence, box=box, **where
         )
-        bad = [f"{name} on {label}" for name, label, div, _ in runs if div]
-        ok, verdict = (False, f"diverged: {bad[0]}") if bad else _spread_ok(runs)
         return {
             "ok": ok,
             "verdict": verdict,
