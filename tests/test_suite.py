@@ -390,16 +390,21 @@ def test_the_reward_table_on_the_environments_page_is_the_measured_one(sine_c_ep
         assert row in page, row
 
 
+def _largest_threshold_excess(good, bad) -> int:
+    """Over every threshold, the largest (steps of ``bad`` beyond it) - (steps of ``good`` beyond it)."""
+    thresholds = np.unique(np.concatenate([good, bad]))
+    return max(int(np.sum(bad > t) - np.sum(good > t)) for t in thresholds)
+
+
 def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_c_episodes):
     # A reward f(|e|) in [0, 1], non-increasing, is a mixture of thresholds: sum f(e_pid) - sum f(e_ndobc)
     # is at most the largest (over thresholds) excess of the PID's steps beyond it over NDOBC's.
     by = {ep.controller: np.abs(ep.error_m[1:]) for ep in sine_c_episodes}
-    thresholds = np.unique(np.concatenate([by["ndobc"], by["pid"]]))
-    excess = [int(np.sum(by["pid"] > t) - np.sum(by["ndobc"] > t)) for t in thresholds]
-    assert max(excess) < 0.05 * by["pid"].size
-    assert (max(excess), by["pid"].size) == (40, 1000)  # docs/envs.md: "40 of the 1000 steps"
+    excess = _largest_threshold_excess(by["ndobc"], by["pid"])
+    assert excess < 0.05 * by["pid"].size
+    assert (excess, by["pid"].size) == (40, 1000)  # docs/envs.md: "40 of the 1000 steps"
     ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
-    assert ndobc.episode_return - pid.episode_return <= max(excess)
+    assert ndobc.episode_return - pid.episode_return <= excess
 
 
 def _largest_down_set_excess(good, bad):
@@ -427,8 +432,7 @@ def test_the_velocity_error_does_not_open_the_gap_either(sine_c_episodes):
         xrd = ep.reference.sample(ep.t_s)[1]
         errors[ep.controller] = (np.abs(ep.error_m[1:]), np.abs(ep.xd_m_per_s[1:] - xrd[1:]))
     ndobc, pid = errors["ndobc"], errors["pid"]
-    v_thresholds = np.unique(np.concatenate([ndobc[1], pid[1]]))
-    assert max(int(np.sum(pid[1] > t) - np.sum(ndobc[1] > t)) for t in v_thresholds) == 68
+    assert _largest_threshold_excess(ndobc[1], pid[1]) == 68
 
     def product(e, v):
         narrow_e = rewards.tolerance(e, bounds=(0, 2e-5), margin=1e-5, sigmoid="gaussian", value_at_margin=0.1)
