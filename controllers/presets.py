@@ -33,11 +33,13 @@
     stops, with a 0.5 s soft start (0.3 s let the hardest corner dip into the lower end stop; the PID
     keeps 0.3 s, with which its corners pass and with 0.5 s three do not). The NDOBC's estimator
     has the stiffness term (``stiffness_rate``, :mod:`controllers.estimator`): with friction in the
-    model it takes the worst +-10 % corner from 2.01 mm and a safety stop to 0.24 mm. ``pm-mujoco
-    tune --rig`` designs rig NDOBC gains that meet the radius margin on that box
-    (:mod:`pm_mujoco.design.rig_design`); they are not the preset, because none of them tracks C1
-    without a friction model below the rig's 0.15 mm floor (best 0.1496 mm; the measurements are in
-    the docstring of :mod:`pm_mujoco.design.rig_design`).
+    model it takes the worst +-10 % corner from 2.01 mm and a safety stop to 0.24 mm. With friction in
+    the controller's model the rig NDOBC takes :data:`RIG_FRICTION_PRESETS` instead: the gains
+    ``pm-mujoco tune --controller ndobc --rig --friction-comp`` designs
+    (:mod:`pm_mujoco.design.rig_design`), which meet the radius margin on that box. Without a
+    friction model no such design tracks C1 below the rig's 0.15 mm floor (best 0.1496 mm; the
+    measurements are in the docstring of :mod:`pm_mujoco.design.rig_design`), so the searched
+    gains stay the preset there.
 ``ADRC_RIG_GAINS``
     ADRC's ``rig`` preset (it measures the position only and has no estimator in front): the
     best point of the fixed grid of ``scripts/design_adrc_rig.py`` (``w_cl`` 12-60 rad/s,
@@ -69,9 +71,11 @@ __all__ = [
     "NDOBC_PRESETS",
     "PID_GAINS",
     "PRESETS",
+    "RIG_FRICTION_PRESETS",
     "RIG_PRESETS",
     "check_controller",
     "make_controller",
+    "rig_gains",
 ]
 
 #: NDOBC gains: Kp [N/m], K [N*s/m], c1 [N/m], c2 [N*s/m].
@@ -105,6 +109,23 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
         "disturbance_bandwidth_rad_s": 268.09,
         "valve_compensation": 0.5008,
         "start_blend_s": 0.3,
+    },
+}
+
+#: The rig NDOBC's gains with friction in the controller's model (``friction`` given to
+#: :func:`make_controller`): exactly what ``pm-mujoco tune --controller ndobc --rig --friction-comp``
+#: writes to gains.json on model C (the rig design, :mod:`pm_mujoco.design.rig_design`), to the bit
+#: (tests/test_rig_design.py). The rig PID keeps :data:`RIG_PRESETS`' gains with friction too: its
+#: design on the +-10 % box is a best effort that stops on some corners.
+RIG_FRICTION_PRESETS: dict[str, dict[str, float]] = {
+    "ndobc": {
+        "Kp": 1457.9819909063624,
+        "K": 58.383375358139965,
+        "bandwidth_rad_s": 150.0,
+        "disturbance_bandwidth_rad_s": 250.0,
+        "valve_compensation": 0.6622234818833043,
+        "start_blend_s": 0.5,
+        "stiffness_rate": 10000.0,
     },
 }
 
@@ -284,7 +305,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
     if not isinstance(rig, Rig):
         raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
     family = "ndobc" if kind.startswith("ndobc") else "pid"
-    values = _merge(RIG_PRESETS[family], gains, f"rig {family.upper()}")
+    values = _merge(rig_gains(kind, friction=friction is not None), gains, f"rig {family.upper()}")
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS if key in values}
     if family == "ndobc":
         observer = kind == "ndobc"
@@ -313,6 +334,29 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
         name=name or default + _suffix(friction),
         **estimator,
     )
+
+
+def rig_gains(kind: str, *, friction: bool = False) -> dict[str, float]:
+    """The ``rig`` preset's gains of ``kind`` (a copy): :data:`RIG_FRICTION_PRESETS` where it has the
+    kind and ``friction`` (friction in the controller's model) is set, else :data:`RIG_PRESETS`.
+
+    Parameters
+    ----------
+    kind : {"ndobc", "ndobc-no-observer", "pid", "pid-plain"}
+        The NDOBC kinds share the NDOBC gains, the PIDs the PID gains.
+    friction : bool
+        Whether the controller has a friction model.
+
+    Raises
+    ------
+    ValueError
+        A kind without a rig estimator (``constant``, ``adrc``, a plug-in).
+    """
+    if kind not in ("ndobc", "ndobc-no-observer", "pid", "pid-plain"):
+        raise ParameterError("kind", f"must be one of ndobc, ndobc-no-observer, pid, pid-plain, got {kind!r}")
+    family = "ndobc" if kind.startswith("ndobc") else "pid"
+    table = RIG_FRICTION_PRESETS if friction and family in RIG_FRICTION_PRESETS else RIG_PRESETS
+    return dict(table[family])
 
 
 def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> dict[str, float]:

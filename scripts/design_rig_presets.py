@@ -21,6 +21,9 @@ sine RMS on C1 from 0.152 to 0.1475 mm but put the hardest corner into the lower
 the start; a 0.5 s soft start removed that, with every corner free of safety stops again (rig
 and 15 ms / 4 N), which is what was shipped. The PID keeps 0.3 s (with 0.5 s three of its
 corners reach the lower end stop).
+
+The rig NDOBC's preset with friction in the controller's model (``RIG_FRICTION_PRESETS``) is not
+searched: ``pm-mujoco tune --controller ndobc --rig --friction-comp`` designs it, to the bit.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ import pytest
 from controllers import make_controller
 from controllers.estimated import Estimated
 from controllers.estimator import estimator_params, estimator_step, initial_estimator_state, predict_hold
+from controllers.presets import RIG_PRESETS
 from pm_mujoco import PlantConfig, muscle_set
 from pm_mujoco.core.params import corner_params
 from pm_mujoco.core.references import Sine
@@ -148,20 +149,22 @@ def test_the_frozen_slope_radius_is_the_simulators_and_below_the_term_free_one()
 
 
 def test_the_rig_preset_passes_the_verification_with_friction_in_the_model():
-    """Issue acceptance (rig, friction in the model): the ``rig`` NDOBC's 64 +-10 % corners, sine and
-    step, have no safety stop and a worst sine RMS of at most 1.0 mm (measured 0.2388 mm; the same
-    gains without the term 2.01 mm and a stop), C, C1, C2 at most 0.10 mm (0.0446-0.0491 mm; without
-    a friction model 0.1311-0.1463 mm, the rig's 0.15 mm floor); its worst radius there, the slope
-    frozen, is 1.06."""
+    """Issue acceptance (rig, friction in the model), for the ``rig`` NDOBC's searched gains
+    (:data:`~controllers.presets.RIG_PRESETS`, the preset without a friction model) run with friction in
+    the model: the 64 +-10 % corners, sine and step, have no safety stop and a worst sine RMS of at most
+    1.0 mm (measured 0.2388 mm; the same gains without the term 2.01 mm and a stop), C, C1, C2 at most
+    0.10 mm (0.0446-0.0491 mm; without a friction model 0.1311-0.1463 mm, the rig's 0.15 mm floor); its
+    worst radius there, the slope frozen, is 1.06. (With friction the preset is the design,
+    :data:`~controllers.presets.RIG_FRICTION_PRESETS`: tests/test_rig_design.py.)"""
     from pm_mujoco.design.tuning import corner_radii, cost_plants, verify_corners
 
     def make(friction=True):
-        return make_controller("ndobc", preset="rig", rig=RIG, friction=friction)
+        return make_controller("ndobc", preset="rig", rig=RIG, gains=RIG_PRESETS["ndobc"], friction=friction)
 
     passed, _verdict, runs = verify_corners(make, stop_at_divergence=False, rig=RIG)
     assert passed and not any(r[2] for r in runs)
     worst = max(r[3] for r in runs if r[0] == "sine")
-    assert worst <= 1.0 and f"{worst:.4f}" == "0.2388"  # README, docs/rig.md
+    assert worst <= 1.0 and f"{worst:.4f}" == "0.2388"  # docs/rig.md
     plants = [PlantConfig(muscle=m) for m in cost_plants(muscle_set("C"))]
     for friction, bound, c1 in ((True, 0.10, None), (False, 0.15, "0.1463")):
         res = run_closed_loop_batch(make(friction), Sine(), plants, rig=RIG, duration_s=10.0)

@@ -163,6 +163,27 @@ def test_lanes_equal_the_scalar_controller_bitwise(kind, preset):
             assert c.compute(t, x[i], xd[i], xr, xrd, xrdd) == p[i]
 
 
+def test_with_friction_the_rig_ndobc_takes_its_designed_preset():
+    """The ``rig`` NDOBC (both NDOBC kinds) runs :data:`RIG_FRICTION_PRESETS` with a friction model and
+    :data:`RIG_PRESETS` without; the PIDs keep :data:`RIG_PRESETS` either way; explicit gains override."""
+    from controllers.presets import RIG_FRICTION_PRESETS, RIG_PRESETS, rig_gains
+
+    designed, searched = RIG_FRICTION_PRESETS["ndobc"], RIG_PRESETS["ndobc"]
+    assert designed["Kp"] != searched["Kp"]
+    for kind in ("ndobc", "ndobc-no-observer"):
+        assert make_controller(kind, preset="rig", friction=FRICTION).inner.Kp == designed["Kp"]
+        assert make_controller(kind, preset="rig").inner.Kp == searched["Kp"]
+        assert rig_gains(kind, friction=True) == designed and rig_gains(kind) == searched
+    for kind in ("pid", "pid-plain"):
+        assert rig_gains(kind, friction=True) == rig_gains(kind) == RIG_PRESETS["pid"]
+    override = make_controller("ndobc", preset="rig", friction=FRICTION, gains={"Kp": 2000.0})
+    assert override.inner.Kp == 2000.0 and override.inner.K == designed["K"]
+    rig_gains("ndobc", friction=True)["Kp"] = 0.0  # a copy
+    assert RIG_FRICTION_PRESETS["ndobc"]["Kp"] == designed["Kp"]
+    with pytest.raises(ValueError, match="kind"):
+        rig_gains("adrc")
+
+
 def test_rig_estimator_friction_is_an_input():
     """The estimator's gain is the same with the friction in its model; its state pickles."""
     model = MuscleParams()

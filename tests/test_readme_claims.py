@@ -63,8 +63,8 @@ CLAIMS: dict[str, dict[str, str]] = {
         "one simulated hour": "test_soak.py::test_one_simulated_hour_error_bounded_and_estimate_without_drift",
         "K(P) > 0 below 263 kPa (K0/(-K1) = 1.5010e4/5.703e-2 Pa)": "test_stiffness_band_and_runaway_above_it",
         "above it the plant runs to the upper end stop": "test_stiffness_band_and_runaway_above_it",
-        "tracks the sine within 0.2388 mm": (
-            "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
+        "its worst ±10 % corner tracks the sine within 0.4155 mm": (
+            "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin"
         ),
     },
     "docs/model.md": {
@@ -188,9 +188,12 @@ CLAIMS: dict[str, dict[str, str]] = {
         "±10 % box is 0.2388 mm, with no safety stop": (
             "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
         ),
-        "(its worst radius there is 1.06 with the slope\nfrozen)": (
+        "The searched gains have a worst\nradius of 1.06 there": (
             "test_estimator_stiffness.py::test_the_rig_preset_passes_the_verification_with_friction_in_the_model"
         ),
+        "(worst 0.9908)": "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin",
+        "tracks the sine within 0.4155 mm": "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin",
+        "C, C1 and C2 within 0.0414 mm": "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin",
         "slope (-3343 N/m\nat the end of a 10 s sine)": (
             "test_estimator_stiffness.py::test_the_predicted_slope_is_the_slope_learnt_on_the_stiff_corner"
         ),

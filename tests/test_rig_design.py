@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.presets import RIG_PRESETS, make_controller
+from controllers.presets import RIG_FRICTION_PRESETS, RIG_PRESETS, make_controller
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import COEFFICIENT_NAMES, PlantConfig, muscle_set
 from pm_mujoco.core.rig_profile import RIG
@@ -115,11 +115,13 @@ def default_box_design():
 
 
 def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
-    """+-10 % with the estimator's stiffness term (what ``pm-mujoco tune --controller ndobc --rig
-    --friction-comp`` runs): four designs have a radius below 1 on every corner. In order of cost the
-    verification rejects the first two (the spread rule) and passes the third, w 160 rad/s: radius
-    0.9908, no safety stop, worst corner 0.4155 mm (sine), C, C1, C2 at most 0.0414 mm."""
-    from pm_mujoco.design.rig_design import _verify
+    """+-10 % with the estimator's stiffness term: four designs have a radius below 1 on every corner.
+    ``pm-mujoco tune --controller ndobc --rig --friction-comp`` (:func:`pm_mujoco.jobs.tune.run_tuning`, the
+    command's job) verifies them in order of cost: the first two fail the spread rule and the third,
+    w 160 rad/s, passes: radius 0.9908, no safety stop, worst corner 0.4155 mm (sine), C, C1, C2 at most
+    0.0414 mm. Its gains are the rig NDOBC's preset with friction in the model, to the bit."""
+    from pm_mujoco.core.friction import as_friction_model
+    from pm_mujoco.jobs.tune import run_tuning
 
     design = default_box_design
     within = sorted((c for c in design.candidates if c[5] < 1.0), key=lambda c: (c[6], c[5]))
@@ -131,7 +133,10 @@ def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
         (160.0, 0.85, 170.0),
     ]
     chosen = within[2]
-    gains = rig_design_gains(
+    result, _steps = run_tuning("ndobc", rig=RIG, friction=as_friction_model(True))
+    assert result.meets_margin and result.rejected == 2
+    assert result.gains == RIG_FRICTION_PRESETS["ndobc"]
+    assert result.gains == rig_design_gains(
         "ndobc",
         bandwidth_rad_s=chosen[0],
         damping=chosen[1],
@@ -139,15 +144,14 @@ def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
         estimator_bandwidth_rad_s=chosen[3],
         disturbance_bandwidth_rad_s=chosen[4],
     )
-    passed, _verdict, runs = _verify("ndobc", muscle_set("C"), 100.0, RIG, True, gains, None, stop_at_divergence=False)
-    assert passed and not any(diverged for _name, _label, diverged, _rms in runs)
-    worst_sine = max(rms for name, _label, _d, rms in runs if name == "sine")
-    assert worst_sine <= 1.0 and chosen[6] <= 0.10
-    assert (f"{chosen[5]:.4f}", f"{worst_sine:.4f}", f"{chosen[6]:.4f}") == ("0.9908", "0.4155", "0.0414")  # docs
+    assert not any(diverged for _name, _label, diverged, _rms in result.runs)
+    assert result.corner_worst_rms_mm <= 1.0 and result.cost_mm <= 0.10
+    numbers = (f"{result.worst_radius:.4f}", f"{result.corner_worst_rms_mm:.4f}", f"{result.cost_mm:.4f}")
+    assert numbers == ("0.9908", "0.4155", "0.0414")  # docs
     # without a friction model in the controller: C1 above the rig's 0.15 mm floor (docs/rig.md)
     from pm_mujoco.design.rig_design import _costs
 
-    assert f"{_costs('ndobc', muscle_set('C'), 100.0, RIG, None, [gains])[0]:.4f}" == "0.1547"
+    assert f"{_costs('ndobc', muscle_set('C'), 100.0, RIG, None, [result.gains])[0]:.4f}" == "0.1547"
 
 
 def test_without_the_stiffness_term_no_default_box_design_is_under_one():

@@ -185,7 +185,7 @@ def scenario_gains(sc: Scenario) -> dict[str, float]:
 
         return dict(presets.ADRC_RIG_GAINS if sc.preset == "rig" else ADRC_GAINS)
     if sc.preset == "rig":
-        return dict(presets.RIG_PRESETS["ndobc" if sc.controller.startswith("ndobc") else "pid"])
+        return presets.rig_gains(sc.controller, friction=sc.friction)
     if sc.controller.startswith("pid"):
         return dict(presets.PID_GAINS)
     return dict(presets.NDOBC_PRESETS[sc.preset])
