@@ -58,6 +58,7 @@ from pm_mujoco.core.params import PlantConfig, check_range
 
 __all__ = [
     "INTEGRATORS",
+    "SensedMemory",
     "fast_spectral_radii",
     "newton_step",
     "phi_template",
@@ -208,24 +209,61 @@ def plant_period_map(
     return phi[:, :k, :k], phi[:, :k, k], p0
 
 
-class _ControllerPart:
+class SensedMemory:
+    """The state layout both period maps share (this module's and :mod:`pm_mujoco.design.stability`'s):
+    the plant's ``plant_states`` entries (position, velocity and, with a valve lag, the chamber
+    pressure), then the sensor's past positions and velocities, then, after anything the map adds,
+    the controller's float memory; and the reading the controller takes from it.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller; :attr:`controller` is its linearisation on ``configs`` (:func:`pinned_memory`).
+    configs : sequence of PlantConfig
+        The lanes' plants.
+    sensor : pm_mujoco.core.sensing.Sensor or None
+        What the controller measures (:func:`sensor_memory`).
+    period_s : float
+        The control period [s].
+    plant_states : int
+        How many plant states come first (2, or 3 with a valve lag).
+    """
+
+    def __init__(self, controller: Controller, configs, sensor, period_s: float, plant_states: int) -> None:
+        self.controller, self.pinned = pinned_memory(controller, configs)
+        self.period_s = period_s
+        self.plant_states = plant_states
+        self.fixed, self.float_keys = split_memory(phi_template(self.controller), self.pinned)
+        self.delay, self.differenced = sensor_memory(sensor)
+        #: Past positions and past velocities in the state (the sensor's delay; a differenced velocity
+        #: needs one more position and no velocity).
+        self.n_past_x = self.delay + (1 if self.differenced else 0)
+        self.n_past_v = 0 if self.differenced else self.delay
+
+    def measured(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor's reading at this sample, ``(x [m], xd [m/s])`` per row of ``S``: the position
+        ``delay`` samples back and its velocity (or the difference of two past positions)."""
+        k, nx = self.plant_states, self.n_past_x
+        past_x = [S[:, 0]] + [S[:, k + i] for i in range(nx)]
+        past_v = [S[:, 1]] + [S[:, k + nx + i] for i in range(self.n_past_v)]
+        d = self.delay
+        if self.differenced:
+            return past_x[d].copy(), (past_x[d] - past_x[d + 1]) / self.period_s
+        return past_x[d].copy(), past_v[d].copy()
+
+
+class _ControllerPart(SensedMemory):
     """The controller's half of the period map for ``L`` lanes: ``s -> (command, new memory)``."""
 
     def __init__(
         self, controller: Controller, references_m, period_s: float, coef: dict, lag: bool, sensor, configs
     ) -> None:
-        controller, self.pinned = pinned_memory(controller, configs)
-        self.controller = controller
+        super().__init__(controller, configs, sensor, period_s, 3 if lag else 2)
         self.xr = np.asarray(references_m, dtype=float)
-        self.period_s = period_s
         self.coef = coef
         self.lag = lag
         self.factor = _hold_mean_factor(coef["tau"], period_s)
-        self.fixed, self.float_keys = split_memory(phi_template(controller), self.pinned)
-        self.delay, self.differenced = sensor_memory(sensor)
-        self.n_past_x = self.delay + (1 if self.differenced else 0)
-        self.n_past_v = 0 if self.differenced else self.delay
-        self.k = 3 if lag else 2
+        self.k = self.plant_states
         self.head = self.k + self.n_past_x + self.n_past_v
         self.n = self.head + len(self.float_keys)
         self._lanes: dict[int, ControllerLanes] = {}
@@ -241,14 +279,7 @@ class _ControllerPart:
         """``(p, memory)`` of the lanes ``S`` (``copies`` times the pairs, stacked): the clamped
         command [Pa] and the memory after the sample, ``(rows, len(float_keys))``."""
         c = self.lanes(copies)
-        k, nx = self.k, self.n_past_x
-        past_x = [S[:, 0]] + [S[:, k + i] for i in range(nx)]
-        past_v = [S[:, 1]] + [S[:, k + nx + i] for i in range(self.n_past_v)]
-        d = self.delay
-        if self.differenced:
-            xm, xdm = past_x[d].copy(), (past_x[d] - past_x[d + 1]) / self.period_s
-        else:
-            xm, xdm = past_x[d].copy(), past_v[d].copy()
+        xm, xdm = self.measured(S)
         head = self.head
         held = {key: np.tile(values, copies) for key, values in self.pinned.items()}
         c.set_state({**self.fixed, **held, **{key: S[:, head + i] for i, key in enumerate(self.float_keys)}})

@@ -34,7 +34,13 @@ from controllers.vectorized import controller_lanes
 from pm_mujoco.core import hysteresis as _hysteresis
 from pm_mujoco.core.params import PlantConfig, check_range
 from pm_mujoco.core.physics import physics_profile
-from pm_mujoco.design.linear_loop import newton_step, phi_template, pinned_memory, sensor_memory, split_memory
+from pm_mujoco.design.linear_loop import (
+    SensedMemory,
+    newton_step,
+    pinned_memory,
+    sensor_memory,
+    split_memory,
+)
 from pm_mujoco.sim.engine import BatchLanes, PlantLane, control_sample, control_substeps
 from pm_mujoco.sim.plant import Plant
 
@@ -235,7 +241,7 @@ def sampled_data_stability(
     )
 
 
-class _LaneMap:
+class _LaneMap(SensedMemory):
     """The period map of :class:`closed_loop_map` for ``L`` lanes at once (native batch).
 
     Lane ``l`` runs plant ``configs[l]`` at the constant reference ``references_m[l]``. With a
@@ -257,18 +263,13 @@ class _LaneMap:
         physics=None,
     ) -> None:
         self.lanes = BatchLanes(configs, nthread, model_cache, physics=physics) if lanes is None else lanes
-        controller, self.pinned = pinned_memory(controller, configs)
-        self.ctrl = controller_lanes(controller, len(configs))
+        self.has_act = self.lanes.has_valve_lag
+        super().__init__(controller, configs, sensor, 1.0 / rate_hz, 3 if self.has_act else 2)
+        self.ctrl = controller_lanes(self.controller, len(configs))
         self.ctrl.raise_on_nan = False  # a lane whose Newton iterate overflows fails alone
         self.nsub = control_substeps(rate_hz, configs[0].timestep_s)
-        self.period_s = 1.0 / rate_hz
         self.xr = np.asarray(references_m, dtype=float)
-        self.has_act = self.lanes.has_valve_lag
         self.observed = self.lanes.observer_pressure(1.0 / rate_hz)
-        self.fixed, self.float_keys = split_memory(phi_template(controller), self.pinned)
-        self.delay, self.differenced = sensor_memory(sensor)
-        self.n_past_x = self.delay + (1 if self.differenced else 0)
-        self.n_past_v = 0 if self.differenced else self.delay
         chamber = self.lanes.chamber
         #: The chamber's state is in the map: its gauge pressure [Pa] and the regulator's integral [-].
         self.has_chamber = chamber is not None and not chamber.instant
@@ -283,16 +284,6 @@ class _LaneMap:
         self.applied_pa = np.zeros(len(configs))
         self.chamber_at = (3 if self.has_act else 2) + self.n_past_x + self.n_past_v
         self.head = self.chamber_at + (2 if self.has_chamber else 0)
-
-    def measured(self, S: np.ndarray):
-        """The sensor's reading at this sample: positions ``d`` samples back (differenced)."""
-        base = 3 if self.has_act else 2
-        past_x = [S[:, 0]] + [S[:, base + i] for i in range(self.n_past_x)]
-        past_v = [S[:, 1]] + [S[:, base + self.n_past_x + i] for i in range(self.n_past_v)]
-        d = self.delay
-        if self.differenced:
-            return past_x[d].copy(), (past_x[d] - past_x[d + 1]) / self.period_s
-        return past_x[d].copy(), past_v[d].copy()
 
     def __call__(self, S: np.ndarray) -> np.ndarray:
         bad = ~np.all(np.isfinite(S), axis=1)
