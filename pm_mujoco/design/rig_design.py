@@ -82,9 +82,10 @@ pass, so the tune verifies three (:data:`RIG_VERIFICATIONS`; the first fails on 
 skips the step's half, and the tune takes about 65 s). The estimator pair (120,
 200) rad/s has smaller radii (0.958), but all of its designs below 1 fail the step's spread. Without
 a friction model in the controller, the chosen design tracks C1 at 0.1547 mm, and the best of 34
-designs below 1 measured around it at 0.1496 mm. The ``rig`` preset (the search's gains with the
-term, radius 1.06 on this box) gives 0.1463 mm, within the rig's 0.15 mm floor, so it stays the
-preset.
+designs below 1 measured around it at 0.1496 mm. The ``rig`` preset without a friction model (the
+search's gains with the term, radius 1.06 on this box) gives 0.1463 mm, within the rig's 0.15 mm
+floor, so it stays the preset there; with friction in the model the preset is the last row's design
+(:data:`controllers.presets.RIG_FRICTION_PRESETS`).
 
 For comparison the ``rig`` preset NDOBC's gains without the stiffness term: +-2 % radius 0.9035,
 +-10 % radius 1.1156; C/C1/C2 worst 0.147 mm (0.049 mm with the friction model); +-10 % corners
