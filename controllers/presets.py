@@ -179,7 +179,7 @@ def make_controller(
     preset : {"paper", "100hz", "rig"}
         Gain set. ``paper`` and ``100hz`` choose the NDOBC gains (the PIDs have one set,
         :data:`PID_GAINS`); ``rig`` builds the controller behind the rig estimator with
-        :data:`RIG_PRESETS`.
+        :func:`rig_gains` (:data:`RIG_PRESETS`, or :data:`RIG_FRICTION_PRESETS` with ``friction``).
     control_rate_hz : float
         Controller rate [Hz]; sets ``dt_s``.
     model : MuscleParams, optional
@@ -298,7 +298,7 @@ def _friction(friction, kind: str) -> FrictionModel | None:
 
 
 def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=None) -> Estimated:
-    """``kind`` behind the rig estimator, with :data:`RIG_PRESETS` (see :func:`make_controller`)."""
+    """``kind`` behind the rig estimator, with :func:`rig_gains` (see :func:`make_controller`)."""
     from pm_mujoco.core.rig_profile import RIG, Rig
 
     rig = RIG if rig is None else rig
