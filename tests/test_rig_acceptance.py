@@ -22,23 +22,29 @@ SETS = ("C", "C1", "C2")
 CORNERS = [params for _label, params in corner_params()]
 
 
-def _corners(kind: str, rig, coulomb_n: float):
-    """Every corner on the sine and on the step, 10 s, one batch."""
+def _corners(kind: str, rig, coulomb_n: float, friction: bool = False):
+    """Every corner on the sine and on the step, 10 s, one batch (``friction``: in the controller's model)."""
     plants = [PlantConfig(muscle=p, coulomb_friction_n=coulomb_n) for p in CORNERS] * 2
     refs = [Sine()] * len(CORNERS) + [Step()] * len(CORNERS)
-    return run_closed_loop_batch(make_controller(kind, preset="rig"), refs, plants, rig=rig)
+    controller = make_controller(kind, preset="rig", friction=friction)
+    return run_closed_loop_batch(controller, refs, plants, rig=rig)
 
 
-@pytest.mark.parametrize("kind", ["ndobc", "pid"])
-def test_no_safety_stop_on_any_corner_for_step_and_sine(kind):
-    result = _corners(kind, RIG, 2.0)
+# the rig NDOBC with friction in the model: tests/test_rig_design.py's verification of its designed gains
+@pytest.mark.parametrize(("kind", "friction"), [("ndobc", False), ("pid", False), ("pid", True)])
+def test_no_safety_stop_on_any_corner_for_step_and_sine(kind, friction):
+    result = _corners(kind, RIG, 2.0, friction)
     assert not result.diverged.any(), [m for m in result.divergence if m]
 
 
+@pytest.mark.parametrize("friction", [False, True], ids=["no-friction-model", "friction-model"])
 @pytest.mark.parametrize("kind", ["ndobc", "pid"])
-def test_no_safety_stop_with_a_15_ms_valve_lag_and_4_n_coulomb(kind):
-    """The controllers keep their 10 ms design; the plant's valve is slower and the friction doubled."""
-    result = _corners(kind, RIG.replace(valve_time_constant_s=0.015), 4.0)
+def test_no_safety_stop_with_a_15_ms_valve_lag_and_4_n_coulomb(kind, friction):
+    """The controllers keep their 10 ms design; the plant's valve is slower and the friction doubled.
+    Also with friction in the controller's model (the rig NDOBC then runs its designed gains; with the
+    rig's own 10 ms and 2 N their 64 corners are tests/test_rig_design.py's verification). Measured
+    worst sine RMS with the friction model: NDOBC 0.78 mm, the PID 4.3 mm."""
+    result = _corners(kind, RIG.replace(valve_time_constant_s=0.015), 4.0, friction)
     assert not result.diverged.any(), [m for m in result.divergence if m]
 
 
