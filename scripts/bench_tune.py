@@ -14,10 +14,11 @@ folder. On set C: ndobc, pid, pid-plain and adrc in the ideal loop, and ndobc an
 tests/test_tune_acceptance.py: a muscle with every coefficient independently 0.8-1.2 x set C's
 (:func:`pm_mujoco.core.params.seeded_muscle`), a 30 s ``pm-mujoco excite`` log of it, ``pm-mujoco
 identify`` (whose intervals give tune its box, at least +-2 %), and on the fitted file ndobc and
-pid in the ideal loop and with ``--rig --friction-comp``; the excite and identify row gives their
-time together. The table gives the exit code (0 meets the margin, 3 best effort), the wall and CPU
-time [s] (the CPU time of the subprocess, user + system, less sensitive to a shared machine's load)
-and the verdict of ``gains.json``. Times depend on the machine and its load: the script prints, it
+pid in the ideal loop and with ``--rig --friction-comp`` (the test's tunes) and pid-plain and adrc
+in the ideal loop; the excite and identify row gives their time together. The table gives the exit
+code (0 meets the margin, 3 best effort), the wall and CPU time [s] (the CPU time of the
+subprocess, user + system, less sensitive to a shared machine's load) and the verdict of
+``gains.json``. Times depend on the machine and its load: the script prints, it
 asserts nothing.
 """
 
@@ -47,10 +48,12 @@ SET_C_ROWS = (
     ("ndobc", ("--rig", "--friction-comp")),
     ("pid", ("--rig", "--friction-comp")),
 )
-#: The rows on an identified muscle: tests/test_tune_acceptance.py's tunes.
+#: The rows on an identified muscle: tests/test_tune_acceptance.py's tunes, and pid-plain and adrc.
 IDENTIFIED_ROWS = (
     ("ndobc", ()),
     ("pid", ()),
+    ("pid-plain", ()),
+    ("adrc", ()),
     ("ndobc", ("--rig", "--friction-comp")),
     ("pid", ("--rig", "--friction-comp")),
 )
