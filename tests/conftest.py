@@ -38,7 +38,7 @@ UNIT_SECONDS = {
     "tests/test_tune.py": 105,
     "tests/test_rig_design.py": 105,
     "tests/test_reproduce.py": 100,
-    "tests/test_rig_acceptance.py": 87,
+    "tests/test_rig_acceptance.py": 115,
     "tests/test_checkpoint.py": 75,
     "tests/test_soak.py": 61,
     "tests/test_excite_rig.py": 48,
