@@ -212,6 +212,8 @@ TABLE_ROWS = (
     ("fair PID + friction model", "pid", "100hz", FRICTION, None),
     ("rig NDOBC, rig profile", "ndobc", "rig", None, RIG),
     ("rig NDOBC + friction model, rig profile", "ndobc", "rig", FRICTION, RIG),
+    ("rig fair PID, rig profile", "pid", "rig", None, RIG),
+    ("rig fair PID + friction model, rig profile", "pid", "rig", FRICTION, RIG),
 )
 
 
