@@ -304,7 +304,7 @@ def _rig_controller(kind, dt, model, limits, gains, rig, name=None, friction=Non
     rig = RIG if rig is None else rig
     if not isinstance(rig, Rig):
         raise ParameterError("rig", f"must be a pm_mujoco.core.rig_profile.Rig or None, got {rig!r}")
-    family = "ndobc" if kind.startswith("ndobc") else "pid"
+    family = _rig_family(kind)
     values = _merge(rig_gains(kind, friction=friction is not None), gains, f"rig {family.upper()}")
     estimator = {key: values.pop(key) for key in _ESTIMATOR_KEYS if key in values}
     if family == "ndobc":
@@ -352,11 +352,20 @@ def rig_gains(kind: str, *, friction: bool = False) -> dict[str, float]:
     ValueError
         A kind without a rig estimator (``constant``, ``adrc``, a plug-in).
     """
-    if kind not in ("ndobc", "ndobc-no-observer", "pid", "pid-plain"):
-        raise ParameterError("kind", f"must be one of ndobc, ndobc-no-observer, pid, pid-plain, got {kind!r}")
-    family = "ndobc" if kind.startswith("ndobc") else "pid"
+    family = _rig_family(kind)
     table = RIG_FRICTION_PRESETS if friction and family in RIG_FRICTION_PRESETS else RIG_PRESETS
     return dict(table[family])
+
+
+#: The kinds with a rig estimator in front (:func:`rig_gains`).
+_RIG_KINDS = ("ndobc", "ndobc-no-observer", "pid", "pid-plain")
+
+
+def _rig_family(kind: str) -> str:
+    """``"ndobc"`` or ``"pid"``: whose rig gains ``kind`` runs (the NDOBC kinds share one set, the PIDs one)."""
+    if kind not in _RIG_KINDS:
+        raise ParameterError("kind", f"must be one of {', '.join(_RIG_KINDS)}, got {kind!r}")
+    return "ndobc" if kind.startswith("ndobc") else "pid"
 
 
 def _merge(base: dict[str, float], overrides: dict[str, float], label: str) -> dict[str, float]:

@@ -263,8 +263,7 @@ class _ControllerPart(SensedMemory):
         self.coef = coef
         self.lag = lag
         self.factor = _hold_mean_factor(coef["tau"], period_s)
-        self.k = self.plant_states
-        self.head = self.k + self.n_past_x + self.n_past_v
+        self.head = self.plant_states + self.n_past_x + self.n_past_v
         self.n = self.head + len(self.float_keys)
         self._lanes: dict[int, ControllerLanes] = {}
 
@@ -301,7 +300,7 @@ def _scales(S: np.ndarray, part: _ControllerPart) -> np.ndarray:
     out = np.maximum(np.abs(np.nan_to_num(S)), 1.0)
     out[:, 0] = 1e-3
     out[:, 1] = 1e-2
-    k, nx = part.k, part.n_past_x
+    k, nx = part.plant_states, part.n_past_x
     out[:, k : k + nx] = 1e-3
     out[:, k + nx : part.head] = 1e-2
     return out
@@ -310,7 +309,7 @@ def _scales(S: np.ndarray, part: _ControllerPart) -> np.ndarray:
 def _evaluate(part: _ControllerPart, S: np.ndarray, ad, bd, p0, scales, with_jacobian: bool = True):
     """The map's value at ``S`` (plant linearised at ``S``'s position) and, optionally, its Jacobian."""
     m, n = S.shape
-    k, nx, nv, head = part.k, part.n_past_x, part.n_past_v, part.head
+    k, nx, nv, head = part.plant_states, part.n_past_x, part.n_past_v, part.head
     p, mem = part(S)
     z0 = np.zeros((m, k))
     z0[:, 0] = S[:, 0]

@@ -282,7 +282,7 @@ class _LaneMap(SensedMemory):
         #: Lanes whose play operators moved in the last evaluation (a slip: not the stuck linearisation).
         self.slipped = np.zeros(len(configs), dtype=bool)
         self.applied_pa = np.zeros(len(configs))
-        self.chamber_at = (3 if self.has_act else 2) + self.n_past_x + self.n_past_v
+        self.chamber_at = self.plant_states + self.n_past_x + self.n_past_v
         self.head = self.chamber_at + (2 if self.has_chamber else 0)
 
     def __call__(self, S: np.ndarray) -> np.ndarray:
@@ -298,7 +298,7 @@ class _LaneMap(SensedMemory):
     def _map(self, S: np.ndarray) -> np.ndarray:
         lanes, c = self.lanes, self.ctrl
         head = self.head
-        base = 3 if self.has_act else 2
+        base = self.plant_states
         lanes.reset(S[:, 0], S[:, 1], S[:, 2] if self.has_act else None)
         chamber = lanes.chamber
         if self.has_chamber:
