@@ -308,7 +308,7 @@ def test_example_return_equals_the_dm_control_compare():
     assert steps == episode.n_steps == 1000 and not terminated
     assert total == sum(episode.reward.tolist())  # the same rewards, added in the same order
     assert total == pytest.approx(episode.episode_return, rel=1e-12)  # (np.sum adds pairwise)
-    assert total > 0.9 * steps  # NDOBC keeps within the narrow reward band (0.02 mm) most of the time
+    assert total > 0.75 * steps  # NDOBC's running RMS is ~0.02 mm after the start: ~0.8 per step
 
 
 class _NormalisedContract(test_utils.EnvironmentTestMixin):

@@ -22,6 +22,7 @@ from pm_mujoco.core.params import MuscleParams, PlantConfig, check_seed, muscle_
 from pm_mujoco.envs import suite
 from pm_mujoco.envs.policy import ControllerPolicy
 from pm_mujoco.envs.suite import pneumatic_muscle as pm
+from pm_mujoco.envs.suite import reward as rw
 from pm_mujoco.sim.rollout import run_closed_loop
 
 TASKS = suite.TASK_NAMES
@@ -289,49 +290,106 @@ def test_legacy_reward_is_the_documented_tolerance():
     error = abs(ts.observation["position"][0] - 0.015)
     assert ts.reward == rewards.tolerance(
         error,
-        bounds=(0, pm.REWARD_BOUND_M),
-        margin=pm.REWARD_MARGIN_M,
+        bounds=(0, rw.REWARD_BOUND_M),
+        margin=rw.REWARD_MARGIN_M,
         sigmoid="gaussian",
         value_at_margin=0.1,
     )
-    tol = pm.REWARD_BOUND_M + pm.REWARD_MARGIN_M
+    tol = rw.REWARD_BOUND_M + rw.REWARD_MARGIN_M
     assert rewards.tolerance(
-        tol, bounds=(0, pm.REWARD_BOUND_M), margin=pm.REWARD_MARGIN_M, value_at_margin=0.1
+        tol, bounds=(0, rw.REWARD_BOUND_M), margin=rw.REWARD_MARGIN_M, value_at_margin=0.1
     ) == pytest.approx(0.1)
 
 
+def _wide_by_hand(e: float) -> float:
+    """The documented wide term: long tail, 0.1 at 5 mm, no flat part."""
+    return 1.0 / ((e / 5.0e-3) ** 2 * (1.0 / 0.1 - 1.0) + 1.0)
+
+
 def _two_scale_by_hand(error_m: float) -> float:
-    """The documented default: 0.3 * long-tail(5 mm) + 0.7 * gaussian(flat to 0.02 mm, 0.1 at +0.03 mm)."""
+    """The documented two-scale sum: 0.3 * long-tail(5 mm) + 0.7 * gaussian(flat to 0.02 mm, 0.1 at +0.03 mm)."""
     e = abs(error_m)
-    wide = 1.0 / ((e / 5.0e-3) ** 2 * (1.0 / 0.1 - 1.0) + 1.0)
     d = max(e - 2.0e-5, 0.0) / 3.0e-5
-    narrow = 0.1 ** (d * d)
-    return 0.3 * wide + 0.7 * narrow
+    return 0.3 * _wide_by_hand(e) + 0.7 * 0.1 ** (d * d)
+
+
+def _running_rms_by_hand(errors_m) -> tuple[list[float], list[float]]:
+    """The documented default over an episode's errors: (rewards, running RMS [m])."""
+    decay, mean_square, out, rms = np.exp(-0.01 / 0.3), 0.0, [], []
+    for error in errors_m:
+        e = min(abs(error), 2.0e-4)
+        mean_square = decay * mean_square + (1.0 - decay) * e * e
+        rms.append(np.sqrt(mean_square))
+        out.append(0.3 * _wide_by_hand(abs(error)) + 0.7 * 0.1 ** ((rms[-1] / 5.0e-5) ** 2))
+    return out, rms
 
 
 @pytest.mark.parametrize("error_m", [0.0, 1.0e-5, 2.0e-5, 5.0e-5, 1.0e-4, 5.0e-4, 5.0e-3, 0.015, -0.03])
-def test_default_reward_is_the_documented_two_scale_sum(error_m):
-    assert pm.tracking_reward(error_m) == pytest.approx(_two_scale_by_hand(error_m), rel=1e-12, abs=1e-15)
+def test_two_scale_reward_is_the_documented_sum(error_m):
+    value = rw.tracking_reward(error_m, "two_scale")
+    assert value == pytest.approx(_two_scale_by_hand(error_m), rel=1e-12, abs=1e-15)
+
+
+def test_default_reward_is_the_documented_running_rms_sum():
+    env = _load("sine", time_limit=1.0)
+    ts = env.reset()
+    assert ts.observation["tracking_rms"][0] == 0.0  # nothing counted before the first step
+    policy = _policy(env)
+    errors, got, observed = [], [], []
+    while not ts.last():
+        ts = env.step(policy(ts))
+        errors.append(env.physics.position() - env.task.reference(env.task.time_s)[0])
+        got.append(ts.reward)
+        observed.append(ts.observation["tracking_rms"][0])
+    want, rms = _running_rms_by_hand(errors)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(observed, rms, rtol=1e-12, atol=1e-18)  # the ideal loop observes the reward's RMS
+    assert rms[-1] < 5.0e-5  # the clip lets the 15 mm start transient go within the first second
+
+
+def test_the_rig_observes_the_running_rms_of_its_sensor():
+    env = _load("sine", time_limit=0.5, rig="rig")
+    ts = env.reset()
+    assert ts.observation["tracking_rms"][0] == 0.0
+    policy = _policy(env)
+    measured, true = [], []
+    while not ts.last():
+        ts = env.step(policy(ts))
+        measured.append(ts.observation["position"][0] - ts.observation["reference_position"][0])
+        true.append(env.physics.position() - ts.observation["reference_position"][0])
+    assert ts.observation["tracking_rms"][0] == pytest.approx(_running_rms_by_hand(measured)[1][-1], rel=1e-12)
+    assert ts.reward == pytest.approx(_running_rms_by_hand(true)[0][-1], rel=1e-12)  # the reward: the true error
+    assert not np.allclose(measured, true)  # (the sensor's delay and noise make them differ)
 
 
 def test_default_reward_pays_for_precision_and_guides_from_far():
-    r = pm.tracking_reward
-    assert r(0.0) == 1.0 and r(pm.REWARD_NARROW_BOUND_M) > 0.9999
-    assert r(pm.REWARD_NARROW_BOUND_M + pm.REWARD_NARROW_MARGIN_M) < 0.4  # the narrow term is down to 0.1 there
+    r = rw.tracking_reward
+    assert r(0.0, running_rms_m=0.0) == 1.0
+    # The narrow term of the documented RMS values: 0.72 at 0.019 mm, 0.23 at 0.040 mm, 0.1 at 0.05 mm.
+    narrow = [(r(0.0, running_rms_m=v) - 0.3) / 0.7 for v in (1.9e-5, 4.0e-5, 5.0e-5)]
+    np.testing.assert_allclose(narrow, [0.717, 0.229, 0.1], atol=5e-4)
     errors = np.array([3.0e-5, 1.0e-4, 5.0e-4, 1.0e-3, 5.0e-3, 0.015, 0.03, 0.06])
-    values = r(errors)
+    values = r(errors, running_rms_m=2.0e-4)
     assert np.all(np.diff(values) < 0.0)  # strictly decreasing: never flat, even 60 mm away
     assert np.all((values > 0.0) & (values <= 1.0))
-    assert r(5.0e-4) < 0.3  # the legacy reward's full-reward band earns less than a third
+    by_rms = r(0.0, running_rms_m=np.array([0.0, 1.0e-5, 2.0e-5, 4.0e-5, 8.0e-5]))
+    assert np.all(np.diff(by_rms) < 0.0)  # no flat part: every step of precision pays
+    assert r(5.0e-4, running_rms_m=2.0e-4) < 0.3  # the legacy reward's full-reward band earns less than a third
     assert r(5.0e-4, "legacy") == 1.0
 
 
-def test_task_reward_is_tracking_reward_of_the_true_error():
-    env = _load("step")
-    env.reset()
-    for action in ([2.0e5], [3.0e5]):
-        ts = env.step(action)
-        assert ts.reward == float(pm.tracking_reward(env.physics.position() - 0.015))
+def test_reward_inputs_are_checked():
+    with pytest.raises(ValueError, match="`running_rms_m`"):
+        rw.tracking_reward(0.0)
+    with pytest.raises(ValueError, match="`running_rms_m`"):
+        rw.tracking_reward(0.0, running_rms_m=-1.0e-6)
+    with pytest.raises(ValueError, match="`reward`"):
+        rw.tracking_reward(0.0, "quadratic")
+    for kwargs, name in (({"dt_s": 0.0}, "dt_s"), ({"dt_s": 0.01, "time_constant_s": 0.0}, "time_constant_s")):
+        with pytest.raises(ValueError, match=f"`{name}`"):
+            rw.RunningMeanSquare(**kwargs)
+    with pytest.raises(ValueError, match="`clip_m`"):
+        rw.RunningMeanSquare(0.01, clip_m=-1.0)
 
 
 def test_pressure_rate_penalty_multiplies_the_reward():
@@ -343,7 +401,7 @@ def test_pressure_rate_penalty_multiplies_the_reward():
         a, b = plain.step([action]), penalised.step([action])
         rate = (action - previous) / 0.01
         previous = action
-        factor = 1.0 - 0.2 * (1.0 - 0.1 ** ((rate / pm.PRESSURE_RATE_MARGIN_PA_PER_S) ** 2))
+        factor = 1.0 - 0.2 * (1.0 - 0.1 ** ((rate / rw.PRESSURE_RATE_MARGIN_PA_PER_S) ** 2))
         assert b.reward == pytest.approx(a.reward * factor, rel=1e-12)
         assert 0.8 * a.reward <= b.reward <= a.reward
     assert b.reward < a.reward  # a 1.5 MPa/s step is penalised
@@ -374,9 +432,21 @@ def test_returns_rank_the_controllers_as_their_sine_rms(sine_c_episodes):
     assert sorted(full, key=full.get, reverse=True) == by_rms  # the return counts the start transient
     assert sorted(window, key=window.get, reverse=True) == by_rms
     n_steps = episodes[0].n_steps
-    # The issue asks for 5 % of the maximum return between NDOBC and the fair PID; no per-step
-    # reward of the error reaches that here (see the next test); the default gets 2 %.
-    assert full["ndobc"] - full["pid"] >= 0.02 * n_steps
+    # NDOBC and the fair PID 5 % of the maximum return apart at least (the reward's running RMS
+    # is what opens the gap: see the next test); measured 14.4 % (776.1 against 632.4).
+    assert full["ndobc"] - full["pid"] >= 0.05 * n_steps
+    assert window["ndobc"] - window["pid"] >= 0.05 * n_steps
+    assert round(full["ndobc"] - full["pid"]) == 144  # docs/envs.md: "by 144 of 1000", "14 % of the maximum"
+
+
+def test_returns_rank_the_controllers_as_their_chirp_rms_too():
+    from pm_mujoco.jobs.compare import run_comparison
+
+    episodes = run_comparison(("ndobc", "pid", "pid-plain", "adrc", "constant"), ("chirp",), ("C",))
+    rms = {ep.controller: ep.error_stats_mm()[0] for ep in episodes}
+    full = {ep.controller: ep.episode_return for ep in episodes}
+    assert sorted(full, key=full.get, reverse=True) == sorted(rms, key=rms.get)
+    assert full["ndobc"] - full["pid"] >= 0.05 * episodes[0].n_steps
 
 
 def test_the_reward_table_on_the_environments_page_is_the_measured_one(sine_c_episodes):
@@ -403,8 +473,10 @@ def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_
     excess = _largest_threshold_excess(by["ndobc"], by["pid"])
     assert excess < 0.05 * by["pid"].size
     assert (excess, by["pid"].size) == (40, 1000)  # docs/envs.md: "40 of the 1000 steps"
+    two_scale = {k: float(np.sum(rw.tracking_reward(e, "two_scale"))) for k, e in by.items()}
+    assert 25.0 <= two_scale["ndobc"] - two_scale["pid"] <= excess  # docs/envs.md: 25.5 of 1000
     ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
-    assert ndobc.episode_return - pid.episode_return <= excess
+    assert ndobc.episode_return - pid.episode_return > 3 * excess  # the default remembers the friction spikes
 
 
 def _largest_down_set_excess(good, bad):

@@ -47,11 +47,12 @@ Spaces
   ``reference_acceleration`` ``xrdd`` [m/s^2]                 0           1 m/s^2
   ``pressure``               applied pressure [Pa]            mid-supply  half-supply
   ``tracking_error``         observed ``x - xr`` [m]          0           1 mm
+  ``tracking_rms``           running RMS of ``x - xr`` [m]    0           0.1 mm
   ========================== ================================ =========== ==========
 
   So the slider range (-10, +50) mm and the supply map onto [-1, 1], the seed's sine speeds
   (at most 45 mm/s) onto [-0.45, 0.45], and the tracking error is in millimetres (the reward's
-  precision is at 0.02-0.05 mm, :mod:`pm_mujoco.envs.suite.pneumatic_muscle`). Each key is a
+  precision is at 0.02-0.05 mm, :mod:`pm_mujoco.envs.suite.reward`). Each key is a
   ``Box`` with finite bounds, the scaled image of these SI bounds:
 
   - ``position``: the slider range (-10 mm, +50 mm) widened by :data:`END_STOP_GIVE_M` on
@@ -64,7 +65,9 @@ Spaces
     magnitude at the control instants of the time limit (times 1 + 1e-9), or 1 m/s and
     1 m/s^2 for a piecewise-constant reference;
   - ``pressure``: the supply range;
-  - ``tracking_error``: the position box less the reference band.
+  - ``tracking_error``: the position box less the reference band;
+  - ``tracking_rms``: 0 to the clip of the running mean square,
+    :data:`~pm_mujoco.envs.suite.reward.REWARD_RMS_CLIP_M` (0.2 mm).
 
   An observation outside its box (only possible when the end stops are hit hard, e.g. with
   ``terminate_at_end_stop=False``) is clipped to it and counted in
@@ -75,7 +78,7 @@ Spaces
 ``time_s`` (the time of the observation [s]), ``observation_clipped``, ``observation_si``
 (the dm_control observation, SI units, unscaled and unclipped), ``position_m`` (the *true*
 position [m], not the rig sensor's), ``tracking_error_m`` (true ``x - xr`` [m], what the
-reward is computed from), ``pressure_command_pa`` (the pressure commanded for the step just
+reward is computed from, with its running RMS), ``pressure_command_pa`` (the pressure commanded for the step just
 taken, after clamping; at reset the initial one) and ``holding_pressure_pa`` (``P_hold`` of the
 next decision: what action 0 now stands for).
 
@@ -123,6 +126,7 @@ from pm_mujoco.core.references import REFERENCE_BAND_M
 from pm_mujoco.envs import suite
 from pm_mujoco.envs.gymnasium_ids import GYMNASIUM_IDS, register_envs
 from pm_mujoco.envs.suite.pneumatic_muscle import DEFAULT_TIME_LIMIT_S, OBSERVATION_NAMES, PiecewiseConstant, Tracking
+from pm_mujoco.envs.suite.reward import REWARD_RMS_CLIP_M
 
 __all__ = [
     "END_STOP_GIVE_M",
@@ -147,6 +151,7 @@ OBSERVATION_SCALES = {
     "reference_velocity": (0.0, 0.1),
     "reference_acceleration": (0.0, 1.0),
     "tracking_error": (0.0, 1.0e-3),
+    "tracking_rms": (0.0, 1.0e-4),
 }
 _RELATIVE_SLACK = 1.0e-9
 _HORIZON_S = 3600.0  # reference derivatives are bounded over this long when the time limit is infinite
@@ -288,6 +293,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
             "reference_velocity": (-rv, rv),
             "reference_acceleration": (-ra, ra),
             "pressure": (lo, hi),
+            "tracking_rms": (0.0, REWARD_RMS_CLIP_M),
         }
         bounds["tracking_error"] = (
             bounds["position"][0] - REFERENCE_BAND_M[1],

@@ -19,7 +19,8 @@ Two agents
     the episode is the PID's own, bit for bit.
 
 Both train on a :func:`make_env` of the sine task (plant C by default) with the default reward
-(``"two_scale"``) unless a ``pressure_rate_weight`` is given; evaluation is always on the
+(``"running_rms"``, :mod:`pm_mujoco.envs.suite.reward`), times the pressure-rate factor when a
+``pressure_rate_weight`` is given; evaluation is always on the
 default reward, one deterministic episode of :data:`EVALUATION_SEED`, reported as
 :class:`pm_mujoco.jobs.compare.Episode` so that :func:`pm_mujoco.jobs.compare.format_table`
 prints it as ``pm-mujoco compare`` does (the RMS over ``t >= 1 s``). The pressure-rate RMS

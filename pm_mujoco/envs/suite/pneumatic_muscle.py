@@ -47,9 +47,9 @@ Task keyword arguments (all tasks)
 ``terminate_at_end_stop`` : bool, default True
     End the episode (discount 0) when the mass comes within 0.5 mm of an end stop, the
     safety stop of :func:`pm_mujoco.sim.rollout.run_closed_loop`.
-``reward`` : {"two_scale", "legacy"}, default "two_scale"
-    The per-step reward (see Reward below); ``"legacy"`` is the single 0.5 mm tolerance of
-    pm-mujoco 0.1.
+``reward`` : {"running_rms", "two_scale", "legacy"}, default "running_rms"
+    The per-step reward (see Reward below); ``"two_scale"`` pays on the error now only, and
+    ``"legacy"`` is the single 0.5 mm tolerance of pm-mujoco 0.1.
 ``pressure_rate_weight`` : float in [0, 1], default 0
     Weight of the pressure-rate penalty (see Reward below).
 ``rig`` : :class:`pm_mujoco.core.rig_profile.Rig`, ``"rig"`` or ``"ideal"``, optional
@@ -77,41 +77,12 @@ Task keyword arguments (all tasks)
 
 Reward
 ------
-Per step, in [0, 1] (a 10 s episode returns at most 1000), of the true tracking error
-``e = |x - xr|`` after the step (:func:`tracking_reward`). The default, ``reward="two_scale"``,
-is the weighted sum of two ``dm_control.utils.rewards.tolerance`` terms::
-
-    0.3 * tolerance(e, bounds=(0, 0), margin=5 mm, sigmoid="long_tail", value_at_margin=0.1)
-  + 0.7 * tolerance(e, bounds=(0, 0.02 mm), margin=0.03 mm, sigmoid="gaussian", value_at_margin=0.1)
-
-The wide term guides from far away: it is never flat (0.012 at the 15 mm of the seed's step
-start, 0.5 at 1.7 mm, 0.92 at 0.5 mm). The narrow term pays for precision: 1 within 0.02 mm,
-0.1 at 0.05 mm, ~0 beyond 0.1 mm. Why: the former single term (``reward="legacy"``,
-``tolerance(e, bounds=(0, 0.5 mm), margin=5 mm, sigmoid="gaussian", value_at_margin=0.1)``)
-pays the full reward anywhere within 0.5 mm, so on the sine (plant C) NDOBC, the fair PID and
-the plain PID all returned ~997-998 of 1000 while their RMS errors were 0.019, 0.040 and
-0.235 mm, and an agent had no reason to go below 0.5 mm. A narrow term with its flat part
-(bounds) at 0.02 mm rather than a peak at 0 is needed because the controllers differ in
-*how often* they leave the 0.02 mm band (the PID's friction spikes at the sine's turning
-points) more than in their typical error (the PID's median error is smaller than NDOBC's); a
-narrow peak at 0 ranks the PID above NDOBC. With the default, the returns of NDOBC, the fair
-PID, the plain PID, ADRC and the constant pressure rank as their RMS errors do on the sine and
-the chirp for plants C, C1 and C2 (measured; the sine on C is ``tests/test_suite.py``). The
-return counts the start transient (the RMS of :mod:`pm_mujoco.jobs.compare` leaves out
-``t < 1 s``); the ranking holds with and without it, so the episode is left as it is.
-
-A per-step reward of the error alone cannot separate two controllers by more than the largest
-difference, over all thresholds, in the number of steps each spends beyond the threshold (any
-such reward is a mixture of thresholds). On the sine (plant C) that is 40 of 1000 steps for
-NDOBC against the fair PID; the default separates them by 25.5 (969.7 against 944.1). Adding the
-velocity error ``|xd - xrd|`` does not open the gap: a product of a narrow position term and a
-narrow velocity term separates them by at most 36 of 1000 even at full weight (docs/envs.md).
-
-``pressure_rate_weight`` (task keyword, default 0, in [0, 1]) multiplies the reward by
-``1 - w * (1 - tolerance(|dP/dt|, margin=1 MPa/s, sigmoid="gaussian", value_at_margin=0.1))``,
-with ``dP/dt`` the change of the applied (clamped) command over the control step: a small
-``w`` (e.g. 0.1) discourages chattering and keeps the reward in [0, 1]. (The shipped
-controllers' command rates on the sine are ~90-100 kPa/s RMS after the first second.)
+Per step, in [0, 1] (a 10 s episode returns at most 1000), of the true tracking error after
+the step; :mod:`pm_mujoco.envs.suite.reward` states the three rewards and why. The default,
+``reward="running_rms"``, adds a wide term of the error (it guides from far away) and a narrow
+term of the error's running RMS over ~0.3 s (it separates sub-millimetre controllers: on the
+sine, plant C, NDOBC's return is 14 % of the maximum above the fair PID's). The task observes
+that running RMS (``tracking_rms``), so the reward is a function of what the agent sees.
 """
 
 from __future__ import annotations
@@ -129,7 +100,7 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
-from dm_control.utils import containers, rewards
+from dm_control.utils import containers
 from dm_env import specs
 
 from pm_mujoco.core.errors import ParameterError
@@ -137,6 +108,7 @@ from pm_mujoco.core.force_law import Coefficients, muscle_force
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
 from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics, physics_profile
 from pm_mujoco.core.references import Chirp, Reference, Sine, Step
+from pm_mujoco.envs.suite.reward import REWARDS, RunningMeanSquare, pressure_rate_factor, tracking_reward
 from pm_mujoco.sim.hook import MuscleForceHook, callback_free
 from pm_mujoco.sim.model import BACKENDS, build_model
 from pm_mujoco.sim.rollout import END_STOP_MARGIN_M
@@ -146,17 +118,9 @@ __all__ = [
     "DEFAULT_TIME_LIMIT_S",
     "DOMAIN_NAME",
     "OBSERVATION_NAMES",
-    "PRESSURE_RATE_MARGIN_PA_PER_S",
     "RANDOM_STEP_DWELL_S",
     "RANDOM_STEP_MAX_JUMP_M",
     "RANDOM_STEP_RANGE_M",
-    "REWARDS",
-    "REWARD_BOUND_M",
-    "REWARD_MARGIN_M",
-    "REWARD_NARROW_BOUND_M",
-    "REWARD_NARROW_MARGIN_M",
-    "REWARD_NARROW_WEIGHT",
-    "REWARD_WIDE_MARGIN_M",
     "SUITE",
     "Physics",
     "PiecewiseConstant",
@@ -169,7 +133,6 @@ __all__ = [
     "random_steps",
     "sine",
     "step",
-    "tracking_reward",
 ]
 
 DOMAIN_NAME = "pneumatic_muscle"
@@ -177,23 +140,6 @@ DOMAIN_NAME = "pneumatic_muscle"
 DEFAULT_TIME_LIMIT_S = 10.0
 #: Interval between agent actions [s] (100 Hz; 10 physics steps of 1 ms).
 CONTROL_TIMESTEP_S = 0.01
-#: The rewards of the task keyword ``reward`` (the first is the default).
-REWARDS = ("two_scale", "legacy")
-#: ``"two_scale"``: where the wide term has fallen to 0.1 [m] (no flat part).
-REWARD_WIDE_MARGIN_M = 5.0e-3
-#: ``"two_scale"``: tracking error that still earns the narrow term in full [m].
-REWARD_NARROW_BOUND_M = 2.0e-5
-#: ``"two_scale"``: distance beyond the narrow bound where the narrow term has fallen to 0.1 [m].
-REWARD_NARROW_MARGIN_M = 3.0e-5
-#: ``"two_scale"``: weight of the narrow term (the wide term has ``1 - REWARD_NARROW_WEIGHT``).
-REWARD_NARROW_WEIGHT = 0.7
-#: ``"legacy"``: tracking error that still earns the full reward [m].
-REWARD_BOUND_M = 5.0e-4
-#: ``"legacy"``: distance beyond the bound where the reward has fallen to 0.1 [m].
-REWARD_MARGIN_M = 5.0e-3
-#: Pressure rate where the penalty of ``pressure_rate_weight`` reaches 90 % of its weight [Pa/s].
-PRESSURE_RATE_MARGIN_PA_PER_S = 1.0e6
-_REWARD_VALUE_AT_MARGIN = 0.1
 #: Range of the ``random_steps`` targets [m].
 RANDOM_STEP_RANGE_M = (0.002, 0.045)
 #: Largest jump between consecutive ``random_steps`` targets (and from the start at 0) [m].
@@ -211,6 +157,7 @@ OBSERVATION_NAMES = (
     "reference_velocity",
     "reference_acceleration",
     "pressure",
+    "tracking_rms",
 )
 
 SUITE = containers.TaggedTasks()
@@ -495,52 +442,6 @@ class Physics(dm_mujoco.Physics):
 
 
 # -- reward ---------------------------------------------------------------------------------------
-def tracking_reward(error_m, reward: str = "two_scale"):
-    """The per-step reward in [0, 1] of a tracking error (see the module docstring, Reward).
-
-    Parameters
-    ----------
-    error_m : float or array_like
-        Tracking error ``x - xr`` [m] (its magnitude is used).
-    reward : {"two_scale", "legacy"}
-        Which reward (:data:`REWARDS`).
-
-    Returns
-    -------
-    float or ndarray
-        Of the shape of ``error_m``.
-    """
-    if reward not in REWARDS:
-        raise ParameterError("reward", f"must be one of {', '.join(REWARDS)}, got {reward!r}")
-    error = np.abs(error_m)
-    v = _REWARD_VALUE_AT_MARGIN
-    if reward == "legacy":
-        return rewards.tolerance(
-            error, bounds=(0.0, REWARD_BOUND_M), margin=REWARD_MARGIN_M, sigmoid="gaussian", value_at_margin=v
-        )
-    wide = rewards.tolerance(
-        error, bounds=(0.0, 0.0), margin=REWARD_WIDE_MARGIN_M, sigmoid="long_tail", value_at_margin=v
-    )
-    narrow = rewards.tolerance(
-        error, bounds=(0.0, REWARD_NARROW_BOUND_M), margin=REWARD_NARROW_MARGIN_M, sigmoid="gaussian", value_at_margin=v
-    )
-    return (1.0 - REWARD_NARROW_WEIGHT) * wide + REWARD_NARROW_WEIGHT * narrow
-
-
-def _pressure_rate_factor(rate_pa_per_s: float, weight: float) -> float:
-    """``1 - weight * (1 - tolerance(|dP/dt|, margin=PRESSURE_RATE_MARGIN_PA_PER_S))``, in [1 - weight, 1]."""
-    if weight == 0.0:
-        return 1.0
-    calm = rewards.tolerance(
-        abs(rate_pa_per_s),
-        bounds=(0.0, 0.0),
-        margin=PRESSURE_RATE_MARGIN_PA_PER_S,
-        sigmoid="gaussian",
-        value_at_margin=_REWARD_VALUE_AT_MARGIN,
-    )
-    return 1.0 - weight * (1.0 - float(calm))
-
-
 # -- actions -----------------------------------------------------------------------------------
 def pressure_from_action(action: float, pressure_range_pa: tuple[float, float]) -> float:
     """Map a normalised action in [-1, 1] linearly onto the pressure range [Pa] (clamped)."""
@@ -621,7 +522,7 @@ def _make_environment(
     terminate_at_end_stop: bool = True,
     gains_file=None,
     rig=None,
-    reward: str = "two_scale",
+    reward: str = REWARDS[0],
     pressure_rate_weight: float = 0.0,
     friction_comp=False,
     physics="seed",
@@ -702,6 +603,10 @@ class Tracking(base.Task):
     ``pressure``               applied pressure: the last action after clamping       Pa
                                (the chamber pressure with a valve lag); the lower
                                limit at the first step
+    ``tracking_rms``           running RMS of ``x - xr`` over the past control steps  m
+                               (:class:`~pm_mujoco.envs.suite.reward.RunningMeanSquare`;
+                               0 at the start): what the default reward's narrow term
+                               pays on; with a rig's sensor, of the measured ``x``
     ========================== ====================================================== =======
 
     Action (shape ``(1,)``, float64):
@@ -714,8 +619,9 @@ class Tracking(base.Task):
     (normalised) with ``normalized_action=True``: ``-1`` = min, ``+1`` = max       1
     ============ ================================================================ ===========
 
-    Reward: :func:`tracking_reward` of the true tracking error after the step, in [0, 1], times
-    the pressure-rate factor when ``pressure_rate_weight > 0`` (module docstring, Reward).
+    Reward: :func:`~pm_mujoco.envs.suite.reward.tracking_reward` of the true tracking error
+    after the step (and its running RMS), in [0, 1], times the pressure-rate factor when
+    ``pressure_rate_weight > 0`` (module docstring, Reward).
 
     Parameters
     ----------
@@ -730,8 +636,8 @@ class Tracking(base.Task):
         at the ``k``-th decision (exact multiples, as in :func:`pm_mujoco.sim.rollout.run_closed_loop`).
     random : int, numpy.random.RandomState or None
         Source of the task's randomness.
-    reward : {"two_scale", "legacy"}
-        The per-step reward (:data:`REWARDS`).
+    reward : {"running_rms", "two_scale", "legacy"}
+        The per-step reward (:data:`pm_mujoco.envs.suite.reward.REWARDS`).
     pressure_rate_weight : float
         Weight in [0, 1] of the pressure-rate penalty (0: none).
     """
@@ -744,7 +650,7 @@ class Tracking(base.Task):
         terminate_at_end_stop: bool = True,
         control_timestep_s: float = CONTROL_TIMESTEP_S,
         random=None,
-        reward: str = "two_scale",
+        reward: str = REWARDS[0],
         pressure_rate_weight: float = 0.0,
     ) -> None:
         super().__init__(random=check_seed("random", random))
@@ -765,6 +671,8 @@ class Tracking(base.Task):
         self._rate_weight = check_range("pressure_rate_weight", pressure_rate_weight, 0.0, 1.0)
         self._last_command_pa = math.nan
         self._rate_pa_per_s = 0.0
+        self._true_rms = RunningMeanSquare(self._dt)  # of the true error: the reward's
+        self._observed_rms = RunningMeanSquare(self._dt)  # of the sensor's error: the observation's (rig)
         self._k = 0
         self._episodes = 0
         self._ref_k = -1
@@ -884,6 +792,8 @@ class Tracking(base.Task):
         physics.named.data.ctrl["muscle"] = p0
         self._last_command_pa = float(p0)
         self._rate_pa_per_s = 0.0
+        self._true_rms.reset()
+        self._observed_rms.reset()
         if physics.model.na > 0:
             physics.data.act[0] = p0
         if self._sensor_stream is not None:
@@ -922,7 +832,9 @@ class Tracking(base.Task):
         self._k += 1
 
     def after_step(self, physics: Physics) -> None:
-        """Nothing to do (no reward colours: the model has no highlight materials)."""
+        """Count the true error after a step in the reward's running RMS (not at the episode's start)."""
+        if self._k > 0:
+            self._true_rms.update(physics.position() - self._reference_now()[0])
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """State, reference at the current decision time and applied pressure (fresh arrays)."""
@@ -930,6 +842,11 @@ class Tracking(base.Task):
         x, xd = physics.position(), physics.velocity()
         if self._sensor_stream is not None:  # the rig's sensor: delayed, noisy, quantised, differenced
             x, xd = self._sensor_stream.measure(x, xd)
+            if self._k > 0:
+                self._observed_rms.update(x - xr)
+            running_rms = self._observed_rms.rms_m
+        else:
+            running_rms = self._true_rms.rms_m
         obs = collections.OrderedDict()
         obs["position"] = np.array([x])
         obs["velocity"] = np.array([xd])
@@ -937,13 +854,14 @@ class Tracking(base.Task):
         obs["reference_velocity"] = np.array([xrd])
         obs["reference_acceleration"] = np.array([xrdd])
         obs["pressure"] = np.array([physics.pressure()])
+        obs["tracking_rms"] = np.array([running_rms])
         return obs
 
     def get_reward(self, physics: Physics) -> float:
-        """:func:`tracking_reward` of the true error, times the pressure-rate factor; in [0, 1]."""
+        """The reward (:mod:`~pm_mujoco.envs.suite.reward`) of the true error, times the pressure-rate factor."""
         error = physics.position() - self._reference_now()[0]
-        value = float(tracking_reward(error, self._reward))
-        return value * _pressure_rate_factor(self._rate_pa_per_s, self._rate_weight)
+        value = float(tracking_reward(error, self._reward, self._true_rms.rms_m))
+        return value * pressure_rate_factor(self._rate_pa_per_s, self._rate_weight)
 
     def get_termination(self, physics: Physics) -> float | None:
         """Discount 0 at an end stop (when enabled), else ``None`` (continue)."""
