@@ -315,12 +315,14 @@ def _two_scale_by_hand(error_m: float) -> float:
 
 def _running_rms_by_hand(errors_m) -> tuple[list[float], list[float]]:
     """The documented default over an episode's errors: (rewards, running RMS [m])."""
-    decay, mean_square, out, rms = np.exp(-0.01 / 0.3), 0.0, [], []
+    decay, total, weight, out, rms = np.exp(-0.01 / 0.3), 0.0, 0.0, [], []
     for error in errors_m:
-        e = min(abs(error), 2.0e-4)
-        mean_square = decay * mean_square + (1.0 - decay) * e * e
-        rms.append(np.sqrt(mean_square))
-        out.append(0.3 * _wide_by_hand(abs(error)) + 0.7 * 0.1 ** ((rms[-1] / 5.0e-5) ** 2))
+        e = min(abs(error), 1.0e-3)
+        total = decay * total + (1.0 - decay) * e * e
+        weight = decay * weight + (1.0 - decay)
+        rms.append(np.sqrt(total / weight))
+        narrow = min(max(1.0 - np.log10(rms[-1] / 1.0e-5) / 2.0, 0.0), 1.0)
+        out.append(0.3 * _wide_by_hand(abs(error)) + 0.7 * narrow)
     return out, rms
 
 
@@ -331,7 +333,7 @@ def test_two_scale_reward_is_the_documented_sum(error_m):
 
 
 def test_default_reward_is_the_documented_running_rms_sum():
-    env = _load("sine", time_limit=1.0)
+    env = _load("sine", time_limit=2.0)
     ts = env.reset()
     assert ts.observation["tracking_rms"][0] == 0.0  # nothing counted before the first step
     policy = _policy(env)
@@ -344,7 +346,8 @@ def test_default_reward_is_the_documented_running_rms_sum():
     want, rms = _running_rms_by_hand(errors)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(observed, rms, rtol=1e-12, atol=1e-18)  # the ideal loop observes the reward's RMS
-    assert rms[-1] < 5.0e-5  # the clip lets the 15 mm start transient go within the first second
+    assert rms[0] == 1.0e-3  # the first step's RMS is its own error, clipped (the normalised weights)
+    assert rms[-1] < 1.0e-4  # the clip lets the 15 mm start transient go within about 1.4 s
 
 
 def test_the_rig_observes_the_running_rms_of_its_sensor():
@@ -365,16 +368,21 @@ def test_the_rig_observes_the_running_rms_of_its_sensor():
 def test_default_reward_pays_for_precision_and_guides_from_far():
     r = rw.tracking_reward
     assert r(0.0, running_rms_m=0.0) == 1.0
-    # The narrow term of the documented RMS values: 0.72 at 0.019 mm, 0.23 at 0.040 mm, 0.1 at 0.05 mm.
-    narrow = [(r(0.0, running_rms_m=v) - 0.3) / 0.7 for v in (1.9e-5, 4.0e-5, 5.0e-5)]
-    np.testing.assert_allclose(narrow, [0.717, 0.229, 0.1], atol=5e-4)
+
+    def narrow(rms_m):
+        return (r(0.0, running_rms_m=rms_m) - 0.3) / 0.7
+
+    # The documented values: 1 at 0.01 mm, 0.5 at 0.1 mm, 0 at 1 mm; NDOBC's 0.019 mm 0.86, the PID's 0.039 mm 0.70.
+    np.testing.assert_allclose(
+        narrow(np.array([1.0e-5, 1.0e-4, 1.0e-3, 1.9e-5, 3.9e-5])), [1, 0.5, 0, 0.86, 0.70], atol=6e-3
+    )
+    ladder = narrow(1.0e-3 / 2.0 ** np.arange(7))
+    np.testing.assert_allclose(0.7 * np.diff(ladder), 0.105, atol=5e-4)  # each halving pays 0.105 per step
     errors = np.array([3.0e-5, 1.0e-4, 5.0e-4, 1.0e-3, 5.0e-3, 0.015, 0.03, 0.06])
-    values = r(errors, running_rms_m=2.0e-4)
+    values = r(errors, running_rms_m=1.0e-3)
     assert np.all(np.diff(values) < 0.0)  # strictly decreasing: never flat, even 60 mm away
     assert np.all((values > 0.0) & (values <= 1.0))
-    by_rms = r(0.0, running_rms_m=np.array([0.0, 1.0e-5, 2.0e-5, 4.0e-5, 8.0e-5]))
-    assert np.all(np.diff(by_rms) < 0.0)  # no flat part: every step of precision pays
-    assert r(5.0e-4, running_rms_m=2.0e-4) < 0.3  # the legacy reward's full-reward band earns less than a third
+    assert r(5.0e-4, running_rms_m=5.0e-4) < 0.6  # the legacy reward's full-reward band earns little more than half
     assert r(5.0e-4, "legacy") == 1.0
 
 
@@ -433,10 +441,10 @@ def test_returns_rank_the_controllers_as_their_sine_rms(sine_c_episodes):
     assert sorted(window, key=window.get, reverse=True) == by_rms
     n_steps = episodes[0].n_steps
     # NDOBC and the fair PID 5 % of the maximum return apart at least (the reward's running RMS
-    # is what opens the gap: see the next test); measured 14.4 % (776.1 against 632.4).
+    # is what opens the gap: see the next test); measured 6.4 % (863.8 against 799.3).
     assert full["ndobc"] - full["pid"] >= 0.05 * n_steps
     assert window["ndobc"] - window["pid"] >= 0.05 * n_steps
-    assert round(full["ndobc"] - full["pid"]) == 144  # docs/envs.md: "by 144 of 1000", "14 % of the maximum"
+    assert round(full["ndobc"] - full["pid"]) == 64  # docs/envs.md: "by 64 of 1000", "6.4 % of the maximum"
 
 
 def test_returns_rank_the_controllers_as_their_chirp_rms_too():
@@ -476,7 +484,7 @@ def test_no_reward_of_the_error_alone_separates_ndobc_and_pid_by_5_percent(sine_
     two_scale = {k: float(np.sum(rw.tracking_reward(e, "two_scale"))) for k, e in by.items()}
     assert 25.0 <= two_scale["ndobc"] - two_scale["pid"] <= excess  # docs/envs.md: 25.5 of 1000
     ndobc, pid = (ep for ep in sine_c_episodes if ep.controller in ("ndobc", "pid"))
-    assert ndobc.episode_return - pid.episode_return > 3 * excess  # the default remembers the friction spikes
+    assert ndobc.episode_return - pid.episode_return > excess  # the default remembers the friction spikes
 
 
 def _largest_down_set_excess(good, bad):

@@ -8,27 +8,30 @@ Each is built from ``dm_control.utils.rewards.tolerance`` terms whose value at t
     A wide term of the error now plus a narrow term of the error's running RMS::
 
         r = 0.3 * tolerance(|e|, bounds=(0, 0), margin=5 mm, sigmoid="long_tail")
-          + 0.7 * tolerance(rms, bounds=(0, 0), margin=0.05 mm, sigmoid="gaussian")
+          + 0.7 * clip(1 - log10(rms / 0.01 mm) / 2, 0, 1)
 
-    where ``rms = sqrt(m)`` and, once per control step ``k`` (after the step),
-    ``m_k = d * m_(k-1) + (1 - d) * min(e_k, 0.2 mm)^2`` with ``d = exp(-dt / 0.3 s)``, from
-    ``m = 0`` at the episode's start (:class:`RunningMeanSquare`).
+    The narrow term is 1 at an RMS of 0.01 mm or less, 0.5 at 0.1 mm and 0 at 1 mm or more,
+    linear in the logarithm between: each halving of the RMS pays the same, 0.105 per step.
+    ``rms`` is the exponentially weighted RMS of the past errors (:class:`RunningMeanSquare`),
+    counted once per control step after the step: with ``d = exp(-dt / 0.3 s)``,
+    ``m_k = d * m_(k-1) + (1 - d) * min(|e_k|, 1 mm)^2`` and ``w_k = d * w_(k-1) + (1 - d)`` from
+    ``m_0 = w_0 = 0``, ``rms_k = sqrt(m_k / w_k)`` (the weights normalised, so that the first
+    steps' RMS is that of the errors so far).
 
     - The wide term is never flat, so an agent that starts 15 mm away is still guided (0.012
       at 15 mm, 0.5 at 1.7 mm, 0.92 at 0.5 mm).
-    - The narrow term pays for precision, and keeps paying for it all the way down: 0.72 at
-      an RMS of 0.019 mm, 0.23 at 0.040 mm, 0.1 at 0.05 mm.
-    - It pays on the RMS over the last ~0.3 s rather than on the error now, because no reward
-      of the error now can rank sub-millimetre controllers by much: any such reward, if it
-      does not grow with the error, is a mixture of thresholds, so it separates two
+    - The narrow term pays for precision from 1 mm down to 0.01 mm: on the sine (plant C)
+      NDOBC's RMS of 0.019 mm earns 0.86 of it, the fair PID's 0.039 mm 0.70.
+    - It pays on the RMS over about the last 0.3 s rather than on the error now, because no
+      reward of the error now can rank sub-millimetre controllers by much: any such reward,
+      if it does not grow with the error, is a mixture of thresholds, so it separates two
       episodes by at most the largest difference, over all thresholds, of the steps each
       spends beyond it. On the sine (plant C) that is 40 of 1000 steps for NDOBC against the
       fair PID, whose RMS is twice NDOBC's: the PID loses on short friction spikes at the
       sine's turning points, and between them it is often closer than NDOBC. The running
       RMS spreads each spike over the following 0.3 s.
-    - The error is clipped at 0.2 mm (4 margins, where the narrow term is ~1e-16) before it
-      enters the mean square, so that the start transient (15 mm on the sine) does not keep
-      the narrow term at 0 for seconds after the mass has arrived.
+    - The error is clipped at 1 mm, where the narrow term is 0 anyway, before it enters the
+      mean square, so that the 15 mm start transient is forgotten within about 1.4 s.
     - The task observes the running RMS (the observation ``tracking_rms``), so that the
       reward is a function of what the agent sees and the task stays Markov.
 
@@ -68,7 +71,8 @@ __all__ = [
     "REWARD_NARROW_MARGIN_M",
     "REWARD_NARROW_WEIGHT",
     "REWARD_RMS_CLIP_M",
-    "REWARD_RMS_MARGIN_M",
+    "REWARD_RMS_DECADES",
+    "REWARD_RMS_FLOOR_M",
     "REWARD_RMS_TIME_CONSTANT_S",
     "REWARD_WIDE_MARGIN_M",
     "RunningMeanSquare",
@@ -82,12 +86,15 @@ REWARDS = ("running_rms", "two_scale", "legacy")
 REWARD_WIDE_MARGIN_M = 5.0e-3
 #: ``"running_rms"``, ``"two_scale"``: weight of the narrow term (the wide term has the rest).
 REWARD_NARROW_WEIGHT = 0.7
-#: ``"running_rms"``: running RMS where the narrow term has fallen to 0.1 [m] (no flat part).
-REWARD_RMS_MARGIN_M = 5.0e-5
+#: ``"running_rms"``: running RMS at and below which the narrow term pays in full [m].
+REWARD_RMS_FLOOR_M = 1.0e-5
+#: ``"running_rms"``: decades of RMS above the floor over which the narrow term falls to 0.
+REWARD_RMS_DECADES = 2.0
 #: ``"running_rms"``: time constant of the running mean square [s].
 REWARD_RMS_TIME_CONSTANT_S = 0.3
-#: ``"running_rms"``: the error is clipped to this magnitude before it enters the mean square [m].
-REWARD_RMS_CLIP_M = 2.0e-4
+#: ``"running_rms"``: the error is clipped to this magnitude before it enters the mean square [m]:
+#: where the narrow term reaches 0.
+REWARD_RMS_CLIP_M = REWARD_RMS_FLOOR_M * 10.0**REWARD_RMS_DECADES
 #: ``"two_scale"``: tracking error that still earns the narrow term in full [m].
 REWARD_NARROW_BOUND_M = 2.0e-5
 #: ``"two_scale"``: distance beyond the narrow bound where the narrow term has fallen to 0.1 [m].
@@ -103,6 +110,9 @@ _VALUE_AT_MARGIN = 0.1
 
 class RunningMeanSquare:
     """The clipped, exponentially weighted mean square of the tracking error (``"running_rms"``).
+
+    The weights are normalised by their sum so far, so the first step's value is that step's
+    (clipped) squared error, and the value is a weighted mean of the steps counted.
 
     Parameters
     ----------
@@ -124,22 +134,25 @@ class RunningMeanSquare:
         tau = check_range("time_constant_s", time_constant_s, 0.0, math.inf, low_open=True, unit="s")
         self.clip_m = check_range("clip_m", clip_m, 0.0, math.inf, low_open=True, unit="m")
         self.decay = math.exp(-dt / tau)
-        self.mean_square_m2 = 0.0
+        self._sum_m2 = 0.0
+        self._weight = 0.0
 
     def reset(self) -> None:
         """Forget every error (the episode's start)."""
-        self.mean_square_m2 = 0.0
+        self._sum_m2 = 0.0
+        self._weight = 0.0
 
     def update(self, error_m: float) -> float:
         """Count one control step's error [m]; return the running RMS [m]."""
         e = min(abs(float(error_m)), self.clip_m)
-        self.mean_square_m2 = self.decay * self.mean_square_m2 + (1.0 - self.decay) * e * e
+        self._sum_m2 = self.decay * self._sum_m2 + (1.0 - self.decay) * e * e
+        self._weight = self.decay * self._weight + (1.0 - self.decay)
         return self.rms_m
 
     @property
     def rms_m(self) -> float:
-        """The running RMS [m]."""
-        return math.sqrt(self.mean_square_m2)
+        """The running RMS [m] (0 before the first step)."""
+        return math.sqrt(self._sum_m2 / self._weight) if self._weight > 0.0 else 0.0
 
 
 def _tolerance(value, bound: float, margin: float, sigmoid: str):
@@ -179,7 +192,9 @@ def tracking_reward(error_m, reward: str = REWARDS[0], running_rms_m=None):
         rms = np.asarray(running_rms_m, dtype=float)
         if not np.all(rms >= 0.0):
             raise ParameterError("running_rms_m", f"must be >= 0 m, got {running_rms_m!r}")
-        narrow = _tolerance(rms, 0.0, REWARD_RMS_MARGIN_M, "gaussian")
+        with np.errstate(divide="ignore"):
+            decades = np.log10(rms / REWARD_RMS_FLOOR_M)
+        narrow = np.clip(1.0 - decades / REWARD_RMS_DECADES, 0.0, 1.0)
     return (1.0 - REWARD_NARROW_WEIGHT) * wide + REWARD_NARROW_WEIGHT * narrow
 
 
