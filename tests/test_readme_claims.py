@@ -242,7 +242,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         ),
     },
     "docs/envs.md": {
-        "| NDOBC | 863.8 | 0.019 |": (
+        "| NDOBC | 871.8 | 0.019 |": (
             "test_suite.py::test_the_reward_table_on_the_environments_page_is_the_measured_one"
         ),
         "40 of the 1000 steps": (

@@ -317,12 +317,12 @@ def _running_rms_by_hand(errors_m) -> tuple[list[float], list[float]]:
     """The documented default over an episode's errors: (rewards, running RMS [m])."""
     decay, total, weight, out, rms = np.exp(-0.01 / 0.3), 0.0, 0.0, [], []
     for error in errors_m:
-        e = min(abs(error), 1.0e-3)
-        total = decay * total + (1.0 - decay) * e * e
+        e = abs(error)
+        total = decay * total + (1.0 - decay) * min(e, 2.0e-4) ** 2
         weight = decay * weight + (1.0 - decay)
         rms.append(np.sqrt(total / weight))
-        narrow = min(max(1.0 - np.log10(rms[-1] / 1.0e-5) / 2.0, 0.0), 1.0)
-        out.append(0.3 * _wide_by_hand(abs(error)) + 0.7 * narrow)
+        now = 0.1 ** ((max(e - 2.0e-5, 0.0) / 3.0e-5) ** 2)
+        out.append(0.3 * _wide_by_hand(e) + 0.35 * now + 0.35 * 0.1 ** ((rms[-1] / 5.0e-5) ** 2))
     return out, rms
 
 
@@ -346,8 +346,8 @@ def test_default_reward_is_the_documented_running_rms_sum():
     want, rms = _running_rms_by_hand(errors)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(observed, rms, rtol=1e-12, atol=1e-18)  # the ideal loop observes the reward's RMS
-    assert rms[0] == 1.0e-3  # the first step's RMS is its own error, clipped (the normalised weights)
-    assert rms[-1] < 1.0e-4  # the clip lets the 15 mm start transient go within about 1.4 s
+    assert rms[0] == 2.0e-4  # the first step's RMS is its own error, clipped (the normalised weights)
+    assert max(rms[50:]) < 1.0e-4  # the clip lets the 15 mm start transient go within about 0.5 s
 
 
 def test_the_rig_observes_the_running_rms_of_its_sensor():
@@ -368,21 +368,18 @@ def test_the_rig_observes_the_running_rms_of_its_sensor():
 def test_default_reward_pays_for_precision_and_guides_from_far():
     r = rw.tracking_reward
     assert r(0.0, running_rms_m=0.0) == 1.0
-
-    def narrow(rms_m):
-        return (r(0.0, running_rms_m=rms_m) - 0.3) / 0.7
-
-    # The documented values: 1 at 0.01 mm, 0.5 at 0.1 mm, 0 at 1 mm; NDOBC's 0.019 mm 0.86, the PID's 0.039 mm 0.70.
-    np.testing.assert_allclose(
-        narrow(np.array([1.0e-5, 1.0e-4, 1.0e-3, 1.9e-5, 3.9e-5])), [1, 0.5, 0, 0.86, 0.70], atol=6e-3
-    )
-    ladder = narrow(1.0e-3 / 2.0 ** np.arange(7))
-    np.testing.assert_allclose(0.7 * np.diff(ladder), 0.105, atol=5e-4)  # each halving pays 0.105 per step
+    # The running RMS's term at the documented values: 0.72 at 0.019 mm, 0.23 at 0.040 mm, 0.1 at 0.05 mm.
+    of_rms = (r(1.0, running_rms_m=np.array([1.9e-5, 4.0e-5, 5.0e-5])) - r(1.0, running_rms_m=1.0)) / 0.35
+    np.testing.assert_allclose(of_rms, [0.717, 0.229, 0.1], atol=5e-4)
     errors = np.array([3.0e-5, 1.0e-4, 5.0e-4, 1.0e-3, 5.0e-3, 0.015, 0.03, 0.06])
-    values = r(errors, running_rms_m=1.0e-3)
+    values = r(errors, running_rms_m=2.0e-4)
     assert np.all(np.diff(values) < 0.0)  # strictly decreasing: never flat, even 60 mm away
     assert np.all((values > 0.0) & (values <= 1.0))
-    assert r(5.0e-4, running_rms_m=5.0e-4) < 0.6  # the legacy reward's full-reward band earns little more than half
+    by_rms = r(0.0, running_rms_m=np.array([0.0, 1.0e-5, 2.0e-5, 4.0e-5, 8.0e-5]))
+    assert np.all(np.diff(by_rms) < 0.0)  # no flat part in the RMS: every step of precision pays
+    # Half of two_scale's narrow weight moved onto the RMS: equal where the RMS term equals the one of the error now.
+    assert r(1.0e-5, running_rms_m=0.0) == pytest.approx(rw.tracking_reward(1.0e-5, "two_scale"), rel=1e-12)
+    assert r(5.0e-4, running_rms_m=2.0e-4) < 0.3  # the legacy reward's full-reward band earns less than a third
     assert r(5.0e-4, "legacy") == 1.0
 
 
@@ -441,10 +438,10 @@ def test_returns_rank_the_controllers_as_their_sine_rms(sine_c_episodes):
     assert sorted(window, key=window.get, reverse=True) == by_rms
     n_steps = episodes[0].n_steps
     # NDOBC and the fair PID 5 % of the maximum return apart at least (the reward's running RMS
-    # is what opens the gap: see the next test); measured 6.4 % (863.8 against 799.3).
+    # is what opens the gap: see the next test); measured 8.5 % (871.8 against 787.3).
     assert full["ndobc"] - full["pid"] >= 0.05 * n_steps
     assert window["ndobc"] - window["pid"] >= 0.05 * n_steps
-    assert round(full["ndobc"] - full["pid"]) == 64  # docs/envs.md: "by 64 of 1000", "6.4 % of the maximum"
+    assert round(full["ndobc"] - full["pid"]) == 85  # docs/envs.md: "by 85 of 1000", "8.5 % of the maximum"
 
 
 def test_returns_rank_the_controllers_as_their_chirp_rms_too():

@@ -47,7 +47,7 @@ Spaces
   ``reference_acceleration`` ``xrdd`` [m/s^2]                 0           1 m/s^2
   ``pressure``               applied pressure [Pa]            mid-supply  half-supply
   ``tracking_error``         observed ``x - xr`` [m]          0           1 mm
-  ``tracking_rms``           running RMS of ``x - xr`` [m]    0           1 mm
+  ``tracking_rms``           running RMS of ``x - xr`` [m]    0           0.1 mm
   ========================== ================================ =========== ==========
 
   So the slider range (-10, +50) mm and the supply map onto [-1, 1], the seed's sine speeds
@@ -66,8 +66,8 @@ Spaces
     1 m/s^2 for a piecewise-constant reference;
   - ``pressure``: the supply range;
   - ``tracking_error``: the position box less the reference band;
-  - ``tracking_rms``: 0 to the clip of the running mean square,
-    :data:`~pm_mujoco.envs.suite.reward.REWARD_RMS_CLIP_M` (1 mm).
+  - ``tracking_rms``: 0 to the clip of the running mean square (times 1 + 1e-9),
+    :data:`~pm_mujoco.envs.suite.reward.REWARD_RMS_CLIP_M` (0.2 mm).
 
   An observation outside its box (only possible when the end stops are hit hard, e.g. with
   ``terminate_at_end_stop=False``) is clipped to it and counted in
@@ -151,7 +151,7 @@ OBSERVATION_SCALES = {
     "reference_velocity": (0.0, 0.1),
     "reference_acceleration": (0.0, 1.0),
     "tracking_error": (0.0, 1.0e-3),
-    "tracking_rms": (0.0, 1.0e-3),
+    "tracking_rms": (0.0, 1.0e-4),
 }
 _RELATIVE_SLACK = 1.0e-9
 _HORIZON_S = 3600.0  # reference derivatives are bounded over this long when the time limit is infinite
@@ -293,7 +293,7 @@ class PneumaticMuscleEnv(gymnasium.Env):
             "reference_velocity": (-rv, rv),
             "reference_acceleration": (-ra, ra),
             "pressure": (lo, hi),
-            "tracking_rms": (0.0, REWARD_RMS_CLIP_M),
+            "tracking_rms": (0.0, REWARD_RMS_CLIP_M * (1.0 + _RELATIVE_SLACK)),  # (the sqrt may round up)
         }
         bounds["tracking_error"] = (
             bounds["position"][0] - REFERENCE_BAND_M[1],

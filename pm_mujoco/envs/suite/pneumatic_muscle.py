@@ -79,11 +79,11 @@ Reward
 ------
 Per step, in [0, 1] (a 10 s episode returns at most 1000), of the true tracking error after
 the step; :mod:`pm_mujoco.envs.suite.reward` states the three rewards and why. The default,
-``reward="running_rms"``, adds a wide term of the error (it guides from far away) and a narrow
-term of the error's running RMS over ~0.3 s, on a log scale from 1 mm to 0.01 mm (it separates
-sub-millimetre controllers: on the sine, plant C, NDOBC's return is 6.4 % of the maximum above
-the fair PID's). The task observes that running RMS (``tracking_rms``), so the reward is a
-function of what the agent sees.
+``reward="running_rms"``, adds a wide term of the error (it guides from far away), a narrow
+term of the error (it pays at once for precision) and a narrow term of the error's running RMS
+over ~0.3 s (it separates sub-millimetre controllers: on the sine, plant C, NDOBC's return is
+8.5 % of the maximum above the fair PID's). The task observes that running RMS
+(``tracking_rms``), so the reward is a function of what the agent sees.
 """
 
 from __future__ import annotations

@@ -5,33 +5,36 @@ Each is built from ``dm_control.utils.rewards.tolerance`` terms whose value at t
 0.1.
 
 ``"running_rms"`` (default)
-    A wide term of the error now plus a narrow term of the error's running RMS::
+    A wide term of the error now, a narrow term of the error now, and a narrow term of the
+    error's running RMS::
 
-        r = 0.3 * tolerance(|e|, bounds=(0, 0), margin=5 mm, sigmoid="long_tail")
-          + 0.7 * clip(1 - log10(rms / 0.01 mm) / 2, 0, 1)
+        r = 0.3  * tolerance(|e|, bounds=(0, 0), margin=5 mm, sigmoid="long_tail")
+          + 0.35 * tolerance(|e|, bounds=(0, 0.02 mm), margin=0.03 mm, sigmoid="gaussian")
+          + 0.35 * tolerance(rms, bounds=(0, 0), margin=0.05 mm, sigmoid="gaussian")
 
-    The narrow term is 1 at an RMS of 0.01 mm or less, 0.5 at 0.1 mm and 0 at 1 mm or more,
-    linear in the logarithm between: each halving of the RMS pays the same, 0.105 per step.
+    That is ``"two_scale"`` with half of its narrow weight moved onto the running RMS.
     ``rms`` is the exponentially weighted RMS of the past errors (:class:`RunningMeanSquare`),
     counted once per control step after the step: with ``d = exp(-dt / 0.3 s)``,
-    ``m_k = d * m_(k-1) + (1 - d) * min(|e_k|, 1 mm)^2`` and ``w_k = d * w_(k-1) + (1 - d)`` from
+    ``m_k = d * m_(k-1) + (1 - d) * min(|e_k|, 0.2 mm)^2`` and ``w_k = d * w_(k-1) + (1 - d)`` from
     ``m_0 = w_0 = 0``, ``rms_k = sqrt(m_k / w_k)`` (the weights normalised, so that the first
     steps' RMS is that of the errors so far).
 
     - The wide term is never flat, so an agent that starts 15 mm away is still guided (0.012
       at 15 mm, 0.5 at 1.7 mm, 0.92 at 0.5 mm).
-    - The narrow term pays for precision from 1 mm down to 0.01 mm: on the sine (plant C)
-      NDOBC's RMS of 0.019 mm earns 0.86 of it, the fair PID's 0.039 mm 0.70.
-    - It pays on the RMS over about the last 0.3 s rather than on the error now, because no
-      reward of the error now can rank sub-millimetre controllers by much: any such reward,
-      if it does not grow with the error, is a mixture of thresholds, so it separates two
-      episodes by at most the largest difference, over all thresholds, of the steps each
-      spends beyond it. On the sine (plant C) that is 40 of 1000 steps for NDOBC against the
-      fair PID, whose RMS is twice NDOBC's: the PID loses on short friction spikes at the
-      sine's turning points, and between them it is often closer than NDOBC. The running
-      RMS spreads each spike over the following 0.3 s.
-    - The error is clipped at 1 mm, where the narrow term is 0 anyway, before it enters the
-      mean square, so that the 15 mm start transient is forgotten within about 1.4 s.
+    - The narrow term of the error now pays at once for every step within about 0.05 mm; an
+      agent at a few tenths of a millimetre earns it where its error crosses zero, more often
+      the smaller its error, which is what it learns from.
+    - The narrow term of the running RMS ranks sub-millimetre controllers: 0.72 at an RMS of
+      0.019 mm, 0.23 at 0.040 mm, 0.1 at 0.05 mm. No reward of the error now can rank them
+      by much: any such reward, if it does not grow with the error, is a mixture of
+      thresholds, so it separates two episodes by at most the largest difference, over all
+      thresholds, of the steps each spends beyond it. On the sine (plant C) that is 40 of 1000
+      steps for NDOBC against the fair PID, whose RMS is twice NDOBC's: the PID loses on short
+      friction spikes at the sine's turning points, and between them it is often closer than
+      NDOBC. The running RMS spreads each spike over the following 0.3 s.
+    - The error is clipped at 0.2 mm (4 margins, where the RMS term is ~1e-16) before it
+      enters the mean square, so that the 15 mm start transient is forgotten within about
+      0.5 s.
     - The task observes the running RMS (the observation ``tracking_rms``), so that the
       reward is a function of what the agent sees and the task stays Markov.
 
@@ -71,9 +74,9 @@ __all__ = [
     "REWARD_NARROW_MARGIN_M",
     "REWARD_NARROW_WEIGHT",
     "REWARD_RMS_CLIP_M",
-    "REWARD_RMS_DECADES",
-    "REWARD_RMS_FLOOR_M",
+    "REWARD_RMS_MARGIN_M",
     "REWARD_RMS_TIME_CONSTANT_S",
+    "REWARD_RMS_WEIGHT",
     "REWARD_WIDE_MARGIN_M",
     "RunningMeanSquare",
     "pressure_rate_factor",
@@ -84,17 +87,16 @@ __all__ = [
 REWARDS = ("running_rms", "two_scale", "legacy")
 #: ``"running_rms"``, ``"two_scale"``: where the wide term has fallen to 0.1 [m] (no flat part).
 REWARD_WIDE_MARGIN_M = 5.0e-3
-#: ``"running_rms"``, ``"two_scale"``: weight of the narrow term (the wide term has the rest).
+#: ``"running_rms"``, ``"two_scale"``: weight of the narrow terms (the wide term has the rest).
 REWARD_NARROW_WEIGHT = 0.7
-#: ``"running_rms"``: running RMS at and below which the narrow term pays in full [m].
-REWARD_RMS_FLOOR_M = 1.0e-5
-#: ``"running_rms"``: decades of RMS above the floor over which the narrow term falls to 0.
-REWARD_RMS_DECADES = 2.0
+#: ``"running_rms"``: the weight of the running RMS's term, taken from the narrow weight.
+REWARD_RMS_WEIGHT = 0.35
+#: ``"running_rms"``: running RMS where its term has fallen to 0.1 [m] (no flat part).
+REWARD_RMS_MARGIN_M = 5.0e-5
 #: ``"running_rms"``: time constant of the running mean square [s].
 REWARD_RMS_TIME_CONSTANT_S = 0.3
-#: ``"running_rms"``: the error is clipped to this magnitude before it enters the mean square [m]:
-#: where the narrow term reaches 0.
-REWARD_RMS_CLIP_M = REWARD_RMS_FLOOR_M * 10.0**REWARD_RMS_DECADES
+#: ``"running_rms"``: the error is clipped to this magnitude before it enters the mean square [m].
+REWARD_RMS_CLIP_M = 2.0e-4
 #: ``"two_scale"``: tracking error that still earns the narrow term in full [m].
 REWARD_NARROW_BOUND_M = 2.0e-5
 #: ``"two_scale"``: distance beyond the narrow bound where the narrow term has fallen to 0.1 [m].
@@ -184,18 +186,17 @@ def tracking_reward(error_m, reward: str = REWARDS[0], running_rms_m=None):
     if reward == "legacy":
         return _tolerance(error, REWARD_BOUND_M, REWARD_MARGIN_M, "gaussian")
     wide = _tolerance(error, 0.0, REWARD_WIDE_MARGIN_M, "long_tail")
+    narrow = _tolerance(error, REWARD_NARROW_BOUND_M, REWARD_NARROW_MARGIN_M, "gaussian")
     if reward == "two_scale":
-        narrow = _tolerance(error, REWARD_NARROW_BOUND_M, REWARD_NARROW_MARGIN_M, "gaussian")
-    else:
-        if running_rms_m is None:
-            raise ParameterError("running_rms_m", "is required by the reward 'running_rms' (a running RMS in m, >= 0)")
-        rms = np.asarray(running_rms_m, dtype=float)
-        if not np.all(rms >= 0.0):
-            raise ParameterError("running_rms_m", f"must be >= 0 m, got {running_rms_m!r}")
-        with np.errstate(divide="ignore"):
-            decades = np.log10(rms / REWARD_RMS_FLOOR_M)
-        narrow = np.clip(1.0 - decades / REWARD_RMS_DECADES, 0.0, 1.0)
-    return (1.0 - REWARD_NARROW_WEIGHT) * wide + REWARD_NARROW_WEIGHT * narrow
+        return (1.0 - REWARD_NARROW_WEIGHT) * wide + REWARD_NARROW_WEIGHT * narrow
+    if running_rms_m is None:
+        raise ParameterError("running_rms_m", "is required by the reward 'running_rms' (a running RMS in m, >= 0)")
+    rms = np.asarray(running_rms_m, dtype=float)
+    if not np.all(rms >= 0.0):
+        raise ParameterError("running_rms_m", f"must be >= 0 m, got {running_rms_m!r}")
+    of_rms = _tolerance(rms, 0.0, REWARD_RMS_MARGIN_M, "gaussian")
+    now_weight = REWARD_NARROW_WEIGHT - REWARD_RMS_WEIGHT
+    return (1.0 - REWARD_NARROW_WEIGHT) * wide + now_weight * narrow + REWARD_RMS_WEIGHT * of_rms
 
 
 def pressure_rate_factor(rate_pa_per_s: float, weight: float) -> float:
