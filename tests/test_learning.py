@@ -17,6 +17,7 @@ from pm_mujoco.envs.learning import DEFAULT_CORRECTION_PA, ResidualPID, evaluate
 from pm_mujoco.jobs.compare import format_table, run_comparison
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "train_sac.py"
+PLOT_SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "plot_learning_curves.py"
 
 
 def test_residual_with_zero_correction_is_the_fair_pid_of_compare_bit_for_bit():
@@ -74,11 +75,15 @@ def _rows(folder: Path) -> list[dict]:
     return json.loads((folder / "evaluation.json").read_text())["rows"]
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("train_sac", EXAMPLE)
+def _load_script(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
     return script
+
+
+def _script():
+    return _load_script(EXAMPLE, "train_sac")
 
 
 def _check_outputs(result) -> None:
@@ -106,6 +111,12 @@ def test_smoke_sac_writes_its_outputs_and_the_script_repeats_it_with_the_seed(tm
     assert curves[0]["rms_mm"] == curves[1]["rms_mm"] and curves[0]["return"] == curves[1]["return"]
     again = learning.evaluate_policy(first.policy_path, "sac")
     assert np.array_equal(again.x_m, first.final.x_m) and np.array_equal(again.reward, first.final.reward)
+    assert learning.Curve.from_dict(curves[0]) == first.curve  # the curve file holds the whole curve
+    plot = _load_script(PLOT_SCRIPT, "plot_learning_curves")
+    figure = tmp_path / "curves.png"
+    assert plot.main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(figure)]) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot.main([str(tmp_path / "none"), "--out", str(figure)]) == 2  # no curve.json there
 
 
 def test_smoke_residual_writes_its_outputs_and_another_seed_learns_otherwise(tmp_path):

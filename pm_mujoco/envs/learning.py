@@ -38,7 +38,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,6 +64,7 @@ __all__ = [
     "evaluate_policy",
     "make_env",
     "plot_curve",
+    "plot_curves",
     "pressure_rate_rms_kpa_per_s",
     "summary_table",
     "train",
@@ -267,6 +268,20 @@ class Curve:
         self.rate_kpa_per_s.append(pressure_rate_rms_kpa_per_s(episode))
         self.wall_s.append(float(wall_s))
 
+    @classmethod
+    def from_dict(cls, data: dict) -> Curve:
+        """The curve of :meth:`to_dict`'s lists (a run's ``curve.json``)."""
+        try:
+            return cls(
+                steps=[int(v) for v in data["steps"]],
+                rms_mm=[float(v) for v in data["rms_mm"]],
+                episode_return=[float(v) for v in data["return"]],
+                rate_kpa_per_s=[float(v) for v in data["pressure_rate_rms_kpa_per_s"]],
+                wall_s=[float(v) for v in data["wall_s"]],
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"Parameter `data`: not a learning curve ({exc!r})") from None
+
     def to_dict(self) -> dict:
         """JSON-ready lists."""
         return {
@@ -280,6 +295,15 @@ class Curve:
 
 def plot_curve(curve: Curve, path: str | Path, *, title: str, baseline: Episode | None = None) -> Path:
     """The learning curve as a PNG: evaluation sine RMS [mm] (log scale) and return against environment steps."""
+    return plot_curves({"agent (deterministic)": curve}, path, title=title, baseline=baseline)
+
+
+def plot_curves(curves: Mapping[str, Curve], path: str | Path, *, title: str, baseline: Episode | None = None) -> Path:
+    """Several learning curves (e.g. seeds) in one PNG, labelled by the keys of ``curves``.
+
+    The evaluation sine RMS [mm] (log scale) above, the return below, against environment steps,
+    with the ``baseline`` episode's (the fair PID's) as dashed lines and the acceptance's 0.1 mm.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -287,10 +311,11 @@ def plot_curve(curve: Curve, path: str | Path, *, title: str, baseline: Episode 
 
     path = Path(path)
     fig, (ax_rms, ax_ret) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
-    finite = [(s, r) for s, r in zip(curve.steps, curve.rms_mm, strict=True) if math.isfinite(r)]
-    if finite:
-        ax_rms.plot(*zip(*finite, strict=True), "o-", label="agent (deterministic)")
-    ax_ret.plot(curve.steps, curve.episode_return, "o-", label="agent (deterministic)")
+    for label, curve in curves.items():
+        finite = [(s, r) for s, r in zip(curve.steps, curve.rms_mm, strict=True) if math.isfinite(r)]
+        (line,) = ax_ret.plot(curve.steps, curve.episode_return, "o-", ms=3, label=label)
+        if finite:
+            ax_rms.plot(*zip(*finite, strict=True), "o-", ms=3, color=line.get_color(), label=label)
     if baseline is not None:
         rms, _ = baseline.error_stats_mm()
         ax_rms.axhline(rms, color="k", ls="--", label=f"{display_name('pid')}: {rms:.3f} mm")
