@@ -35,6 +35,7 @@ from pm_mujoco.envs.learning import (
     summary_table,
     train,
 )
+from pm_mujoco.envs.suite.reward import REWARDS
 from pm_mujoco.jobs.compare import format_table
 
 
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--correction-kpa", type=float, default=DEFAULT_CORRECTION_PA / 1e3, help="residual: +-kPa")
     parser.add_argument(
         "--pressure-rate-weight", type=float, default=0.0, help="training reward's pressure-rate penalty, in [0, 1]"
+    )
+    parser.add_argument(
+        "--reward", choices=REWARDS, default=REWARDS[0], help="training reward (evaluation: the default)"
     )
     parser.add_argument(
         "--target-entropy",
@@ -100,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             learning_rate=args.learning_rate,
             correction_pa=args.correction_kpa * 1e3,
             pressure_rate_weight=args.pressure_rate_weight,
+            reward=args.reward,
             target_entropy=args.target_entropy,
             progress=not args.no_progress,
             max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes,

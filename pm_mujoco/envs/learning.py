@@ -19,8 +19,8 @@ Two agents
     the episode is the PID's own, bit for bit.
 
 Both train on a :func:`make_env` of the sine task (plant C by default) with the default reward
-(``"running_rms"``, :mod:`pm_mujoco.envs.suite.reward`), times the pressure-rate factor when a
-``pressure_rate_weight`` is given; evaluation is always on the
+(``"running_rms"``, :mod:`pm_mujoco.envs.suite.reward`) unless ``reward`` names another, times
+the pressure-rate factor when a ``pressure_rate_weight`` is given; evaluation is always on the
 default reward, one deterministic episode of :data:`EVALUATION_SEED`, reported as
 :class:`pm_mujoco.jobs.compare.Episode` so that :func:`pm_mujoco.jobs.compare.format_table`
 prints it as ``pm-mujoco compare`` does (the RMS over ``t >= 1 s``). The pressure-rate RMS
@@ -50,6 +50,7 @@ import pm_mujoco  # noqa: F401  (registers the pm_mujoco/... ids)
 from controllers import Controller, make_controller
 from controllers.names import display_name
 from pm_mujoco.core.metrics import tracking_metrics
+from pm_mujoco.envs.suite.reward import REWARDS
 from pm_mujoco.jobs.compare import Episode, format_table, write_markdown
 
 __all__ = [
@@ -378,6 +379,7 @@ def train(
     learning_rate: float = 3e-4,
     correction_pa: float = DEFAULT_CORRECTION_PA,
     pressure_rate_weight: float = 0.0,
+    reward: str = REWARDS[0],
     target_entropy: float | None = None,
     progress: bool = True,
     max_wall_s: float | None = None,
@@ -412,6 +414,8 @@ def train(
         The residual agent's largest correction [Pa].
     pressure_rate_weight : float
         Weight of the task's pressure-rate penalty in the *training* reward (evaluation uses the default).
+    reward : {"running_rms", "two_scale", "legacy"}
+        The *training* reward (:mod:`pm_mujoco.envs.suite.reward`; evaluation uses the default).
     target_entropy : float, optional
         SAC's entropy target (stable-baselines3's ``target_entropy``; default ``None``: its
         ``-1`` for the one action). Lower (e.g. ``-4``) keeps the exploration noise smaller,
@@ -450,6 +454,8 @@ def train(
     if max_wall_s is not None and not (isinstance(max_wall_s, (int, float)) and max_wall_s > 0):
         raise ValueError(f"Parameter `max_wall_s`: must be > 0 s or None, got {max_wall_s!r}")
     batch_size = _check_int("batch_size", batch_size, 1)
+    if reward not in REWARDS:
+        raise ValueError(f"Parameter `reward`: must be one of {', '.join(REWARDS)}, got {reward!r}")
     number = isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool)
     if target_entropy is not None and not (number and math.isfinite(target_entropy)):
         raise ValueError(f"Parameter `target_entropy`: must be a finite number or None, got {target_entropy!r}")
@@ -467,7 +473,8 @@ def train(
     torch.set_num_threads(1)
     torch.manual_seed(seed)
     kw = {"plant": plant, "correction_pa": correction_pa}
-    train_env = gymnasium.wrappers.FlattenObservation(make_env(agent, pressure_rate_weight=pressure_rate_weight, **kw))
+    training = make_env(agent, pressure_rate_weight=pressure_rate_weight, reward=reward, **kw)
+    train_env = gymnasium.wrappers.FlattenObservation(training)
     train_env.reset(seed=seed)
     train_env.action_space.seed(seed)
     eval_env = make_env(agent, **kw)
@@ -600,6 +607,7 @@ def train(
             "learning_rate": learning_rate,
             "correction_pa": correction_pa,
             "pressure_rate_weight": pressure_rate_weight,
+            "reward": reward,
             "target_entropy": target_entropy,
             "zero_initial_action": bool(zero_initial_action),
         },
