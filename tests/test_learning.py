@@ -61,6 +61,7 @@ def test_residual_env_passes_the_gymnasium_checker():
         (lambda: learning.train("sac", steps=0), "steps"),
         (lambda: learning.train("sac", steps=10, seed=-1), "seed"),
         (lambda: learning.train("sac", steps=10, target_entropy=float("nan")), "target_entropy"),
+        (lambda: learning.train("sac", steps=10, reward="quadratic"), "reward"),
     ],
 )
 def test_bad_options_name_the_parameter(build, name):
@@ -102,11 +103,11 @@ def test_smoke_sac_writes_its_outputs_and_the_script_repeats_it_with_the_seed(tm
     _check_outputs(first)
     argv = ["--agent", "sac", "--seed", "3", "--out", str(tmp_path / "b"), "--no-progress"]
     argv += ["--steps", "300", "--learning-starts", "100", "--eval-every", "150", "--net", "16", "16"]
-    argv += ["--batch-size", "32", "--target-entropy", "-4"]
+    argv += ["--batch-size", "32", "--target-entropy", "-4", "--reward", "running_rms"]
     assert _script().main(argv) == 0
     assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
     options = json.loads((tmp_path / "b" / "evaluation.json").read_text())["options"]
-    assert options["target_entropy"] == -4.0
+    assert options["target_entropy"] == -4.0 and options["reward"] == "running_rms"
     curves = [json.loads((tmp_path / d / "curve.json").read_text()) for d in ("a", "b")]
     assert curves[0]["rms_mm"] == curves[1]["rms_mm"] and curves[0]["return"] == curves[1]["return"]
     again = learning.evaluate_policy(first.policy_path, "sac")
