@@ -329,7 +329,7 @@ def plot_curves(curves: Mapping[str, Curve], path: str | Path, *, title: str, ba
     ax_rms.set_title(title)
     for ax in (ax_rms, ax_ret):
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        ax.legend(loc="best", fontsize=8, ncol=2 if len(curves) > 2 else 1)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
