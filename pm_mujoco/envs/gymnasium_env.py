@@ -78,9 +78,9 @@ Spaces
 ``time_s`` (the time of the observation [s]), ``observation_clipped``, ``observation_si``
 (the dm_control observation, SI units, unscaled and unclipped), ``position_m`` (the *true*
 position [m], not the rig sensor's), ``tracking_error_m`` (true ``x - xr`` [m], what the
-reward is computed from, with its running RMS), ``pressure_command_pa`` (the pressure commanded for the step just
-taken, after clamping; at reset the initial one) and ``holding_pressure_pa`` (``P_hold`` of the
-next decision: what action 0 now stands for).
+reward is computed from, with its running RMS), ``pressure_command_pa`` (the pressure
+commanded for the step just taken, after clamping; at reset the initial one) and
+``holding_pressure_pa`` (``P_hold`` of the next decision: what action 0 now stands for).
 
 Episodes and seeds
 ------------------

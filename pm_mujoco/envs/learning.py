@@ -50,7 +50,7 @@ import pm_mujoco  # noqa: F401  (registers the pm_mujoco/... ids)
 from controllers import Controller, make_controller
 from controllers.names import display_name
 from pm_mujoco.core.metrics import tracking_metrics
-from pm_mujoco.envs.suite.reward import REWARDS
+from pm_mujoco.envs.suite.reward import REWARDS, check_reward
 from pm_mujoco.jobs.compare import Episode, format_table, write_markdown
 
 __all__ = [
@@ -454,8 +454,7 @@ def train(
     if max_wall_s is not None and not (isinstance(max_wall_s, (int, float)) and max_wall_s > 0):
         raise ValueError(f"Parameter `max_wall_s`: must be > 0 s or None, got {max_wall_s!r}")
     batch_size = _check_int("batch_size", batch_size, 1)
-    if reward not in REWARDS:
-        raise ValueError(f"Parameter `reward`: must be one of {', '.join(REWARDS)}, got {reward!r}")
+    check_reward(reward)
     number = isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool)
     if target_entropy is not None and not (number and math.isfinite(target_entropy)):
         raise ValueError(f"Parameter `target_entropy`: must be a finite number or None, got {target_entropy!r}")

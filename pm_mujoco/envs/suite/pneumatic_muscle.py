@@ -109,7 +109,13 @@ from pm_mujoco.core.force_law import Coefficients, muscle_force
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, check_seed, muscle_set
 from pm_mujoco.core.physics import ChamberLanes, RealisticPhysics, physics_profile
 from pm_mujoco.core.references import Chirp, Reference, Sine, Step
-from pm_mujoco.envs.suite.reward import REWARDS, RunningMeanSquare, pressure_rate_factor, tracking_reward
+from pm_mujoco.envs.suite.reward import (
+    REWARDS,
+    RunningMeanSquare,
+    check_reward,
+    pressure_rate_factor,
+    tracking_reward,
+)
 from pm_mujoco.sim.hook import MuscleForceHook, callback_free
 from pm_mujoco.sim.model import BACKENDS, build_model
 from pm_mujoco.sim.rollout import END_STOP_MARGIN_M
@@ -442,7 +448,6 @@ class Physics(dm_mujoco.Physics):
         return bool(x <= lo + margin_m or x >= hi - margin_m)
 
 
-# -- reward ---------------------------------------------------------------------------------------
 # -- actions -----------------------------------------------------------------------------------
 def pressure_from_action(action: float, pressure_range_pa: tuple[float, float]) -> float:
     """Map a normalised action in [-1, 1] linearly onto the pressure range [Pa] (clamped)."""
@@ -666,9 +671,7 @@ class Tracking(base.Task):
         self._normalized = normalized_action
         self._terminate = terminate_at_end_stop
         self._dt = check_range("control_timestep_s", control_timestep_s, 0.0, 1.0, low_open=True, unit="s")
-        if reward not in REWARDS:
-            raise ParameterError("reward", f"must be one of {', '.join(REWARDS)}, got {reward!r}")
-        self._reward = reward
+        self._reward = check_reward(reward)
         self._rate_weight = check_range("pressure_rate_weight", pressure_rate_weight, 0.0, 1.0)
         self._last_command_pa = math.nan
         self._rate_pa_per_s = 0.0

@@ -79,6 +79,7 @@ __all__ = [
     "REWARD_RMS_WEIGHT",
     "REWARD_WIDE_MARGIN_M",
     "RunningMeanSquare",
+    "check_reward",
     "pressure_rate_factor",
     "tracking_reward",
 ]
@@ -157,6 +158,13 @@ class RunningMeanSquare:
         return math.sqrt(self._sum_m2 / self._weight) if self._weight > 0.0 else 0.0
 
 
+def check_reward(reward: str) -> str:
+    """``reward`` if it names one of :data:`REWARDS`, else a :class:`ParameterError` naming ``reward``."""
+    if reward not in REWARDS:
+        raise ParameterError("reward", f"must be one of {', '.join(REWARDS)}, got {reward!r}")
+    return reward
+
+
 def _tolerance(value, bound: float, margin: float, sigmoid: str):
     v = _VALUE_AT_MARGIN
     return rewards.tolerance(value, bounds=(0.0, bound), margin=margin, sigmoid=sigmoid, value_at_margin=v)
@@ -180,8 +188,7 @@ def tracking_reward(error_m, reward: str = REWARDS[0], running_rms_m=None):
     float or ndarray
         Of the broadcast shape of ``error_m`` (and ``running_rms_m``).
     """
-    if reward not in REWARDS:
-        raise ParameterError("reward", f"must be one of {', '.join(REWARDS)}, got {reward!r}")
+    check_reward(reward)
     error = np.abs(error_m)
     if reward == "legacy":
         return _tolerance(error, REWARD_BOUND_M, REWARD_MARGIN_M, "gaussian")
