@@ -117,9 +117,11 @@ def default_box_design():
 def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
     """+-10 % with the estimator's stiffness term: four designs have a radius below 1 on every corner.
     ``pm-mujoco tune --controller ndobc --rig --friction-comp`` (:func:`pm_mujoco.jobs.tune.run_tuning`, the
-    command's job) verifies them in order of cost: the first two fail the spread rule and the third,
-    w 160 rad/s, passes: radius 0.9908, no safety stop, worst corner 0.4155 mm (sine), C, C1, C2 at most
-    0.0414 mm. Its gains are the rig NDOBC's preset with friction in the model, to the bit."""
+    command's job) verifies them in order of the larger of the cost and the hardest corner's sine. The
+    cheapest, w 200 rad/s, has 0.81 mm on its hardest corner (the verification's worst) and goes last;
+    of the other three the first, w 130, fails the step's spread rule and the second, w 160, passes:
+    radius 0.9908, no safety stop, worst corner 0.4155 mm (sine), C, C1, C2 at most 0.0414 mm. Its
+    gains are the rig NDOBC's preset with friction in the model, to the bit."""
     from pm_mujoco.core.friction import as_friction_model
     from pm_mujoco.jobs.tune import run_tuning
 
@@ -132,9 +134,14 @@ def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
         (160.0, 0.7, 120.0),
         (160.0, 0.85, 170.0),
     ]
+    hardest = [c[7] for c in within]
+    assert hardest[0] > 0.75 and all(0.1 < h < 0.2 for h in hardest[1:]), hardest  # measured 0.808, 0.158-0.163
+    assert all(h >= c[6] for h, c in zip(hardest, within, strict=True))  # the corner, not the cost, ranks them
+    assert sorted(range(4), key=lambda i: (hardest[i], within[i][6])) == [1, 2, 3, 0]
+    assert all(math.isnan(c[7]) for c in design.candidates if not c[5] < 1.0)
     chosen = within[2]
     result, _steps = run_tuning("ndobc", rig=RIG, friction=as_friction_model(True))
-    assert result.meets_margin and result.rejected == 2
+    assert result.meets_margin and result.rejected == 1
     assert result.gains == RIG_FRICTION_PRESETS["ndobc"]
     assert result.gains == rig_design_gains(
         "ndobc",

@@ -76,10 +76,11 @@ NDOBC C fr w1  +-10 %  0.9908        0.036 0.041 0.039   0.134 / 0.4155, no stop
 
 The last row's time is for one verification on an idle machine (2 cores): about 9 s for the 54
 designs' radii and the costs, 19-22 s per verification. With the term four designs are below 1 on
-every corner (0.990-0.999). Ranked by cost, the first two fail the spread rule (w 200 rad/s: sine
-worst 0.81 mm against a median of 0.137; w 130: step worst 0.109 against 0.016). The two at w 160
-pass, so the tune verifies three (:data:`RIG_VERIFICATIONS`; the first fails on the sine and so
-skips the step's half, and the tune takes about 65 s). The estimator pair (120,
+every corner (0.990-0.999). Ranked by cost alone, the first two fail the spread rule (w 200 rad/s:
+sine worst 0.81 mm against a median of 0.137; w 130: step worst 0.109 against 0.016), and the two
+at w 160 pass. The screen (the sine on each design's largest-radius corner) finds the first's
+0.81 mm on that corner (0.808 mm, against 0.158-0.163 mm for the other three), so it is verified
+last, and the tune verifies two. The estimator pair (120,
 200) rad/s has smaller radii (0.958), but all of its designs below 1 fail the step's spread. Without
 a friction model in the controller, the chosen design tracks C1 at 0.1547 mm, and the best of 34
 designs below 1 measured around it at 0.1496 mm. The ``rig`` preset without a friction model (the
@@ -134,8 +135,9 @@ from controllers import Controller
 from controllers.presets import RIG_PRESETS, make_controller
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
+from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import RIG, Rig
-from pm_mujoco.design.gain_design import _ackermann, _batch_costs
+from pm_mujoco.design.gain_design import _ackermann, _batch_costs, _candidate_lanes
 from pm_mujoco.design.linear_loop import plant_period_map
 from pm_mujoco.design.tuning import (
     DEFAULT_BOX,
@@ -144,6 +146,7 @@ from pm_mujoco.design.tuning import (
     verified_result,
     verify_corners,
 )
+from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
     "DESIGN_POINT_M",
@@ -181,8 +184,9 @@ RIG_SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[flo
 RIG_STIFFNESS_RATE = 1.0e4
 #: How many designs within the radius limit (smallest radius first) get their cost rolled out.
 RIG_COSTED = 6
-#: How many of those (lowest cost first) may be verified; the verification is most of a tune's time
-#: (about 19 s each on 2 cores). On set C's +-10 % box the third passes (the module docstring).
+#: How many of those (in order of the larger of the cost and the hardest corner's sine) may be
+#: verified; the verification is most of a tune's time. On set C's +-10 % box the second passes
+#: (the module docstring).
 RIG_VERIFICATIONS = 3
 
 
@@ -309,6 +313,21 @@ def _costs(kind, model, rate, rig, friction, designs: Sequence[dict]) -> list[fl
     return _batch_costs(kind, controllers, model, rate, rig=rig)
 
 
+def _screens(kind, model, rate, rig, friction, designs: Sequence[dict], corners: Sequence[MuscleParams]) -> list[float]:
+    """The rig sine RMS [mm] of each design on its own corner of ``corners`` (its hardest: the largest
+    radius), one lane each in one batch (``inf``: a safety stop)."""
+    controllers = [_factory(kind, model, rate, rig, friction, g)() for g in designs]
+    result = run_closed_loop_batch(
+        _candidate_lanes(kind, controllers, 1),
+        Sine(),
+        [PlantConfig(muscle=params) for params in corners],
+        control_rate_hz=rate,
+        duration_s=10.0,
+        rig=rig,
+    )
+    return [math.inf if result.diverged[i] else result.metrics(i).rms_mm for i in range(len(designs))]
+
+
 def _verify(kind, model, rate, rig, friction, gains, box, stop_at_divergence=True):
     """The verification on the rig (:func:`~pm_mujoco.design.tuning.verify_corners`: 64 corners of ``box``
     with friction, sine and step): ``(passed, verdict, runs)``."""
@@ -338,9 +357,12 @@ class RigDesignResult:
         Per corner (the order of :func:`~pm_mujoco.core.params.corner_params`).
     cost_mm : float
         Its worst sine RMS on the rig over the model x1/x0.9/x1.1 [mm].
+    hardest_corner_rms_mm : float
+        Its rig sine RMS on its largest-radius corner [mm] (nan: not screened, a best effort).
     radius_limit : float
     meets_limit : bool
-    candidates : tuple of (w, zeta, w_v, w_e, w_d, worst radius, cost_mm)
+    candidates : tuple of (w, zeta, w_v, w_e, w_d, worst radius, cost_mm, hardest corner's RMS [mm])
+        Every design of the grid (``cost_mm`` inf and the corner's RMS nan where not rolled out).
     verified : bool
     verdict : str
     runs : tuple
@@ -356,6 +378,7 @@ class RigDesignResult:
     worst_radius: float
     corner_radii: tuple[float, ...]
     cost_mm: float
+    hardest_corner_rms_mm: float
     radius_limit: float
     meets_limit: bool
     candidates: tuple[tuple[float, ...], ...]
@@ -372,7 +395,8 @@ class RigDesignResult:
         return (
             f"designed rig {self.kind}: w={w:g} rad/s, zeta={zeta:g}, w_v={w_v:g} rad/s, estimator {w_e:g}/{w_d:g} "
             f"rad/s -> {gains}; worst corner radius {self.worst_radius:.4f} (limit {self.radius_limit:.2f}"
-            f"{'' if self.meets_limit else ', NOT met'}), worst sine RMS {self.cost_mm:.5f} mm; "
+            f"{'' if self.meets_limit else ', NOT met'}), worst sine RMS {self.cost_mm:.5f} mm "
+            f"(its hardest corner {self.hardest_corner_rms_mm:.4f} mm); "
             f"{len(self.candidates)} designs in {self.seconds:.1f} s; verification: "
             f"{self.verdict if self.verified else 'NOT passed (' + self.verdict + ')'}"
         )
@@ -396,8 +420,10 @@ def rig_design_sweep(
     Every design's radii on the rig over the corners of ``box`` (default +-10 %) x 3 operating
     points are computed; of those within ``radius_limit`` the :data:`RIG_COSTED` smallest radii
     get their cost (the rig sine over the model x1/x0.9/x1.1, with ``friction`` in the controllers'
-    model), and in order of cost (ties: radius, grid order) at most :data:`RIG_VERIFICATIONS` are
-    verified; the first that passes is the result. With none within the limit the result is the
+    model) and their screen (the rig sine on the design's hardest corner, the one of its largest
+    radius, where the verification's spread rule fails first), and in order of the larger of the
+    two (ties: cost, radius, grid order) at most :data:`RIG_VERIFICATIONS` are verified; the first
+    that passes is the result. With none within the limit the result is the
     design of the smallest radius (best effort), its cost evaluated and (with ``verify``) its
     verification run on every corner. Deterministic.
     """
@@ -407,7 +433,7 @@ def rig_design_sweep(
     model = model or muscle_set("C")
     limit = check_range("radius_limit", radius_limit, 0.0, 1.0, low_open=True)
     bandwidths, dampings, valves, estimators = RIG_SWEEP_GRIDS[kind] if grid is None else grid
-    rows = []  # [w, zeta, w_v, w_e, w_d, radius, cost, gains, corner radii]
+    rows = []  # [w, zeta, w_v, w_e, w_d, radius, cost, gains, corner radii, hardest corner's RMS]
     for w in bandwidths:
         for zeta in dampings:
             for w_v in valves:
@@ -430,7 +456,7 @@ def rig_design_sweep(
                         )
                     except ValueError:
                         gains, radii = None, [math.inf]
-                    rows.append([*knobs, max(radii), math.inf, gains, tuple(radii)])
+                    rows.append([*knobs, max(radii), math.inf, gains, tuple(radii), math.nan])
     within = sorted((i for i, r in enumerate(rows) if r[5] <= limit), key=lambda i: (rows[i][5], i))[:RIG_COSTED]
     placed = [i for i, r in enumerate(rows) if r[7] is not None]
     if not placed:
@@ -441,13 +467,23 @@ def rig_design_sweep(
         costed, _costs(kind, model, control_rate_hz, rig, friction, [rows[i][7] for i in costed]), strict=True
     ):
         rows[i][6] = cost
+    if within:
+        corners = [params for _label, params in corner_params(model, DEFAULT_BOX if box is None else box)]
+        hardest = [corners[int(np.argmax(rows[i][8]))] for i in within]
+        screens = _screens(kind, model, control_rate_hz, rig, friction, [rows[i][7] for i in within], hardest)
+        for i, screen in zip(within, screens, strict=True):
+            rows[i][9] = screen
     if log:
         for r in rows:
             log(
                 f"w={r[0]:g} zeta={r[1]:g} w_v={r[2]:g} w_e={r[3]:g} w_d={r[4]:g}: radius {r[5]:.4f} cost {r[6]:.5g} mm"
+                f" hardest corner {r[9]:.4g} mm"
             )
     verdict, runs, verified, rejected = "not verified", (), False, 0
-    feasible = sorted((i for i in within if math.isfinite(rows[i][6])), key=lambda i: (rows[i][6], rows[i][5], i))
+    feasible = sorted(
+        (i for i in within if math.isfinite(rows[i][6])),
+        key=lambda i: (max(rows[i][6], rows[i][9]), rows[i][6], rows[i][5], i),
+    )
     if feasible:
         best = feasible[0]
         if verify:
@@ -469,9 +505,10 @@ def rig_design_sweep(
         worst_radius=row[5],
         corner_radii=row[8],
         cost_mm=row[6],
+        hardest_corner_rms_mm=row[9],
         radius_limit=limit,
         meets_limit=row[5] <= limit,
-        candidates=tuple(tuple(r[:7]) for r in rows),
+        candidates=tuple((*r[:7], r[9]) for r in rows),
         verified=verified,
         verdict=verdict,
         runs=runs,
