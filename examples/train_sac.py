@@ -53,6 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learning-rate", type=float, default=3e-4)
     parser.add_argument("--correction-kpa", type=float, default=DEFAULT_CORRECTION_PA / 1e3, help="residual: +-kPa")
     parser.add_argument(
+        "--band-kpa",
+        type=float,
+        default=None,
+        help="plain SAC: action +-1 is the holding pressure +- this [kPa] (default: the whole supply)",
+    )
+    parser.add_argument(
         "--pressure-rate-weight", type=float, default=0.0, help="training reward's pressure-rate penalty, in [0, 1]"
     )
     parser.add_argument(
@@ -75,10 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-minutes", type=float, default=None, help="stop training after this wall time")
     args = parser.parse_args(argv)
     out = args.out or f"results/{args.agent}-seed{args.seed}"
+    band_pa = None if args.band_kpa is None else args.band_kpa * 1e3
     if args.evaluate is not None:
         try:
             episode = evaluate_policy(
-                args.evaluate, args.agent, plant=args.plant, correction_pa=args.correction_kpa * 1e3
+                args.evaluate, args.agent, plant=args.plant, correction_pa=args.correction_kpa * 1e3, band_pa=band_pa
             )
         except (ValueError, ImportError) as exc:
             print(f"train_sac: {exc}", file=sys.stderr)
@@ -103,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             batch_size=args.batch_size,
             learning_rate=args.learning_rate,
             correction_pa=args.correction_kpa * 1e3,
+            band_pa=band_pa,
             pressure_rate_weight=args.pressure_rate_weight,
             reward=args.reward,
             target_entropy=args.target_entropy,

@@ -13,7 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from pm_mujoco.envs import learning
-from pm_mujoco.envs.learning import DEFAULT_CORRECTION_PA, ResidualPID, evaluate, make_env
+from pm_mujoco.envs.learning import DEFAULT_CORRECTION_PA, HoldingBand, ResidualPID, evaluate, make_env
 from pm_mujoco.jobs.compare import format_table, run_comparison
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "train_sac.py"
@@ -52,12 +52,41 @@ def test_residual_env_passes_the_gymnasium_checker():
         check_env(make_env("residual", time_limit=0.2), skip_render_check=True)
 
 
+def test_band_action_is_the_holding_pressure_plus_its_band_and_zero_is_the_envs_zero():
+    """``make_env("sac", band_pa=...)``: action a applies P_hold + a * band (clamped), and a = 0 is the
+    plain env's own action 0 (the holding pressure), so both zero-action episodes are the same, bit for bit."""
+    band = 2.0e4
+    env = make_env("sac", band_pa=band, time_limit=0.5)
+    plain = make_env("sac", time_limit=0.5)
+    observation, _ = env.reset(seed=0)
+    plain_observation, _ = plain.reset(seed=0)
+    lo, hi = env.unwrapped.dm_env.physics.pressure_range()
+    assert isinstance(env, HoldingBand) and env.band_pa == band
+    for a in (0.5, -1.0, 3.0, 0.0):
+        hold = env.unwrapped.holding_pressure_pa()
+        expected = min(max(hold + min(max(a, -1.0), 1.0) * band, lo), hi)
+        assert env.pressure_for_action([a]) == expected
+        observation, _, _, _, info = env.step(np.array([a]))
+        assert info["pressure_command_pa"] == expected and info["holding_pressure_pa"] != hold
+    zero = evaluate(make_env("sac", band_pa=band), lambda _obs: np.zeros(1), "SAC")
+    assert np.array_equal(zero.x_m, evaluate(make_env("sac"), lambda _obs: np.zeros(1), "SAC").x_m)
+    assert set(observation) == set(plain_observation)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped")  # it is a wrapper, by design
+        check_env(make_env("sac", band_pa=band, time_limit=0.2), skip_render_check=True)
+
+
 @pytest.mark.parametrize(
     ("build", "name"),
     [
         (lambda: make_env("ppo"), "agent"),
         (lambda: make_env("residual", correction_pa=0.0), "correction_pa"),
         (lambda: ResidualPID(make_env("sac")), "env"),
+        (lambda: make_env("sac", band_pa=-1.0), "band_pa"),
+        (lambda: make_env("sac", band_pa=float("inf")), "band_pa"),
+        (lambda: HoldingBand(make_env("sac"), 1e4), "env"),
+        (lambda: learning.train("residual", steps=10, band_pa=1e4), "band_pa"),
         (lambda: learning.train("sac", steps=0), "steps"),
         (lambda: learning.train("sac", steps=10, seed=-1), "seed"),
         (lambda: learning.train("sac", steps=10, target_entropy=float("nan")), "target_entropy"),
@@ -99,18 +128,20 @@ def _check_outputs(result) -> None:
 
 def test_smoke_sac_writes_its_outputs_and_the_script_repeats_it_with_the_seed(tmp_path):
     pytest.importorskip("stable_baselines3", reason="the [rl] extra (stable-baselines3, torch) is not installed")
-    first = learning.train("sac", seed=3, out_dir=tmp_path / "a", progress=False, target_entropy=-4.0, **SMOKE)
+    first = learning.train(
+        "sac", seed=3, out_dir=tmp_path / "a", progress=False, target_entropy=-4.0, band_pa=2e4, **SMOKE
+    )
     _check_outputs(first)
     argv = ["--agent", "sac", "--seed", "3", "--out", str(tmp_path / "b"), "--no-progress"]
     argv += ["--steps", "300", "--learning-starts", "100", "--eval-every", "150", "--net", "16", "16"]
-    argv += ["--batch-size", "32", "--target-entropy", "-4", "--reward", "running_rms"]
+    argv += ["--batch-size", "32", "--target-entropy", "-4", "--reward", "running_rms", "--band-kpa", "20"]
     assert _script().main(argv) == 0
     assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
     options = json.loads((tmp_path / "b" / "evaluation.json").read_text())["options"]
-    assert options["target_entropy"] == -4.0 and options["reward"] == "running_rms"
+    assert options["target_entropy"] == -4.0 and options["reward"] == "running_rms" and options["band_pa"] == 2e4
     curves = [json.loads((tmp_path / d / "curve.json").read_text()) for d in ("a", "b")]
     assert curves[0]["rms_mm"] == curves[1]["rms_mm"] and curves[0]["return"] == curves[1]["return"]
-    again = learning.evaluate_policy(first.policy_path, "sac")
+    again = learning.evaluate_policy(first.policy_path, "sac", band_pa=2e4)
     assert np.array_equal(again.x_m, first.final.x_m) and np.array_equal(again.reward, first.final.reward)
     assert learning.Curve.from_dict(curves[0]) == first.curve  # the curve file holds the whole curve
     plot = _load_script(PLOT_SCRIPT, "plot_learning_curves")

@@ -59,6 +59,7 @@ __all__ = [
     "DEFAULT_CORRECTION_PA",
     "EVALUATION_SEED",
     "Curve",
+    "HoldingBand",
     "ResidualPID",
     "TrainResult",
     "evaluate",
@@ -172,8 +173,64 @@ class ResidualPID(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         return observation, reward, terminated, truncated, info
 
 
-def make_env(agent: str = "sac", *, plant: str = "C", correction_pa: float = DEFAULT_CORRECTION_PA, **task_kwargs):
-    """The (unflattened) env an agent of ``agent`` acts in: ``pm_mujoco/Sine-v0`` or :class:`ResidualPID` over it.
+class HoldingBand(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
+    """Plain SAC's actions in a band about the holding pressure: action ``a`` in [-1, 1] applies
+    ``P_hold + a * band_pa`` [Pa], clamped to the supply.
+
+    ``P_hold`` is the env's holding pressure of the reference at the decision
+    (``holding_pressure_pa()``; what the env's own normalised action 0 stands for), so the
+    agent's action 0 is the env's, and only the reach of ``a = +-1`` differs: ``band_pa`` instead
+    of the whole supply. The observation is the env's.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A :class:`~pm_mujoco.envs.gymnasium_env.PneumaticMuscleEnv` (possibly wrapped) made with
+        ``normalized_action=False`` (actions in pascals).
+    band_pa : float
+        The pressure step from ``P_hold`` at ``a = +-1`` [Pa], in (0, 300 kPa].
+
+    Raises
+    ------
+    ValueError
+        A normalised env or a bad ``band_pa``.
+    """
+
+    def __init__(self, env: gymnasium.Env, band_pa: float) -> None:
+        gymnasium.utils.RecordConstructorArgs.__init__(self, band_pa=band_pa)
+        super().__init__(env)
+        base = env.unwrapped
+        if getattr(base, "normalized_action", True):
+            raise ValueError("Parameter `env`: must be made with normalized_action=False (actions in Pa)")
+        band = float(band_pa)
+        if not (math.isfinite(band) and 0.0 < band <= 3.0e5):
+            raise ValueError(f"Parameter `band_pa`: must be in (0, 300e3] Pa, got {band_pa!r}")
+        self.band_pa = band
+        lo, hi = (float(v) for v in base.dm_env.physics.pressure_range())
+        self._supply = (lo, hi)
+        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(1,), dtype=np.float64)
+
+    def pressure_for_action(self, action) -> float:
+        """The pressure [Pa] ``action`` applies now: the holding pressure plus ``action * band_pa``, clamped."""
+        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        lo, hi = self._supply
+        return min(max(self.env.unwrapped.holding_pressure_pa() + a * self.band_pa, lo), hi)
+
+    def step(self, action):
+        """Apply ``P_hold + action * band_pa`` for one control step."""
+        return self.env.step(np.array([self.pressure_for_action(action)]))
+
+
+def make_env(
+    agent: str = "sac",
+    *,
+    plant: str = "C",
+    correction_pa: float = DEFAULT_CORRECTION_PA,
+    band_pa: float | None = None,
+    **task_kwargs,
+):
+    """The (unflattened) env an agent of ``agent`` acts in: ``pm_mujoco/Sine-v0``, :class:`HoldingBand`
+    over it (``"sac"`` with a ``band_pa``) or :class:`ResidualPID` over it (``"residual"``).
 
     Raises
     ------
@@ -182,15 +239,15 @@ def make_env(agent: str = "sac", *, plant: str = "C", correction_pa: float = DEF
     """
     if agent not in AGENTS:
         raise ValueError(f"Parameter `agent`: must be one of {', '.join(AGENTS)}, got {agent!r}")
-    if agent == "sac":
+    if agent == "sac" and band_pa is None:
         return gymnasium.make("pm_mujoco/Sine-v0", plant=plant, **task_kwargs)
     env = gymnasium.make("pm_mujoco/Sine-v0", plant=plant, normalized_action=False, **task_kwargs)
-    return ResidualPID(env, correction_pa)
+    return HoldingBand(env, band_pa) if agent == "sac" else ResidualPID(env, correction_pa)
 
 
 def _applied_pressure(env, action) -> float:
     """The pressure [Pa] ``action`` will apply in ``env`` (a make_env env) now."""
-    if isinstance(env, ResidualPID):
+    if isinstance(env, (ResidualPID, HoldingBand)):
         return env.pressure_for_action(action)
     return env.unwrapped.pressure_for_action(action)
 
@@ -378,6 +435,7 @@ def train(
     batch_size: int = 256,
     learning_rate: float = 3e-4,
     correction_pa: float = DEFAULT_CORRECTION_PA,
+    band_pa: float | None = None,
     pressure_rate_weight: float = 0.0,
     reward: str = REWARDS[0],
     target_entropy: float | None = None,
@@ -412,6 +470,9 @@ def train(
         Adam step size.
     correction_pa : float
         The residual agent's largest correction [Pa].
+    band_pa : float, optional
+        Plain SAC only: its action ``+-1`` reaches ``P_hold +- band_pa`` [Pa] (:class:`HoldingBand`)
+        instead of the whole supply (``None``, the env's own normalised action).
     pressure_rate_weight : float
         Weight of the task's pressure-rate penalty in the *training* reward (evaluation uses the default).
     reward : {"running_rms", "two_scale", "legacy"}
@@ -471,7 +532,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(seed)
-    kw = {"plant": plant, "correction_pa": correction_pa}
+    if band_pa is not None and agent != "sac":
+        raise ValueError(f"Parameter `band_pa`: only the plain SAC agent takes a band, not {agent!r}")
+    kw = {"plant": plant, "correction_pa": correction_pa, "band_pa": band_pa}
     training = make_env(agent, pressure_rate_weight=pressure_rate_weight, reward=reward, **kw)
     train_env = gymnasium.wrappers.FlattenObservation(training)
     train_env.reset(seed=seed)
@@ -605,6 +668,7 @@ def train(
             "batch_size": batch_size,
             "learning_rate": learning_rate,
             "correction_pa": correction_pa,
+            "band_pa": band_pa,
             "pressure_rate_weight": pressure_rate_weight,
             "reward": reward,
             "target_entropy": target_entropy,
@@ -643,7 +707,12 @@ def train(
 
 
 def evaluate_policy(
-    policy_path: str | Path, agent: str = "sac", *, plant: str = "C", correction_pa: float = DEFAULT_CORRECTION_PA
+    policy_path: str | Path,
+    agent: str = "sac",
+    *,
+    plant: str = "C",
+    correction_pa: float = DEFAULT_CORRECTION_PA,
+    band_pa: float | None = None,
 ) -> Episode:
     """The evaluation episode of a saved SAC policy (``policy.zip`` of :func:`train`) on the sine.
 
@@ -666,7 +735,7 @@ def evaluate_policy(
         raise ImportError(f'{exc}; install the learning extra: pip install ".[rl]"') from None
     torch.set_num_threads(1)
     model = SAC.load(path, device="cpu")
-    env = make_env(agent, plant=plant, correction_pa=correction_pa)
+    env = make_env(agent, plant=plant, correction_pa=correction_pa, band_pa=band_pa)
     return evaluate(env, lambda obs: model.predict(obs, deterministic=True)[0], AGENT_LABELS[agent], plant)
 
 
