@@ -82,7 +82,28 @@ EVALUATION_SEED = 12345
 AGENT_LABELS = {"sac": "SAC", "residual": "SAC residual over PID (model feedforward)", "pid": "pid"}
 
 
-class ResidualPID(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
+class _OffsetAction(gymnasium.Wrapper):
+    """An action ``a`` in [-1, 1] that applies ``base + a * reach_pa`` [Pa], clamped to the supply,
+    over an env made with ``normalized_action=False``; ``reach_name`` names the reach in errors."""
+
+    def __init__(self, env: gymnasium.Env, reach_pa: float, reach_name: str) -> None:
+        super().__init__(env)
+        if getattr(env.unwrapped, "normalized_action", True):
+            raise ValueError("Parameter `env`: must be made with normalized_action=False (actions in Pa)")
+        reach = float(reach_pa)
+        if not (math.isfinite(reach) and 0.0 < reach <= 3.0e5):
+            raise ValueError(f"Parameter `{reach_name}`: must be in (0, 300e3] Pa, got {reach_pa!r}")
+        self._reach = reach
+        self._supply = tuple(float(v) for v in env.unwrapped.dm_env.physics.pressure_range())
+        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(1,), dtype=np.float64)
+
+    def _offset(self, base_pa: float, action) -> float:
+        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        lo, hi = self._supply
+        return min(max(base_pa + a * self._reach, lo), hi)
+
+
+class ResidualPID(_OffsetAction, gymnasium.utils.RecordConstructorArgs):
     """The fair PID plus a learned correction: action ``a`` in [-1, 1] adds ``a * correction_pa`` [Pa].
 
     Parameters
@@ -104,14 +125,8 @@ class ResidualPID(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 
     def __init__(self, env: gymnasium.Env, correction_pa: float = DEFAULT_CORRECTION_PA, controller=None) -> None:
         gymnasium.utils.RecordConstructorArgs.__init__(self, correction_pa=correction_pa, controller=controller)
-        super().__init__(env)
-        base = env.unwrapped
-        if getattr(base, "normalized_action", True):
-            raise ValueError("Parameter `env`: must be made with normalized_action=False (actions in Pa)")
-        correction = float(correction_pa)
-        if not (math.isfinite(correction) and 0.0 < correction <= 3.0e5):
-            raise ValueError(f"Parameter `correction_pa`: must be in (0, 300e3] Pa, got {correction_pa!r}")
-        dm_env = base.dm_env
+        super().__init__(env, correction_pa, "correction_pa")
+        dm_env = env.unwrapped.dm_env
         if dm_env.physics.model.na > 0:
             raise ValueError("Parameter `env`: a valve lag (rig profile) is not supported by the residual agent")
         controller = make_controller("pid") if controller is None else controller
@@ -121,12 +136,10 @@ class ResidualPID(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         if abs(controller.dt_s - dt) > 1e-9 * dt:
             raise ValueError(f"Parameter `controller`: dt_s {controller.dt_s:g} s differs from the env's {dt:g} s")
         self.controller = controller
-        self.correction_pa = correction
+        self.correction_pa = self._reach
         self._dt = dt
-        lo, hi = (float(v) for v in dm_env.physics.pressure_range())
-        self._supply = (lo, hi)
+        lo, hi = self._supply
         self._mid, self._half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(1,), dtype=np.float64)
         inner = env.observation_space
         pid_box = spaces.Box(low=np.array([-1.0]), high=np.array([1.0]), dtype=np.float64)
         self.observation_space = spaces.Dict({**dict(inner.spaces), "pid_pressure": pid_box})
@@ -145,9 +158,7 @@ class ResidualPID(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 
     def pressure_for_action(self, action) -> float:
         """The pressure [Pa] ``action`` applies now: the PID's command plus the correction, clamped."""
-        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-        lo, hi = self._supply
-        return min(max(self._p_pid + a * self.correction_pa, lo), hi)
+        return self._offset(self._p_pid, action)
 
     @property
     def pid_command_pa(self) -> float:
@@ -173,7 +184,7 @@ class ResidualPID(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         return observation, reward, terminated, truncated, info
 
 
-class HoldingBand(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
+class HoldingBand(_OffsetAction, gymnasium.utils.RecordConstructorArgs):
     """Plain SAC's actions in a band about the holding pressure: action ``a`` in [-1, 1] applies
     ``P_hold + a * band_pa`` [Pa], clamped to the supply.
 
@@ -198,23 +209,12 @@ class HoldingBand(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 
     def __init__(self, env: gymnasium.Env, band_pa: float) -> None:
         gymnasium.utils.RecordConstructorArgs.__init__(self, band_pa=band_pa)
-        super().__init__(env)
-        base = env.unwrapped
-        if getattr(base, "normalized_action", True):
-            raise ValueError("Parameter `env`: must be made with normalized_action=False (actions in Pa)")
-        band = float(band_pa)
-        if not (math.isfinite(band) and 0.0 < band <= 3.0e5):
-            raise ValueError(f"Parameter `band_pa`: must be in (0, 300e3] Pa, got {band_pa!r}")
-        self.band_pa = band
-        lo, hi = (float(v) for v in base.dm_env.physics.pressure_range())
-        self._supply = (lo, hi)
-        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(1,), dtype=np.float64)
+        super().__init__(env, band_pa, "band_pa")
+        self.band_pa = self._reach
 
     def pressure_for_action(self, action) -> float:
         """The pressure [Pa] ``action`` applies now: the holding pressure plus ``action * band_pa``, clamped."""
-        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-        lo, hi = self._supply
-        return min(max(self.env.unwrapped.holding_pressure_pa() + a * self.band_pa, lo), hi)
+        return self._offset(self.env.unwrapped.holding_pressure_pa(), action)
 
     def step(self, action):
         """Apply ``P_hold + action * band_pa`` for one control step."""
