@@ -50,7 +50,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learning-starts", type=int, default=1_000)
     parser.add_argument("--net", type=int, nargs="+", default=[256, 256], help="hidden layer sizes")
     parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--learning-rate", type=float, default=3e-4)
+    parser.add_argument("--learning-rate", type=float, default=3e-4, help="Adam step size at the start")
+    parser.add_argument(
+        "--final-learning-rate",
+        type=float,
+        default=None,
+        help="the step size at the end, falling linearly from --learning-rate (default: constant)",
+    )
     parser.add_argument("--correction-kpa", type=float, default=DEFAULT_CORRECTION_PA / 1e3, help="residual: +-kPa")
     parser.add_argument(
         "--band-kpa",
@@ -109,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             net_arch=args.net,
             batch_size=args.batch_size,
             learning_rate=args.learning_rate,
+            final_learning_rate=args.final_learning_rate,
             correction_pa=args.correction_kpa * 1e3,
             band_pa=band_pa,
             pressure_rate_weight=args.pressure_rate_weight,

@@ -91,11 +91,20 @@ def test_band_action_is_the_holding_pressure_plus_its_band_and_zero_is_the_envs_
         (lambda: learning.train("sac", steps=10, seed=-1), "seed"),
         (lambda: learning.train("sac", steps=10, target_entropy=float("nan")), "target_entropy"),
         (lambda: learning.train("sac", steps=10, reward="quadratic"), "reward"),
+        (lambda: learning.train("sac", steps=10, learning_rate=0.0), "learning_rate"),
+        (lambda: learning.train("sac", steps=10, final_learning_rate=float("nan")), "final_learning_rate"),
     ],
 )
 def test_bad_options_name_the_parameter(build, name):
     with pytest.raises(ValueError, match=f"`{name}`"):
         build()
+
+
+def test_the_learning_rate_falls_linearly_to_its_final_value():
+    schedule = learning._schedule(3e-4, 1e-5)
+    assert schedule(1.0) == 3e-4 and schedule(0.0) == 1e-5
+    assert schedule(0.5) == pytest.approx(0.5 * (3e-4 + 1e-5), rel=1e-15)
+    assert learning._schedule(3e-4, None) == 3e-4  # constant: stable-baselines3 takes the number
 
 
 SMOKE = {"steps": 300, "learning_starts": 100, "eval_every": 150, "net_arch": (16, 16), "batch_size": 32}

@@ -416,6 +416,21 @@ class TrainResult:
         return self.steps / self.wall_s if self.wall_s > 0 else math.nan
 
 
+def _check_rate(name: str, value) -> float:
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (number and math.isfinite(value) and value > 0.0):
+        raise ValueError(f"Parameter `{name}`: must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _schedule(initial: float, final: float | None):
+    """SAC's ``learning_rate``: ``initial``, or a linear fall from ``initial`` to ``final`` over training
+    (stable-baselines3 calls it with the progress remaining, 1 at the start and 0 at the end)."""
+    if final is None:
+        return initial
+    return lambda remaining: final + (initial - final) * remaining
+
+
 def _check_int(name: str, value, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
         raise ValueError(f"Parameter `{name}`: must be an integer >= {low}, got {value!r}")
@@ -434,6 +449,7 @@ def train(
     net_arch: Sequence[int] = (256, 256),
     batch_size: int = 256,
     learning_rate: float = 3e-4,
+    final_learning_rate: float | None = None,
     correction_pa: float = DEFAULT_CORRECTION_PA,
     band_pa: float | None = None,
     pressure_rate_weight: float = 0.0,
@@ -467,7 +483,10 @@ def train(
     batch_size : int
         SAC batch size (>= 1).
     learning_rate : float
-        Adam step size.
+        Adam step size (> 0), at the start of training.
+    final_learning_rate : float, optional
+        The step size at the end (> 0): it falls linearly from ``learning_rate`` over the
+        training's steps. Default ``None``: constant.
     correction_pa : float
         The residual agent's largest correction [Pa].
     band_pa : float, optional
@@ -515,6 +534,9 @@ def train(
     if max_wall_s is not None and not (isinstance(max_wall_s, (int, float)) and max_wall_s > 0):
         raise ValueError(f"Parameter `max_wall_s`: must be > 0 s or None, got {max_wall_s!r}")
     batch_size = _check_int("batch_size", batch_size, 1)
+    learning_rate = _check_rate("learning_rate", learning_rate)
+    if final_learning_rate is not None:
+        final_learning_rate = _check_rate("final_learning_rate", final_learning_rate)
     check_reward(reward)
     number = isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool)
     if target_entropy is not None and not (number and math.isfinite(target_entropy)):
@@ -547,7 +569,7 @@ def train(
     model = SAC(
         "MlpPolicy",
         train_env,
-        learning_rate=learning_rate,
+        learning_rate=_schedule(learning_rate, final_learning_rate),
         batch_size=batch_size,
         learning_starts=learning_starts,
         policy_kwargs={"net_arch": arch},
@@ -667,6 +689,7 @@ def train(
             "net_arch": arch,
             "batch_size": batch_size,
             "learning_rate": learning_rate,
+            "final_learning_rate": final_learning_rate,
             "correction_pa": correction_pa,
             "band_pa": band_pa,
             "pressure_rate_weight": pressure_rate_weight,
