@@ -388,15 +388,20 @@ class RigDesignResult:
     rejected: int
     seconds: float
 
+    def _hardest(self) -> str:
+        if math.isnan(self.hardest_corner_rms_mm):
+            return "hardest corner not screened"
+        return f"its hardest corner {self.hardest_corner_rms_mm:.4f} mm"
+
     def summary(self) -> str:
-        """One line: the knobs, the gains, the radius, the cost and the verification."""
+        """One line: the knobs, the gains, the radius, the cost, the hardest corner and the verification."""
         w, zeta, w_v, w_e, w_d = self.knobs
         gains = ", ".join(f"{k}={v:.6g}" for k, v in self.gains.items())
         return (
             f"designed rig {self.kind}: w={w:g} rad/s, zeta={zeta:g}, w_v={w_v:g} rad/s, estimator {w_e:g}/{w_d:g} "
             f"rad/s -> {gains}; worst corner radius {self.worst_radius:.4f} (limit {self.radius_limit:.2f}"
             f"{'' if self.meets_limit else ', NOT met'}), worst sine RMS {self.cost_mm:.5f} mm "
-            f"(its hardest corner {self.hardest_corner_rms_mm:.4f} mm); "
+            f"({self._hardest()}); "
             f"{len(self.candidates)} designs in {self.seconds:.1f} s; verification: "
             f"{self.verdict if self.verified else 'NOT passed (' + self.verdict + ')'}"
         )
