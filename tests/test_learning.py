@@ -77,6 +77,23 @@ def test_band_action_is_the_holding_pressure_plus_its_band_and_zero_is_the_envs_
         check_env(make_env("sac", band_pa=band, time_limit=0.2), skip_render_check=True)
 
 
+def test_after_the_first_second_the_fair_pid_stays_within_4_3_kpa_of_the_holding_pressure():
+    """docs/envs.md's reason for SAC's band: on the sine, plant C, the fair PID's command is within
+    4.3 kPa of the holding pressure from t = 1 s on (within 150 kPa during the start)."""
+    env = make_env("residual")
+    _, info = env.reset(seed=0)
+    offsets, times = [], []
+    while True:
+        offsets.append(env.pid_command_pa - info["holding_pressure_pa"])
+        times.append(info["time_s"])
+        _, _, terminated, truncated, info = env.step(np.zeros(1))
+        if terminated or truncated:
+            break
+    offsets, times = np.abs(offsets), np.array(times)
+    assert 3.5e3 < np.max(offsets[times >= 1.0]) <= 4.3e3  # measured 4.24 kPa
+    assert 1.0e5 < np.max(offsets) <= 1.5e5  # the start, 15 mm off the reference
+
+
 @pytest.mark.parametrize(
     ("build", "name"),
     [
