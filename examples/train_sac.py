@@ -13,6 +13,8 @@ of the steps reached.
 Usage::
 
     python examples/train_sac.py --steps 100000 --seed 0                 # plain SAC
+    python examples/train_sac.py --steps 100000 --seed 0 --net 64 64 --batch-size 128 --band-kpa 20 \
+        --target-entropy -8 --pressure-rate-weight 0.1 --zero-init yes   # SAC as docs/envs.md measures it
     python examples/train_sac.py --agent residual --steps 100000 --seed 0
     python examples/train_sac.py --agent residual --evaluate results/residual-seed0/policy.zip
     python examples/train_sac.py --steps 300 --learning-starts 100 --net 16 16 --batch-size 32   # smoke

@@ -8,7 +8,9 @@ Two agents
 ----------
 ``"sac"``
     The agent's action is the Gymnasium env's normalised action ([-1, 1], 0 at the holding
-    pressure of the reference; :class:`pm_mujoco.envs.gymnasium_env.PneumaticMuscleEnv`).
+    pressure of the reference; :class:`pm_mujoco.envs.gymnasium_env.PneumaticMuscleEnv`), or with
+    a ``band_pa`` :class:`HoldingBand`'s: the same 0, and ``+-1`` at the holding pressure
+    ``+- band_pa`` instead of the ends of the supply.
 ``"residual"``
     :class:`ResidualPID`: each step the fair PID (``controllers.make_controller("pid")``, PID
     with the model feedforward, as ``pm-mujoco compare`` builds it) computes its command from
