@@ -385,30 +385,36 @@ def _candidate_lanes(kind: str, controllers: Sequence[Controller], repeats: int)
     return lanes
 
 
-def _batch_costs(
-    kind: str, controllers: Sequence[Controller], model: MuscleParams, rate: float, rig=None
-) -> list[float]:
-    """The worst sine RMS over :func:`~pm_mujoco.design.tuning.cost_plants` of each controller (of
-    one ``kind``, differing in their gains), all in one batch, on ``rig`` (default the ideal loop);
-    ``inf`` for a safety stop. The same numbers as one :func:`~pm_mujoco.design.tuning.scenario_cost`
-    per controller."""
-    if not controllers:
-        return []
-    plants = [PlantConfig(muscle=params) for params in cost_plants(model)]
+def _sine_rms(
+    kind: str, controllers: Sequence[Controller], plants: Sequence[Sequence[MuscleParams]], rate: float, rig=None
+) -> list[list[float]]:
+    """The sine RMS [mm] of each controller (of one ``kind``, differing in their gains) on each of its
+    own ``plants`` (the same number for every controller), all in one batch, on ``rig`` (default the
+    ideal loop); ``inf`` for a safety stop. Each lane is the run of one controller on one plant, to the bit."""
+    repeats = len(plants[0])
     result = run_closed_loop_batch(
-        _candidate_lanes(kind, controllers, len(plants)),
+        _candidate_lanes(kind, controllers, repeats),
         Sine(),
-        plants * len(controllers),
+        [PlantConfig(muscle=params) for mine in plants for params in mine],
         control_rate_hz=rate,
         duration_s=10.0,
         rig=rig,
     )
-    out = []
-    for i in range(len(controllers)):
-        lanes = range(i * len(plants), (i + 1) * len(plants))
-        diverged = any(bool(result.diverged[j]) for j in lanes)
-        out.append(math.inf if diverged else max(result.metrics(j).rms_mm for j in lanes))
-    return out
+    lanes = [math.inf if result.diverged[j] else result.metrics(j).rms_mm for j in range(len(controllers) * repeats)]
+    return [lanes[i * repeats : (i + 1) * repeats] for i in range(len(controllers))]
+
+
+def _batch_costs(
+    kind: str, controllers: Sequence[Controller], model: MuscleParams, rate: float, rig=None
+) -> list[float]:
+    """The worst sine RMS over :func:`~pm_mujoco.design.tuning.cost_plants` of each controller (of
+    one ``kind``, differing in their gains), all in one batch (:func:`_sine_rms`), on ``rig`` (default
+    the ideal loop); ``inf`` for a safety stop. The same numbers as one
+    :func:`~pm_mujoco.design.tuning.scenario_cost` per controller."""
+    if not controllers:
+        return []
+    plants = cost_plants(model)
+    return [max(rms) for rms in _sine_rms(kind, controllers, [plants] * len(controllers), rate, rig)]
 
 
 def _costs(kind, model, rate, friction, designs: Sequence[dict]) -> list[float]:

@@ -135,18 +135,17 @@ from controllers import Controller
 from controllers.presets import RIG_PRESETS, make_controller
 from pm_mujoco.core.errors import ParameterError
 from pm_mujoco.core.params import MuscleParams, PlantConfig, check_range, corner_params, muscle_set
-from pm_mujoco.core.references import Sine
 from pm_mujoco.core.rig_profile import RIG, Rig
-from pm_mujoco.design.gain_design import _ackermann, _batch_costs, _candidate_lanes
+from pm_mujoco.design.gain_design import _ackermann, _batch_costs, _sine_rms
 from pm_mujoco.design.linear_loop import plant_period_map
 from pm_mujoco.design.tuning import (
     DEFAULT_BOX,
     TuningResult,
     corner_radii,
+    cost_plants,
     verified_result,
     verify_corners,
 )
-from pm_mujoco.sim.batch import run_closed_loop_batch
 
 __all__ = [
     "DESIGN_POINT_M",
@@ -309,23 +308,20 @@ def _factory(kind, model, rate, rig, friction, gains) -> Callable[[], Controller
 def _costs(kind, model, rate, rig, friction, designs: Sequence[dict]) -> list[float]:
     """The worst sine RMS on the rig over :func:`cost_plants` of each design, in one batch (inf: a safety
     stop; :func:`~pm_mujoco.design.gain_design._batch_costs`)."""
-    controllers = [_factory(kind, model, rate, rig, friction, g)() for g in designs]
-    return _batch_costs(kind, controllers, model, rate, rig=rig)
+    return _costs_and_screens(kind, model, rate, rig, friction, designs)[0]
 
 
-def _screens(kind, model, rate, rig, friction, designs: Sequence[dict], corners: Sequence[MuscleParams]) -> list[float]:
-    """The rig sine RMS [mm] of each design on its own corner of ``corners`` (its hardest: the largest
-    radius), one lane each in one batch (``inf``: a safety stop)."""
+def _costs_and_screens(
+    kind, model, rate, rig, friction, designs: Sequence[dict], hardest: Sequence[MuscleParams] = ()
+) -> tuple[list[float], list[float]]:
+    """Each design's cost (:func:`_costs`) and, with ``hardest`` (one corner per design: its largest
+    radius), its screen: the rig sine RMS [mm] on that corner. One batch for both (inf: a safety stop)."""
     controllers = [_factory(kind, model, rate, rig, friction, g)() for g in designs]
-    result = run_closed_loop_batch(
-        _candidate_lanes(kind, controllers, 1),
-        Sine(),
-        [PlantConfig(muscle=params) for params in corners],
-        control_rate_hz=rate,
-        duration_s=10.0,
-        rig=rig,
-    )
-    return [math.inf if result.diverged[i] else result.metrics(i).rms_mm for i in range(len(designs))]
+    if not hardest:
+        return _batch_costs(kind, controllers, model, rate, rig=rig), [math.nan] * len(designs)
+    plants = [[*cost_plants(model), corner] for corner in hardest]
+    rms = _sine_rms(kind, controllers, plants, rate, rig)
+    return [max(r[:-1]) for r in rms], [r[-1] for r in rms]
 
 
 def _verify(kind, model, rate, rig, friction, gains, box, stop_at_divergence=True):
@@ -468,16 +464,15 @@ def rig_design_sweep(
         raise ParameterError("grid", f"no design of the grid could be placed for the rig {kind}")
     best = min(placed, key=lambda i: (rows[i][5], i))
     costed = within or [best]
-    for i, cost in zip(
-        costed, _costs(kind, model, control_rate_hz, rig, friction, [rows[i][7] for i in costed]), strict=True
-    ):
-        rows[i][6] = cost
-    if within:
+    hardest = []
+    if within:  # the screen: each design's own largest-radius corner
         corners = [params for _label, params in corner_params(model, DEFAULT_BOX if box is None else box)]
         hardest = [corners[int(np.argmax(rows[i][8]))] for i in within]
-        screens = _screens(kind, model, control_rate_hz, rig, friction, [rows[i][7] for i in within], hardest)
-        for i, screen in zip(within, screens, strict=True):
-            rows[i][9] = screen
+    costs, screens = _costs_and_screens(
+        kind, model, control_rate_hz, rig, friction, [rows[i][7] for i in costed], hardest
+    )
+    for i, cost, screen in zip(costed, costs, screens, strict=True):
+        rows[i][6], rows[i][9] = cost, screen
     if log:
         for r in rows:
             log(
