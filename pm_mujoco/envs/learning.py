@@ -540,6 +540,8 @@ def train(
     if final_learning_rate is not None:
         final_learning_rate = _check_rate("final_learning_rate", final_learning_rate)
     check_reward(reward)
+    if band_pa is not None and agent != "sac":
+        raise ValueError(f"Parameter `band_pa`: only the plain SAC agent takes a band, not {agent!r}")
     number = isinstance(target_entropy, (int, float)) and not isinstance(target_entropy, bool)
     if target_entropy is not None and not (number and math.isfinite(target_entropy)):
         raise ValueError(f"Parameter `target_entropy`: must be a finite number or None, got {target_entropy!r}")
@@ -556,8 +558,6 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(seed)
-    if band_pa is not None and agent != "sac":
-        raise ValueError(f"Parameter `band_pa`: only the plain SAC agent takes a band, not {agent!r}")
     kw = {"plant": plant, "correction_pa": correction_pa, "band_pa": band_pa}
     training = make_env(agent, pressure_rate_weight=pressure_rate_weight, reward=reward, **kw)
     train_env = gymnasium.wrappers.FlattenObservation(training)
