@@ -37,9 +37,9 @@
     the controller's model the rig NDOBC takes :data:`RIG_FRICTION_PRESETS` instead: the gains
     ``pm-mujoco tune --controller ndobc --rig --friction-comp`` designs
     (:mod:`pm_mujoco.design.rig_design`), which meet the radius margin on that box. Without a
-    friction model no such design tracks C1 below the rig's 0.15 mm floor (best 0.1496 mm; the
-    measurements are in the docstring of :mod:`pm_mujoco.design.rig_design`), so the searched
-    gains stay the preset there.
+    friction model those gains track C1 at 0.1547 mm, above the rig's 0.15 mm floor, and the searched
+    gains at 0.1463 mm (the designs measured around them are in the docstring of
+    :mod:`pm_mujoco.design.rig_design`), so the searched gains stay the preset there.
 ``ADRC_RIG_GAINS``
     ADRC's ``rig`` preset (it measures the position only and has no estimator in front): the
     best point of the fixed grid of ``scripts/design_adrc_rig.py`` (``w_cl`` 12-60 rad/s,
