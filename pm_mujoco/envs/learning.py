@@ -86,7 +86,8 @@ AGENT_LABELS = {"sac": "SAC", "residual": "SAC residual over PID (model feedforw
 
 class _OffsetAction(gymnasium.Wrapper):
     """An action ``a`` in [-1, 1] that applies ``base + a * reach_pa`` [Pa], clamped to the supply,
-    over an env made with ``normalized_action=False``; ``reach_name`` names the reach in errors."""
+    over an env made with ``normalized_action=False``; ``reach_name`` names the reach in errors.
+    Each subclass says what ``base`` is in its ``pressure_for_action(action)``."""
 
     def __init__(self, env: gymnasium.Env, reach_pa: float, reach_name: str) -> None:
         super().__init__(env)
@@ -249,7 +250,7 @@ def make_env(
 
 def _applied_pressure(env, action) -> float:
     """The pressure [Pa] ``action`` will apply in ``env`` (a make_env env) now."""
-    if isinstance(env, (ResidualPID, HoldingBand)):
+    if isinstance(env, _OffsetAction):
         return env.pressure_for_action(action)
     return env.unwrapped.pressure_for_action(action)
 
