@@ -92,3 +92,21 @@ def test_without_stop_at_divergence_both_references_run_in_one_batch_to_the_end(
     passed, verdict, runs = verify_corners(lambda: None, stop_at_divergence=False)
     assert not passed and calls == [(["sine", "step"], False)]
     assert len(runs) == 128 and verdict == "diverged: step on corner 3"
+
+
+def test_step_first_ends_a_failing_step_before_the_sine(table):
+    calls = table({"sine": _spread(0.1, 0.2), "step": _spread(0.02, _bound(0.02) * 1.01)})
+    passed, verdict, runs = verify_corners(lambda: None, step_first=True)
+    assert not passed and calls == [(["step"], True)] and len(runs) == 64
+    assert verdict.startswith("step median 0.02 worst") and verdict.endswith("(spread)") and "sine" not in verdict
+
+
+def test_step_first_passing_gives_the_runs_and_verdict_of_the_sine_first(table):
+    """Whatever ran first, a passing verification lists the sine's runs before the step's."""
+    rms = {"sine": _spread(0.1, _bound(0.1) - 1e-9), "step": _spread(0.02, 0.05)}
+    calls = table(rms)
+    expected = verify_corners(lambda: None)
+    calls.clear()
+    passed, verdict, runs = verify_corners(lambda: None, step_first=True)
+    assert passed and calls == [(["step"], True), (["sine"], True)]
+    assert (passed, verdict, runs) == expected

@@ -326,10 +326,14 @@ def _costs_and_screens(
 
 def _verify(kind, model, rate, rig, friction, gains, box, stop_at_divergence=True):
     """The verification on the rig (:func:`~pm_mujoco.design.tuning.verify_corners`: 64 corners of ``box``
-    with friction, sine and step): ``(passed, verdict, runs)``."""
+    with friction, sine and step): ``(passed, verdict, runs)``. The step runs first: the screen has
+    already rolled out the sine on the design's hardest corner, so a design that reaches the
+    verification fails it mostly on the step (set C's rig tune with friction: its first design),
+    and a failing step then ends it without the sine's batch."""
     return verify_corners(
         _factory(kind, model, rate, rig, friction, gains),
         stop_at_divergence=stop_at_divergence,
+        step_first=True,
         model=model,
         control_rate_hz=rate,
         rig=rig,

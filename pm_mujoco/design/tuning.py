@@ -359,24 +359,28 @@ def _failures(
 
 
 def verify_corners(
-    make: Callable[[], Controller], *, stop_at_divergence: bool = True, **where
+    make: Callable[[], Controller], *, stop_at_divergence: bool = True, step_first: bool = False, **where
 ) -> tuple[bool, str, list[tuple[str, str, bool, float]]]:
     """The procedure's verification of one controller (step 4): :func:`corner_rollouts` of the sine
     and the 15 mm step (``where``: its ``model``, ``control_rate_hz``, ``rig``, ``box``); passed when
     no run diverges and the spread rule holds for each reference. Returns ``(passed, verdict, runs)``;
     the verdict of a divergence names every run.
 
-    With ``stop_at_divergence`` the references run one after the other, the sine first, and the
-    first that fails ends the verification: its batch at the first divergence, or, when the spread
-    rule fails, before the next reference, which could not make the controller pass. ``runs`` then
-    holds what was run. Each rollout is a lane of its own, so a verification that passes gives the
-    same runs, to the bit, as one batch of both references. Without ``stop_at_divergence`` both
-    references run to the end in one batch (a best effort's report lists every failure)."""
-    batches = [_VERIFY] if not stop_at_divergence else [(reference,) for reference in _VERIFY]
+    With ``stop_at_divergence`` the references run one after the other, the sine first (the step
+    first with ``step_first``), and the first that fails ends the verification: its batch at the
+    first divergence, or, when the spread rule fails, before the next reference, which could not
+    make the controller pass. ``runs`` then holds what was run. Each rollout is a lane of its own,
+    and ``runs`` and the verdict list the sine before the step whatever ran first, so a
+    verification that passes gives the same runs and verdict, to the bit, as one batch of both
+    references. Without ``stop_at_divergence`` both references run to the end in one batch (a best
+    effort's report lists every failure)."""
+    order = _VERIFY[::-1] if step_first else _VERIFY
+    batches = [_VERIFY] if not stop_at_divergence else [(reference,) for reference in order]
+    names = [reference.name for reference in _VERIFY]
     runs: list[tuple[str, str, bool, float]] = []
     for references in batches:
         part = corner_rollouts(make, stop_at_divergence=stop_at_divergence, references=references, **where)
-        runs += part
+        runs = sorted(runs + part, key=lambda run: names.index(run[0]))  # stable: corner order kept
         bad = [f"{name} on {label}" for name, label, diverged, _ in runs if diverged]
         if bad:
             return False, f"diverged: {', '.join(bad)}", runs
