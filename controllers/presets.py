@@ -26,14 +26,17 @@
     estimator of :mod:`controllers.estimator` (:class:`controllers.estimated.Estimated`), with
     the rig's delay and valve lag known to it. NDOBC evaluates eq. 24's ``H1`` on the
     reference and takes the estimator's disturbance estimate; the PIDs take the estimator's
-    position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The gains are
-    the result of a Nelder-Mead search on the worst 64-corner sine RMS on the rig with no safety
-    stop allowed on any corner (sine and step; ``scripts/design_rig_presets.py --robust``), the
-    NDOBC's then refined on the sine over C, C1 and C2 while keeping every corner free of safety
-    stops, with a 0.5 s soft start (0.3 s let the hardest corner dip into the lower end stop; the PID
-    keeps 0.3 s, with which its corners pass and with 0.5 s three do not). The NDOBC's estimator
-    has the stiffness term (``stiffness_rate``, :mod:`controllers.estimator`): with friction in the
-    model it takes the worst +-10 % corner from 2.01 mm and a safety stop to 0.24 mm. With friction in
+    position and velocity only (``pid-plain`` on the rig uses the ``pid`` rig gains). The rig PID's
+    gains are what ``pm-mujoco tune --controller pid --rig`` designs on model C
+    (:mod:`pm_mujoco.design.rig_design`), with and without ``--friction-comp``: they meet the radius
+    margin and pass the verification on the +-10 % box. The rig NDOBC's are the result of a
+    Nelder-Mead search on the worst 64-corner sine RMS on the rig with no safety stop allowed on any
+    corner (sine and step; ``scripts/design_rig_presets.py --robust``), then refined on the sine
+    over C, C1 and C2 while keeping every corner free of safety stops, with a 0.5 s soft start
+    (0.3 s let the hardest corner dip into the lower end stop; the PIDs keep 0.3 s). Both
+    estimators have the stiffness term (``stiffness_rate``, :mod:`controllers.estimator`): with
+    friction in the model it takes the NDOBC's worst +-10 % corner from 2.01 mm and a safety stop
+    to 0.24 mm. With friction in
     the controller's model the rig NDOBC takes :data:`RIG_FRICTION_PRESETS` instead: the gains
     ``pm-mujoco tune --controller ndobc --rig --friction-comp`` designs
     (:mod:`pm_mujoco.design.rig_design`), which meet the radius margin on that box. Without a
@@ -101,14 +104,17 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
         "start_blend_s": 0.5,
         "stiffness_rate": 1.0e4,
     },
+    # pm-mujoco tune --controller pid --rig (model C, the rig design; with --friction-comp too):
+    # its gains.json to the bit
     "pid": {
-        "kp": 1.7359e6,
-        "ki": 4.6859e7,
-        "kd": 1.7761e4,
-        "bandwidth_rad_s": 161.0,
-        "disturbance_bandwidth_rad_s": 268.09,
-        "valve_compensation": 0.5008,
+        "kp": 1422657.4277683145,
+        "ki": 57518581.83839763,
+        "kd": 33683.81144239465,
+        "bandwidth_rad_s": 250.0,
+        "disturbance_bandwidth_rad_s": 160.0,
+        "valve_compensation": 0.6075269605956133,
         "start_blend_s": 0.3,
+        "stiffness_rate": 100000.0,
     },
 }
 
@@ -116,7 +122,7 @@ RIG_PRESETS: dict[str, dict[str, float]] = {
 #: :func:`make_controller`): exactly what ``pm-mujoco tune --controller ndobc --rig --friction-comp``
 #: writes to gains.json on model C (the rig design, :mod:`pm_mujoco.design.rig_design`), to the bit
 #: (tests/test_rig_design.py). The rig PID keeps :data:`RIG_PRESETS`' gains with friction too: its
-#: design on the +-10 % box is a best effort that stops on some corners.
+#: design is the same with and without a friction model.
 RIG_FRICTION_PRESETS: dict[str, dict[str, float]] = {
     "ndobc": {
         "Kp": 1457.9819909063624,
@@ -141,7 +147,7 @@ PRESETS = ("paper", "100hz", "rig")
 FRICTION_KINDS = ("ndobc", "ndobc-no-observer", "pid")
 
 #: The rig gains that configure the estimator (:class:`controllers.estimated.Estimated`), not the law;
-#: ``stiffness_rate`` [1/(m^2*s)] (the estimator's stiffness term, 0: none) is the NDOBC's only.
+#: ``stiffness_rate`` [1/(m^2*s)] is the estimator's stiffness term (0: none).
 _ESTIMATOR_KEYS = (
     "bandwidth_rad_s",
     "disturbance_bandwidth_rad_s",

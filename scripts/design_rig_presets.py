@@ -22,8 +22,10 @@ the start; a 0.5 s soft start removed that, with every corner free of safety sto
 and 15 ms / 4 N), which is what was shipped. The PID keeps 0.3 s (with 0.5 s three of its
 corners reach the lower end stop).
 
-The rig NDOBC's preset with friction in the controller's model (``RIG_FRICTION_PRESETS``) is not
-searched: ``pm-mujoco tune --controller ndobc --rig --friction-comp`` designs it, to the bit.
+The rig NDOBC's preset with friction in the controller's model (``RIG_FRICTION_PRESETS``) and the
+rig PID's preset are not searched: ``pm-mujoco tune --controller ndobc --rig --friction-comp`` and
+``pm-mujoco tune --controller pid --rig`` design them, to the bit. The PID's search here is kept
+for comparison.
 """
 
 from __future__ import annotations

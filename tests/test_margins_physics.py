@@ -28,7 +28,7 @@ from pm_mujoco.design.margins import format_table, margins
 from pm_mujoco.design.stability import lane_spectral_radii
 from pm_mujoco.sim.rollout import run_closed_loop
 
-from searched_gains import SEARCHED_GAINS
+from searched_gains import FORMER_RIG_PID_GAINS, SEARCHED_GAINS
 
 POINTS_M = (0.002, 0.015, 0.030)
 #: The rig without noise or encoder: a small perturbation's decay is then visible to 1e-15 m.
@@ -50,9 +50,13 @@ def test_seed_radii_are_those_of_the_map_before_the_physics_option():
         ("pid", "rig", "C1"): [0.940802843920073, 0.861463316253415, 0.804847737513811],
         ("adrc", "rig", "C2"): [0.970626434647587, 1.030340163581434, 1.156011536876183],
     }
+    former = {"pid": FORMER_RIG_PID_GAINS}  # the rig presets then
     for (kind, preset, plant), want in before.items():
         radii = lane_spectral_radii(
-            make_controller(kind, preset=preset, rig=RIG), _rig_plants(plant), POINTS_M, sensor=RIG.sensor()
+            make_controller(kind, preset=preset, rig=RIG, gains=former.get(kind)),
+            _rig_plants(plant),
+            POINTS_M,
+            sensor=RIG.sensor(),
         )
         np.testing.assert_allclose(radii, want, rtol=0, atol=1e-9, err_msg=f"{kind} {preset} {plant}")
     ideal = make_controller("ndobc", gains=SEARCHED_GAINS["ndobc"])  # the former ``100hz``, as then

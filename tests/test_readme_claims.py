@@ -155,7 +155,7 @@ CLAIMS: dict[str, dict[str, str]] = {
         "(x1.25 here;": (
             "test_far_muscle.py::test_the_fair_pid_search_starts_from_its_documented_start_scaled_by_the_input_gain"
         ),
-        "(worst radius below 0.85 for NDOBC, below\n0.97 for the PID)": (
+        "(worst radius below 0.85 for NDOBC, and\n0.994 for the PID": (
             "test_rig_design.py::test_the_rig_design_is_stable_on_every_corner_of_the_small_box"
         ),
         "tracks the sine on C, C1 and C2 below 0.10 mm": (
@@ -196,6 +196,10 @@ CLAIMS: dict[str, dict[str, str]] = {
         "C, C1 and C2 within 0.0414 mm": "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin",
         "slope (-3343 N/m\nat the end of a 10 s sine)": (
             "test_estimator_stiffness.py::test_the_predicted_slope_is_the_slope_learnt_on_the_stiff_corner"
+        ),
+        "(worst 0.9925), their 64-corner verification passes with no safety stop (worst sine RMS\n1.277 mm, "
+        "worst step RMS 0.0760 mm), and they track C, C1 and C2 within 0.2243 mm": (
+            "test_rig_design.py::test_the_rig_pid_preset_is_the_design_on_the_default_box"
         ),
         "(the chosen one: 0.1547 mm,\nagainst the preset's 0.1463 mm)": (
             "test_rig_design.py::test_on_the_default_box_the_design_meets_the_margin"

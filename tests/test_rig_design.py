@@ -83,8 +83,10 @@ def test_the_rig_design_is_stable_on_every_corner_of_the_small_box(small_box_des
     assert design.meets_limit
     assert max(design.corner_radii) < 1.0
     assert len(design.corner_radii) == 64
-    if which[1] == "C":  # measured 0.813 (NDOBC) and 0.938 (PID)
-        assert design.worst_radius < {"ndobc": 0.85, "pid": 0.97}[which[0]]
+    if which == ("ndobc", "C"):  # measured 0.813
+        assert design.worst_radius < 0.85
+    if which == ("pid", "C"):  # the PID costs every design below 1 and the cheapest is the closest to 1
+        assert f"{design.worst_radius:.3f}" == "0.994"  # docs/tuning.md
 
 
 def test_the_radii_are_those_of_the_loop_the_gains_make(small_box_designs):
@@ -159,6 +161,26 @@ def test_on_the_default_box_the_design_meets_the_margin(default_box_design):
     from pm_mujoco.design.rig_design import _costs
 
     assert f"{_costs('ndobc', muscle_set('C'), 100.0, RIG, None, [result.gains])[0]:.4f}" == "0.1547"
+
+
+@pytest.mark.parametrize("friction", [None, True], ids=["no friction model", "friction model"])
+def test_the_rig_pid_preset_is_the_design_on_the_default_box(friction):
+    """``pm-mujoco tune --controller pid --rig`` (the command's job), with and without
+    ``--friction-comp``: with the estimator's stiffness term the PID's design meets the margin on
+    the +-10 % box (radius 0.9925, no safety stop; the first design verified fails the step's
+    spread rule), and its gains are the rig PID's preset, to the bit (docs/rig.md)."""
+    from pm_mujoco.core.friction import as_friction_model
+    from pm_mujoco.jobs.tune import run_tuning
+
+    result, _steps = run_tuning("pid", rig=RIG, friction=as_friction_model(friction))
+    assert result.meets_margin and result.rejected == 1
+    assert result.gains == RIG_PRESETS["pid"] and result.gains["stiffness_rate"] == 1.0e5
+    assert not any(diverged for _name, _label, diverged, _rms in result.runs)
+    assert f"{result.worst_radius:.4f}" == "0.9925" and result.worst_radius < 1.0
+    if friction is None:  # docs/rig.md
+        numbers = (f"{result.corner_worst_rms_mm:.3f}", f"{result.step_corner_worst_rms_mm:.4f}")
+        assert numbers == ("1.277", "0.0760")
+        assert f"{result.cost_mm:.4f}" == "0.2243"
 
 
 def test_without_the_stiffness_term_no_default_box_design_is_under_one():

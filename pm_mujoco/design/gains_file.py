@@ -23,7 +23,7 @@ names of that controller, each a finite number > 0), ``control_rate_hz`` (> 0) a
 ``model`` (``name`` and ``muscle``, the fields of :class:`~pm_mujoco.core.params.MuscleParams`);
 ``units`` must match the controller's units when present. Gains tuned on a rig profile
 (``pm-mujoco tune --rig``) carry ``rig`` (the fields of :class:`~pm_mujoco.core.rig_profile.Rig`) and
-the estimator's keys :data:`RIG_GAIN_UNITS` next to the law's gains (and the NDOBC's
+the estimator's keys :data:`RIG_GAIN_UNITS` next to the law's gains (and the estimator's
 ``stiffness_rate`` >= 0, :data:`RIG_OPTIONAL_GAINS`: 0 where a file lacks it): they build the
 controller's ``rig`` variant, and are refused for a run on another profile, as an ideal-loop
 file is refused on a rig (:func:`check_gains_match`). Every problem raises a
@@ -103,9 +103,11 @@ RIG_GAIN_UNITS: dict[str, str] = {
 #: there): with :data:`RIG_GAIN_UNITS`, the keys of ``controllers.presets.RIG_PRESETS``.
 _RIG_LAW_GAINS = {"ndobc": ("Kp", "K"), "pid": ("kp", "ki", "kd")}
 
-#: Rig keys of one variant only, with their units, and the value a file without them means: the rig
-#: NDOBC's estimator stiffness term (``controllers.estimator``; 0, none, in files from before it).
-RIG_OPTIONAL_GAINS: dict[str, dict[str, tuple[str, float]]] = {"ndobc": {"stiffness_rate": ("1/(m^2*s)", 0.0)}}
+#: Rig keys a file may lack, with their units, and the value a file without them means: the rig
+#: estimator's stiffness term (``controllers.estimator``; 0, none, in files from before it).
+RIG_OPTIONAL_GAINS: dict[str, dict[str, tuple[str, float]]] = {
+    kind: {"stiffness_rate": ("1/(m^2*s)", 0.0)} for kind in ("ndobc", "pid")
+}
 
 #: make_controller kinds served by a file of each controller.
 _KINDS = {"ndobc": ("ndobc", "ndobc-no-observer"), "pid": ("pid",), "pid-plain": ("pid-plain",), "adrc": ("adrc",)}

@@ -88,6 +88,16 @@ search's gains with the term, radius 1.06 on this box) gives 0.1463 mm, within t
 floor, so it stays the preset there; with friction in the model the preset is the last row's design
 (:data:`controllers.presets.RIG_FRICTION_PRESETS`).
 
+**The rig PID with the stiffness term** (:data:`RIG_STIFFNESS_RATES`, 1e5 1/(m^2*s); no friction model,
++-10 %): 19 of its 24 designs are below 1, and costing all of them (:data:`RIG_COSTED`), the
+cheapest (w 120, zeta 0.5, w_v 120 rad/s, estimator 160/160 rad/s, 0.2207 mm) fails the step's
+spread rule (0.1815 against a median of 0.0182 mm) and the next, w 100, zeta 0.5, w_v 250 rad/s,
+estimator 250/160 rad/s, passes: radius 0.9925, 0.2243 mm over C, C1 and C2, corners sine
+worst 1.277 mm, step worst 0.0760 mm; it is :data:`controllers.presets.RIG_PRESETS`' ``pid``.
+Costing only the six smallest radii (0.950-0.958: 0.237-0.252 mm), the three verified all fail
+the step's spread. With the integral pole at 0.5 ``w`` instead of :data:`PID_INTEGRAL_RATIO`
+the costs fall to 0.208 mm but the 14 cheapest designs fail the step's spread by 3.9-10.7 times.
+
 For comparison the ``rig`` preset NDOBC's gains without the stiffness term: +-2 % radius 0.9035,
 +-10 % radius 1.1156; C/C1/C2 worst 0.147 mm (0.049 mm with the friction model); +-10 % corners
 worst 2.02 mm (with the friction model 2.01 mm and one safety stop); with the term (the preset):
@@ -153,6 +163,7 @@ __all__ = [
     "RIG_COSTED",
     "RIG_DESIGN_KINDS",
     "RIG_STIFFNESS_RATE",
+    "RIG_STIFFNESS_RATES",
     "RIG_SWEEP_GRIDS",
     "RIG_VERIFICATIONS",
     "RigDesignResult",
@@ -172,17 +183,27 @@ PID_INTEGRAL_RATIO = 0.25
 #: bandwidth pairs (w_e, w_d)) [rad/s]. From a coarse exploration on set C (243 designs per kind):
 #: NDOBC's smallest +-10 % radii lie at w 130-200 rad/s, zeta 0.7-1, w_v 80-170 rad/s with the
 #: estimator at (150, 250) rad/s; the PID's at w 80-120 rad/s, zeta 0.5-0.7. A muscle stiffer than
-#: set C needs the larger w: at 130-160 rad/s its placement asks for a negative ``Kp``.
+#: set C needs the larger w: at 130-160 rad/s its placement asks for a negative ``Kp``. The PID's
+#: w 80 rad/s designs (12 of the former 36) cost 0.27-0.37 mm on set C and track their hardest
+#: corner at 1.2-1.4 mm or stop there, against 0.22-0.25 mm and 0.14-0.21 mm for the best of
+#: w 100-120 rad/s, so the grid no longer holds them.
 RIG_SWEEP_GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple]] = {
     "ndobc": ((130.0, 160.0, 200.0), (0.7, 0.85, 1.0), (80.0, 120.0, 170.0), ((150.0, 250.0), (220.0, 160.0))),
-    "pid": ((80.0, 100.0, 120.0), (0.5, 0.7), (60.0, 120.0, 250.0), ((250.0, 160.0), (160.0, 160.0))),
+    "pid": ((100.0, 120.0), (0.5, 0.7), (60.0, 120.0, 250.0), ((250.0, 160.0), (160.0, 160.0))),
 }
 #: The rig NDOBC's stiffness-term rate [1/(m^2*s)] (:mod:`controllers.estimator`): measured with the
 #: ``rig`` preset's gains, 5e3-3e4 stop on no +-10 % corner and 5e4 on four soft ones; 1e4 learns the
 #: stiff corner's slope within 0.5 s of the soft start.
 RIG_STIFFNESS_RATE = 1.0e4
-#: How many designs within the radius limit (smallest radius first) get their cost rolled out.
-RIG_COSTED = 6
+#: The stiffness-term rate [1/(m^2*s)] of each kind's designs. The rig PID's estimator predicts with
+#: the learnt slope (the PID has no disturbance feedback): on set C's +-10 % box its designs' step
+#: fails the spread rule on the soft corners ``F0+ F1- K0- K1+`` on 4 checks at 3e3-3e4 and on 1
+#: at 5e4-3e5 (w 100 rad/s, zeta 0.7); with 1e5 a design of the grid passes.
+RIG_STIFFNESS_RATES = {"ndobc": RIG_STIFFNESS_RATE, "pid": 1.0e5}
+#: How many designs within the radius limit (smallest radius first) get their cost rolled out, per
+#: kind. The PID costs every design of its grid: its radius does not rank its designs' tracking
+#: (on set C the design that passes has the second largest radius of those below 1, 0.9925).
+RIG_COSTED = {"ndobc": 6, "pid": 24}
 #: How many of those (in order of the larger of the cost and the hardest corner's sine) may be
 #: verified; the verification is most of a tune's time. On set C's +-10 % box the second passes
 #: (the module docstring).
@@ -206,7 +227,7 @@ def rig_design_gains(
     rig: Rig = RIG,
     control_rate_hz: float = 100.0,
     design_point_m: float = DESIGN_POINT_M,
-    stiffness_rate: float = RIG_STIFFNESS_RATE,
+    stiffness_rate: float | None = None,
 ) -> dict[str, float]:
     """The rig gains of the module docstring for one set of knobs.
 
@@ -226,10 +247,10 @@ def rig_design_gains(
     control_rate_hz : float
     design_point_m : float
         In [0, 0.045] m.
-    stiffness_rate : float
-        NDOBC only: the estimator's stiffness-term rate [1/(m^2*s)], in [0, 1e7] (0: no term);
-        default :data:`RIG_STIFFNESS_RATE`. It is not placed: the term is frozen in the period map
-        (:meth:`controllers.estimated.Estimated.linearisation`).
+    stiffness_rate : float, optional
+        The estimator's stiffness-term rate [1/(m^2*s)], in [0, 1e7] (0: no term); default
+        :data:`RIG_STIFFNESS_RATES` of ``kind``. It is not placed: the term is frozen in the period
+        map (:meth:`controllers.estimated.Estimated.linearisation`).
 
     Returns
     -------
@@ -294,8 +315,8 @@ def rig_design_gains(
         valve_compensation=compensation,
         start_blend_s=RIG_PRESETS[kind]["start_blend_s"],
     )
-    if kind == "ndobc":
-        gains["stiffness_rate"] = check_range("stiffness_rate", stiffness_rate, 0.0, 1e7, unit="1/(m^2*s)")
+    rate_s = RIG_STIFFNESS_RATES[kind] if stiffness_rate is None else stiffness_rate
+    gains["stiffness_rate"] = check_range("stiffness_rate", rate_s, 0.0, 1e7, unit="1/(m^2*s)")
     return {k: float(v) for k, v in gains.items()}
 
 
@@ -423,7 +444,7 @@ def rig_design_sweep(
     """Design on the grid (default :data:`RIG_SWEEP_GRIDS`) and keep the best design.
 
     Every design's radii on the rig over the corners of ``box`` (default +-10 %) x 3 operating
-    points are computed; of those within ``radius_limit`` the :data:`RIG_COSTED` smallest radii
+    points are computed; of those within ``radius_limit`` the :data:`RIG_COSTED` (of ``kind``) smallest radii
     get their cost (the rig sine over the model x1/x0.9/x1.1, with ``friction`` in the controllers'
     model) and their screen (the rig sine on the design's hardest corner, the one of its largest
     radius, where the verification's spread rule fails first), and in order of the larger of the
@@ -462,7 +483,7 @@ def rig_design_sweep(
                     except ValueError:
                         gains, radii = None, [math.inf]
                     rows.append([*knobs, max(radii), math.inf, gains, tuple(radii), math.nan])
-    within = sorted((i for i, r in enumerate(rows) if r[5] <= limit), key=lambda i: (rows[i][5], i))[:RIG_COSTED]
+    within = sorted((i for i, r in enumerate(rows) if r[5] <= limit), key=lambda i: (rows[i][5], i))[: RIG_COSTED[kind]]
     placed = [i for i, r in enumerate(rows) if r[7] is not None]
     if not placed:
         raise ParameterError("grid", f"no design of the grid could be placed for the rig {kind}")
