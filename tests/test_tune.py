@@ -454,3 +454,31 @@ def test_tune_designs_by_default_for_the_kinds_it_covers_and_searches_elsewhere(
     plugin = Path(__file__).parent.parent / "examples" / "my_controller.py"
     assert default_method(f"{plugin}:make") == "search"
     assert list(setup_for("adrc").start) == list(GAIN_UNITS["adrc"])  # the search's coordinates are its gains
+
+
+def test_gains_json_records_a_start_only_for_the_search():
+    """A design starts from no gains, so its ``gains.json`` has no ``tuning.start``/``tuning.fixed``; a
+    search's has its documented start and held gains."""
+    from pm_mujoco.design.tuning import TuningResult
+    from pm_mujoco.jobs.tune import gains_json, setup_for
+
+    result = TuningResult(
+        gains=dict(RIG_PRESETS["ndobc"]),
+        cost_mm=0.1,
+        worst_radius=0.9,
+        radius_limit=1.0,
+        evaluations=1,
+        rejected=0,
+        corner_median_rms_mm=0.1,
+        corner_worst_rms_mm=0.2,
+        step_corner_median_rms_mm=0.01,
+        step_corner_worst_rms_mm=0.02,
+        meets_margin=True,
+    )
+    model = muscle_set("C")
+    design = gains_json(result, "ndobc", model_name="C", model=model, control_rate_hz=100.0, rig=RIG, method="design")
+    search = gains_json(result, "ndobc", model_name="C", model=model, control_rate_hz=100.0, rig=RIG, method="search")
+    assert "start" not in design["tuning"] and "fixed" not in design["tuning"]
+    assert design["tuning"]["method"] == "design (pm_mujoco.design.rig_design)"
+    setup = setup_for("ndobc", RIG)
+    assert search["tuning"]["start"] == setup.start and search["tuning"]["fixed"] == setup.fixed

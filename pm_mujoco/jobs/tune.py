@@ -670,7 +670,8 @@ def gains_json(
     ``verdict`` is ``"meets the margin"`` or ``"best effort"`` (``radius_limit`` is then
     ``null`` if no candidate was under any limit); ``tuning.box`` is the uncertainty box
     (:meth:`TuningBox.to_dict`, default +-10 %), ``tuning.corners`` each corner's radius and
-    RMS, ``tuning.failures`` what a best effort fails."""
+    RMS, ``tuning.failures`` what a best effort fails; ``tuning.start`` and ``tuning.fixed``, the
+    search's start and held gains, only for ``method="search"`` (a design starts from no gains)."""
     rig = None if rig is None or rig.is_ideal else rig
     setup = setup_for(kind, rig)
     box = tuning_box() if box is None else box
@@ -697,8 +698,7 @@ def gains_json(
                 "sine_corner_worst_rms_mm": _number_or_null(result.corner_worst_rms_mm),
                 "step_corner_median_rms_mm": _number_or_null(result.step_corner_median_rms_mm),
                 "step_corner_worst_rms_mm": _number_or_null(result.step_corner_worst_rms_mm),
-                "start": setup.start_for(model),
-                "fixed": dict(setup.fixed),
+                **({"start": setup.start_for(model), "fixed": dict(setup.fixed)} if method == "search" else {}),
                 "procedure": "pm_mujoco.design.tuning (docs/design.md, section 10)",
                 "box": box.to_dict(),
                 "failures": failure_lines(result),
