@@ -201,9 +201,10 @@ RIG_STIFFNESS_RATE = 1.0e4
 #: at 5e4-3e5 (w 100 rad/s, zeta 0.7); with 1e5 a design of the grid passes.
 RIG_STIFFNESS_RATES = {"ndobc": RIG_STIFFNESS_RATE, "pid": 1.0e5}
 #: How many designs within the radius limit (smallest radius first) get their cost rolled out, per
-#: kind. The PID costs every design of its grid: its radius does not rank its designs' tracking
-#: (on set C the design that passes has the second largest radius of those below 1, 0.9925).
-RIG_COSTED = {"ndobc": 6, "pid": 24}
+#: kind (None: all of them). The PID costs every design within the limit: its radius does not rank
+#: its designs' tracking (on set C the design that passes has the second largest radius of those
+#: below 1, 0.9925).
+RIG_COSTED: dict[str, int | None] = {"ndobc": 6, "pid": None}
 #: How many of those (in order of the larger of the cost and the hardest corner's sine) may be
 #: verified; the verification is most of a tune's time. On set C's +-10 % box the second passes
 #: (the module docstring).
